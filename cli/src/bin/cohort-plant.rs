@@ -1,0 +1,168 @@
+//! `cohort-plant`: the physics of every vehicle, and the lockstep clock.
+//!
+//! Each tick `k`: announce `k` on the clock every `CLOCK_BATCH` ticks (the leader and the
+//! topology manager run ahead of it), publish every vehicle's `SensorSample{k}`, wait for
+//! every vehicle's `Command{k}`, and integrate to `k+1` with `PlantRole::advance` (the last
+//! tick is not advanced, as in the in-process engine). A divergence is reported as an event
+//! and a `DIVERGED` clock message; the normal end as `DONE`. Both carry the torque
+//! saturation count for the summary.
+
+use anyhow::Context;
+use clap::Parser;
+use cohort::ipc::process::{CommonArgs, Handshake, header, init_process, send_control};
+use cohort::ipc::transport::{Kind, LOCKSTEP_BUFFER, receive, send};
+use cohort::ipc::{Run, Waiter};
+use cohort_engine::PlantRole;
+use cohort_ipc_schema::{
+    Command, EventRecord, RunControl, SensorSample, control, names, process_index, source,
+};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "cohort-plant",
+    version,
+    about = "cohort's plant process: integrates every vehicle and clocks the lockstep",
+    long_about = "cohort's plant process: integrates every vehicle (RK4, input held) and is \
+        the lockstep clock of a run. Normally started by `cohort run --engine processes`."
+)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+}
+
+fn main() -> std::process::ExitCode {
+    let args = Args::parse();
+    match run(&args) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("cohort-plant: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: &Args) -> anyhow::Result<()> {
+    let c = &args.common;
+    init_process(c)?;
+    let model = c.load_model()?;
+    let m = model.vehicles();
+    let ticks = model.ticks();
+    let run_id = c.run_id.as_str();
+    let run = Run::join(run_id, "plant", m)?;
+    let handshake = Handshake::new(&run, process_index::PLANT)?;
+
+    let mut sensors = Vec::with_capacity(m);
+    let mut commands = Vec::with_capacity(m);
+    let mut agent_wakes = Vec::with_capacity(m);
+    for j in 1..=m {
+        let s = names::sensor(run_id, j);
+        sensors.push((run.publisher::<SensorSample>(&s, Kind::Sensor)?, s));
+        let s = names::command(run_id, j);
+        commands.push((
+            run.subscriber::<Command>(&s, Kind::Command, LOCKSTEP_BUFFER)?,
+            s,
+        ));
+        agent_wakes.push(run.wake_of(&format!("vehicle/{j}"))?);
+    }
+    let clock_name = names::clock(run_id);
+    let clock = run.publisher::<RunControl>(&clock_name, Kind::Clock)?;
+    let events_name = names::events(run_id, "plant");
+    let events = run.publisher::<EventRecord>(&events_name, Kind::Events)?;
+    let clock_wakes = [
+        run.wake_of("leader")?,
+        run.wake_of("topology")?,
+        run.wake_of("recorder")?,
+    ];
+    let mut waiter = Waiter::new(&run, "plant", c.wait)?.with_budget(c.budget());
+    handshake.ready_and_wait_start(std::time::Duration::from_secs_f64(c.start_timeout))?;
+    tracing::info!(vehicles = m, ticks, wait = c.wait.name(), "plant started");
+
+    let mut plant = PlantRole::new(&model);
+    let mut inputs = vec![[0.0; 2]; m];
+    let started = std::time::Instant::now();
+    for k in 0..=ticks {
+        let t = model.time(k);
+        if k % cohort::ipc::transport::CLOCK_BATCH == 0 {
+            send_control(&clock, &clock_name, source::PLANT, k, t, control::TICK, 0)?;
+            clock_wakes.iter().for_each(|w| w.notify());
+        }
+        for (j, ((publisher, service), wake)) in sensors.iter().zip(&agent_wakes).enumerate() {
+            let sample = SensorSample {
+                header: header(source::PLANT, k, t),
+                vehicle: (j + 1) as u32,
+                alive: 1,
+                state: plant.states()[j],
+            };
+            send(publisher, sample, service)?;
+            wake.notify();
+        }
+        // Every agent computes a command every tick (as in the in-process engine), so
+        // wait for all of them.
+        let mut have = vec![false; m];
+        let mut missing = m;
+        waiter
+            .wait(
+                &|| format!("the commands of tick {k}"),
+                || {
+                    for (j, (subscriber, service)) in commands.iter().enumerate() {
+                        if have[j] {
+                            continue;
+                        }
+                        if let Some(cmd) = receive(subscriber, service)? {
+                            if cmd.header.tick != k {
+                                return Err(cohort::ipc::IpcError::OutOfStep {
+                                    service: service.clone(),
+                                    expected: k,
+                                    got: cmd.header.tick,
+                                });
+                            }
+                            inputs[j] = cmd.input;
+                            have[j] = true;
+                            missing -= 1;
+                        }
+                    }
+                    Ok((missing == 0).then_some(()))
+                },
+            )
+            .with_context(|| format!("plant at tick {k}"))?;
+        if k < ticks
+            && let Err(d) = plant.advance(&inputs)
+        {
+            let text = d.to_string();
+            tracing::warn!("{text}");
+            let record = EventRecord::new(header(source::PLANT, k, t), "diverged", &text)?;
+            send(&events, record, &events_name)?;
+            send_control(
+                &clock,
+                &clock_name,
+                source::PLANT,
+                k,
+                t,
+                control::DIVERGED,
+                plant.saturations(),
+            )?;
+            clock_wakes.iter().for_each(|w| w.notify());
+            return Ok(());
+        }
+    }
+    send_control(
+        &clock,
+        &clock_name,
+        source::PLANT,
+        ticks,
+        model.time(ticks),
+        control::DONE,
+        plant.saturations(),
+    )?;
+    clock_wakes.iter().for_each(|w| w.notify());
+    let wall = started.elapsed().as_secs_f64();
+    tracing::info!(
+        ticks = ticks + 1,
+        wall_s = wall,
+        ticks_per_s = (ticks + 1) as f64 / wall,
+        "plant done"
+    );
+    // Let the handshake's subscriber see any late STOP before the ports go away.
+    let _ = handshake.stop_sent();
+    Ok(())
+}

@@ -1,0 +1,13 @@
+//! The IPC layer of the process engine: one run's iceoryx2 node and ports
+//! ([`transport`]), the `--wait` strategies ([`wait`]), stop signals ([`signals`]) and time
+//! stamps ([`clock`]). The message types and service names are the wire contract in
+//! `cohort-ipc-schema`.
+
+pub mod clock;
+pub mod process;
+pub mod signals;
+pub mod transport;
+pub mod wait;
+
+pub use transport::{IpcError, Kind, Pub, Run, Sub, Wake};
+pub use wait::{WaitError, WaitStrategy, Waiter};

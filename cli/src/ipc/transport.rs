@@ -1,0 +1,541 @@
+//! One run's iceoryx2 node and the typed publishers, subscribers, notifiers and listeners
+//! every cohort process builds on.
+//!
+//! Every run lives in its own iceoryx2 domain (file prefix `cohort_<run-id>_`, see
+//! `cohort_ipc_schema::domain_prefix`), so runs never see each other and a run's
+//! shared-memory files can be told apart by name. Every service is created with
+//! `max_publishers = 1`, limits sized from the vehicle count (iceoryx2's defaults of 8
+//! subscribers and 20 nodes are far too small for 64 vehicles), no safe overflow (a sample is
+//! never overwritten: a full subscriber makes the publisher wait), and the schema version as a
+//! service attribute, so a process built from another schema is refused with a clear message.
+
+use std::time::Duration;
+
+use cohort_ipc_schema::{SCHEMA_ATTRIBUTE, SCHEMA_VERSION, check_run_id, domain_prefix, names};
+use iceoryx2::config::Config;
+use iceoryx2::node::{Node, NodeBuilder, NodeState, NodeView};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::{
+    AttributeVerifier, BackpressureStrategy, CallbackProgression, EventId, FileName,
+    MessagingPattern, NodeName, ServiceName, SignalHandlingMode, ZeroCopySend,
+};
+use iceoryx2::service::Service as _;
+use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
+
+/// The iceoryx2 service variant of every cohort port: inter-process, single-threaded ports.
+pub type Svc = iceoryx2::service::ipc::Service;
+/// A cohort publisher of `T`.
+pub type Pub<T> = Publisher<Svc, T, ()>;
+/// A cohort subscriber of `T`.
+pub type Sub<T> = Subscriber<Svc, T, ()>;
+
+/// Ticks the leader and the topology manager may run ahead of the plant. They are pure
+/// functions of time in lockstep, so running ahead takes them off the critical path.
+pub const LOOKAHEAD: u64 = 32;
+/// The plant announces its tick on the clock service every `CLOCK_BATCH` ticks (and
+/// notifies whoever sleeps on it), so the leader and topology manager wake once per batch.
+pub const CLOCK_BATCH: u64 = 16;
+/// Buffer of the recorder's subscribers: how far the recorder may lag before back-pressure
+/// holds the producers.
+pub const RECORDER_BUFFER: usize = 256;
+/// Buffer of a lockstep consumer that is never more than a tick or two behind.
+pub const LOCKSTEP_BUFFER: usize = 4;
+/// Buffer of an agent's leader and topology subscribers: the lookahead plus slack.
+pub const AHEAD_BUFFER: usize = LOOKAHEAD as usize + 8;
+/// Ports and nodes kept free on every service for a monitor or a tool.
+const SPARE: usize = 2;
+
+/// Errors of the transport layer.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    #[error(transparent)]
+    RunId(#[from] cohort_ipc_schema::BadRunId),
+    #[error(
+        "service {service} speaks cohort schema version {theirs}, this process speaks \
+         version {ours}: every process of a run must be built from the same cohort schema"
+    )]
+    SchemaMismatch {
+        service: String,
+        theirs: String,
+        ours: u32,
+    },
+    #[error(
+        "service {service} already has its publisher: only one process may publish on it \
+         (is another process of this run, or an impostor, already running?)"
+    )]
+    PublisherTaken { service: String },
+    #[error("{what} {service}: {detail}")]
+    Iceoryx {
+        what: &'static str,
+        service: String,
+        detail: String,
+    },
+    #[error(
+        "protocol violation on {service}: expected tick {expected}, received tick {got} \
+         (a process of this run is out of step)"
+    )]
+    OutOfStep {
+        service: String,
+        expected: u64,
+        got: u64,
+    },
+}
+
+fn iox(what: &'static str, service: &str, detail: impl std::fmt::Debug) -> IpcError {
+    IpcError::Iceoryx {
+        what,
+        service: service.to_string(),
+        detail: format!("{detail:?}"),
+    }
+}
+
+/// The kinds of publish-subscribe service; each has its own limits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// `vehicle/<j>/sensor`: agent `j` and the recorder.
+    Sensor,
+    /// `vehicle/<j>/command`: the plant and the recorder.
+    Command,
+    /// `vehicle/<j>/broadcast`: the agents that may hear `j`.
+    Broadcast,
+    /// `leader`: every agent and the recorder.
+    Leader,
+    /// `topology`: every agent, the plant and the recorder.
+    Topology,
+    /// `events`: the recorder.
+    Events,
+    /// `control`: every process.
+    Control,
+    /// `clock`: leader, topology manager, recorder.
+    Clock,
+}
+
+/// Limits of one service, identical for every process of a run because all of them derive
+/// them from the same vehicle count (iceoryx2 refuses to open a service with larger limits
+/// than it was created with).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Limits {
+    pub subscribers: usize,
+    pub nodes: usize,
+    pub buffer: usize,
+}
+
+impl Kind {
+    /// The limits of this kind of service in a run of `vehicles` followers.
+    pub fn limits(self, vehicles: usize) -> Limits {
+        let m = vehicles;
+        let (subscribers, buffer) = match self {
+            Kind::Sensor | Kind::Command | Kind::Events => (2, RECORDER_BUFFER),
+            Kind::Broadcast => (m, LOCKSTEP_BUFFER),
+            Kind::Leader => (m + 1, RECORDER_BUFFER),
+            Kind::Topology => (m + 2, RECORDER_BUFFER),
+            Kind::Control => (m + 4, LOCKSTEP_BUFFER),
+            Kind::Clock => (3, RECORDER_BUFFER),
+        };
+        Limits {
+            subscribers: subscribers + SPARE,
+            // Every process of the run may open any service (a tool, a monitor): nodes are
+            // cheap, ports are what costs memory.
+            nodes: m + 6 + SPARE,
+            buffer,
+        }
+    }
+}
+
+/// One process's attachment to one run: its iceoryx2 node in the run's domain.
+pub struct Run {
+    run_id: String,
+    vehicles: usize,
+    node: Node<Svc>,
+}
+
+impl std::fmt::Debug for Run {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Run")
+            .field("run_id", &self.run_id)
+            .field("vehicles", &self.vehicles)
+            .finish()
+    }
+}
+
+/// The iceoryx2 configuration of a run: the global one with the run's file prefix.
+pub fn run_config(run_id: &str) -> Result<Config, IpcError> {
+    check_run_id(run_id)?;
+    let mut config = Config::global_config().clone();
+    let prefix = domain_prefix(run_id);
+    config.global.prefix =
+        FileName::new(prefix.as_bytes()).map_err(|e| iox("file prefix", &prefix, e))?;
+    Ok(config)
+}
+
+/// Removes what dead processes of the run left behind (shared memory, node and port
+/// records), e.g. after a `kill -9`. Returns (cleaned, failed).
+pub fn cleanup_dead_nodes(run_id: &str) -> Result<(u64, u64), IpcError> {
+    let config = run_config(run_id)?;
+    let state = Node::<Svc>::try_cleanup_dead_nodes(&config);
+    Ok((state.cleanups, state.failed_cleanups))
+}
+
+/// Number of live nodes of the run (any process still attached to it).
+pub fn live_nodes(run_id: &str) -> Result<usize, IpcError> {
+    let config = run_config(run_id)?;
+    let mut alive = 0;
+    Node::<Svc>::list(&config, |state| {
+        if let NodeState::Alive(_) = state {
+            alive += 1;
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| iox("listing nodes of run", run_id, e))?;
+    Ok(alive)
+}
+
+impl Run {
+    /// Joins run `run_id` of `vehicles` followers as `role` (the node name, e.g.
+    /// `agent-3`). Dead nodes of the run are cleaned up first, so a run id reused after a
+    /// crash starts cleanly.
+    pub fn join(run_id: &str, role: &str, vehicles: usize) -> Result<Run, IpcError> {
+        let config = run_config(run_id)?;
+        // iceoryx2 also cleans up on node creation, but only when it is configured to; do it
+        // explicitly so it does not depend on a user's iceoryx2.toml.
+        let _ = Node::<Svc>::try_cleanup_dead_nodes(&config);
+        let name = NodeName::new(role).map_err(|e| iox("node name", role, e))?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .config(&config)
+            // cohort installs its own SIGINT/SIGTERM handler (ipc::signals) so that every
+            // wait loop can see a stop request.
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Svc>()
+            .map_err(|e| iox("creating node", role, e))?;
+        Ok(Run {
+            run_id: run_id.to_string(),
+            vehicles,
+            node,
+        })
+    }
+
+    pub fn run_id(&self) -> &str {
+        &self.run_id
+    }
+
+    pub fn vehicles(&self) -> usize {
+        self.vehicles
+    }
+
+    fn verifier(service: &str) -> Result<AttributeVerifier, IpcError> {
+        let version = SCHEMA_VERSION.to_string();
+        let key = SCHEMA_ATTRIBUTE
+            .try_into()
+            .map_err(|e| iox("attribute key", service, e))?;
+        let value = version
+            .as_str()
+            .try_into()
+            .map_err(|e| iox("attribute value", service, e))?;
+        AttributeVerifier::new()
+            .require(&key, &value)
+            .map_err(|e| iox("attribute", service, e))
+    }
+
+    /// The schema version an existing service was created with, for error messages.
+    fn their_version(&self, service: &ServiceName, pattern: MessagingPattern) -> String {
+        let details = match Svc::details(service, self.node.config(), pattern) {
+            Ok(Some(details)) => details,
+            _ => return "unknown".to_string(),
+        };
+        let Ok(key) = SCHEMA_ATTRIBUTE.try_into() else {
+            return "unknown".to_string();
+        };
+        match details.static_details.attributes().key_value(&key, 0) {
+            Some(value) => value.to_string(),
+            None => "none (not a cohort service)".to_string(),
+        }
+    }
+
+    fn service_name(service: &str) -> Result<ServiceName, IpcError> {
+        ServiceName::new(service).map_err(|e| iox("service name", service, e))
+    }
+
+    fn pubsub<T: std::fmt::Debug + ZeroCopySend>(
+        &self,
+        service: &str,
+        kind: Kind,
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, IpcError>
+    {
+        let name = Self::service_name(service)?;
+        let limits = kind.limits(self.vehicles);
+        let result = self
+            .node
+            .service_builder(&name)
+            .publish_subscribe::<T>()
+            .max_publishers(1)
+            .max_subscribers(limits.subscribers)
+            .max_nodes(limits.nodes)
+            .subscriber_max_buffer_size(limits.buffer)
+            .subscriber_max_borrowed_samples(1)
+            .history_size(0)
+            .enable_safe_overflow(false)
+            .open_or_create_with_attributes(&Self::verifier(service)?);
+        use PublishSubscribeOpenError as O;
+        match result {
+            Ok(factory) => Ok(factory),
+            Err(PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                O::IncompatibleAttributes | O::IncompatibleTypes,
+            )) => Err(IpcError::SchemaMismatch {
+                service: service.to_string(),
+                theirs: self.their_version(&name, MessagingPattern::PublishSubscribe),
+                ours: SCHEMA_VERSION,
+            }),
+            Err(e) => Err(iox("opening service", service, e)),
+        }
+    }
+
+    /// The one publisher of `service`. A second one is refused ([`IpcError::PublisherTaken`]).
+    pub fn publisher<T: std::fmt::Debug + ZeroCopySend>(
+        &self,
+        service: &str,
+        kind: Kind,
+    ) -> Result<Pub<T>, IpcError> {
+        self.pubsub::<T>(service, kind)?
+            .publisher_builder()
+            .max_loaned_samples(1)
+            // Back-pressure: wait for a full subscriber instead of dropping (the recorder must
+            // never lose a sample, the lockstep must never skip one).
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .create()
+            .map_err(|e| match e {
+                PublisherCreateError::ExceedsMaxSupportedPublishers => IpcError::PublisherTaken {
+                    service: service.to_string(),
+                },
+                e => iox("creating publisher", service, e),
+            })
+    }
+
+    /// A subscriber of `service` holding up to `buffer` samples.
+    pub fn subscriber<T: std::fmt::Debug + ZeroCopySend>(
+        &self,
+        service: &str,
+        kind: Kind,
+        buffer: usize,
+    ) -> Result<Sub<T>, IpcError> {
+        let buffer = buffer.min(kind.limits(self.vehicles).buffer);
+        self.pubsub::<T>(service, kind)?
+            .subscriber_builder()
+            .buffer_size(buffer)
+            .create()
+            .map_err(|e| iox("creating subscriber", service, e))
+    }
+
+    fn event(
+        &self,
+        service: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
+        let name = Self::service_name(service)?;
+        let m = self.vehicles;
+        let result = self
+            .node
+            .service_builder(&name)
+            .event()
+            // Everyone may notify a wake or ready event: each agent, its neighbours, the
+            // plant, leader, topology manager and launcher.
+            .max_notifiers(m + 6 + SPARE)
+            .max_listeners(1 + SPARE)
+            .max_nodes(m + 6 + SPARE)
+            .event_id_max_value(cohort_ipc_schema::process_index::MAX)
+            .open_or_create_with_attributes(&Self::verifier(service)?);
+        match result {
+            Ok(factory) => Ok(factory),
+            Err(EventOpenOrCreateError::EventOpenError(EventOpenError::IncompatibleAttributes)) => {
+                Err(IpcError::SchemaMismatch {
+                    service: service.to_string(),
+                    theirs: self.their_version(&name, MessagingPattern::Event),
+                    ours: SCHEMA_VERSION,
+                })
+            }
+            Err(e) => Err(iox("opening event", service, e)),
+        }
+    }
+
+    /// A notifier of the event `service`.
+    pub fn notifier(&self, service: &str) -> Result<Wake, IpcError> {
+        let notifier = self
+            .event(service)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| iox("creating notifier", service, e))?;
+        Ok(Wake {
+            notifier,
+            service: service.to_string(),
+            warned: std::cell::Cell::new(false),
+        })
+    }
+
+    /// A listener of the event `service`. Only create one for a process that really sleeps
+    /// on it: notifications that nobody consumes fill the socket buffer and every later
+    /// `notify` fails and logs (see shared/notes/lockstep-floor.md).
+    pub fn listener(&self, service: &str) -> Result<Listener<Svc>, IpcError> {
+        self.event(service)?
+            .listener_builder()
+            .create()
+            .map_err(|e| iox("creating listener", service, e))
+    }
+
+    /// Notifier of the wake event of `who` (`plant`, `vehicle/<j>`, ...).
+    pub fn wake_of(&self, who: &str) -> Result<Wake, IpcError> {
+        self.notifier(&names::wake(&self.run_id, who))
+    }
+}
+
+/// A notifier on someone's wake (or the ready) event.
+pub struct Wake {
+    notifier: Notifier<Svc>,
+    service: String,
+    warned: std::cell::Cell<bool>,
+}
+
+impl Wake {
+    /// Wakes whoever sleeps on the event; costs next to nothing if nobody listens (a
+    /// polling process has no listener).
+    pub fn notify(&self) {
+        self.notify_id(0);
+    }
+
+    /// Notifies with an event id (the ready event carries the process index).
+    pub fn notify_id(&self, id: usize) {
+        if let Err(e) = self.notifier.notify_with_custom_event_id(EventId::new(id)) {
+            // A lost wake-up only delays a blocking peer until its next timeout; log once
+            // rather than flood the log on every tick.
+            if !self.warned.replace(true) {
+                tracing::warn!("notify on {} failed: {e:?}", self.service);
+            }
+        }
+    }
+}
+
+/// Publishes a copy of `value` (the messages are a few dozen bytes; copying into the loaned
+/// sample is the zero-copy write).
+pub fn send<T: std::fmt::Debug + ZeroCopySend + Copy>(
+    publisher: &Pub<T>,
+    value: T,
+    service: &str,
+) -> Result<(), IpcError> {
+    publisher
+        .send_copy(value)
+        .map(|_| ())
+        .map_err(|e| iox("sending on", service, e))
+}
+
+/// Receives the next sample, copied out (and the shared-memory slot released at once).
+pub fn receive<T: std::fmt::Debug + ZeroCopySend + Copy>(
+    subscriber: &Sub<T>,
+    service: &str,
+) -> Result<Option<T>, IpcError> {
+    match subscriber.receive() {
+        Ok(Some(sample)) => Ok(Some(*sample)),
+        Ok(None) => Ok(None),
+        Err(e) => Err(iox("receiving on", service, e)),
+    }
+}
+
+/// A short, unique-enough run id: time and pid in base 36.
+pub fn fresh_run_id() -> String {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or(Duration::ZERO)
+        .as_nanos() as u64;
+    format!(
+        "r{}-{}",
+        base36(nanos / 1000 % 36u64.pow(8)),
+        base36(u64::from(std::process::id()))
+    )
+}
+
+fn base36(mut v: u64) -> String {
+    const DIGITS: &[u8] = b"0123456789abcdefghijklmnopqrstuvwxyz";
+    let mut out = Vec::new();
+    loop {
+        out.push(DIGITS[(v % 36) as usize]);
+        v /= 36;
+        if v == 0 {
+            break;
+        }
+    }
+    out.reverse();
+    String::from_utf8(out).unwrap_or_default()
+}
+
+/// Names of the files the run has in `/dev/shm` (its domain prefix), for leak checks.
+pub fn shm_files(run_id: &str) -> Vec<String> {
+    let prefix = domain_prefix(run_id);
+    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+        return Vec::new();
+    };
+    dir.filter_map(|e| e.ok())
+        .filter_map(|e| e.file_name().into_string().ok())
+        .filter(|n| n.starts_with(&prefix))
+        .collect()
+}
+
+/// Checks a dead process's node is gone after cleanup (used by the launcher's report).
+pub fn dead_nodes(run_id: &str) -> Result<Vec<String>, IpcError> {
+    let config = run_config(run_id)?;
+    let mut dead = Vec::new();
+    Node::<Svc>::list(&config, |state| {
+        if let NodeState::Dead(view) = state {
+            let name = view
+                .details()
+                .as_ref()
+                .map(|d| d.name().to_string())
+                .unwrap_or_else(|| "?".to_string());
+            dead.push(name);
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| iox("listing nodes of run", run_id, e))?;
+    Ok(dead)
+}
+
+/// A message that belongs to one lockstep tick.
+pub trait Ticked: std::fmt::Debug + Copy + ZeroCopySend {
+    fn tick(&self) -> u64;
+}
+
+macro_rules! ticked {
+    ($($t:ty),*) => {$(
+        impl Ticked for $t {
+            fn tick(&self) -> u64 {
+                self.header.tick
+            }
+        }
+    )*};
+}
+
+ticked!(
+    cohort_ipc_schema::SensorSample,
+    cohort_ipc_schema::Command,
+    cohort_ipc_schema::LeaderSample,
+    cohort_ipc_schema::Broadcast,
+    cohort_ipc_schema::Topology,
+    cohort_ipc_schema::RunControl,
+    cohort_ipc_schema::EventRecord
+);
+
+/// The next sample of `subscriber` if there is one; it must belong to tick `k`, since every
+/// lockstep service carries every tick once, in order.
+pub fn next_at<T: Ticked>(subscriber: &Sub<T>, service: &str, k: u64) -> Result<Option<T>, IpcError> {
+    match receive(subscriber, service)? {
+        None => Ok(None),
+        Some(v) if v.tick() == k => Ok(Some(v)),
+        Some(v) => Err(IpcError::OutOfStep {
+            service: service.to_string(),
+            expected: k,
+            got: v.tick(),
+        }),
+    }
+}

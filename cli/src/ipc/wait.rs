@@ -1,0 +1,179 @@
+//! How a lockstep process waits for the samples it needs (`--wait`).
+//!
+//! Measured on the 2-vCPU VM (shared/notes/lockstep-floor.md): waking a sleeping process on
+//! the other core costs 40-60 us, a switch between runnable processes about 2 us, so polling
+//! with `yield_now` beats sleeping by about 10x for a run that goes as fast as it can, while
+//! sleeping is right for a process that is idle for long.
+//!
+//! * `block`: sleep on the process's own iceoryx2 wake event until a producer notifies it.
+//! * `yield`: poll, `std::thread::yield_now()` between polls.
+//! * `spin`: poll, a CPU spin hint between polls (only sensible with a core per process).
+//! * `adaptive`: poll with yield for a short budget, then sleep on the wake event.
+//!
+//! Producers always notify their consumers' wake events; a process that only polls creates
+//! no listener, so its notifications cost the producer nothing and never pile up in a socket
+//! buffer nobody reads (the pitfall the note measured at 60x).
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::listener::Listener;
+
+use super::signals;
+use super::transport::{IpcError, Run, Svc};
+
+/// The `--wait` strategies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum WaitStrategy {
+    /// Sleep on an iceoryx2 event until notified.
+    Block,
+    /// Poll, yielding the CPU between polls.
+    Yield,
+    /// Poll in a tight loop (needs a core per process).
+    Spin,
+    /// Poll with yield for a short budget, then sleep on the event.
+    Adaptive,
+}
+
+impl WaitStrategy {
+    /// The flag's spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            WaitStrategy::Block => "block",
+            WaitStrategy::Yield => "yield",
+            WaitStrategy::Spin => "spin",
+            WaitStrategy::Adaptive => "adaptive",
+        }
+    }
+
+    fn sleeps(self) -> bool {
+        matches!(self, WaitStrategy::Block | WaitStrategy::Adaptive)
+    }
+}
+
+/// Default polling budget of `adaptive` before it sleeps.
+pub const DEFAULT_BUDGET: Duration = Duration::from_micros(200);
+
+/// Longest single sleep: how often a sleeping process rechecks the stop flag even if no
+/// notification comes.
+const SLEEP_SLICE: Duration = Duration::from_millis(20);
+
+/// Why a wait ended without its samples.
+#[derive(Debug, thiserror::Error)]
+pub enum WaitError {
+    #[error("stopped by a signal or a stop request")]
+    Stopped,
+    #[error("timed out after {0:?} waiting for {1}")]
+    TimedOut(Duration, String),
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+}
+
+/// One process's waiting machinery.
+pub struct Waiter {
+    strategy: WaitStrategy,
+    budget: Duration,
+    listener: Option<Listener<Svc>>,
+    /// Give up after this long without the samples (None: wait for ever; the supervisor
+    /// ends a stuck run).
+    patience: Option<Duration>,
+    /// Successful waits that did not sleep since the listener was last drained.
+    undrained: u32,
+}
+
+impl Waiter {
+    /// A waiter sleeping on the wake event of `who` (`plant`, `vehicle/<j>`, ...) when the
+    /// strategy sleeps.
+    pub fn new(run: &Run, who: &str, strategy: WaitStrategy) -> Result<Waiter, IpcError> {
+        let listener = if strategy.sleeps() {
+            Some(run.listener(&cohort_ipc_schema::names::wake(run.run_id(), who))?)
+        } else {
+            None
+        };
+        Ok(Waiter {
+            strategy,
+            budget: DEFAULT_BUDGET,
+            listener,
+            patience: None,
+            undrained: 0,
+        })
+    }
+
+    /// Sets the polling budget of `adaptive`.
+    pub fn with_budget(mut self, budget: Duration) -> Self {
+        self.budget = budget;
+        self
+    }
+
+    /// Gives up a wait after `patience`.
+    pub fn with_patience(mut self, patience: Duration) -> Self {
+        self.patience = Some(patience);
+        self
+    }
+
+    pub fn strategy(&self) -> WaitStrategy {
+        self.strategy
+    }
+
+    /// Calls `poll` until it yields a value, waiting between calls by the strategy.
+    /// `what` names the awaited samples for a timeout message.
+    pub fn wait<T>(
+        &mut self,
+        what: &dyn Fn() -> String,
+        mut poll: impl FnMut() -> Result<Option<T>, IpcError>,
+    ) -> Result<T, WaitError> {
+        let mut started: Option<Instant> = None;
+        let mut slept = false;
+        loop {
+            if let Some(value) = poll()? {
+                self.after_success(slept);
+                return Ok(value);
+            }
+            if signals::stop_requested() {
+                return Err(WaitError::Stopped);
+            }
+            let start = *started.get_or_insert_with(Instant::now);
+            if let Some(patience) = self.patience
+                && start.elapsed() > patience
+            {
+                return Err(WaitError::TimedOut(patience, what()));
+            }
+            match self.strategy {
+                WaitStrategy::Spin => std::hint::spin_loop(),
+                WaitStrategy::Yield => std::thread::yield_now(),
+                WaitStrategy::Adaptive if start.elapsed() < self.budget => {
+                    std::thread::yield_now()
+                }
+                WaitStrategy::Adaptive | WaitStrategy::Block => {
+                    self.sleep();
+                    slept = true;
+                }
+            }
+        }
+    }
+
+    fn sleep(&mut self) {
+        if let Some(listener) = &self.listener {
+            // A notification sent between the failed poll and this call is still in the
+            // socket, so the wait returns at once: no lost wake-up. Errors (EINTR from a
+            // stop signal) just send us back to the poll and the stop check.
+            let _ = listener.timed_wait_all(|_| {}, SLEEP_SLICE);
+            self.undrained = 0;
+        }
+    }
+
+    fn after_success(&mut self, slept: bool) {
+        // A process that keeps finding its samples without sleeping never reads its wake
+        // event, so drain it now and then before the socket buffer fills (each tick sends
+        // at most a few dozen notifications; the buffer holds a few hundred).
+        if slept {
+            return;
+        }
+        self.undrained += 1;
+        if self.undrained >= 4
+            && let Some(listener) = &self.listener
+        {
+            let _ = listener.try_wait_all(|_| {});
+            self.undrained = 0;
+        }
+    }
+}

@@ -1,0 +1,594 @@
+//! `cohort run --engine processes`: spawns one OS process per role, starts them in
+//! lockstep once all are up, supervises them, and shuts them down in order.
+//!
+//! * A fresh run id per run (unless `--run-id`); the run's iceoryx2 domain is cleaned of
+//!   dead nodes before the start and after the end, so a `kill -9` leaves nothing behind.
+//! * The binaries are found next to the running executable (or `--bin-dir`).
+//! * Readiness: every child notifies the run's `ready` event with its process index once
+//!   its ports are up; the launcher waits for all of them (with a timeout naming who did
+//!   not come up), then publishes `START` on `control`.
+//! * Supervision: a child that exits with an error or is killed ends the run with a
+//!   message naming it and its exit status; the recorder has every complete tick on disk.
+//! * Ctrl-C / SIGTERM: the producers (plant, agents, leader, topology manager) are
+//!   stopped first, the recorder last, so it records every tick that is complete.
+//! * Only the pids this launcher spawned are ever signalled.
+//! * Every child's stdout and stderr go to `<out>/logs/<role>.log`.
+
+use std::collections::BTreeSet;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, anyhow, bail};
+use cohort_engine::{FinalErrors, Model, Summary, VehicleFinal};
+use cohort_ipc_schema::{RunControl, control, names, process_index, source};
+
+use crate::ipc::process::send_control;
+use crate::ipc::transport::{self, Kind};
+use crate::ipc::wait::DEFAULT_BUDGET;
+use crate::ipc::{Run, WaitStrategy, signals};
+
+/// The flags of `cohort run` that only the process engine uses.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ProcessArgs {
+    /// (--engine processes) How the processes wait for samples: block (sleep on an
+    /// iceoryx2 event), yield (poll and yield the CPU), spin (poll in a tight loop),
+    /// adaptive (poll with yield for --poll-budget-us, then block).
+    #[arg(long, value_enum, default_value_t = WaitStrategy::Adaptive)]
+    pub wait: WaitStrategy,
+    /// (--engine processes) Polling budget of --wait adaptive, in microseconds.
+    #[arg(long, value_name = "US", default_value_t = DEFAULT_BUDGET.as_micros() as u64)]
+    pub poll_budget_us: u64,
+    /// (--engine processes) The run id naming the run's services and shared memory
+    /// [default: a fresh one].
+    #[arg(long, value_name = "ID")]
+    pub run_id: Option<String>,
+    /// (--engine processes) Seconds to wait for every process to come up.
+    #[arg(long, value_name = "SECONDS", default_value_t = 30.0)]
+    pub ready_timeout: f64,
+    /// (--engine processes) Folder holding cohort-plant, cohort-agent, ... [default: the
+    /// folder of the running executable].
+    #[arg(long, value_name = "DIR")]
+    pub bin_dir: Option<PathBuf>,
+}
+
+impl Default for ProcessArgs {
+    fn default() -> Self {
+        ProcessArgs {
+            wait: WaitStrategy::Adaptive,
+            poll_budget_us: DEFAULT_BUDGET.as_micros() as u64,
+            run_id: None,
+            ready_timeout: 30.0,
+            bin_dir: None,
+        }
+    }
+}
+
+/// The binaries of the roles.
+pub const ROLE_BINARIES: [&str; 5] = [
+    "cohort-plant",
+    "cohort-leader",
+    "cohort-topology",
+    "cohort-recorder",
+    "cohort-agent",
+];
+
+/// How long a stopped child may take before it is killed.
+const TERM_GRACE: Duration = Duration::from_secs(3);
+/// The recorder gets longer: it drains and flushes what it has.
+const RECORDER_GRACE: Duration = Duration::from_secs(10);
+
+/// One spawned child.
+struct Proc {
+    role: String,
+    index: usize,
+    child: Child,
+    log: PathBuf,
+    status: Option<ExitStatus>,
+    /// We asked it to stop; its exit status is then not a failure.
+    stopped: bool,
+}
+
+impl Proc {
+    fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Polls the child; returns its status once it has exited.
+    fn poll(&mut self) -> Option<ExitStatus> {
+        if self.status.is_none()
+            && let Ok(Some(status)) = self.child.try_wait()
+        {
+            self.status = Some(status);
+        }
+        self.status
+    }
+
+    fn terminate(&mut self) {
+        if self.poll().is_none() {
+            self.stopped = true;
+            // SAFETY: kill(2) on the pid of a child we spawned and have not reaped yet, so
+            // the pid cannot have been reused by another process.
+            unsafe {
+                libc::kill(self.pid() as libc::pid_t, libc::SIGTERM);
+            }
+        }
+    }
+
+    fn kill(&mut self) {
+        if self.poll().is_none() {
+            self.stopped = true;
+            let _ = self.child.kill();
+            if let Ok(status) = self.child.wait() {
+                self.status = Some(status);
+            }
+        }
+    }
+
+    fn describe(&self, status: ExitStatus) -> String {
+        format!("{} (pid {}) {}", self.role, self.pid(), describe_status(status))
+    }
+}
+
+/// "exited with status 1", "was killed by signal 9 (SIGKILL)".
+pub fn describe_status(status: ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    if let Some(code) = status.code() {
+        format!("exited with status {code}")
+    } else if let Some(signal) = status.signal() {
+        format!("was killed by signal {signal} ({})", signal_name(signal))
+    } else {
+        format!("ended ({status})")
+    }
+}
+
+fn signal_name(signal: i32) -> &'static str {
+    match signal {
+        libc::SIGKILL => "SIGKILL",
+        libc::SIGTERM => "SIGTERM",
+        libc::SIGINT => "SIGINT",
+        libc::SIGSEGV => "SIGSEGV",
+        libc::SIGABRT => "SIGABRT",
+        libc::SIGBUS => "SIGBUS",
+        libc::SIGFPE => "SIGFPE",
+        libc::SIGHUP => "SIGHUP",
+        libc::SIGPIPE => "SIGPIPE",
+        _ => "signal",
+    }
+}
+
+/// Finds the folder holding the role binaries: `--bin-dir`, else the running executable's
+/// folder, else its parent (a test binary runs from `target/<profile>/deps`).
+pub fn find_bin_dir(explicit: Option<&Path>) -> anyhow::Result<PathBuf> {
+    let has_all = |dir: &Path| ROLE_BINARIES.iter().all(|b| dir.join(b).is_file());
+    if let Some(dir) = explicit {
+        if has_all(dir) {
+            return Ok(dir.to_path_buf());
+        }
+        bail!(
+            "--bin-dir {} does not hold all of {}",
+            dir.display(),
+            ROLE_BINARIES.join(", ")
+        );
+    }
+    let exe = std::env::current_exe().context("locating the running executable")?;
+    let mut candidates = Vec::new();
+    if let Some(dir) = exe.parent() {
+        candidates.push(dir.to_path_buf());
+        if let Some(parent) = dir.parent() {
+            candidates.push(parent.to_path_buf());
+        }
+    }
+    for dir in &candidates {
+        if has_all(dir) {
+            return Ok(dir.clone());
+        }
+    }
+    bail!(
+        "cannot find the process binaries ({}) next to {}; build them (`cargo build -p \
+         cohort`) or pass --bin-dir",
+        ROLE_BINARIES.join(", "),
+        exe.display()
+    )
+}
+
+fn tail(path: &Path, lines: usize) -> String {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return String::new();
+    };
+    let all: Vec<&str> = text.lines().collect();
+    let from = all.len().saturating_sub(lines);
+    all[from..].join("\n")
+}
+
+/// Runs model `m` as one process per role and writes the run folder `out`.
+pub fn launch(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::Result<Summary> {
+    signals::install();
+    let run_id = match &p.run_id {
+        Some(id) => id.clone(),
+        None => transport::fresh_run_id(),
+    };
+    cohort_ipc_schema::check_run_id(&run_id)?;
+    let bin_dir = find_bin_dir(p.bin_dir.as_deref())?;
+    let vehicles = m.vehicles();
+    if vehicles > cohort_ipc_schema::MAX_VEHICLES {
+        bail!(
+            "{} vehicles: the process engine carries at most {}",
+            vehicles,
+            cohort_ipc_schema::MAX_VEHICLES
+        );
+    }
+
+    std::fs::create_dir_all(out.join("logs"))
+        .with_context(|| format!("creating {}", out.join("logs").display()))?;
+    let out = std::fs::canonicalize(out).with_context(|| format!("resolving {}", out.display()))?;
+    // Every child loads the resolved scenario the launcher was given (overrides applied);
+    // check it resolves to the very same model, or the runs could not be equal.
+    let scenario = out.join("scenario.toml");
+    std::fs::write(&scenario, &m.resolved_toml)
+        .with_context(|| format!("writing {}", scenario.display()))?;
+    let scenario_arg = scenario
+        .to_str()
+        .ok_or_else(|| anyhow!("the run folder path {} is not UTF-8", out.display()))?
+        .to_string();
+    let again = Model::load(&scenario_arg).context("re-loading the resolved scenario")?;
+    if format!("{:?}", again.r) != format!("{:?}", m.r) {
+        bail!("the resolved scenario does not load back to the same model; cannot run it as processes");
+    }
+
+    // A run id reused after a crash: clear what the dead processes left.
+    let (cleaned, _) = transport::cleanup_dead_nodes(&run_id)?;
+    if cleaned > 0 {
+        tracing::info!("removed {cleaned} dead node(s) of run {run_id}");
+    }
+    let run = Run::join(&run_id, "launcher", vehicles)?;
+    let control_name = names::control(&run_id);
+    let control_pub = run.publisher::<RunControl>(&control_name, Kind::Control)?;
+    let ready = run.listener(&names::ready(&run_id))?;
+
+    let common = |wait: WaitStrategy| -> Vec<String> {
+        vec![
+            "--scenario".into(),
+            scenario_arg.clone(),
+            "--origin".into(),
+            m.origin.clone(),
+            "--run-id".into(),
+            run_id.clone(),
+            "--wait".into(),
+            wait.name().into(),
+            "--poll-budget-us".into(),
+            p.poll_budget_us.to_string(),
+            "--parent-pid".into(),
+            std::process::id().to_string(),
+        ]
+    };
+    let mut plan: Vec<(String, usize, &str, Vec<String>)> = Vec::new();
+    let out_arg = out.display().to_string();
+    plan.push((
+        "recorder".into(),
+        process_index::RECORDER,
+        "cohort-recorder",
+        vec!["--out".into(), out_arg],
+    ));
+    plan.push(("plant".into(), process_index::PLANT, "cohort-plant", vec![]));
+    plan.push(("leader".into(), process_index::LEADER, "cohort-leader", vec![]));
+    plan.push((
+        "topology".into(),
+        process_index::TOPOLOGY,
+        "cohort-topology",
+        vec![],
+    ));
+    for j in 1..=vehicles {
+        plan.push((
+            format!("agent-{j}"),
+            j,
+            "cohort-agent",
+            vec!["--vehicle".into(), j.to_string()],
+        ));
+    }
+
+    let mut procs: Vec<Proc> = Vec::with_capacity(plan.len());
+    for (role, index, binary, extra) in plan {
+        let log = out.join("logs").join(format!("{role}.log"));
+        let spawned = spawn(&bin_dir.join(binary), &extra, &common(p.wait), &log);
+        match spawned {
+            Ok(child) => procs.push(Proc {
+                role,
+                index,
+                child,
+                log,
+                status: None,
+                stopped: false,
+            }),
+            Err(e) => {
+                shutdown(&mut procs);
+                finish_ipc(run, &run_id);
+                return Err(e.context(format!("starting {role}")));
+            }
+        }
+    }
+    if !quiet {
+        eprintln!(
+            "run {run_id}: {} processes ({} agents), wait {}, logs in {}",
+            procs.len(),
+            vehicles,
+            p.wait.name(),
+            out.join("logs").display()
+        );
+    }
+
+    // Readiness.
+    let expected: BTreeSet<usize> = procs.iter().map(|p| p.index).collect();
+    let mut up: BTreeSet<usize> = BTreeSet::new();
+    let deadline = Instant::now() + Duration::from_secs_f64(p.ready_timeout.max(0.1));
+    let mut failure: Option<String> = None;
+    while up != expected {
+        let _ = ready.timed_wait_all(|id| {
+            up.insert(id.as_value());
+        }, Duration::from_millis(20));
+        if let Some(f) = first_failure(&mut procs) {
+            failure = Some(format!("{f} before the run started"));
+            break;
+        }
+        if signals::stop_requested() {
+            failure = Some(format!(
+                "interrupted by signal {} before the run started",
+                signals::stop_signal()
+            ));
+            break;
+        }
+        if Instant::now() > deadline {
+            let missing: Vec<String> = procs
+                .iter()
+                .filter(|p| !up.contains(&p.index))
+                .map(|p| format!("{} (pid {})", p.role, p.pid()))
+                .collect();
+            failure = Some(format!(
+                "not ready after {:.1} s: {}",
+                p.ready_timeout,
+                missing.join(", ")
+            ));
+            break;
+        }
+    }
+
+    let started = Instant::now();
+    if failure.is_none() {
+        send_control(
+            &control_pub,
+            &control_name,
+            source::LAUNCHER,
+            0,
+            0.0,
+            control::START,
+            0,
+        )?;
+        failure = supervise(&mut procs);
+    }
+    shutdown(&mut procs);
+    let _ = send_control(
+        &control_pub,
+        &control_name,
+        source::LAUNCHER,
+        0,
+        0.0,
+        control::STOP,
+        0,
+    );
+    drop(control_pub);
+    drop(ready);
+    let leftovers = finish_ipc(run, &run_id);
+    if !quiet {
+        eprintln!(
+            "run {run_id}: processes ended after {:.3} s",
+            started.elapsed().as_secs_f64()
+        );
+    }
+    if !leftovers.is_empty() {
+        tracing::warn!(
+            "run {run_id} left shared memory behind: {}",
+            leftovers.join(", ")
+        );
+    }
+
+    if let Some(f) = failure {
+        let culprit_log = procs
+            .iter()
+            .find(|p| f.starts_with(&format!("{} (", p.role)))
+            .map(|p| (p.log.clone(), tail(&p.log, 5)));
+        let mut message = format!("run {run_id}: {f}");
+        if let Some((log, text)) = culprit_log
+            && !text.is_empty()
+        {
+            message.push_str(&format!("\n--- last lines of {} ---\n{text}", log.display()));
+        }
+        message.push_str(&format!(
+            "\nthe run folder {} holds every tick recorded up to then; logs in {}",
+            out.display(),
+            out.join("logs").display()
+        ));
+        bail!(message);
+    }
+    read_summary(&out.join("summary.json"))
+}
+
+fn spawn(binary: &Path, extra: &[String], common: &[String], log: &Path) -> anyhow::Result<Child> {
+    use std::os::unix::process::CommandExt;
+    let file = File::create(log).with_context(|| format!("creating {}", log.display()))?;
+    let err = file.try_clone()?;
+    Command::new(binary)
+        .args(extra)
+        .args(common)
+        .stdin(Stdio::null())
+        .stdout(file)
+        .stderr(err)
+        // Its own process group: a Ctrl-C in the terminal reaches the launcher only,
+        // which then stops the children in order.
+        .process_group(0)
+        .spawn()
+        .with_context(|| format!("spawning {}", binary.display()))
+}
+
+/// The first child that ended badly, if any.
+fn first_failure(procs: &mut [Proc]) -> Option<String> {
+    for p in procs.iter_mut() {
+        if let Some(status) = p.poll()
+            && !status.success()
+            && !p.stopped
+        {
+            return Some(p.describe(status));
+        }
+    }
+    None
+}
+
+/// Waits for the run to end. Returns the reason if it failed.
+fn supervise(procs: &mut [Proc]) -> Option<String> {
+    loop {
+        if let Some(f) = first_failure(procs) {
+            return Some(f);
+        }
+        if signals::stop_requested() {
+            return Some(format!("interrupted by signal {}", signals::stop_signal()));
+        }
+        let done = |role: &str, procs: &mut [Proc]| {
+            procs
+                .iter_mut()
+                .find(|p| p.role == role)
+                .and_then(|p| p.poll())
+                .is_some_and(|s| s.success())
+        };
+        // The plant has no tick left and the recorder has written the summary: the run is
+        // over (after a divergence the agents still wait for a tick that will not come).
+        if done("recorder", procs) && done("plant", procs) {
+            return None;
+        }
+        if procs.iter_mut().all(|p| p.poll().is_some()) {
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Stops whatever still runs: the producers first, then the recorder, which records every
+/// tick that is complete before it writes the summary.
+fn shutdown(procs: &mut [Proc]) {
+    let (recorder, producers): (Vec<&mut Proc>, Vec<&mut Proc>) =
+        procs.iter_mut().partition(|p| p.role == "recorder");
+    stop_group(producers, TERM_GRACE);
+    stop_group(recorder, RECORDER_GRACE);
+}
+
+fn stop_group(mut group: Vec<&mut Proc>, grace: Duration) {
+    for p in group.iter_mut() {
+        p.terminate();
+    }
+    let deadline = Instant::now() + grace;
+    while Instant::now() < deadline && group.iter_mut().any(|p| p.poll().is_none()) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    for p in group.iter_mut() {
+        if p.poll().is_none() {
+            tracing::warn!("{} (pid {}) did not stop in {grace:?}: killing it", p.role, p.pid());
+            p.kill();
+        }
+    }
+}
+
+/// Drops the launcher's node, removes what killed children left, and returns the
+/// run's shared-memory files that remain (should be none).
+fn finish_ipc(run: Run, run_id: &str) -> Vec<String> {
+    drop(run);
+    let _ = transport::cleanup_dead_nodes(run_id);
+    transport::shm_files(run_id)
+}
+
+/// Reads `summary.json` back into a [`Summary`]. (Parsed by hand: `Summary` is
+/// serialise-only, and a NaN is written as `null`.)
+pub fn read_summary(path: &Path) -> anyhow::Result<Summary> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    summary_from_json(&v).with_context(|| format!("reading {}", path.display()))
+}
+
+fn summary_from_json(v: &serde_json::Value) -> anyhow::Result<Summary> {
+    use serde_json::Value;
+    let field = |k: &str| v.get(k).ok_or_else(|| anyhow!("missing field {k}"));
+    let s = |k: &str| -> anyhow::Result<String> {
+        Ok(field(k)?.as_str().unwrap_or_default().to_string())
+    };
+    let os = |k: &str| v.get(k).and_then(Value::as_str).map(str::to_string);
+    let f = |x: &Value| x.as_f64().unwrap_or(f64::NAN);
+    let num = |k: &str| -> anyhow::Result<f64> { Ok(f(field(k)?)) };
+    let of = |k: &str| v.get(k).and_then(Value::as_f64);
+    let u = |k: &str| -> anyhow::Result<u64> {
+        field(k)?
+            .as_u64()
+            .ok_or_else(|| anyhow!("field {k} is not an integer"))
+    };
+    let b = |k: &str| -> anyhow::Result<bool> { Ok(field(k)?.as_bool().unwrap_or(false)) };
+    let strings = |k: &str| -> Vec<String> {
+        v.get(k)
+            .and_then(Value::as_array)
+            .map(|a| {
+                a.iter()
+                    .map(|x| x.as_str().map_or_else(|| x.to_string(), str::to_string))
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    let fin = field("final")?;
+    let per_vehicle = fin
+        .get("per_vehicle")
+        .and_then(Value::as_array)
+        .map(|a| {
+            a.iter()
+                .map(|x| VehicleFinal {
+                    vehicle: x.get("vehicle").and_then(Value::as_u64).unwrap_or(0) as usize,
+                    position_error: x.get("position_error").map_or(f64::NAN, f),
+                    heading_error: x.get("heading_error").map_or(f64::NAN, f),
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    Ok(Summary {
+        scenario: s("scenario")?,
+        description: s("description")?,
+        thesis: os("thesis"),
+        origin: s("origin")?,
+        law: s("law")?,
+        model: s("model")?,
+        engine: s("engine")?,
+        mode: s("mode")?,
+        vehicles: u("vehicles")? as usize,
+        seed: u("seed")?,
+        dt: num("dt")?,
+        duration_s: num("duration_s")?,
+        ticks: u("ticks")?,
+        ticks_run: u("ticks_run")?,
+        wall_time_s: num("wall_time_s")?,
+        ticks_per_second: num("ticks_per_second")?,
+        final_errors: FinalErrors {
+            t: fin.get("t").map_or(f64::NAN, f),
+            max_position_error: fin.get("max_position_error").map_or(f64::NAN, f),
+            max_heading_error: fin.get("max_heading_error").map_or(f64::NAN, f),
+            per_vehicle,
+        },
+        convergence_time_s: of("convergence_time_s"),
+        tolerance: num("tolerance")?,
+        heading_tolerance: of("heading_tolerance"),
+        settle_time: of("settle_time"),
+        max_position_error_after_settle: num("max_position_error_after_settle")?,
+        max_heading_error_after_settle: num("max_heading_error_after_settle")?,
+        bound_met: b("bound_met")?,
+        dropped_samples: u("dropped_samples")?,
+        torque_saturations: u("torque_saturations")?,
+        faults: strings("faults"),
+        diverged: b("diverged")?,
+        outcome: s("outcome")?,
+        warnings: strings("warnings"),
+    })
+}

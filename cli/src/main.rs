@@ -1,0 +1,279 @@
+//! `cohort`: the command-line front of the simulator. Lists and validates scenarios,
+//! runs them (in one process, or as one OS process per role over iceoryx2), and draws
+//! the thesis's figures from a run folder.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand, ValueEnum};
+use cohort_engine::{Model, Overrides, Summary};
+
+/// Exit status for a scenario that cannot be loaded or is invalid.
+const EXIT_INVALID: u8 = 2;
+/// Exit status for a run whose states diverged.
+const EXIT_DIVERGED: u8 = 3;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "cohort",
+    version,
+    about = "Multi-process simulator for distributed formation tracking of car-like robots",
+    long_about = "cohort runs the control laws of C. Chen (2014), 'Distributed Formation \
+        Tracking Control of Multiple Car-like Robots', either inside one process or with \
+        every vehicle's controller, the leader, the plant, the topology manager and the \
+        recorder as separate processes exchanging states over iceoryx2 shared memory."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// List the built-in scenarios, one line each.
+    Scenarios,
+    /// Check a scenario: graph analysis (eig(H), spanning tree), gain bounds, warnings.
+    /// Exit status 0 if it is valid, 2 if not.
+    Validate {
+        /// A path to a TOML file or the name of a built-in scenario.
+        scenario: String,
+    },
+    /// Run a scenario and write its run folder.
+    Run(RunArgs),
+    /// Draw the figures of a run folder into <RUN_DIR>/figures (PNG + SVG + index.html).
+    Report {
+        /// The run folder written by `cohort run`.
+        run_dir: Option<PathBuf>,
+        /// Overlay the error plots of two run folders instead.
+        #[arg(long, num_args = 2, value_names = ["RUN_A", "RUN_B"])]
+        compare: Option<Vec<PathBuf>>,
+        /// Where `--compare` writes its figures [default: <RUN_A>/compare].
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+enum Engine {
+    /// One OS process per role over iceoryx2 shared memory.
+    Processes,
+    /// Every role in one loop in this process (the reference).
+    InProcess,
+}
+
+#[derive(clap::Args, Debug)]
+struct RunArgs {
+    /// A path to a TOML file or the name of a built-in scenario (see `cohort scenarios`).
+    scenario: String,
+    /// The run folder to write [default: runs/<scenario>-<engine>-<time>].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Where the roles run.
+    #[arg(long, value_enum, default_value_t = Engine::Processes)]
+    engine: Engine,
+    /// Lockstep (deterministic, as fast as possible) or realtime (against the wall clock).
+    #[arg(long, default_value = "lockstep")]
+    mode: String,
+    /// Override the scenario's duration, in seconds.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Override the scenario's seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Write every N-th tick to trajectory.csv [default: the scenario's record_every].
+    #[arg(long, value_name = "N")]
+    record_every: Option<u64>,
+    /// Draw the figures into <OUT>/figures after the run.
+    #[arg(long)]
+    report: bool,
+    /// Do not show the progress bar.
+    #[arg(long)]
+    quiet: bool,
+    #[command(flatten)]
+    process: cohort::launcher::ProcessArgs,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match dispatch(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Scenarios => {
+            list_scenarios();
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Validate { scenario } => validate(&scenario),
+        Command::Run(args) => run(args),
+        Command::Report {
+            run_dir,
+            compare,
+            out,
+        } => report(run_dir, compare, out),
+    }
+}
+
+fn list_scenarios() {
+    let all = cohort_scenario::builtins();
+    let width = all.iter().map(|b| b.name.len()).max().unwrap_or(0);
+    for b in all {
+        println!("{:width$}  {}", b.name, b.description);
+    }
+}
+
+fn load(spec: &str, overrides: &Overrides) -> Result<Model, ExitCode> {
+    Model::load_with(spec, overrides).map_err(|e| {
+        eprintln!("error: {e}");
+        ExitCode::from(EXIT_INVALID)
+    })
+}
+
+fn validate(spec: &str) -> anyhow::Result<ExitCode> {
+    let m = match load(spec, &Overrides::default()) {
+        Ok(m) => m,
+        Err(code) => return Ok(code),
+    };
+    let analysis = cohort_scenario::validate(&m.r);
+    println!("{analysis}");
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
+    let overrides = Overrides {
+        duration: args.duration,
+        seed: args.seed,
+        record_every: args.record_every,
+    };
+    let m = match load(&args.scenario, &overrides) {
+        Ok(m) => m,
+        Err(code) => return Ok(code),
+    };
+    if args.mode != "lockstep" {
+        eprintln!(
+            "error: --mode {} is not available yet: only the deterministic lockstep mode runs in this version",
+            args.mode
+        );
+        return Ok(ExitCode::from(EXIT_INVALID));
+    }
+    for w in &cohort_scenario::validate(&m.r).warnings {
+        eprintln!("warning: {w}");
+    }
+    let engine_name = match args.engine {
+        Engine::Processes => "processes",
+        Engine::InProcess => "in-process",
+    };
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| default_run_dir(&m.r.name, engine_name));
+    let summary = match args.engine {
+        Engine::InProcess => {
+            let bar = progress_bar(m.ticks(), args.quiet);
+            let every = (m.ticks() / 200).max(1);
+            let result = cohort_engine::run_in_process(&m, &out, &mut |k| {
+                if k % every == 0 {
+                    bar.set_position(k);
+                }
+            });
+            bar.finish_and_clear();
+            result.with_context(|| format!("running {}", m.r.name))?
+        }
+        Engine::Processes => cohort::launcher::launch(&m, &out, &args.process, args.quiet)?,
+    };
+    print_summary(&summary, &out);
+    if args.report {
+        let written = cohort::report::render(&out)?;
+        println!("figures: {} ({} files)", out.join("figures").display(), written.files.len());
+    }
+    Ok(if summary.diverged {
+        eprintln!("error: the run diverged: {}", summary.outcome);
+        ExitCode::from(EXIT_DIVERGED)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+fn default_run_dir(name: &str, engine: &str) -> PathBuf {
+    let stamp = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    PathBuf::from("runs").join(format!("{name}-{engine}-{stamp}"))
+}
+
+fn progress_bar(ticks: u64, quiet: bool) -> indicatif::ProgressBar {
+    if quiet || !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(ticks);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} ticks ({per_sec}, eta {eta})",
+    ) {
+        bar.set_style(style);
+    }
+    bar
+}
+
+fn print_summary(s: &Summary, out: &Path) {
+    let fmt_opt = |v: Option<f64>| v.map_or("never".to_string(), |v| format!("{v:.3} s"));
+    let rows = [
+        ("scenario", s.scenario.clone()),
+        ("law / model", format!("{} / {}", s.law, s.model)),
+        ("engine / mode", format!("{} / {}", s.engine, s.mode)),
+        ("vehicles", s.vehicles.to_string()),
+        ("simulated", format!("{} s ({} ticks of {} s)", s.duration_s, s.ticks, s.dt)),
+        (
+            "wall time",
+            format!("{:.3} s ({:.0} ticks/s)", s.wall_time_s, s.ticks_per_second),
+        ),
+        (
+            "final max position error",
+            format!("{:.6e}", s.final_errors.max_position_error),
+        ),
+        (
+            "final max heading error",
+            format!("{:.6e} rad", s.final_errors.max_heading_error),
+        ),
+        (
+            "max position error after settle",
+            format!("{:.6e}", s.max_position_error_after_settle),
+        ),
+        ("convergence time", fmt_opt(s.convergence_time_s)),
+        ("tolerance", format!("{}", s.tolerance)),
+        ("bound met", if s.bound_met { "yes" } else { "NO" }.to_string()),
+        ("outcome", s.outcome.clone()),
+        ("run folder", out.display().to_string()),
+    ];
+    let width = rows.iter().map(|(k, _)| k.len()).max().unwrap_or(0);
+    for (k, v) in rows {
+        println!("{k:width$}  {v}");
+    }
+}
+
+fn report(
+    run_dir: Option<PathBuf>,
+    compare: Option<Vec<PathBuf>>,
+    out: Option<PathBuf>,
+) -> anyhow::Result<ExitCode> {
+    let written = match (run_dir, compare) {
+        (_, Some(pair)) => {
+            let out = out.unwrap_or_else(|| pair[0].join("compare"));
+            cohort::report::compare(&pair[0], &pair[1], &out)?
+        }
+        (Some(dir), None) => cohort::report::render(&dir)?,
+        (None, None) => anyhow::bail!("give a run folder, or --compare RUN_A RUN_B"),
+    };
+    for f in &written.files {
+        println!("{}", f.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,711 @@
+//! Reading a run folder: `trajectory.csv`, `events.csv`, `summary.json`, `scenario.toml`.
+//!
+//! Only `trajectory.csv` is required: a report of a run whose other files are missing
+//! still shows the trajectories, and says what it could not draw. A file that exists
+//! but cannot be read is an error that names the file and, for CSV, the line.
+
+use std::collections::BTreeMap;
+use std::fs;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, anyhow, bail};
+
+/// The plant model of a run, told by the columns of `trajectory.csv`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ModelKind {
+    SingleIntegrator,
+    DoubleIntegrator,
+    Unicycle,
+    DynamicUnicycle,
+}
+
+impl ModelKind {
+    /// The columns every row of this model has, after `tick, t, vehicle`.
+    pub fn base_columns(self) -> &'static [&'static str] {
+        match self {
+            ModelKind::SingleIntegrator => &[
+                "state",
+                "u",
+                "reference",
+                "position_error",
+                "heading_error",
+            ],
+            ModelKind::DoubleIntegrator => &[
+                "state",
+                "d",
+                "u",
+                "reference",
+                "d_ref",
+                "position_error",
+                "heading_error",
+            ],
+            ModelKind::Unicycle => &[
+                "x",
+                "y",
+                "theta",
+                "v",
+                "w",
+                "x_ref",
+                "y_ref",
+                "theta_ref",
+                "position_error",
+                "heading_error",
+            ],
+            ModelKind::DynamicUnicycle => &[
+                "x",
+                "y",
+                "theta",
+                "v",
+                "w",
+                "tau1",
+                "tau2",
+                "x_ref",
+                "y_ref",
+                "theta_ref",
+                "position_error",
+                "heading_error",
+            ],
+        }
+    }
+
+    /// Scalar agents (thesis Ch. 3) rather than vehicles in the plane.
+    pub fn is_scalar(self) -> bool {
+        matches!(
+            self,
+            ModelKind::SingleIntegrator | ModelKind::DoubleIntegrator
+        )
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelKind::SingleIntegrator => "single integrator",
+            ModelKind::DoubleIntegrator => "double integrator",
+            ModelKind::Unicycle => "unicycle",
+            ModelKind::DynamicUnicycle => "dynamic unicycle",
+        }
+    }
+
+    /// Tells the model from the header. The columns that matter must all be there;
+    /// anything after them is an extra (estimator) column.
+    pub fn detect(columns: &[String]) -> Result<ModelKind> {
+        let has = |name: &str| columns.iter().any(|c| c == name);
+        let kind = if has("x") && has("y") && has("theta") {
+            if has("tau1") || has("tau2") {
+                ModelKind::DynamicUnicycle
+            } else {
+                ModelKind::Unicycle
+            }
+        } else if has("state") {
+            if has("d") {
+                ModelKind::DoubleIntegrator
+            } else {
+                ModelKind::SingleIntegrator
+            }
+        } else {
+            bail!("the header names neither x,y,theta (a vehicle) nor state (a scalar agent)");
+        };
+        let missing: Vec<&str> = kind
+            .base_columns()
+            .iter()
+            .copied()
+            .filter(|c| !has(c))
+            .collect();
+        if !missing.is_empty() {
+            bail!(
+                "a {} header lacks the column(s) {}",
+                kind.name(),
+                missing.join(", ")
+            );
+        }
+        Ok(kind)
+    }
+}
+
+/// The recorded rows of one vehicle (or of the virtual leader, vehicle 0), column-wise.
+#[derive(Debug, Clone, Default)]
+pub struct Track {
+    pub tick: Vec<u64>,
+    pub t: Vec<f64>,
+    /// `values[c][i]`: column `c` (an index into [`Trajectory::columns`]) at row `i`.
+    pub values: Vec<Vec<f64>>,
+}
+
+impl Track {
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+}
+
+/// `trajectory.csv`, split by vehicle.
+#[derive(Debug, Clone)]
+pub struct Trajectory {
+    pub model: ModelKind,
+    /// The data columns after `tick, t, vehicle`, in header order.
+    pub columns: Vec<String>,
+    /// The columns beyond the model's base columns (law-specific estimator states).
+    pub extras: Vec<String>,
+    /// Vehicle id -> its rows, in file order. Vehicle 0 is the virtual leader.
+    pub tracks: BTreeMap<usize, Track>,
+}
+
+impl Trajectory {
+    pub fn load(path: &Path) -> Result<Trajectory> {
+        let file = fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+        Trajectory::parse(std::io::BufReader::new(file))
+            .with_context(|| format!("cannot read {}", path.display()))
+    }
+
+    /// Parses the CSV text; the errors name the line.
+    pub fn parse(reader: impl Read) -> Result<Trajectory> {
+        let mut csv = csv::ReaderBuilder::new()
+            .has_headers(true)
+            .trim(csv::Trim::All)
+            .from_reader(reader);
+        let header: Vec<String> = csv
+            .headers()
+            .context("no header row")?
+            .iter()
+            .map(str::to_string)
+            .collect();
+        if header.len() < 4 || header[0] != "tick" || header[1] != "t" || header[2] != "vehicle" {
+            bail!(
+                "the header must start with tick,t,vehicle, found {:?}",
+                header.join(",")
+            );
+        }
+        let columns: Vec<String> = header[3..].to_vec();
+        let model = ModelKind::detect(&columns)?;
+        let base = model.base_columns();
+        let extras = columns
+            .iter()
+            .filter(|c| !base.contains(&c.as_str()))
+            .cloned()
+            .collect();
+        let mut tracks: BTreeMap<usize, Track> = BTreeMap::new();
+        let mut record = csv::StringRecord::new();
+        loop {
+            match csv.read_record(&mut record) {
+                Ok(false) => break,
+                Ok(true) => {}
+                Err(e) => return Err(anyhow!("{e}")),
+            }
+            let line = record.position().map_or(0, |p| p.line());
+            if record.len() != header.len() {
+                bail!(
+                    "line {line}: {} fields where the header has {}",
+                    record.len(),
+                    header.len()
+                );
+            }
+            let field = |i: usize| &record[i];
+            let tick: u64 = field(0)
+                .parse()
+                .map_err(|_| anyhow!("line {line}: tick {:?} is not an integer", field(0)))?;
+            let t: f64 = field(1)
+                .parse()
+                .map_err(|_| anyhow!("line {line}: t {:?} is not a number", field(1)))?;
+            let vehicle: usize = field(2)
+                .parse()
+                .map_err(|_| anyhow!("line {line}: vehicle {:?} is not an integer", field(2)))?;
+            let track = tracks.entry(vehicle).or_insert_with(|| Track {
+                values: vec![Vec::new(); columns.len()],
+                ..Track::default()
+            });
+            track.tick.push(tick);
+            track.t.push(t);
+            for (c, column) in columns.iter().enumerate() {
+                let text = field(3 + c);
+                let value: f64 = text.parse().map_err(|_| {
+                    anyhow!("line {line}: {column} = {text:?} is not a number")
+                })?;
+                track.values[c].push(value);
+            }
+        }
+        if tracks.keys().all(|&v| v == 0) {
+            bail!("no rows of any follower vehicle (vehicle >= 1)");
+        }
+        Ok(Trajectory {
+            model,
+            columns,
+            extras,
+            tracks,
+        })
+    }
+
+    pub fn column(&self, name: &str) -> Option<usize> {
+        self.columns.iter().position(|c| c == name)
+    }
+
+    /// The virtual leader's rows, if the run recorded them.
+    pub fn leader(&self) -> Option<&Track> {
+        self.tracks.get(&0).filter(|t| !t.is_empty())
+    }
+
+    /// The followers `1..=m`, ascending.
+    pub fn followers(&self) -> impl Iterator<Item = (usize, &Track)> {
+        self.tracks.iter().filter(|(v, _)| **v != 0).map(|(v, t)| (*v, t))
+    }
+
+    pub fn follower_count(&self) -> usize {
+        self.followers().count()
+    }
+
+    /// The time span of all rows.
+    pub fn time_span(&self) -> (f64, f64) {
+        let mut lo = f64::INFINITY;
+        let mut hi = f64::NEG_INFINITY;
+        for track in self.tracks.values() {
+            for &t in &track.t {
+                lo = lo.min(t);
+                hi = hi.max(t);
+            }
+        }
+        if lo.is_finite() { (lo, hi) } else { (0.0, 0.0) }
+    }
+}
+
+/// One row of `events.csv`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Event {
+    pub tick: u64,
+    pub t: f64,
+    pub kind: String,
+    pub detail: String,
+}
+
+impl Event {
+    /// The `key=value` words of the detail, in order (`graph=G1 spanning_tree=false`).
+    pub fn detail_pairs(&self) -> Vec<(&str, &str)> {
+        self.detail
+            .split_whitespace()
+            .filter_map(|word| word.split_once('='))
+            .collect()
+    }
+
+    pub fn detail_value(&self, key: &str) -> Option<&str> {
+        self.detail_pairs()
+            .into_iter()
+            .find(|(k, _)| *k == key)
+            .map(|(_, v)| v)
+    }
+}
+
+pub fn load_events(path: &Path) -> Result<Vec<Event>> {
+    let file = fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+    parse_events(std::io::BufReader::new(file))
+        .with_context(|| format!("cannot read {}", path.display()))
+}
+
+pub fn parse_events(reader: impl Read) -> Result<Vec<Event>> {
+    // Flexible: a detail with an unquoted comma must not make the whole report fail;
+    // the extra fields are joined back into the detail.
+    let mut csv = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .flexible(true)
+        .from_reader(reader);
+    let header: Vec<String> = csv
+        .headers()
+        .context("no header row")?
+        .iter()
+        .map(|h| h.trim().to_string())
+        .collect();
+    if header.len() < 4 || header[..4] != ["tick", "t", "kind", "detail"] {
+        bail!(
+            "the header must be tick,t,kind,detail, found {:?}",
+            header.join(",")
+        );
+    }
+    let mut events = Vec::new();
+    for record in csv.records() {
+        let record = record.map_err(|e| anyhow!("{e}"))?;
+        let line = record.position().map_or(0, |p| p.line());
+        if record.len() < 3 {
+            bail!("line {line}: fewer than 3 fields");
+        }
+        let tick = record[0]
+            .trim()
+            .parse()
+            .map_err(|_| anyhow!("line {line}: tick {:?} is not an integer", &record[0]))?;
+        let t = record[1]
+            .trim()
+            .parse()
+            .map_err(|_| anyhow!("line {line}: t {:?} is not a number", &record[1]))?;
+        let detail = record.iter().skip(3).collect::<Vec<_>>().join(",");
+        events.push(Event {
+            tick,
+            t,
+            kind: record[2].trim().to_string(),
+            detail: detail.trim().to_string(),
+        });
+    }
+    Ok(events)
+}
+
+/// `summary.json`, kept as parsed JSON with accessors that tolerate missing fields.
+#[derive(Debug, Clone, Default)]
+pub struct Summary {
+    pub json: serde_json::Value,
+}
+
+impl Summary {
+    pub fn load(path: &Path) -> Result<Summary> {
+        let text =
+            fs::read_to_string(path).with_context(|| format!("cannot open {}", path.display()))?;
+        let json: serde_json::Value = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not valid JSON", path.display()))?;
+        if !json.is_object() {
+            bail!("{} is not a JSON object", path.display());
+        }
+        Ok(Summary { json })
+    }
+
+    pub fn text(&self, key: &str) -> Option<String> {
+        match self.json.get(key)? {
+            serde_json::Value::Null => None,
+            serde_json::Value::String(s) => Some(s.clone()),
+            other => Some(other.to_string()),
+        }
+    }
+
+    pub fn number(&self, key: &str) -> Option<f64> {
+        self.json.get(key)?.as_f64()
+    }
+
+    pub fn scenario(&self) -> Option<String> {
+        self.text("scenario")
+    }
+
+    pub fn law(&self) -> Option<String> {
+        self.text("law")
+    }
+
+    pub fn tolerance(&self) -> Option<f64> {
+        self.number("tolerance")
+    }
+
+    pub fn heading_tolerance(&self) -> Option<f64> {
+        self.number("heading_tolerance")
+    }
+
+    pub fn convergence_time(&self) -> Option<f64> {
+        self.number("convergence_time_s")
+    }
+
+    pub fn settle_time(&self) -> Option<f64> {
+        self.number("settle_time")
+    }
+
+    pub fn duration(&self) -> Option<f64> {
+        self.number("duration_s")
+    }
+
+    /// `key -> value` rows for a table, nested objects flattened as `final.max_...`.
+    pub fn rows(&self) -> Vec<(String, String)> {
+        let mut rows = Vec::new();
+        flatten("", &self.json, &mut rows);
+        rows
+    }
+}
+
+fn flatten(prefix: &str, value: &serde_json::Value, rows: &mut Vec<(String, String)>) {
+    match value {
+        serde_json::Value::Object(map) => {
+            for (k, v) in map {
+                let key = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                flatten(&key, v, rows);
+            }
+        }
+        serde_json::Value::String(s) => rows.push((prefix.to_string(), s.clone())),
+        serde_json::Value::Null => rows.push((prefix.to_string(), "—".to_string())),
+        other => rows.push((prefix.to_string(), other.to_string())),
+    }
+}
+
+/// A directed link `receiver <- sender` (sender 0 is the leader).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Link {
+    pub receiver: usize,
+    pub sender: usize,
+    pub weight: f64,
+}
+
+/// Parses `"2<-1"`, `"2 <- 1 : 0.5"`.
+pub fn parse_link(text: &str) -> Result<Link> {
+    let (receiver, rest) = text
+        .split_once("<-")
+        .ok_or_else(|| anyhow!("edge {text:?} is not of the form receiver<-sender"))?;
+    let (sender, weight) = match rest.split_once(':') {
+        Some((s, w)) => (s, Some(w)),
+        None => (rest, None),
+    };
+    let receiver = receiver
+        .trim()
+        .parse()
+        .map_err(|_| anyhow!("edge {text:?}: receiver is not an integer"))?;
+    let sender = sender
+        .trim()
+        .parse()
+        .map_err(|_| anyhow!("edge {text:?}: sender is not an integer"))?;
+    let weight = match weight {
+        Some(w) => w
+            .trim()
+            .parse()
+            .map_err(|_| anyhow!("edge {text:?}: weight is not a number"))?,
+        None => 1.0,
+    };
+    Ok(Link {
+        receiver,
+        sender,
+        weight,
+    })
+}
+
+/// What the figures need from `scenario.toml`.
+#[derive(Debug, Clone, Default)]
+pub struct ScenarioInfo {
+    pub name: Option<String>,
+    pub description: Option<String>,
+    pub thesis: Option<String>,
+    pub law_kind: Option<String>,
+    /// Formation offsets `(px_j, py_j)` of followers `1..=m`, if the scenario has them.
+    pub offsets: Option<Vec<[f64; 2]>>,
+    /// Named graphs, in file order; a single `[graph]` is named `G`.
+    pub graphs: Vec<(String, Vec<Link>)>,
+    /// True plant mass and inertia of the dynamic vehicles, when the file states them.
+    pub truth: Option<(Option<f64>, Option<f64>)>,
+}
+
+impl ScenarioInfo {
+    pub fn load(path: &Path) -> Result<ScenarioInfo> {
+        let text =
+            fs::read_to_string(path).with_context(|| format!("cannot open {}", path.display()))?;
+        ScenarioInfo::parse(&text).with_context(|| format!("cannot read {}", path.display()))
+    }
+
+    /// Reads the TOML tolerantly: keys it does not know are ignored, and a part it
+    /// cannot understand is left out rather than failing the report. Only a file that
+    /// is not TOML at all is an error.
+    pub fn parse(text: &str) -> Result<ScenarioInfo> {
+        let doc: toml::Table = text.parse().map_err(|e| anyhow!("not valid TOML: {e}"))?;
+        let string = |v: Option<&toml::Value>| v.and_then(|v| v.as_str()).map(str::to_string);
+        let agents = doc.get("agents").and_then(|v| v.as_table());
+        let count = agents
+            .and_then(|a| a.get("count"))
+            .and_then(|v| v.as_integer())
+            .and_then(|n| usize::try_from(n).ok());
+        let offsets = agents
+            .and_then(|a| a.get("formation"))
+            .and_then(|f| formation_offsets(f, count));
+        let law_kind = string(doc.get("law").and_then(|l| l.get("kind")));
+        Ok(ScenarioInfo {
+            name: string(doc.get("name")),
+            description: string(doc.get("description")),
+            thesis: string(doc.get("thesis")),
+            law_kind,
+            offsets,
+            graphs: graphs(&doc),
+            truth: plant_truth(&doc),
+        })
+    }
+}
+
+fn number(v: &toml::Value) -> Option<f64> {
+    v.as_float().or_else(|| v.as_integer().map(|i| i as f64))
+}
+
+fn formation_offsets(formation: &toml::Value, count: Option<usize>) -> Option<Vec<[f64; 2]>> {
+    if let Some(polygon) = formation.get("polygon") {
+        let radius = number(polygon.get("radius")?)?;
+        // scenarios.md: the default phase is pi/2.
+        let phase = polygon
+            .get("phase")
+            .and_then(number)
+            .unwrap_or(std::f64::consts::FRAC_PI_2);
+        let n = polygon
+            .get("n")
+            .or_else(|| polygon.get("count"))
+            .and_then(|v| v.as_integer())
+            .and_then(|n| usize::try_from(n).ok())
+            .or(count)?;
+        return Some(
+            (0..n)
+                .map(|k| {
+                    let a = phase + 2.0 * std::f64::consts::PI * k as f64 / n as f64;
+                    [radius * a.cos(), radius * a.sin()]
+                })
+                .collect(),
+        );
+    }
+    let list = formation.get("offsets")?.as_array()?;
+    list.iter()
+        .map(|p| {
+            let p = p.as_array()?;
+            Some([number(p.first()?)?, p.get(1).and_then(number).unwrap_or(0.0)])
+        })
+        .collect()
+}
+
+fn edges(table: &toml::Value) -> Option<Vec<Link>> {
+    table
+        .get("edges")?
+        .as_array()?
+        .iter()
+        .map(|e| e.as_str().and_then(|s| parse_link(s).ok()))
+        .collect()
+}
+
+fn graphs(doc: &toml::Table) -> Vec<(String, Vec<Link>)> {
+    let mut out = Vec::new();
+    if let Some(graph) = doc.get("graph")
+        && let Some(links) = edges(graph)
+    {
+        let name = graph
+            .get("name")
+            .and_then(|v| v.as_str())
+            .unwrap_or("G")
+            .to_string();
+        out.push((name, links));
+    }
+    match doc.get("graphs") {
+        Some(toml::Value::Table(named)) => {
+            for (name, graph) in named {
+                if let Some(links) = edges(graph) {
+                    out.push((name.clone(), links));
+                }
+            }
+        }
+        Some(toml::Value::Array(list)) => {
+            for (k, graph) in list.iter().enumerate() {
+                if let Some(links) = edges(graph) {
+                    let name = graph
+                        .get("name")
+                        .and_then(|v| v.as_str())
+                        .map_or_else(|| format!("G{}", k + 1), str::to_string);
+                    out.push((name, links));
+                }
+            }
+        }
+        _ => {}
+    }
+    out
+}
+
+/// Looks for the true `m` and `I` of the plant in any table but `[law]` (whose
+/// nominal values are what the controller believes, not the truth).
+fn plant_truth(doc: &toml::Table) -> Option<(Option<f64>, Option<f64>)> {
+    fn search(table: &toml::Table, depth: usize) -> Option<(Option<f64>, Option<f64>)> {
+        let get = |keys: &[&str]| keys.iter().find_map(|k| table.get(*k).and_then(number));
+        let m = get(&["m", "mass"]);
+        let i = get(&["inertia", "I", "i"]);
+        if m.is_some() || i.is_some() {
+            return Some((m, i));
+        }
+        if depth == 0 {
+            return None;
+        }
+        table
+            .iter()
+            .filter(|(k, _)| k.as_str() != "law")
+            .filter_map(|(_, v)| v.as_table())
+            .find_map(|t| search(t, depth - 1))
+    }
+    let mut top = doc.clone();
+    top.remove("law");
+    search(&top, 3)
+}
+
+/// Everything a report reads from one run folder.
+#[derive(Debug, Clone)]
+pub struct Run {
+    pub dir: PathBuf,
+    pub trajectory: Trajectory,
+    pub events: Vec<Event>,
+    pub summary: Summary,
+    pub scenario: Option<ScenarioInfo>,
+    /// What was missing, for the report page.
+    pub notes: Vec<String>,
+}
+
+impl Run {
+    pub fn load(dir: &Path) -> Result<Run> {
+        if !dir.is_dir() {
+            bail!("run folder {} does not exist", dir.display());
+        }
+        let trajectory = Trajectory::load(&dir.join("trajectory.csv"))?;
+        let mut notes = Vec::new();
+        let events_path = dir.join("events.csv");
+        let events = if events_path.exists() {
+            load_events(&events_path)?
+        } else {
+            notes.push("events.csv is missing: no topology timeline or event marks".into());
+            Vec::new()
+        };
+        let summary_path = dir.join("summary.json");
+        let summary = if summary_path.exists() {
+            Summary::load(&summary_path)?
+        } else {
+            notes.push("summary.json is missing: no tolerances, convergence time or table".into());
+            Summary::default()
+        };
+        let scenario_path = dir.join("scenario.toml");
+        let scenario = if scenario_path.exists() {
+            Some(ScenarioInfo::load(&scenario_path)?)
+        } else {
+            notes.push("scenario.toml is missing: no formation or graph figure".into());
+            None
+        };
+        Ok(Run {
+            dir: dir.to_path_buf(),
+            trajectory,
+            events,
+            summary,
+            scenario,
+            notes,
+        })
+    }
+
+    /// The scenario's name, for titles.
+    pub fn scenario_name(&self) -> String {
+        self.summary
+            .scenario()
+            .or_else(|| self.scenario.as_ref().and_then(|s| s.name.clone()))
+            .or_else(|| {
+                self.dir
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+            })
+            .unwrap_or_else(|| "run".to_string())
+    }
+
+    /// The law, for titles.
+    pub fn law_name(&self) -> String {
+        self.summary
+            .law()
+            .or_else(|| self.scenario.as_ref().and_then(|s| s.law_kind.clone()))
+            .unwrap_or_else(|| "unknown".to_string())
+    }
+
+    pub fn thesis(&self) -> Option<String> {
+        self.summary
+            .text("thesis")
+            .or_else(|| self.scenario.as_ref().and_then(|s| s.thesis.clone()))
+    }
+
+    /// The end of the run: the summary's duration, else the last recorded time.
+    pub fn end_time(&self) -> f64 {
+        let (_, last) = self.trajectory.time_span();
+        self.summary
+            .duration()
+            .filter(|d| d.is_finite() && *d > 0.0)
+            .map_or(last, |d| d.max(last))
+    }
+}

@@ -1,0 +1,474 @@
+//! The run folder: `scenario.toml`, `trajectory.csv`, `events.csv` and `summary.json`
+//! (architecture.md, "Outputs"). Both engines write rows through [`RunWriter`], so the
+//! multi-process recorder produces the same bytes as the in-process engine.
+//!
+//! Floats are written with `{}` (Rust's shortest round-trip form): the CSV holds the
+//! run's numbers exactly, and equal runs give equal files.
+
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use cohort_agents::{Agent, LawSpec};
+use cohort_leader::LeaderSample;
+use cohort_plant::{Input, Model as PlantModel, State};
+use serde::Serialize;
+
+use crate::{EXTRA_LEN, Model};
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    Completed,
+    /// States went non-finite or ran away; the message says which vehicle and when.
+    Diverged(String),
+    /// Stopped early by the user or by a failed process; the message says why.
+    Aborted(String),
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct VehicleFinal {
+    pub vehicle: usize,
+    pub position_error: f64,
+    pub heading_error: f64,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct FinalErrors {
+    pub t: f64,
+    pub max_position_error: f64,
+    pub max_heading_error: f64,
+    pub per_vehicle: Vec<VehicleFinal>,
+}
+
+/// `summary.json`. Field names are part of the command-line contract.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Summary {
+    pub scenario: String,
+    pub description: String,
+    pub thesis: Option<String>,
+    pub origin: String,
+    pub law: String,
+    pub model: String,
+    pub engine: String,
+    pub mode: String,
+    pub vehicles: usize,
+    pub seed: u64,
+    pub dt: f64,
+    pub duration_s: f64,
+    pub ticks: u64,
+    pub ticks_run: u64,
+    pub wall_time_s: f64,
+    pub ticks_per_second: f64,
+    #[serde(rename = "final")]
+    pub final_errors: FinalErrors,
+    pub convergence_time_s: Option<f64>,
+    pub tolerance: f64,
+    pub heading_tolerance: Option<f64>,
+    pub settle_time: Option<f64>,
+    /// Largest errors from `settle_time` on (the whole run if there is none).
+    pub max_position_error_after_settle: f64,
+    pub max_heading_error_after_settle: f64,
+    /// Smallest max-over-vehicles position error from `settle_time` on: a negative
+    /// control (`expect = "no-convergence"`) must keep it above the tolerance.
+    pub min_position_error_after_settle: f64,
+    /// `converge`, or `no-convergence` for a negative control.
+    pub expect: String,
+    /// Whether the scenario's `[check]` bound holds.
+    pub bound_met: bool,
+    pub dropped_samples: u64,
+    pub torque_saturations: u64,
+    pub faults: Vec<String>,
+    pub diverged: bool,
+    pub outcome: String,
+    pub warnings: Vec<String>,
+}
+
+/// Column layout of `trajectory.csv`, chosen by the plant model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Layout {
+    Single,
+    Double,
+    Unicycle,
+    Dynamic,
+}
+
+/// Writes one run folder. Call [`RunWriter::record`] for every tick, in order.
+pub struct RunWriter {
+    dir: PathBuf,
+    layout: Layout,
+    offsets: Vec<[f64; 2]>,
+    extras: usize,
+    record_every: u64,
+    last_tick: u64,
+    dt: f64,
+    trajectory: BufWriter<File>,
+    events: BufWriter<File>,
+    durable: bool,
+    started: Instant,
+    summary: Summary,
+    settle_time: f64,
+    /// Time of the last tick whose max position error was above the tolerance.
+    last_violation: Option<f64>,
+    first_t: Option<f64>,
+    row: String,
+}
+
+impl RunWriter {
+    /// Creates `dir` and writes `scenario.toml` and the CSV headers.
+    pub fn create(m: &Model, dir: &Path, engine: &str, mode: &str) -> io::Result<Self> {
+        std::fs::create_dir_all(dir)?;
+        std::fs::write(dir.join("scenario.toml"), &m.resolved_toml)?;
+        let layout = match m.r.model {
+            PlantModel::SingleIntegrator => Layout::Single,
+            PlantModel::DoubleIntegrator => Layout::Double,
+            PlantModel::Unicycle => Layout::Unicycle,
+            PlantModel::DynamicUnicycle(_) => Layout::Dynamic,
+        };
+        let extra_names = Agent::extra_columns(&m.r.law);
+        let extras = extra_names.len().min(EXTRA_LEN);
+        let mut trajectory = BufWriter::new(File::create(dir.join("trajectory.csv"))?);
+        let head = match layout {
+            Layout::Single => "tick,t,vehicle,state,u,reference,position_error,heading_error",
+            Layout::Double => {
+                "tick,t,vehicle,state,d,u,reference,d_ref,position_error,heading_error"
+            }
+            Layout::Unicycle => {
+                "tick,t,vehicle,x,y,theta,v,w,x_ref,y_ref,theta_ref,position_error,heading_error"
+            }
+            Layout::Dynamic => {
+                "tick,t,vehicle,x,y,theta,v,w,tau1,tau2,x_ref,y_ref,theta_ref,position_error,heading_error"
+            }
+        };
+        trajectory.write_all(head.as_bytes())?;
+        for name in &extra_names[..extras] {
+            write!(trajectory, ",{name}")?;
+        }
+        trajectory.write_all(b"\n")?;
+        let mut events = BufWriter::new(File::create(dir.join("events.csv"))?);
+        events.write_all(b"tick,t,kind,detail\n")?;
+        let r = &m.r;
+        let analysis = cohort_scenario::validate(r);
+        let warnings: Vec<String> = analysis
+            .warnings
+            .iter()
+            .map(|w| format!("{}: {}", w.code, w.message))
+            .collect();
+        let summary = Summary {
+            scenario: r.name.clone(),
+            description: r.description.clone(),
+            thesis: r.thesis.clone(),
+            origin: m.origin.clone(),
+            law: law_name(&r.law),
+            model: r.model.name().to_string(),
+            engine: engine.to_string(),
+            mode: mode.to_string(),
+            vehicles: r.vehicles,
+            seed: r.seed,
+            dt: r.dt,
+            duration_s: r.duration,
+            ticks: r.ticks,
+            ticks_run: 0,
+            wall_time_s: 0.0,
+            ticks_per_second: 0.0,
+            final_errors: FinalErrors {
+                t: 0.0,
+                max_position_error: f64::NAN,
+                max_heading_error: f64::NAN,
+                per_vehicle: Vec::new(),
+            },
+            convergence_time_s: None,
+            tolerance: r.tolerance,
+            heading_tolerance: r.heading_tolerance,
+            settle_time: r.settle_time,
+            max_position_error_after_settle: 0.0,
+            max_heading_error_after_settle: 0.0,
+            min_position_error_after_settle: f64::INFINITY,
+            expect: match r.expect {
+                cohort_scenario::Expect::Converge => "converge".into(),
+                cohort_scenario::Expect::NoConvergence => "no-convergence".into(),
+            },
+            bound_met: false,
+            dropped_samples: 0,
+            torque_saturations: 0,
+            faults: Vec::new(),
+            diverged: false,
+            outcome: String::new(),
+            warnings: warnings.clone(),
+        };
+        let mut w = RunWriter {
+            dir: dir.to_path_buf(),
+            layout,
+            offsets: r.offsets.clone(),
+            extras,
+            record_every: r.record_every.max(1),
+            last_tick: r.ticks,
+            dt: r.dt,
+            trajectory,
+            events,
+            durable: false,
+            started: Instant::now(),
+            summary,
+            settle_time: r.settle_time.unwrap_or(0.0),
+            last_violation: None,
+            first_t: None,
+            row: String::with_capacity(256),
+        };
+        for text in &warnings {
+            w.event(0, "warning", text)?;
+        }
+        Ok(w)
+    }
+
+    /// Flush after every recorded tick, so a crash elsewhere loses no recorded row.
+    pub fn set_durable(&mut self, durable: bool) {
+        self.durable = durable;
+    }
+
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    pub fn add_dropped(&mut self, n: u64) {
+        self.summary.dropped_samples += n;
+    }
+
+    pub fn set_saturations(&mut self, n: u64) {
+        self.summary.torque_saturations = n;
+    }
+
+    pub fn add_fault(&mut self, text: String) {
+        self.summary.faults.push(text);
+    }
+
+    /// Records tick `k`: the leader row (vehicle 0), then every vehicle's row. Error
+    /// statistics use every tick; rows are written every `record_every` ticks and at the
+    /// last tick.
+    pub fn record(
+        &mut self,
+        tick: u64,
+        leader: &LeaderSample,
+        states: &[State],
+        commands: &[Input],
+        extras: &[[f64; EXTRA_LEN]],
+    ) -> io::Result<()> {
+        let t = tick as f64 * self.dt;
+        let write = tick % self.record_every == 0 || tick == self.last_tick;
+        let mut max_pos = 0.0f64;
+        let mut max_head = 0.0f64;
+        let mut per_vehicle = Vec::new();
+        if write {
+            self.row.clear();
+            self.leader_row(tick, t, leader);
+        }
+        for (j, x) in states.iter().enumerate() {
+            let (pos, head) = self.errors(j, x, leader);
+            max_pos = max_pos.max(pos);
+            max_head = max_head.max(head.abs());
+            if tick == self.last_tick {
+                per_vehicle.push(VehicleFinal {
+                    vehicle: j + 1,
+                    position_error: pos,
+                    heading_error: head,
+                });
+            }
+            if write {
+                self.vehicle_row(tick, t, j, x, &commands[j], &extras[j], leader, pos, head);
+            }
+        }
+        if write {
+            self.trajectory.write_all(self.row.as_bytes())?;
+            if self.durable {
+                self.trajectory.flush()?;
+            }
+        }
+        self.first_t.get_or_insert(t);
+        if max_pos > self.summary.tolerance {
+            self.last_violation = Some(t);
+        }
+        if t >= self.settle_time {
+            let s = &mut self.summary;
+            s.max_position_error_after_settle = s.max_position_error_after_settle.max(max_pos);
+            s.max_heading_error_after_settle = s.max_heading_error_after_settle.max(max_head);
+            s.min_position_error_after_settle = s.min_position_error_after_settle.min(max_pos);
+        }
+        self.summary.ticks_run = tick;
+        self.summary.final_errors = FinalErrors {
+            t,
+            max_position_error: max_pos,
+            max_heading_error: max_head,
+            per_vehicle,
+        };
+        Ok(())
+    }
+
+    fn errors(&self, j: usize, x: &State, leader: &LeaderSample) -> (f64, f64) {
+        match self.layout {
+            Layout::Single | Layout::Double => ((x[0] - leader.pose[0]).abs(), 0.0),
+            Layout::Unicycle | Layout::Dynamic => {
+                let [px, py] = self.offsets[j];
+                let dx = x[0] - (leader.pose[0] + px);
+                let dy = x[1] - (leader.pose[1] + py);
+                (dx.hypot(dy), leader.pose[2] - x[2])
+            }
+        }
+    }
+
+    fn leader_row(&mut self, tick: u64, t: f64, l: &LeaderSample) {
+        use std::fmt::Write as _;
+        let r = &mut self.row;
+        let [x, y, th] = l.pose;
+        let [v, w] = l.vel;
+        // Writing into a String cannot fail.
+        let _ = match self.layout {
+            Layout::Single => write!(r, "{tick},{t},0,{x},{v},{x},0,0"),
+            Layout::Double => write!(r, "{tick},{t},0,{x},{v},{},{x},{v},0,0", l.acc[0]),
+            Layout::Unicycle => write!(r, "{tick},{t},0,{x},{y},{th},{v},{w},{x},{y},{th},0,0"),
+            Layout::Dynamic => {
+                write!(r, "{tick},{t},0,{x},{y},{th},{v},{w},0,0,{x},{y},{th},0,0")
+            }
+        };
+        for _ in 0..self.extras {
+            r.push_str(",0");
+        }
+        r.push('\n');
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn vehicle_row(
+        &mut self,
+        tick: u64,
+        t: f64,
+        j: usize,
+        x: &State,
+        u: &Input,
+        extras: &[f64; EXTRA_LEN],
+        l: &LeaderSample,
+        pos: f64,
+        head: f64,
+    ) {
+        use std::fmt::Write as _;
+        let r = &mut self.row;
+        let id = j + 1;
+        let [px, py] = self.offsets[j];
+        let _ = match self.layout {
+            Layout::Single => write!(
+                r,
+                "{tick},{t},{id},{},{},{},{pos},{head}",
+                x[0], u[0], l.pose[0]
+            ),
+            Layout::Double => write!(
+                r,
+                "{tick},{t},{id},{},{},{},{},{},{pos},{head}",
+                x[0], x[1], u[0], l.pose[0], l.vel[0]
+            ),
+            Layout::Unicycle => write!(
+                r,
+                "{tick},{t},{id},{},{},{},{},{},{},{},{},{pos},{head}",
+                x[0],
+                x[1],
+                x[2],
+                u[0],
+                u[1],
+                l.pose[0] + px,
+                l.pose[1] + py,
+                l.pose[2]
+            ),
+            Layout::Dynamic => write!(
+                r,
+                "{tick},{t},{id},{},{},{},{},{},{},{},{},{},{},{pos},{head}",
+                x[0],
+                x[1],
+                x[2],
+                x[3],
+                x[4],
+                u[0],
+                u[1],
+                l.pose[0] + px,
+                l.pose[1] + py,
+                l.pose[2]
+            ),
+        };
+        for e in &extras[..self.extras] {
+            let _ = write!(r, ",{e}");
+        }
+        r.push('\n');
+    }
+
+    /// Appends a row to `events.csv` (flushed at once: events are rare and precious).
+    pub fn event(&mut self, tick: u64, kind: &str, detail: &str) -> io::Result<()> {
+        let t = tick as f64 * self.dt;
+        let quoted = detail.replace('"', "\"\"");
+        writeln!(self.events, "{tick},{t},{kind},\"{quoted}\"")?;
+        self.events.flush()
+    }
+
+    /// Flushes the CSVs and writes `summary.json`.
+    pub fn finish(mut self, outcome: Outcome) -> io::Result<Summary> {
+        self.trajectory.flush()?;
+        self.events.flush()?;
+        let wall = self.started.elapsed().as_secs_f64();
+        let s = &mut self.summary;
+        s.wall_time_s = wall;
+        s.ticks_per_second = if wall > 0.0 { s.ticks_run as f64 / wall } else { 0.0 };
+        let final_violates = s.final_errors.max_position_error > s.tolerance;
+        s.convergence_time_s = match (self.last_violation, self.first_t) {
+            _ if final_violates || !matches!(outcome, Outcome::Completed) => None,
+            (None, first) => first,
+            (Some(t), _) => Some(t + self.dt),
+        };
+        s.diverged = matches!(outcome, Outcome::Diverged(_));
+        s.outcome = match &outcome {
+            Outcome::Completed => "completed".into(),
+            Outcome::Diverged(m) => format!("diverged: {m}"),
+            Outcome::Aborted(m) => format!("aborted: {m}"),
+        };
+        let heading_ok = |e: f64| s.heading_tolerance.is_none_or(|h| e <= h);
+        let (pos, head) = if s.settle_time.is_some() {
+            (s.max_position_error_after_settle, s.max_heading_error_after_settle)
+        } else {
+            (s.final_errors.max_position_error, s.final_errors.max_heading_error)
+        };
+        s.bound_met = match (s.expect.as_str(), &outcome) {
+            (_, Outcome::Aborted(_)) => false,
+            // A negative control is met when the formation does not settle: a run that
+            // diverges does not settle either.
+            ("no-convergence", Outcome::Diverged(_)) => true,
+            ("no-convergence", Outcome::Completed) => {
+                let floor = if s.settle_time.is_some() {
+                    s.min_position_error_after_settle
+                } else {
+                    s.final_errors.max_position_error
+                };
+                floor > s.tolerance
+            }
+            (_, Outcome::Diverged(_)) => false,
+            _ => pos <= s.tolerance && heading_ok(head),
+        };
+        if !s.min_position_error_after_settle.is_finite() {
+            s.min_position_error_after_settle = s.final_errors.max_position_error;
+        }
+        let json = serde_json::to_string_pretty(&self.summary).map_err(io::Error::other)?;
+        std::fs::write(self.dir.join("summary.json"), json + "\n")?;
+        Ok(self.summary)
+    }
+}
+
+/// A short name of the law, e.g. `novel` or `cascade+robust`.
+pub fn law_name(law: &LawSpec) -> String {
+    use cohort_agents::TorqueLaw;
+    let (base, torque) = match law {
+        LawSpec::FirstOrder { .. } => ("first-order", None),
+        LawSpec::DoubleIntegrator { .. } => ("double-integrator", None),
+        LawSpec::SingleVehicle { .. } => ("single-vehicle", None),
+        LawSpec::Cascade { torque, .. } => ("cascade", torque.as_ref()),
+        LawSpec::Novel { torque, .. } => ("novel", torque.as_ref()),
+    };
+    match torque.map(|t| &t.law) {
+        None => base.to_string(),
+        Some(TorqueLaw::Exact) => format!("{base}+exact"),
+        Some(TorqueLaw::Robust { .. }) => format!("{base}+robust"),
+        Some(TorqueLaw::Adaptive { .. }) => format!("{base}+adaptive"),
+    }
+}

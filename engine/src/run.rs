@@ -1,0 +1,71 @@
+//! The in-process engine: every role in one loop, in the order of one lockstep tick
+//! (architecture.md, "One lockstep tick"). This is the reference every multi-process
+//! run is checked against.
+
+use std::path::Path;
+
+use crate::{
+    AgentRole, EngineError, EXTRA_LEN, LeaderRole, Model, Outcome, PlantRole, RunWriter, Summary,
+    TopologyRole,
+};
+
+fn io_err(dir: &Path) -> impl Fn(std::io::Error) -> EngineError + '_ {
+    move |source| EngineError::Io {
+        path: dir.display().to_string(),
+        source,
+    }
+}
+
+/// Runs the whole scenario in this process and writes the run folder `dir`.
+/// `progress` is called after every tick with the tick number.
+pub fn run_in_process(
+    m: &Model,
+    dir: &Path,
+    progress: &mut dyn FnMut(u64),
+) -> Result<Summary, EngineError> {
+    let err = io_err(dir);
+    let n = m.vehicles();
+    let mut plant = PlantRole::new(m);
+    let leader = LeaderRole::new(m);
+    let mut topology = TopologyRole::new(m);
+    let mut agents: Vec<AgentRole> = (1..=n).map(|j| AgentRole::new(m, j)).collect();
+    let mut writer = RunWriter::create(m, dir, "in-process", "lockstep").map_err(&err)?;
+
+    let mut broadcasts = vec![[0.0; cohort_agents::BROADCAST_LEN]; n];
+    let mut commands = vec![[0.0; 2]; n];
+    let mut extras = vec![[0.0; EXTRA_LEN]; n];
+    let mut outcome = Outcome::Completed;
+    for k in 0..=m.ticks() {
+        // 1-2. topology, leader, and the plant's tick-k states
+        let (active, events) = topology.at(k);
+        for e in &events {
+            writer.event(e.tick, e.kind, &e.detail).map_err(&err)?;
+        }
+        let sample = leader.sample(k);
+        let states = plant.states();
+        // 3. every agent broadcasts from its own tick-k state, then computes its command
+        for (b, (agent, x)) in broadcasts.iter_mut().zip(agents.iter().zip(states)) {
+            *b = agent.broadcast(x);
+        }
+        for (j, agent) in agents.iter_mut().enumerate() {
+            let (u, e) = agent.command(&states[j], &sample, &active, &|i| broadcasts[i - 1]);
+            commands[j] = u;
+            extras[j] = e;
+        }
+        // 5. the recorder
+        writer
+            .record(k, &sample, states, &commands, &extras)
+            .map_err(&err)?;
+        progress(k);
+        // 4. the plant integrates to k+1 (the last tick is recorded, not advanced)
+        if k < m.ticks() {
+            if let Err(d) = plant.advance(&commands) {
+                writer.event(k, "diverged", &d.to_string()).map_err(&err)?;
+                outcome = Outcome::Diverged(d.to_string());
+                break;
+            }
+        }
+    }
+    writer.set_saturations(plant.saturations());
+    writer.finish(outcome).map_err(&err)
+}

@@ -1,0 +1,171 @@
+//! Every built-in scenario, run by the in-process engine, meets the bound its `[check]`
+//! states (scenarios.md), and each negative control fails the way scenarios.md says.
+
+use cohort_engine::{Model, Overrides, Summary, run_in_process};
+
+fn run(name: &str, overrides: Overrides) -> Summary {
+    let m = Model::load_with(name, &overrides).expect("built-in scenario loads");
+    let dir = tempfile::tempdir().expect("temp dir");
+    run_in_process(&m, dir.path(), &mut |_| {}).expect("run completes")
+}
+
+fn check(name: &str) -> Summary {
+    let s = run(name, Overrides::default());
+    assert!(
+        s.bound_met,
+        "{name}: bound not met: final {:?}, after settle pos {} head {}, min after settle {}, outcome {}",
+        s.final_errors,
+        s.max_position_error_after_settle,
+        s.max_heading_error_after_settle,
+        s.min_position_error_after_settle,
+        s.outcome
+    );
+    s
+}
+
+#[test]
+fn ex3_1_first_order() {
+    check("ex3.1-first-order");
+}
+
+#[test]
+fn ex3_2_double_integrator() {
+    check("ex3.2-double-integrator");
+}
+
+#[test]
+fn sim1_cascade() {
+    let s = check("sim1-cascade");
+    assert!(s.final_errors.max_position_error < 1e-3);
+    assert!(s.final_errors.max_heading_error < 1e-4);
+}
+
+#[test]
+fn sim1_cascade_ring_converges_slower_than_the_tree() {
+    let ring = check("sim1-cascade-ring");
+    let tree = run(
+        "sim1-cascade",
+        Overrides {
+            duration: Some(30.0),
+            ..Overrides::default()
+        },
+    );
+    // Smallest Re eig(H): ring 0.143, tree 1: the ring must settle later.
+    let ring_t = ring.convergence_time_s.expect("ring converges");
+    let tree_t = tree.convergence_time_s.expect("tree converges");
+    assert!(ring_t > tree_t, "ring {ring_t} s vs tree {tree_t} s");
+}
+
+#[test]
+fn sim2_novel() {
+    check("sim2-novel");
+}
+
+#[test]
+fn single_vehicle() {
+    check("single-vehicle");
+}
+
+#[test]
+fn summary_json_matches_the_returned_summary() {
+    let m = Model::load("ex3.1-first-order").expect("loads");
+    let dir = tempfile::tempdir().expect("temp dir");
+    let s = run_in_process(&m, dir.path(), &mut |_| {}).expect("runs");
+    let text = std::fs::read_to_string(dir.path().join("summary.json")).expect("summary");
+    let json: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");
+    assert_eq!(json["final"]["max_position_error"].as_f64(), Some(s.final_errors.max_position_error));
+    assert_eq!(json["scenario"], "ex3.1-first-order");
+    assert_eq!(json["engine"], "in-process");
+    for key in [
+        "mode", "vehicles", "duration_s", "ticks", "wall_time_s", "convergence_time_s",
+        "tolerance", "dropped_samples", "faults",
+    ] {
+        assert!(json.get(key).is_some(), "summary.json lacks {key}");
+    }
+    let csv = std::fs::read_to_string(dir.path().join("trajectory.csv")).expect("csv");
+    // 5 followers + the leader per tick, ticks 0..=N, plus the header.
+    assert_eq!(csv.lines().count(), 1 + 6 * (m.ticks() as usize + 1));
+}
+
+/// Loads a built-in scenario's text with some lines replaced, as a user's edited copy.
+fn variant(name: &str, edits: &[(&str, &str)]) -> Model {
+    let b = cohort_scenario::builtin(name).expect("built-in exists");
+    let mut text = b.toml.to_string();
+    for (from, to) in edits {
+        assert!(text.contains(from), "{name} has no `{from}`");
+        text = text.replacen(from, to, 1);
+    }
+    let loaded = cohort_scenario::parse(&text, &format!("variant of {name}")).expect("parses");
+    Model::from_loaded(&loaded, &Overrides::default()).expect("resolves")
+}
+
+fn run_model(m: &Model) -> Summary {
+    let dir = tempfile::tempdir().expect("temp dir");
+    run_in_process(m, dir.path(), &mut |_| {}).expect("run completes")
+}
+
+#[test]
+fn sim2_novel_negative_control_rho1_below_leader_rate() {
+    let m = variant("sim2-novel", &[("rho1 = 2.0", "rho1 = 0.6")]);
+    let s = run_model(&m);
+    // scenarios.md: the heading error stays near 0.8 rad.
+    let h = s.final_errors.max_heading_error;
+    assert!((0.6..1.0).contains(&h), "heading error {h}");
+    assert!(!s.bound_met);
+    assert!(
+        s.warnings.iter().any(|w| w.starts_with("gain-below-rate")),
+        "{:?}",
+        s.warnings
+    );
+}
+
+#[test]
+fn sim3_exact() {
+    check("sim3-exact");
+}
+
+#[test]
+fn sim3_robust() {
+    check("sim3-robust");
+}
+
+#[test]
+fn sim3_adaptive_tracks_and_estimates_the_mass() {
+    let m = Model::load("sim3-adaptive").expect("loads");
+    let dir = tempfile::tempdir().expect("temp dir");
+    let s = run_in_process(&m, dir.path(), &mut |_| {}).expect("runs");
+    assert!(s.bound_met, "{:?}", s.final_errors);
+    // m_hat -> 1.0 +- 0.05 (scenarios.md), read back from the last rows of the CSV.
+    let text = std::fs::read_to_string(dir.path().join("trajectory.csv")).expect("csv");
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let col = head.iter().position(|c| *c == "m_hat").expect("m_hat column");
+    let vehicle = head.iter().position(|c| *c == "vehicle").expect("vehicle column");
+    let last: Vec<Vec<&str>> = text
+        .lines()
+        .rev()
+        .take(5)
+        .map(|l| l.split(',').collect())
+        .collect();
+    for row in last {
+        assert_ne!(row[vehicle], "0");
+        let m_hat: f64 = row[col].parse().expect("number");
+        assert!((m_hat - 1.0).abs() < 0.05, "m_hat = {m_hat}");
+    }
+}
+
+#[test]
+fn sim3_switching_converges_on_the_union() {
+    check("sim3-switching");
+}
+
+#[test]
+fn sim3_switching_g1_only_does_not_converge() {
+    let s = check("sim3-switching-g1-only");
+    assert!(s.final_errors.max_position_error > 1.0);
+    assert!(
+        s.warnings.iter().any(|w| w.starts_with("no-spanning-tree")),
+        "{:?}",
+        s.warnings
+    );
+}

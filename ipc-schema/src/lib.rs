@@ -1,0 +1,446 @@
+//! The wire contract of cohort: every message that crosses a process boundary, the service
+//! names they travel on, the schema version and the limits.
+//!
+//! Every message is `#[repr(C)]`, fixed size, self-contained (no pointers, no heap) and built
+//! only from `u32`, `u64`, `f64` and arrays of them, so a controller written in C or Python can
+//! read and write it through iceoryx2 with a plain struct. The byte layout of each type is
+//! pinned by compile-time asserts below and documented field by field in `README.md`.
+//!
+//! This crate depends on iceoryx2 only for the `ZeroCopySend` derive; it opens nothing.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Version of this wire contract. Bump it whenever a layout, a meaning or a service changes.
+/// Every service is created with it as the attribute [`SCHEMA_ATTRIBUTE`], and a process
+/// speaking another version is refused when it opens the service.
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// Key of the service attribute that carries [`SCHEMA_VERSION`] (decimal text).
+pub const SCHEMA_ATTRIBUTE: &str = "cohort.schema_version";
+
+/// Most followers a run can have: the topology masks are `u64` bit sets.
+pub const MAX_VEHICLES: usize = 64;
+
+/// Number of agent-internal values a [`Command`] carries for the recorder.
+pub const EXTRAS_LEN: usize = 4;
+
+/// Number of values in a [`Broadcast`] (the agents crate's `BROADCAST_LEN`).
+pub const BROADCAST_LEN: usize = 4;
+
+/// Size of the fixed text fields of [`EventRecord`].
+pub const EVENT_KIND_LEN: usize = 32;
+/// Size of the detail text of [`EventRecord`].
+pub const EVENT_DETAIL_LEN: usize = 448;
+
+/// `Header::source` values for the roles that are not a vehicle; a vehicle's agent uses its
+/// vehicle id `1..=64`, the virtual leader uses 0 (as everywhere in cohort).
+pub mod source {
+    /// The virtual leader (vehicle 0).
+    pub const LEADER: u32 = 0;
+    /// The plant (physics, the lockstep clock).
+    pub const PLANT: u32 = 100;
+    /// The topology manager.
+    pub const TOPOLOGY: u32 = 101;
+    /// The recorder.
+    pub const RECORDER: u32 = 102;
+    /// The launcher / supervisor (`cohort run`).
+    pub const LAUNCHER: u32 = 103;
+    /// Any external tool (`cohort link`, a test).
+    pub const TOOL: u32 = 104;
+}
+
+/// `Command::kind`: how `Command::input` is to be read.
+pub mod command_kind {
+    /// `input = [v, w]` (kinematic unicycle: m/s, rad/s).
+    pub const VELOCITIES: u32 = 1;
+    /// `input = [tau1, tau2]` (dynamic unicycle: N m).
+    pub const TORQUES: u32 = 2;
+    /// `input = [u, 0]` (single or double integrator).
+    pub const SCALAR: u32 = 3;
+}
+
+/// `RunControl::command` values.
+pub mod control {
+    /// The launcher starts the lockstep loop; `arg` = 0.
+    pub const START: u32 = 1;
+    /// The launcher asks every process to stop; `arg` = 0.
+    pub const STOP: u32 = 2;
+    /// The plant has the states of tick `header.tick` ready (clock service); `arg` = 0.
+    pub const TICK: u32 = 3;
+    /// The plant's integration diverged while advancing tick `header.tick`; no further
+    /// tick follows. `arg` = vehicle whose state went non-finite (0 = unknown).
+    pub const DIVERGED: u32 = 4;
+    /// The plant has finished the last tick `header.tick`; no further tick follows.
+    pub const DONE: u32 = 5;
+}
+
+/// Bits of [`Topology::flags`].
+pub mod topology_flags {
+    /// The active graph has a spanning tree rooted at the leader.
+    pub const SPANNING_TREE: u32 = 1;
+}
+
+/// Common header of every message.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("cohort::Header")]
+#[repr(C)]
+pub struct Header {
+    /// [`SCHEMA_VERSION`] of the sender.
+    pub schema_version: u32,
+    /// Who sent it: a vehicle id `1..=64`, or one of [`source`].
+    pub source: u32,
+    /// Lockstep tick `k` the message belongs to (`t_k = k * dt`).
+    pub tick: u64,
+    /// Simulated time `t_k` of that tick, s.
+    pub sim_time: f64,
+    /// `CLOCK_MONOTONIC` of the sender when it published, ns.
+    pub send_time_ns: u64,
+}
+
+impl Header {
+    /// A header of this schema version.
+    pub fn new(source: u32, tick: u64, sim_time: f64, send_time_ns: u64) -> Self {
+        Header {
+            schema_version: SCHEMA_VERSION,
+            source,
+            tick,
+            sim_time,
+            send_time_ns,
+        }
+    }
+}
+
+/// The plant's measurement of one vehicle at tick `k`: `vehicle/<j>/sensor`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("cohort::SensorSample")]
+#[repr(C)]
+pub struct SensorSample {
+    pub header: Header,
+    /// Vehicle id `j`, `1..=64`.
+    pub vehicle: u32,
+    /// 1 if the vehicle takes part at this tick, 0 if it was removed.
+    pub alive: u32,
+    /// Plant state at `t_k` (layout by model, see README).
+    pub state: [f64; 5],
+}
+
+/// An agent's control input for tick `k`: `vehicle/<j>/command`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("cohort::Command")]
+#[repr(C)]
+pub struct Command {
+    pub header: Header,
+    /// Vehicle id `j`, `1..=64`.
+    pub vehicle: u32,
+    /// One of [`command_kind`].
+    pub kind: u32,
+    /// The input held by the plant over `[t_k, t_k+1)`.
+    pub input: [f64; 2],
+    /// The agent's recorded internal values (e.g. `m_hat`, `I_hat`); unused slots are 0.
+    pub extras: [f64; EXTRAS_LEN],
+}
+
+/// The virtual leader's reference at tick `k`: `leader`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("cohort::LeaderSample")]
+#[repr(C)]
+pub struct LeaderSample {
+    /// `header.sim_time` is the sample's `t`.
+    pub header: Header,
+    /// `[x, y, theta]` (m, m, rad); scalar leader: `[s0, 0, 0]`.
+    pub pose: [f64; 3],
+    /// `[v, w]` (m/s, rad/s); scalar leader: `[ds0/dt, 0]`.
+    pub vel: [f64; 2],
+    /// `[dv/dt, dw/dt]`; scalar leader: `[d2 s0/dt2, 0]`.
+    pub acc: [f64; 2],
+}
+
+/// What an agent shares with its neighbours at tick `k`: `vehicle/<j>/broadcast`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("cohort::Broadcast")]
+#[repr(C)]
+pub struct Broadcast {
+    pub header: Header,
+    /// Vehicle id `j`, `1..=64`.
+    pub vehicle: u32,
+    /// Always 0; keeps `values` 8-byte aligned without implicit padding.
+    pub reserved: u32,
+    /// Law-specific values (chained state, estimator values).
+    pub values: [f64; BROADCAST_LEN],
+}
+
+/// The topology in force at tick `k`: `topology`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("cohort::Topology")]
+#[repr(C)]
+pub struct Topology {
+    pub header: Header,
+    /// Index of the scenario graph in force.
+    pub graph: u32,
+    /// Number of [`EventRecord`]s published on `events/topology` for this tick, right
+    /// before this message.
+    pub events: u32,
+    /// Increments whenever the active link set changes.
+    pub epoch: u64,
+    /// Row `j-1`: bit `i-1` set iff the link `j <- i` is enabled.
+    pub links: [u64; MAX_VEHICLES],
+    /// Bit `j-1` set iff `j` hears the leader.
+    pub leader_links: u64,
+    /// Bit `j-1` set iff vehicle `j` takes part.
+    pub alive: u64,
+}
+
+/// A run-control message: `control` (launcher to all) and `clock` (plant to all).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("cohort::RunControl")]
+#[repr(C)]
+pub struct RunControl {
+    pub header: Header,
+    /// One of [`control`].
+    pub command: u32,
+    /// Always 0.
+    pub reserved: u32,
+    /// Command-specific argument (see [`control`]).
+    pub arg: u64,
+}
+
+/// One row for `events.csv` (topology switches, faults, warnings): `events`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("cohort::EventRecord")]
+#[repr(C)]
+pub struct EventRecord {
+    pub header: Header,
+    /// Length in bytes of the UTF-8 text in `kind`.
+    pub kind_len: u32,
+    /// Length in bytes of the UTF-8 text in `detail`.
+    pub detail_len: u32,
+    /// Event kind, UTF-8, zero padded.
+    pub kind: [u8; EVENT_KIND_LEN],
+    /// Free text, UTF-8, zero padded.
+    pub detail: [u8; EVENT_DETAIL_LEN],
+}
+
+/// Why an [`EventRecord`] could not be built or read.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum EventTextError {
+    /// The text does not fit its fixed field.
+    TooLong { field: &'static str, len: usize, max: usize },
+    /// The bytes received are not UTF-8 or claim a length past the field.
+    Malformed { field: &'static str },
+}
+
+impl std::fmt::Display for EventTextError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            EventTextError::TooLong { field, len, max } => {
+                write!(f, "event {field} is {len} bytes, the wire holds at most {max}")
+            }
+            EventTextError::Malformed { field } => write!(f, "event {field} is not valid UTF-8"),
+        }
+    }
+}
+
+impl std::error::Error for EventTextError {}
+
+impl EventRecord {
+    /// Packs `kind` and `detail`; refuses text that does not fit rather than truncate it,
+    /// since the recorded events must equal the in-process engine's.
+    pub fn new(header: Header, kind: &str, detail: &str) -> Result<Self, EventTextError> {
+        let mut record = EventRecord {
+            header,
+            kind_len: 0,
+            detail_len: 0,
+            kind: [0; EVENT_KIND_LEN],
+            detail: [0; EVENT_DETAIL_LEN],
+        };
+        record.kind_len = pack(&mut record.kind, kind, "kind")?;
+        record.detail_len = pack(&mut record.detail, detail, "detail")?;
+        Ok(record)
+    }
+
+    /// The kind text.
+    pub fn kind(&self) -> Result<&str, EventTextError> {
+        unpack(&self.kind, self.kind_len, "kind")
+    }
+
+    /// The detail text.
+    pub fn detail(&self) -> Result<&str, EventTextError> {
+        unpack(&self.detail, self.detail_len, "detail")
+    }
+}
+
+fn pack(field: &mut [u8], text: &str, name: &'static str) -> Result<u32, EventTextError> {
+    let bytes = text.as_bytes();
+    if bytes.len() > field.len() {
+        return Err(EventTextError::TooLong {
+            field: name,
+            len: bytes.len(),
+            max: field.len(),
+        });
+    }
+    field[..bytes.len()].copy_from_slice(bytes);
+    // The field is at most a few hundred bytes, so the length always fits a u32.
+    Ok(bytes.len() as u32)
+}
+
+fn unpack<'a>(field: &'a [u8], len: u32, name: &'static str) -> Result<&'a str, EventTextError> {
+    let bytes = field
+        .get(..len as usize)
+        .ok_or(EventTextError::Malformed { field: name })?;
+    std::str::from_utf8(bytes).map_err(|_| EventTextError::Malformed { field: name })
+}
+
+// The layout is the contract: a change here must be a deliberate schema change.
+const _: () = assert!(size_of::<Header>() == 32 && align_of::<Header>() == 8);
+const _: () = assert!(size_of::<SensorSample>() == 80 && align_of::<SensorSample>() == 8);
+const _: () = assert!(size_of::<Command>() == 88 && align_of::<Command>() == 8);
+const _: () = assert!(size_of::<LeaderSample>() == 88 && align_of::<LeaderSample>() == 8);
+const _: () = assert!(size_of::<Broadcast>() == 72 && align_of::<Broadcast>() == 8);
+const _: () = assert!(size_of::<Topology>() == 576 && align_of::<Topology>() == 8);
+const _: () = assert!(size_of::<RunControl>() == 48 && align_of::<RunControl>() == 8);
+const _: () = assert!(size_of::<EventRecord>() == 520 && align_of::<EventRecord>() == 8);
+const _: () = assert!(core::mem::offset_of!(Topology, links) == 48);
+const _: () = assert!(core::mem::offset_of!(Topology, alive) == 568);
+const _: () = assert!(core::mem::offset_of!(Command, extras) == 56);
+const _: () = assert!(core::mem::offset_of!(EventRecord, detail) == 72);
+
+/// Service names. Every run lives under `cohort/<run-id>/`; see README for who publishes
+/// and who subscribes on each.
+pub mod names {
+    /// Root of one run's services.
+    pub fn root(run_id: &str) -> String {
+        format!("cohort/{run_id}")
+    }
+    /// Plant -> agent `j` and recorder: [`crate::SensorSample`].
+    pub fn sensor(run_id: &str, vehicle: usize) -> String {
+        format!("cohort/{run_id}/vehicle/{vehicle}/sensor")
+    }
+    /// Agent `j` -> plant and recorder: [`crate::Command`].
+    pub fn command(run_id: &str, vehicle: usize) -> String {
+        format!("cohort/{run_id}/vehicle/{vehicle}/command")
+    }
+    /// Agent `j` -> the agents that may hear it: [`crate::Broadcast`].
+    pub fn broadcast(run_id: &str, vehicle: usize) -> String {
+        format!("cohort/{run_id}/vehicle/{vehicle}/broadcast")
+    }
+    /// Leader -> agents and recorder: [`crate::LeaderSample`].
+    pub fn leader(run_id: &str) -> String {
+        format!("cohort/{run_id}/leader")
+    }
+    /// Topology manager -> agents, plant and recorder: [`crate::Topology`].
+    pub fn topology(run_id: &str) -> String {
+        format!("cohort/{run_id}/topology")
+    }
+    /// `who` (`topology` or `plant`) -> recorder: [`crate::EventRecord`] rows for
+    /// `events.csv`.
+    pub fn events(run_id: &str, who: &str) -> String {
+        format!("cohort/{run_id}/events/{who}")
+    }
+    /// Launcher -> every process: [`crate::RunControl`] (start, stop).
+    pub fn control(run_id: &str) -> String {
+        format!("cohort/{run_id}/control")
+    }
+    /// Plant -> leader, topology manager, recorder: [`crate::RunControl`] (tick, done,
+    /// diverged). The lockstep clock.
+    pub fn clock(run_id: &str) -> String {
+        format!("cohort/{run_id}/clock")
+    }
+    /// Event service: every process notifies it once with its process index when its ports
+    /// are up. The launcher listens.
+    pub fn ready(run_id: &str) -> String {
+        format!("cohort/{run_id}/ready")
+    }
+    /// Event service a blocking process sleeps on; `who` is `plant`, `leader`, `topology`,
+    /// `recorder` or `vehicle/<j>`.
+    pub fn wake(run_id: &str, who: &str) -> String {
+        format!("cohort/{run_id}/wake/{who}")
+    }
+}
+
+/// Process indices used as event ids on the `ready` service: the leader 0, vehicles
+/// `1..=64`, then the other roles.
+pub mod process_index {
+    pub const LEADER: usize = 0;
+    pub const PLANT: usize = 65;
+    pub const TOPOLOGY: usize = 66;
+    pub const RECORDER: usize = 67;
+    /// Largest index, the `ready` event's `event_id_max_value`.
+    pub const MAX: usize = 67;
+}
+
+/// Why a run id is unusable.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BadRunId(pub String);
+
+impl std::fmt::Display for BadRunId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "run id {:?} is not 1 to 40 characters of [A-Za-z0-9_-]",
+            self.0
+        )
+    }
+}
+
+impl std::error::Error for BadRunId {}
+
+/// Checks a run id: it becomes part of service names and of the shared-memory file prefix.
+pub fn check_run_id(run_id: &str) -> Result<(), BadRunId> {
+    let ok = !run_id.is_empty()
+        && run_id.len() <= 40
+        && run_id
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+    if ok {
+        Ok(())
+    } else {
+        Err(BadRunId(run_id.to_string()))
+    }
+}
+
+/// The iceoryx2 file prefix (`config.global.prefix`) of a run: every shared-memory and
+/// bookkeeping file of the run starts with it, so runs are isolated from each other and a
+/// run's leftovers can be found by name.
+pub fn domain_prefix(run_id: &str) -> String {
+    format!("cohort_{run_id}_")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn event_text_round_trips() {
+        let h = Header::new(source::TOPOLOGY, 3, 0.003, 1);
+        let e = EventRecord::new(h, "switch", "graph 1 -> 2").expect("fits");
+        assert_eq!(e.kind(), Ok("switch"));
+        assert_eq!(e.detail(), Ok("graph 1 -> 2"));
+    }
+
+    #[test]
+    fn too_long_event_text_is_refused() {
+        let h = Header::new(source::TOPOLOGY, 0, 0.0, 0);
+        let long = "x".repeat(EVENT_DETAIL_LEN + 1);
+        assert!(matches!(
+            EventRecord::new(h, "k", &long),
+            Err(EventTextError::TooLong { .. })
+        ));
+    }
+
+    #[test]
+    fn run_ids_are_checked() {
+        assert!(check_run_id("r-1_a").is_ok());
+        assert!(check_run_id("").is_err());
+        assert!(check_run_id("a/b").is_err());
+        assert!(check_run_id(&"a".repeat(41)).is_err());
+    }
+
+    #[test]
+    fn names_follow_the_contract() {
+        assert_eq!(sensor_name(), "cohort/r1/vehicle/3/sensor");
+    }
+
+    fn sensor_name() -> String {
+        names::sensor("r1", 3)
+    }
+}

@@ -1,0 +1,736 @@
+//! Validation of a resolved scenario: graph reports (eigenvalues of `H`, spanning tree),
+//! the union over a switching schedule's period, the sliding-mode gains against the
+//! leader's rates over the run, and warnings that say why something will not work.
+//!
+//! Nothing here rejects a scenario: negative controls (a graph without a spanning tree,
+//! a sign gain below the leader's rate) are legitimate experiments. The warnings make
+//! sure nobody runs one by accident. `cohort validate` prints [`Analysis`] as text.
+
+use std::fmt;
+
+use cohort_agents::{LawSpec, TorqueLaw, rate_demands};
+use cohort_leader::Trajectory;
+use cohort_topology::{Graph, GraphReport, MAX_VEHICLES, Schedule};
+
+use crate::resolve::Resolved;
+use crate::schema::Expect;
+
+/// Leader-rate sampling stops refining beyond this many samples (a long run is
+/// sampled more coarsely than `dt`, keeping `validate` fast).
+const MAX_RATE_SAMPLES: u64 = 1_000_000;
+
+/// How serious a [`Warning`] is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Severity {
+    /// Worth knowing; the scenario works as the theory says.
+    Note,
+    /// The run will probably not do what a reader expects.
+    Warning,
+}
+
+/// One finding, with a stable `code` for tools and tests and a message saying why.
+///
+/// Codes: `no-spanning-tree`, `union-spanning-tree-only`, `final-graph-no-spanning-tree`,
+/// `gain-below-rate`, `leader-not-turning`, `too-many-vehicles`, `settle-after-end`,
+/// `unused-graph`, `no-leader-link`, `switch-faster-than-dt`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Warning {
+    pub code: &'static str,
+    pub severity: Severity,
+    pub message: String,
+}
+
+/// [`GraphReport`] of one named graph.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NamedGraphReport {
+    pub name: String,
+    pub report: GraphReport,
+}
+
+/// The schedule in words and, for a switching schedule, the union of its graphs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScheduleReport {
+    /// E.g. `round-rule: G1 when t - round(t) < 0, else G2`.
+    pub description: String,
+    /// The period over which the schedule repeats, if periodic.
+    pub period: Option<f64>,
+    /// Names of the graphs the schedule uses.
+    pub used: Vec<String>,
+    /// Union of the graphs used (weight = max), when more than one is used.
+    pub union: Option<GraphReport>,
+}
+
+/// One sliding-mode gain against the leader rate it must exceed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GainReport {
+    /// Dotted key, e.g. `law.rho1`.
+    pub key: String,
+    pub value: f64,
+    /// `sup` of the rate over `[0, duration]`, sampled every `dt`.
+    pub demand: f64,
+    /// When the sup was reached (s).
+    pub at: f64,
+    /// Which rate, with the thesis equation.
+    pub why: &'static str,
+    /// `value > demand`, or nothing to beat (`demand = 0`).
+    pub ok: bool,
+}
+
+/// Everything `cohort validate` reports. `Display` prints an aligned text report.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Analysis {
+    /// The scenario's name.
+    pub name: String,
+    /// Label/text lines describing the run (agents, law, timing, leader, check).
+    pub overview: Vec<(String, String)>,
+    pub graphs: Vec<NamedGraphReport>,
+    pub schedule: ScheduleReport,
+    pub gains: Vec<GainReport>,
+    pub warnings: Vec<Warning>,
+}
+
+impl Analysis {
+    /// Whether a finding with this code was made.
+    pub fn has(&self, code: &str) -> bool {
+        self.warnings.iter().any(|w| w.code == code)
+    }
+
+    /// Findings of severity [`Severity::Warning`] (not notes).
+    pub fn serious(&self) -> impl Iterator<Item = &Warning> {
+        self.warnings
+            .iter()
+            .filter(|w| w.severity == Severity::Warning)
+    }
+}
+
+fn ids(v: &[usize]) -> String {
+    let s: Vec<String> = v.iter().map(usize::to_string).collect();
+    s.join(", ")
+}
+
+fn vehicles_phrase(v: &[usize]) -> String {
+    if v.len() == 1 {
+        format!("vehicle {}", v[0])
+    } else {
+        format!("vehicles {}", ids(v))
+    }
+}
+
+/// Analyses a resolved scenario. Cost: one eigen-decomposition per graph and one
+/// leader sample per tick (at most [`MAX_RATE_SAMPLES`]).
+pub fn validate(r: &Resolved) -> Analysis {
+    let mut warnings = Vec::new();
+    let mut warn = |code, severity, message: String| {
+        warnings.push(Warning {
+            code,
+            severity,
+            message,
+        });
+    };
+
+    if r.vehicles > MAX_VEHICLES {
+        warn(
+            "too-many-vehicles",
+            Severity::Warning,
+            format!(
+                "{} vehicles, but the IPC messages hold at most {MAX_VEHICLES}: the \
+                 multi-process engine cannot run this scenario",
+                r.vehicles
+            ),
+        );
+    }
+    if let Some(settle) = r.settle_time {
+        if settle > r.duration {
+            warn(
+                "settle-after-end",
+                Severity::Warning,
+                format!(
+                    "check.settle_time = {settle} s is after the end of the run \
+                     (duration = {} s): the bound cannot be checked",
+                    r.duration
+                ),
+            );
+        }
+    }
+
+    // Graphs.
+    let graphs: Vec<NamedGraphReport> = r
+        .graphs
+        .iter()
+        .map(|(name, g)| NamedGraphReport {
+            name: name.clone(),
+            report: g.report(),
+        })
+        .collect();
+    let name_of = |i: usize| {
+        r.graphs
+            .get(i)
+            .map_or_else(|| format!("#{i}"), |(n, _)| n.clone())
+    };
+    let used_ids = r.schedule.graphs_used();
+    let used: Vec<String> = used_ids.iter().map(|&i| name_of(i)).collect();
+    for (i, (name, _)) in r.graphs.iter().enumerate() {
+        if !used_ids.contains(&i) {
+            warn(
+                "unused-graph",
+                Severity::Note,
+                format!("graph {name} is defined but the schedule never selects it"),
+            );
+        }
+    }
+    let used_graphs: Vec<&Graph> = used_ids
+        .iter()
+        .filter_map(|&i| r.graphs.get(i).map(|(_, g)| g))
+        .collect();
+    let union = if used_graphs.len() > 1 {
+        Graph::union(&used_graphs).ok().map(|g| g.report())
+    } else {
+        None
+    };
+    let report_of = |i: usize| graphs.get(i).map(|g| &g.report);
+    let missing = |i: usize| -> String {
+        let rep = report_of(i);
+        format!(
+            "{} misses {}",
+            name_of(i),
+            rep.map_or_else(String::new, |rep| ids(&rep.unreachable))
+        )
+    };
+    match &r.schedule {
+        Schedule::Fixed(g) => {
+            if let Some(rep) = report_of(*g).filter(|rep| !rep.spanning_tree) {
+                warn(
+                    "no-spanning-tree",
+                    Severity::Warning,
+                    format!(
+                        "graph {} has no spanning tree rooted at the leader: {} never hear \
+                         from it, directly or through others, so tracking is impossible",
+                        name_of(*g),
+                        vehicles_phrase(&rep.unreachable)
+                    ),
+                );
+            }
+        }
+        Schedule::RoundRule { .. } | Schedule::Periodic { .. } => {
+            let period = r.schedule.period().unwrap_or(f64::NAN);
+            let lacking: Vec<usize> = used_ids
+                .iter()
+                .copied()
+                .filter(|&i| report_of(i).is_some_and(|rep| !rep.spanning_tree))
+                .collect();
+            let union_ok = match &union {
+                Some(u) => u.spanning_tree,
+                None => lacking.is_empty(),
+            };
+            if !union_ok {
+                let unreachable = union
+                    .as_ref()
+                    .map_or_else(Vec::new, |u| u.unreachable.clone());
+                warn(
+                    "no-spanning-tree",
+                    Severity::Warning,
+                    format!(
+                        "no graph of the schedule has a spanning tree rooted at the leader, \
+                         and even their union over each {period} s period has none: {} \
+                         never hear from it, so tracking is impossible",
+                        vehicles_phrase(&unreachable)
+                    ),
+                );
+            } else if !lacking.is_empty() {
+                let which: Vec<String> = lacking.iter().map(|&i| missing(i)).collect();
+                let lead = if lacking.len() == used_ids.len() {
+                    "no single graph has a spanning tree rooted at the leader"
+                } else {
+                    "not every graph has a spanning tree rooted at the leader"
+                };
+                warn(
+                    "union-spanning-tree-only",
+                    Severity::Note,
+                    format!(
+                        "{lead} ({}), but their union over each {period} s period does: \
+                         Thm 5.4 still applies (jointly connected switching graphs)",
+                        which.join("; ")
+                    ),
+                );
+            }
+            if let Schedule::Periodic { period, sequence } = &r.schedule {
+                let slot = period / sequence.len().max(1) as f64;
+                if slot < r.dt {
+                    warn(
+                        "switch-faster-than-dt",
+                        Severity::Warning,
+                        format!(
+                            "each graph is in force for {slot} s, less than one step \
+                             (dt = {} s): the run samples the schedule and skips graphs",
+                            r.dt
+                        ),
+                    );
+                }
+            }
+        }
+        Schedule::Intervals {
+            intervals,
+            otherwise,
+        } => {
+            // After the last interval ends, `otherwise` holds for the rest of the run:
+            // that graph decides convergence.
+            let end = intervals.iter().map(|i| i.to).fold(0.0, f64::max);
+            let last = if end < r.duration {
+                *otherwise
+            } else {
+                r.schedule.graph_at(r.duration)
+            };
+            match report_of(last) {
+                Some(rep) if !rep.spanning_tree => warn(
+                    "final-graph-no-spanning-tree",
+                    Severity::Warning,
+                    format!(
+                        "graph {} is in force at the end of the run and has no spanning tree \
+                         rooted at the leader: {} cannot track",
+                        name_of(last),
+                        vehicles_phrase(&rep.unreachable)
+                    ),
+                ),
+                _ => {
+                    let lacking: Vec<String> = used_ids
+                        .iter()
+                        .filter(|&&i| report_of(i).is_some_and(|rep| !rep.spanning_tree))
+                        .map(|&i| missing(i))
+                        .collect();
+                    if !lacking.is_empty() {
+                        warn(
+                            "union-spanning-tree-only",
+                            Severity::Note,
+                            format!(
+                                "some graphs have no spanning tree rooted at the leader ({}); \
+                                 while they are in force the cut-off vehicles drift, and \
+                                 tracking resumes under graph {}",
+                                lacking.join("; "),
+                                name_of(last)
+                            ),
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    // The single-vehicle law (Thm 4.4) uses the leader's full reference directly.
+    if matches!(r.law, LawSpec::SingleVehicle { .. }) {
+        for &i in &used_ids {
+            let Some((name, g)) = r.graphs.get(i) else {
+                continue;
+            };
+            let cut: Vec<usize> = (1..=g.followers())
+                .filter(|&j| g.leader_weight(j) <= 0.0)
+                .collect();
+            if !cut.is_empty() {
+                warn(
+                    "no-leader-link",
+                    Severity::Warning,
+                    format!(
+                        "the single-vehicle law (Thm 4.4) needs the leader's reference, but \
+                         in graph {name} {} receive nothing from the leader (add \"j<-0\")",
+                        vehicles_phrase(&cut)
+                    ),
+                );
+            }
+        }
+    }
+
+    // Leader turning (chained-form laws).
+    let chained = matches!(
+        r.law,
+        LawSpec::SingleVehicle { .. } | LawSpec::Cascade { .. } | LawSpec::Novel { .. }
+    );
+    if chained && !r.trajectory.is_scalar() && !r.trajectory.persistently_turning(r.duration) {
+        let what = if matches!(r.trajectory, Trajectory::Line { .. }) {
+            "the leader drives a straight line (w0 = 0)"
+        } else {
+            "the leader does not turn over the run (w0 ~ 0)"
+        };
+        warn(
+            "leader-not-turning",
+            Severity::Warning,
+            format!(
+                "{what}: with u10 = w0 = 0 the chained-form coordinate q3 is not steerable, \
+                 so the {} law cannot remove the lateral error (Ch. 4 needs a persistently \
+                 turning leader)",
+                r.law.name()
+            ),
+        );
+    }
+
+    // Sign gains against the leader's rates.
+    let gains = gain_reports(r);
+    for g in gains.iter().filter(|g| !g.ok) {
+        let relation = if g.value < g.demand {
+            "below"
+        } else {
+            "only equal to"
+        };
+        warn(
+            "gain-below-rate",
+            Severity::Warning,
+            format!(
+                "{} = {} is {relation} sup {} = {} over the run (reached at t = {} s): the \
+                 sliding-mode estimator cannot follow the leader, expect a persistent error",
+                g.key,
+                g.value,
+                g.why,
+                round_sig(g.demand),
+                round_sig(g.at)
+            ),
+        );
+    }
+
+    let schedule = ScheduleReport {
+        description: describe_schedule(&r.schedule, &name_of),
+        period: r.schedule.period(),
+        used,
+        union,
+    };
+    Analysis {
+        name: r.name.clone(),
+        overview: overview(r),
+        graphs,
+        schedule,
+        gains,
+        warnings,
+    }
+}
+
+/// Rounds to 6 significant digits for messages (the sampled sup carries noise like
+/// `1.0000000000000002`); below 1e-12 it is rounding noise of a constant, shown as 0.
+fn round_sig(x: f64) -> f64 {
+    if x.abs() < 1e-12 || !x.is_finite() {
+        return if x.is_finite() { 0.0 } else { x };
+    }
+    let digits = 6 - x.abs().log10().ceil() as i32;
+    let scale = 10f64.powi(digits);
+    (x * scale).round() / scale
+}
+
+fn gain_reports(r: &Resolved) -> Vec<GainReport> {
+    let stride = r.ticks.div_ceil(MAX_RATE_SAMPLES).max(1);
+    let mut out: Vec<GainReport> = Vec::new();
+    let mut k = 0;
+    loop {
+        let t = k as f64 * r.dt;
+        let sample = r.trajectory.sample(t);
+        for d in rate_demands(&r.law, &sample) {
+            let key = format!("law.{}", d.gain);
+            match out.iter_mut().find(|g| g.key == key) {
+                Some(g) => {
+                    if d.demand > g.demand {
+                        g.demand = d.demand;
+                        g.at = t;
+                    }
+                }
+                None => out.push(GainReport {
+                    key,
+                    value: d.value,
+                    demand: if d.demand.is_nan() { 0.0 } else { d.demand },
+                    at: t,
+                    why: d.why,
+                    ok: true,
+                }),
+            }
+        }
+        if k >= r.ticks {
+            break;
+        }
+        k = (k + stride).min(r.ticks);
+    }
+    for g in &mut out {
+        // Rates below 1e-12 are rounding noise of a constant leader value: nothing to
+        // beat, even for a zero gain.
+        g.ok = g.demand <= 1e-12 || g.value > g.demand;
+    }
+    out
+}
+
+fn describe_schedule(s: &Schedule, name_of: &dyn Fn(usize) -> String) -> String {
+    match s {
+        Schedule::Fixed(g) => format!("fixed: {}", name_of(*g)),
+        Schedule::RoundRule {
+            negative,
+            otherwise,
+        } => format!(
+            "round-rule: {} when t - round(t) < 0, else {} (a switch every 0.5 s)",
+            name_of(*negative),
+            name_of(*otherwise)
+        ),
+        Schedule::Periodic { period, sequence } => {
+            let names: Vec<String> = sequence.iter().map(|&g| name_of(g)).collect();
+            format!(
+                "periodic: {} every {period} s, each for {} s",
+                names.join(", "),
+                period / sequence.len().max(1) as f64
+            )
+        }
+        Schedule::Intervals {
+            intervals,
+            otherwise,
+        } => {
+            let parts: Vec<String> = intervals
+                .iter()
+                .map(|i| format!("{} on [{}, {})", name_of(i.graph), i.from, i.to))
+                .collect();
+            format!(
+                "intervals: {}; otherwise {}",
+                parts.join(", "),
+                name_of(*otherwise)
+            )
+        }
+    }
+}
+
+fn describe_leader(t: &Trajectory) -> String {
+    match t {
+        Trajectory::Circle {
+            center,
+            radius,
+            omega,
+        } => format!(
+            "circle: center ({}, {}), radius {radius} m, omega {omega} rad/s",
+            center[0], center[1]
+        ),
+        Trajectory::Line {
+            start,
+            heading,
+            speed,
+        } => format!(
+            "line: from ({}, {}), heading {heading} rad, speed {speed} m/s",
+            start[0], start[1]
+        ),
+        Trajectory::FigureEight {
+            center,
+            a,
+            b,
+            omega,
+        } => format!(
+            "figure-eight: center ({}, {}), a = {a} m, b = {b} m, omega {omega} rad/s",
+            center[0], center[1]
+        ),
+        Trajectory::Sinusoid {
+            start,
+            speed,
+            amplitude,
+            omega,
+        } => format!(
+            "sinusoid: from ({}, {}), speed {speed} m/s, amplitude {amplitude} m, \
+             omega {omega} rad/s",
+            start[0], start[1]
+        ),
+        Trajectory::Harmonic {
+            a_sin,
+            a_cos,
+            omega,
+        } => format!("harmonic: s0 = {a_sin} sin({omega} t) + {a_cos} cos({omega} t)"),
+    }
+}
+
+fn describe_law(law: &LawSpec) -> String {
+    let gains = match law {
+        LawSpec::FirstOrder { p } => format!("p = {p}"),
+        LawSpec::DoubleIntegrator { k1, p } => format!("k1 = {k1}, p = {p}"),
+        LawSpec::SingleVehicle { k1, k2, k3 } => format!("k1 = {k1}, k2 = {k2}, k3 = {k3}"),
+        LawSpec::Cascade { k2, k3, p1, p2, .. } => {
+            format!("k2 = {k2}, k3 = {k3}, p1 = {p1}, p2 = {p2}")
+        }
+        LawSpec::Novel {
+            alpha1,
+            ku,
+            rho1,
+            rho2,
+            ..
+        } => format!("alpha1 = {alpha1}, ku = {ku}, rho1 = {rho1}, rho2 = {rho2}"),
+    };
+    let mut out = format!("{} ({gains})", law.name());
+    if let Some(t) = law.torque() {
+        let kind = match t.law {
+            TorqueLaw::Exact => "exact".to_owned(),
+            TorqueLaw::Robust {
+                beta,
+                boundary_layer,
+            } => format!(
+                "robust, beta = ({}, {}), boundary layer {boundary_layer}",
+                beta[0], beta[1]
+            ),
+            TorqueLaw::Adaptive { gamma, projection } => format!(
+                "adaptive, gamma = ({}, {}), projection [{}, {}]",
+                gamma[0], gamma[1], projection[0], projection[1]
+            ),
+        };
+        let eta = match t.eta_derivative {
+            cohort_agents::EtaDerivative::Analytic => "analytic eta'".to_owned(),
+            cohort_agents::EtaDerivative::Filter { wf } => format!("command filter wf = {wf}"),
+        };
+        out.push_str(&format!(
+            " + torque {kind}, k = {}, nominal m = {}, I = {}, {eta}",
+            t.k, t.nominal.m, t.nominal.inertia
+        ));
+    }
+    out
+}
+
+fn overview(r: &Resolved) -> Vec<(String, String)> {
+    let mut lines = vec![(
+        "scenario".to_owned(),
+        if r.description.is_empty() {
+            r.name.clone()
+        } else {
+            format!("{}: {}", r.name, r.description)
+        },
+    )];
+    if let Some(t) = &r.thesis {
+        lines.push(("thesis".to_owned(), t.clone()));
+    }
+    let model = r.model.name().replace('_', "-");
+    let mut agents = format!(
+        "{} {model}{}",
+        r.vehicles,
+        if r.vehicles == 1 { "" } else { "s" }
+    );
+    if let cohort_plant::Model::DynamicUnicycle(p) = &r.model {
+        agents.push_str(&format!(
+            " (m = {}, I = {}, r1 = {}, r2 = {}, b = {})",
+            p.m, p.inertia, p.r1, p.r2, p.b
+        ));
+    }
+    if let Some(l) = r.torque_limit {
+        agents.push_str(&format!(", |tau| <= {l}"));
+    }
+    lines.push(("agents".to_owned(), agents));
+    lines.push(("law".to_owned(), describe_law(&r.law)));
+    lines.push((
+        "timing".to_owned(),
+        format!(
+            "dt = {} s, duration = {} s ({} ticks), record every {}",
+            r.dt,
+            r.duration,
+            r.ticks,
+            if r.record_every == 1 {
+                "tick".to_owned()
+            } else {
+                format!("{} ticks", r.record_every)
+            }
+        ),
+    ));
+    lines.push(("leader".to_owned(), describe_leader(&r.trajectory)));
+    let mut check = format!("position error {} {} m", comparison(r.expect), r.tolerance);
+    if let Some(h) = r.heading_tolerance {
+        check.push_str(&format!(", heading error {} {h} rad", comparison(r.expect)));
+    }
+    match r.settle_time {
+        Some(t) if t >= r.duration => check.push_str(&format!(" at t = {t} s")),
+        Some(t) => check.push_str(&format!(" from t = {t} s on")),
+        None => check.push_str(" (reported, not required)"),
+    }
+    if r.expect == Expect::NoConvergence {
+        check.push_str(" (negative control)");
+    }
+    lines.push(("check".to_owned(), check));
+    lines
+}
+
+fn comparison(e: Expect) -> &'static str {
+    match e {
+        Expect::Converge => "<",
+        Expect::NoConvergence => ">",
+    }
+}
+
+const LABEL: usize = 10;
+
+fn eig_text(rep: &GraphReport) -> String {
+    let eig: Vec<String> = rep
+        .eigenvalues
+        .iter()
+        .map(|z| {
+            // Defective eigenvalues come out with imaginary noise; print what is real
+            // to the shown precision as real.
+            if z.im.abs() < 5e-5 {
+                format!("{:.4}", z.re)
+            } else {
+                format!("{:.4}{:+.4}i", z.re, z.im)
+            }
+        })
+        .collect();
+    eig.join(", ")
+}
+
+fn tree_text(rep: &GraphReport) -> String {
+    if rep.spanning_tree {
+        "yes, rooted at the leader".to_owned()
+    } else {
+        format!("no: unreachable from the leader: {}", ids(&rep.unreachable))
+    }
+}
+
+fn write_graph(f: &mut fmt::Formatter<'_>, label: &str, rep: &GraphReport) -> fmt::Result {
+    let edges: Vec<String> = rep.edges.iter().map(ToString::to_string).collect();
+    let rows = [
+        ("edges", edges.join(", ")),
+        ("eig(H)", eig_text(rep)),
+        ("min Re", format!("{:.4}", rep.min_real_eig)),
+        ("tree", tree_text(rep)),
+    ];
+    for (i, (k, v)) in rows.iter().enumerate() {
+        let first = if i == 0 { label } else { "" };
+        writeln!(f, "{first:<LABEL$} {k:<8} {v}")?;
+    }
+    Ok(())
+}
+
+impl fmt::Display for Analysis {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (k, v) in &self.overview {
+            writeln!(f, "{k:<LABEL$} {v}")?;
+        }
+        writeln!(f)?;
+        for g in &self.graphs {
+            write_graph(f, &format!("graph {}", g.name), &g.report)?;
+        }
+        writeln!(f, "{:<LABEL$} {}", "schedule", self.schedule.description)?;
+        if let Some(u) = &self.schedule.union {
+            let label = format!("union of {}", self.schedule.used.join(", "));
+            writeln!(f)?;
+            writeln!(f, "{label}")?;
+            write_graph(f, "", u)?;
+        }
+        if !self.gains.is_empty() {
+            writeln!(f)?;
+            let width = self
+                .gains
+                .iter()
+                .map(|g| format!("{} = {}", g.key, g.value).len())
+                .max()
+                .unwrap_or(0);
+            for (i, g) in self.gains.iter().enumerate() {
+                let label = if i == 0 { "gains" } else { "" };
+                let gain = format!("{} = {}", g.key, g.value);
+                let verdict = if g.ok { "ok" } else { "TOO SMALL" };
+                writeln!(
+                    f,
+                    "{label:<LABEL$} {gain:<width$}  vs sup {} = {}  {verdict}",
+                    g.why,
+                    round_sig(g.demand)
+                )?;
+            }
+        }
+        writeln!(f)?;
+        if self.warnings.is_empty() {
+            writeln!(f, "no warnings")?;
+        }
+        for w in &self.warnings {
+            let sev = match w.severity {
+                Severity::Note => "note",
+                Severity::Warning => "warning",
+            };
+            writeln!(f, "{sev:<8} [{}] {}", w.code, w.message)?;
+        }
+        Ok(())
+    }
+}

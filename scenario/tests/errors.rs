@@ -1,0 +1,635 @@
+//! Broken scenarios: each error names the key and, where the file has the text,
+//! `line:column`; the validator's warnings explain themselves.
+
+use cohort_scenario::{ErrorKind, ScenarioError, builtin, load, parse, validate};
+
+/// A built-in's text with `from` replaced by `to` (which must occur).
+fn edited(name: &str, from: &str, to: &str) -> String {
+    let text = builtin(name).expect("builtin").toml;
+    assert!(text.contains(from), "{name} has no {from:?}");
+    text.replacen(from, to, 1)
+}
+
+/// `(line, column)` of the first occurrence of `needle`.
+fn position(text: &str, needle: &str) -> (usize, usize) {
+    let at = text.find(needle).expect("needle");
+    let line = text[..at].matches('\n').count() + 1;
+    let col = at - text[..at].rfind('\n').map_or(0, |i| i + 1) + 1;
+    (line, col)
+}
+
+/// Parses and resolves, expecting an error.
+fn error(text: &str) -> ScenarioError {
+    match parse(text, "my.toml") {
+        Err(e) => e,
+        Ok(l) => match l.resolve() {
+            Err(e) => e,
+            Ok(_) => panic!("expected an error"),
+        },
+    }
+}
+
+fn check(e: &ScenarioError, kind: ErrorKind, key: &str, at: Option<(usize, usize)>, says: &str) {
+    assert_eq!(e.kind(), kind, "{e}");
+    assert_eq!(e.key(), Some(key), "{e}");
+    assert_eq!(e.origin(), Some("my.toml"), "{e}");
+    if let Some(at) = at {
+        assert_eq!(e.location(), Some(at), "{e}");
+        let prefix = format!("my.toml:{}:{}: {key}: ", at.0, at.1);
+        assert!(
+            e.to_string().starts_with(&prefix),
+            "{e}\nexpected prefix {prefix}"
+        );
+    }
+    assert!(
+        e.message().contains(says),
+        "{e}\nexpected to contain {says:?}"
+    );
+}
+
+#[test]
+fn misspelt_key() {
+    let text = edited("sim2-novel", "alpha1 = 2.0", "alpah1 = 2.0");
+    let e = error(&text);
+    check(
+        &e,
+        ErrorKind::Schema,
+        "law.alpah1",
+        Some(position(&text, "alpah1")),
+        "unknown field `alpah1`",
+    );
+    assert!(
+        e.message()
+            .contains("for law kind `novel`, expected one of `kind`, `alpha1`, `ku`"),
+        "{e}"
+    );
+    assert!(e.message().contains("did you mean `alpha1`?"), "{e}");
+    assert_eq!(e.location().map(|l| l.1), Some(1));
+
+    let text = edited("sim2-novel", "[timing]\ndt", "[timing]\nd_t");
+    check(
+        &error(&text),
+        ErrorKind::Schema,
+        "timing.d_t",
+        Some(position(&text, "d_t")),
+        "unknown field `d_t`",
+    );
+
+    let text = edited("sim2-novel", "radius = 0.5", "radus = 0.5");
+    let e = error(&text);
+    check(
+        &e,
+        ErrorKind::Schema,
+        "agents.formation.polygon.radus",
+        Some(position(&text, "radus")),
+        "did you mean `radius`?",
+    );
+}
+
+#[test]
+fn wrong_type() {
+    let text = edited("sim2-novel", "count = 5", "count = \"five\"");
+    check(
+        &error(&text),
+        ErrorKind::Schema,
+        "agents.count",
+        Some(position(&text, "\"five\"")),
+        "invalid type",
+    );
+
+    let text = edited("sim2-novel", "[0.5, 1.0, -0.5]", "[0.5, \"y\", -0.5]");
+    check(
+        &error(&text),
+        ErrorKind::Schema,
+        "agents.initial[2][1]",
+        Some(position(&text, "\"y\"")),
+        "invalid type",
+    );
+
+    let text = edited("sim2-novel", "edges = [\"1<-0\"", "edges = [10");
+    check(
+        &error(&text),
+        ErrorKind::Schema,
+        "graph.edges[0]",
+        Some(position(&text, "10,")),
+        "invalid type",
+    );
+}
+
+#[test]
+fn unknown_kinds() {
+    let text = edited("sim2-novel", "kind = \"novel\"", "kind = \"novl\"");
+    let e = error(&text);
+    check(
+        &e,
+        ErrorKind::Schema,
+        "law.kind",
+        Some(position(&text, "\"novl\"")),
+        "unknown variant `novl`",
+    );
+    assert!(e.message().contains("did you mean `novel`?"), "{e}");
+
+    let text = edited("sim2-novel", "model = \"unicycle\"", "model = \"bicycle\"");
+    check(
+        &error(&text),
+        ErrorKind::Schema,
+        "agents.model",
+        Some(position(&text, "\"bicycle\"")),
+        "unknown variant",
+    );
+
+    let text = edited("sim2-novel", "kind = \"circle\"", "kind = \"spiral\"");
+    check(
+        &error(&text),
+        ErrorKind::Schema,
+        "leader.kind",
+        Some(position(&text, "\"spiral\"")),
+        "unknown variant",
+    );
+}
+
+#[test]
+fn missing_key() {
+    let text = edited("sim2-novel", "duration = 20.0 ", "");
+    check(
+        &error(&text),
+        ErrorKind::Schema,
+        "timing.duration",
+        Some(position(&text, "[timing]")),
+        "missing field `duration`",
+    );
+
+    let text = edited("sim2-novel", "rho2 = 2.0", "");
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "law.rho2",
+        Some(position(&text, "\"novel\"")),
+        "needs `rho2`",
+    );
+}
+
+#[test]
+fn syntax_error() {
+    let text = edited("sim2-novel", "dt = 0.001", "dt = 0.0.1");
+    let e = error(&text);
+    assert_eq!(e.kind(), ErrorKind::Syntax, "{e}");
+    assert_eq!(
+        e.location().map(|l| l.0),
+        Some(position(&text, "dt = 0.0.1").0),
+        "{e}"
+    );
+    assert_eq!(e.key(), Some("timing.dt"), "{e}");
+}
+
+#[test]
+fn vehicle_count_mismatch() {
+    let text = edited("sim2-novel", "count = 5", "count = 4");
+    let (line, col) = position(&text, "initial = [");
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "agents.initial",
+        Some((line, col + 10)),
+        "5 start states for agents.count = 4",
+    );
+
+    let text = edited(
+        "sim2-novel",
+        "formation = { polygon = { radius = 0.5, phase = 1.5707963267948966 } }",
+        "formation = { offsets = [[0.0, 0.5], [0.5, 0.0], [0.0, -0.5]] }",
+    );
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "agents.formation.offsets",
+        Some(position(&text, "[[0.0, 0.5]")),
+        "3 offsets for agents.count = 5",
+    );
+
+    let text = edited(
+        "sim3-exact",
+        "[-1.5, -1.0, 0.5],",
+        "[-1.5, -1.0, 0.5, 0.0, 0.0, 7.0],",
+    );
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "agents.initial[1]",
+        Some(position(&text, "[-1.5")),
+        "6 values, but a dynamic-unicycle state has 5",
+    );
+}
+
+#[test]
+fn unknown_graph_in_schedule() {
+    let text = edited("sim3-switching", "negative = \"G1\"", "negative = \"G3\"");
+    let e = error(&text);
+    check(
+        &e,
+        ErrorKind::Invalid,
+        "schedule.negative",
+        Some(position(&text, "\"G3\"")),
+        "unknown graph `G3`",
+    );
+    assert!(e.message().contains("G1, G2"), "{e}");
+
+    let text = edited("sim3-switching-g1-only", "graph = \"G1\"", "graph = \"g1\"");
+    assert!(error(&text).message().contains("did you mean `G1`?"));
+}
+
+#[test]
+fn edge_to_a_vehicle_that_does_not_exist() {
+    let text = edited("sim2-novel", "\"5<-4\"", "\"6<-4\"");
+    let e = error(&text);
+    check(
+        &e,
+        ErrorKind::Invalid,
+        "graph.edges[4]",
+        Some(position(&text, "\"6<-4\"")),
+        "names vehicle 6 as receiver, but there are only 5",
+    );
+
+    let text = edited("sim3-switching", "\"4<-3\"]", "\"4<-9\"]");
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "graphs.G1.edges[2]",
+        Some(position(&text, "\"4<-9\"")),
+        "vehicle 9 as sender",
+    );
+
+    let text = edited("sim2-novel", "\"5<-4\"", "\"5-4\"");
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "graph.edges[4]",
+        Some(position(&text, "\"5-4\"")),
+        "receiver <- sender",
+    );
+
+    let text = edited("sim2-novel", "\"5<-4\"", "\"2<-1\"");
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "graph.edges[4]",
+        None,
+        "repeats edges[1]",
+    );
+}
+
+#[test]
+fn law_unfit_for_the_model() {
+    // Novel law on single integrators.
+    let text = edited(
+        "ex3.1-first-order",
+        "kind = \"first-order\"  # (3.8): u_j = -e_j(s) - p sign(e_j(s))\np = 1.5",
+        "kind = \"novel\"\nalpha1 = 1.0\nku = 1.0\nrho1 = 1.0\nrho2 = 1.0",
+    );
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "law.kind",
+        Some(position(&text, "\"novel\"")),
+        "single-integrator agents need the first-order law",
+    );
+
+    // Torque section on a kinematic vehicle.
+    let sim1 = builtin("sim1-cascade").unwrap().toml;
+    let text = format!("{sim1}\n[law.torque]\nkind = \"exact\"\nk = 20.0\n");
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "law.torque",
+        Some(position(&text, "\"exact\"")),
+        "kinematic unicycles take (v, w) directly",
+    );
+
+    // Dynamic vehicle without a torque section.
+    let text = edited(
+        "sim3-exact",
+        "[law.torque]\nkind = \"exact\"",
+        "[law_torque_removed]\nkind = \"exact\"",
+    );
+    let e = error(&text);
+    // The renamed table is an unknown top-level key, which is caught first.
+    assert_eq!(e.kind(), ErrorKind::Schema, "{e}");
+    let start = text.find("[law_torque_removed]").unwrap();
+    let end = text.find("[graph]").unwrap();
+    let text = format!("{}{}", &text[..start], &text[end..]);
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "law.torque",
+        Some(position(&text, "\"cascade\"")),
+        "add a [law.torque] section",
+    );
+
+    // A parameter of another law.
+    let text = edited("sim2-novel", "\n[graph]", "p = 1.0\n\n[graph]");
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "law.p",
+        Some(position(&text, "1.0\n\n[graph]")),
+        "not a parameter of law kind `novel`",
+    );
+
+    // Analytic eta' for the novel law.
+    let text = edited(
+        "sim3-adaptive",
+        "eta_derivative = \"filter\"",
+        "eta_derivative = \"analytic\"",
+    );
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "law.torque.eta_derivative",
+        Some(position(&text, "\"analytic\"")),
+        "no analytic",
+    );
+
+    // Planar leader for scalar agents.
+    let text = edited(
+        "ex3.1-first-order",
+        "kind = \"harmonic\"  ",
+        "kind = \"circle\"\nradius = 2.0 #",
+    );
+    let text = text.replacen("a_sin = 1.0\na_cos = 0.0\n", "", 1);
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "leader.kind",
+        Some(position(&text, "\"circle\"")),
+        "scalar leader `harmonic`",
+    );
+}
+
+#[test]
+fn bad_timing_and_counts() {
+    let text = edited("sim2-novel", "dt = 0.001", "dt = 0.0");
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "timing.dt",
+        Some(position(&text, "0.0 ")),
+        "must be > 0",
+    );
+
+    let text = edited("sim2-novel", "dt = 0.001", "dt = nan");
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "timing.dt",
+        Some(position(&text, "nan")),
+        "not a finite number",
+    );
+
+    let text = edited("sim2-novel", "duration = 20.0", "duration = -1.0");
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "timing.duration",
+        Some(position(&text, "-1.0")),
+        "must be > 0",
+    );
+
+    let text = edited("sim2-novel", "duration = 20.0", "duration = 20.0005");
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "timing.duration",
+        Some(position(&text, "20.0005")),
+        "not a whole number of steps",
+    );
+
+    let text = edited("sim2-novel", "record_every = 1", "record_every = 0");
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "timing.record_every",
+        Some(position(&text, "0      #")),
+        "at least 1",
+    );
+
+    let mut initial = String::from("initial = [\n");
+    for k in 0..65 {
+        initial.push_str(&format!("    [{k}.0, 0.0, 0.0],\n"));
+    }
+    let text = builtin("sim2-novel").unwrap().toml;
+    let start = text.find("initial = [").unwrap();
+    let end = text[start..].find("]\nformation").unwrap() + start;
+    let text = format!("{}{}{}", &text[..start], initial, &text[end..]).replacen(
+        "count = 5",
+        "count = 65",
+        1,
+    );
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "agents.count",
+        Some(position(&text, "65")),
+        "more than the 64 supported",
+    );
+
+    let text = edited("sim3-exact", "b = 0.25 ", "b = 0.0 ");
+    let (line, col) = position(&text, "b = 0.0 ");
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "plant.b",
+        Some((line, col + 4)),
+        "must be > 0",
+    );
+}
+
+#[test]
+fn not_found_and_faults() {
+    let e = load("sim2-novle").unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::NotFound);
+    assert!(e.to_string().contains("did you mean `sim2-novel`?"), "{e}");
+
+    // An empty [faults] table is accepted (reserved); a fault in it is not.
+    let text = format!("{}\n[faults]\n", builtin("sim2-novel").unwrap().toml);
+    parse(&text, "my.toml")
+        .expect("empty faults")
+        .resolve()
+        .expect("resolves");
+    let text = format!(
+        "{}\n[faults]\nlink = \"2<-1\"\n",
+        builtin("sim2-novel").unwrap().toml
+    );
+    check(
+        &error(&text),
+        ErrorKind::Schema,
+        "faults.link",
+        Some(position(&text, "link")),
+        "reserved for a later version",
+    );
+}
+
+#[test]
+fn rho1_below_the_leader_rate_warns() {
+    let text = edited("sim2-novel", "rho1 = 2.0", "rho1 = 0.6");
+    let r = parse(&text, "my.toml").unwrap().resolve().unwrap();
+    let a = validate(&r);
+    let w = a
+        .warnings
+        .iter()
+        .find(|w| w.code == "gain-below-rate")
+        .unwrap_or_else(|| panic!("{a}"));
+    assert!(
+        w.message
+            .starts_with("law.rho1 = 0.6 is below sup |dzeta10/dt|"),
+        "{}",
+        w.message
+    );
+    assert!(w.message.contains("= 1 over the run"), "{}", w.message);
+    assert!(
+        w.message.contains("cannot follow the leader"),
+        "{}",
+        w.message
+    );
+    assert_eq!(a.warnings.len(), 1, "{a}");
+    assert!(a.to_string().contains("TOO SMALL"), "{a}");
+}
+
+#[test]
+fn line_leader_with_the_novel_law_warns() {
+    let text = edited("sim2-novel", "kind = \"circle\"", "kind = \"line\"").replacen(
+        "center = [0.0, 0.0]\nradius = 2.0\nomega = 0.5",
+        "start = [0.0, -2.0]\nheading = 0.0\nspeed = 1.0",
+        1,
+    );
+    let r = parse(&text, "my.toml").unwrap().resolve().unwrap();
+    let a = validate(&r);
+    assert!(a.has("leader-not-turning"), "{a}");
+    let w = a
+        .warnings
+        .iter()
+        .find(|w| w.code == "leader-not-turning")
+        .unwrap();
+    assert!(w.message.contains("q3 is not steerable"), "{}", w.message);
+    assert!(w.message.contains("straight line"), "{}", w.message);
+}
+
+#[test]
+fn union_without_spanning_tree_says_tracking_is_impossible() {
+    let text = edited(
+        "sim3-switching",
+        "edges = [\"1<-0\", \"3<-2\", \"4<-1\"]",
+        "edges = [\"1<-0\", \"2<-1\"]",
+    );
+    let r = parse(&text, "my.toml").unwrap().resolve().unwrap();
+    let a = validate(&r);
+    let w = a
+        .warnings
+        .iter()
+        .find(|w| w.code == "no-spanning-tree")
+        .unwrap_or_else(|| panic!("{a}"));
+    assert!(w.message.contains("even their union"), "{}", w.message);
+    assert!(w.message.contains("vehicles 3, 4"), "{}", w.message);
+    assert!(
+        w.message.contains("tracking is impossible"),
+        "{}",
+        w.message
+    );
+    assert!(!a.has("union-spanning-tree-only"));
+}
+
+#[test]
+fn periodic_and_interval_schedules_resolve() {
+    let text = edited(
+        "sim3-switching",
+        "kind = \"round-rule\"   # fixed | round-rule | periodic | intervals\nnegative = \"G1\"       # when t - round(t) < 0\notherwise = \"G2\"",
+        "kind = \"periodic\"\nperiod = 1.0\nsequence = [\"G2\", \"G1\"]",
+    );
+    let r = parse(&text, "my.toml").unwrap().resolve().unwrap();
+    assert_eq!(
+        r.schedule,
+        cohort_topology::Schedule::Periodic {
+            period: 1.0,
+            sequence: vec![1, 0]
+        }
+    );
+    assert!(validate(&r).has("union-spanning-tree-only"));
+
+    let text = edited(
+        "sim3-switching",
+        "kind = \"round-rule\"   # fixed | round-rule | periodic | intervals\nnegative = \"G1\"       # when t - round(t) < 0\notherwise = \"G2\"",
+        "kind = \"intervals\"\nintervals = [{ from = 0.0, to = 5.0, graph = \"G1\" }, { from = 4.0, to = 6.0, graph = \"G2\" }]\notherwise = \"G2\"",
+    );
+    let e = error(&text);
+    assert_eq!(e.key(), Some("schedule.intervals[1]"), "{e}");
+    assert!(e.message().contains("overlap"), "{e}");
+
+    let text = text.replacen("from = 4.0", "from = 5.0", 1);
+    let r = parse(&text, "my.toml").unwrap().resolve().unwrap();
+    let a = validate(&r);
+    // G2 (no spanning tree) is in force at the end: that decides.
+    assert!(a.has("final-graph-no-spanning-tree"), "{a}");
+    // Round trip of an interval schedule.
+    let l = parse(&text, "my.toml").unwrap();
+    let again = parse(&l.scenario.to_toml().unwrap(), "x")
+        .unwrap()
+        .resolve()
+        .unwrap();
+    assert_eq!(again, r);
+}
+
+#[test]
+fn defaults_are_filled_and_written() {
+    // Minimal dynamic scenario: defaults for dt, record_every, phase, center, nominal
+    // (exact), eta_derivative, and the single named graph's schedule.
+    let text = r#"
+name = "tiny"
+[timing]
+duration = 1
+[check]
+tolerance = 0.1
+[leader]
+kind = "circle"
+radius = 2
+omega = 0.5
+[agents]
+model = "dynamic-unicycle"
+count = 2
+initial = [[1, -3], [0, 0, 0.5]]
+formation = { polygon = { radius = 0.5 } }
+[plant]
+m = 1
+inertia = 1
+r1 = 0.1
+r2 = 0.1
+b = 0.25
+[law]
+kind = "cascade"
+k2 = 3
+k3 = 9
+p1 = 1
+p2 = 1
+[law.torque]
+kind = "exact"
+k = 20
+[graphs.only]
+edges = ["1<-0", "2<-1"]
+"#;
+    let l = parse(text, "tiny.toml").unwrap();
+    let r = l.resolve().unwrap();
+    assert_eq!((r.dt, r.ticks, r.record_every, r.seed), (0.001, 1000, 1, 0));
+    assert_eq!(r.initial[0], [1.0, -3.0, 0.0, 0.0, 0.0]);
+    assert_eq!(r.schedule, cohort_topology::Schedule::Fixed(0));
+    let out = l.scenario.to_toml().unwrap();
+    for needle in [
+        "dt = 0.001",
+        "phase = 1.5707963267948966",
+        "center = [0.0, 0.0]",
+        "eta_derivative = \"analytic\"",
+        "kind = \"fixed\"",
+        "graph = \"only\"",
+        "[law.torque.nominal]",
+    ] {
+        assert!(out.contains(needle), "{needle} missing in\n{out}");
+    }
+    assert_eq!(parse(&out, "x").unwrap().resolve().unwrap(), r);
+}
