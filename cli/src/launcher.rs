@@ -127,7 +127,12 @@ impl Proc {
     }
 
     fn describe(&self, status: ExitStatus) -> String {
-        format!("{} (pid {}) {}", self.role, self.pid(), describe_status(status))
+        format!(
+            "{} (pid {}) {}",
+            self.role,
+            self.pid(),
+            describe_status(status)
+        )
     }
 }
 
@@ -234,7 +239,9 @@ pub fn launch(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::Re
         .to_string();
     let again = Model::load(&scenario_arg).context("re-loading the resolved scenario")?;
     if format!("{:?}", again.r) != format!("{:?}", m.r) {
-        bail!("the resolved scenario does not load back to the same model; cannot run it as processes");
+        bail!(
+            "the resolved scenario does not load back to the same model; cannot run it as processes"
+        );
     }
 
     // A run id reused after a crash: clear what the dead processes left.
@@ -272,7 +279,12 @@ pub fn launch(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::Re
         vec!["--out".into(), out_arg],
     ));
     plan.push(("plant".into(), process_index::PLANT, "cohort-plant", vec![]));
-    plan.push(("leader".into(), process_index::LEADER, "cohort-leader", vec![]));
+    plan.push((
+        "leader".into(),
+        process_index::LEADER,
+        "cohort-leader",
+        vec![],
+    ));
     plan.push((
         "topology".into(),
         process_index::TOPOLOGY,
@@ -324,9 +336,12 @@ pub fn launch(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::Re
     let deadline = Instant::now() + Duration::from_secs_f64(p.ready_timeout.max(0.1));
     let mut failure: Option<String> = None;
     while up != expected {
-        let _ = ready.timed_wait_all(|id| {
-            up.insert(id.as_value());
-        }, Duration::from_millis(20));
+        let _ = ready.timed_wait_all(
+            |id| {
+                up.insert(id.as_value());
+            },
+            Duration::from_millis(20),
+        );
         if let Some(f) = first_failure(&mut procs) {
             failure = Some(format!("{f} before the run started"));
             break;
@@ -401,7 +416,10 @@ pub fn launch(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::Re
         if let Some((log, text)) = culprit_log
             && !text.is_empty()
         {
-            message.push_str(&format!("\n--- last lines of {} ---\n{text}", log.display()));
+            message.push_str(&format!(
+                "\n--- last lines of {} ---\n{text}",
+                log.display()
+            ));
         }
         message.push_str(&format!(
             "\nthe run folder {} holds every tick recorded up to then; logs in {}",
@@ -490,7 +508,11 @@ fn stop_group(mut group: Vec<&mut Proc>, grace: Duration) {
     }
     for p in group.iter_mut() {
         if p.poll().is_none() {
-            tracing::warn!("{} (pid {}) did not stop in {grace:?}: killing it", p.role, p.pid());
+            tracing::warn!(
+                "{} (pid {}) did not stop in {grace:?}: killing it",
+                p.role,
+                p.pid()
+            );
             p.kill();
         }
     }
@@ -501,7 +523,7 @@ fn stop_group(mut group: Vec<&mut Proc>, grace: Duration) {
 fn finish_ipc(run: Run, run_id: &str) -> Vec<String> {
     drop(run);
     let _ = transport::cleanup_dead_nodes(run_id);
-    transport::shm_files(run_id)
+    transport::remove_domain_counter(run_id).unwrap_or_else(|_| transport::shm_files(run_id))
 }
 
 /// Reads `summary.json` back into a [`Summary`]. (Parsed by hand: `Summary` is
@@ -583,6 +605,8 @@ fn summary_from_json(v: &serde_json::Value) -> anyhow::Result<Summary> {
         settle_time: of("settle_time"),
         max_position_error_after_settle: num("max_position_error_after_settle")?,
         max_heading_error_after_settle: num("max_heading_error_after_settle")?,
+        min_position_error_after_settle: num("min_position_error_after_settle")?,
+        expect: s("expect")?,
         bound_met: b("bound_met")?,
         dropped_samples: u("dropped_samples")?,
         torque_saturations: u("torque_saturations")?,

@@ -4,3 +4,4 @@
 
 pub mod ipc;
 pub mod launcher;
+pub mod report;

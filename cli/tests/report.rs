@@ -91,7 +91,12 @@ fn write_vehicle_run(dir: &Path, spec: &VehicleRun) {
             let y = yr - decay * 1.2;
             let theta = th0 - decay * 0.4 * j as f64;
             let e = ((x - xr).powi(2) + (y - yr).powi(2)).sqrt();
-            let _ = write!(csv, "{tick},{t},{j},{x},{y},{theta},{},{}", 1.0 + decay, 0.5 - decay);
+            let _ = write!(
+                csv,
+                "{tick},{t},{j},{x},{y},{theta},{},{}",
+                1.0 + decay,
+                0.5 - decay
+            );
             if spec.dynamic {
                 let _ = write!(csv, ",{},{}", decay * 3.0, -decay * 2.0);
             }
@@ -170,13 +175,22 @@ fn assert_png(path: &Path) {
         "{} is not a PNG",
         path.display()
     );
-    assert!(bytes.len() > 8_000, "{} is only {} bytes", path.display(), bytes.len());
+    assert!(
+        bytes.len() > 8_000,
+        "{} is only {} bytes",
+        path.display(),
+        bytes.len()
+    );
 }
 
 fn assert_svg(path: &Path) {
     let text = fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     assert!(text.contains("<svg"), "{} has no <svg", path.display());
-    assert!(text.trim_end().ends_with("</svg>"), "{} is not closed", path.display());
+    assert!(
+        text.trim_end().ends_with("</svg>"),
+        "{} is not closed",
+        path.display()
+    );
     assert!(
         text.contains("<polyline") || text.contains("<path"),
         "{} draws no lines",
@@ -185,7 +199,12 @@ fn assert_svg(path: &Path) {
     assert!(text.contains("<text"), "{} has no text", path.display());
     // XML-ish: every element opened is closed (counting self-closing tags).
     let opened = text.matches("<text").count();
-    assert_eq!(opened, text.matches("</text>").count(), "{}", path.display());
+    assert_eq!(
+        opened,
+        text.matches("</text>").count(),
+        "{}",
+        path.display()
+    );
     assert!(text.len() > 2_000);
 }
 
@@ -193,15 +212,25 @@ fn assert_figures(out: &report::ReportOutput, stems: &[&str]) {
     for stem in stems {
         let png = out.dir.join(format!("{stem}.png"));
         let svg = out.dir.join(format!("{stem}.svg"));
-        assert!(out.files.contains(&png), "{stem}.png not reported; skipped: {:?}", out.skipped);
+        assert!(
+            out.files.contains(&png),
+            "{stem}.png not reported; skipped: {:?}",
+            out.skipped
+        );
         assert_png(&png);
         assert_svg(&svg);
     }
     let index = fs::read_to_string(out.index()).expect("index.html");
     for stem in stems {
-        assert!(index.contains(&format!("src=\"{stem}.svg\"")), "index lacks {stem}");
+        assert!(
+            index.contains(&format!("src=\"{stem}.svg\"")),
+            "index lacks {stem}"
+        );
     }
-    assert!(!index.contains("http://") && !index.contains("https://"), "index must be offline");
+    assert!(
+        !index.contains("http://") && !index.contains("https://"),
+        "index must be offline"
+    );
 }
 
 #[test]
@@ -227,8 +256,14 @@ fn unicycle_run_renders_every_figure() {
     let index = fs::read_to_string(out.index()).unwrap();
     assert!(index.contains("convergence_time_s"));
     assert!(index.contains("final.max_position_error"));
-    assert!(index.contains("link 2&lt;-1 dropped"), "events are listed, escaped");
-    assert!(index.contains("Cf. thesis Fig 4.14"), "heading maps to the thesis figure");
+    assert!(
+        index.contains("link 2&lt;-1 dropped"),
+        "events are listed, escaped"
+    );
+    assert!(
+        index.contains("Cf. thesis Fig 4.14"),
+        "heading maps to the thesis figure"
+    );
     done(&dir);
 }
 
@@ -277,7 +312,10 @@ fn extraction_equals_the_csv_columns() {
                 let row = of(j).nth(k).unwrap();
                 sum += row[col(p)] - (row[col(r)] - lead[col(p)]);
             }
-            assert!((mean - sum / 5.0).abs() <= 1e-12 * (1.0 + mean.abs()), "{k}");
+            assert!(
+                (mean - sum / 5.0).abs() <= 1e-12 * (1.0 + mean.abs()),
+                "{k}"
+            );
         }
     }
 
@@ -330,7 +368,13 @@ fn dynamic_adaptive_run_draws_torques_and_estimates() {
             extras: vec![],
         },
     );
-    write_summary(&dir, "synthetic-adaptive", "novel + adaptive torque", "dynamic-unicycle", 40.0);
+    write_summary(
+        &dir,
+        "synthetic-adaptive",
+        "novel + adaptive torque",
+        "dynamic-unicycle",
+        40.0,
+    );
     fs::write(
         dir.join("scenario.toml"),
         "name = \"synthetic-adaptive\"\n[agents]\nmodel = \"dynamic-unicycle\"\ncount = 5\n\
@@ -342,19 +386,37 @@ fn dynamic_adaptive_run_draws_torques_and_estimates() {
     let out = report::render(&dir).expect("render");
     assert_figures(
         &out,
-        &["formation_graph", "plane", "centroid", "heading", "position_error", "torques", "parameters"],
+        &[
+            "formation_graph",
+            "plane",
+            "centroid",
+            "heading",
+            "position_error",
+            "torques",
+            "parameters",
+        ],
     );
     assert!(!dir.join("figures/topology.png").exists());
-    assert!(!dir.join("figures/internal_states.png").exists(), "m_hat, I_hat have their own figure");
+    assert!(
+        !dir.join("figures/internal_states.png").exists(),
+        "m_hat, I_hat have their own figure"
+    );
     assert!(out.skipped.iter().any(|s| s.contains("events.csv")));
 
     let run = Run::load(&dir).unwrap();
     assert_eq!(run.trajectory.model, ModelKind::DynamicUnicycle);
     let figs = report::figures_of(&run);
     let params = figs.iter().find(|f| f.stem == "parameters").unwrap();
-    assert_eq!(params.panels[0].hlines[0].value, 1.0, "true m from scenario.toml");
+    assert_eq!(
+        params.panels[0].hlines[0].value, 1.0,
+        "true m from scenario.toml"
+    );
     let tau = series::per_follower(&run.trajectory, "tau1");
-    let drawn = &figs.iter().find(|f| f.stem == "torques").unwrap().lines_labelled("vehicle 2")[0];
+    let drawn = &figs
+        .iter()
+        .find(|f| f.stem == "torques")
+        .unwrap()
+        .lines_labelled("vehicle 2")[0];
     assert_eq!(drawn.points, tau[1].1);
     done(&dir);
 }
@@ -369,7 +431,11 @@ fn write_scalar_run(dir: &Path, double: bool) {
     };
     for tick in 0..2000u64 {
         let t = tick as f64 * 0.005;
-        let (s0, d0) = if double { (t.cos(), -t.sin()) } else { (t.sin(), t.cos()) };
+        let (s0, d0) = if double {
+            (t.cos(), -t.sin())
+        } else {
+            (t.sin(), t.cos())
+        };
         if double {
             let _ = writeln!(csv, "{tick},{t},0,{s0},{d0},0,{s0},{d0},0,0");
         } else {
@@ -381,9 +447,19 @@ fn write_scalar_run(dir: &Path, double: bool) {
             let d = d0 - (s_init - 1.0) * decay;
             let u = -decay;
             if double {
-                let _ = writeln!(csv, "{tick},{t},{},{s},{d},{u},{s0},{d0},{},0", j + 1, (s - s0).abs());
+                let _ = writeln!(
+                    csv,
+                    "{tick},{t},{},{s},{d},{u},{s0},{d0},{},0",
+                    j + 1,
+                    (s - s0).abs()
+                );
             } else {
-                let _ = writeln!(csv, "{tick},{t},{},{s},{u},{s0},{},0", j + 1, (s - s0).abs());
+                let _ = writeln!(
+                    csv,
+                    "{tick},{t},{},{s},{u},{s0},{},0",
+                    j + 1,
+                    (s - s0).abs()
+                );
             }
         }
     }
@@ -409,7 +485,10 @@ fn scalar_run_draws_states_and_errors() {
         let dir = scratch(if double { "double" } else { "single" });
         write_scalar_run(&dir, double);
         let out = report::render(&dir).expect("render");
-        assert_figures(&out, &["graph", "states", "errors", "position_error", "inputs"]);
+        assert_figures(
+            &out,
+            &["graph", "states", "errors", "position_error", "inputs"],
+        );
         let run = Run::load(&dir).unwrap();
         let want = if double {
             ModelKind::DoubleIntegrator
@@ -451,7 +530,13 @@ fn compare_overlays_two_runs() {
             extras: vec![],
         },
     );
-    write_summary(&b, "synthetic-dynamic", "cascade + exact torque", "dynamic-unicycle", 20.0);
+    write_summary(
+        &b,
+        "synthetic-dynamic",
+        "cascade + exact torque",
+        "dynamic-unicycle",
+        20.0,
+    );
     let out_dir = scratch("compare-out");
     let out = report::compare(&a, &b, &out_dir).expect("compare");
     assert_png(&out_dir.join("compare_position_error.png"));
@@ -480,11 +565,17 @@ fn bad_run_folders_name_the_file() {
     )
     .unwrap();
     let err = format!("{:#}", report::render(&dir).unwrap_err());
-    assert!(err.contains("trajectory.csv") && err.contains("line 3") && err.contains("y"), "{err}");
+    assert!(
+        err.contains("trajectory.csv") && err.contains("line 3") && err.contains("y"),
+        "{err}"
+    );
 
     fs::write(dir.join("trajectory.csv"), "tick,t,vehicle,foo\n0,0,1,2\n").unwrap();
     let err = format!("{:#}", report::render(&dir).unwrap_err());
-    assert!(err.contains("trajectory.csv") && err.contains("header"), "{err}");
+    assert!(
+        err.contains("trajectory.csv") && err.contains("header"),
+        "{err}"
+    );
 
     fs::write(
         dir.join("trajectory.csv"),
@@ -522,15 +613,30 @@ fn a_large_run_renders_quickly() {
     assert!(elapsed.as_secs_f64() < 60.0, "{elapsed:?}");
     for f in &out.files {
         let size = fs::metadata(f).unwrap().len();
-        assert!(size < 3_000_000, "{} is {size} bytes: not decimated?", f.display());
+        assert!(
+            size < 3_000_000,
+            "{} is {size} bytes: not decimated?",
+            f.display()
+        );
     }
     let run = Run::load(&dir).unwrap();
-    assert_eq!(run.trajectory.followers().map(|(_, t)| t.len()).sum::<usize>(), 100_000);
+    assert_eq!(
+        run.trajectory
+            .followers()
+            .map(|(_, t)| t.len())
+            .sum::<usize>(),
+        100_000
+    );
     let figs = report::figures_of(&run);
     for f in &figs {
         for p in &f.panels {
             for l in &p.lines {
-                assert!(l.points.len() <= MAX_POINTS + 1, "{}: {}", f.stem, l.points.len());
+                assert!(
+                    l.points.len() <= MAX_POINTS + 1,
+                    "{}: {}",
+                    f.stem,
+                    l.points.len()
+                );
             }
         }
     }

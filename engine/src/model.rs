@@ -86,6 +86,18 @@ impl Model {
         tick as f64 * self.r.dt
     }
 
+    /// Whether a tick's largest position error passes the scenario's
+    /// `check.divergence_bound`; the message says so for the user.
+    pub fn divergence(&self, tick: u64, max_position_error: f64) -> Option<String> {
+        let bound = self.r.divergence_bound?;
+        (max_position_error > bound || max_position_error.is_nan()).then(|| {
+            format!(
+                "position error {max_position_error:.3} m passed check.divergence_bound = {bound} m at t = {} s",
+                self.time(tick)
+            )
+        })
+    }
+
     pub fn graph_name(&self, id: usize) -> &str {
         self.r.graphs.get(id).map(|(n, _)| n.as_str()).unwrap_or("?")
     }

@@ -244,7 +244,7 @@ impl RunWriter {
 
     /// Records tick `k`: the leader row (vehicle 0), then every vehicle's row. Error
     /// statistics use every tick; rows are written every `record_every` ticks and at the
-    /// last tick.
+    /// last tick. Returns the largest position error of this tick.
     pub fn record(
         &mut self,
         tick: u64,
@@ -252,7 +252,7 @@ impl RunWriter {
         states: &[State],
         commands: &[Input],
         extras: &[[f64; EXTRA_LEN]],
-    ) -> io::Result<()> {
+    ) -> io::Result<f64> {
         let t = tick as f64 * self.dt;
         let write = tick % self.record_every == 0 || tick == self.last_tick;
         let mut max_pos = 0.0f64;
@@ -300,7 +300,7 @@ impl RunWriter {
             max_heading_error: max_head,
             per_vehicle,
         };
-        Ok(())
+        Ok(max_pos)
     }
 
     fn errors(&self, j: usize, x: &State, leader: &LeaderSample) -> (f64, f64) {

@@ -53,10 +53,15 @@ pub fn run_in_process(
             extras[j] = e;
         }
         // 5. the recorder
-        writer
+        let max_pos = writer
             .record(k, &sample, states, &commands, &extras)
             .map_err(&err)?;
         progress(k);
+        if let Some(why) = m.divergence(k, max_pos) {
+            writer.event(k, "diverged", &why).map_err(&err)?;
+            outcome = Outcome::Diverged(why);
+            break;
+        }
         // 4. the plant integrates to k+1 (the last tick is recorded, not advanced)
         if k < m.ticks() {
             if let Err(d) = plant.advance(&commands) {

@@ -169,3 +169,31 @@ fn sim3_switching_g1_only_does_not_converge() {
         s.warnings
     );
 }
+
+/// scenarios.md's ill-conditioned negative control: a scalar `k = 5` on a vehicle with
+/// `m = 10, I = 0.5` (badly conditioned `M`) runs away; the run says so instead of
+/// writing the runaway into the CSV as if it were a result.
+#[test]
+fn sim3_exact_ill_conditioned_negative_control_diverges() {
+    let m = variant(
+        "sim3-exact",
+        &[
+            ("m = 1.0               # kg", "m = 10.0"),
+            ("inertia = 1.0         # kg m^2", "inertia = 0.5"),
+            ("k = 20.0", "k = 5.0"),
+            ("nominal = { m = 1.0, inertia = 1.0 }", "nominal = { m = 10.0, inertia = 0.5 }"),
+            ("settle_time = 20.0    # at the end of the run", "settle_time = 20.0\ndivergence_bound = 10.0"),
+        ],
+    );
+    let s = run_model(&m);
+    assert!(s.diverged, "{}", s.outcome);
+    assert!(!s.bound_met);
+    assert!(s.outcome.contains("divergence_bound"), "{}", s.outcome);
+    // The well-conditioned original with the same bound does not trip it.
+    let ok = variant(
+        "sim3-exact",
+        &[("settle_time = 20.0    # at the end of the run", "settle_time = 20.0\ndivergence_bound = 10.0")],
+    );
+    let s = run_model(&ok);
+    assert!(!s.diverged && s.bound_met, "{}", s.outcome);
+}

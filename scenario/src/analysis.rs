@@ -117,7 +117,7 @@ fn vehicles_phrase(v: &[usize]) -> String {
 }
 
 /// Analyses a resolved scenario. Cost: one eigen-decomposition per graph and one
-/// leader sample per tick (at most [`MAX_RATE_SAMPLES`]).
+/// leader sample per tick (a million at most: longer runs are sampled more coarsely).
 pub fn validate(r: &Resolved) -> Analysis {
     let mut warnings = Vec::new();
     let mut warn = |code, severity, message: String| {
@@ -218,14 +218,13 @@ pub fn validate(r: &Resolved) -> Analysis {
                 .copied()
                 .filter(|&i| report_of(i).is_some_and(|rep| !rep.spanning_tree))
                 .collect();
-            let union_ok = match &union {
-                Some(u) => u.spanning_tree,
-                None => lacking.is_empty(),
-            };
+            // A schedule that uses one graph only is its own union.
+            let combined = union
+                .clone()
+                .or_else(|| used_ids.first().and_then(|&i| report_of(i).cloned()));
+            let union_ok = combined.as_ref().is_none_or(|u| u.spanning_tree);
             if !union_ok {
-                let unreachable = union
-                    .as_ref()
-                    .map_or_else(Vec::new, |u| u.unreachable.clone());
+                let unreachable = combined.map_or_else(Vec::new, |u| u.unreachable);
                 warn(
                     "no-spanning-tree",
                     Severity::Warning,

@@ -41,6 +41,9 @@ struct Details {
     location: Option<(usize, usize)>,
     message: String,
     span: Option<Range<usize>>,
+    /// Whether [`ScenarioError::locate`] may look the key up in the source: not for a
+    /// value that was filled in or overridden (it is not what the file says).
+    lookup: bool,
 }
 
 impl ScenarioError {
@@ -88,6 +91,7 @@ impl ScenarioError {
             location: None,
             message,
             span,
+            lookup: true,
         }))
     }
 }
@@ -118,15 +122,18 @@ impl ScenarioError {
         span: Option<Range<usize>>,
         message: impl Into<String>,
     ) -> Self {
-        // An empty span is a filled-in default, not a place in the file.
+        // An empty span is a filled-in default or an override, not a place in the file.
+        let unplaced = span.as_ref().is_some_and(|s| s.is_empty());
         let span = span.filter(|s| !s.is_empty());
-        Self::new(
+        let mut e = Self::new(
             ErrorKind::Invalid,
             None,
             Some(key.into()),
             message.into(),
             span,
-        )
+        );
+        e.0.lookup = !unplaced;
+        e
     }
 
     pub(crate) fn not_found(spec: &str, message: String) -> Self {
@@ -155,7 +162,7 @@ impl ScenarioError {
         if d.origin.is_none() {
             d.origin = Some(origin.to_owned());
         }
-        if d.span.is_none() {
+        if d.span.is_none() && d.lookup {
             d.span = d.key.as_deref().and_then(|k| locate::span_of(source, k));
         }
         if d.location.is_none() {
@@ -177,6 +184,17 @@ impl ScenarioError {
         let mut key = span.as_ref().and_then(|s| locate::path_at(source, s.start));
         let mut message = err.message().trim().to_owned();
         if kind == ErrorKind::Schema {
+            // Rust type names mean nothing to a scenario author.
+            for (rust, plain) in [
+                ("expected usize", "expected a whole number >= 0"),
+                ("expected u64", "expected a whole number >= 0"),
+                ("expected f64", "expected a number"),
+                ("expected a string", "expected a quoted string"),
+            ] {
+                if message.ends_with(rust) {
+                    message = format!("{}{plain}", &message[..message.len() - rust.len()]);
+                }
+            }
             if let Some(field) = between(&message, "missing field `", "`") {
                 key = Some(join(key.as_deref(), field));
             }

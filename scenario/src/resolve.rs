@@ -68,6 +68,8 @@ pub struct Resolved {
     pub schedule: Schedule,
     /// Whether the run should converge or, for a negative control, must not.
     pub expect: Expect,
+    /// Position error (m) above which the run counts as diverged.
+    pub divergence_bound: Option<f64>,
 }
 
 /// `polygon(n, r, phase)` of scenarios.md: `r (cos(phase + 2 pi k/n), sin(phase + 2 pi
@@ -243,6 +245,12 @@ impl Scenario {
             .map(|v| non_negative("check.settle_time", v))
             .transpose()?;
 
+        let divergence_bound = c
+            .divergence_bound
+            .as_ref()
+            .map(|v| positive("check.divergence_bound", v))
+            .transpose()?;
+
         // Leader, model, agents.
         let trajectory = self.trajectory()?;
         let (model, torque_limit) = self.model()?;
@@ -293,6 +301,7 @@ impl Scenario {
             graphs,
             schedule,
             expect: c.expect,
+            divergence_bound,
         })
     }
 
@@ -791,7 +800,12 @@ impl Scenario {
     /// The `scenario.toml` of a run folder: the normalised scenario (every default
     /// filled in) as TOML, under a comment header. Loading it gives the same
     /// [`Resolved`].
+    ///
+    /// Resolves first and returns its error if the scenario is invalid: the written
+    /// text would otherwise re-report the problem at its own line numbers, not at the
+    /// original file's.
     pub fn to_toml(&self) -> Result<String> {
+        self.resolve()?;
         let body = toml::to_string(&self.normalized())
             .map_err(|e| ScenarioError::write(format!("cannot write the scenario as TOML: {e}")))?;
         let mut out = String::from(

@@ -109,6 +109,11 @@ pub struct Check {
     /// Absent: the bound is only reported (`convergence_time_s`), not required.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub settle_time: Option<Spanned<f64>>,
+    /// Position error (m) above which the run is stopped and reported as diverged
+    /// (`diverged = true` in summary.json, exit status 3). Non-finite states and states
+    /// above 1e6 always count as divergence.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub divergence_bound: Option<Spanned<f64>>,
     /// `converge` (default) or `no-convergence` for a negative control: then the error
     /// must stay ABOVE `tolerance` from `settle_time` on.
     #[serde(default)]

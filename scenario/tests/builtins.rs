@@ -200,3 +200,14 @@ fn resolved_parameters_are_those_of_scenarios_md() {
         }
     ));
 }
+
+#[test]
+fn the_schema_example_in_the_readme_resolves() {
+    let readme = include_str!("../../scenarios/README.md");
+    let start = readme.find("```toml\n").expect("toml block") + 8;
+    let len = readme[start..].find("```").expect("end of block");
+    let loaded =
+        parse(&readme[start..start + len], "scenarios/README.md").unwrap_or_else(|e| panic!("{e}"));
+    let r = loaded.resolve().unwrap_or_else(|e| panic!("{e}"));
+    assert!(validate(&r).has("union-spanning-tree-only"));
+}

@@ -535,6 +535,17 @@ fn union_without_spanning_tree_says_tracking_is_impossible() {
         w.message
     );
     assert!(!a.has("union-spanning-tree-only"));
+
+    // A "switching" schedule that only ever selects G1.
+    let text = edited("sim3-switching", "otherwise = \"G2\"", "otherwise = \"G1\"");
+    let a = validate(&parse(&text, "my.toml").unwrap().resolve().unwrap());
+    let w = a
+        .warnings
+        .iter()
+        .find(|w| w.code == "no-spanning-tree")
+        .unwrap_or_else(|| panic!("{a}"));
+    assert!(w.message.contains("vehicles 3, 4"), "{}", w.message);
+    assert!(a.has("unused-graph"), "{a}");
 }
 
 #[test]
@@ -632,4 +643,34 @@ edges = ["1<-0", "2<-1"]
         assert!(out.contains(needle), "{needle} missing in\n{out}");
     }
     assert_eq!(parse(&out, "x").unwrap().resolve().unwrap(), r);
+}
+
+#[test]
+fn to_toml_reports_errors_at_the_original_file() {
+    let text = edited("sim2-novel", "count = 5", "count = 4");
+    let e = parse(&text, "my.toml")
+        .unwrap()
+        .scenario
+        .to_toml()
+        .unwrap_err();
+    let (line, col) = position(&text, "initial = [");
+    check(
+        &e,
+        ErrorKind::Invalid,
+        "agents.initial",
+        Some((line, col + 10)),
+        "5 start states",
+    );
+
+    // An override has no place in the file: key and origin, no line.
+    let mut s = load("sim2-novel").unwrap().scenario;
+    s.set_duration(20.0005);
+    let e = s.to_toml().unwrap_err();
+    assert_eq!(e.key(), Some("timing.duration"));
+    assert_eq!(e.location(), None);
+    assert!(
+        e.to_string()
+            .starts_with("builtin:sim2-novel: timing.duration: "),
+        "{e}"
+    );
 }

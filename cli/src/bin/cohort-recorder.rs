@@ -141,7 +141,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     tracing::info!(out = %args.out.display(), "recorder started");
 
     let mut end: Option<End> = None;
-    let mut poll_clock = |end: &mut Option<End>| -> Result<(), IpcError> {
+    let poll_clock = |end: &mut Option<End>| -> Result<(), IpcError> {
         while let Some(msg) = receive(&clock, &clock_name)? {
             match msg.command {
                 control::DONE => *end = Some(End::Done { saturations: msg.arg }),

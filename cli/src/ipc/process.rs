@@ -142,7 +142,10 @@ impl Handshake {
                 }
             }
             if signals::stop_requested() {
-                bail!("stopped by signal {} before the start", signals::stop_signal());
+                bail!(
+                    "stopped by signal {} before the start",
+                    signals::stop_signal()
+                );
             }
             if start.elapsed() > timeout {
                 bail!("no START from the launcher within {timeout:?}");
@@ -244,10 +247,9 @@ pub fn run_ahead(
     advance_to(LOOKAHEAD, &mut next)?;
     flush();
     loop {
-        let msg = waiter.wait(
-            &|| "the plant's clock".to_string(),
-            || receive(clock, clock_name),
-        )?;
+        let msg = waiter.wait(&|| "the plant's clock".to_string(), || {
+            receive(clock, clock_name)
+        })?;
         match msg.command {
             control::TICK => {
                 advance_to(msg.header.tick + LOOKAHEAD, &mut next)?;

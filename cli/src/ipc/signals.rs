@@ -49,7 +49,13 @@ pub fn request_stop() {
 pub fn die_with_parent(expected_parent: Option<u32>) -> bool {
     // SAFETY: plain prctl/getppid calls without pointers.
     unsafe {
-        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0);
+        libc::prctl(
+            libc::PR_SET_PDEATHSIG,
+            libc::SIGTERM as libc::c_ulong,
+            0,
+            0,
+            0,
+        );
         match expected_parent {
             Some(pid) => libc::getppid() as u32 == pid,
             None => true,

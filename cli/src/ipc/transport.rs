@@ -20,7 +20,7 @@ use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{
     AttributeVerifier, BackpressureStrategy, CallbackProgression, EventId, FileName,
-    MessagingPattern, NodeName, ServiceName, SignalHandlingMode, ZeroCopySend,
+    MessagingPattern, NodeName, SemanticString, ServiceName, SignalHandlingMode, ZeroCopySend,
 };
 use iceoryx2::service::Service as _;
 use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
@@ -167,7 +167,9 @@ impl std::fmt::Debug for Run {
 /// The iceoryx2 configuration of a run: the global one with the run's file prefix.
 pub fn run_config(run_id: &str) -> Result<Config, IpcError> {
     check_run_id(run_id)?;
-    let mut config = Config::global_config().clone();
+    // iceoryx2's defaults, not a user's iceoryx2.toml: every process of a run must agree
+    // on the settings, and cohort sets every limit it needs per service anyway.
+    let mut config = Config::default();
     let prefix = domain_prefix(run_id);
     config.global.prefix =
         FileName::new(prefix.as_bytes()).map_err(|e| iox("file prefix", &prefix, e))?;
@@ -482,6 +484,28 @@ pub fn shm_files(run_id: &str) -> Vec<String> {
         .collect()
 }
 
+/// Removes the run domain's node counter (`<prefix>..._node.<version>.global_mgmt` in
+/// `/dev/shm`), which iceoryx2 keeps for ever by design (it numbers the nodes of a domain).
+/// Done only once no node of the run is alive, dead or alive: with one domain per run,
+/// nothing else will ever use it. Returns the files still left.
+pub fn remove_domain_counter(run_id: &str) -> Result<Vec<String>, IpcError> {
+    let config = run_config(run_id)?;
+    let mut nodes = 0;
+    Node::<Svc>::list(&config, |_| {
+        nodes += 1;
+        CallbackProgression::Continue
+    })
+    .map_err(|e| iox("listing nodes of run", run_id, e))?;
+    if nodes == 0 {
+        for name in shm_files(run_id) {
+            if name.ends_with(".global_mgmt") {
+                let _ = std::fs::remove_file(std::path::Path::new("/dev/shm").join(&name));
+            }
+        }
+    }
+    Ok(shm_files(run_id))
+}
+
 /// Checks a dead process's node is gone after cleanup (used by the launcher's report).
 pub fn dead_nodes(run_id: &str) -> Result<Vec<String>, IpcError> {
     let config = run_config(run_id)?;
@@ -502,7 +526,7 @@ pub fn dead_nodes(run_id: &str) -> Result<Vec<String>, IpcError> {
 }
 
 /// A message that belongs to one lockstep tick.
-pub trait Ticked: std::fmt::Debug + Copy + ZeroCopySend {
+pub trait Ticked: std::fmt::Debug + Copy + ZeroCopySend + 'static {
     fn tick(&self) -> u64;
 }
 
@@ -528,7 +552,11 @@ ticked!(
 
 /// The next sample of `subscriber` if there is one; it must belong to tick `k`, since every
 /// lockstep service carries every tick once, in order.
-pub fn next_at<T: Ticked>(subscriber: &Sub<T>, service: &str, k: u64) -> Result<Option<T>, IpcError> {
+pub fn next_at<T: Ticked>(
+    subscriber: &Sub<T>,
+    service: &str,
+    k: u64,
+) -> Result<Option<T>, IpcError> {
     match receive(subscriber, service)? {
         None => Ok(None),
         Some(v) if v.tick() == k => Ok(Some(v)),

@@ -13,9 +13,7 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::figure::{
-    Arrow, Figure, LegendKey, MarkerShape, Panel, Rgb, Scale, Stroke,
-};
+use super::figure::{Arrow, Figure, LegendKey, MarkerShape, Panel, Rgb, Scale, Stroke};
 use super::font;
 
 /// Turns any plotters error (whose types are generic over the backend) into anyhow.
@@ -83,7 +81,10 @@ fn draw<DB: DrawingBackend>(fig: &Figure, root: &DrawingArea<DB, Shift>) -> Resu
     } else {
         let widest = legend
             .iter()
-            .map(|(t, _)| body.estimate_text_size(t, &text_style(16.0, s)).map_or(0, |d| d.0))
+            .map(|(t, _)| {
+                body.estimate_text_size(t, &text_style(16.0, s))
+                    .map_or(0, |d| d.0)
+            })
             .max()
             .unwrap_or(0);
         // Generous: the estimate runs a little short of the drawn width.
@@ -122,13 +123,20 @@ fn titled<DB: DrawingBackend>(
     let (top, rest) = area.split_vertically(strip);
     let (w, h) = top.dim_in_pixel();
     let style = text_style(size, s).pos(Pos::new(HPos::Center, VPos::Center));
-    top.draw(&Text::new(text.to_string(), ((w / 2) as i32, (h / 2) as i32), style))
-        .plot()?;
+    top.draw(&Text::new(
+        text.to_string(),
+        ((w / 2) as i32, (h / 2) as i32),
+        style,
+    ))
+    .plot()?;
     Ok(rest)
 }
 
+/// `(lo, hi)` of some values, if any was finite.
+type Extent = Option<(f64, f64)>;
+
 /// Finite data bounds of everything drawn in data coordinates.
-fn bounds(panel: &Panel) -> (Option<(f64, f64)>, Option<(f64, f64)>) {
+fn bounds(panel: &Panel) -> (Extent, Extent) {
     let mut xs = Bounds::default();
     let mut ys = Bounds::default();
     for l in &panel.lines {
@@ -169,7 +177,7 @@ fn bounds(panel: &Panel) -> (Option<(f64, f64)>, Option<(f64, f64)>) {
 }
 
 #[derive(Default)]
-struct Bounds(Option<(f64, f64)>);
+struct Bounds(Extent);
 
 impl Bounds {
     fn add(&mut self, v: f64) {
@@ -182,13 +190,13 @@ impl Bounds {
         });
     }
 
-    fn get(&self) -> Option<(f64, f64)> {
+    fn get(&self) -> Extent {
         self.0
     }
 }
 
 /// Pads a linear range by 5 % and gives an empty one some width.
-fn pad(range: Option<(f64, f64)>) -> (f64, f64) {
+fn pad(range: Extent) -> (f64, f64) {
     let (lo, hi) = range.unwrap_or((0.0, 1.0));
     let span = hi - lo;
     if span <= f64::EPSILON * lo.abs().max(hi.abs()).max(1.0) {
@@ -219,7 +227,11 @@ fn log_range(panel: &Panel) -> (f64, f64) {
     };
     let hi = 10f64.powf(hi.log10().ceil());
     let lo = 10f64.powf(lo.log10().floor()).max(hi * 1e-12);
-    if hi / lo < 10.0 { (hi / 100.0, hi) } else { (lo, hi) }
+    if hi / lo < 10.0 {
+        (hi / 100.0, hi)
+    } else {
+        (lo, hi)
+    }
 }
 
 /// Tick labels: short and exact enough for a paper.
@@ -287,9 +299,7 @@ fn draw_panel<DB: DrawingBackend>(
         .y_label_area_size(y_area as u32);
     match panel.y_scale {
         Scale::Linear => {
-            let chart = builder
-                .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
-                .plot()?;
+            let chart = builder.build_cartesian_2d(xr.0..xr.1, yr.0..yr.1).plot()?;
             fill(root, chart, panel, xr, yr, s)
         }
         Scale::Log => {
@@ -586,7 +596,12 @@ fn draw_legend<DB: DrawingBackend>(
     let key_w = 40.0 * s;
     let x0 = f64::from(ox) + 8.0 * s;
     // A `Shift` area draws in its own coordinates: remove its offset.
-    let rel = |x: f64, y: f64| ((x - f64::from(ox)).round() as i32, (y - f64::from(oy)).round() as i32);
+    let rel = |x: f64, y: f64| {
+        (
+            (x - f64::from(ox)).round() as i32,
+            (y - f64::from(oy)).round() as i32,
+        )
+    };
     for (k, (text, key)) in entries.iter().enumerate() {
         let y = top + row * k as f64;
         match key {
@@ -600,8 +615,11 @@ fn draw_legend<DB: DrawingBackend>(
                             .plot()?;
                     }
                 } else {
-                    area.draw(&PathElement::new(vec![rel(x0, y), rel(x0 + key_w, y)], shape))
-                        .plot()?;
+                    area.draw(&PathElement::new(
+                        vec![rel(x0, y), rel(x0 + key_w, y)],
+                        shape,
+                    ))
+                    .plot()?;
                 }
             }
             LegendKey::Patch(c, opacity) => {
@@ -617,8 +635,30 @@ fn draw_legend<DB: DrawingBackend>(
             }
         }
         let style = text_style(16.0, s).pos(Pos::new(HPos::Left, VPos::Center));
-        area.draw(&Text::new(text.clone(), rel(x0 + key_w + 10.0 * s, y), style))
-            .plot()?;
+        area.draw(&Text::new(
+            text.clone(),
+            rel(x0 + key_w + 10.0 * s, y),
+            style,
+        ))
+        .plot()?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tick;
+
+    #[test]
+    fn ticks_are_short() {
+        assert_eq!(tick(0.0), "0");
+        assert_eq!(tick(0.5), "0.5");
+        assert_eq!(tick(-2.0), "-2");
+        assert_eq!(tick(0.001), "0.001");
+        assert_eq!(tick(1e-4), "1e-4");
+        assert_eq!(tick(2.5e-7), "2.5e-7");
+        assert_eq!(tick(0.123456), "0.1235");
+        assert_eq!(tick(-0.00001), "-1e-5");
+        assert_eq!(tick(1e6), "1e6");
+    }
 }

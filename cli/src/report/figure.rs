@@ -31,7 +31,8 @@ pub fn vehicle_colour(j: usize) -> Rgb {
 
 /// Mixes `c` with white: `amount = 0` is `c`, `1` is white.
 pub fn lighten(c: Rgb, amount: f64) -> Rgb {
-    let mix = |v: u8| (f64::from(v) + (255.0 - f64::from(v)) * amount.clamp(0.0, 1.0)).round() as u8;
+    let mix =
+        |v: u8| (f64::from(v) + (255.0 - f64::from(v)) * amount.clamp(0.0, 1.0)).round() as u8;
     (mix(c.0), mix(c.1), mix(c.2))
 }
 
@@ -175,7 +176,11 @@ pub struct Panel {
 }
 
 impl Panel {
-    pub fn new(title: impl Into<String>, x_label: impl Into<String>, y_label: impl Into<String>) -> Panel {
+    pub fn new(
+        title: impl Into<String>,
+        x_label: impl Into<String>,
+        y_label: impl Into<String>,
+    ) -> Panel {
         Panel {
             title: title.into(),
             x_label: x_label.into(),

@@ -56,7 +56,6 @@ pub fn build(run: &Run) -> Built {
     }
     add(internal_states(run));
     add(topology(run));
-    let mut figures = figures;
     let thesis = thesis_numbers(run);
     for f in &mut figures {
         if let Some(n) = thesis.get(f.stem.as_str()) {
@@ -199,7 +198,11 @@ fn plane(run: &Run) -> Result<Figure, String> {
         let shade = lighten(BLACK, 0.7 * (1.0 - k as f64 / k_last));
         let pose = |j: usize| snap.vehicles.iter().find(|v| v.0 == j).map(|v| v.1);
         let points: Vec<(f64, f64)> = if order.len() == snap.vehicles.len() {
-            order.iter().filter_map(|&j| pose(j)).map(|q| (q[0], q[1])).collect()
+            order
+                .iter()
+                .filter_map(|&j| pose(j))
+                .map(|q| (q[0], q[1]))
+                .collect()
         } else {
             snap.vehicles.iter().map(|v| (v.1[0], v.1[1])).collect()
         };
@@ -361,8 +364,7 @@ fn heading_error(run: &Run) -> Result<Figure, String> {
     Ok(Figure {
         stem: "heading_error".into(),
         title: title(run, "Heading error (log scale)"),
-        caption: "|θ0 − θj| for every vehicle on a log scale, with the heading tolerance."
-            .into(),
+        caption: "|θ0 − θj| for every vehicle on a log scale, with the heading tolerance.".into(),
         size: (1200, 700),
         columns: 1,
         panels: vec![p],
@@ -393,8 +395,7 @@ fn velocities(run: &Run) -> Result<Figure, String> {
     Ok(Figure {
         stem: "velocities".into(),
         title: title(run, "Velocities"),
-        caption: "Forward speed and turn rate of every vehicle with the leader's (v0, ω0)."
-            .into(),
+        caption: "Forward speed and turn rate of every vehicle with the leader's (v0, ω0).".into(),
         size: (1200, 900),
         columns: 1,
         panels,
@@ -403,7 +404,10 @@ fn velocities(run: &Run) -> Result<Figure, String> {
 
 fn torques(run: &Run) -> Result<Figure, String> {
     let mut panels = Vec::new();
-    for (column, label) in [("tau1", "right wheel torque τ1 [N m]"), ("tau2", "left wheel torque τ2 [N m]")] {
+    for (column, label) in [
+        ("tau1", "right wheel torque τ1 [N m]"),
+        ("tau2", "left wheel torque τ2 [N m]"),
+    ] {
         let data = series::per_follower(&run.trajectory, column);
         if data.is_empty() {
             continue;
@@ -433,12 +437,22 @@ fn has_parameter_estimates(run: &Run) -> bool {
 }
 
 fn parameters(run: &Run) -> Result<Figure, String> {
-    let truth = run.scenario.as_ref().and_then(|s| s.truth).unwrap_or((None, None));
+    let truth = run
+        .scenario
+        .as_ref()
+        .and_then(|s| s.truth)
+        .unwrap_or((None, None));
     let mut panels = Vec::new();
     let mut missing_truth = false;
     for (column, label, truth, symbol, unit) in [
         ("m_hat", "mass estimate m_hat [kg]", truth.0, "m", "kg"),
-        ("I_hat", "inertia estimate I_hat [kg m²]", truth.1, "I", "kg m²"),
+        (
+            "I_hat",
+            "inertia estimate I_hat [kg m²]",
+            truth.1,
+            "I",
+            "kg m²",
+        ),
     ] {
         let data = series::per_follower(&run.trajectory, column);
         if data.is_empty() {
@@ -672,7 +686,12 @@ fn graph_figure(run: &Run) -> Result<Figure, String> {
     if let Some(o) = offsets {
         let mut p = Panel::new("desired formation", "px [m]", "py [m]");
         p.equal_aspect = true;
-        let pairs: Vec<(usize, [f64; 2])> = o.iter().take(m).enumerate().map(|(k, q)| (k + 1, *q)).collect();
+        let pairs: Vec<(usize, [f64; 2])> = o
+            .iter()
+            .take(m)
+            .enumerate()
+            .map(|(k, q)| (k + 1, *q))
+            .collect();
         let order = series::polygon_order(&pairs);
         p.polygons.push(Polygon {
             label: Some("formation shape".into()),
@@ -680,7 +699,11 @@ fn graph_figure(run: &Run) -> Result<Figure, String> {
             stroke: Stroke::solid(GREY, 2),
         });
         for j in 1..=m {
-            p.line(None, vec![(0.0, 0.0), position(j)], Stroke::dashed(lighten(GREY, 0.4), 1));
+            p.line(
+                None,
+                vec![(0.0, 0.0), position(j)],
+                Stroke::dashed(lighten(GREY, 0.4), 1),
+            );
             p.markers.push(node(position(j), j));
         }
         let mut l = node((0.0, 0.0), 0);
@@ -695,7 +718,10 @@ fn graph_figure(run: &Run) -> Result<Figure, String> {
         } else {
             format!(
                 "{} not reached",
-                lost.iter().map(|j| j.to_string()).collect::<Vec<_>>().join(", ")
+                lost.iter()
+                    .map(|j| j.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
             )
         };
         let mut p = Panel::new(format!("graph {name} ({verdict})"), "", "");
@@ -739,7 +765,10 @@ fn graph_figure(run: &Run) -> Result<Figure, String> {
         panels.push(p);
     }
     if panels.is_empty() {
-        return Err(skip(stem, "scenario.toml has no formation offsets and no graph edges"));
+        return Err(skip(
+            stem,
+            "scenario.toml has no formation offsets and no graph edges",
+        ));
     }
     let columns = panels.len().min(3);
     let rows = panels.len().div_ceil(columns) as u32;
@@ -823,7 +852,11 @@ fn topology(run: &Run) -> Result<Figure, String> {
     let mut panels = vec![timeline];
     let errors = series::per_follower(&run.trajectory, "position_error");
     if !errors.is_empty() {
-        let mut p = time_panel(run, "largest position error over the followers", "max_j error");
+        let mut p = time_panel(
+            run,
+            "largest position error over the followers",
+            "max_j error",
+        );
         p.y_scale = Scale::Log;
         p.spans = spans;
         p.line(
@@ -986,4 +1019,28 @@ pub fn compare(a: &Run, b: &Run, name_a: &str, name_b: &str) -> Vec<Figure> {
         });
     }
     figures
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn link(receiver: usize, sender: usize) -> Link {
+        Link {
+            receiver,
+            sender,
+            weight: 1.0,
+        }
+    }
+
+    #[test]
+    fn reachability_from_the_leader() {
+        // sim3-switching: neither graph alone has a spanning tree, the union does.
+        let g1 = [link(1, 0), link(2, 1), link(4, 3)];
+        let g2 = [link(1, 0), link(3, 2), link(4, 1)];
+        assert_eq!(unreachable(&g1, 4), vec![3, 4]);
+        assert_eq!(unreachable(&g2, 4), vec![2, 3]);
+        let union: Vec<Link> = g1.iter().chain(&g2).copied().collect();
+        assert!(unreachable(&union, 4).is_empty());
+    }
 }

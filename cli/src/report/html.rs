@@ -86,9 +86,7 @@ fn verdict(run: &Run) -> String {
              from t = {} s on.</p>\n",
             escape(&super::draw::tick(t))
         ),
-        (false, None) => {
-            "<p class=\"bad\">Did not converge within the tolerance.</p>\n".into()
-        }
+        (false, None) => "<p class=\"bad\">Did not converge within the tolerance.</p>\n".into(),
     }
 }
 
@@ -183,7 +181,11 @@ pub fn compare_page(a: &Run, b: &Run, name_a: &str, name_b: &str, figures: &[Fig
     let mut out = String::new();
     head(
         &mut out,
-        &format!("cohort comparison: {} vs {}", a.scenario_name(), b.scenario_name()),
+        &format!(
+            "cohort comparison: {} vs {}",
+            a.scenario_name(),
+            b.scenario_name()
+        ),
     );
     let _ = writeln!(
         out,

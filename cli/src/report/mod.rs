@@ -56,9 +56,7 @@ pub fn render_to(run_dir: &Path, out: &Path) -> Result<ReportOutput> {
     fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let mut files = Vec::new();
     for fig in &built.figures {
-        files.extend(
-            draw::render(fig, out).with_context(|| format!("figure {}", fig.stem))?,
-        );
+        files.extend(draw::render(fig, out).with_context(|| format!("figure {}", fig.stem))?);
     }
     let mut skipped = run.notes.clone();
     skipped.extend(built.skipped.iter().cloned());
@@ -79,8 +77,10 @@ pub fn compare(a: &Path, b: &Path, out: &Path) -> Result<ReportOutput> {
     let run_a = Run::load(a)?;
     let run_b = Run::load(b)?;
     let name = |p: &Path| {
-        p.file_name()
-            .map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned())
+        p.file_name().map_or_else(
+            || p.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        )
     };
     let (mut name_a, mut name_b) = (name(a), name(b));
     if name_a == name_b {
@@ -94,8 +94,11 @@ pub fn compare(a: &Path, b: &Path, out: &Path) -> Result<ReportOutput> {
         files.extend(draw::render(fig, out).with_context(|| format!("figure {}", fig.stem))?);
     }
     let index = out.join("index.html");
-    fs::write(&index, html::compare_page(&run_a, &run_b, &name_a, &name_b, &figs))
-        .with_context(|| format!("cannot write {}", index.display()))?;
+    fs::write(
+        &index,
+        html::compare_page(&run_a, &run_b, &name_a, &name_b, &figs),
+    )
+    .with_context(|| format!("cannot write {}", index.display()))?;
     files.push(index);
     let skipped = if figs.is_empty() {
         vec!["the runs have no error columns in common".to_string()]

@@ -24,13 +24,9 @@ impl ModelKind {
     /// The columns every row of this model has, after `tick, t, vehicle`.
     pub fn base_columns(self) -> &'static [&'static str] {
         match self {
-            ModelKind::SingleIntegrator => &[
-                "state",
-                "u",
-                "reference",
-                "position_error",
-                "heading_error",
-            ],
+            ModelKind::SingleIntegrator => {
+                &["state", "u", "reference", "position_error", "heading_error"]
+            }
             ModelKind::DoubleIntegrator => &[
                 "state",
                 "d",
@@ -155,15 +151,18 @@ pub struct Trajectory {
 
 impl Trajectory {
     pub fn load(path: &Path) -> Result<Trajectory> {
-        let file = fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+        let file =
+            fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
         Trajectory::parse(std::io::BufReader::new(file))
             .with_context(|| format!("cannot read {}", path.display()))
     }
 
     /// Parses the CSV text; the errors name the line.
     pub fn parse(reader: impl Read) -> Result<Trajectory> {
+        // Flexible, so that a short row gets this module's message (with the line).
         let mut csv = csv::ReaderBuilder::new()
             .has_headers(true)
+            .flexible(true)
             .trim(csv::Trim::All)
             .from_reader(reader);
         let header: Vec<String> = csv
@@ -220,9 +219,9 @@ impl Trajectory {
             track.t.push(t);
             for (c, column) in columns.iter().enumerate() {
                 let text = field(3 + c);
-                let value: f64 = text.parse().map_err(|_| {
-                    anyhow!("line {line}: {column} = {text:?} is not a number")
-                })?;
+                let value: f64 = text
+                    .parse()
+                    .map_err(|_| anyhow!("line {line}: {column} = {text:?} is not a number"))?;
                 track.values[c].push(value);
             }
         }
@@ -248,7 +247,10 @@ impl Trajectory {
 
     /// The followers `1..=m`, ascending.
     pub fn followers(&self) -> impl Iterator<Item = (usize, &Track)> {
-        self.tracks.iter().filter(|(v, _)| **v != 0).map(|(v, t)| (*v, t))
+        self.tracks
+            .iter()
+            .filter(|(v, _)| **v != 0)
+            .map(|(v, t)| (*v, t))
     }
 
     pub fn follower_count(&self) -> usize {
@@ -482,16 +484,55 @@ pub struct ScenarioInfo {
     pub graphs: Vec<(String, Vec<Link>)>,
     /// True plant mass and inertia of the dynamic vehicles, when the file states them.
     pub truth: Option<(Option<f64>, Option<f64>)>,
+    /// Why `cohort-scenario` could not resolve the file (the tolerant reading was used).
+    pub resolve_error: Option<String>,
 }
 
 impl ScenarioInfo {
     pub fn load(path: &Path) -> Result<ScenarioInfo> {
         let text =
             fs::read_to_string(path).with_context(|| format!("cannot open {}", path.display()))?;
-        ScenarioInfo::parse(&text).with_context(|| format!("cannot read {}", path.display()))
+        ScenarioInfo::parse_resolved(&text, &path.display().to_string())
+            .with_context(|| format!("cannot read {}", path.display()))
     }
 
-    /// Reads the TOML tolerantly: keys it does not know are ignored, and a part it
+    /// Reads the file with `cohort-scenario`, so that offsets, graphs and plant
+    /// parameters are exactly what the engine ran; if that fails (a file from another
+    /// version, say), falls back to [`ScenarioInfo::parse`] and keeps the reason.
+    pub fn parse_resolved(text: &str, origin: &str) -> Result<ScenarioInfo> {
+        let mut info = ScenarioInfo::parse(text)?;
+        match cohort_scenario::parse(text, origin).and_then(|l| l.resolve()) {
+            Ok(r) => {
+                if !r.offsets.is_empty() {
+                    info.offsets = Some(r.offsets.clone());
+                }
+                info.graphs = r
+                    .graphs
+                    .iter()
+                    .map(|(name, g)| {
+                        let links = g
+                            .edges()
+                            .into_iter()
+                            .map(|e| Link {
+                                receiver: e.receiver,
+                                sender: e.sender,
+                                weight: e.weight,
+                            })
+                            .collect();
+                        (name.clone(), links)
+                    })
+                    .collect();
+                if let cohort_plant::Model::DynamicUnicycle(p) = r.model {
+                    info.truth = Some((Some(p.m), Some(p.inertia)));
+                }
+            }
+            Err(e) => info.resolve_error = Some(e.to_string()),
+        }
+        Ok(info)
+    }
+
+    /// Reads the TOML tolerantly, without `cohort-scenario`: keys it does not know are
+    /// ignored, and a part it
     /// cannot understand is left out rather than failing the report. Only a file that
     /// is not TOML at all is an error.
     pub fn parse(text: &str) -> Result<ScenarioInfo> {
@@ -514,6 +555,7 @@ impl ScenarioInfo {
             offsets,
             graphs: graphs(&doc),
             truth: plant_truth(&doc),
+            resolve_error: None,
         })
     }
 }
@@ -549,7 +591,10 @@ fn formation_offsets(formation: &toml::Value, count: Option<usize>) -> Option<Ve
     list.iter()
         .map(|p| {
             let p = p.as_array()?;
-            Some([number(p.first()?)?, p.get(1).and_then(number).unwrap_or(0.0)])
+            Some([
+                number(p.first()?)?,
+                p.get(1).and_then(number).unwrap_or(0.0),
+            ])
         })
         .collect()
 }
@@ -658,7 +703,14 @@ impl Run {
         };
         let scenario_path = dir.join("scenario.toml");
         let scenario = if scenario_path.exists() {
-            Some(ScenarioInfo::load(&scenario_path)?)
+            let info = ScenarioInfo::load(&scenario_path)?;
+            if let Some(why) = &info.resolve_error {
+                notes.push(format!(
+                    "scenario.toml did not resolve ({why}); formation and graphs were read \
+                     from the TOML directly"
+                ));
+            }
+            Some(info)
         } else {
             notes.push("scenario.toml is missing: no formation or graph figure".into());
             None
@@ -707,5 +759,94 @@ impl Run {
             .duration()
             .filter(|d| d.is_finite() && *d > 0.0)
             .map_or(last, |d| d.max(last))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn models_are_told_by_the_header() {
+        let cols = |s: &str| s.split(',').map(str::to_string).collect::<Vec<_>>();
+        let uni = "x,y,theta,v,w,x_ref,y_ref,theta_ref,position_error,heading_error,d1";
+        assert_eq!(ModelKind::detect(&cols(uni)).unwrap(), ModelKind::Unicycle);
+        let dynu = "x,y,theta,v,w,tau1,tau2,x_ref,y_ref,theta_ref,position_error,heading_error";
+        assert_eq!(
+            ModelKind::detect(&cols(dynu)).unwrap(),
+            ModelKind::DynamicUnicycle
+        );
+        let si = "state,u,reference,position_error,heading_error";
+        assert_eq!(
+            ModelKind::detect(&cols(si)).unwrap(),
+            ModelKind::SingleIntegrator
+        );
+        let di = "state,d,u,reference,d_ref,position_error,heading_error";
+        assert_eq!(
+            ModelKind::detect(&cols(di)).unwrap(),
+            ModelKind::DoubleIntegrator
+        );
+        let err = ModelKind::detect(&cols("x,y,theta,v"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("x_ref"), "{err}");
+    }
+
+    #[test]
+    fn trajectory_rows_split_by_vehicle_with_extras() {
+        let text = "tick,t,vehicle,state,u,reference,position_error,heading_error,zeta1\n\
+                    0,0,0,0,0,0,0,0,0\n0,0,1,1.5,-1,0,1.5,0,0.25\n\
+                    1,0.001,0,0.001,0,0.001,0,0,0\n1,0.001,1,1.49,-1,0.001,1.489,0,NaN\n";
+        let t = Trajectory::parse(text.as_bytes()).unwrap();
+        assert_eq!(t.extras, vec!["zeta1"]);
+        assert_eq!(t.follower_count(), 1);
+        let track = &t.tracks[&1];
+        assert_eq!(track.tick, vec![0, 1]);
+        assert_eq!(track.values[t.column("state").unwrap()], vec![1.5, 1.49]);
+        assert!(track.values[t.column("zeta1").unwrap()][1].is_nan());
+        assert!(t.leader().is_some());
+    }
+
+    #[test]
+    fn malformed_rows_name_the_line() {
+        let text = "tick,t,vehicle,state,u,reference,position_error,heading_error\n\
+                    0,0,1,1,0,0,1,0\n1,0.1,1,1,0,0\n";
+        let err = Trajectory::parse(text.as_bytes()).unwrap_err().to_string();
+        assert!(err.contains("line 3"), "{err}");
+    }
+
+    #[test]
+    fn events_and_links_parse() {
+        let e = parse_events(
+            "tick,t,kind,detail\n5,0.005,switch,graph=G2 spanning_tree=true\n7,0.007,fault,a,b\n"
+                .as_bytes(),
+        )
+        .unwrap();
+        assert_eq!(e[0].detail_value("graph"), Some("G2"));
+        assert_eq!(e[0].detail_value("spanning_tree"), Some("true"));
+        assert_eq!(e[1].detail, "a,b");
+        assert_eq!(
+            parse_link(" 2 <- 1 : 0.5").unwrap(),
+            Link {
+                receiver: 2,
+                sender: 1,
+                weight: 0.5
+            }
+        );
+        assert!(parse_link("2-1").is_err());
+    }
+
+    #[test]
+    fn summary_tolerates_missing_and_extra_fields() {
+        let s = Summary {
+            json: serde_json::json!({"scenario": "x", "convergence_time_s": null,
+                                     "final": {"max_position_error": 0.5}, "new": [1, 2]}),
+        };
+        assert_eq!(s.scenario().as_deref(), Some("x"));
+        assert_eq!(s.convergence_time(), None);
+        assert_eq!(s.tolerance(), None);
+        let rows = s.rows();
+        assert!(rows.contains(&("final.max_position_error".into(), "0.5".into())));
+        assert!(rows.contains(&("new".into(), "[1,2]".into())));
     }
 }

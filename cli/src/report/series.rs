@@ -14,7 +14,14 @@ pub type Series = Vec<(f64, f64)>;
 /// One column of one track as a time series (`None` if the column does not exist).
 pub fn track_column(traj: &Trajectory, track: &Track, column: &str) -> Option<Series> {
     let c = traj.column(column)?;
-    Some(track.t.iter().copied().zip(track.values[c].iter().copied()).collect())
+    Some(
+        track
+            .t
+            .iter()
+            .copied()
+            .zip(track.values[c].iter().copied())
+            .collect(),
+    )
 }
 
 /// A column for every follower, ascending vehicle id.
@@ -71,7 +78,9 @@ pub fn max_over(series: &[(usize, Series)]) -> Series {
     let mut by_time: BTreeMap<u64, (f64, f64, usize)> = BTreeMap::new();
     for (_, s) in series {
         for &(t, y) in s {
-            let e = by_time.entry(t.to_bits()).or_insert((t, f64::NEG_INFINITY, 0));
+            let e = by_time
+                .entry(t.to_bits())
+                .or_insert((t, f64::NEG_INFINITY, 0));
             e.1 = e.1.max(y);
             e.2 += 1;
         }
@@ -141,7 +150,12 @@ pub fn centroid(traj: &Trajectory, axis: Axis, offsets: Option<&[[f64; 2]]>) -> 
     // tick -> (sum of x_j - px_j, count)
     let mut sums: BTreeMap<u64, (f64, usize)> = BTreeMap::new();
     for (_, track) in &followers {
-        for ((&tick, &x), &r) in track.tick.iter().zip(&track.values[cp]).zip(&track.values[cr]) {
+        for ((&tick, &x), &r) in track
+            .tick
+            .iter()
+            .zip(&track.values[cp])
+            .zip(&track.values[cr])
+        {
             let Some(&(_, x0)) = leader.get(&tick) else {
                 continue;
             };
@@ -215,13 +229,17 @@ pub fn snapshot(traj: &Trajectory, at: f64) -> Option<Snapshot> {
     };
     let tick = first.tick[i];
     let row = |track: &Track| track.tick.binary_search(&tick).ok();
-    let leader = traj.leader().and_then(|l| {
-        row(l).map(|i| [l.values[cx][i], l.values[cy][i], l.values[ct][i]])
-    });
+    let leader = traj
+        .leader()
+        .and_then(|l| row(l).map(|i| [l.values[cx][i], l.values[cy][i], l.values[ct][i]]));
     let mut vehicles = Vec::new();
     for (v, track) in &followers {
         let i = row(track)?;
-        let pose = [track.values[cx][i], track.values[cy][i], track.values[ct][i]];
+        let pose = [
+            track.values[cx][i],
+            track.values[cy][i],
+            track.values[ct][i],
+        ];
         let offset = match leader {
             Some([x0, y0, _]) => [track.values[crx][i] - x0, track.values[cry][i] - y0],
             None => [f64::NAN, f64::NAN],
@@ -351,7 +369,11 @@ pub fn decimate(series: &[(f64, f64)], max_points: usize) -> Series {
                 imax = i;
             }
         }
-        let (a, b) = if imin <= imax { (imin, imax) } else { (imax, imin) };
+        let (a, b) = if imin <= imax {
+            (imin, imax)
+        } else {
+            (imax, imin)
+        };
         out.push(chunk[a]);
         if b != a {
             out.push(chunk[b]);
@@ -385,4 +407,104 @@ pub fn decimate_path(path: &[(f64, f64)], max_points: usize) -> Vec<(f64, f64)> 
         out.push(last);
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn event(t: f64, kind: &str, detail: &str) -> Event {
+        Event {
+            tick: (t * 1000.0) as u64,
+            t,
+            kind: kind.into(),
+            detail: detail.into(),
+        }
+    }
+
+    #[test]
+    fn decimate_keeps_short_series_and_the_envelope_of_long_ones() {
+        let short: Series = (0..10).map(|i| (i as f64, i as f64)).collect();
+        assert_eq!(decimate(&short, 2000), short);
+
+        // A chattering signal: a plain stride would alias it away.
+        let long: Series = (0..100_000)
+            .map(|i| {
+                (
+                    i as f64 * 1e-3,
+                    if i % 2 == 0 { 1.0 } else { -1.0 } * (1.0 + i as f64 * 1e-6),
+                )
+            })
+            .collect();
+        let d = decimate(&long, 2000);
+        assert!(d.len() <= 2001, "{}", d.len());
+        assert!(
+            d.iter().all(|p| long.contains(p)),
+            "drawn points are data points"
+        );
+        assert!(d.windows(2).all(|w| w[0].0 <= w[1].0), "in time order");
+        let max = long.iter().map(|p| p.1).fold(f64::MIN, f64::max);
+        let min = long.iter().map(|p| p.1).fold(f64::MAX, f64::min);
+        assert!(d.iter().any(|p| p.1 == max) && d.iter().any(|p| p.1 == min));
+        assert_eq!(d.last(), long.last());
+        // Every bucket shows both signs: the band is drawn, not a line.
+        assert!(d.iter().filter(|p| p.1 < 0.0).count() >= 999);
+    }
+
+    #[test]
+    fn decimate_drops_points_that_cannot_be_drawn() {
+        let s = vec![
+            (0.0, 1.0),
+            (1.0, f64::NAN),
+            (2.0, f64::INFINITY),
+            (3.0, 2.0),
+        ];
+        assert_eq!(decimate(&s, 100), vec![(0.0, 1.0), (3.0, 2.0)]);
+        let p = decimate_path(&(0..5000).map(|i| (i as f64, 0.0)).collect::<Vec<_>>(), 100);
+        assert!(p.len() <= 101);
+        assert_eq!(p.first(), Some(&(0.0, 0.0)));
+        assert_eq!(p.last(), Some(&(4999.0, 0.0)));
+    }
+
+    #[test]
+    fn switch_events_make_a_timeline() {
+        let events = vec![
+            event(0.0, "switch", "graph=G1 spanning_tree=false"),
+            event(0.5, "warning", "whatever"),
+            event(0.5, "switch", "graph=G2 spanning_tree=false"),
+            event(1.0, "switch", "graph=G1 spanning_tree=true"),
+            event(2.0, "switch", "links=1<-0,2<-1"),
+        ];
+        let tl = switch_timeline(&events, 3.0);
+        assert_eq!(tl.len(), 4);
+        assert_eq!(
+            (tl[0].from, tl[0].to, tl[0].label.as_str()),
+            (0.0, 0.5, "G1")
+        );
+        assert_eq!(tl[1].spanning_tree, Some(false));
+        assert_eq!(tl[2].spanning_tree, Some(true));
+        assert_eq!((tl[3].label.as_str(), tl[3].to), ("links=1<-0,2<-1", 3.0));
+        assert_eq!(tl[3].spanning_tree, None);
+        assert_eq!(no_spanning_tree_spans(&tl), vec![(0.0, 1.0)]);
+        assert!(switch_timeline(&events[1..2], 3.0).is_empty());
+    }
+
+    #[test]
+    fn polygon_order_goes_around_the_centre() {
+        // A square given out of order.
+        let offsets = [
+            (1, [1.0, 1.0]),
+            (2, [-1.0, -1.0]),
+            (3, [-1.0, 1.0]),
+            (4, [1.0, -1.0]),
+        ];
+        assert_eq!(polygon_order(&offsets), vec![2, 4, 1, 3]);
+    }
+
+    #[test]
+    fn max_over_uses_the_common_ticks() {
+        let a = (1, vec![(0.0, 1.0), (0.1, 5.0), (0.2, 0.5)]);
+        let b = (2, vec![(0.0, 2.0), (0.2, 0.7)]);
+        assert_eq!(max_over(&[a, b]), vec![(0.0, 2.0), (0.2, 0.7)]);
+    }
 }
