@@ -89,6 +89,10 @@ fn main() -> anyhow::Result<()> {
             );
         }
     }
-    let _ = std::fs::remove_dir_all(&base);
+    if std::env::var_os("KEEP").is_none() {
+        let _ = std::fs::remove_dir_all(&base);
+    } else {
+        println!("kept {}", base.display());
+    }
     Ok(())
 }

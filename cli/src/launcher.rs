@@ -249,6 +249,13 @@ pub fn launch(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::Re
     if cleaned > 0 {
         tracing::info!("removed {cleaned} dead node(s) of run {run_id}");
     }
+    let live = transport::live_nodes(&run_id)?;
+    if live > 0 {
+        bail!("run id {run_id} is in use: {live} live process(es) are attached to it");
+    }
+    // Stale flags of an earlier run with this id would only cost useless notifications,
+    // but start clean.
+    crate::ipc::wake_flags::WakeFlags::unlink(&run_id);
     let run = Run::join(&run_id, "launcher", vehicles)?;
     let control_name = names::control(&run_id);
     let control_pub = run.publisher::<RunControl>(&control_name, Kind::Control)?;

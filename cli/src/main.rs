@@ -165,7 +165,7 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::from(EXIT_INVALID));
     }
     for w in &cohort_scenario::validate(&m.r).warnings {
-        eprintln!("warning: {w}");
+        eprintln!("warning: [{}] {}", w.code, w.message);
     }
     let engine_name = match args.engine {
         Engine::Processes => "processes",

@@ -643,3 +643,84 @@ fn a_large_run_renders_quickly() {
     let _ = Trajectory::load(&dir.join("trajectory.csv")).unwrap();
     done(&dir);
 }
+
+#[test]
+fn builtin_scenarios_read_the_same_with_and_without_cohort_scenario() {
+    use cohort::report::run::ScenarioInfo;
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    let mut seen = 0;
+    for entry in fs::read_dir(&dir).expect("scenarios/") {
+        let path = entry.unwrap().path();
+        if path.extension().and_then(|e| e.to_str()) != Some("toml") {
+            continue;
+        }
+        let text = fs::read_to_string(&path).unwrap();
+        let resolved = ScenarioInfo::parse_resolved(&text, &path.display().to_string()).unwrap();
+        assert_eq!(resolved.resolve_error, None, "{}", path.display());
+        let tolerant = ScenarioInfo::parse(&text).unwrap();
+        let name = path.display();
+        match (&resolved.offsets, &tolerant.offsets) {
+            (Some(a), Some(b)) => {
+                assert_eq!(a.len(), b.len(), "{name}");
+                for (p, q) in a.iter().zip(b) {
+                    assert!(
+                        (p[0] - q[0]).abs() < 1e-12 && (p[1] - q[1]).abs() < 1e-12,
+                        "{name}"
+                    );
+                }
+            }
+            // Scalar scenarios: all-zero offsets from the resolver, none in the file.
+            (Some(a), None) => assert!(a.iter().all(|p| p == &[0.0, 0.0]), "{name}"),
+            other => panic!("{name}: {other:?}"),
+        }
+        let key = |g: &(String, Vec<cohort::report::run::Link>)| {
+            let mut e: Vec<(usize, usize, u64)> =
+                g.1.iter()
+                    .map(|l| (l.receiver, l.sender, l.weight.to_bits()))
+                    .collect();
+            e.sort_unstable();
+            (g.0.clone(), e)
+        };
+        let a: Vec<_> = resolved.graphs.iter().map(key).collect();
+        let b: Vec<_> = tolerant.graphs.iter().map(key).collect();
+        assert_eq!(a, b, "{name}");
+        if text.contains("dynamic-unicycle") {
+            assert_eq!(resolved.truth, tolerant.truth, "{name}");
+        }
+        seen += 1;
+    }
+    assert!(seen >= 10, "only {seen} scenarios");
+}
+
+#[test]
+fn a_diverged_run_still_renders() {
+    // Errors that blow up to inf and NaN, as a diverging run records them.
+    let dir = scratch("diverged");
+    let mut csv = String::from(
+        "tick,t,vehicle,x,y,theta,v,w,x_ref,y_ref,theta_ref,position_error,heading_error\n",
+    );
+    for tick in 0..300u64 {
+        let t = tick as f64 * 0.01;
+        let _ = writeln!(csv, "{tick},{t},0,{t},0,0,1,0,{t},0,0,0,0");
+        let big = (t * 300.0).exp();
+        let x = if tick > 250 { f64::NAN } else { t + big };
+        let e = if tick > 250 { f64::INFINITY } else { big };
+        let _ = writeln!(csv, "{tick},{t},1,{x},0,{},1,0,{t},0,0,{e},{}", -big, big);
+    }
+    fs::write(dir.join("trajectory.csv"), csv).unwrap();
+    fs::write(
+        dir.join("events.csv"),
+        "tick,t,kind,detail\n251,2.51,diverged,position error is not finite\n",
+    )
+    .unwrap();
+    fs::write(
+        dir.join("summary.json"),
+        r#"{"scenario":"boom","law":"cascade","diverged":true,"convergence_time_s":null,"tolerance":0.01}"#,
+    )
+    .unwrap();
+    let out = report::render(&dir).expect("render");
+    assert_figures(&out, &["plane", "position_error", "heading"]);
+    let index = fs::read_to_string(out.index()).unwrap();
+    assert!(index.contains("diverged"));
+    done(&dir);
+}

@@ -197,6 +197,6 @@ fn run(args: &Args) -> anyhow::Result<()> {
         send(&command, msg, &command_name)?;
         plant_wake.notify();
     }
-    tracing::info!(vehicle = j, "agent done");
+    tracing::info!(vehicle = j, stats = ?waiter.stats(), "agent done");
     Ok(())
 }

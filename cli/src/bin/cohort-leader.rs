@@ -74,6 +74,6 @@ fn run(args: &Args) -> anyhow::Result<()> {
         },
         || wakes.iter().for_each(|w| w.notify()),
     )?;
-    tracing::info!(?end, "leader done");
+    tracing::info!(?end, stats = ?waiter.stats(), "leader done");
     Ok(())
 }

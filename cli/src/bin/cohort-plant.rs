@@ -160,6 +160,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
         ticks = ticks + 1,
         wall_s = wall,
         ticks_per_s = (ticks + 1) as f64 / wall,
+        stats = ?waiter.stats(),
         "plant done"
     );
     // Let the handshake's subscriber see any late STOP before the ports go away.

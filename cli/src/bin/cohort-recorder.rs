@@ -264,7 +264,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
         }
     }
     let summary = writer.finish(outcome).context("writing summary.json")?;
-    tracing::info!(recorded, outcome = %summary.outcome, "recorder done");
+    tracing::info!(recorded, outcome = %summary.outcome, stats = ?waiter.stats(), "recorder done");
     Ok(())
 }
 

@@ -88,6 +88,6 @@ fn run(args: &Args) -> anyhow::Result<()> {
         },
         || wakes.iter().for_each(|w| w.notify()),
     )?;
-    tracing::info!(?end, "topology manager done");
+    tracing::info!(?end, stats = ?waiter.stats(), "topology manager done");
     Ok(())
 }

@@ -8,6 +8,7 @@ pub mod process;
 pub mod signals;
 pub mod transport;
 pub mod wait;
+pub mod wake_flags;
 
 pub use transport::{IpcError, Kind, Pub, Run, Sub, Wake};
 pub use wait::{WaitError, WaitStrategy, Waiter};

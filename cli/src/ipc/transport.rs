@@ -12,6 +12,8 @@
 use std::time::Duration;
 
 use cohort_ipc_schema::{SCHEMA_ATTRIBUTE, SCHEMA_VERSION, check_run_id, domain_prefix, names};
+
+use super::wake_flags::{PeerFlag, WakeFlags};
 use iceoryx2::config::Config;
 use iceoryx2::node::{Node, NodeBuilder, NodeState, NodeView};
 use iceoryx2::port::listener::Listener;
@@ -153,6 +155,7 @@ pub struct Run {
     run_id: String,
     vehicles: usize,
     node: Node<Svc>,
+    flags: std::sync::Arc<WakeFlags>,
 }
 
 impl std::fmt::Debug for Run {
@@ -220,6 +223,7 @@ impl Run {
             run_id: run_id.to_string(),
             vehicles,
             node,
+            flags: WakeFlags::open(run_id)?,
         })
     }
 
@@ -229,6 +233,11 @@ impl Run {
 
     pub fn vehicles(&self) -> usize {
         self.vehicles
+    }
+
+    /// The run's wake flags (see [`super::wake_flags`]).
+    pub fn flags(&self) -> &std::sync::Arc<WakeFlags> {
+        &self.flags
     }
 
     fn verifier(service: &str) -> Result<AttributeVerifier, IpcError> {
@@ -375,6 +384,7 @@ impl Run {
             notifier,
             service: service.to_string(),
             warned: std::cell::Cell::new(false),
+            peer: None,
         })
     }
 
@@ -388,9 +398,29 @@ impl Run {
             .map_err(|e| iox("creating listener", service, e))
     }
 
-    /// Notifier of the wake event of `who` (`plant`, `vehicle/<j>`, ...).
+    /// Notifier of the wake event of `who` (`plant`, `vehicle/<j>`, ...); it notifies only
+    /// while `who` has announced that it sleeps.
     pub fn wake_of(&self, who: &str) -> Result<Wake, IpcError> {
-        self.notifier(&names::wake(&self.run_id, who))
+        let index = wake_index(who).ok_or_else(|| iox("wake event", who, "unknown process"))?;
+        let mut wake = self.notifier(&names::wake(&self.run_id, who))?;
+        wake.peer = Some(PeerFlag::new(self.flags.clone(), index));
+        Ok(wake)
+    }
+}
+
+/// The process index behind a wake name: `leader`, `plant`, `topology`, `recorder`,
+/// `vehicle/<j>`.
+pub fn wake_index(who: &str) -> Option<usize> {
+    use cohort_ipc_schema::process_index as p;
+    match who {
+        "leader" => Some(p::LEADER),
+        "plant" => Some(p::PLANT),
+        "topology" => Some(p::TOPOLOGY),
+        "recorder" => Some(p::RECORDER),
+        _ => who
+            .strip_prefix("vehicle/")
+            .and_then(|j| j.parse::<usize>().ok())
+            .filter(|j| (1..=cohort_ipc_schema::MAX_VEHICLES).contains(j)),
     }
 }
 
@@ -399,13 +429,18 @@ pub struct Wake {
     notifier: Notifier<Svc>,
     service: String,
     warned: std::cell::Cell<bool>,
+    /// The consumer's sleep flag (wake events); `None`: always notify (the ready event).
+    peer: Option<PeerFlag>,
 }
 
 impl Wake {
-    /// Wakes whoever sleeps on the event; costs next to nothing if nobody listens (a
-    /// polling process has no listener).
+    /// Call after publishing: wakes the consumer if it sleeps (or is about to), and does
+    /// nothing (no system call) while it polls.
     pub fn notify(&self) {
-        self.notify_id(0);
+        match &self.peer {
+            Some(peer) if !peer.asleep() => {}
+            _ => self.notify_id(0),
+        }
     }
 
     /// Notifies with an event id (the ready event carries the process index).
@@ -497,6 +532,7 @@ pub fn remove_domain_counter(run_id: &str) -> Result<Vec<String>, IpcError> {
     })
     .map_err(|e| iox("listing nodes of run", run_id, e))?;
     if nodes == 0 {
+        WakeFlags::unlink(run_id);
         for name in shm_files(run_id) {
             if name.ends_with(".global_mgmt") {
                 let _ = std::fs::remove_file(std::path::Path::new("/dev/shm").join(&name));

@@ -19,7 +19,8 @@ use std::time::{Duration, Instant};
 use iceoryx2::port::listener::Listener;
 
 use super::signals;
-use super::transport::{IpcError, Run, Svc};
+use super::transport::{IpcError, Run, Svc, wake_index};
+use super::wake_flags::SleepFlag;
 
 /// The `--wait` strategies.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -72,12 +73,24 @@ pub enum WaitError {
 pub struct Waiter {
     strategy: WaitStrategy,
     budget: Duration,
-    listener: Option<Listener<Svc>>,
+    listener: Option<(Listener<Svc>, SleepFlag)>,
     /// Give up after this long without the samples (None: wait for ever; the supervisor
     /// ends a stuck run).
     patience: Option<Duration>,
-    /// Successful waits that did not sleep since the listener was last drained.
-    undrained: u32,
+    stats: WaitStats,
+}
+
+/// What a [`Waiter`] did, for the process's log.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WaitStats {
+    /// Completed waits.
+    pub waits: u64,
+    /// Waits whose samples were there at the first poll.
+    pub immediate: u64,
+    /// Times the process went to sleep on its wake event.
+    pub sleeps: u64,
+    /// Time spent waiting (polling or asleep), s.
+    pub waited_s: f64,
 }
 
 impl Waiter {
@@ -85,7 +98,15 @@ impl Waiter {
     /// strategy sleeps.
     pub fn new(run: &Run, who: &str, strategy: WaitStrategy) -> Result<Waiter, IpcError> {
         let listener = if strategy.sleeps() {
-            Some(run.listener(&cohort_ipc_schema::names::wake(run.run_id(), who))?)
+            let index = wake_index(who).ok_or_else(|| IpcError::Iceoryx {
+                what: "wake event",
+                service: who.to_string(),
+                detail: "unknown process".into(),
+            })?;
+            Some((
+                run.listener(&cohort_ipc_schema::names::wake(run.run_id(), who))?,
+                SleepFlag::new(run.flags().clone(), index),
+            ))
         } else {
             None
         };
@@ -94,7 +115,7 @@ impl Waiter {
             budget: DEFAULT_BUDGET,
             listener,
             patience: None,
-            undrained: 0,
+            stats: WaitStats::default(),
         })
     }
 
@@ -114,6 +135,10 @@ impl Waiter {
         self.strategy
     }
 
+    pub fn stats(&self) -> WaitStats {
+        self.stats
+    }
+
     /// Calls `poll` until it yields a value, waiting between calls by the strategy.
     /// `what` names the awaited samples for a timeout message.
     pub fn wait<T>(
@@ -122,10 +147,9 @@ impl Waiter {
         mut poll: impl FnMut() -> Result<Option<T>, IpcError>,
     ) -> Result<T, WaitError> {
         let mut started: Option<Instant> = None;
-        let mut slept = false;
         loop {
             if let Some(value) = poll()? {
-                self.after_success(slept);
+                self.done(started);
                 return Ok(value);
             }
             if signals::stop_requested() {
@@ -140,38 +164,48 @@ impl Waiter {
             match self.strategy {
                 WaitStrategy::Spin => std::hint::spin_loop(),
                 WaitStrategy::Yield => std::thread::yield_now(),
-                WaitStrategy::Adaptive if start.elapsed() < self.budget => std::thread::yield_now(),
+                WaitStrategy::Adaptive if start.elapsed() < self.budget => {
+                    std::thread::yield_now()
+                }
                 WaitStrategy::Adaptive | WaitStrategy::Block => {
-                    self.sleep();
-                    slept = true;
+                    if let Some(value) = self.sleep(&mut poll)? {
+                        self.done(started);
+                        return Ok(value);
+                    }
                 }
             }
         }
     }
 
-    fn sleep(&mut self) {
-        if let Some(listener) = &self.listener {
-            // A notification sent between the failed poll and this call is still in the
-            // socket, so the wait returns at once: no lost wake-up. Errors (EINTR from a
-            // stop signal) just send us back to the poll and the stop check.
-            let _ = listener.timed_wait_all(|_| {}, SLEEP_SLICE);
-            self.undrained = 0;
+    fn done(&mut self, started: Option<Instant>) {
+        self.stats.waits += 1;
+        match started {
+            None => self.stats.immediate += 1,
+            Some(t) => self.stats.waited_s += t.elapsed().as_secs_f64(),
         }
     }
 
-    fn after_success(&mut self, slept: bool) {
-        // A process that keeps finding its samples without sleeping never reads its wake
-        // event, so drain it now and then before the socket buffer fills (each tick sends
-        // at most a few dozen notifications; the buffer holds a few hundred).
-        if slept {
-            return;
+    /// Announces the sleep, polls once more (a producer that published before seeing the
+    /// announcement did not notify), then sleeps until notified or a time slice passed.
+    fn sleep<T>(
+        &mut self,
+        poll: &mut impl FnMut() -> Result<Option<T>, IpcError>,
+    ) -> Result<Option<T>, IpcError> {
+        let Some((listener, flag)) = &self.listener else {
+            std::thread::yield_now();
+            return Ok(None);
+        };
+        flag.announce();
+        let polled = poll();
+        if !matches!(polled, Ok(None)) {
+            flag.withdraw();
+            return polled;
         }
-        self.undrained += 1;
-        if self.undrained >= 4
-            && let Some(listener) = &self.listener
-        {
-            let _ = listener.try_wait_all(|_| {});
-            self.undrained = 0;
-        }
+        // Errors (EINTR from a stop signal) just send us back to the poll and the stop
+        // check. A notification left over from an earlier sleep only costs one extra poll.
+        let _ = listener.timed_wait_all(|_| {}, SLEEP_SLICE);
+        flag.withdraw();
+        self.stats.sleeps += 1;
+        Ok(None)
     }
 }

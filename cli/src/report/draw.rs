@@ -56,20 +56,35 @@ pub fn render(fig: &Figure, dir: &Path) -> Result<Vec<PathBuf>> {
         // for a paper wants the resolution (fonts and strokes scale with the width).
         let size = (fig.size.0 * PNG_SCALE, fig.size.1 * PNG_SCALE);
         let root = BitMapBackend::new(&png, size).into_drawing_area();
-        draw(fig, &root)?;
+        draw(fig, &root, Joins::Apart)?;
         root.present()
             .map_err(|e| anyhow!("cannot write {}: {e}", png.display()))?;
     }
     {
         let root = SVGBackend::new(&svg, fig.size).into_drawing_area();
-        draw(fig, &root)?;
+        draw(fig, &root, Joins::Polyline)?;
         root.present()
             .map_err(|e| anyhow!("cannot write {}: {e}", svg.display()))?;
     }
     Ok(vec![png, svg])
 }
 
-fn draw<DB: DrawingBackend>(fig: &Figure, root: &DrawingArea<DB, Shift>) -> Result<()> {
+/// How a polyline of data is stroked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Joins {
+    /// One path (SVG: the viewer joins segments with a miter limit).
+    Polyline,
+    /// Each segment its own path: plotters' bitmap rasterizer joins thick segments
+    /// with unlimited miters, so a zig-zag (a chattering error, decimated to its
+    /// min/max envelope) would throw spikes far outside the plot.
+    Apart,
+}
+
+fn draw<DB: DrawingBackend>(
+    fig: &Figure,
+    root: &DrawingArea<DB, Shift>,
+    joins: Joins,
+) -> Result<()> {
     root.fill(&WHITE).plot()?;
     let (w, _) = root.dim_in_pixel();
     // Sizes below are for a 1200 px wide figure and scale with the width.
@@ -102,7 +117,7 @@ fn draw<DB: DrawingBackend>(fig: &Figure, root: &DrawingArea<DB, Shift>) -> Resu
         90.0
     };
     for (panel, cell) in fig.panels.iter().zip(&cells) {
-        draw_panel(root, cell, panel, y_area, s)?;
+        draw_panel(root, cell, panel, y_area, s, joins)?;
     }
     if let Some(area) = legend_area {
         draw_legend(&area, &legend, s)?;
@@ -206,8 +221,8 @@ fn pad(range: Extent) -> (f64, f64) {
     (lo - 0.05 * span, hi + 0.05 * span)
 }
 
-/// The decades that hold the positive data, at most 12 of them below the top so that
-/// an exact zero (an error that is exactly 0 at t = 0) does not squash the plot.
+/// The decades that hold the positive data (an exact zero is not positive: it is drawn
+/// on the floor of the axis).
 fn log_range(panel: &Panel) -> (f64, f64) {
     let mut b = Bounds::default();
     for l in &panel.lines {
@@ -226,7 +241,9 @@ fn log_range(panel: &Panel) -> (f64, f64) {
         return (1e-6, 1.0);
     };
     let hi = 10f64.powf(hi.log10().ceil());
-    let lo = 10f64.powf(lo.log10().floor()).max(hi * 1e-12);
+    // Below 1e-15 an error is rounding noise; a floor keeps a denormal from
+    // stretching the axis over hundreds of empty decades.
+    let lo = 10f64.powf(lo.log10().floor()).max(1e-15);
     if hi / lo < 10.0 {
         (hi / 100.0, hi)
     } else {
@@ -257,6 +274,7 @@ fn draw_panel<DB: DrawingBackend>(
     panel: &Panel,
     y_area: f64,
     s: f64,
+    joins: Joins,
 ) -> Result<()> {
     let area = if panel.title.is_empty() {
         cell.clone()
@@ -300,13 +318,13 @@ fn draw_panel<DB: DrawingBackend>(
     match panel.y_scale {
         Scale::Linear => {
             let chart = builder.build_cartesian_2d(xr.0..xr.1, yr.0..yr.1).plot()?;
-            fill(root, chart, panel, xr, yr, s)
+            fill(root, chart, panel, xr, yr, s, joins)
         }
         Scale::Log => {
             let chart = builder
                 .build_cartesian_2d(xr.0..xr.1, (yr.0..yr.1).log_scale())
                 .plot()?;
-            fill(root, chart, panel, xr, yr, s)
+            fill(root, chart, panel, xr, yr, s, joins)
         }
     }
 }
@@ -318,6 +336,7 @@ fn fill<DB, Y>(
     xr: (f64, f64),
     yr: (f64, f64),
     s: f64,
+    joins: Joins,
 ) -> Result<()>
 where
     DB: DrawingBackend,
@@ -383,7 +402,7 @@ where
             .filter(|(x, y)| x.is_finite() && y.is_finite())
             .map(|&(x, y)| (x, clamp(y)))
             .collect();
-        draw_line(&mut chart, pts, l.stroke, s)?;
+        draw_line(&mut chart, pts, l.stroke, s, joins)?;
     }
     for p in &panel.polygons {
         let mut pts: Vec<(f64, f64)> = p
@@ -395,18 +414,18 @@ where
         if let Some(&first) = pts.first() {
             pts.push(first);
         }
-        draw_line(&mut chart, pts, p.stroke, s)?;
+        draw_line(&mut chart, pts, p.stroke, s, joins)?;
     }
 
     // Reference lines over the data: a tolerance or a true value must stay visible
     // where the curves converge onto it.
     for h in &panel.hlines {
         let pts = vec![(xr.0, clamp(h.value)), (xr.1, clamp(h.value))];
-        draw_line(&mut chart, pts, h.stroke, s)?;
+        draw_line(&mut chart, pts, h.stroke, s, Joins::Polyline)?;
     }
     for v in &panel.vlines {
         let pts = vec![(v.value, yr.0), (v.value, yr.1)];
-        draw_line(&mut chart, pts, v.stroke, s)?;
+        draw_line(&mut chart, pts, v.stroke, s, Joins::Polyline)?;
     }
     // Pixel-space elements, on the root area in absolute backend coordinates.
     for a in &panel.arrows {
@@ -446,6 +465,7 @@ fn draw_line<DB, Y>(
     points: Vec<(f64, f64)>,
     stroke: Stroke,
     s: f64,
+    joins: Joins,
 ) -> Result<()>
 where
     DB: DrawingBackend,
@@ -460,6 +480,14 @@ where
         let gap = (6.0 * s) as i32;
         chart
             .draw_series(DashedLineSeries::new(points, dash, gap, st))
+            .plot()?;
+    } else if joins == Joins::Apart && st.stroke_width > 1 {
+        chart
+            .draw_series(
+                points
+                    .windows(2)
+                    .map(|w| PathElement::new(vec![w[0], w[1]], st)),
+            )
             .plot()?;
     } else {
         chart.draw_series(LineSeries::new(points, st)).plot()?;

@@ -126,7 +126,13 @@ fn mark_errors(run: &Run, panel: &mut Panel, tolerance: Option<f64>, unit: &str)
             label: Some(format!("converged at t = {} s", super::draw::tick(t))),
             stroke: Stroke::solid(GREEN, 3),
         }),
-        None if !run.summary.json.is_null() => panel.title.push_str(" (never converged)"),
+        None if !run.summary.json.is_null() => {
+            if panel.title.is_empty() {
+                panel.title = "never converged within the tolerance".into();
+            } else {
+                panel.title.push_str(" (never converged)");
+            }
+        }
         None => {}
     }
     for e in &run.events {
@@ -810,6 +816,16 @@ fn topology(run: &Run) -> Result<Figure, String> {
             _ => segments.push(s),
         }
     }
+    if segments.len() < 2 {
+        // One graph throughout (a fixed topology): the graph figure says it all.
+        return Err(skip(
+            "topology",
+            &format!(
+                "the graph never switched ({} throughout)",
+                segments[0].label
+            ),
+        ));
+    }
     let mut rows: BTreeMap<String, usize> = BTreeMap::new();
     let mut first_seen: Vec<String> = Vec::new();
     for s in &segments {
@@ -855,7 +871,7 @@ fn topology(run: &Run) -> Result<Figure, String> {
         let mut p = time_panel(
             run,
             "largest position error over the followers",
-            "max_j error",
+            "max position error [m]",
         );
         p.y_scale = Scale::Log;
         p.spans = spans;
@@ -886,9 +902,9 @@ fn topology(run: &Run) -> Result<Figure, String> {
     })
 }
 
-/// Thesis figure numbers per figure, when the scenario names a six-figure range in the
-/// order every simulation of Ch. 4-5 uses: formation, graph, centroid x, centroid y,
-/// heading, plane (Fig 4.4-4.9, 4.10-4.15, 5.1-5.6, ...).
+/// Thesis figure numbers per figure, when the scenario names a six-figure range laid
+/// out as formation, graph, centroid x, centroid y, heading, plane (Sim. I Fig 4.4-4.9,
+/// Sim. II Fig 4.10-4.15, Thm 5.1 Fig 5.1-5.6).
 fn thesis_numbers(run: &Run) -> BTreeMap<&'static str, String> {
     let mut out = BTreeMap::new();
     let Some(text) = run.thesis() else {
@@ -909,7 +925,14 @@ fn thesis_numbers(run: &Run) -> BTreeMap<&'static str, String> {
     let (Some((ch, first)), Some((ch2, last))) = (parse(a), parse(b)) else {
         return out;
     };
-    if ch != ch2 || last != first + 5 || run.trajectory.model.is_scalar() {
+    // Only the ranges whose layout is known (the issue names Figs 4.4-4.9, 4.14/4.15
+    // and 5.1-5.6); the later Ch. 5 ranges may be laid out otherwise.
+    let known = [(4, 4), (4, 10), (5, 1)];
+    if ch != ch2
+        || last != first + 5
+        || !known.contains(&(ch, first))
+        || run.trajectory.model.is_scalar()
+    {
         return out;
     }
     let f = |k: u32| format!("{ch}.{}", first + k);
@@ -924,7 +947,8 @@ fn thesis_numbers(run: &Run) -> BTreeMap<&'static str, String> {
 // Comparison of two runs
 
 /// The error figures of two runs overlaid: every vehicle thin, the maximum over the
-/// vehicles thick; run A solid blue, run B dashed red (tellable apart in grey print).
+/// vehicles thick; run A blue, run B red. (Solid both: a dashed line on a chattering
+/// error turns into noise.)
 pub fn compare(a: &Run, b: &Run, name_a: &str, name_b: &str) -> Vec<Figure> {
     let blue = (31, 119, 180);
     let red = (214, 39, 40);
@@ -945,7 +969,12 @@ pub fn compare(a: &Run, b: &Run, name_a: &str, name_b: &str) -> Vec<Figure> {
         p.y_scale = Scale::Log;
         p.x_range = Some((t0a.min(t0b), a.end_time().max(b.end_time())));
         let mut tolerances = Vec::new();
-        for (run, name, colour, dashed) in [(a, name_a, blue, false), (b, name_b, red, true)] {
+        let same_tolerance = if column == "heading_error" {
+            a.summary.heading_tolerance() == b.summary.heading_tolerance()
+        } else {
+            a.summary.tolerance() == b.summary.tolerance()
+        };
+        for (run, name, colour) in [(a, name_a, blue), (b, name_b, red)] {
             let data = series::absolute(&series::per_follower(&run.trajectory, column));
             if data.is_empty() {
                 continue;
@@ -964,11 +993,7 @@ pub fn compare(a: &Run, b: &Run, name_a: &str, name_b: &str) -> Vec<Figure> {
             p.line(
                 Some(format!("{name}: max over vehicles")),
                 d(&series::max_over(&data)),
-                Stroke {
-                    colour,
-                    width: 3,
-                    dashed,
-                },
+                Stroke::solid(colour, 3),
             );
             let tol = if column == "heading_error" {
                 run.summary.heading_tolerance()
@@ -979,10 +1004,19 @@ pub fn compare(a: &Run, b: &Run, name_a: &str, name_b: &str) -> Vec<Figure> {
                 && !tolerances.contains(&t)
             {
                 tolerances.push(t);
+                // One grey line for a shared tolerance, else one per run in its colour.
+                let (label, stroke) = if same_tolerance {
+                    (format!("tolerance {}", super::draw::tick(t)), Stroke::dashed(GREY, 2))
+                } else {
+                    (
+                        format!("{name}: tolerance {}", super::draw::tick(t)),
+                        Stroke::dashed(colour, 2),
+                    )
+                };
                 p.hlines.push(RefLine {
                     value: t,
-                    label: Some(format!("tolerance {}", super::draw::tick(t))),
-                    stroke: Stroke::dashed(GREY, 2),
+                    label: Some(label),
+                    stroke,
                 });
             }
             if let Some(t) = run.summary.convergence_time() {

@@ -125,6 +125,21 @@ pub fn run_page(run: &Run, figures: &[Figure], skipped: &[String]) -> String {
         }
         out.push_str("</table>\n");
     }
+    if let Some((columns, rows)) = run.summary.records("final.per_vehicle") {
+        out.push_str("<h3>At the end of the run, per vehicle</h3>\n<table>\n<tr>");
+        for c in &columns {
+            let _ = write!(out, "<th>{}</th>", escape(c));
+        }
+        out.push_str("</tr>\n");
+        for row in rows {
+            out.push_str("<tr>");
+            for v in row {
+                let _ = write!(out, "<td class=\"num\">{}</td>", escape(&v));
+            }
+            out.push_str("</tr>\n");
+        }
+        out.push_str("</table>\n");
+    }
 
     if !run.events.is_empty() {
         let mut counts: BTreeMap<&str, usize> = BTreeMap::new();

@@ -406,15 +406,89 @@ impl Summary {
         self.number("duration_s")
     }
 
-    /// `key -> value` rows for a table, nested objects flattened as `final.max_...`.
+    /// `key -> value` rows for a table, nested objects flattened as `final.max_...`;
+    /// the fields a reader looks for first come first, the rest in name order. Lists
+    /// of objects (`final.per_vehicle`) are left to [`Summary::records`].
     pub fn rows(&self) -> Vec<(String, String)> {
+        const FIRST: [&str; 22] = [
+            "scenario",
+            "description",
+            "thesis",
+            "law",
+            "model",
+            "engine",
+            "mode",
+            "vehicles",
+            "duration_s",
+            "dt",
+            "ticks",
+            "wall_time_s",
+            "final.max_position_error",
+            "final.max_heading_error",
+            "convergence_time_s",
+            "tolerance",
+            "heading_tolerance",
+            "settle_time",
+            "dropped_samples",
+            "faults",
+            "diverged",
+            "warnings",
+        ];
         let mut rows = Vec::new();
         flatten("", &self.json, &mut rows);
+        let rank = |k: &str| FIRST.iter().position(|f| *f == k).unwrap_or(FIRST.len());
+        rows.sort_by(|a, b| rank(&a.0).cmp(&rank(&b.0)).then_with(|| a.0.cmp(&b.0)));
         rows
+    }
+
+    /// A list of objects at a dotted path (e.g. `final.per_vehicle`) as a table:
+    /// the column names (first-seen order) and one row of texts per object.
+    pub fn records(&self, path: &str) -> Option<(Vec<String>, Vec<Vec<String>>)> {
+        let mut v = &self.json;
+        for part in path.split('.') {
+            v = v.get(part)?;
+        }
+        let list = v.as_array()?;
+        let mut columns: Vec<String> = Vec::new();
+        for item in list {
+            for k in item.as_object()?.keys() {
+                if !columns.contains(k) {
+                    columns.push(k.clone());
+                }
+            }
+        }
+        // The vehicle id first.
+        if let Some(i) = columns.iter().position(|c| c == "vehicle") {
+            let c = columns.remove(i);
+            columns.insert(0, c);
+        }
+        let rows = list
+            .iter()
+            .map(|item| {
+                columns
+                    .iter()
+                    .map(|c| match item.get(c) {
+                        Some(serde_json::Value::String(s)) => s.clone(),
+                        Some(serde_json::Value::Null) | None => "—".to_string(),
+                        Some(other) => other.to_string(),
+                    })
+                    .collect()
+            })
+            .collect();
+        Some((columns, rows))
     }
 }
 
+fn is_record_list(value: &serde_json::Value) -> bool {
+    value
+        .as_array()
+        .is_some_and(|a| !a.is_empty() && a.iter().all(|v| v.is_object()))
+}
+
 fn flatten(prefix: &str, value: &serde_json::Value, rows: &mut Vec<(String, String)>) {
+    if is_record_list(value) {
+        return;
+    }
     match value {
         serde_json::Value::Object(map) => {
             for (k, v) in map {
@@ -532,9 +606,8 @@ impl ScenarioInfo {
     }
 
     /// Reads the TOML tolerantly, without `cohort-scenario`: keys it does not know are
-    /// ignored, and a part it
-    /// cannot understand is left out rather than failing the report. Only a file that
-    /// is not TOML at all is an error.
+    /// ignored, and a part it cannot understand is left out rather than failing the
+    /// report. Only a file that is not TOML at all is an error.
     pub fn parse(text: &str) -> Result<ScenarioInfo> {
         let doc: toml::Table = text.parse().map_err(|e| anyhow!("not valid TOML: {e}"))?;
         let string = |v: Option<&toml::Value>| v.and_then(|v| v.as_str()).map(str::to_string);

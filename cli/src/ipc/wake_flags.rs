@@ -1,0 +1,156 @@
+//! "Is anybody asleep?" flags, so that a producer pays for an iceoryx2 notification (a
+//! datagram, plus the `fcntl`/`recvfrom` churn on both sides: about 80 system calls per
+//! tick for 5 vehicles, measured with `strace -c`) only when its consumer really sleeps.
+//!
+//! One small shared-memory segment per run, `/dev/shm/cohort_<run-id>_wake_flags`, holds one
+//! cache-line-padded `u32` per process index (see `cohort_ipc_schema::process_index`). The
+//! protocol is the classic store/fence/load pair (as with a futex waiter count):
+//!
+//! * consumer, before it sleeps: `flag = 1; fence(SeqCst); poll again`, sleep only if the
+//!   poll still finds nothing; `flag = 0` after waking;
+//! * producer, after it published: `fence(SeqCst); if flag != 0 { notify }`.
+//!
+//! Either the consumer's second poll sees the sample or the producer sees the flag, so no
+//! wake-up is lost; and a consumer that polls (yield, spin, the fast path of adaptive) never
+//! receives a notification at all. The launcher removes the segment with the run.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU32, Ordering, fence};
+
+use cohort_ipc_schema::{domain_prefix, process_index};
+
+use super::transport::IpcError;
+
+/// Bytes per flag: one cache line, so processes never contend on a shared line.
+const SLOT: usize = 64;
+const SLOTS: usize = process_index::MAX + 1;
+const SIZE: usize = SLOT * SLOTS;
+
+/// File name (in `/dev/shm`) of a run's wake flags.
+pub fn segment_name(run_id: &str) -> String {
+    format!("{}wake_flags", domain_prefix(run_id))
+}
+
+/// The mapped flag segment of one run.
+pub struct WakeFlags {
+    base: *mut u8,
+}
+
+// SAFETY: the mapping is only ever accessed through `AtomicU32`s, which are Sync.
+unsafe impl Send for WakeFlags {}
+// SAFETY: as above.
+unsafe impl Sync for WakeFlags {}
+
+impl WakeFlags {
+    /// Opens (creating if needed) the run's flag segment.
+    pub fn open(run_id: &str) -> Result<Arc<WakeFlags>, IpcError> {
+        let name = segment_name(run_id);
+        let fail = |what: &'static str| IpcError::Iceoryx {
+            what,
+            service: format!("/dev/shm/{name}"),
+            detail: std::io::Error::last_os_error().to_string(),
+        };
+        let c_name = std::ffi::CString::new(format!("/{name}")).map_err(|_| IpcError::Iceoryx {
+            what: "wake flag segment name",
+            service: name.clone(),
+            detail: "contains a NUL byte".into(),
+        })?;
+        // SAFETY: plain POSIX calls on a NUL-terminated name; the result is checked. Two
+        // processes may create it at once: O_CREAT without O_EXCL opens the same object,
+        // and ftruncate to the same size is idempotent (new bytes read as zero).
+        unsafe {
+            let fd = libc::shm_open(c_name.as_ptr(), libc::O_RDWR | libc::O_CREAT, 0o600);
+            if fd < 0 {
+                return Err(fail("opening the wake flag segment"));
+            }
+            if libc::ftruncate(fd, SIZE as libc::off_t) != 0 {
+                libc::close(fd);
+                return Err(fail("sizing the wake flag segment"));
+            }
+            let base = libc::mmap(
+                std::ptr::null_mut(),
+                SIZE,
+                libc::PROT_READ | libc::PROT_WRITE,
+                libc::MAP_SHARED,
+                fd,
+                0,
+            );
+            libc::close(fd);
+            if base == libc::MAP_FAILED {
+                return Err(fail("mapping the wake flag segment"));
+            }
+            Ok(Arc::new(WakeFlags {
+                base: base.cast::<u8>(),
+            }))
+        }
+    }
+
+    /// The flag of process `index`.
+    pub fn flag(&self, index: usize) -> &AtomicU32 {
+        assert!(index < SLOTS, "process index {index} out of range");
+        // SAFETY: in bounds of the mapping (checked above), 64-byte aligned (mmap is page
+        // aligned), and the mapping lives as long as `self`.
+        unsafe { &*self.base.add(index * SLOT).cast::<AtomicU32>() }
+    }
+
+    /// Removes the run's segment name (mappings stay valid until unmapped).
+    pub fn unlink(run_id: &str) {
+        if let Ok(c_name) = std::ffi::CString::new(format!("/{}", segment_name(run_id))) {
+            // SAFETY: NUL-terminated name; failure (already gone) is harmless.
+            unsafe {
+                libc::shm_unlink(c_name.as_ptr());
+            }
+        }
+    }
+}
+
+impl Drop for WakeFlags {
+    fn drop(&mut self) {
+        // SAFETY: `base` came from a successful mmap of SIZE bytes, unmapped only here.
+        unsafe {
+            libc::munmap(self.base.cast(), SIZE);
+        }
+    }
+}
+
+/// A consumer's side: announce sleep, then withdraw it.
+pub struct SleepFlag {
+    flags: Arc<WakeFlags>,
+    index: usize,
+}
+
+impl SleepFlag {
+    pub fn new(flags: Arc<WakeFlags>, index: usize) -> Self {
+        SleepFlag { flags, index }
+    }
+
+    /// Announces that this process is about to sleep. Poll once more after this.
+    pub fn announce(&self) {
+        self.flags.flag(self.index).store(1, Ordering::Relaxed);
+        fence(Ordering::SeqCst);
+    }
+
+    /// Withdraws the announcement after waking.
+    pub fn withdraw(&self) {
+        self.flags.flag(self.index).store(0, Ordering::Relaxed);
+    }
+}
+
+/// A producer's side: is the consumer asleep (or about to be)?
+#[derive(Clone)]
+pub struct PeerFlag {
+    flags: Arc<WakeFlags>,
+    index: usize,
+}
+
+impl PeerFlag {
+    pub fn new(flags: Arc<WakeFlags>, index: usize) -> Self {
+        PeerFlag { flags, index }
+    }
+
+    /// Call after publishing: true if the consumer must be notified.
+    pub fn asleep(&self) -> bool {
+        fence(Ordering::SeqCst);
+        self.flags.flag(self.index).load(Ordering::Relaxed) != 0
+    }
+}
