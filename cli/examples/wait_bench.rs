@@ -30,7 +30,9 @@ fn main() -> anyhow::Result<()> {
             "--duration" => duration = Some(args.next().context("--duration S")?.parse()?),
             "--check" => check = true,
             "--repeat" => repeat = args.next().context("--repeat N")?.parse()?,
-            "--poll-budget-us" => budget = Some(args.next().context("--poll-budget-us US")?.parse()?),
+            "--poll-budget-us" => {
+                budget = Some(args.next().context("--poll-budget-us US")?.parse()?)
+            }
             "--wait" => {
                 let list = args.next().context("--wait a,b")?;
                 waits = list

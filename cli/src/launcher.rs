@@ -484,9 +484,9 @@ fn supervise(procs: &mut [Proc]) -> Option<String> {
                 .and_then(|p| p.poll())
                 .is_some_and(|s| s.success())
         };
-        // The plant has no tick left and the recorder has written the summary: the run is
-        // over (after a divergence the agents still wait for a tick that will not come).
-        if done("recorder", procs) && done("plant", procs) {
+        // The recorder has written the summary: the run is over, whatever the others
+        // still do (after a divergence they wait for a tick that will not come).
+        if done("recorder", procs) {
             return None;
         }
         if procs.iter_mut().all(|p| p.poll().is_some()) {
@@ -617,7 +617,22 @@ fn summary_from_json(v: &serde_json::Value) -> anyhow::Result<Summary> {
         bound_met: b("bound_met")?,
         dropped_samples: u("dropped_samples")?,
         torque_saturations: u("torque_saturations")?,
-        faults: strings("faults"),
+        link_drops: v.get("link_drops").and_then(Value::as_u64).unwrap_or(0),
+        faults: match v.get("faults") {
+            Some(f) => serde_json::from_value(f.clone()).context("field faults")?,
+            None => Vec::new(),
+        },
+        lost_vehicles: v
+            .get("lost_vehicles")
+            .and_then(Value::as_array)
+            .map(|a| {
+                a.iter()
+                    .filter_map(|x| x.as_u64().map(|x| x as usize))
+                    .collect()
+            })
+            .unwrap_or_default(),
+        fraction_connected: of("fraction_connected"),
+        longest_disconnected_s: of("longest_disconnected_s"),
         diverged: b("diverged")?,
         outcome: s("outcome")?,
         warnings: strings("warnings"),

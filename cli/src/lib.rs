@@ -2,6 +2,7 @@
 //! binaries in `src/bin/` (`cohort-plant`, `cohort-agent`, ...): the iceoryx2 transport and
 //! the process launcher.
 
+pub mod bench;
 pub mod ipc;
 pub mod launcher;
 pub mod report;

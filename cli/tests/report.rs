@@ -724,3 +724,57 @@ fn a_diverged_run_still_renders() {
     assert!(index.contains("diverged"));
     done(&dir);
 }
+
+/// Real runs of the engine (shortened), so that the report keeps reading what the
+/// engine writes: every built-in model kind, the adaptive law and a switching graph.
+#[test]
+fn real_engine_runs_render() {
+    let cases: [(&str, f64, &[&str]); 4] = [
+        (
+            "sim2-novel",
+            4.0,
+            &[
+                "formation_graph",
+                "plane",
+                "centroid",
+                "heading",
+                "position_error",
+                "internal_states",
+            ],
+        ),
+        ("sim3-adaptive", 3.0, &["torques", "parameters", "plane"]),
+        (
+            "sim3-switching",
+            3.0,
+            &["topology", "formation_graph", "torques"],
+        ),
+        (
+            "ex3.2-double-integrator",
+            3.0,
+            &["graph", "states", "errors", "position_error"],
+        ),
+    ];
+    for (name, duration, stems) in cases {
+        let dir = scratch(&format!("real-{name}"));
+        let overrides = cohort_engine::Overrides {
+            duration: Some(duration),
+            ..Default::default()
+        };
+        let m = cohort_engine::Model::load_with(name, &overrides).expect("load scenario");
+        cohort_engine::run_in_process(&m, &dir, &mut |_| {}).expect("run");
+        let out = report::render(&dir).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+        assert_figures(&out, stems);
+        let run = Run::load(&dir).unwrap();
+        assert!(
+            run.scenario.as_ref().unwrap().resolve_error.is_none(),
+            "{name}: the run's scenario.toml resolves"
+        );
+        // The centroid of the de-offset positions is the leader's at the start: the
+        // offsets are recovered from the data exactly.
+        if !run.trajectory.model.is_scalar() {
+            let c = series::centroid(&run.trajectory, Axis::X, None).unwrap();
+            assert_eq!(c.leader.len(), run.trajectory.leader().unwrap().len());
+        }
+        done(&dir);
+    }
+}

@@ -99,6 +99,10 @@ impl Model {
     }
 
     pub fn graph_name(&self, id: usize) -> &str {
-        self.r.graphs.get(id).map(|(n, _)| n.as_str()).unwrap_or("?")
+        self.r
+            .graphs
+            .get(id)
+            .map(|(n, _)| n.as_str())
+            .unwrap_or("?")
     }
 }

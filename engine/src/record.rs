@@ -4,6 +4,12 @@
 //!
 //! Floats are written with `{}` (Rust's shortest round-trip form): the CSV holds the
 //! run's numbers exactly, and equal runs give equal files.
+//!
+//! Faults: a scenario whose fault plan can disable vehicles gets a `lost` column (0/1)
+//! after `heading_error`; lost vehicles are left out of the error statistics, the
+//! convergence time and the bound check (the survivors must meet the bound) and are
+//! listed in `lost_vehicles`. [`RunWriter::record_with`] also measures how much of the
+//! run the graph in force had a spanning tree rooted at the leader.
 
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
@@ -13,9 +19,29 @@ use std::time::Instant;
 use cohort_agents::{Agent, LawSpec};
 use cohort_leader::LeaderSample;
 use cohort_plant::{Input, Model as PlantModel, State};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-use crate::{EXTRA_LEN, Model};
+use crate::{ActiveTopology, EXTRA_LEN, Model};
+
+/// The `events.csv` kinds that are faults, copied into `summary.json`'s `faults`.
+pub const FAULT_KINDS: &[&str] = &[
+    "command",
+    "link-down",
+    "link-up",
+    "vehicle-disabled",
+    "vehicle-lost",
+];
+
+/// One entry of `summary.json`'s `faults`: a fault event as in `events.csv`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FaultEntry {
+    pub tick: u64,
+    pub t: f64,
+    /// One of [`FAULT_KINDS`].
+    pub kind: String,
+    /// `key=value` pairs, e.g. `link=1<-0 cause=event`.
+    pub detail: String,
+}
 
 /// How a run ended.
 #[derive(Debug, Clone, PartialEq)]
@@ -34,7 +60,7 @@ pub struct VehicleFinal {
     pub heading_error: f64,
 }
 
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
 pub struct FinalErrors {
     pub t: f64,
     pub max_position_error: f64,
@@ -43,7 +69,7 @@ pub struct FinalErrors {
 }
 
 /// `summary.json`. Field names are part of the command-line contract.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
 pub struct Summary {
     pub scenario: String,
     pub description: String,
@@ -78,8 +104,20 @@ pub struct Summary {
     /// Whether the scenario's `[check]` bound holds.
     pub bound_met: bool,
     pub dropped_samples: u64,
+    /// Samples the links' loss model (`faults.loss`) dropped at the receivers.
+    pub link_drops: u64,
     pub torque_saturations: u64,
-    pub faults: Vec<String>,
+    /// Every fault event of the run (runtime commands, link outages, disabled and lost
+    /// vehicles), in order.
+    pub faults: Vec<FaultEntry>,
+    /// Vehicles disabled or lost during the run, ascending; left out of the errors.
+    pub lost_vehicles: Vec<usize>,
+    /// Fraction of the recorded ticks at which the graph in force had a spanning tree
+    /// rooted at the leader over the alive vehicles; `null` if the topology was not
+    /// recorded.
+    pub fraction_connected: Option<f64>,
+    /// Longest stretch (s) without such a spanning tree; `null` as above.
+    pub longest_disconnected_s: Option<f64>,
     pub diverged: bool,
     pub outcome: String,
     pub warnings: Vec<String>,
@@ -113,6 +151,18 @@ pub struct RunWriter {
     last_violation: Option<f64>,
     first_t: Option<f64>,
     row: String,
+    /// Whether `trajectory.csv` has the `lost` column.
+    lost_column: bool,
+    /// Bit `j-1`: vehicle `j` was not alive at some recorded tick.
+    lost: u64,
+    /// Connectivity of the recorded topologies: the last masks seen and their verdict,
+    /// ticks with a spanning tree, ticks recorded, the current and longest stretch
+    /// without one (ticks).
+    topo_cache: Option<(ActiveTopology, bool)>,
+    connected_ticks: u64,
+    topo_ticks: u64,
+    disconnected_run: u64,
+    longest_disconnected: u64,
 }
 
 impl RunWriter {
@@ -142,6 +192,10 @@ impl RunWriter {
             }
         };
         trajectory.write_all(head.as_bytes())?;
+        let lost_column = m.r.faults.can_lose_vehicles();
+        if lost_column {
+            trajectory.write_all(b",lost")?;
+        }
         for name in &extra_names[..extras] {
             write!(trajectory, ",{name}")?;
         }
@@ -191,8 +245,12 @@ impl RunWriter {
             },
             bound_met: false,
             dropped_samples: 0,
+            link_drops: 0,
             torque_saturations: 0,
             faults: Vec::new(),
+            lost_vehicles: Vec::new(),
+            fraction_connected: None,
+            longest_disconnected_s: None,
             diverged: false,
             outcome: String::new(),
             warnings: warnings.clone(),
@@ -214,6 +272,13 @@ impl RunWriter {
             last_violation: None,
             first_t: None,
             row: String::with_capacity(256),
+            lost_column,
+            lost: 0,
+            topo_cache: None,
+            connected_ticks: 0,
+            topo_ticks: 0,
+            disconnected_run: 0,
+            longest_disconnected: 0,
         };
         for text in &warnings {
             w.event(0, "warning", text)?;
@@ -238,13 +303,19 @@ impl RunWriter {
         self.summary.torque_saturations = n;
     }
 
-    pub fn add_fault(&mut self, text: String) {
-        self.summary.faults.push(text);
+    /// Samples dropped by the links' loss model (the agents' [`crate::AgentRole::dropped`]).
+    pub fn add_link_drops(&mut self, n: u64) {
+        self.summary.link_drops += n;
     }
 
-    /// Records tick `k`: the leader row (vehicle 0), then every vehicle's row. Error
-    /// statistics use every tick; rows are written every `record_every` ticks and at the
-    /// last tick. Returns the largest position error of this tick.
+    /// Adds a fault to `summary.json` without writing it to `events.csv` (faults that
+    /// go through [`RunWriter::event`] are added there).
+    pub fn add_fault(&mut self, entry: FaultEntry) {
+        self.summary.faults.push(entry);
+    }
+
+    /// Records tick `k` with every vehicle alive and no connectivity statistics: see
+    /// [`RunWriter::record_with`].
     pub fn record(
         &mut self,
         tick: u64,
@@ -252,6 +323,61 @@ impl RunWriter {
         states: &[State],
         commands: &[Input],
         extras: &[[f64; EXTRA_LEN]],
+    ) -> io::Result<f64> {
+        self.record_rows(tick, leader, states, commands, extras, u64::MAX)
+    }
+
+    /// Records tick `k`: the leader row (vehicle 0), then every vehicle's row. Error
+    /// statistics use every tick; rows are written every `record_every` ticks and at the
+    /// last tick. Returns the largest position error of this tick over the vehicles
+    /// alive in `topo`.
+    ///
+    /// `commands` are the inputs the plant applies ([`crate::PlantRole::inputs`]: for a
+    /// disabled vehicle, its hold or brake input). `topo` is the topology in force at
+    /// `k`: vehicles not alive in it are marked lost and left out of the errors, and
+    /// its spanning tree feeds `fraction_connected` and `longest_disconnected_s`.
+    pub fn record_with(
+        &mut self,
+        tick: u64,
+        leader: &LeaderSample,
+        states: &[State],
+        commands: &[Input],
+        extras: &[[f64; EXTRA_LEN]],
+        topo: &ActiveTopology,
+    ) -> io::Result<f64> {
+        let connected = match &self.topo_cache {
+            Some((c, verdict))
+                if c.links == topo.links
+                    && c.leader_links == topo.leader_links
+                    && c.alive == topo.alive =>
+            {
+                *verdict
+            }
+            _ => {
+                let verdict = topo.has_spanning_tree();
+                self.topo_cache = Some((*topo, verdict));
+                verdict
+            }
+        };
+        self.topo_ticks += 1;
+        if connected {
+            self.connected_ticks += 1;
+            self.disconnected_run = 0;
+        } else {
+            self.disconnected_run += 1;
+            self.longest_disconnected = self.longest_disconnected.max(self.disconnected_run);
+        }
+        self.record_rows(tick, leader, states, commands, extras, topo.alive)
+    }
+
+    fn record_rows(
+        &mut self,
+        tick: u64,
+        leader: &LeaderSample,
+        states: &[State],
+        commands: &[Input],
+        extras: &[[f64; EXTRA_LEN]],
+        alive: u64,
     ) -> io::Result<f64> {
         let t = tick as f64 * self.dt;
         let write = tick % self.record_every == 0 || tick == self.last_tick;
@@ -264,8 +390,13 @@ impl RunWriter {
         }
         for (j, x) in states.iter().enumerate() {
             let (pos, head) = self.errors(j, x, leader);
-            max_pos = max_pos.max(pos);
-            max_head = max_head.max(head.abs());
+            let lost = alive >> j & 1 == 0;
+            if lost {
+                self.lost |= 1 << j;
+            } else {
+                max_pos = max_pos.max(pos);
+                max_head = max_head.max(head.abs());
+            }
             if tick == self.last_tick {
                 per_vehicle.push(VehicleFinal {
                     vehicle: j + 1,
@@ -274,7 +405,18 @@ impl RunWriter {
                 });
             }
             if write {
-                self.vehicle_row(tick, t, j, x, &commands[j], &extras[j], leader, pos, head);
+                self.vehicle_row(
+                    tick,
+                    t,
+                    j,
+                    x,
+                    &commands[j],
+                    &extras[j],
+                    leader,
+                    pos,
+                    head,
+                    lost,
+                );
             }
         }
         if write {
@@ -329,6 +471,9 @@ impl RunWriter {
                 write!(r, "{tick},{t},0,{x},{y},{th},{v},{w},0,0,{x},{y},{th},0,0")
             }
         };
+        if self.lost_column {
+            r.push_str(",0");
+        }
         for _ in 0..self.extras {
             r.push_str(",0");
         }
@@ -347,6 +492,7 @@ impl RunWriter {
         l: &LeaderSample,
         pos: f64,
         head: f64,
+        lost: bool,
     ) {
         use std::fmt::Write as _;
         let r = &mut self.row;
@@ -390,6 +536,9 @@ impl RunWriter {
                 l.pose[2]
             ),
         };
+        if self.lost_column {
+            r.push_str(if lost { ",1" } else { ",0" });
+        }
         for e in &extras[..self.extras] {
             let _ = write!(r, ",{e}");
         }
@@ -397,8 +546,17 @@ impl RunWriter {
     }
 
     /// Appends a row to `events.csv` (flushed at once: events are rare and precious).
+    /// Faults ([`FAULT_KINDS`]) also go to `summary.json`'s `faults`.
     pub fn event(&mut self, tick: u64, kind: &str, detail: &str) -> io::Result<()> {
         let t = tick as f64 * self.dt;
+        if FAULT_KINDS.contains(&kind) {
+            self.summary.faults.push(FaultEntry {
+                tick,
+                t,
+                kind: kind.to_owned(),
+                detail: detail.to_owned(),
+            });
+        }
         let quoted = detail.replace('"', "\"\"");
         writeln!(self.events, "{tick},{t},{kind},\"{quoted}\"")?;
         self.events.flush()
@@ -411,7 +569,18 @@ impl RunWriter {
         let wall = self.started.elapsed().as_secs_f64();
         let s = &mut self.summary;
         s.wall_time_s = wall;
-        s.ticks_per_second = if wall > 0.0 { s.ticks_run as f64 / wall } else { 0.0 };
+        s.lost_vehicles = (1..=s.vehicles)
+            .filter(|j| self.lost >> (j - 1) & 1 == 1)
+            .collect();
+        if self.topo_ticks > 0 {
+            s.fraction_connected = Some(self.connected_ticks as f64 / self.topo_ticks as f64);
+            s.longest_disconnected_s = Some(self.longest_disconnected as f64 * self.dt);
+        }
+        s.ticks_per_second = if wall > 0.0 {
+            s.ticks_run as f64 / wall
+        } else {
+            0.0
+        };
         let final_violates = s.final_errors.max_position_error > s.tolerance;
         s.convergence_time_s = match (self.last_violation, self.first_t) {
             _ if final_violates || !matches!(outcome, Outcome::Completed) => None,
@@ -426,9 +595,15 @@ impl RunWriter {
         };
         let heading_ok = |e: f64| s.heading_tolerance.is_none_or(|h| e <= h);
         let (pos, head) = if s.settle_time.is_some() {
-            (s.max_position_error_after_settle, s.max_heading_error_after_settle)
+            (
+                s.max_position_error_after_settle,
+                s.max_heading_error_after_settle,
+            )
         } else {
-            (s.final_errors.max_position_error, s.final_errors.max_heading_error)
+            (
+                s.final_errors.max_position_error,
+                s.final_errors.max_heading_error,
+            )
         };
         s.bound_met = match (s.expect.as_str(), &outcome) {
             (_, Outcome::Aborted(_)) => false,
@@ -444,6 +619,8 @@ impl RunWriter {
                 floor > s.tolerance
             }
             (_, Outcome::Diverged(_)) => false,
+            // With every vehicle lost there is nobody left to meet the bound.
+            _ if s.lost_vehicles.len() == s.vehicles => false,
             _ => pos <= s.tolerance && heading_ok(head),
         };
         if !s.min_position_error_after_settle.is_finite() {

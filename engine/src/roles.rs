@@ -1,11 +1,12 @@
 //! The role step functions: one struct per process role, holding that role's mutable
 //! state, with the one function its process loop calls each tick. The in-process engine
 //! calls the same functions in the same order, so both engines compute the same bits.
+//! The topology manager's role is in `manager.rs`.
 
 use cohort_agents::{Agent, Broadcast, Inputs, LeaderLink, Neighbour};
 use cohort_leader::LeaderSample;
 use cohort_plant::{Input, State};
-use cohort_topology::MAX_VEHICLES;
+use cohort_topology::{Link, LossyLink, MAX_VEHICLES, OnDisable, unreachable_in_masks};
 
 use crate::{Divergence, Model};
 
@@ -43,6 +44,24 @@ impl ActiveTopology {
     pub fn is_alive(&self, j: usize) -> bool {
         self.alive >> (j - 1) & 1 == 1
     }
+
+    /// Bit `j-1`: alive vehicle `j` is not reached from the leader through enabled
+    /// links between alive vehicles. Zero iff the graph in force has a spanning tree
+    /// rooted at the leader over the survivors.
+    pub fn unreachable(&self) -> u64 {
+        unreachable_in_masks(&self.links, self.leader_links, self.alive)
+    }
+
+    /// Whether the graph in force has a spanning tree rooted at the leader over the
+    /// alive vehicles.
+    pub fn has_spanning_tree(&self) -> bool {
+        self.unreachable() == 0
+    }
+}
+
+/// Every vehicle of `m` alive.
+pub fn all_alive(m: usize) -> u64 {
+    if m >= 64 { u64::MAX } else { (1u64 << m) - 1 }
 }
 
 /// Something that happened at a tick, for `events.csv`.
@@ -53,31 +72,77 @@ pub struct Event {
     pub detail: String,
 }
 
+/// Time constant (s) of the brake applied to a disabled vehicle with inertia (double
+/// integrator, dynamic unicycle): its velocities decay as `exp(-t / BRAKE_TIME)`.
+pub const BRAKE_TIME: f64 = 0.5;
+
+/// The input the plant applies to a disabled vehicle (`faults.on_disable`).
+///
+/// * `hold`: `held`, the last command the vehicle's controller sent while alive
+///   (zero if it never sent one);
+/// * `brake`, single integrator: `u = 0` (it stops at once);
+/// * `brake`, double integrator: `u = -d / T`, so `d' = -d / T`;
+/// * `brake`, kinematic unicycle: `(v, w) = (0, 0)` (it stops at once);
+/// * `brake`, dynamic unicycle: the wheel torques that give `v' = -v / T` and
+///   `w' = -w / T` through (5.5), `m v' = tau1/R1 + tau2/R2`,
+///   `I w' = b (tau1/R1 - tau2/R2)`:
+///   `tau1 = R1 (F + G) / 2`, `tau2 = R2 (F - G) / 2` with `F = -m v / T`,
+///   `G = -I w / (b T)`; the torque limit, if any, still applies.
+///
+/// `T` is [`BRAKE_TIME`]. The dynamic brake uses the plant's true parameters: it is
+/// the vehicle's own low-level brake, not the distributed controller.
+pub fn disabled_input(
+    model: &cohort_plant::Model,
+    on_disable: OnDisable,
+    state: &State,
+    held: &Input,
+) -> Input {
+    use cohort_plant::Model as M;
+    match (on_disable, model) {
+        (OnDisable::Hold, _) => *held,
+        (OnDisable::Brake, M::SingleIntegrator | M::Unicycle) => [0.0, 0.0],
+        (OnDisable::Brake, M::DoubleIntegrator) => [-state[1] / BRAKE_TIME, 0.0],
+        (OnDisable::Brake, M::DynamicUnicycle(p)) => {
+            let f = -p.m * state[3] / BRAKE_TIME;
+            let g = -p.inertia * state[4] / (p.b * BRAKE_TIME);
+            [p.r1 * (f + g) / 2.0, p.r2 * (f - g) / 2.0]
+        }
+    }
+}
+
 /// The physics plant: every vehicle's state, advanced by RK4 with the commands held.
 #[derive(Debug, Clone)]
 pub struct PlantRole {
     model: cohort_plant::Model,
     torque_limit: Option<cohort_plant::TorqueLimit>,
+    on_disable: OnDisable,
     dt: f64,
     tick: u64,
     states: Vec<State>,
     /// Scratch for the next states, so a divergent step leaves `states` untouched.
     next: Vec<State>,
+    /// Each vehicle's last command while alive, for `on_disable = "hold"`.
+    held: Vec<Input>,
+    /// Scratch: the inputs applied this step.
+    applied: Vec<Input>,
     saturations: u64,
 }
 
 impl PlantRole {
     pub fn new(m: &Model) -> Self {
         PlantRole {
-            model: m.r.model.clone(),
+            model: m.r.model,
             torque_limit: m
                 .r
                 .torque_limit
                 .map(|max_abs| cohort_plant::TorqueLimit { max_abs }),
+            on_disable: m.r.faults.on_disable,
             dt: m.r.dt,
             tick: 0,
             states: m.r.initial.clone(),
             next: m.r.initial.clone(),
+            held: vec![[0.0; 2]; m.r.vehicles],
+            applied: vec![[0.0; 2]; m.r.vehicles],
             saturations: 0,
         }
     }
@@ -98,9 +163,55 @@ impl PlantRole {
 
     /// Advances every vehicle from `t_k` to `t_{k+1}` (control-laws.md section 5: RK4,
     /// input held). A non-finite or runaway state is quarantined: the step is refused and
-    /// the states stay at `t_k`.
+    /// the states stay at `t_k`. Every vehicle is taken as alive: see
+    /// [`PlantRole::advance_with`].
     pub fn advance(&mut self, commands: &[Input]) -> Result<(), Divergence> {
-        for (j, (x, u)) in self.states.iter().zip(commands).enumerate() {
+        self.advance_with(commands, u64::MAX)
+    }
+
+    /// The inputs the plant applies at this tick, before the torque limit: `commands[j]`
+    /// for an alive vehicle (bit `j` of `alive`), [`disabled_input`] for a disabled one,
+    /// whose command is ignored (its controller stopped, or its process is gone and the
+    /// entry is whatever the caller put there).
+    pub fn inputs(&self, commands: &[Input], alive: u64) -> Vec<Input> {
+        let mut out = Vec::with_capacity(self.states.len());
+        self.fill_inputs(commands, alive, &mut out);
+        out
+    }
+
+    fn fill_inputs(&self, commands: &[Input], alive: u64, out: &mut Vec<Input>) {
+        out.clear();
+        for (j, x) in self.states.iter().enumerate() {
+            let u = match commands.get(j) {
+                Some(u) if alive >> j & 1 == 1 => *u,
+                _ => disabled_input(&self.model, self.on_disable, x, &self.held[j]),
+            };
+            out.push(u);
+        }
+    }
+
+    /// [`PlantRole::advance`] with the alive mask of the topology in force (bit `j-1`:
+    /// vehicle `j` is alive): disabled vehicles get [`disabled_input`] instead of their
+    /// command (see [`PlantRole::inputs`]).
+    pub fn advance_with(&mut self, commands: &[Input], alive: u64) -> Result<(), Divergence> {
+        let mut applied = std::mem::take(&mut self.applied);
+        self.fill_inputs(commands, alive, &mut applied);
+        let result = self.step(&applied);
+        if result.is_ok() {
+            for (j, held) in self.held.iter_mut().enumerate() {
+                if alive >> j & 1 == 1 {
+                    if let Some(u) = commands.get(j) {
+                        *held = *u;
+                    }
+                }
+            }
+        }
+        self.applied = applied;
+        result
+    }
+
+    fn step(&mut self, inputs: &[Input]) -> Result<(), Divergence> {
+        for (j, (x, u)) in self.states.iter().zip(inputs).enumerate() {
             let u = match &self.torque_limit {
                 Some(limit) => {
                     let (u, bit) = cohort_plant::saturate(u, limit);
@@ -156,104 +267,24 @@ impl LeaderRole {
     }
 }
 
-/// The topology manager: the single authority over which links exist at each tick.
-#[derive(Debug, Clone)]
-pub struct TopologyRole {
-    schedule: cohort_topology::Schedule,
-    /// Per graph: its full link mask and leader mask.
-    masks: Vec<([u64; MAX_VEHICLES], u64)>,
-    spanning: Vec<bool>,
-    names: Vec<String>,
-    alive: u64,
-    dt: f64,
-    current: Option<ActiveTopology>,
-}
-
-impl TopologyRole {
-    pub fn new(m: &Model) -> Self {
-        let masks = m
-            .r
-            .graphs
-            .iter()
-            .map(|(_, g)| graph_masks(g))
-            .collect();
-        let spanning = m
-            .r
-            .graphs
-            .iter()
-            .map(|(_, g)| g.has_spanning_tree_from_leader())
-            .collect();
-        TopologyRole {
-            schedule: m.r.schedule.clone(),
-            masks,
-            spanning,
-            names: m.r.graphs.iter().map(|(n, _)| n.clone()).collect(),
-            alive: all_alive(m.r.vehicles),
-            dt: m.r.dt,
-            current: None,
-        }
-    }
-
-    /// The topology in force at tick `k`, and what changed since the previous call.
-    pub fn at(&mut self, tick: u64) -> (ActiveTopology, Vec<Event>) {
-        let t = tick as f64 * self.dt;
-        let graph = self.schedule.graph_at(t);
-        let (links, leader_links) = self.masks[graph];
-        let mut events = Vec::new();
-        let epoch = match self.current {
-            Some(c) if c.graph == graph as u32 && c.links == links && c.leader_links == leader_links => {
-                c.epoch
-            }
-            previous => {
-                events.push(Event {
-                    tick,
-                    kind: "switch",
-                    detail: format!(
-                        "graph={} spanning_tree={}",
-                        self.names[graph], self.spanning[graph]
-                    ),
-                });
-                previous.map_or(0, |c| c.epoch + 1)
-            }
-        };
-        let active = ActiveTopology {
-            graph: graph as u32,
-            epoch,
-            links,
-            leader_links,
-            alive: self.alive,
-        };
-        self.current = Some(active);
-        (active, events)
-    }
-}
-
-fn all_alive(m: usize) -> u64 {
-    if m >= 64 { u64::MAX } else { (1u64 << m) - 1 }
-}
-
-fn graph_masks(g: &cohort_topology::Graph) -> ([u64; MAX_VEHICLES], u64) {
-    let mut links = [0u64; MAX_VEHICLES];
-    let mut leader = 0u64;
-    for e in g.edges() {
-        if e.sender == 0 {
-            leader |= 1 << (e.receiver - 1);
-        } else {
-            links[e.receiver - 1] |= 1 << (e.sender - 1);
-        }
-    }
-    (links, leader)
-}
-
 /// One follower's controller: sees only its own sample, the leader's sample when it has
-/// that link, and the broadcasts of the neighbours the topology lets it hear.
+/// that link, and the broadcasts of the neighbours the topology lets it hear, after
+/// each link's loss model (`faults.loss`: drops and delay, applied here, at the
+/// receiver; see [`cohort_topology::LossyLink`]).
 #[derive(Debug, Clone)]
 pub struct AgentRole {
     vehicle: usize,
     agent: Agent,
     dt: f64,
+    seed: u64,
+    /// The tick of the next [`AgentRole::command`] call.
+    tick: u64,
     /// Per graph: `(i, a_ji)` in ascending `i`, and `b_j`.
     neighbourhoods: Vec<(Vec<(usize, f64)>, f64)>,
+    /// One receiving end per sender this agent may ever hear, ascending sender.
+    inbox: Vec<LossyLink<Broadcast>>,
+    /// The receiving end of the leader link, if this agent may ever have it.
+    leader_inbox: Option<LossyLink<LeaderSample>>,
     /// Scratch: the neighbours heard this tick.
     heard: Vec<Neighbour>,
 }
@@ -261,18 +292,33 @@ pub struct AgentRole {
 impl AgentRole {
     pub fn new(m: &Model, vehicle: usize) -> Self {
         let offset = m.r.offsets[vehicle - 1];
-        AgentRole {
+        let neighbourhoods: Vec<(Vec<(usize, f64)>, f64)> =
+            m.r.graphs
+                .iter()
+                .map(|(_, g)| (g.in_neighbours(vehicle), g.leader_weight(vehicle)))
+                .collect();
+        let loss = &m.r.faults.loss;
+        let link = |i| Link::new(vehicle, i);
+        let mut role = AgentRole {
             vehicle,
             agent: Agent::new(&m.r.law, offset),
             dt: m.r.dt,
-            neighbourhoods: m
-                .r
-                .graphs
-                .iter()
-                .map(|(_, g)| (g.in_neighbours(vehicle), g.leader_weight(vehicle)))
-                .collect(),
+            seed: m.r.seed,
+            tick: 0,
+            neighbourhoods,
+            inbox: Vec::new(),
+            leader_inbox: None,
             heard: Vec::with_capacity(MAX_VEHICLES),
+        };
+        role.inbox = role
+            .listens_to()
+            .into_iter()
+            .map(|i| LossyLink::new(link(i), loss.for_link(link(i))))
+            .collect();
+        if role.listens_to_leader() {
+            role.leader_inbox = Some(LossyLink::new(link(0), loss.for_link(link(0))));
         }
+        role
     }
 
     pub fn vehicle(&self) -> usize {
@@ -301,7 +347,10 @@ impl AgentRole {
         self.agent.broadcast(own)
     }
 
-    /// The senders whose tick-`k` broadcasts this agent needs under `topo`, ascending.
+    /// The senders whose tick-`k` broadcasts this agent needs under `topo`, ascending:
+    /// the links in force at `k`. With a delayed link the broadcast goes into the
+    /// link's delay line and is used `delay` ticks later; the caller does not see the
+    /// difference.
     pub fn hears(&self, topo: &ActiveTopology) -> Vec<usize> {
         self.in_force(topo).map(|(i, _)| i).collect()
     }
@@ -315,9 +364,37 @@ impl AgentRole {
             .filter(move |&(i, _)| topo.link(j, i) && topo.is_alive(i))
     }
 
+    /// How many samples the loss model dropped at this agent so far (leader included).
+    pub fn dropped(&self) -> u64 {
+        self.inbox.iter().map(LossyLink::dropped).sum::<u64>()
+            + self.leader_inbox.as_ref().map_or(0, LossyLink::dropped)
+    }
+
+    /// The broadcast of `sender` this agent used at the last tick (`None`: the link was
+    /// absent, or no sample had arrived on it yet). Sender 0 is not a broadcast: see
+    /// [`AgentRole::leader_sample_used`].
+    pub fn sample_used(&self, sender: usize) -> Option<Broadcast> {
+        self.inbox
+            .iter()
+            .find(|l| l.link().sender == sender)
+            .and_then(LossyLink::held)
+    }
+
+    /// The leader sample this agent used at the last tick, if it had the leader link.
+    pub fn leader_sample_used(&self) -> Option<LeaderSample> {
+        self.leader_inbox.as_ref().and_then(LossyLink::held)
+    }
+
     /// Computes this tick's command and advances the law's internal states by one
     /// control period. Returns the command and the law's recorded internal values
     /// as they were at `t_k`.
+    ///
+    /// Call once per tick, from tick 0 on, in order (the agent counts the ticks: the
+    /// loss model's drop decisions and delay lines are indexed by them). `neighbour(i)`
+    /// gives `i`'s tick-`k` broadcast and is asked only for [`AgentRole::hears`];
+    /// `leader` is the leader's tick-`k` sample. A vehicle that is not alive in `topo`
+    /// stops controlling: its law does not advance and the command is zero (the plant
+    /// ignores it and applies `faults.on_disable`).
     pub fn command(
         &mut self,
         own: &State,
@@ -326,21 +403,46 @@ impl AgentRole {
         neighbour: &dyn Fn(usize) -> Broadcast,
     ) -> (Input, [f64; EXTRA_LEN]) {
         let j = self.vehicle;
+        let k = self.tick;
+        self.tick += 1;
         let mut extras = [0.0; EXTRA_LEN];
         for (slot, v) in extras.iter_mut().zip(self.agent.extra_values()) {
             *slot = v;
         }
-        let b = self.neighbourhoods[topo.graph as usize].1;
-        let leader = (b > 0.0 && topo.link(j, 0)).then_some(LeaderLink {
-            weight: b,
-            sample: leader,
-        });
+        if !topo.is_alive(j) {
+            return ([0.0; 2], extras);
+        }
+        let (in_force, b) = {
+            let (n, b) = &self.neighbourhoods[topo.graph as usize];
+            (n, *b)
+        };
+        // Every receiving end steps every tick (links not in force step with `None`),
+        // so each delay line stays aligned with the tick count.
         let mut heard = std::mem::take(&mut self.heard);
         heard.clear();
-        heard.extend(self.in_force(topo).map(|(i, weight)| Neighbour {
-            weight,
-            values: neighbour(i),
-        }));
+        let mut next = in_force.iter().peekable();
+        for link in &mut self.inbox {
+            let i = link.link().sender;
+            while next.next_if(|&&(x, _)| x < i).is_some() {}
+            let weight = next
+                .next_if(|&&(x, _)| x == i)
+                .map(|&(_, w)| w)
+                .filter(|_| topo.link(j, i) && topo.is_alive(i));
+            let sent = weight.map(|_| neighbour(i));
+            if let (Some(values), Some(weight)) = (link.step(self.seed, k, sent), weight) {
+                heard.push(Neighbour { weight, values });
+            }
+        }
+        let leader_sample = match &mut self.leader_inbox {
+            Some(link) => {
+                let on = b > 0.0 && topo.link(j, 0);
+                link.step(self.seed, k, on.then_some(*leader))
+            }
+            None => None,
+        };
+        let leader = leader_sample
+            .as_ref()
+            .map(|sample| LeaderLink { weight: b, sample });
         let input = self.agent.step(&Inputs {
             own,
             leader,

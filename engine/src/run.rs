@@ -1,11 +1,16 @@
 //! The in-process engine: every role in one loop, in the order of one lockstep tick
 //! (architecture.md, "One lockstep tick"). This is the reference every multi-process
 //! run is checked against.
+//!
+//! With a fault plan the same loop applies it through the same role functions: the
+//! topology manager's [`TopologyRole::at`] (schedule, faults, alive mask), the agents'
+//! loss model inside [`AgentRole::command`], and the plant's
+//! [`PlantRole::advance_with`] (hold or brake for disabled vehicles).
 
 use std::path::Path;
 
 use crate::{
-    AgentRole, EngineError, EXTRA_LEN, LeaderRole, Model, Outcome, PlantRole, RunWriter, Summary,
+    AgentRole, EXTRA_LEN, EngineError, LeaderRole, Model, Outcome, PlantRole, RunWriter, Summary,
     TopologyRole,
 };
 
@@ -21,6 +26,20 @@ fn io_err(dir: &Path) -> impl Fn(std::io::Error) -> EngineError + '_ {
 pub fn run_in_process(
     m: &Model,
     dir: &Path,
+    progress: &mut dyn FnMut(u64),
+) -> Result<Summary, EngineError> {
+    run_in_process_with(m, dir, &mut |_, _| {}, progress)
+}
+
+/// [`run_in_process`] with a hook for runtime commands: `control(k, topology)` is
+/// called after tick `k`'s commands are computed, as the topology manager process
+/// would receive a `cohort link` / `cohort vehicle` command while tick `k` is in
+/// force; what it sends through [`TopologyRole::command`] or
+/// [`TopologyRole::vehicle_lost`] takes effect at tick `k + 1`.
+pub fn run_in_process_with(
+    m: &Model,
+    dir: &Path,
+    control: &mut dyn FnMut(u64, &mut TopologyRole),
     progress: &mut dyn FnMut(u64),
 ) -> Result<Summary, EngineError> {
     let err = io_err(dir);
@@ -52,10 +71,13 @@ pub fn run_in_process(
             commands[j] = u;
             extras[j] = e;
         }
-        // 5. the recorder
+        // 5. the recorder, with the inputs the plant applies (hold or brake for a
+        // disabled vehicle)
+        let applied = plant.inputs(&commands, active.alive);
         let max_pos = writer
-            .record(k, &sample, states, &commands, &extras)
+            .record_with(k, &sample, states, &applied, &extras, &active)
             .map_err(&err)?;
+        control(k, &mut topology);
         progress(k);
         if let Some(why) = m.divergence(k, max_pos) {
             writer.event(k, "diverged", &why).map_err(&err)?;
@@ -64,7 +86,7 @@ pub fn run_in_process(
         }
         // 4. the plant integrates to k+1 (the last tick is recorded, not advanced)
         if k < m.ticks() {
-            if let Err(d) = plant.advance(&commands) {
+            if let Err(d) = plant.advance_with(&commands, active.alive) {
                 writer.event(k, "diverged", &d.to_string()).map_err(&err)?;
                 outcome = Outcome::Diverged(d.to_string());
                 break;
@@ -72,5 +94,6 @@ pub fn run_in_process(
         }
     }
     writer.set_saturations(plant.saturations());
+    writer.add_link_drops(agents.iter().map(AgentRole::dropped).sum());
     writer.finish(outcome).map_err(&err)
 }

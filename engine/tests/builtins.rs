@@ -73,12 +73,22 @@ fn summary_json_matches_the_returned_summary() {
     let s = run_in_process(&m, dir.path(), &mut |_| {}).expect("runs");
     let text = std::fs::read_to_string(dir.path().join("summary.json")).expect("summary");
     let json: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");
-    assert_eq!(json["final"]["max_position_error"].as_f64(), Some(s.final_errors.max_position_error));
+    assert_eq!(
+        json["final"]["max_position_error"].as_f64(),
+        Some(s.final_errors.max_position_error)
+    );
     assert_eq!(json["scenario"], "ex3.1-first-order");
     assert_eq!(json["engine"], "in-process");
     for key in [
-        "mode", "vehicles", "duration_s", "ticks", "wall_time_s", "convergence_time_s",
-        "tolerance", "dropped_samples", "faults",
+        "mode",
+        "vehicles",
+        "duration_s",
+        "ticks",
+        "wall_time_s",
+        "convergence_time_s",
+        "tolerance",
+        "dropped_samples",
+        "faults",
     ] {
         assert!(json.get(key).is_some(), "summary.json lacks {key}");
     }
@@ -139,8 +149,14 @@ fn sim3_adaptive_tracks_and_estimates_the_mass() {
     let text = std::fs::read_to_string(dir.path().join("trajectory.csv")).expect("csv");
     let mut lines = text.lines();
     let head: Vec<&str> = lines.next().expect("header").split(',').collect();
-    let col = head.iter().position(|c| *c == "m_hat").expect("m_hat column");
-    let vehicle = head.iter().position(|c| *c == "vehicle").expect("vehicle column");
+    let col = head
+        .iter()
+        .position(|c| *c == "m_hat")
+        .expect("m_hat column");
+    let vehicle = head
+        .iter()
+        .position(|c| *c == "vehicle")
+        .expect("vehicle column");
     let last: Vec<Vec<&str>> = text
         .lines()
         .rev()
@@ -181,8 +197,14 @@ fn sim3_exact_ill_conditioned_negative_control_diverges() {
             ("m = 1.0               # kg", "m = 10.0"),
             ("inertia = 1.0         # kg m^2", "inertia = 0.5"),
             ("k = 20.0", "k = 5.0"),
-            ("nominal = { m = 1.0, inertia = 1.0 }", "nominal = { m = 10.0, inertia = 0.5 }"),
-            ("settle_time = 20.0    # at the end of the run", "settle_time = 20.0\ndivergence_bound = 10.0"),
+            (
+                "nominal = { m = 1.0, inertia = 1.0 }",
+                "nominal = { m = 10.0, inertia = 0.5 }",
+            ),
+            (
+                "settle_time = 20.0    # at the end of the run",
+                "settle_time = 20.0\ndivergence_bound = 10.0",
+            ),
         ],
     );
     let s = run_model(&m);
@@ -192,7 +214,10 @@ fn sim3_exact_ill_conditioned_negative_control_diverges() {
     // The well-conditioned original with the same bound does not trip it.
     let ok = variant(
         "sim3-exact",
-        &[("settle_time = 20.0    # at the end of the run", "settle_time = 20.0\ndivergence_bound = 10.0")],
+        &[(
+            "settle_time = 20.0    # at the end of the run",
+            "settle_time = 20.0\ndivergence_bound = 10.0",
+        )],
     );
     let s = run_model(&ok);
     assert!(!s.diverged && s.bound_met, "{}", s.outcome);

@@ -138,6 +138,26 @@ pub struct Command {
     pub input: [f64; 2],
     /// The agent's recorded internal values (e.g. `m_hat`, `I_hat`); unused slots are 0.
     pub extras: [f64; EXTRAS_LEN],
+    /// Samples the links' loss model dropped at this agent so far (leader included).
+    pub dropped: u64,
+}
+
+/// The inputs the plant applies over `[t_k, t_k+1)`, once it has every command of tick
+/// `k`: `plant/applied`. A disabled vehicle's entry is its hold or brake input, not its
+/// controller's command.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("cohort::Applied")]
+#[repr(C)]
+pub struct Applied {
+    pub header: Header,
+    /// Number of vehicles `m`: entries `0..m` of `inputs` are used, the rest are 0.
+    pub vehicles: u32,
+    /// Always 0.
+    pub reserved: u32,
+    /// Wheel commands the torque limit clipped so far (before advancing tick `k`).
+    pub saturations: u64,
+    /// Entry `j-1`: the input applied to vehicle `j` (as `Command::input`).
+    pub inputs: [[f64; 2]; MAX_VEHICLES],
 }
 
 /// The virtual leader's reference at tick `k`: `leader`.
@@ -224,7 +244,11 @@ pub struct EventRecord {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum EventTextError {
     /// The text does not fit its fixed field.
-    TooLong { field: &'static str, len: usize, max: usize },
+    TooLong {
+        field: &'static str,
+        len: usize,
+        max: usize,
+    },
     /// The bytes received are not UTF-8 or claim a length past the field.
     Malformed { field: &'static str },
 }
@@ -233,7 +257,10 @@ impl std::fmt::Display for EventTextError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             EventTextError::TooLong { field, len, max } => {
-                write!(f, "event {field} is {len} bytes, the wire holds at most {max}")
+                write!(
+                    f,
+                    "event {field} is {len} bytes, the wire holds at most {max}"
+                )
             }
             EventTextError::Malformed { field } => write!(f, "event {field} is not valid UTF-8"),
         }
@@ -293,7 +320,9 @@ fn unpack<'a>(field: &'a [u8], len: u32, name: &'static str) -> Result<&'a str, 
 // The layout is the contract: a change here must be a deliberate schema change.
 const _: () = assert!(size_of::<Header>() == 32 && align_of::<Header>() == 8);
 const _: () = assert!(size_of::<SensorSample>() == 80 && align_of::<SensorSample>() == 8);
-const _: () = assert!(size_of::<Command>() == 88 && align_of::<Command>() == 8);
+const _: () = assert!(size_of::<Command>() == 96 && align_of::<Command>() == 8);
+const _: () = assert!(size_of::<Applied>() == 1072 && align_of::<Applied>() == 8);
+const _: () = assert!(core::mem::offset_of!(Applied, inputs) == 48);
 const _: () = assert!(size_of::<LeaderSample>() == 88 && align_of::<LeaderSample>() == 8);
 const _: () = assert!(size_of::<Broadcast>() == 72 && align_of::<Broadcast>() == 8);
 const _: () = assert!(size_of::<Topology>() == 576 && align_of::<Topology>() == 8);
@@ -318,6 +347,10 @@ pub mod names {
     /// Agent `j` -> plant and recorder: [`crate::Command`].
     pub fn command(run_id: &str, vehicle: usize) -> String {
         format!("cohort/{run_id}/vehicle/{vehicle}/command")
+    }
+    /// Plant -> recorder: [`crate::Applied`], the inputs applied at each tick.
+    pub fn applied(run_id: &str) -> String {
+        format!("cohort/{run_id}/plant/applied")
     }
     /// Agent `j` -> the agents that may hear it: [`crate::Broadcast`].
     pub fn broadcast(run_id: &str, vehicle: usize) -> String {

@@ -10,7 +10,10 @@ use std::fmt;
 
 use cohort_agents::{LawSpec, TorqueLaw, rate_demands};
 use cohort_leader::Trajectory;
-use cohort_topology::{Graph, GraphReport, MAX_VEHICLES, Schedule};
+use cohort_topology::{
+    FaultPlan, FaultTarget, Graph, GraphReport, MAX_VEHICLES, OnDisable, OnVehicleLoss, Schedule,
+    unreachable_in_masks,
+};
 
 use crate::resolve::Resolved;
 use crate::schema::Expect;
@@ -32,7 +35,8 @@ pub enum Severity {
 ///
 /// Codes: `no-spanning-tree`, `union-spanning-tree-only`, `final-graph-no-spanning-tree`,
 /// `gain-below-rate`, `leader-not-turning`, `too-many-vehicles`, `settle-after-end`,
-/// `unused-graph`, `no-leader-link`, `switch-faster-than-dt`.
+/// `unused-graph`, `no-leader-link`, `switch-faster-than-dt`, `vehicle-loss-cuts-off`,
+/// `fault-after-end`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Warning {
     pub code: &'static str,
@@ -360,6 +364,8 @@ pub fn validate(r: &Resolved) -> Analysis {
         );
     }
 
+    fault_warnings(r, &used_ids, &mut warn);
+
     // Sign gains against the leader's rates.
     let gains = gain_reports(r);
     for g in gains.iter().filter(|g| !g.ok) {
@@ -397,6 +403,129 @@ pub fn validate(r: &Resolved) -> Analysis {
         gains,
         warnings,
     }
+}
+
+/// Findings about `[faults]`: survivors the disabled vehicles cut off from the leader,
+/// and events that never happen.
+fn fault_warnings(
+    r: &Resolved,
+    used: &[usize],
+    warn: &mut dyn FnMut(&'static str, Severity, String),
+) {
+    let plan = &r.faults;
+    for (i, e) in plan.events.iter().enumerate() {
+        if e.at >= r.duration {
+            warn(
+                "fault-after-end",
+                Severity::Note,
+                format!(
+                    "faults.events[{i}] starts at t = {} s, not before the end of the run \
+                     (duration = {} s): it never happens",
+                    e.at, r.duration
+                ),
+            );
+        }
+    }
+    let disabled: Vec<usize> = plan
+        .events
+        .iter()
+        .filter(|e| e.at < r.duration)
+        .filter_map(|e| match e.target {
+            FaultTarget::Vehicle(j) => Some(j),
+            FaultTarget::Link(_) => None,
+        })
+        .collect();
+    if disabled.is_empty() {
+        return;
+    }
+    let all = if r.vehicles >= 64 {
+        u64::MAX
+    } else {
+        (1u64 << r.vehicles) - 1
+    };
+    let alive = disabled.iter().fold(all, |m, &j| m & !(1u64 << (j - 1)));
+    for &g in used {
+        let Some((name, graph)) = r.graphs.get(g) else {
+            continue;
+        };
+        let mut links = vec![0u64; r.vehicles];
+        let mut leader = 0u64;
+        for e in graph.edges() {
+            if e.sender == 0 {
+                leader |= 1 << (e.receiver - 1);
+            } else {
+                links[e.receiver - 1] |= 1 << (e.sender - 1);
+            }
+        }
+        let cut = unreachable_in_masks(&links, leader, alive);
+        if cut != 0 {
+            let cut: Vec<usize> = (1..=r.vehicles)
+                .filter(|j| cut >> (j - 1) & 1 == 1)
+                .collect();
+            warn(
+                "vehicle-loss-cuts-off",
+                Severity::Warning,
+                format!(
+                    "once {} {} disabled, graph {name} has no spanning tree over the \
+                     survivors: {} no longer hear from the leader",
+                    vehicles_phrase(&disabled),
+                    if disabled.len() == 1 { "is" } else { "are" },
+                    vehicles_phrase(&cut)
+                ),
+            );
+        }
+    }
+}
+
+fn describe_faults(plan: &FaultPlan, window: f64) -> Option<String> {
+    if plan.is_empty() && !plan.can_lose_vehicles() {
+        return None;
+    }
+    let mut parts: Vec<String> = Vec::new();
+    for e in &plan.events {
+        parts.push(match (e.target, e.duration) {
+            (FaultTarget::Link(l), Some(d)) => {
+                format!("link {l} down on [{}, {}) s", e.at, e.at + d)
+            }
+            (FaultTarget::Link(l), None) => format!("link {l} down from {} s", e.at),
+            (FaultTarget::Vehicle(j), _) => format!("vehicle {j} disabled from {} s", e.at),
+        });
+    }
+    if let Some(rf) = &plan.random {
+        let which = match &rf.links {
+            None => "every link".to_owned(),
+            Some(l) => {
+                let l: Vec<String> = l.iter().map(ToString::to_string).collect();
+                format!("links {}", l.join(", "))
+            }
+        };
+        parts.push(format!(
+            "random failures of {which}: mean up {} s, mean down {} s (each up {:.1}% of the time)",
+            rf.mean_up,
+            rf.mean_down,
+            100.0 * rf.availability()
+        ));
+    }
+    if !plan.loss.is_lossless() {
+        let d = plan.loss.default;
+        let mut text = format!("loss: drop {}, delay {} ticks", d.drop, d.delay);
+        for (l, x) in &plan.loss.links {
+            text.push_str(&format!("; {l}: drop {}, delay {}", x.drop, x.delay));
+        }
+        parts.push(text);
+    }
+    let on_disable = match plan.on_disable {
+        OnDisable::Hold => "hold",
+        OnDisable::Brake => "brake",
+    };
+    let on_loss = match plan.on_vehicle_loss {
+        OnVehicleLoss::Abort => "abort",
+        OnVehicleLoss::Continue => "continue",
+    };
+    parts.push(format!(
+        "disabled vehicles {on_disable}, on vehicle loss {on_loss}, connectivity window {window} s"
+    ));
+    Some(parts.join("; "))
 }
 
 /// Rounds to 6 significant digits for messages (the sampled sup carries noise like
@@ -631,6 +760,9 @@ fn overview(r: &Resolved) -> Vec<(String, String)> {
         check.push_str(" (negative control)");
     }
     lines.push(("check".to_owned(), check));
+    if let Some(f) = describe_faults(&r.faults, r.connectivity_window()) {
+        lines.push(("faults".to_owned(), f));
+    }
     lines
 }
 

@@ -82,9 +82,25 @@ static BUILTINS: &[Builtin] = &[
         "Thm 5.4 (negative control)",
         "Negative control: G1 of sim3-switching alone has no spanning tree, must not converge"
     ),
+    builtin!(
+        "faults-link-outage",
+        "Sim. I + link outage",
+        "Cascade law, Sim. I graph, the only leader link 1<-0 down for 3 s from t = 8 s"
+    ),
+    builtin!(
+        "faults-vehicle-loss",
+        "Sim. II + vehicle loss",
+        "Novel law, Sim. II graph, vehicle 5 disabled (braking) at t = 8 s, the rest converge"
+    ),
+    builtin!(
+        "faults-random-links",
+        "Sim. I + random link failures",
+        "Cascade law, 5 unicycles, seeded random link failures, 5% drops and 2-tick delay"
+    ),
 ];
 
-/// Every built-in scenario, in the order of `scenarios.md` (Ch. 3 to Ch. 5).
+/// Every built-in scenario, in the order of `scenarios.md` (Ch. 3 to Ch. 5), then the
+/// fault-injection scenarios (`faults-*`).
 pub fn builtins() -> &'static [Builtin] {
     BUILTINS
 }

@@ -230,12 +230,6 @@ fn unknown_field_message(
     parent: &str,
     document: Option<&toml::Table>,
 ) -> Option<String> {
-    if parent == "faults" {
-        return Some(format!(
-            "unknown field `{field}`: fault plans are reserved for a later version; \
-             only an empty [faults] table is accepted"
-        ));
-    }
     let mut table = document?;
     for part in parent.split('.') {
         table = table.get(part)?.as_table()?;

@@ -17,6 +17,7 @@
 mod analysis;
 mod builtin;
 mod error;
+mod faults;
 mod locate;
 mod resolve;
 mod schema;
@@ -30,8 +31,9 @@ pub use builtin::{Builtin, builtin, builtins};
 pub use error::{ErrorKind, ScenarioError};
 pub use resolve::{DEFAULT_PROJECTION, Resolved, polygon};
 pub use schema::{
-    Agents, Check, EtaKind, Expect, Faults, Formation, GraphSection, IntervalSection, Law, LawKind,
-    Leader, LeaderKind, ModelKind, NamedGraphs, Nominal, PlantSection, Polygon, Scenario,
+    Agents, Check, EtaKind, Expect, FaultEvent, Faults, Formation, GraphSection, IntervalSection,
+    Law, LawKind, Leader, LeaderKind, LinkLossSection, LossSection, ModelKind, NamedGraphs,
+    Nominal, OnDisableKind, OnVehicleLossKind, PlantSection, Polygon, RandomSection, Scenario,
     ScheduleKind, ScheduleSection, Timing, Torque, TorqueKind, keys_for,
 };
 /// Re-exported so that callers can build or inspect spanned fields.

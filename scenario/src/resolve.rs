@@ -70,6 +70,25 @@ pub struct Resolved {
     pub expect: Expect,
     /// Position error (m) above which the run counts as diverged.
     pub divergence_bound: Option<f64>,
+    /// `[faults]`: link outages, vehicle loss, random failures, lossy links; empty
+    /// when the section is absent.
+    pub faults: cohort_topology::FaultPlan,
+}
+
+impl Resolved {
+    /// Every link of the scenario's graphs, sorted by receiver then sender: the links a
+    /// fault can act on.
+    pub fn links(&self) -> Vec<cohort_topology::Link> {
+        crate::faults::graph_links(&self.graphs)
+    }
+
+    /// The window (s) of the connectivity monitor: `faults.window`, else the
+    /// schedule's period, else 1 s.
+    pub fn connectivity_window(&self) -> f64 {
+        self.faults
+            .window
+            .unwrap_or_else(|| crate::faults::default_window(&self.schedule))
+    }
 }
 
 /// `polygon(n, r, phase)` of scenarios.md: `r (cos(phase + 2 pi k/n), sin(phase + 2 pi
@@ -278,6 +297,14 @@ impl Scenario {
 
         // Graphs and schedule.
         let (graphs, schedule) = self.graphs_and_schedule(vehicles)?;
+        let faults = crate::faults::fault_plan(
+            self.faults.as_ref(),
+            &crate::faults::Context {
+                vehicles,
+                graphs: &graphs,
+                dt,
+            },
+        )?;
 
         Ok(Resolved {
             name: self.name.clone(),
@@ -302,6 +329,7 @@ impl Scenario {
             schedule,
             expect: c.expect,
             divergence_bound,
+            faults,
         })
     }
 
@@ -780,6 +808,9 @@ impl Scenario {
                     t.projection = t.projection.take().or(Some(unplaced(DEFAULT_PROJECTION)));
                 }
             }
+        }
+        if let Some(f) = &s.faults {
+            s.faults = Some(crate::faults::normalized(f));
         }
         if let (Some(named), None) = (&s.graphs, &s.schedule) {
             if let [(name, _)] = named.0.as_slice() {

@@ -53,7 +53,7 @@ pub struct Scenario {
     /// `[schedule]`: which named graph is in force when.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub schedule: Option<ScheduleSection>,
-    /// `[faults]`: reserved for fault plans; only an empty table is accepted for now.
+    /// `[faults]`: link outages, vehicle loss, random link failures, lossy links.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub faults: Option<Faults>,
     /// Where the scenario was read from, for error locations. Never serialised and
@@ -509,12 +509,108 @@ pub struct IntervalSection {
     pub graph: Spanned<String>,
 }
 
-/// `[faults]`: reserved. Fault plans (link failures, vehicle loss) will live here; for
-/// now only an empty table is accepted, so that a file written for a later version
-/// fails loudly instead of running without its faults.
+/// `[faults]`: the fault plan (timed events, random link failures, lossy links) and
+/// what happens to a vehicle that is disabled or whose process dies. Absent: no faults.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct Faults {}
+pub struct Faults {
+    /// What the plant does with a disabled vehicle: `brake` (default) or `hold`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub on_disable: Option<Spanned<OnDisableKind>>,
+    /// What the launcher does when a vehicle's process dies: `abort` (default) or
+    /// `continue`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub on_vehicle_loss: Option<Spanned<OnVehicleLossKind>>,
+    /// Window (s) of the connectivity monitor's union graph; default: the schedule's
+    /// period, or 1 s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window: Option<Spanned<f64>>,
+    /// `[faults.random]`: seeded random link failures.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub random: Option<RandomSection>,
+    /// `[faults.loss]`: drop probability and delay of the links.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loss: Option<LossSection>,
+    /// `[[faults.events]]`: timed link outages and vehicle disabling.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub events: Vec<FaultEvent>,
+}
+
+/// `faults.on_disable`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum OnDisableKind {
+    /// Keep applying the last command.
+    Hold,
+    /// Bring the vehicle to rest.
+    Brake,
+}
+
+/// `faults.on_vehicle_loss`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum OnVehicleLossKind {
+    /// Stop the run.
+    Abort,
+    /// Go on without the vehicle.
+    Continue,
+}
+
+/// One `[[faults.events]]` entry: `{ at, duration, link }` or `{ at, vehicle }`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultEvent {
+    /// Time (s) the fault starts.
+    pub at: Spanned<f64>,
+    /// How long a link stays down (s); absent: until the end. Links only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duration: Option<Spanned<f64>>,
+    /// The link that goes down, `"receiver<-sender"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link: Option<Spanned<String>>,
+    /// The vehicle that is disabled, for the rest of the run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vehicle: Option<Spanned<usize>>,
+}
+
+/// `[faults.random]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RandomSection {
+    /// Mean up time (s) of a link before it fails.
+    pub mean_up: Spanned<f64>,
+    /// Mean down time (s) of a failed link.
+    pub mean_down: Spanned<f64>,
+    /// The links that fail; absent: every link of the scenario's graphs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub links: Option<Spanned<Vec<Spanned<String>>>>,
+}
+
+/// `[faults.loss]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LossSection {
+    /// Drop probability of every link, default 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drop: Option<Spanned<f64>>,
+    /// Delay of every link (ticks), default 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub delay: Option<Spanned<u64>>,
+    /// Per-link exceptions: `{ link, drop, delay }`, missing keys from the defaults.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub links: Vec<LinkLossSection>,
+}
+
+/// One `faults.loss.links` entry.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkLossSection {
+    pub link: Spanned<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drop: Option<Spanned<f64>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub delay: Option<Spanned<u64>>,
+}
 
 /// The keys a kind-dependent section takes besides `kind`, and how to name the kind in
 /// a message. `section` is the dotted table path (`law`, `law.torque`, `leader`,

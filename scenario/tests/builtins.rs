@@ -9,7 +9,7 @@ use cohort_topology::Schedule;
 
 #[test]
 fn every_builtin_loads_resolves_and_validates_as_expected() {
-    assert_eq!(builtins().len(), 11);
+    assert_eq!(builtins().len(), 14);
     for b in builtins() {
         let loaded = load(b.name).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(loaded.origin, format!("builtin:{}", b.name));
@@ -210,4 +210,6 @@ fn the_schema_example_in_the_readme_resolves() {
         parse(&readme[start..start + len], "scenarios/README.md").unwrap_or_else(|e| panic!("{e}"));
     let r = loaded.resolve().unwrap_or_else(|e| panic!("{e}"));
     assert!(validate(&r).has("union-spanning-tree-only"));
+    assert_eq!(r.faults.events.len(), 2);
+    assert!(r.faults.random.is_some() && !r.faults.loss.is_lossless());
 }

@@ -444,28 +444,273 @@ fn bad_timing_and_counts() {
 }
 
 #[test]
-fn not_found_and_faults() {
+fn not_found() {
     let e = load("sim2-novle").unwrap_err();
     assert_eq!(e.kind(), ErrorKind::NotFound);
     assert!(e.to_string().contains("did you mean `sim2-novel`?"), "{e}");
+}
 
-    // An empty [faults] table is accepted (reserved); a fault in it is not.
-    let text = format!("{}\n[faults]\n", builtin("sim2-novel").unwrap().toml);
-    parse(&text, "my.toml")
-        .expect("empty faults")
-        .resolve()
-        .expect("resolves");
-    let text = format!(
-        "{}\n[faults]\nlink = \"2<-1\"\n",
+/// sim2-novel with a `[faults]` section appended.
+fn with_faults(faults: &str) -> String {
+    format!(
+        "{}\n[faults]\n{faults}",
         builtin("sim2-novel").unwrap().toml
+    )
+}
+
+#[test]
+fn faults_resolve() {
+    use cohort_topology::{FaultTarget, Link, OnDisable, OnVehicleLoss};
+    // An empty table is no fault at all.
+    let r = parse(&with_faults(""), "my.toml")
+        .unwrap()
+        .resolve()
+        .unwrap();
+    assert!(r.faults.is_empty());
+    let text = with_faults(
+        r#"on_disable = "hold"
+on_vehicle_loss = "continue"
+window = 2.0
+
+[faults.random]
+mean_up = 5.0
+mean_down = 0.5
+links = ["2<-1", "1<-0"]
+
+[faults.loss]
+drop = 0.1
+delay = 3
+links = [{ link = "2<-5", drop = 0.5 }, { link = "3<-1", delay = 7 }]
+
+[[faults.events]]
+at = 5.0
+duration = 3.0
+link = "1<-0"
+
+[[faults.events]]
+at = 8.0
+vehicle = 4
+"#,
     );
-    check(
-        &error(&text),
-        ErrorKind::Schema,
-        "faults.link",
-        Some(position(&text, "link")),
-        "reserved for a later version",
+    let r = parse(&text, "my.toml").unwrap().resolve().unwrap();
+    let f = &r.faults;
+    assert_eq!(f.on_disable, OnDisable::Hold);
+    assert_eq!(f.on_vehicle_loss, OnVehicleLoss::Continue);
+    assert_eq!(r.connectivity_window(), 2.0);
+    assert_eq!(f.events.len(), 2);
+    assert_eq!(f.events[0].target, FaultTarget::Link(Link::new(1, 0)));
+    assert_eq!(f.events[0].duration, Some(3.0));
+    assert_eq!(f.events[1].target, FaultTarget::Vehicle(4));
+    let random = f.random.as_ref().unwrap();
+    assert_eq!(
+        random.links.as_deref(),
+        Some(&[Link::new(2, 1), Link::new(1, 0)][..])
     );
+    assert_eq!(f.loss.for_link(Link::new(2, 5)).drop, 0.5);
+    assert_eq!(
+        f.loss.for_link(Link::new(2, 5)).delay,
+        3,
+        "delay from the default"
+    );
+    assert_eq!(f.loss.for_link(Link::new(3, 1)).delay, 7);
+    assert_eq!(
+        f.loss.for_link(Link::new(3, 1)).drop,
+        0.1,
+        "drop from the default"
+    );
+    assert_eq!(f.loss.for_link(Link::new(4, 3)).drop, 0.1);
+    assert!(f.can_lose_vehicles());
+    // The run folder's file repeats it, defaults written out.
+    let written = parse(&text, "my.toml").unwrap().scenario.to_toml().unwrap();
+    let again = parse(&written, "scenario.toml").unwrap().resolve().unwrap();
+    assert_eq!(again, r, "{written}");
+    assert!(written.contains("[[faults.events]]"), "{written}");
+    // Without [faults] the window is the schedule's period, else 1 s.
+    let plain = load("sim2-novel").unwrap().resolve().unwrap();
+    assert_eq!(plain.connectivity_window(), 1.0);
+    let a = validate(&r);
+    assert!(
+        a.overview
+            .iter()
+            .any(|(k, v)| k == "faults" && v.contains("vehicle 4 disabled from 8 s")),
+        "{a}"
+    );
+}
+
+#[test]
+fn fault_errors_name_the_key_and_the_place() {
+    let cases: &[(&str, ErrorKind, &str, &str, &str)] = &[
+        // (faults text, kind, key, needle for the position, message)
+        (
+            "link = \"2<-1\"\n",
+            ErrorKind::Schema,
+            "faults.link",
+            "link",
+            "unknown field `link`",
+        ),
+        (
+            "on_disable = \"stop\"\n",
+            ErrorKind::Schema,
+            "faults.on_disable",
+            "\"stop\"",
+            "unknown variant `stop`",
+        ),
+        (
+            "[[faults.events]]\nat = 1.0\nlink = \"3<-2\"\n",
+            ErrorKind::Invalid,
+            "faults.events[0].link",
+            "\"3<-2\"",
+            "in none of the scenario's graphs (G)",
+        ),
+        (
+            "[[faults.events]]\nat = 1.0\nlink = \"9<-1\"\n",
+            ErrorKind::Invalid,
+            "faults.events[0].link",
+            "\"9<-1\"",
+            "names vehicle 9 as receiver, but there are only 5",
+        ),
+        (
+            "[[faults.events]]\nat = 1.0\nlink = \"2<-1:0.5\"\n",
+            ErrorKind::Invalid,
+            "faults.events[0].link",
+            "\"2<-1:0.5\"",
+            "without a weight",
+        ),
+        (
+            "[[faults.events]]\nat = 1.0\nvehicle = 6\n",
+            ErrorKind::Invalid,
+            "faults.events[0].vehicle",
+            "6\n",
+            "vehicle 6 does not exist",
+        ),
+        (
+            "[[faults.events]]\nat = 2.0\nvehicle = 2\nduration = 1.0\n",
+            ErrorKind::Invalid,
+            "faults.events[0].duration",
+            "1.0\n",
+            "a disabled vehicle stays disabled",
+        ),
+        (
+            "[[faults.events]]\nat = 1.0\nvehicle = 2\nlink = \"2<-1\"\n",
+            ErrorKind::Invalid,
+            "faults.events[0].vehicle",
+            "2\nlink",
+            "either `link` or `vehicle`",
+        ),
+        (
+            "[[faults.events]]\nat = 1.5\n",
+            ErrorKind::Invalid,
+            "faults.events[0]",
+            "1.5",
+            "what fails?",
+        ),
+        (
+            "[[faults.events]]\nat = -1.5\nvehicle = 2\n",
+            ErrorKind::Invalid,
+            "faults.events[0].at",
+            "-1.5",
+            "must be finite and >= 0",
+        ),
+        (
+            "[[faults.events]]\nat = 1.0\nduration = 0.0\nlink = \"2<-1\"\n",
+            ErrorKind::Invalid,
+            "faults.events[0].duration",
+            "0.0\n",
+            "must be finite and > 0",
+        ),
+        (
+            "[[faults.events]]\nat = 1.0\nvehicel = 2\n",
+            ErrorKind::Schema,
+            "faults.events[0].vehicel",
+            "vehicel",
+            "did you mean `vehicle`?",
+        ),
+        (
+            "[faults.random]\nmean_up = 0.0001\nmean_down = 1.0\n",
+            ErrorKind::Invalid,
+            "faults.random.mean_up",
+            "0.0001",
+            "shorter than one step",
+        ),
+        (
+            "[faults.random]\nmean_up = 1.0\n",
+            ErrorKind::Schema,
+            "faults.random.mean_down",
+            "[faults.random]",
+            "missing field `mean_down`",
+        ),
+        (
+            "[faults.random]\nmean_up = 1.0\nmean_down = 1.0\nlinks = [\"2<-1\", \"2<-1\"]\n",
+            ErrorKind::Invalid,
+            "faults.random.links[1]",
+            "\"2<-1\"]",
+            "repeats faults.random.links[0]",
+        ),
+        (
+            "[faults.loss]\ndrop = 1.5\n",
+            ErrorKind::Invalid,
+            "faults.loss.drop",
+            "1.5",
+            "a drop probability is in [0, 1]",
+        ),
+        (
+            "[faults.loss]\ndelay = 1000000\n",
+            ErrorKind::Invalid,
+            "faults.loss.delay",
+            "1000000",
+            "at most 100000",
+        ),
+        (
+            "[faults.loss]\nlinks = [{ link = \"2<-1\", drop = -0.1 }]\n",
+            ErrorKind::Invalid,
+            "faults.loss.links[0].drop",
+            "-0.1",
+            "a drop probability",
+        ),
+        (
+            "window = 0.0\n",
+            ErrorKind::Invalid,
+            "faults.window",
+            "0.0\n",
+            "must be finite and > 0",
+        ),
+    ];
+    for (faults, kind, key, needle, says) in cases {
+        let text = with_faults(faults);
+        let section = text.find("\n[faults]\n").expect("faults");
+        let at = section
+            + text[section..]
+                .find(needle)
+                .expect("needle in the faults text");
+        let line = text[..at].matches('\n').count() + 1;
+        let col = at - text[..at].rfind('\n').map_or(0, |i| i + 1) + 1;
+        check(&error(&text), *kind, key, Some((line, col)), says);
+    }
+}
+
+#[test]
+fn fault_warnings() {
+    // Disabling vehicle 1 cuts everybody off: only 1 hears the leader.
+    let text = with_faults("[[faults.events]]\nat = 8.0\nvehicle = 1\n");
+    let a = validate(&parse(&text, "my.toml").unwrap().resolve().unwrap());
+    let w = a
+        .warnings
+        .iter()
+        .find(|w| w.code == "vehicle-loss-cuts-off")
+        .unwrap_or_else(|| panic!("{a}"));
+    assert!(
+        w.message.contains("once vehicle 1 is disabled")
+            && w.message.contains("vehicles 2, 3, 4, 5"),
+        "{}",
+        w.message
+    );
+    // Vehicle 5 is not needed by anybody else to hear the leader.
+    let text = with_faults("[[faults.events]]\nat = 8.0\nvehicle = 5\n");
+    let a = validate(&parse(&text, "my.toml").unwrap().resolve().unwrap());
+    assert!(a.warnings.is_empty(), "{a}");
+    let text = with_faults("[[faults.events]]\nat = 20.0\nlink = \"2<-1\"\n");
+    let a = validate(&parse(&text, "my.toml").unwrap().resolve().unwrap());
+    assert!(a.has("fault-after-end"), "{a}");
 }
 
 #[test]

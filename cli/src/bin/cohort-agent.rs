@@ -129,7 +129,9 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let kind = kind_of(&model);
     for k in 0..=ticks {
         let own = waiter
-            .wait(&|| format!("sensor sample {k}"), || next_at(&sensor, &sensor_name, k))
+            .wait(&|| format!("sensor sample {k}"), || {
+                next_at(&sensor, &sensor_name, k)
+            })
             .with_context(|| format!("agent {j} at tick {k}"))?;
         let t = own.header.sim_time;
         let values = agent.broadcast(&own.state);
@@ -143,10 +145,14 @@ fn run(args: &Args) -> anyhow::Result<()> {
         listener_wakes.iter().for_each(Wake::notify);
 
         let lead = waiter
-            .wait(&|| format!("leader sample {k}"), || next_at(&leader, &leader_name, k))
+            .wait(&|| format!("leader sample {k}"), || {
+                next_at(&leader, &leader_name, k)
+            })
             .with_context(|| format!("agent {j} at tick {k}"))?;
         let topo = waiter
-            .wait(&|| format!("topology {k}"), || next_at(&topology, &topo_name, k))
+            .wait(&|| format!("topology {k}"), || {
+                next_at(&topology, &topo_name, k)
+            })
             .with_context(|| format!("agent {j} at tick {k}"))?;
         let active = ActiveTopology {
             graph: topo.graph,
@@ -193,6 +199,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
             kind,
             input,
             extras,
+            dropped: agent.dropped(),
         };
         send(&command, msg, &command_name)?;
         plant_wake.notify();

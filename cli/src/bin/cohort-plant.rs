@@ -2,19 +2,21 @@
 //!
 //! Each tick `k`: announce `k` on the clock every `CLOCK_BATCH` ticks (the leader and the
 //! topology manager run ahead of it), publish every vehicle's `SensorSample{k}`, wait for
-//! every vehicle's `Command{k}`, and integrate to `k+1` with `PlantRole::advance` (the last
-//! tick is not advanced, as in the in-process engine). A divergence is reported as an event
-//! and a `DIVERGED` clock message; the normal end as `DONE`. Both carry the torque
-//! saturation count for the summary.
+//! the `Topology{k}` (its alive mask) and every vehicle's `Command{k}`, publish the inputs
+//! it applies (`PlantRole::inputs`: hold or brake for a disabled vehicle) for the recorder,
+//! and integrate to `k+1` with `PlantRole::advance_with` (the last tick is not advanced, as
+//! in the in-process engine). A divergence is reported as an event and a `DIVERGED` clock
+//! message; the normal end as `DONE`. Both carry the torque saturation count.
 
 use anyhow::Context;
 use clap::Parser;
 use cohort::ipc::process::{CommonArgs, Handshake, header, init_process, send_control};
-use cohort::ipc::transport::{Kind, LOCKSTEP_BUFFER, receive, send};
+use cohort::ipc::transport::{AHEAD_BUFFER, Kind, LOCKSTEP_BUFFER, next_at, send};
 use cohort::ipc::{Run, Waiter};
 use cohort_engine::PlantRole;
 use cohort_ipc_schema::{
-    Command, EventRecord, RunControl, SensorSample, control, names, process_index, source,
+    Applied, Command, EventRecord, MAX_VEHICLES, RunControl, SensorSample, Topology, control,
+    names, process_index, source,
 };
 
 #[derive(Parser, Debug)]
@@ -64,6 +66,10 @@ fn run(args: &Args) -> anyhow::Result<()> {
         ));
         agent_wakes.push(run.wake_of(&format!("vehicle/{j}"))?);
     }
+    let topo_name = names::topology(run_id);
+    let topology = run.subscriber::<Topology>(&topo_name, Kind::Topology, AHEAD_BUFFER)?;
+    let applied_name = names::applied(run_id);
+    let applied_pub = run.publisher::<Applied>(&applied_name, Kind::Applied)?;
     let clock_name = names::clock(run_id);
     let clock = run.publisher::<RunControl>(&clock_name, Kind::Clock)?;
     let events_name = names::events(run_id, "plant");
@@ -96,37 +102,46 @@ fn run(args: &Args) -> anyhow::Result<()> {
             send(publisher, sample, service)?;
             wake.notify();
         }
-        // Every agent computes a command every tick (as in the in-process engine), so
-        // wait for all of them.
+        // Every agent computes a command every tick (as in the in-process engine; a
+        // disabled one sends zeros), so wait for all of them, and for the topology in force.
+        let mut topo: Option<Topology> = None;
         let mut have = vec![false; m];
         let mut missing = m;
         waiter
             .wait(
-                &|| format!("the commands of tick {k}"),
+                &|| format!("the topology and the commands of tick {k}"),
                 || {
+                    if topo.is_none() {
+                        topo = next_at(&topology, &topo_name, k)?;
+                    }
                     for (j, (subscriber, service)) in commands.iter().enumerate() {
                         if have[j] {
                             continue;
                         }
-                        if let Some(cmd) = receive(subscriber, service)? {
-                            if cmd.header.tick != k {
-                                return Err(cohort::ipc::IpcError::OutOfStep {
-                                    service: service.clone(),
-                                    expected: k,
-                                    got: cmd.header.tick,
-                                });
-                            }
+                        if let Some(cmd) = next_at(subscriber, service, k)? {
                             inputs[j] = cmd.input;
                             have[j] = true;
                             missing -= 1;
                         }
                     }
-                    Ok((missing == 0).then_some(()))
+                    Ok((missing == 0 && topo.is_some()).then_some(()))
                 },
             )
             .with_context(|| format!("plant at tick {k}"))?;
+        let alive = topo.map_or(u64::MAX, |t| t.alive);
+        let mut msg = Applied {
+            header: header(source::PLANT, k, t),
+            vehicles: m as u32,
+            reserved: 0,
+            saturations: plant.saturations(),
+            inputs: [[0.0; 2]; MAX_VEHICLES],
+        };
+        for (slot, u) in msg.inputs.iter_mut().zip(plant.inputs(&inputs, alive)) {
+            *slot = u;
+        }
+        send(&applied_pub, msg, &applied_name)?;
         if k < ticks
-            && let Err(d) = plant.advance(&inputs)
+            && let Err(d) = plant.advance_with(&inputs, alive)
         {
             let text = d.to_string();
             tracing::warn!("{text}");

@@ -15,10 +15,11 @@ use clap::Parser;
 use cohort::ipc::process::{CommonArgs, Handshake, init_process};
 use cohort::ipc::transport::{Kind, RECORDER_BUFFER, Ticked, receive};
 use cohort::ipc::{IpcError, Run, Sub, WaitError, Waiter};
+use cohort_engine::ActiveTopology;
 use cohort_engine::{EXTRA_LEN, Outcome, RunWriter};
 use cohort_ipc_schema::{
-    Command, EventRecord, LeaderSample, RunControl, SensorSample, Topology, control, names,
-    process_index,
+    Applied, Command, EventRecord, LeaderSample, RunControl, SensorSample, Topology, control,
+    names, process_index,
 };
 
 #[derive(Parser, Debug)]
@@ -110,6 +111,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
 
     let mut leader = Slot::<LeaderSample>::new(&run, names::leader(run_id), Kind::Leader)?;
     let mut topology = Slot::<Topology>::new(&run, names::topology(run_id), Kind::Topology)?;
+    let mut applied = Slot::<Applied>::new(&run, names::applied(run_id), Kind::Applied)?;
     let mut sensors = Vec::with_capacity(m);
     let mut commands = Vec::with_capacity(m);
     for j in 1..=m {
@@ -144,7 +146,11 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let poll_clock = |end: &mut Option<End>| -> Result<(), IpcError> {
         while let Some(msg) = receive(&clock, &clock_name)? {
             match msg.command {
-                control::DONE => *end = Some(End::Done { saturations: msg.arg }),
+                control::DONE => {
+                    *end = Some(End::Done {
+                        saturations: msg.arg,
+                    })
+                }
                 control::DIVERGED => {
                     *end = Some(End::Diverged {
                         tick: msg.header.tick,
@@ -160,45 +166,46 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let mut states = vec![[0.0; 5]; m];
     let mut inputs = vec![[0.0; 2]; m];
     let mut extras = vec![[0.0; EXTRA_LEN]; m];
+    let mut dropped = vec![0u64; m];
     let mut pending_events: Vec<EventRecord> = Vec::new();
     let mut outcome = Outcome::Completed;
     let mut recorded = 0u64;
     for k in 0..=ticks {
-        let step = waiter.wait(
-            &|| format!("the samples of tick {k}"),
-            || {
-                poll_clock(&mut end)?;
-                if let Some(End::Diverged { tick, saturations }) = end
-                    && tick < k
-                {
-                    return Ok(Some(Step::Diverged { tick, saturations }));
+        let step = waiter.wait(&|| format!("the samples of tick {k}"), || {
+            poll_clock(&mut end)?;
+            if let Some(End::Diverged { tick, saturations }) = end
+                && tick < k
+            {
+                return Ok(Some(Step::Diverged { tick, saturations }));
+            }
+            if !topology.ready(k)? {
+                return Ok(None);
+            }
+            let wanted = topology.next.map_or(0, |t| t.events as usize);
+            while pending_events.len() < wanted {
+                match receive(&topo_events, &topo_events_name)? {
+                    Some(e) => pending_events.push(e),
+                    None => return Ok(None),
                 }
-                if !topology.ready(k)? {
+            }
+            if !leader.ready(k)? {
+                return Ok(None);
+            }
+            for s in sensors.iter_mut() {
+                if !s.ready(k)? {
                     return Ok(None);
                 }
-                let wanted = topology.next.map_or(0, |t| t.events as usize);
-                while pending_events.len() < wanted {
-                    match receive(&topo_events, &topo_events_name)? {
-                        Some(e) => pending_events.push(e),
-                        None => return Ok(None),
-                    }
-                }
-                if !leader.ready(k)? {
+            }
+            for s in commands.iter_mut() {
+                if !s.ready(k)? {
                     return Ok(None);
                 }
-                for s in sensors.iter_mut() {
-                    if !s.ready(k)? {
-                        return Ok(None);
-                    }
-                }
-                for s in commands.iter_mut() {
-                    if !s.ready(k)? {
-                        return Ok(None);
-                    }
-                }
-                Ok(Some(Step::Tick))
-            },
-        );
+            }
+            if !applied.ready(k)? {
+                return Ok(None);
+            }
+            Ok(Some(Step::Tick))
+        });
         let step = match step {
             Ok(step) => step,
             Err(WaitError::Stopped) => {
@@ -226,14 +233,16 @@ fn run(args: &Args) -> anyhow::Result<()> {
         for e in pending_events.drain(..) {
             writer.event(e.header.tick, e.kind()?, e.detail()?)?;
         }
-        topology.take();
+        let topo = topology.take().context("topology vanished")?;
         let lead = leader.take().context("leader sample vanished")?;
+        let plant_step = applied.take().context("applied inputs vanished")?;
         for j in 0..m {
             let s = sensors[j].take().context("sensor sample vanished")?;
             let cmd = commands[j].take().context("command vanished")?;
             states[j] = s.state;
-            inputs[j] = cmd.input;
+            inputs[j] = plant_step.inputs[j];
             extras[j] = cmd.extras;
+            dropped[j] = cmd.dropped;
         }
         let sample = cohort_engine::LeaderSample {
             t: lead.header.sim_time,
@@ -241,18 +250,30 @@ fn run(args: &Args) -> anyhow::Result<()> {
             vel: lead.vel,
             acc: lead.acc,
         };
-        writer.record(k, &sample, &states, &inputs, &extras)?;
+        let active = ActiveTopology {
+            graph: topo.graph,
+            epoch: topo.epoch,
+            links: topo.links,
+            leader_links: topo.leader_links,
+            alive: topo.alive,
+        };
+        let max_pos = writer.record_with(k, &sample, &states, &inputs, &extras, &active)?;
         recorded = k + 1;
+        // The scenario's divergence bound, checked where the errors are known: as in the
+        // in-process engine the run ends here, before the plant would advance.
+        if let Some(why) = model.divergence(k, max_pos) {
+            writer.event(k, "diverged", &why)?;
+            writer.set_saturations(plant_step.saturations);
+            outcome = Outcome::Diverged(why);
+            break;
+        }
     }
     if matches!(outcome, Outcome::Completed) {
         // The DONE message follows the last commands; it carries the saturation count.
-        let done = waiter.wait(
-            &|| "the plant's DONE".to_string(),
-            || {
-                poll_clock(&mut end)?;
-                Ok(end)
-            },
-        );
+        let done = waiter.wait(&|| "the plant's DONE".to_string(), || {
+            poll_clock(&mut end)?;
+            Ok(end)
+        });
         match done {
             Ok(End::Done { saturations }) | Ok(End::Diverged { saturations, .. }) => {
                 writer.set_saturations(saturations)
@@ -263,6 +284,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
             Err(e) => return Err(e).context("recorder waiting for the end of the run"),
         }
     }
+    writer.add_link_drops(dropped.iter().sum());
     let summary = writer.finish(outcome).context("writing summary.json")?;
     tracing::info!(recorded, outcome = %summary.outcome, stats = ?waiter.stats(), "recorder done");
     Ok(())

@@ -56,6 +56,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     for j in 1..=m {
         wakes.push(run.wake_of(&format!("vehicle/{j}"))?);
     }
+    wakes.push(run.wake_of("plant")?);
     wakes.push(run.wake_of("recorder")?);
     let mut waiter = Waiter::new(&run, "topology", c.wait)?.with_budget(c.budget());
     handshake.ready_and_wait_start(std::time::Duration::from_secs_f64(c.start_timeout))?;
@@ -71,7 +72,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
             let t = model.time(k);
             let (active, happened) = role.at(k);
             for e in &happened {
-                let record = EventRecord::new(header(source::TOPOLOGY, e.tick, t), e.kind, &e.detail)?;
+                let record =
+                    EventRecord::new(header(source::TOPOLOGY, e.tick, t), e.kind, &e.detail)?;
                 send(&events, record, &events_name)?;
             }
             let msg = Topology {

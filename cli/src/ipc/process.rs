@@ -37,7 +37,8 @@ pub struct CommonArgs {
     /// Polling budget of --wait adaptive before it sleeps, in microseconds.
     #[arg(long, value_name = "US", default_value_t = DEFAULT_BUDGET.as_micros() as u64)]
     pub poll_budget_us: u64,
-    /// Label recorded as the scenario's origin [default: the --scenario value].
+    /// The scenario's origin to record [default: the --scenario value]. Given, --scenario
+    /// is a resolved scenario file (the launcher's) and is recorded verbatim.
     #[arg(long, value_name = "TEXT")]
     pub origin: Option<String>,
     /// Override the scenario's duration, in seconds [default: the scenario's].
@@ -68,7 +69,12 @@ impl CommonArgs {
         let mut model = Model::load_with(&self.scenario, &overrides)
             .with_context(|| format!("loading scenario {}", self.scenario))?;
         if let Some(origin) = &self.origin {
+            // The file is the launcher's resolved scenario: keep its text as is, rather
+            // than this process's re-rendering of it (which would name the file as the
+            // source), so the run folder's scenario.toml equals the in-process engine's.
             model.origin.clone_from(origin);
+            model.resolved_toml = std::fs::read_to_string(&self.scenario)
+                .with_context(|| format!("reading {}", self.scenario))?;
         }
         if model.vehicles() > cohort_ipc_schema::MAX_VEHICLES {
             bail!(

@@ -20,6 +20,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::{BackpressureAction, BackpressureInfo};
 use iceoryx2::prelude::{
     AttributeVerifier, BackpressureStrategy, CallbackProgression, EventId, FileName,
     MessagingPattern, NodeName, SemanticString, ServiceName, SignalHandlingMode, ZeroCopySend,
@@ -110,8 +111,10 @@ pub enum Kind {
     Leader,
     /// `topology`: every agent, the plant and the recorder.
     Topology,
-    /// `events`: the recorder.
+    /// `events/<who>`: the recorder.
     Events,
+    /// `plant/applied`: the recorder.
+    Applied,
     /// `control`: every process.
     Control,
     /// `clock`: leader, topology manager, recorder.
@@ -134,6 +137,7 @@ impl Kind {
         let m = vehicles;
         let (subscribers, buffer) = match self {
             Kind::Sensor | Kind::Command | Kind::Events => (2, RECORDER_BUFFER),
+            Kind::Applied => (1, RECORDER_BUFFER),
             Kind::Broadcast => (m, LOCKSTEP_BUFFER),
             Kind::Leader => (m + 1, RECORDER_BUFFER),
             Kind::Topology => (m + 2, RECORDER_BUFFER),
@@ -156,6 +160,7 @@ pub struct Run {
     vehicles: usize,
     node: Node<Svc>,
     flags: std::sync::Arc<WakeFlags>,
+    schema: u32,
 }
 
 impl std::fmt::Debug for Run {
@@ -224,6 +229,7 @@ impl Run {
             vehicles,
             node,
             flags: WakeFlags::open(run_id)?,
+            schema: SCHEMA_VERSION,
         })
     }
 
@@ -240,8 +246,15 @@ impl Run {
         &self.flags
     }
 
-    fn verifier(service: &str) -> Result<AttributeVerifier, IpcError> {
-        let version = SCHEMA_VERSION.to_string();
+    /// Speaks another schema version: services this `Run` creates carry it, and services
+    /// of any other version are refused. For tests and compatibility checks only.
+    pub fn speaking_schema(mut self, version: u32) -> Self {
+        self.schema = version;
+        self
+    }
+
+    fn verifier(&self, service: &str) -> Result<AttributeVerifier, IpcError> {
+        let version = self.schema.to_string();
         let key = SCHEMA_ATTRIBUTE
             .try_into()
             .map_err(|e| iox("attribute key", service, e))?;
@@ -292,7 +305,7 @@ impl Run {
             .subscriber_max_borrowed_samples(1)
             .history_size(0)
             .enable_safe_overflow(false)
-            .open_or_create_with_attributes(&Self::verifier(service)?);
+            .open_or_create_with_attributes(&self.verifier(service)?);
         use PublishSubscribeOpenError as O;
         match result {
             Ok(factory) => Ok(factory),
@@ -301,7 +314,7 @@ impl Run {
             )) => Err(IpcError::SchemaMismatch {
                 service: service.to_string(),
                 theirs: self.their_version(&name, MessagingPattern::PublishSubscribe),
-                ours: SCHEMA_VERSION,
+                ours: self.schema,
             }),
             Err(e) => Err(iox("opening service", service, e)),
         }
@@ -319,6 +332,15 @@ impl Run {
             // Back-pressure: wait for a full subscriber instead of dropping (the recorder must
             // never lose a sample, the lockstep must never skip one).
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            // ...but not past a stop request: a consumer that died (or was stopped) would
+            // otherwise hold this process in iceoryx2's retry loop, deaf to SIGTERM.
+            .set_backpressure_handler(|_: &BackpressureInfo| {
+                if super::signals::stop_requested() {
+                    BackpressureAction::DiscardDataAndFail
+                } else {
+                    BackpressureAction::Retry
+                }
+            })
             .create()
             .map_err(|e| match e {
                 PublisherCreateError::ExceedsMaxSupportedPublishers => IpcError::PublisherTaken {
@@ -359,14 +381,14 @@ impl Run {
             .max_listeners(1 + SPARE)
             .max_nodes(m + 6 + SPARE)
             .event_id_max_value(cohort_ipc_schema::process_index::MAX)
-            .open_or_create_with_attributes(&Self::verifier(service)?);
+            .open_or_create_with_attributes(&self.verifier(service)?);
         match result {
             Ok(factory) => Ok(factory),
             Err(EventOpenOrCreateError::EventOpenError(EventOpenError::IncompatibleAttributes)) => {
                 Err(IpcError::SchemaMismatch {
                     service: service.to_string(),
                     theirs: self.their_version(&name, MessagingPattern::Event),
-                    ours: SCHEMA_VERSION,
+                    ours: self.schema,
                 })
             }
             Err(e) => Err(iox("opening event", service, e)),
@@ -579,6 +601,7 @@ macro_rules! ticked {
 ticked!(
     cohort_ipc_schema::SensorSample,
     cohort_ipc_schema::Command,
+    cohort_ipc_schema::Applied,
     cohort_ipc_schema::LeaderSample,
     cohort_ipc_schema::Broadcast,
     cohort_ipc_schema::Topology,

@@ -164,9 +164,7 @@ impl Waiter {
             match self.strategy {
                 WaitStrategy::Spin => std::hint::spin_loop(),
                 WaitStrategy::Yield => std::thread::yield_now(),
-                WaitStrategy::Adaptive if start.elapsed() < self.budget => {
-                    std::thread::yield_now()
-                }
+                WaitStrategy::Adaptive if start.elapsed() < self.budget => std::thread::yield_now(),
                 WaitStrategy::Adaptive | WaitStrategy::Block => {
                     if let Some(value) = self.sleep(&mut poll)? {
                         self.done(started);

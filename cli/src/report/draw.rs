@@ -210,9 +210,15 @@ impl Bounds {
     }
 }
 
+/// The largest magnitude a linear axis shows.
+const LIMIT: f64 = 1e100;
+
 /// Pads a linear range by 5 % and gives an empty one some width.
 fn pad(range: Extent) -> (f64, f64) {
     let (lo, hi) = range.unwrap_or((0.0, 1.0));
+    // A diverged run reaches 1e308, where `hi - lo` overflows and plotters would
+    // look for ticks forever: such an axis stops at 1e100 and the data is clamped.
+    let (lo, hi) = (lo.clamp(-LIMIT, LIMIT), hi.clamp(-LIMIT, LIMIT));
     let span = hi - lo;
     if span <= f64::EPSILON * lo.abs().max(hi.abs()).max(1.0) {
         let d = (lo.abs() * 0.1).max(1e-3);
@@ -240,7 +246,7 @@ fn log_range(panel: &Panel) -> (f64, f64) {
     let Some((lo, hi)) = b.get() else {
         return (1e-6, 1.0);
     };
-    let hi = 10f64.powf(hi.log10().ceil());
+    let hi = 10f64.powf(hi.log10().ceil()).min(1e300);
     // Below 1e-15 an error is rounding noise; a floor keeps a denormal from
     // stretching the axis over hundreds of empty decades.
     let lo = 10f64.powf(lo.log10().floor()).max(1e-15);
@@ -342,14 +348,11 @@ where
     DB: DrawingBackend,
     Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
 {
-    // A log axis clamps what is below its floor (an exact zero) onto the floor.
-    let clamp = |y: f64| {
-        if panel.y_scale == Scale::Log {
-            y.max(yr.0)
-        } else {
-            y
-        }
-    };
+    // Points beyond the axes are clamped onto them: plotters does not clip, and a log
+    // axis has an exact zero below its floor.
+    let (ylo, yhi) = (yr.0.min(yr.1), yr.0.max(yr.1));
+    let clamp = |y: f64| y.clamp(ylo, yhi);
+    let clamp_x = |x: f64| x.clamp(xr.0.min(xr.1), xr.0.max(xr.1));
     // A tick at "zero" of a linear axis comes out as 1e-17: call it 0.
     let x_zero = (xr.1 - xr.0).abs() * 1e-9;
     let y_zero = if panel.y_scale == Scale::Linear {
@@ -400,7 +403,7 @@ where
             .points
             .iter()
             .filter(|(x, y)| x.is_finite() && y.is_finite())
-            .map(|&(x, y)| (x, clamp(y)))
+            .map(|&(x, y)| (clamp_x(x), clamp(y)))
             .collect();
         draw_line(&mut chart, pts, l.stroke, s, joins)?;
     }
@@ -408,8 +411,8 @@ where
         let mut pts: Vec<(f64, f64)> = p
             .points
             .iter()
-            .copied()
             .filter(|(x, y)| x.is_finite() && y.is_finite())
+            .map(|&(x, y)| (clamp_x(x), clamp(y)))
             .collect();
         if let Some(&first) = pts.first() {
             pts.push(first);
@@ -434,7 +437,12 @@ where
         draw_arrow(root, a, from, to, s)?;
     }
     for m in &panel.markers {
-        let at = chart.backend_coord(&(m.at.0, clamp(m.at.1)));
+        let inside =
+            (xr.0.min(xr.1)..=xr.0.max(xr.1)).contains(&m.at.0) && (ylo..=yhi).contains(&m.at.1);
+        if !inside {
+            continue;
+        }
+        let at = chart.backend_coord(&(m.at.0, m.at.1));
         draw_marker(root, m.shape, at, m.size * s, colour(m.colour), m.filled, s)?;
         if let Some(text) = &m.inner_text {
             let style = text_style(15.0, s)

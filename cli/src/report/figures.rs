@@ -1006,7 +1006,10 @@ pub fn compare(a: &Run, b: &Run, name_a: &str, name_b: &str) -> Vec<Figure> {
                 tolerances.push(t);
                 // One grey line for a shared tolerance, else one per run in its colour.
                 let (label, stroke) = if same_tolerance {
-                    (format!("tolerance {}", super::draw::tick(t)), Stroke::dashed(GREY, 2))
+                    (
+                        format!("tolerance {}", super::draw::tick(t)),
+                        Stroke::dashed(GREY, 2),
+                    )
                 } else {
                     (
                         format!("{name}: tolerance {}", super::draw::tick(t)),

@@ -1,0 +1,16 @@
+//! `cohort bench`: measurements of cohort's transport on the machine at hand.
+//!
+//! [`latency`] (`cohort bench latency`) measures the one-hop latency of cohort's real wire
+//! messages between two processes, over iceoryx2 (polled and with event wake-up) and, in
+//! the same run, over a Unix domain socket and UDP on 127.0.0.1. The echoing process is the
+//! binary `cohort-bench-peer` (see [`peer`]); [`wire`] is what both sides agree on, and
+//! `plot` draws the CDF figure.
+
+pub mod latency;
+pub mod machine;
+pub mod peer;
+mod plot;
+mod sockets;
+pub mod wire;
+
+pub use latency::{LatencyArgs, LatencyReport, latency};

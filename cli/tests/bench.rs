@@ -1,0 +1,131 @@
+//! `cohort bench latency --quick` end to end: it spawns the real peer binary for every
+//! transport x payload, and its JSON must hold every cell with sane figures, the machine
+//! facts, the plot files, and no leftover shared memory. Benchmarks are commands, not
+//! tests: nothing here asserts a timing.
+
+use std::path::PathBuf;
+
+use clap::Parser;
+use cohort::bench::{LatencyArgs, latency};
+
+#[derive(Parser, Debug)]
+struct Cli {
+    #[command(flatten)]
+    args: LatencyArgs,
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cohort-bench-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+const TRANSPORTS: [&str; 6] = [
+    "iox-poll",
+    "iox-event",
+    "uds",
+    "udp",
+    "uds-poll",
+    "udp-poll",
+];
+const PAYLOADS: [(&str, u64); 3] = [("sensor", 80), ("topology", 576), ("64k", 65_536)];
+
+#[test]
+fn quick_latency_writes_every_cell_to_json() {
+    let dir = scratch("quick");
+    let json = dir.join("out").join("latency.json");
+    let cli = Cli::try_parse_from([
+        "bench".into(),
+        "--quick".into(),
+        "--transports".into(),
+        TRANSPORTS.join(","),
+        "--json".into(),
+        json.display().to_string(),
+        "--peer".into(),
+        env!("CARGO_BIN_EXE_cohort-bench-peer").to_string(),
+    ])
+    .expect("flags parse");
+    let report = latency(&cli.args).expect("the benchmark runs");
+    assert!(
+        report.leftover_files.is_empty(),
+        "left behind: {:?}",
+        report.leftover_files
+    );
+
+    let text = std::fs::read_to_string(&json).expect("JSON written");
+    let v: serde_json::Value = serde_json::from_str(&text).expect("well-formed JSON");
+    assert_eq!(v["schema"], "cohort.bench.latency/1");
+    let machine = &v["machine"];
+    assert!(machine["nproc"].as_u64().is_some_and(|n| n >= 1));
+    for key in ["kernel", "date_utc", "cpu_model", "build"] {
+        assert!(
+            machine[key].as_str().is_some_and(|s| !s.is_empty()),
+            "{key}"
+        );
+    }
+    let results = v["results"].as_array().expect("results");
+    assert_eq!(results.len(), TRANSPORTS.len() * PAYLOADS.len());
+    for t in TRANSPORTS {
+        for (p, bytes) in PAYLOADS {
+            let cell = results
+                .iter()
+                .find(|r| r["transport"] == t && r["payload"] == p)
+                .unwrap_or_else(|| panic!("no cell {t} / {p}"));
+            assert_eq!(cell["bytes"].as_u64(), Some(bytes), "{t} / {p}");
+            let expected = if p == "64k" { 50 } else { 200 };
+            assert_eq!(cell["samples"].as_u64(), Some(expected), "{t} / {p}");
+            for stats in ["rtt_ns", "one_way_ns"] {
+                let f = |k: &str| {
+                    cell[stats][k]
+                        .as_f64()
+                        .unwrap_or_else(|| panic!("{t} / {p}: {stats}.{k}"))
+                };
+                for k in ["min", "mean", "p50", "p90", "p99", "p999", "max"] {
+                    assert!(f(k) > 0.0, "{t} / {p}: {stats}.{k} = {}", f(k));
+                }
+                assert!(f("min") <= f("p50"), "{t} / {p}: {stats}");
+                assert!(f("p50") <= f("p90"), "{t} / {p}: {stats}");
+                assert!(f("p90") <= f("p99"), "{t} / {p}: {stats}");
+                assert!(f("p99") <= f("p999"), "{t} / {p}: {stats}");
+                assert!(f("p999") <= f("max"), "{t} / {p}: {stats}");
+            }
+            let ratio = cell["ratio_p50_to_iox_poll"].as_f64().expect("ratio");
+            assert!(ratio > 0.0);
+            if t == "iox-poll" {
+                assert!((ratio - 1.0).abs() < 1e-9);
+            }
+            assert!(
+                cell["peer_exit"]
+                    .as_str()
+                    .is_some_and(|s| s == "exited with status 0"),
+                "{t} / {p}: peer {}",
+                cell["peer_exit"]
+            );
+            let cdf = cell["cdf_one_way_ns"].as_array().expect("cdf");
+            assert!(cdf.len() > 10);
+        }
+    }
+
+    // The plot lands next to the JSON by default.
+    for ext in ["png", "svg"] {
+        let file = json.with_file_name(format!("latency-cdf.{ext}"));
+        let len = std::fs::metadata(&file).map(|m| m.len()).unwrap_or(0);
+        assert!(len > 1000, "{} missing or empty", file.display());
+    }
+    assert!(report.table().contains("iceoryx2 event"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn flags_have_their_documented_defaults() {
+    let cli = Cli::try_parse_from(["bench"]).expect("no flag is required");
+    let a = &cli.args;
+    assert_eq!(
+        (a.samples, a.samples_large, a.warmup, a.quick),
+        (20_000, 2_000, 1_000, false)
+    );
+    assert_eq!(a.transports.len(), 4);
+    assert_eq!(a.payloads.len(), 3);
+    assert!(a.json.is_none() && a.plot.is_none() && a.peer.is_none());
+    assert!(Cli::try_parse_from(["bench", "--payloads", "sensor,nope"]).is_err());
+}
