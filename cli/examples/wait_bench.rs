@@ -63,12 +63,21 @@ fn main() -> anyhow::Result<()> {
                 p.poll_budget_us = b;
             }
             let s = launch(&model, &out, &p, true)?;
+            // The plant's own loop rate (from START to its last tick), without the
+            // processes' start-up that the summary's wall time includes.
+            let plant_log = std::fs::read_to_string(out.join("logs/plant.log")).unwrap_or_default();
+            let loop_rate = plant_log
+                .split_whitespace()
+                .find_map(|w| w.strip_prefix("ticks_per_s="))
+                .and_then(|v| v.parse::<f64>().ok())
+                .unwrap_or(f64::NAN);
             println!(
-                "{scenario} wait={:<8} ticks={} wall={:.3}s ticks/s={:.0}",
+                "{scenario} wait={:<8} ticks={} wall={:.3}s ticks/s={:.0} (plant loop {:.0} ticks/s)",
                 wait.name(),
                 s.ticks + 1,
                 s.wall_time_s,
-                s.ticks_per_second
+                s.ticks_per_second,
+                loop_rate
             );
         }
     }

@@ -209,7 +209,15 @@ fn tail(path: &Path, lines: usize) -> String {
 
 /// Runs model `m` as one process per role and writes the run folder `out`.
 pub fn launch(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::Result<Summary> {
+    // Ctrl-C / SIGTERM become a flag for the duration of the run, so the children are
+    // stopped in order rather than this process dying under them.
     signals::install();
+    let result = launch_inner(m, out, p, quiet);
+    signals::restore_default();
+    result
+}
+
+fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::Result<Summary> {
     let run_id = match &p.run_id {
         Some(id) => id.clone(),
         None => transport::fresh_run_id(),
@@ -244,6 +252,10 @@ pub fn launch(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::Re
         );
     }
 
+    // Runs whose launcher died (kill -9) left their bookkeeping files: sweep them.
+    for id in transport::sweep_dead_runs(Duration::from_secs(10)) {
+        tracing::info!("removed the leftovers of the dead run {id}");
+    }
     // A run id reused after a crash: clear what the dead processes left.
     let (cleaned, _) = transport::cleanup_dead_nodes(&run_id)?;
     if cleaned > 0 {
@@ -260,6 +272,10 @@ pub fn launch(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::Re
     let control_name = names::control(&run_id);
     let control_pub = run.publisher::<RunControl>(&control_name, Kind::Control)?;
     let ready = run.listener(&names::ready(&run_id))?;
+    // The plant's clock, for the progress bar.
+    let clock_name = names::clock(&run_id);
+    let clock =
+        run.subscriber::<RunControl>(&clock_name, Kind::Clock, transport::RECORDER_BUFFER)?;
 
     let common = |wait: WaitStrategy| -> Vec<String> {
         vec![
@@ -386,7 +402,13 @@ pub fn launch(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::Re
             control::START,
             0,
         )?;
-        failure = supervise(&mut procs);
+        let bar = progress_bar(m.ticks(), quiet);
+        failure = supervise(&mut procs, &mut || {
+            while let Ok(Some(msg)) = transport::receive(&clock, &clock_name) {
+                bar.set_position(msg.header.tick);
+            }
+        });
+        bar.finish_and_clear();
     }
     shutdown(&mut procs);
     let _ = send_control(
@@ -400,6 +422,7 @@ pub fn launch(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::Re
     );
     drop(control_pub);
     drop(ready);
+    drop(clock);
     let leftovers = finish_ipc(run, &run_id);
     if !quiet {
         eprintln!(
@@ -455,6 +478,21 @@ fn spawn(binary: &Path, extra: &[String], common: &[String], log: &Path) -> anyh
         .with_context(|| format!("spawning {}", binary.display()))
 }
 
+/// A progress bar over the ticks on a terminal, hidden otherwise.
+fn progress_bar(ticks: u64, quiet: bool) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if quiet || !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(ticks);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} ticks ({per_sec}, eta {eta})",
+    ) {
+        bar.set_style(style);
+    }
+    bar
+}
+
 /// The first child that ended badly, if any.
 fn first_failure(procs: &mut [Proc]) -> Option<String> {
     for p in procs.iter_mut() {
@@ -469,8 +507,9 @@ fn first_failure(procs: &mut [Proc]) -> Option<String> {
 }
 
 /// Waits for the run to end. Returns the reason if it failed.
-fn supervise(procs: &mut [Proc]) -> Option<String> {
+fn supervise(procs: &mut [Proc], progress: &mut dyn FnMut()) -> Option<String> {
     loop {
+        progress();
         if let Some(f) = first_failure(procs) {
             return Some(f);
         }

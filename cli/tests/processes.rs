@@ -423,3 +423,64 @@ fn a_process_of_another_schema_version_is_refused() {
     drop(current);
     end_run(run, &id);
 }
+
+/// Pids of all children of `parent`.
+fn children_of(parent: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Some(pid) = entry
+            .file_name()
+            .to_str()
+            .and_then(|s| s.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+            continue;
+        };
+        let ppid = stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().nth(1))
+            .and_then(|p| p.parse::<u32>().ok());
+        if ppid == Some(parent) {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+fn gone(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Err(_) => true,
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .is_some_and(|(_, rest)| rest.trim_start().starts_with('Z')),
+    }
+}
+
+#[test]
+fn kill_9_of_the_launcher_stops_its_children_and_the_next_start_sweeps_the_rest() {
+    let out = scratch("orphan");
+    let id = unique("orphan");
+    let mut child = start_long_run(&out, &id, 100);
+    let roles = children_of(child.id());
+    assert_eq!(roles.len(), 9, "4 roles and 5 agents: {roles:?}");
+    child.kill().expect("killing our own child");
+    let _ = child.wait();
+    // Every role notices its launcher is gone (parent-death signal) and ends itself.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !roles.iter().all(|&p| gone(p)) {
+        assert!(
+            Instant::now() < deadline,
+            "orphaned role processes: {roles:?}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // What is left is the launcher's own bookkeeping; the next launcher sweeps it (runs
+    // older than 10 s; here 1 s, so that a run another test is just starting is safe).
+    std::thread::sleep(Duration::from_millis(1500));
+    let swept = transport::sweep_dead_runs(Duration::from_secs(1));
+    assert!(swept.contains(&id), "run {id} not swept: {swept:?}");
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&out);
+}

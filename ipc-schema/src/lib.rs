@@ -409,7 +409,7 @@ impl std::fmt::Display for BadRunId {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "run id {:?} is not 1 to 40 characters of [A-Za-z0-9_-]",
+            "run id {:?} is not 1 to 40 characters of [A-Za-z0-9-]",
             self.0
         )
     }
@@ -417,13 +417,14 @@ impl std::fmt::Display for BadRunId {
 
 impl std::error::Error for BadRunId {}
 
-/// Checks a run id: it becomes part of service names and of the shared-memory file prefix.
+/// Checks a run id: it becomes part of service names and of the shared-memory file prefix
+/// `cohort_<run-id>_`, so it has no `_` (a file name then tells its run unambiguously).
 pub fn check_run_id(run_id: &str) -> Result<(), BadRunId> {
     let ok = !run_id.is_empty()
         && run_id.len() <= 40
         && run_id
             .bytes()
-            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+            .all(|b| b.is_ascii_alphanumeric() || b == b'-');
     if ok {
         Ok(())
     } else {
@@ -436,6 +437,12 @@ pub fn check_run_id(run_id: &str) -> Result<(), BadRunId> {
 /// run's leftovers can be found by name.
 pub fn domain_prefix(run_id: &str) -> String {
     format!("cohort_{run_id}_")
+}
+
+/// The run id a shared-memory file name belongs to, if it is a cohort run's.
+pub fn run_id_of_file(name: &str) -> Option<&str> {
+    let id = name.strip_prefix("cohort_")?.split('_').next()?;
+    check_run_id(id).ok().map(|_| id)
 }
 
 #[cfg(test)]
@@ -462,10 +469,22 @@ mod tests {
 
     #[test]
     fn run_ids_are_checked() {
-        assert!(check_run_id("r-1_a").is_ok());
+        assert!(check_run_id("r-1a").is_ok());
+        assert!(check_run_id("r_1").is_err());
         assert!(check_run_id("").is_err());
         assert!(check_run_id("a/b").is_err());
         assert!(check_run_id(&"a".repeat(41)).is_err());
+    }
+
+    #[test]
+    fn a_file_name_tells_its_run() {
+        let name = format!(
+            "{}9204dd_node.0_9_3.global_mgmt",
+            domain_prefix("t12-kill-3")
+        );
+        assert_eq!(run_id_of_file(&name), Some("t12-kill-3"));
+        assert_eq!(run_id_of_file("iox2_abc.data"), None);
+        assert_eq!(run_id_of_file("cohort__x"), None);
     }
 
     #[test]

@@ -25,7 +25,7 @@ use std::os::unix::net::UnixListener;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, Result, bail};
 use cohort_ipc_schema::{SensorSample, Topology, domain_prefix};
@@ -39,7 +39,7 @@ use super::wire::{
     echo_service, ping_service, seq_of_bytes, set_seq_bytes,
 };
 use crate::ipc::transport::{
-    LOCKSTEP_BUFFER, cleanup_dead_nodes, fresh_run_id, remove_domain_counter, run_config,
+    LOCKSTEP_BUFFER, cleanup_dead_nodes, remove_domain_counter, run_config,
 };
 use crate::ipc::{IpcError, Run, WaitStrategy, Waiter, signals};
 use crate::launcher::describe_status;
@@ -312,7 +312,11 @@ pub fn latency(args: &LatencyArgs) -> Result<LatencyReport> {
     if machine.build == "debug" {
         eprintln!("cohort bench latency: note: a debug build; its figures are not meaningful");
     }
-    let scratch = std::env::temp_dir().join(format!("cohort-bench-{}", settings.run_id));
+    let swept = sweep_stale_runs();
+    if swept > 0 {
+        eprintln!("cohort bench latency: removed the files of {swept} killed benchmark run(s)");
+    }
+    let scratch = std::env::temp_dir().join(format!("cohort-{}", settings.run_id));
     std::fs::create_dir_all(&scratch)
         .with_context(|| format!("cannot create {}", scratch.display()))?;
     let mut results = Vec::new();
@@ -387,9 +391,15 @@ fn settings(args: &LatencyArgs) -> Result<Settings> {
     // One stem per invocation (time, pid, a counter for calls within one process): two
     // benchmarks at once never share a domain, a service or a socket path.
     static CALLS: AtomicU64 = AtomicU64::new(0);
+    // The pid comes first and in decimal, so `sweep_stale_runs` can tell whether the
+    // benchmark that made a file is still alive.
+    let micros = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_micros() as u64);
     let run_id = format!(
-        "bench-{}-{}",
-        fresh_run_id(),
+        "bench-{}-{:x}-{}",
+        std::process::id(),
+        micros % (1 << 32),
         CALLS.fetch_add(1, Ordering::Relaxed)
     );
     Ok(Settings {
@@ -799,6 +809,41 @@ impl Cell<'_> {
             Payload::Blob64k => bytes_of(&Blob::prototype()),
         }
     }
+}
+
+/// Removes what benchmarks killed with SIGKILL left in `/dev/shm` (the domain counter
+/// and wake flags of their cells, which only the measuring process removes); a run whose
+/// process is alive (another benchmark right now) is left alone. Returns the runs removed.
+fn sweep_stale_runs() -> usize {
+    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+        return 0;
+    };
+    let mut stale: Vec<String> = Vec::new();
+    for entry in dir.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        // `cohort_<run id>_...` with run id `bench-<pid>-<time>-<call>-<cell>` (see
+        // `settings`); run ids have no `_`.
+        let Some(run_id) = name
+            .strip_prefix("cohort_")
+            .and_then(|rest| rest.split('_').next())
+            .filter(|id| id.starts_with("bench-"))
+        else {
+            continue;
+        };
+        let pid = run_id.split('-').nth(1).and_then(|p| p.parse::<u32>().ok());
+        let Some(pid) = pid else {
+            continue;
+        };
+        let alive = Path::new("/proc").join(pid.to_string()).exists();
+        if !alive && !stale.iter().any(|s| s == run_id) {
+            stale.push(run_id.to_string());
+        }
+    }
+    for run_id in &stale {
+        let _ = cleanup_dead_nodes(run_id);
+        let _ = remove_domain_counter(run_id);
+    }
+    stale.len()
 }
 
 /// Files and folders under `dir` (down to `depth` levels) whose name starts with `prefix`.

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use cohort_engine::{Model, Overrides};
-use cohort_ipc_schema::{Header, RunControl, control, names, source};
+use cohort_ipc_schema::{Header, RunControl, control, names};
 
 use super::clock::monotonic_ns;
 use super::signals;
@@ -26,7 +26,7 @@ pub struct CommonArgs {
     #[arg(long, value_name = "PATH|NAME")]
     pub scenario: String,
     /// The run to join: its services live under cohort/<RUN_ID>/ in the iceoryx2 domain
-    /// cohort_<RUN_ID>_. 1 to 40 characters of [A-Za-z0-9_-].
+    /// cohort_<RUN_ID>_. 1 to 40 characters of [A-Za-z0-9-].
     #[arg(long, value_name = "RUN_ID")]
     pub run_id: String,
     /// How to wait for samples: block (sleep on an iceoryx2 event), yield (poll and
@@ -202,21 +202,6 @@ pub fn send_control(
     send(publisher, msg, service)?;
     Ok(())
 }
-
-/// Name of the launcher's role for a process index (for messages).
-pub fn role_of_index(index: usize) -> String {
-    use cohort_ipc_schema::process_index as p;
-    match index {
-        p::LEADER => "leader".into(),
-        p::PLANT => "plant".into(),
-        p::TOPOLOGY => "topology".into(),
-        p::RECORDER => "recorder".into(),
-        j => format!("agent {j}"),
-    }
-}
-
-/// The launcher's own source id, re-exported for the binaries' headers.
-pub const LAUNCHER: u32 = source::LAUNCHER;
 
 /// How a run-ahead producer's loop ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

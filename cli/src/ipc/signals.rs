@@ -29,6 +29,17 @@ pub fn install() {
     }
 }
 
+/// Gives SIGINT, SIGTERM and SIGHUP back their default action (the launcher, once its run
+/// is over, inside a `cohort` process that goes on).
+pub fn restore_default() {
+    for signal in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP] {
+        // SAFETY: resetting a signal to SIG_DFL has no preconditions.
+        unsafe {
+            libc::signal(signal, libc::SIG_DFL);
+        }
+    }
+}
+
 /// Has a stop been requested (signal or [`request_stop`])?
 pub fn stop_requested() -> bool {
     STOP.load(Ordering::Relaxed)

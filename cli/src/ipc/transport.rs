@@ -15,7 +15,7 @@ use cohort_ipc_schema::{SCHEMA_ATTRIBUTE, SCHEMA_VERSION, check_run_id, domain_p
 
 use super::wake_flags::{PeerFlag, WakeFlags};
 use iceoryx2::config::Config;
-use iceoryx2::node::{Node, NodeBuilder, NodeState, NodeView};
+use iceoryx2::node::{Node, NodeBuilder, NodeState};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
@@ -51,6 +51,9 @@ pub const RECORDER_BUFFER: usize = 256;
 pub const LOCKSTEP_BUFFER: usize = 4;
 /// Buffer of an agent's leader and topology subscribers: the lookahead plus slack.
 pub const AHEAD_BUFFER: usize = LOOKAHEAD as usize + 8;
+// A consumer of a run-ahead producer must hold the whole lookahead, and the recorder at
+// least as much as anyone.
+const _: () = assert!(AHEAD_BUFFER as u64 >= LOOKAHEAD && RECORDER_BUFFER >= AHEAD_BUFFER);
 /// Ports and nodes kept free on every service for a monitor or a tool.
 const SPARE: usize = 2;
 
@@ -564,23 +567,39 @@ pub fn remove_domain_counter(run_id: &str) -> Result<Vec<String>, IpcError> {
     Ok(shm_files(run_id))
 }
 
-/// Checks a dead process's node is gone after cleanup (used by the launcher's report).
-pub fn dead_nodes(run_id: &str) -> Result<Vec<String>, IpcError> {
-    let config = run_config(run_id)?;
-    let mut dead = Vec::new();
-    Node::<Svc>::list(&config, |state| {
-        if let NodeState::Dead(view) = state {
-            let name = view
-                .details()
-                .as_ref()
-                .map(|d| d.name().to_string())
-                .unwrap_or_else(|| "?".to_string());
-            dead.push(name);
+/// Cleans up earlier runs whose processes are all gone but left files behind (their
+/// launcher was killed, say): every `cohort_<id>_*` file in `/dev/shm` whose run has no
+/// live node and that is older than `min_age` (so a run that is just starting is never
+/// touched). Returns the run ids swept.
+pub fn sweep_dead_runs(min_age: Duration) -> Vec<String> {
+    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+        return Vec::new();
+    };
+    let mut ids = std::collections::BTreeSet::new();
+    for entry in dir.flatten() {
+        let name = entry.file_name();
+        let Some(id) = name.to_str().and_then(cohort_ipc_schema::run_id_of_file) else {
+            continue;
+        };
+        let old = entry
+            .metadata()
+            .and_then(|m| m.modified())
+            .ok()
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age >= min_age);
+        if old {
+            ids.insert(id.to_string());
         }
-        CallbackProgression::Continue
-    })
-    .map_err(|e| iox("listing nodes of run", run_id, e))?;
-    Ok(dead)
+    }
+    let mut swept = Vec::new();
+    for id in ids {
+        if live_nodes(&id).unwrap_or(1) == 0 {
+            let _ = cleanup_dead_nodes(&id);
+            let _ = remove_domain_counter(&id);
+            swept.push(id);
+        }
+    }
+    swept
 }
 
 /// A message that belongs to one lockstep tick.
@@ -624,5 +643,39 @@ pub fn next_at<T: Ticked>(
             expected: k,
             got: v.tick(),
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wake_names_map_to_process_indices() {
+        use cohort_ipc_schema::process_index as p;
+        assert_eq!(wake_index("plant"), Some(p::PLANT));
+        assert_eq!(wake_index("leader"), Some(p::LEADER));
+        assert_eq!(wake_index("vehicle/64"), Some(64));
+        assert_eq!(wake_index("vehicle/0"), None);
+        assert_eq!(wake_index("vehicle/65"), None);
+        assert_eq!(wake_index("nobody"), None);
+    }
+
+    #[test]
+    fn limits_grow_with_the_vehicle_count() {
+        let small = Kind::Leader.limits(5);
+        let big = Kind::Leader.limits(64);
+        assert!(small.subscribers > 5 && big.subscribers > 64);
+        assert!(
+            big.nodes > 64 + 4,
+            "every process of a run may open a service"
+        );
+        assert!(Kind::Broadcast.limits(64).subscribers >= 63);
+    }
+
+    #[test]
+    fn fresh_run_ids_are_valid() {
+        let id = fresh_run_id();
+        assert!(cohort_ipc_schema::check_run_id(&id).is_ok(), "{id}");
     }
 }
