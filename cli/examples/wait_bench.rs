@@ -60,7 +60,7 @@ fn main() -> anyhow::Result<()> {
                 ..ProcessArgs::default()
             };
             if let Some(b) = budget {
-                p.poll_budget_us = b;
+                p.poll_budget_us = Some(b);
             }
             let s = launch(&model, &out, &p, true)?;
             // The plant's own loop rate (from START to its last tick), without the

@@ -26,7 +26,6 @@ use cohort_ipc_schema::{RunControl, control, names, process_index, source};
 
 use crate::ipc::process::send_control;
 use crate::ipc::transport::{self, Kind};
-use crate::ipc::wait::DEFAULT_BUDGET;
 use crate::ipc::{Run, WaitStrategy, signals};
 
 /// The flags of `cohort run` that only the process engine uses.
@@ -37,9 +36,10 @@ pub struct ProcessArgs {
     /// adaptive (poll with yield for --poll-budget-us, then block).
     #[arg(long, value_enum, default_value_t = WaitStrategy::Adaptive)]
     pub wait: WaitStrategy,
-    /// (--engine processes) Polling budget of --wait adaptive, in microseconds.
-    #[arg(long, value_name = "US", default_value_t = DEFAULT_BUDGET.as_micros() as u64)]
-    pub poll_budget_us: u64,
+    /// (--engine processes) Polling budget of --wait adaptive, in microseconds [default:
+    /// 30 per process of the run, at least 200].
+    #[arg(long, value_name = "US")]
+    pub poll_budget_us: Option<u64>,
     /// (--engine processes) The run id naming the run's services and shared memory
     /// [default: a fresh one].
     #[arg(long, value_name = "ID")]
@@ -57,7 +57,7 @@ impl Default for ProcessArgs {
     fn default() -> Self {
         ProcessArgs {
             wait: WaitStrategy::Adaptive,
-            poll_budget_us: DEFAULT_BUDGET.as_micros() as u64,
+            poll_budget_us: None,
             run_id: None,
             ready_timeout: 30.0,
             bin_dir: None,
@@ -278,7 +278,7 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
         run.subscriber::<RunControl>(&clock_name, Kind::Clock, transport::RECORDER_BUFFER)?;
 
     let common = |wait: WaitStrategy| -> Vec<String> {
-        vec![
+        let mut args: Vec<String> = vec![
             "--scenario".into(),
             scenario_arg.clone(),
             "--origin".into(),
@@ -287,11 +287,13 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
             run_id.clone(),
             "--wait".into(),
             wait.name().into(),
-            "--poll-budget-us".into(),
-            p.poll_budget_us.to_string(),
             "--parent-pid".into(),
             std::process::id().to_string(),
-        ]
+        ];
+        if let Some(us) = p.poll_budget_us {
+            args.extend(["--poll-budget-us".into(), us.to_string()]);
+        }
+        args
     };
     let mut plan: Vec<(String, usize, &str, Vec<String>)> = Vec::new();
     let out_arg = out.display().to_string();

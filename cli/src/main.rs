@@ -53,6 +53,16 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Measure what communication costs on this machine (benchmarks, not tests).
+    #[command(subcommand)]
+    Bench(Bench),
+}
+
+#[derive(Subcommand, Debug)]
+enum Bench {
+    /// One-hop latency of cohort's messages between two processes: iceoryx2 polled and
+    /// event-woken, next to a Unix domain socket and UDP on loopback.
+    Latency(cohort::bench::LatencyArgs),
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
@@ -119,6 +129,10 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             compare,
             out,
         } => report(run_dir, compare, out),
+        Command::Bench(Bench::Latency(args)) => {
+            cohort::bench::latency(&args)?;
+            Ok(ExitCode::SUCCESS)
+        }
     }
 }
 

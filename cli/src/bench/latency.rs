@@ -112,6 +112,10 @@ pub struct LatencyArgs {
     /// --wait yield) or spin (a CPU spin hint; only fair with a core per process).
     #[arg(long, value_enum, default_value_t = PollMode::Yield)]
     pub poll: PollMode,
+    /// Pin this process to CPU A and the peer to CPU B, e.g. 0,1 (cross-core wake-ups) or
+    /// 0,0 (one core) [default: not pinned: the scheduler places both, as in a run].
+    #[arg(long, value_name = "A,B", value_delimiter = ',')]
+    pub cpus: Vec<usize>,
     /// Write every figure and the machine facts to this JSON file [default: none].
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
@@ -180,6 +184,10 @@ pub struct CellResult {
     pub wall_s: f64,
     /// How the peer process ended.
     pub peer_exit: String,
+    /// The CPU this process ran on at the end of the measurement.
+    pub cpu: Option<usize>,
+    /// The CPU the peer last ran on at the end of the measurement.
+    pub peer_cpu: Option<usize>,
     /// Anything particular about how the bytes travelled.
     pub note: Option<String>,
 }
@@ -195,6 +203,8 @@ pub struct Settings {
     pub transports: Vec<Transport>,
     pub payloads: Vec<Payload>,
     pub peer: PathBuf,
+    /// `--cpus`: (this process, the peer), if pinned.
+    pub cpus: Option<(usize, usize)>,
     /// The run-id stem of this invocation (each cell appends its index).
     pub run_id: String,
 }
@@ -241,6 +251,7 @@ impl LatencyReport {
             "max",
             "mean",
             "p50/poll",
+            "cpus",
         ];
         let mut rows: Vec<Vec<String>> = vec![header.iter().map(|s| s.to_string()).collect()];
         for r in &self.results {
@@ -258,6 +269,11 @@ impl LatencyReport {
                 us(o.mean),
                 r.ratio_p50_to_iox_poll
                     .map_or_else(|| "-".to_string(), |x| format!("{x:.2}x")),
+                // Same CPU or not decides what a wake-up costs.
+                match (r.cpu, r.peer_cpu) {
+                    (Some(a), Some(b)) => format!("{a},{b}"),
+                    _ => "?".to_string(),
+                },
             ]);
         }
         let columns = header.len();
@@ -266,8 +282,8 @@ impl LatencyReport {
             .collect();
         let m = &self.machine;
         let mut out = format!(
-            "one-way latency = RTT/2, in us (ping-pong, {} warm-up round trips per row); \
-             {} CPUs, {}, {} build\n",
+            "one-way latency = RTT/2, in us (ping-pong, {} warm-up round trips per row; cpus: \
+             where this process and the peer ran); {} CPUs, {}, {} build\n",
             self.settings.warmup, m.nproc, m.kernel, m.build
         );
         for (i, row) in rows.iter().enumerate() {
@@ -291,7 +307,7 @@ impl LatencyReport {
                 out.push('\n');
             }
         }
-        for r in self.results.iter().filter(|r| r.note.is_some()) {
+        for r in &self.results {
             if let Some(note) = &r.note {
                 out.push_str(&format!("note: {} {}: {note}\n", r.label, r.payload.name()));
             }
@@ -303,9 +319,15 @@ impl LatencyReport {
 /// Runs the benchmark: prints the table on stdout (progress on stderr), writes `--json`
 /// and the plot, and returns every figure.
 pub fn latency(args: &LatencyArgs) -> Result<LatencyReport> {
-    // A Ctrl-C then ends the waits through their error path, so the peer is joined and
-    // the shared memory removed.
+    // For the benchmark's duration a Ctrl-C ends the waits through their error path, so
+    // the peer is joined and the shared memory removed (as the launcher does for a run).
     signals::install();
+    let result = run_benchmark(args);
+    signals::restore_default();
+    result
+}
+
+fn run_benchmark(args: &LatencyArgs) -> Result<LatencyReport> {
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
     let settings = settings(args)?;
     let machine = Machine::probe();
@@ -387,12 +409,17 @@ fn settings(args: &LatencyArgs) -> Result<Settings> {
     if transports.is_empty() || payloads.is_empty() {
         bail!("nothing to measure: --transports and --payloads need at least one value each");
     }
+    let cpus = match args.cpus.as_slice() {
+        [] => None,
+        [a, b] => Some((*a, *b)),
+        _ => bail!("--cpus takes two CPUs: this process's and the peer's"),
+    };
     let peer = find_peer(args.peer.as_deref())?;
-    // One stem per invocation (time, pid, a counter for calls within one process): two
-    // benchmarks at once never share a domain, a service or a socket path.
+    // One stem per invocation (pid, time, a counter for calls within one process): two
+    // benchmarks at once never share a domain, a service or a socket path. The pid comes
+    // first and in decimal, so `sweep_stale_runs` can tell whether the benchmark that
+    // made a file is still alive.
     static CALLS: AtomicU64 = AtomicU64::new(0);
-    // The pid comes first and in decimal, so `sweep_stale_runs` can tell whether the
-    // benchmark that made a file is still alive.
     let micros = SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0, |d| d.as_micros() as u64);
@@ -411,6 +438,7 @@ fn settings(args: &LatencyArgs) -> Result<Settings> {
         transports,
         payloads,
         peer,
+        cpus,
         run_id,
     })
 }
@@ -447,6 +475,11 @@ fn measure_all(
     results: &mut Vec<CellResult>,
     leftovers: &mut Vec<String>,
 ) -> Result<()> {
+    // Pinned for the measurement only; the caller's mask comes back when this returns.
+    let _pinned = match settings.cpus {
+        Some((cpu, _)) => Some(super::affinity::pin(cpu).context("--cpus")?),
+        None => None,
+    };
     let mut index = 0;
     for &payload in &settings.payloads {
         for &transport in &settings.transports {
@@ -462,6 +495,7 @@ fn measure_all(
                 warmup: settings.warmup,
                 poll: settings.poll,
                 peer: &settings.peer,
+                peer_cpu: settings.cpus.map(|c| c.1),
                 run_id: format!("{}-{index}", settings.run_id),
                 scratch,
             };
@@ -507,6 +541,9 @@ fn set_ratios(results: &mut [CellResult]) {
 struct Measured {
     rtt: Histogram<u64>,
     peer_exit: String,
+    /// (this process, the peer): the CPUs they last ran on, read right after the last
+    /// round trip.
+    cpus: (Option<usize>, Option<usize>),
 }
 
 /// One transport x payload.
@@ -517,6 +554,8 @@ struct Cell<'a> {
     warmup: u64,
     poll: PollMode,
     peer: &'a Path,
+    /// `--cpus`: where the peer is pinned.
+    peer_cpu: Option<usize>,
     /// This cell's own iceoryx2 run (domain `cohort_<run_id>_`).
     run_id: String,
     /// Folder for the Unix socket.
@@ -552,6 +591,8 @@ impl Cell<'_> {
             cdf_one_way_ns: cdf(&m.rtt),
             wall_s: wall.as_secs_f64(),
             peer_exit: m.peer_exit,
+            cpu: m.cpus.0,
+            peer_cpu: m.cpus.1,
             note: self.note(),
         }
     }
@@ -586,8 +627,11 @@ impl Cell<'_> {
             .arg(self.poll.name())
             .arg("--parent-pid")
             .arg(std::process::id().to_string())
-            .args(extra)
-            .stdin(Stdio::null())
+            .args(extra);
+        if let Some(cpu) = self.peer_cpu {
+            cmd.arg("--cpu").arg(cpu.to_string());
+        }
+        cmd.stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::inherit());
         let child = cmd
@@ -665,12 +709,17 @@ impl Cell<'_> {
             Ok(())
         })?;
 
+        let cpus = peer.cpus();
         msg.set_seq(STOP);
         ping.send_copy(msg)
             .map_err(|e| iox("sending on", &ping_name, &e))?;
         wake.notify();
         let peer_exit = peer.join();
-        Ok(Measured { rtt, peer_exit })
+        Ok(Measured {
+            rtt,
+            peer_exit,
+            cpus,
+        })
     }
 
     /// Removes what the cell's iceoryx2 run left (dead nodes, the domain's node counter,
@@ -736,10 +785,15 @@ impl Cell<'_> {
             }
             Ok(())
         })?;
+        let cpus = peer.cpus();
         // Closing the stream is the stop.
         drop(stream);
         let peer_exit = peer.join();
-        Ok(Measured { rtt, peer_exit })
+        Ok(Measured {
+            rtt,
+            peer_exit,
+            cpus,
+        })
     }
 
     fn udp(&self) -> Result<Measured> {
@@ -788,10 +842,15 @@ impl Cell<'_> {
             }
             Ok(())
         })?;
+        let cpus = peer.cpus();
         // An empty datagram is the stop.
         socket.send(&[]).context("sending the stop")?;
         let peer_exit = peer.join();
-        Ok(Measured { rtt, peer_exit })
+        Ok(Measured {
+            rtt,
+            peer_exit,
+            cpus,
+        })
     }
 
     fn socket_pace(&self) -> Pace {
@@ -931,6 +990,15 @@ impl PeerProcess {
         self.child
             .as_mut()
             .and_then(|c| c.try_wait().ok().flatten())
+    }
+
+    /// (this process, the peer): the CPUs they run on or last ran on.
+    fn cpus(&self) -> (Option<usize>, Option<usize>) {
+        let peer = self
+            .child
+            .as_ref()
+            .and_then(|c| super::affinity::last_cpu_of(c.id()));
+        (super::affinity::current_cpu(), peer)
     }
 
     /// Waits for the peer to exit after the stop, kills it after [`PEER_EXIT`], reaps it,

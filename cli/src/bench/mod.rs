@@ -6,6 +6,7 @@
 //! binary `cohort-bench-peer` (see [`peer`]); [`wire`] is what both sides agree on, and
 //! `plot` draws the CDF figure.
 
+mod affinity;
 pub mod latency;
 pub mod machine;
 pub mod peer;

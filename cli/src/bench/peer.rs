@@ -51,6 +51,9 @@ pub struct PeerArgs {
     /// Process id of the measuring process: exit when it dies.
     #[arg(long, value_name = "PID")]
     pub parent_pid: Option<u32>,
+    /// Pin this process to this CPU [default: not pinned].
+    #[arg(long, value_name = "CPU")]
+    pub cpu: Option<usize>,
 }
 
 /// Runs the peer until the measuring process sends its stop.
@@ -63,6 +66,9 @@ pub fn run(args: &PeerArgs) -> Result<()> {
         );
     }
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
+    if let Some(cpu) = args.cpu {
+        super::affinity::set(cpu)?;
+    }
     match args.transport {
         Transport::IoxPoll | Transport::IoxEvent => match args.payload {
             Payload::Sensor => echo_iceoryx::<SensorSample>(args),

@@ -3,32 +3,13 @@
 //! magnitude, and the tail is the point), written as PNG and SVG like the report's figures.
 
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
 
-use anyhow::{Result, anyhow, bail};
+use anyhow::{Result, anyhow};
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use plotters::style::FontStyle;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-/// The family every text style uses; also plotters' default, so no text falls back to a
-/// font the machine may lack.
-const FAMILY: &str = "sans-serif";
-
-// The report's font module is private to `report`; this registers the same embedded
-// DejaVu Sans the same way (a bare CI machine has no fontconfig).
-static DEJAVU_SANS: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
-
-fn ensure_font() -> Result<()> {
-    static REGISTERED: OnceLock<bool> = OnceLock::new();
-    let ok = *REGISTERED.get_or_init(|| {
-        plotters::style::register_font(FAMILY, FontStyle::Normal, DEJAVU_SANS).is_ok()
-    });
-    if !ok {
-        bail!("the embedded font DejaVuSans.ttf could not be loaded");
-    }
-    Ok(())
-}
+use crate::report::font::{FAMILY, ensure as ensure_font};
 
 /// One transport's curve: `(one-way latency in us, fraction of round trips at most that)`.
 #[derive(Debug, Clone)]

@@ -122,7 +122,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
         }
     }
     let plant_wake = run.wake_of("plant")?;
-    let mut waiter = Waiter::new(&run, &format!("vehicle/{j}"), c.wait)?.with_budget(c.budget());
+    let mut waiter = Waiter::new(&run, &format!("vehicle/{j}"), c.wait)?.with_budget(c.budget(m));
     handshake.ready_and_wait_start(std::time::Duration::from_secs_f64(c.start_timeout))?;
     tracing::info!(vehicle = j, listens_to = ?agent.listens_to(), "agent started");
 

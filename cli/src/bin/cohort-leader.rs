@@ -51,7 +51,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
         wakes.push(run.wake_of(&format!("vehicle/{j}"))?);
     }
     wakes.push(run.wake_of("recorder")?);
-    let mut waiter = Waiter::new(&run, "leader", c.wait)?.with_budget(c.budget());
+    let mut waiter = Waiter::new(&run, "leader", c.wait)?.with_budget(c.budget(m));
     handshake.ready_and_wait_start(std::time::Duration::from_secs_f64(c.start_timeout))?;
     tracing::info!("leader started");
 

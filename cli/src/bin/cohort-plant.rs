@@ -79,7 +79,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
         run.wake_of("topology")?,
         run.wake_of("recorder")?,
     ];
-    let mut waiter = Waiter::new(&run, "plant", c.wait)?.with_budget(c.budget());
+    let mut waiter = Waiter::new(&run, "plant", c.wait)?.with_budget(c.budget(m));
     handshake.ready_and_wait_start(std::time::Duration::from_secs_f64(c.start_timeout))?;
     tracing::info!(vehicles = m, ticks, wait = c.wait.name(), "plant started");
 

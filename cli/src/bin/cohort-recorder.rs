@@ -134,7 +134,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
         run.subscriber::<EventRecord>(&plant_events_name, Kind::Events, RECORDER_BUFFER)?;
     let clock_name = names::clock(run_id);
     let clock = run.subscriber::<RunControl>(&clock_name, Kind::Clock, RECORDER_BUFFER)?;
-    let mut waiter = Waiter::new(&run, "recorder", c.wait)?.with_budget(c.budget());
+    let mut waiter = Waiter::new(&run, "recorder", c.wait)?.with_budget(c.budget(m));
 
     let mut writer = RunWriter::create(&model, &args.out, "processes", "lockstep")
         .with_context(|| format!("creating the run folder {}", args.out.display()))?;

@@ -58,7 +58,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     }
     wakes.push(run.wake_of("plant")?);
     wakes.push(run.wake_of("recorder")?);
-    let mut waiter = Waiter::new(&run, "topology", c.wait)?.with_budget(c.budget());
+    let mut waiter = Waiter::new(&run, "topology", c.wait)?.with_budget(c.budget(m));
     handshake.ready_and_wait_start(std::time::Duration::from_secs_f64(c.start_timeout))?;
     tracing::info!("topology manager started");
 

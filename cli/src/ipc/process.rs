@@ -15,7 +15,7 @@ use cohort_ipc_schema::{Header, RunControl, control, names};
 use super::clock::monotonic_ns;
 use super::signals;
 use super::transport::{Kind, LOCKSTEP_BUFFER, Pub, Run, Sub, receive, send};
-use super::wait::{DEFAULT_BUDGET, WaitStrategy};
+use super::wait::{WaitStrategy, auto_budget};
 
 /// Flags every process binary takes.
 #[derive(clap::Args, Debug, Clone)]
@@ -34,9 +34,10 @@ pub struct CommonArgs {
     /// --poll-budget-us, then block).
     #[arg(long, value_enum, default_value_t = WaitStrategy::Adaptive)]
     pub wait: WaitStrategy,
-    /// Polling budget of --wait adaptive before it sleeps, in microseconds.
-    #[arg(long, value_name = "US", default_value_t = DEFAULT_BUDGET.as_micros() as u64)]
-    pub poll_budget_us: u64,
+    /// Polling budget of --wait adaptive before it sleeps, in microseconds [default: 30 per
+    /// process of the run, at least 200].
+    #[arg(long, value_name = "US")]
+    pub poll_budget_us: Option<u64>,
     /// The scenario's origin to record [default: the --scenario value]. Given, --scenario
     /// is a resolved scenario file (the launcher's) and is recorded verbatim.
     #[arg(long, value_name = "TEXT")]
@@ -86,8 +87,10 @@ impl CommonArgs {
         Ok(model)
     }
 
-    pub fn budget(&self) -> Duration {
-        Duration::from_micros(self.poll_budget_us)
+    /// The polling budget of `adaptive` in a run of `vehicles` followers.
+    pub fn budget(&self, vehicles: usize) -> Duration {
+        self.poll_budget_us
+            .map_or_else(|| auto_budget(vehicles + 4), Duration::from_micros)
     }
 }
 

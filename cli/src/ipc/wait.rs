@@ -51,8 +51,16 @@ impl WaitStrategy {
     }
 }
 
-/// Default polling budget of `adaptive` before it sleeps.
+/// Default polling budget of `adaptive` before it sleeps, for the smallest runs.
 pub const DEFAULT_BUDGET: Duration = Duration::from_micros(200);
+
+/// Default polling budget of `adaptive` for a run of `processes` processes: with every
+/// process yielding in turn, a tick's wait grows with their number, and sleeping too soon
+/// costs a 40-60 us wake-up. Measured on 2 vCPUs: 200 us is best for 9 processes,
+/// 1-3 ms for 68 (64 vehicles).
+pub fn auto_budget(processes: usize) -> Duration {
+    DEFAULT_BUDGET.max(Duration::from_micros(30 * processes as u64))
+}
 
 /// Longest single sleep: how often a sleeping process rechecks the stop flag even if no
 /// notification comes.

@@ -13,7 +13,7 @@
 mod draw;
 pub mod figure;
 mod figures;
-mod font;
+pub(crate) mod font;
 mod html;
 pub mod run;
 pub mod series;
