@@ -21,7 +21,7 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow, bail};
-use cohort_engine::{FinalErrors, Model, Summary, VehicleFinal};
+use cohort_engine::{Model, Summary};
 use cohort_ipc_schema::{RunControl, control, names, process_index, source};
 
 use crate::ipc::process::send_control;
@@ -579,103 +579,5 @@ fn finish_ipc(run: Run, run_id: &str) -> Vec<String> {
 pub fn read_summary(path: &Path) -> anyhow::Result<Summary> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let v: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
-    summary_from_json(&v).with_context(|| format!("reading {}", path.display()))
-}
-
-fn summary_from_json(v: &serde_json::Value) -> anyhow::Result<Summary> {
-    use serde_json::Value;
-    let field = |k: &str| v.get(k).ok_or_else(|| anyhow!("missing field {k}"));
-    let s = |k: &str| -> anyhow::Result<String> {
-        Ok(field(k)?.as_str().unwrap_or_default().to_string())
-    };
-    let os = |k: &str| v.get(k).and_then(Value::as_str).map(str::to_string);
-    let f = |x: &Value| x.as_f64().unwrap_or(f64::NAN);
-    let num = |k: &str| -> anyhow::Result<f64> { Ok(f(field(k)?)) };
-    let of = |k: &str| v.get(k).and_then(Value::as_f64);
-    let u = |k: &str| -> anyhow::Result<u64> {
-        field(k)?
-            .as_u64()
-            .ok_or_else(|| anyhow!("field {k} is not an integer"))
-    };
-    let b = |k: &str| -> anyhow::Result<bool> { Ok(field(k)?.as_bool().unwrap_or(false)) };
-    let strings = |k: &str| -> Vec<String> {
-        v.get(k)
-            .and_then(Value::as_array)
-            .map(|a| {
-                a.iter()
-                    .map(|x| x.as_str().map_or_else(|| x.to_string(), str::to_string))
-                    .collect()
-            })
-            .unwrap_or_default()
-    };
-    let fin = field("final")?;
-    let per_vehicle = fin
-        .get("per_vehicle")
-        .and_then(Value::as_array)
-        .map(|a| {
-            a.iter()
-                .map(|x| VehicleFinal {
-                    vehicle: x.get("vehicle").and_then(Value::as_u64).unwrap_or(0) as usize,
-                    position_error: x.get("position_error").map_or(f64::NAN, f),
-                    heading_error: x.get("heading_error").map_or(f64::NAN, f),
-                })
-                .collect()
-        })
-        .unwrap_or_default();
-    Ok(Summary {
-        scenario: s("scenario")?,
-        description: s("description")?,
-        thesis: os("thesis"),
-        origin: s("origin")?,
-        law: s("law")?,
-        model: s("model")?,
-        engine: s("engine")?,
-        mode: s("mode")?,
-        vehicles: u("vehicles")? as usize,
-        seed: u("seed")?,
-        dt: num("dt")?,
-        duration_s: num("duration_s")?,
-        ticks: u("ticks")?,
-        ticks_run: u("ticks_run")?,
-        wall_time_s: num("wall_time_s")?,
-        ticks_per_second: num("ticks_per_second")?,
-        final_errors: FinalErrors {
-            t: fin.get("t").map_or(f64::NAN, f),
-            max_position_error: fin.get("max_position_error").map_or(f64::NAN, f),
-            max_heading_error: fin.get("max_heading_error").map_or(f64::NAN, f),
-            per_vehicle,
-        },
-        convergence_time_s: of("convergence_time_s"),
-        tolerance: num("tolerance")?,
-        heading_tolerance: of("heading_tolerance"),
-        settle_time: of("settle_time"),
-        max_position_error_after_settle: num("max_position_error_after_settle")?,
-        max_heading_error_after_settle: num("max_heading_error_after_settle")?,
-        min_position_error_after_settle: num("min_position_error_after_settle")?,
-        expect: s("expect")?,
-        bound_met: b("bound_met")?,
-        dropped_samples: u("dropped_samples")?,
-        torque_saturations: u("torque_saturations")?,
-        link_drops: v.get("link_drops").and_then(Value::as_u64).unwrap_or(0),
-        faults: match v.get("faults") {
-            Some(f) => serde_json::from_value(f.clone()).context("field faults")?,
-            None => Vec::new(),
-        },
-        lost_vehicles: v
-            .get("lost_vehicles")
-            .and_then(Value::as_array)
-            .map(|a| {
-                a.iter()
-                    .filter_map(|x| x.as_u64().map(|x| x as usize))
-                    .collect()
-            })
-            .unwrap_or_default(),
-        fraction_connected: of("fraction_connected"),
-        longest_disconnected_s: of("longest_disconnected_s"),
-        diverged: b("diverged")?,
-        outcome: s("outcome")?,
-        warnings: strings("warnings"),
-    })
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
 }

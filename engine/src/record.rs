@@ -53,23 +53,35 @@ pub enum Outcome {
     Aborted(String),
 }
 
-#[derive(Debug, Clone, Serialize, PartialEq)]
+/// JSON has no NaN: serde_json writes a NaN error (a run stopped before its first
+/// tick was measured) as `null`; reading it back gives NaN again.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
 pub struct VehicleFinal {
     pub vehicle: usize,
+    #[serde(deserialize_with = "nan_if_null")]
     pub position_error: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub heading_error: f64,
 }
 
-#[derive(Debug, Clone, Serialize, PartialEq, Default)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
 pub struct FinalErrors {
     pub t: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub max_position_error: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub max_heading_error: f64,
     pub per_vehicle: Vec<VehicleFinal>,
 }
 
-/// `summary.json`. Field names are part of the command-line contract.
-#[derive(Debug, Clone, Serialize, PartialEq, Default)]
+/// `summary.json`. Field names are part of the command-line contract. Reading one back
+/// tolerates missing fields (older run folders), which take their defaults.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+#[serde(default)]
 pub struct Summary {
     pub scenario: String,
     pub description: String,
@@ -289,6 +301,13 @@ impl RunWriter {
     /// Flush after every recorded tick, so a crash elsewhere loses no recorded row.
     pub fn set_durable(&mut self, durable: bool) {
         self.durable = durable;
+    }
+
+    /// Writes what is buffered to disk now (a recorder that has caught up calls this
+    /// instead of flushing after every tick).
+    pub fn flush(&mut self) -> io::Result<()> {
+        self.trajectory.flush()?;
+        self.events.flush()
     }
 
     pub fn dir(&self) -> &Path {
