@@ -206,7 +206,11 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     print_summary(&summary, &out);
     if args.report {
         let written = cohort::report::render(&out)?;
-        println!("figures: {} ({} files)", out.join("figures").display(), written.files.len());
+        println!(
+            "figures: {} ({} files)",
+            out.join("figures").display(),
+            written.files.len()
+        );
     }
     Ok(if summary.diverged {
         eprintln!("error: the run diverged: {}", summary.outcome);
@@ -244,7 +248,10 @@ fn print_summary(s: &Summary, out: &Path) {
         ("law / model", format!("{} / {}", s.law, s.model)),
         ("engine / mode", format!("{} / {}", s.engine, s.mode)),
         ("vehicles", s.vehicles.to_string()),
-        ("simulated", format!("{} s ({} ticks of {} s)", s.duration_s, s.ticks, s.dt)),
+        (
+            "simulated",
+            format!("{} s ({} ticks of {} s)", s.duration_s, s.ticks, s.dt),
+        ),
         (
             "wall time",
             format!("{:.3} s ({:.0} ticks/s)", s.wall_time_s, s.ticks_per_second),
@@ -263,7 +270,10 @@ fn print_summary(s: &Summary, out: &Path) {
         ),
         ("convergence time", fmt_opt(s.convergence_time_s)),
         ("tolerance", format!("{}", s.tolerance)),
-        ("bound met", if s.bound_met { "yes" } else { "NO" }.to_string()),
+        (
+            "bound met",
+            if s.bound_met { "yes" } else { "NO" }.to_string(),
+        ),
         ("outcome", s.outcome.clone()),
         ("run folder", out.display().to_string()),
     ];

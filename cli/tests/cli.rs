@@ -21,7 +21,9 @@ fn text(o: &Output) -> String {
 
 /// Writes `sim2-novel` with one edit into `dir/name.toml` and returns its path.
 fn broken(dir: &Path, name: &str, from: &str, to: &str) -> String {
-    let base = cohort_scenario::builtin("sim2-novel").expect("built-in").toml;
+    let base = cohort_scenario::builtin("sim2-novel")
+        .expect("built-in")
+        .toml;
     assert!(base.contains(from), "sim2-novel has no `{from}`");
     let path = dir.join(format!("{name}.toml"));
     std::fs::write(&path, base.replacen(from, to, 1)).expect("write");
@@ -43,7 +45,10 @@ fn validate_reports_graphs_and_gains() {
     let o = cohort(&["validate", "sim1-cascade-ring"]);
     assert!(o.status.success(), "{}", text(&o));
     let out = text(&o);
-    assert!(out.contains("0.143"), "ring's min Re eig(H) missing:\n{out}");
+    assert!(
+        out.contains("0.143"),
+        "ring's min Re eig(H) missing:\n{out}"
+    );
     let o = cohort(&["validate", "sim3-switching-g1-only"]);
     assert!(o.status.success());
     assert!(text(&o).contains("no-spanning-tree"), "{}", text(&o));
@@ -70,9 +75,15 @@ fn run_in_process_prints_what_summary_json_holds() {
     .expect("JSON");
     let printed = format!(
         "{:.6e}",
-        summary["final"]["max_position_error"].as_f64().expect("number")
+        summary["final"]["max_position_error"]
+            .as_f64()
+            .expect("number")
     );
-    assert!(text(&o).contains(&printed), "{printed} not in\n{}", text(&o));
+    assert!(
+        text(&o).contains(&printed),
+        "{printed} not in\n{}",
+        text(&o)
+    );
     assert_eq!(summary["duration_s"].as_f64(), Some(3.0));
     // The override reached the resolved scenario.toml of the run folder.
     let resolved = std::fs::read_to_string(out.join("scenario.toml")).expect("scenario.toml");
@@ -84,8 +95,18 @@ fn broken_scenarios_exit_2_naming_the_key() {
     let dir = tempfile::tempdir().expect("temp dir");
     let cases = [
         ("misspelt", "alpha1 = 2.0", "alpah1 = 2.0", "alpah1"),
-        ("wrong-type", "count = 5", "count = \"five\"", "agents.count"),
-        ("unknown-law", "kind = \"novel\"", "kind = \"nouvelle\"", "law.kind"),
+        (
+            "wrong-type",
+            "count = 5",
+            "count = \"five\"",
+            "agents.count",
+        ),
+        (
+            "unknown-law",
+            "kind = \"novel\"",
+            "kind = \"nouvelle\"",
+            "law.kind",
+        ),
         ("count-mismatch", "count = 5", "count = 6", "agents"),
         ("bad-edge", "\"5<-4\"", "\"9<-4\"", "graph.edges"),
     ];
@@ -99,7 +120,10 @@ fn broken_scenarios_exit_2_naming_the_key() {
             let o = cohort(&args);
             let out = text(&o);
             assert_eq!(o.status.code(), Some(2), "{name} {cmd}: {out}");
-            assert!(out.contains(key), "{name} {cmd}: `{key}` not named in {out}");
+            assert!(
+                out.contains(key),
+                "{name} {cmd}: `{key}` not named in {out}"
+            );
             assert!(out.contains(&path), "{name} {cmd}: file not named in {out}");
         }
     }
@@ -118,7 +142,10 @@ fn a_misspelt_key_gets_line_and_column() {
         .position(|l| l.starts_with("alpha1"))
         .expect("line")
         + 1;
-    assert!(out.contains(&format!("{path}:{line}:")), "no {path}:{line}: in {out}");
+    assert!(
+        out.contains(&format!("{path}:{line}:")),
+        "no {path}:{line}: in {out}"
+    );
 }
 
 #[test]

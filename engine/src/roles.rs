@@ -265,6 +265,12 @@ impl LeaderRole {
     pub fn sample(&self, tick: u64) -> LeaderSample {
         self.trajectory.sample(tick as f64 * self.dt)
     }
+
+    /// The reference at any simulated time `t` (the realtime mode samples the leader on
+    /// its own timer, off the plant's tick grid).
+    pub fn sample_at(&self, t: f64) -> LeaderSample {
+        self.trajectory.sample(t)
+    }
 }
 
 /// One follower's controller: sees only its own sample, the leader's sample when it has
@@ -323,6 +329,13 @@ impl AgentRole {
 
     pub fn vehicle(&self) -> usize {
         self.vehicle
+    }
+
+    /// Sets the control period: the Euler step of the law's internal states (default the
+    /// scenario's `dt`). The realtime mode runs the law at `1 / agent_rate` instead.
+    pub fn with_control_period(mut self, dt: f64) -> Self {
+        self.dt = dt;
+        self
     }
 
     /// Every sender this agent may ever hear, over all the scenario's graphs.

@@ -29,11 +29,12 @@ pub use analysis::{
 };
 pub use builtin::{Builtin, builtin, builtins};
 pub use error::{ErrorKind, ScenarioError};
-pub use resolve::{DEFAULT_PROJECTION, Resolved, polygon};
+pub use resolve::{DEFAULT_PROJECTION, Realtime, Resolved, polygon};
 pub use schema::{
     Agents, Check, EtaKind, Expect, FaultEvent, Faults, Formation, GraphSection, IntervalSection,
     Law, LawKind, Leader, LeaderKind, LinkLossSection, LossSection, ModelKind, NamedGraphs,
-    Nominal, OnDisableKind, OnVehicleLossKind, PlantSection, Polygon, RandomSection, Scenario,
+    Nominal, OnDisableKind, OnVehicleLossKind, PlantSection, Polygon, RandomSection,
+    RealtimeSection, Scenario,
     ScheduleKind, ScheduleSection, Timing, Torque, TorqueKind, keys_for,
 };
 /// Re-exported so that callers can build or inspect spanned fields.

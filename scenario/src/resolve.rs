@@ -73,6 +73,37 @@ pub struct Resolved {
     /// `[faults]`: link outages, vehicle loss, random failures, lossy links; empty
     /// when the section is absent.
     pub faults: cohort_topology::FaultPlan,
+    /// `[realtime]`, defaults filled in (used only by `--mode realtime`).
+    pub realtime: Realtime,
+}
+
+/// The pacing of `cohort run --mode realtime`, resolved. The plant integrates one
+/// `timing.dt` per loop, so `speed = plant_rate * dt` by construction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Realtime {
+    /// Plant loop rate (Hz, wall clock).
+    pub plant_rate: f64,
+    /// Control rate of every agent (Hz, wall clock).
+    pub agent_rate: f64,
+    /// Publishing rate of the leader (Hz, wall clock).
+    pub leader_rate: f64,
+    /// Age (s, wall clock) past which a neighbour's sample counts as lost.
+    pub link_timeout: f64,
+    /// Simulated seconds per wall-clock second.
+    pub speed: f64,
+}
+
+impl Realtime {
+    /// Default agent control rate (Hz).
+    pub const DEFAULT_AGENT_RATE: f64 = 200.0;
+    /// Default link timeout (s).
+    pub const DEFAULT_LINK_TIMEOUT: f64 = 0.05;
+
+    /// The control period of an agent in simulated seconds: the Euler step of its
+    /// estimators.
+    pub fn control_period(&self) -> f64 {
+        self.speed / self.agent_rate
+    }
 }
 
 impl Resolved {
@@ -123,6 +154,65 @@ fn finite(key: &str, v: &Spanned<f64>) -> Result<f64> {
             format!("{x} is not a finite number"),
         ))
     }
+}
+
+/// `[realtime]` with its defaults. `plant_rate` and `speed` are tied by `speed =
+/// plant_rate * dt` (the plant integrates one `dt` per loop): give either, or both if
+/// they agree.
+fn realtime(section: Option<&crate::schema::RealtimeSection>, dt: f64) -> Result<Realtime> {
+    let empty = crate::schema::RealtimeSection::default();
+    let s = section.unwrap_or(&empty);
+    let opt = |key: &str, v: &Option<Spanned<f64>>| v.as_ref().map(|v| positive(key, v)).transpose();
+    let plant_rate = opt("realtime.plant_rate", &s.plant_rate)?;
+    let speed = opt("realtime.speed", &s.speed)?;
+    let (plant_rate, speed) = match (plant_rate, speed) {
+        (None, None) => (1.0 / dt, 1.0),
+        (Some(r), None) => (r, r * dt),
+        (None, Some(v)) => (v / dt, v),
+        (Some(r), Some(v)) => {
+            if ((r * dt) / v - 1.0).abs() > 1e-9 {
+                let span = s.speed.as_ref().map(|v| v.span());
+                return Err(err(
+                    "realtime.speed",
+                    span,
+                    format!(
+                        "{v} disagrees with realtime.plant_rate = {r} Hz and timing.dt = {dt} s: \
+                         the plant integrates one dt per loop, so speed = plant_rate * dt = {}; \
+                         give only one of the two",
+                        r * dt
+                    ),
+                ));
+            }
+            (r, v)
+        }
+    };
+    let agent_rate =
+        opt("realtime.agent_rate", &s.agent_rate)?.unwrap_or(Realtime::DEFAULT_AGENT_RATE);
+    let leader_rate = opt("realtime.leader_rate", &s.leader_rate)?.unwrap_or(agent_rate);
+    let link_timeout =
+        opt("realtime.link_timeout", &s.link_timeout)?.unwrap_or(Realtime::DEFAULT_LINK_TIMEOUT);
+    for (key, rate, v) in [
+        ("realtime.agent_rate", agent_rate, &s.agent_rate),
+        ("realtime.leader_rate", leader_rate, &s.leader_rate),
+    ] {
+        if rate > plant_rate {
+            return Err(err(
+                key,
+                v.as_ref().map(|v| v.span()),
+                format!(
+                    "{rate} Hz is faster than the plant ({plant_rate} Hz): a controller cannot \
+                     see new states more often than the plant makes them"
+                ),
+            ));
+        }
+    }
+    Ok(Realtime {
+        plant_rate,
+        agent_rate,
+        leader_rate,
+        link_timeout,
+        speed,
+    })
 }
 
 fn positive(key: &str, v: &Spanned<f64>) -> Result<f64> {
@@ -330,6 +420,7 @@ impl Scenario {
             expect: c.expect,
             divergence_bound,
             faults,
+            realtime: realtime(self.realtime.as_ref(), dt)?,
         })
     }
 

@@ -56,6 +56,10 @@ pub struct Scenario {
     /// `[faults]`: link outages, vehicle loss, random link failures, lossy links.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub faults: Option<Faults>,
+    /// `[realtime]`: the rates and link timeout of `cohort run --mode realtime`; ignored
+    /// by the lockstep mode.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub realtime: Option<RealtimeSection>,
     /// Where the scenario was read from, for error locations. Never serialised and
     /// ignored by `==`.
     #[serde(skip)]
@@ -94,6 +98,29 @@ pub struct Timing {
     /// Write every n-th tick to `trajectory.csv`, default 1.
     #[serde(default = "default_record_every")]
     pub record_every: Spanned<u64>,
+}
+
+/// `[realtime]`: how `cohort run --mode realtime` paces each process. Every key is
+/// optional; see [`crate::Realtime`] for the defaults.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RealtimeSection {
+    /// Plant loop rate, Hz of wall-clock time [default: `speed / timing.dt`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plant_rate: Option<Spanned<f64>>,
+    /// Every agent's control rate, Hz [default: 200].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub agent_rate: Option<Spanned<f64>>,
+    /// The leader's publishing rate, Hz [default: `agent_rate`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub leader_rate: Option<Spanned<f64>>,
+    /// A neighbour sample older than this (s of wall-clock time) counts as lost
+    /// [default: 0.05].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link_timeout: Option<Spanned<f64>>,
+    /// Simulated seconds per wall-clock second [default: `plant_rate * timing.dt`, else 1].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed: Option<Spanned<f64>>,
 }
 
 /// `[check]`: the bound of `scenarios.md` the run must meet.

@@ -57,6 +57,16 @@ pub struct CommonArgs {
     /// Process id of the supervising launcher: exit when it dies (set by the launcher).
     #[arg(long, value_name = "PID")]
     pub parent_pid: Option<u32>,
+    /// Run on the wall clock at the scenario's `[realtime]` rates instead of in lockstep
+    /// (set by `cohort run --mode realtime`).
+    #[arg(long)]
+    pub realtime: bool,
+    /// (--realtime) Write this process's timing figures (JSON) here at exit.
+    #[arg(long, value_name = "FILE")]
+    pub latency_out: Option<std::path::PathBuf>,
+    /// (--realtime) Pin this process to these CPUs, e.g. `0,1` or `1`.
+    #[arg(long, value_name = "LIST")]
+    pub cpus: Option<String>,
 }
 
 impl CommonArgs {
@@ -137,15 +147,16 @@ impl Handshake {
         })
     }
 
-    /// Tells the launcher this process is ready and waits for `START`.
-    pub fn ready_and_wait_start(&self, timeout: Duration) -> anyhow::Result<()> {
+    /// Tells the launcher this process is ready and waits for `START`, which it returns
+    /// (its send time is the realtime mode's common time origin).
+    pub fn ready_and_wait_start(&self, timeout: Duration) -> anyhow::Result<RunControl> {
         self.ready.notify_id(self.index);
         let start = Instant::now();
         let mut last_notify = Instant::now();
         loop {
             while let Some(msg) = receive(&self.control, &self.control_name)? {
                 match msg.command {
-                    control::START => return Ok(()),
+                    control::START => return Ok(msg),
                     control::STOP => bail!("stopped by the launcher before the start"),
                     _ => {}
                 }

@@ -164,6 +164,10 @@ pub struct Run {
     node: Node<Svc>,
     flags: std::sync::Arc<WakeFlags>,
     schema: u32,
+    /// Realtime runs: every service overwrites its oldest sample when a subscriber is
+    /// full (each consumer wants the newest sample, and a slow one must never hold a
+    /// producer's timer); lockstep runs never drop one.
+    safe_overflow: bool,
 }
 
 impl std::fmt::Debug for Run {
@@ -214,6 +218,17 @@ impl Run {
     /// `agent-3`). Dead nodes of the run are cleaned up first, so a run id reused after a
     /// crash starts cleanly.
     pub fn join(run_id: &str, role: &str, vehicles: usize) -> Result<Run, IpcError> {
+        Self::join_mode(run_id, role, vehicles, false)
+    }
+
+    /// [`Run::join`] for a lockstep (`realtime = false`) or a realtime run. Every process
+    /// of a run must join it in the same mode (the services' overflow setting differs).
+    pub fn join_mode(
+        run_id: &str,
+        role: &str,
+        vehicles: usize,
+        realtime: bool,
+    ) -> Result<Run, IpcError> {
         let config = run_config(run_id)?;
         // iceoryx2 also cleans up on node creation, but only when it is configured to; do it
         // explicitly so it does not depend on a user's iceoryx2.toml.
@@ -233,6 +248,7 @@ impl Run {
             node,
             flags: WakeFlags::open(run_id)?,
             schema: SCHEMA_VERSION,
+            safe_overflow: realtime,
         })
     }
 
@@ -307,7 +323,7 @@ impl Run {
             .subscriber_max_buffer_size(limits.buffer)
             .subscriber_max_borrowed_samples(1)
             .history_size(0)
-            .enable_safe_overflow(false)
+            .enable_safe_overflow(self.safe_overflow)
             .open_or_create_with_attributes(&self.verifier(service)?);
         use PublishSubscribeOpenError as O;
         match result {
