@@ -154,3 +154,54 @@ fn unknown_scenario_names_the_builtins() {
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).contains("sim2-novel"), "{}", text(&o));
 }
+
+/// scenarios.md's ill-conditioned negative control, run from the command line: exit
+/// status 3, a message saying it diverged, `diverged` in summary.json, and no non-finite
+/// number in the CSV.
+#[test]
+fn a_diverging_run_exits_3_and_writes_no_nan() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let mut toml = cohort_scenario::builtin("sim3-exact")
+        .expect("built-in")
+        .toml
+        .to_string();
+    for (from, to) in [
+        ("m = 1.0               # kg", "m = 10.0"),
+        ("inertia = 1.0         # kg m^2", "inertia = 0.5"),
+        ("k = 20.0", "k = 5.0"),
+        (
+            "nominal = { m = 1.0, inertia = 1.0 }",
+            "nominal = { m = 10.0, inertia = 0.5 }",
+        ),
+        (
+            "settle_time = 20.0",
+            "divergence_bound = 10.0\nsettle_time = 20.0",
+        ),
+    ] {
+        assert!(toml.contains(from), "sim3-exact has no `{from}`");
+        toml = toml.replacen(from, to, 1);
+    }
+    let path = dir.path().join("ill.toml");
+    std::fs::write(&path, toml).expect("write");
+    let out = dir.path().join("run");
+    let o = cohort(&[
+        "run",
+        path.to_str().expect("utf-8"),
+        "--engine",
+        "in-process",
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(o.status.code(), Some(3), "{}", text(&o));
+    assert!(text(&o).contains("diverged"), "{}", text(&o));
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("summary.json")).expect("summary.json"),
+    )
+    .expect("JSON");
+    assert_eq!(summary["diverged"], true);
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).expect("csv");
+    assert!(
+        !csv.contains("NaN") && !csv.contains("inf"),
+        "non-finite in CSV"
+    );
+}
