@@ -9,6 +9,9 @@
 //!   not come up), then publishes `START` on `control`.
 //! * Supervision: a child that exits with an error or is killed ends the run with a
 //!   message naming it and its exit status; the recorder has every complete tick on disk.
+//!   Except an agent when the scenario says `on_vehicle_loss = "continue"`: the launcher
+//!   frees what the dead process held and tells the topology manager (`crate::control`),
+//!   and the run goes on without that vehicle.
 //! * Ctrl-C / SIGTERM: the producers (plant, agents, leader, topology manager) are
 //!   stopped first, the recorder last, so it records every tick that is complete.
 //! * Only the pids this launcher spawned are ever signalled.
@@ -51,6 +54,13 @@ pub struct ProcessArgs {
     /// folder of the running executable].
     #[arg(long, value_name = "DIR")]
     pub bin_dir: Option<PathBuf>,
+    /// (--mode realtime) Pin every process to these CPUs, e.g. `0,1` or `1` [default:
+    /// unpinned].
+    #[arg(long, value_name = "LIST")]
+    pub cpus: Option<String>,
+    /// Run in realtime mode (set from `cohort run --mode realtime`).
+    #[arg(skip)]
+    pub realtime: bool,
 }
 
 impl Default for ProcessArgs {
@@ -61,6 +71,8 @@ impl Default for ProcessArgs {
             run_id: None,
             ready_timeout: 30.0,
             bin_dir: None,
+            cpus: None,
+            realtime: false,
         }
     }
 }
@@ -88,6 +100,8 @@ struct Proc {
     status: Option<ExitStatus>,
     /// We asked it to stop; its exit status is then not a failure.
     stopped: bool,
+    /// An agent whose death the run survives (`on_vehicle_loss = "continue"`).
+    lost: bool,
 }
 
 impl Proc {
@@ -268,7 +282,15 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
     // Stale flags of an earlier run with this id would only cost useless notifications,
     // but start clean.
     crate::ipc::wake_flags::WakeFlags::unlink(&run_id);
-    let run = Run::join(&run_id, "launcher", vehicles)?;
+    if let Some(cpus) = &p.cpus {
+        crate::realtime::parse_cpus(cpus)?;
+    }
+    let run = Run::join_mode(&run_id, "launcher", vehicles, p.realtime)?;
+    let latency_dir = out.join("latency");
+    if p.realtime {
+        std::fs::create_dir_all(&latency_dir)
+            .with_context(|| format!("creating {}", latency_dir.display()))?;
+    }
     let control_name = names::control(&run_id);
     let control_pub = run.publisher::<RunControl>(&control_name, Kind::Control)?;
     let ready = run.listener(&names::ready(&run_id))?;
@@ -292,6 +314,12 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
         ];
         if let Some(us) = p.poll_budget_us {
             args.extend(["--poll-budget-us".into(), us.to_string()]);
+        }
+        if p.realtime {
+            args.push("--realtime".into());
+            if let Some(cpus) = &p.cpus {
+                args.extend(["--cpus".into(), cpus.clone()]);
+            }
         }
         args
     };
@@ -328,6 +356,11 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
     let mut procs: Vec<Proc> = Vec::with_capacity(plan.len());
     for (role, index, binary, extra) in plan {
         let log = out.join("logs").join(format!("{role}.log"));
+        let mut extra = extra;
+        if p.realtime {
+            let part = latency_dir.join(format!("{role}.json"));
+            extra.extend(["--latency-out".into(), part.display().to_string()]);
+        }
         let spawned = spawn(&bin_dir.join(binary), &extra, &common(p.wait), &log);
         match spawned {
             Ok(child) => procs.push(Proc {
@@ -337,6 +370,7 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
                 log,
                 status: None,
                 stopped: false,
+                lost: false,
             }),
             Err(e) => {
                 shutdown(&mut procs);
@@ -347,10 +381,18 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
     }
     if !quiet {
         eprintln!(
-            "run {run_id}: {} processes ({} agents), wait {}, logs in {}",
+            "run {run_id}: {} processes ({} agents), {}, logs in {}",
             procs.len(),
             vehicles,
-            p.wait.name(),
+            if p.realtime {
+                let r = &m.r.realtime;
+                format!(
+                    "realtime (plant {} Hz, agents {} Hz, speed {})",
+                    r.plant_rate, r.agent_rate, r.speed
+                )
+            } else {
+                format!("wait {}", p.wait.name())
+            },
             out.join("logs").display()
         );
     }
@@ -394,7 +436,23 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
     }
 
     let started = Instant::now();
+    // Realtime: a bare timer loop at the plant's rate, in a thread of this process, for
+    // the whole run: what the host alone does to a periodic loop.
+    let host_stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let mut host_thread = None;
     if failure.is_none() {
+        if p.realtime {
+            let stop = host_stop.clone();
+            let rate = m.r.realtime.plant_rate;
+            let origin = crate::ipc::clock::monotonic_ns() + crate::realtime::START_LEAD_NS;
+            host_thread = Some(std::thread::spawn(move || {
+                // The plant's scheduling, so the comparison is like for like.
+                let sched = crate::realtime::Sched::apply(Some(60), None);
+                let mut part = crate::realtime::host_loop(rate, origin, &stop);
+                part.sched = sched;
+                part
+            }));
+        }
         send_control(
             &control_pub,
             &control_name,
@@ -405,14 +463,24 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
             0,
         )?;
         let bar = progress_bar(m.ticks(), quiet);
-        failure = supervise(&mut procs, &mut || {
-            while let Ok(Some(msg)) = transport::receive(&clock, &clock_name) {
-                bar.set_position(msg.header.tick);
-            }
-        });
+        let survive = m.r.faults.on_vehicle_loss == cohort_topology::OnVehicleLoss::Continue;
+        let mut lose = |p: &Proc| -> bool {
+            survive && p.role.starts_with("agent-") && vehicle_lost(&run, p, quiet)
+        };
+        failure = supervise(
+            &mut procs,
+            &mut || {
+                while let Ok(Some(msg)) = transport::receive(&clock, &clock_name) {
+                    bar.set_position(msg.header.tick);
+                }
+            },
+            &mut lose,
+        );
         bar.finish_and_clear();
     }
+    host_stop.store(true, std::sync::atomic::Ordering::Relaxed);
     shutdown(&mut procs);
+    let host_part = host_thread.and_then(|t| t.join().ok());
     let _ = send_control(
         &control_pub,
         &control_name,
@@ -460,7 +528,59 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
         ));
         bail!(message);
     }
+    if p.realtime {
+        let roles: Vec<String> = procs.iter().map(|p| p.role.clone()).collect();
+        let host = host_part.unwrap_or_default();
+        let report = crate::realtime::LatencyReport::merge(&latency_dir, &roles, host);
+        write_latency(&out, &report)?;
+        if !quiet {
+            eprint!("{}", report.table());
+        }
+    }
     read_summary(&out.join("summary.json"))
+}
+
+/// Writes `latency.json` and adds what the OS granted each process (and its deadline
+/// misses) to `summary.json` under `realtime`.
+fn write_latency(out: &Path, report: &crate::realtime::LatencyReport) -> anyhow::Result<()> {
+    let path = out.join("latency.json");
+    std::fs::write(&path, serde_json::to_string_pretty(report)?)
+        .with_context(|| format!("writing {}", path.display()))?;
+    let summary_path = out.join("summary.json");
+    let text = std::fs::read_to_string(&summary_path)
+        .with_context(|| format!("reading {}", summary_path.display()))?;
+    let mut summary: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("parsing {}", summary_path.display()))?;
+    let granted: serde_json::Map<String, serde_json::Value> = report
+        .processes
+        .iter()
+        .map(|(role, p)| {
+            (
+                role.clone(),
+                serde_json::json!({
+                    "sched_fifo": p.sched.fifo,
+                    "priority": p.sched.priority,
+                    "sched_error": p.sched.fifo_error,
+                    "cpus": p.sched.cpus_requested,
+                    "cpus_granted": p.sched.cpus_granted,
+                    "deadline_misses": p.deadline_misses,
+                }),
+            )
+        })
+        .collect();
+    if let Some(obj) = summary.as_object_mut() {
+        obj.insert(
+            "realtime".into(),
+            serde_json::json!({
+                "granted": granted,
+                "missing_reports": report.missing,
+                "latency": "latency.json",
+            }),
+        );
+    }
+    std::fs::write(&summary_path, serde_json::to_string_pretty(&summary)?)
+        .with_context(|| format!("writing {}", summary_path.display()))?;
+    Ok(())
 }
 
 fn spawn(binary: &Path, extra: &[String], common: &[String], log: &Path) -> anyhow::Result<Child> {
@@ -495,12 +615,41 @@ fn progress_bar(ticks: u64, quiet: bool) -> indicatif::ProgressBar {
     bar
 }
 
+/// An agent process died and the scenario says the run goes on: frees what it held (its
+/// full queues would hold the publishers feeding it) and tells the topology manager, which
+/// marks it lost from its next tick and tells the others to stop waiting for it. Whether
+/// that worked: if not, the death ends the run as with "abort".
+fn vehicle_lost(run: &Run, p: &Proc, quiet: bool) -> bool {
+    let status = p.status.map(describe_status).unwrap_or_default();
+    let _ = transport::cleanup_dead_nodes(run.run_id());
+    match crate::control::vehicle_died(run, p.index, Duration::from_secs(5)) {
+        Ok(tick) => {
+            let text = format!(
+                "{} (pid {}) {status}: vehicle {} lost from tick {tick}, the run goes on (on_vehicle_loss = \"continue\")",
+                p.role,
+                p.pid(),
+                p.index
+            );
+            tracing::warn!("{text}");
+            if !quiet {
+                eprintln!("run {}: {text}", run.run_id());
+            }
+            true
+        }
+        Err(e) => {
+            tracing::warn!("could not report the loss of {}: {e}", p.role);
+            false
+        }
+    }
+}
+
 /// The first child that ended badly, if any.
 fn first_failure(procs: &mut [Proc]) -> Option<String> {
     for p in procs.iter_mut() {
         if let Some(status) = p.poll()
             && !status.success()
             && !p.stopped
+            && !p.lost
         {
             return Some(p.describe(status));
         }
@@ -509,9 +658,19 @@ fn first_failure(procs: &mut [Proc]) -> Option<String> {
 }
 
 /// Waits for the run to end. Returns the reason if it failed.
-fn supervise(procs: &mut [Proc], progress: &mut dyn FnMut()) -> Option<String> {
+/// `lose(p)`: agent `p` ended badly; whether the run survives it.
+fn supervise(
+    procs: &mut [Proc],
+    progress: &mut dyn FnMut(),
+    lose: &mut dyn FnMut(&Proc) -> bool,
+) -> Option<String> {
     loop {
         progress();
+        for p in procs.iter_mut() {
+            if !p.lost && !p.stopped && p.poll().is_some_and(|s| !s.success()) && lose(p) {
+                p.lost = true;
+            }
+        }
         if let Some(f) = first_failure(procs) {
             return Some(f);
         }

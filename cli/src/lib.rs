@@ -3,6 +3,8 @@
 //! the process launcher.
 
 pub mod bench;
+pub mod control;
 pub mod ipc;
 pub mod launcher;
+pub mod realtime;
 pub mod report;

@@ -56,6 +56,12 @@ enum Command {
     /// Measure what communication costs on this machine (benchmarks, not tests).
     #[command(subcommand)]
     Bench(Bench),
+    /// Disable or enable a link of a live run (processes engine), from its next tick on.
+    Link(cohort::control::LinkArgs),
+    /// Disable a vehicle of a live run (processes engine), from its next tick on.
+    Vehicle(cohort::control::VehicleArgs),
+    /// Show a live run's tick, graph in force, spanning tree and vehicles alive.
+    Status(cohort::control::StatusArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -129,6 +135,18 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             compare,
             out,
         } => report(run_dir, compare, out),
+        Command::Link(args) => {
+            cohort::control::link(&args)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Vehicle(args) => {
+            cohort::control::vehicle(&args)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Status(args) => {
+            cohort::control::status(&args)?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Bench(Bench::Latency(args)) => {
             cohort::bench::latency(&args)?;
             Ok(ExitCode::SUCCESS)
@@ -171,12 +189,21 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         Ok(m) => m,
         Err(code) => return Ok(code),
     };
-    if args.mode != "lockstep" {
-        eprintln!(
-            "error: --mode {} is not available yet: only the deterministic lockstep mode runs in this version",
-            args.mode
-        );
-        return Ok(ExitCode::from(EXIT_INVALID));
+    let mut args = args;
+    match (args.mode.as_str(), args.engine) {
+        ("lockstep", _) => {}
+        ("realtime", Engine::Processes) => args.process.realtime = true,
+        ("realtime", Engine::InProcess) => {
+            eprintln!(
+                "error: --mode realtime needs --engine processes: the in-process engine has \
+                 no clocks of its own to run against (it is the lockstep reference)"
+            );
+            return Ok(ExitCode::from(EXIT_INVALID));
+        }
+        (other, _) => {
+            eprintln!("error: --mode {other}: expected lockstep or realtime");
+            return Ok(ExitCode::from(EXIT_INVALID));
+        }
     }
     for w in &cohort_scenario::validate(&m.r).warnings {
         eprintln!("warning: [{}] {}", w.code, w.message);
@@ -213,7 +240,7 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         );
     }
     Ok(if summary.diverged {
-        eprintln!("error: the run diverged: {}", summary.outcome);
+        eprintln!("error: the run {}", summary.outcome);
         ExitCode::from(EXIT_DIVERGED)
     } else {
         ExitCode::SUCCESS

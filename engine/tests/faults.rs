@@ -423,8 +423,8 @@ fn runtime_commands_are_checked_and_vehicle_loss_is_reported() {
     assert!(topo.command(0, TopologyCommand::DisableVehicle(6)).is_err());
     assert!(topo.command(0, TopologyCommand::DisableVehicle(0)).is_err());
     assert!(topo.vehicle_lost(0, 9).is_err());
-    assert_eq!(topo.on_vehicle_loss(), OnVehicleLoss::Abort);
-    assert_eq!(topo.vehicle_lost(0, 4), Ok(OnVehicleLoss::Abort));
+    assert_eq!(topo.on_vehicle_loss(), OnVehicleLoss::Continue);
+    assert_eq!(topo.vehicle_lost(0, 4), Ok(OnVehicleLoss::Continue));
     topo.command(0, TopologyCommand::DisableVehicle(2))
         .expect("exists");
     let (t1, ev) = topo.at(1);
@@ -443,7 +443,7 @@ fn runtime_commands_are_checked_and_vehicle_loss_is_reported() {
     assert_eq!(ev[1].detail, "vehicle=2 cause=command on_disable=brake");
     assert_eq!(
         ev[2].detail,
-        "vehicle=4 on_vehicle_loss=abort on_disable=brake"
+        "vehicle=4 on_vehicle_loss=continue on_disable=brake"
     );
     // 5 hears only 4: with 4 gone it is cut off; 2 is dead and does not count.
     assert_eq!(

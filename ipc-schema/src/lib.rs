@@ -72,9 +72,42 @@ pub mod control {
     pub const DIVERGED: u32 = 4;
     /// The plant has finished the last tick `header.tick`; no further tick follows.
     pub const DONE: u32 = 5;
+    /// (`vehicle-lost` service, topology manager) The process of vehicle `arg` is gone: do
+    /// not wait for its messages any more; from tick `header.tick` on the topology marks it
+    /// not alive.
+    pub const VEHICLE_LOST: u32 = 6;
 }
 
-/// Bits of [`Topology::flags`].
+/// [`ControlRequest::op`] values: what a `cohort link` / `cohort vehicle` / `cohort status`
+/// asks of the topology manager.
+pub mod control_op {
+    /// Disable link `receiver <- sender` (sender 0 = the leader) from the next tick on.
+    pub const DISABLE_LINK: u32 = 1;
+    /// Enable again a link disabled by [`DISABLE_LINK`].
+    pub const ENABLE_LINK: u32 = 2;
+    /// Disable vehicle `vehicle` for good from the next tick on.
+    pub const DISABLE_VEHICLE: u32 = 3;
+    /// Only report the state of the run.
+    pub const STATUS: u32 = 4;
+    /// (launcher) The process of vehicle `vehicle` died.
+    pub const VEHICLE_DIED: u32 = 5;
+}
+
+/// [`ControlResponse::status`] values.
+pub mod control_status {
+    /// Done: the request takes effect at `effective_tick` (a status request: 0).
+    pub const OK: u32 = 0;
+    /// The link is in none of the scenario's graphs.
+    pub const NO_SUCH_LINK: u32 = 1;
+    /// The vehicle is not a follower of the scenario (`1..=vehicles`).
+    pub const NO_SUCH_VEHICLE: u32 = 2;
+    /// Unknown `op`, or a field out of range.
+    pub const BAD_REQUEST: u32 = 3;
+    /// The manager has already published the run's last tick: nothing can change any more.
+    pub const RUN_OVER: u32 = 4;
+}
+
+/// Bits of [`ControlResponse::flags`].
 pub mod topology_flags {
     /// The active graph has a spanning tree rooted at the leader.
     pub const SPANNING_TREE: u32 = 1;
@@ -240,6 +273,83 @@ pub struct EventRecord {
     pub detail: [u8; EVENT_DETAIL_LEN],
 }
 
+/// A runtime request to the topology manager: `control/topology` (request-response).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("cohort::ControlRequest")]
+#[repr(C)]
+pub struct ControlRequest {
+    /// `header.tick` is 0 (the sender does not know the run's tick).
+    pub header: Header,
+    /// One of [`control_op`].
+    pub op: u32,
+    /// Link requests: the receiving vehicle `1..=m`; otherwise 0.
+    pub receiver: u32,
+    /// Link requests: the sending vehicle `0..=m` (0 = the leader); otherwise 0.
+    pub sender: u32,
+    /// Vehicle requests: the vehicle `1..=m`; otherwise 0.
+    pub vehicle: u32,
+}
+
+/// The topology manager's answer to a [`ControlRequest`]: the outcome and the state of the
+/// run as the manager sees it.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("cohort::ControlResponse")]
+#[repr(C)]
+pub struct ControlResponse {
+    /// `header.tick`: the last tick the manager has published (it runs ahead of the plant).
+    pub header: Header,
+    /// One of [`control_status`].
+    pub status: u32,
+    /// Number of followers `m`.
+    pub vehicles: u32,
+    /// The tick the request takes effect at, logged with it in `events.csv` (0 if none).
+    pub effective_tick: u64,
+    /// The run's last tick `N`.
+    pub ticks: u64,
+    /// The last tick the plant announced on the clock (every `CLOCK_BATCH` ticks).
+    pub plant_tick: u64,
+    /// The graph in force at `header.tick` (index into the scenario's graphs).
+    pub graph: u32,
+    /// Bits of [`topology_flags`] for the topology at `header.tick`.
+    pub flags: u32,
+    /// The epoch of the topology at `header.tick`.
+    pub epoch: u64,
+    /// Bit `j-1`: vehicle `j` alive at `header.tick`.
+    pub alive: u64,
+    /// Bit `j-1`: `j` hears the leader at `header.tick`.
+    pub leader_links: u64,
+    /// Row `j-1`, bit `i-1`: link `j <- i` enabled at `header.tick`.
+    pub links: [u64; MAX_VEHICLES],
+    /// Bytes of UTF-8 in `graph_name`.
+    pub graph_name_len: u32,
+    /// Always 0.
+    pub reserved: u32,
+    /// The name of the graph in force, UTF-8, zero padded (cut at 32 bytes).
+    pub graph_name: [u8; GRAPH_NAME_LEN],
+}
+
+/// Size of [`ControlResponse::graph_name`].
+pub const GRAPH_NAME_LEN: usize = 32;
+
+impl ControlResponse {
+    /// The graph's name.
+    pub fn graph_name(&self) -> Result<&str, EventTextError> {
+        unpack(&self.graph_name, self.graph_name_len, "graph_name")
+    }
+
+    /// Sets the graph's name, cut at a character boundary if it is longer than the field
+    /// (it is only shown to a user).
+    pub fn set_graph_name(&mut self, name: &str) {
+        let mut end = name.len().min(GRAPH_NAME_LEN);
+        while !name.is_char_boundary(end) {
+            end -= 1;
+        }
+        self.graph_name = [0; GRAPH_NAME_LEN];
+        self.graph_name[..end].copy_from_slice(&name.as_bytes()[..end]);
+        self.graph_name_len = end as u32;
+    }
+}
+
 /// Why an [`EventRecord`] could not be built or read.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum EventTextError {
@@ -328,6 +438,10 @@ const _: () = assert!(size_of::<Broadcast>() == 72 && align_of::<Broadcast>() ==
 const _: () = assert!(size_of::<Topology>() == 576 && align_of::<Topology>() == 8);
 const _: () = assert!(size_of::<RunControl>() == 48 && align_of::<RunControl>() == 8);
 const _: () = assert!(size_of::<EventRecord>() == 520 && align_of::<EventRecord>() == 8);
+const _: () = assert!(size_of::<ControlRequest>() == 48 && align_of::<ControlRequest>() == 8);
+const _: () = assert!(size_of::<ControlResponse>() == 648 && align_of::<ControlResponse>() == 8);
+const _: () = assert!(core::mem::offset_of!(ControlResponse, links) == 96);
+const _: () = assert!(core::mem::offset_of!(ControlResponse, graph_name) == 616);
 const _: () = assert!(core::mem::offset_of!(Topology, links) == 48);
 const _: () = assert!(core::mem::offset_of!(Topology, alive) == 568);
 const _: () = assert!(core::mem::offset_of!(Command, extras) == 56);
@@ -377,6 +491,17 @@ pub mod names {
     /// diverged). The lockstep clock.
     pub fn clock(run_id: &str) -> String {
         format!("cohort/{run_id}/clock")
+    }
+    /// Request-response service of the topology manager: [`crate::ControlRequest`] ->
+    /// [`crate::ControlResponse`] (`cohort link`, `cohort vehicle`, `cohort status`, the
+    /// launcher's vehicle-death notices).
+    pub fn topology_control(run_id: &str) -> String {
+        format!("cohort/{run_id}/control/topology")
+    }
+    /// Topology manager -> plant, agents, recorder: [`crate::RunControl`] with
+    /// `VEHICLE_LOST`, one per vehicle whose process died.
+    pub fn vehicle_lost(run_id: &str) -> String {
+        format!("cohort/{run_id}/vehicle-lost")
     }
     /// Event service: every process notifies it once with its process index when its ports
     /// are up. The launcher listens.

@@ -34,8 +34,7 @@ pub use schema::{
     Agents, Check, EtaKind, Expect, FaultEvent, Faults, Formation, GraphSection, IntervalSection,
     Law, LawKind, Leader, LeaderKind, LinkLossSection, LossSection, ModelKind, NamedGraphs,
     Nominal, OnDisableKind, OnVehicleLossKind, PlantSection, Polygon, RandomSection,
-    RealtimeSection, Scenario,
-    ScheduleKind, ScheduleSection, Timing, Torque, TorqueKind, keys_for,
+    RealtimeSection, Scenario, ScheduleKind, ScheduleSection, Timing, Torque, TorqueKind, keys_for,
 };
 /// Re-exported so that callers can build or inspect spanned fields.
 pub use serde_spanned::Spanned;

@@ -162,7 +162,8 @@ fn finite(key: &str, v: &Spanned<f64>) -> Result<f64> {
 fn realtime(section: Option<&crate::schema::RealtimeSection>, dt: f64) -> Result<Realtime> {
     let empty = crate::schema::RealtimeSection::default();
     let s = section.unwrap_or(&empty);
-    let opt = |key: &str, v: &Option<Spanned<f64>>| v.as_ref().map(|v| positive(key, v)).transpose();
+    let opt =
+        |key: &str, v: &Option<Spanned<f64>>| v.as_ref().map(|v| positive(key, v)).transpose();
     let plant_rate = opt("realtime.plant_rate", &s.plant_rate)?;
     let speed = opt("realtime.speed", &s.speed)?;
     let (plant_rate, speed) = match (plant_rate, speed) {
@@ -1255,5 +1256,61 @@ mod tests {
         }
         let p = polygon(5, 0.5, FRAC_PI_2);
         assert!(p[0][0].abs() < 1e-15 && (p[0][1] - 0.5).abs() < 1e-15);
+    }
+
+    fn with_realtime(section: &str) -> std::result::Result<Resolved, ScenarioError> {
+        let text = crate::builtin("sim2-novel")
+            .map(|b| b.toml.to_string())
+            .unwrap_or_default();
+        crate::parse(&format!("{text}\n[realtime]\n{section}\n"), "test.toml")?
+            .scenario
+            .resolve()
+    }
+
+    #[test]
+    fn realtime_defaults_and_keys() {
+        let r = with_realtime("").map(|r| r.realtime).ok();
+        let want = Realtime {
+            plant_rate: 1000.0,
+            agent_rate: 200.0,
+            leader_rate: 200.0,
+            link_timeout: 0.05,
+            speed: 1.0,
+        };
+        assert_eq!(r, Some(want));
+        let r = with_realtime("agent_rate = 100.0\nspeed = 0.5\nlink_timeout = 0.02")
+            .map(|r| r.realtime)
+            .ok();
+        assert_eq!(
+            r,
+            Some(Realtime {
+                plant_rate: 500.0,
+                agent_rate: 100.0,
+                leader_rate: 100.0,
+                link_timeout: 0.02,
+                speed: 0.5,
+            })
+        );
+        assert!((want.control_period() - 0.005).abs() < 1e-15);
+    }
+
+    #[test]
+    fn realtime_errors_name_the_key() {
+        for (section, key) in [
+            ("agent_rate = -1.0", "realtime.agent_rate"),
+            ("agent_rate = 2000.0", "realtime.agent_rate"),
+            ("plant_rate = 1000.0\nspeed = 2.0", "realtime.speed"),
+        ] {
+            let e = with_realtime(section)
+                .err()
+                .map(|e| e.to_string())
+                .unwrap_or_default();
+            assert!(e.contains(key), "{section}: {e}");
+        }
+        let e = with_realtime("plant_hz = 1.0")
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(e.contains("plant_hz"), "{e}");
     }
 }

@@ -88,6 +88,9 @@ fn run(args: &Args) -> anyhow::Result<()> {
     if j == 0 || j > m {
         bail!("--vehicle {j} is not a follower of this scenario (1..={m})");
     }
+    if c.realtime {
+        return cohort::realtime::roles::agent(c, &model, j, kind_of(&model));
+    }
     let ticks = model.ticks();
     let run_id = c.run_id.as_str();
     let run = Run::join(run_id, &format!("agent-{j}"), m)?;
@@ -122,6 +125,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
         }
     }
     let plant_wake = run.wake_of("plant")?;
+    // Neighbours whose process died: their broadcasts may never come (see cohort::control).
+    let mut lost = cohort::control::LostWatch::new(&run)?;
     let mut waiter = Waiter::new(&run, &format!("vehicle/{j}"), c.wait)?.with_budget(c.budget(m));
     handshake.ready_and_wait_start(std::time::Duration::from_secs_f64(c.start_timeout))?;
     tracing::info!(vehicle = j, listens_to = ?agent.listens_to(), "agent started");
@@ -167,10 +172,18 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 &|| format!("the broadcasts of {hears:?} at tick {k}"),
                 || {
                     let mut all = true;
+                    let mut dead = 0u64;
                     for n in neighbours.iter_mut() {
                         let have = n.drain(k)?;
                         if !have && hears.contains(&n.id) {
-                            all = false;
+                            if all {
+                                // Only while waiting; a dead neighbour's last broadcast
+                                // is used from then on.
+                                dead = lost.poll()?;
+                            }
+                            if dead >> (n.id - 1) & 1 == 0 {
+                                all = false;
+                            }
                         }
                     }
                     Ok(all.then_some(()))

@@ -38,6 +38,9 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let c = &args.common;
     init_process(c)?;
     let model = c.load_model()?;
+    if c.realtime {
+        return cohort::realtime::roles::leader(c, &model);
+    }
     let m = model.vehicles();
     let run_id = c.run_id.as_str();
     let run = Run::join(run_id, "leader", m)?;

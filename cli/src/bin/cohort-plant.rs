@@ -47,6 +47,9 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let c = &args.common;
     init_process(c)?;
     let model = c.load_model()?;
+    if c.realtime {
+        return cohort::realtime::roles::plant(c, &model);
+    }
     let m = model.vehicles();
     let ticks = model.ticks();
     let run_id = c.run_id.as_str();
@@ -79,6 +82,9 @@ fn run(args: &Args) -> anyhow::Result<()> {
         run.wake_of("topology")?,
         run.wake_of("recorder")?,
     ];
+    // Vehicles whose process died: their commands may never come (on_vehicle_loss =
+    // "continue"; see cohort::control).
+    let mut lost = cohort::control::LostWatch::new(&run)?;
     let mut waiter = Waiter::new(&run, "plant", c.wait)?.with_budget(c.budget(m));
     handshake.ready_and_wait_start(std::time::Duration::from_secs_f64(c.start_timeout))?;
     tracing::info!(vehicles = m, ticks, wait = c.wait.name(), "plant started");
@@ -107,6 +113,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
         let mut topo: Option<Topology> = None;
         let mut have = vec![false; m];
         let mut missing = m;
+        // Vehicles whose command of tick k will not come: their process is gone.
+        let mut gone = 0u64;
         waiter
             .wait(
                 &|| format!("the topology and the commands of tick {k}"),
@@ -124,11 +132,23 @@ fn run(args: &Args) -> anyhow::Result<()> {
                             missing -= 1;
                         }
                     }
+                    if missing > 0 {
+                        // Only while waiting: a dead agent's command is what we wait for.
+                        let dead = lost.poll()?;
+                        for (j, have) in have.iter_mut().enumerate() {
+                            if !*have && dead >> j & 1 == 1 {
+                                *have = true;
+                                missing -= 1;
+                                gone |= 1 << j;
+                            }
+                        }
+                    }
                     Ok((missing == 0 && topo.is_some()).then_some(()))
                 },
             )
             .with_context(|| format!("plant at tick {k}"))?;
-        let alive = topo.map_or(u64::MAX, |t| t.alive);
+        // A vehicle without a command gets its on_disable input, as a disabled one.
+        let alive = topo.map_or(u64::MAX, |t| t.alive) & !gone;
         let mut msg = Applied {
             header: header(source::PLANT, k, t),
             vehicles: m as u32,

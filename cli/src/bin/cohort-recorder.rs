@@ -103,6 +103,9 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let c = &args.common;
     init_process(c)?;
     let model = c.load_model()?;
+    if c.realtime {
+        return cohort::realtime::roles::recorder(c, &model, &args.out);
+    }
     let m = model.vehicles();
     let ticks = model.ticks();
     let run_id = c.run_id.as_str();
@@ -134,6 +137,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
         run.subscriber::<EventRecord>(&plant_events_name, Kind::Events, RECORDER_BUFFER)?;
     let clock_name = names::clock(run_id);
     let clock = run.subscriber::<RunControl>(&clock_name, Kind::Clock, RECORDER_BUFFER)?;
+    // Vehicles whose process died: their commands may never come (see cohort::control).
+    let mut lost = cohort::control::LostWatch::new(&run)?;
     let mut waiter = Waiter::new(&run, "recorder", c.wait)?.with_budget(c.budget(m));
 
     let mut writer = RunWriter::create(&model, &args.out, "processes", "lockstep")
@@ -196,8 +201,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
                     return Ok(None);
                 }
             }
-            for s in commands.iter_mut() {
-                if !s.ready(k)? {
+            for (j, s) in commands.iter_mut().enumerate() {
+                if !s.ready(k)? && lost.poll()? >> j & 1 == 0 {
                     return Ok(None);
                 }
             }
@@ -236,13 +241,19 @@ fn run(args: &Args) -> anyhow::Result<()> {
         let topo = topology.take().context("topology vanished")?;
         let lead = leader.take().context("leader sample vanished")?;
         let plant_step = applied.take().context("applied inputs vanished")?;
+        let mut gone = 0u64;
         for j in 0..m {
             let s = sensors[j].take().context("sensor sample vanished")?;
-            let cmd = commands[j].take().context("command vanished")?;
             states[j] = s.state;
             inputs[j] = plant_step.inputs[j];
-            extras[j] = cmd.extras;
-            dropped[j] = cmd.dropped;
+            match commands[j].take() {
+                Some(cmd) => {
+                    extras[j] = cmd.extras;
+                    dropped[j] = cmd.dropped;
+                }
+                // Its process is gone (checked above): lost from this tick on.
+                None => gone |= 1 << j,
+            }
         }
         let sample = cohort_engine::LeaderSample {
             t: lead.header.sim_time,
@@ -255,7 +266,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
             epoch: topo.epoch,
             links: topo.links,
             leader_links: topo.leader_links,
-            alive: topo.alive,
+            alive: topo.alive & !gone,
         };
         let max_pos = writer.record_with(k, &sample, &states, &inputs, &extras, &active)?;
         recorded = k + 1;

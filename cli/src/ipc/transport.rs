@@ -122,6 +122,8 @@ pub enum Kind {
     Control,
     /// `clock`: leader, topology manager, recorder.
     Clock,
+    /// `vehicle-lost`: plant, agents, recorder.
+    Lost,
 }
 
 /// Limits of one service, identical for every process of a run because all of them derive
@@ -146,6 +148,8 @@ impl Kind {
             Kind::Topology => (m + 2, RECORDER_BUFFER),
             Kind::Control => (m + 4, LOCKSTEP_BUFFER),
             Kind::Clock => (3, RECORDER_BUFFER),
+            // At most one notice per vehicle in a run: a buffer of MAX_VEHICLES never fills.
+            Kind::Lost => (m + 2, cohort_ipc_schema::MAX_VEHICLES),
         };
         Limits {
             subscribers: subscribers + SPARE,
@@ -519,6 +523,85 @@ pub fn receive<T: std::fmt::Debug + ZeroCopySend + Copy>(
         Ok(None) => Ok(None),
         Err(e) => Err(iox("receiving on", service, e)),
     }
+}
+
+/// The topology manager's control service (request-response), as built by the manager and
+/// by every client: settings a client may not override, so both sides spell them once.
+pub type ControlFactory = iceoryx2::service::port_factory::request_response::PortFactory<
+    Svc,
+    cohort_ipc_schema::ControlRequest,
+    (),
+    cohort_ipc_schema::ControlResponse,
+    (),
+>;
+
+/// How many clients may talk to a run's topology manager at once (the launcher and a few
+/// `cohort link` / `cohort status`).
+pub const CONTROL_CLIENTS: usize = 8;
+
+impl Run {
+    fn control_builder(
+        &self,
+        name: &ServiceName,
+    ) -> iceoryx2::service::builder::request_response::Builder<
+        cohort_ipc_schema::ControlRequest,
+        (),
+        cohort_ipc_schema::ControlResponse,
+        (),
+        Svc,
+    > {
+        self.node
+            .service_builder(name)
+            .request_response::<cohort_ipc_schema::ControlRequest, cohort_ipc_schema::ControlResponse>()
+            .max_servers(1)
+            .max_clients(CONTROL_CLIENTS)
+            .max_nodes(CONTROL_CLIENTS + 2)
+            .max_active_requests_per_client(2)
+            .max_response_buffer_size(2)
+            .enable_safe_overflow_for_requests(false)
+            .enable_safe_overflow_for_responses(false)
+    }
+
+    /// The topology manager's side of `control/topology` (its one server is what makes
+    /// it the only authority: `max_servers = 1`).
+    pub fn create_topology_control(&self) -> Result<ControlFactory, IpcError> {
+        let service = names::topology_control(&self.run_id);
+        let name = Self::service_name(&service)?;
+        self.control_builder(&name)
+            .open_or_create_with_attributes(&self.verifier(&service)?)
+            .map_err(|e| iox("creating service", &service, e))
+    }
+
+    /// A client's side of `control/topology`: opens it, `Ok(None)` if the run has no
+    /// topology manager (no such run, or it has ended).
+    pub fn open_topology_control(&self) -> Result<Option<ControlFactory>, IpcError> {
+        use iceoryx2::service::builder::request_response::RequestResponseOpenError as O;
+        let service = names::topology_control(&self.run_id);
+        let name = Self::service_name(&service)?;
+        match self
+            .control_builder(&name)
+            .open_with_attributes(&self.verifier(&service)?)
+        {
+            Ok(factory) => Ok(Some(factory)),
+            Err(O::DoesNotExist) => Ok(None),
+            Err(O::IncompatibleAttributes) => Err(IpcError::SchemaMismatch {
+                service: service.clone(),
+                theirs: self.their_version(&name, MessagingPattern::RequestResponse),
+                ours: self.schema,
+            }),
+            Err(e) => Err(iox("opening service", &service, e)),
+        }
+    }
+}
+
+/// Whether run `run_id` has a topology manager to talk to, checked without joining the
+/// run (a node would leave a file behind in the domain of a run that does not exist).
+pub fn topology_control_exists(run_id: &str) -> Result<bool, IpcError> {
+    let config = run_config(run_id)?;
+    let service = names::topology_control(run_id);
+    let name = Run::service_name(&service)?;
+    Svc::does_exist(&name, &config, MessagingPattern::RequestResponse)
+        .map_err(|e| iox("looking up service", &service, e))
 }
 
 /// A short, unique-enough run id: time and pid in base 36.

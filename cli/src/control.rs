@@ -1,0 +1,365 @@
+//! Runtime control of a live run: `cohort link`, `cohort vehicle`, `cohort status`, and the
+//! launcher's vehicle-death notices. All of them are requests to the run's topology manager
+//! on its request-response service `cohort/<run-id>/control/topology` (see
+//! ipc-schema/README.md); the manager applies a change at the first tick it has not
+//! published yet and answers with that tick.
+
+use std::time::{Duration, Instant};
+
+use cohort_ipc_schema::{
+    ControlRequest, ControlResponse, Header, control_op, control_status, source, topology_flags,
+};
+
+use crate::ipc::clock::monotonic_ns;
+use crate::ipc::transport::{self, IpcError, Run};
+
+/// How long a client waits for the manager's answer by default.
+pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// Why a control request failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ControlError {
+    #[error(
+        "no live run with id {0:?}: its topology manager is not running (the run ended, or \
+         the id is wrong; `cohort run` prints the id of each run)"
+    )]
+    NoSuchRun(String),
+    #[error("run {run_id}: {message}")]
+    Refused { run_id: String, message: String },
+    #[error("run {run_id}: no answer from the topology manager within {timeout:?}")]
+    NoAnswer { run_id: String, timeout: Duration },
+    #[error("run {run_id}: the topology manager went away before answering")]
+    Gone { run_id: String },
+    #[error("{0} is out of range")]
+    OutOfRange(String),
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error("run {run_id}: {what}: {detail}")]
+    Iceoryx {
+        run_id: String,
+        what: &'static str,
+        detail: String,
+    },
+}
+
+/// `cohort link` actions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LinkAction {
+    /// Hold the link down from the next tick on.
+    Disable,
+    /// Undo an earlier `disable` (it cannot add a link the graph in force lacks).
+    Enable,
+}
+
+/// `cohort vehicle` actions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum VehicleAction {
+    /// Disable the vehicle for the rest of the run (`faults.on_disable` applies).
+    Disable,
+}
+
+/// `cohort link <RUN_ID> <enable|disable> <RECEIVER> <SENDER>`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct LinkArgs {
+    /// The run id `cohort run` printed (or gave with --run-id).
+    pub run_id: String,
+    pub action: LinkAction,
+    /// The vehicle that hears the link, 1..=m.
+    pub receiver: u32,
+    /// The vehicle it hears, 0..=m (0 = the virtual leader).
+    pub sender: u32,
+    /// Seconds to wait for the topology manager's answer.
+    #[arg(long, value_name = "SECONDS", default_value_t = DEFAULT_TIMEOUT.as_secs_f64())]
+    pub timeout: f64,
+}
+
+/// `cohort vehicle <RUN_ID> disable <J>`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct VehicleArgs {
+    /// The run id `cohort run` printed (or gave with --run-id).
+    pub run_id: String,
+    pub action: VehicleAction,
+    /// The follower, 1..=m.
+    pub vehicle: u32,
+    /// Seconds to wait for the topology manager's answer.
+    #[arg(long, value_name = "SECONDS", default_value_t = DEFAULT_TIMEOUT.as_secs_f64())]
+    pub timeout: f64,
+}
+
+/// `cohort status <RUN_ID>`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct StatusArgs {
+    /// The run id `cohort run` printed (or gave with --run-id).
+    pub run_id: String,
+    /// Seconds to wait for the topology manager's answer.
+    #[arg(long, value_name = "SECONDS", default_value_t = DEFAULT_TIMEOUT.as_secs_f64())]
+    pub timeout: f64,
+}
+
+fn timeout_of(seconds: f64) -> Result<Duration, ControlError> {
+    Duration::try_from_secs_f64(seconds)
+        .map_err(|_| ControlError::OutOfRange(format!("--timeout {seconds}")))
+}
+
+fn request(op: u32, receiver: u32, sender: u32, vehicle: u32) -> ControlRequest {
+    ControlRequest {
+        header: Header::new(source::TOOL, 0, 0.0, monotonic_ns()),
+        op,
+        receiver,
+        sender,
+        vehicle,
+    }
+}
+
+/// Sends `req` to run `run_id`'s topology manager from a node of its own and waits for the
+/// answer. Refusals (status not OK) are errors.
+pub fn ask(
+    run_id: &str,
+    req: ControlRequest,
+    timeout: Duration,
+) -> Result<ControlResponse, ControlError> {
+    cohort_ipc_schema::check_run_id(run_id).map_err(IpcError::from)?;
+    // Checked before joining: a node in the domain of a run that does not exist would
+    // leave iceoryx2's node counter behind in /dev/shm.
+    if !transport::topology_control_exists(run_id)? {
+        return Err(ControlError::NoSuchRun(run_id.to_string()));
+    }
+    // Vehicle count 0: a client only opens services, with the limits they were created with.
+    let run = Run::join(run_id, "control-client", 0)?;
+    ask_with(&run, req, timeout)
+}
+
+/// [`ask`] through an existing attachment to the run (the launcher's).
+pub fn ask_with(
+    run: &Run,
+    req: ControlRequest,
+    timeout: Duration,
+) -> Result<ControlResponse, ControlError> {
+    let run_id = run.run_id().to_string();
+    let iox = |what: &'static str, e: &dyn std::fmt::Debug| ControlError::Iceoryx {
+        run_id: run_id.clone(),
+        what,
+        detail: format!("{e:?}"),
+    };
+    let factory = run
+        .open_topology_control()?
+        .ok_or_else(|| ControlError::NoSuchRun(run_id.clone()))?;
+    let client = factory
+        .client_builder()
+        .create()
+        .map_err(|e| iox("creating a control client", &e))?;
+    let pending = client
+        .send_copy(req)
+        .map_err(|e| iox("sending the request", &e))?;
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(response) = pending
+            .receive()
+            .map_err(|e| iox("receiving the answer", &e))?
+        {
+            return check(&run_id, &req, *response.payload());
+        }
+        if !pending.is_connected() {
+            return Err(ControlError::Gone { run_id });
+        }
+        if Instant::now() > deadline {
+            return Err(ControlError::NoAnswer { run_id, timeout });
+        }
+        // The manager answers between its waits for the plant (at most a few ms away).
+        std::thread::sleep(Duration::from_micros(500));
+    }
+}
+
+fn check(
+    run_id: &str,
+    req: &ControlRequest,
+    r: ControlResponse,
+) -> Result<ControlResponse, ControlError> {
+    let m = r.vehicles;
+    let message = match r.status {
+        control_status::OK => return Ok(r),
+        control_status::NO_SUCH_LINK => format!(
+            "link {}<-{} is in none of the scenario's graphs (receiver 1..={m}, sender \
+             0..={m}, not itself; `cohort status` lists the links)",
+            req.receiver, req.sender
+        ),
+        control_status::NO_SUCH_VEHICLE => {
+            format!(
+                "vehicle {} does not exist; followers are 1..={m}",
+                req.vehicle
+            )
+        }
+        control_status::RUN_OVER => format!(
+            "too late: the topology manager has already published the last tick ({})",
+            r.ticks
+        ),
+        other => format!("the topology manager refused the request (status {other})"),
+    };
+    Err(ControlError::Refused {
+        run_id: run_id.to_string(),
+        message,
+    })
+}
+
+/// `cohort link`: disables or enables a link of a live run; prints the tick it takes
+/// effect at.
+pub fn link(args: &LinkArgs) -> Result<ControlResponse, ControlError> {
+    let op = match args.action {
+        LinkAction::Disable => control_op::DISABLE_LINK,
+        LinkAction::Enable => control_op::ENABLE_LINK,
+    };
+    let req = request(op, args.receiver, args.sender, 0);
+    let r = ask(&args.run_id, req, timeout_of(args.timeout)?)?;
+    let verb = match args.action {
+        LinkAction::Disable => "disabled",
+        LinkAction::Enable => "enabled",
+    };
+    println!(
+        "run {}: link {}<-{} {verb} from tick {} (t = {} s)",
+        args.run_id,
+        args.receiver,
+        args.sender,
+        r.effective_tick,
+        effective_time(&r)
+    );
+    Ok(r)
+}
+
+/// `cohort vehicle`: disables a vehicle of a live run; prints the tick it takes effect at.
+pub fn vehicle(args: &VehicleArgs) -> Result<ControlResponse, ControlError> {
+    let req = match args.action {
+        VehicleAction::Disable => request(control_op::DISABLE_VEHICLE, 0, 0, args.vehicle),
+    };
+    let r = ask(&args.run_id, req, timeout_of(args.timeout)?)?;
+    println!(
+        "run {}: vehicle {} disabled from tick {} (t = {} s)",
+        args.run_id,
+        args.vehicle,
+        r.effective_tick,
+        effective_time(&r)
+    );
+    Ok(r)
+}
+
+/// The simulated time of the response's effective tick.
+fn effective_time(r: &ControlResponse) -> f64 {
+    // header.tick is the manager's last published tick, header.sim_time its time.
+    if r.header.tick == 0 {
+        return 0.0;
+    }
+    let dt = r.header.sim_time / r.header.tick as f64;
+    r.effective_tick as f64 * dt
+}
+
+/// `cohort status`: the tick, the graph in force, its spanning tree and the vehicles alive
+/// of a live run, as an aligned table.
+pub fn status(args: &StatusArgs) -> Result<ControlResponse, ControlError> {
+    let req = request(control_op::STATUS, 0, 0, 0);
+    let r = ask(&args.run_id, req, timeout_of(args.timeout)?)?;
+    print!("{}", status_table(&args.run_id, &r));
+    Ok(r)
+}
+
+fn ids(mask: u64, m: u32) -> Vec<String> {
+    (1..=m)
+        .filter(|j| mask >> (j - 1) & 1 == 1)
+        .map(|j| j.to_string())
+        .collect()
+}
+
+/// The table `cohort status` prints.
+pub fn status_table(run_id: &str, r: &ControlResponse) -> String {
+    let m = r.vehicles;
+    let alive = ids(r.alive, m);
+    let mut links = Vec::new();
+    for j in 1..=m.min(64) {
+        if r.leader_links >> (j - 1) & 1 == 1 {
+            links.push(format!("{j}<-0"));
+        }
+        let row = r.links[(j - 1) as usize];
+        for i in 1..=m.min(64) {
+            if row >> (i - 1) & 1 == 1 {
+                links.push(format!("{j}<-{i}"));
+            }
+        }
+    }
+    let spanning = r.flags & topology_flags::SPANNING_TREE != 0;
+    let name = r.graph_name().unwrap_or("?");
+    let rows = [
+        ("run", run_id.to_string()),
+        (
+            "tick",
+            format!(
+                "{} of {} (t = {} s; the plant's clock)",
+                r.plant_tick,
+                r.ticks,
+                r.plant_tick as f64 * r.header.sim_time / (r.header.tick.max(1)) as f64
+            ),
+        ),
+        ("topology published to", format!("tick {}", r.header.tick)),
+        (
+            "graph",
+            format!("{name} (index {}, epoch {})", r.graph, r.epoch),
+        ),
+        (
+            "spanning tree",
+            if spanning {
+                "yes (rooted at the leader)"
+            } else {
+                "NO"
+            }
+            .to_string(),
+        ),
+        (
+            "vehicles alive",
+            format!("{} of {m}: {}", alive.len(), alive.join(",")),
+        ),
+        ("links in force", links.join(" ")),
+    ];
+    let width = rows.iter().map(|(k, _)| k.len()).max().unwrap_or(0);
+    rows.iter()
+        .map(|(k, v)| format!("{k:width$}  {v}\n"))
+        .collect()
+}
+
+/// The launcher's notice that vehicle `j`'s process died: the manager marks it lost from
+/// the returned tick on and tells the other processes to stop waiting for it.
+pub fn vehicle_died(run: &Run, j: usize, timeout: Duration) -> Result<u64, ControlError> {
+    let vehicle = u32::try_from(j).map_err(|_| ControlError::OutOfRange(format!("vehicle {j}")))?;
+    let req = request(control_op::VEHICLE_DIED, 0, 0, vehicle);
+    Ok(ask_with(run, req, timeout)?.effective_tick)
+}
+
+/// A process's view of the `vehicle-lost` notices: which vehicles' processes are gone, so
+/// that it stops waiting for their messages (their last ones may never have been sent).
+pub struct LostWatch {
+    sub: transport::Sub<cohort_ipc_schema::RunControl>,
+    name: String,
+    dead: u64,
+}
+
+impl LostWatch {
+    /// Subscribes to the run's `vehicle-lost` service (create it with the other ports).
+    pub fn new(run: &Run) -> Result<LostWatch, IpcError> {
+        let name = cohort_ipc_schema::names::vehicle_lost(run.run_id());
+        let sub = run.subscriber(
+            &name,
+            transport::Kind::Lost,
+            cohort_ipc_schema::MAX_VEHICLES,
+        )?;
+        Ok(LostWatch { sub, name, dead: 0 })
+    }
+
+    /// Takes the notices that arrived; returns the vehicles gone so far (bit `j-1`).
+    /// One receive on an empty queue when nothing happened: call it only while waiting.
+    pub fn poll(&mut self) -> Result<u64, IpcError> {
+        while let Some(msg) = transport::receive(&self.sub, &self.name)? {
+            if msg.command == cohort_ipc_schema::control::VEHICLE_LOST
+                && (1..=64).contains(&msg.arg)
+            {
+                self.dead |= 1 << (msg.arg - 1);
+            }
+        }
+        Ok(self.dead)
+    }
+}

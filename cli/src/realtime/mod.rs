@@ -1,0 +1,488 @@
+//! The realtime mode (`cohort run --mode realtime`): every process runs on its own timer
+//! against the wall clock, at the rate the scenario's `[realtime]` section gives its role,
+//! using the newest sample it has (the services overwrite their oldest sample instead of
+//! holding the producer).
+//!
+//! * [`Pacer`]: sleeps to absolute deadlines (`clock_nanosleep(TIMER_ABSTIME)`, so a late
+//!   wake-up never shifts the later deadlines) and measures the loop: lateness of each
+//!   wake-up past its deadline (the jitter), the period between wake-ups, deadline misses,
+//!   the longest stall.
+//! * [`Sched`]: `SCHED_FIFO` and CPU affinity, where the OS grants them; what was granted
+//!   goes into the process's report.
+//! * [`Dist`]: an `hdrhistogram` distribution in microseconds and its JSON figures.
+//! * [`Part`]: what one process writes at exit (`--latency-out`); the launcher merges the
+//!   parts and its own bare timer loop (the host's share of the jitter) into `latency.json`.
+
+pub mod emulate;
+pub mod roles;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::Context;
+use hdrhistogram::Histogram;
+use serde::{Deserialize, Serialize};
+
+use crate::ipc::clock::monotonic_ns;
+use crate::ipc::signals;
+
+/// Delay between the launcher's `START` and the common time origin `t = 0` of a
+/// realtime run, so that every process has seen `START` before its first deadline.
+pub const START_LEAD_NS: u64 = 50_000_000;
+
+/// A distribution of durations, in microseconds.
+#[derive(Debug, Clone)]
+pub struct Dist(Histogram<u64>);
+
+impl Default for Dist {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Dist {
+    pub fn new() -> Self {
+        // 1 us to 100 s at 3 significant digits; larger values saturate (and a 100 s
+        // stall would be reported as such anyway).
+        let h = Histogram::new_with_bounds(1, 100_000_000, 3)
+            .unwrap_or_else(|_| Histogram::new(3).unwrap_or_else(|_| unreachable!()));
+        Dist(h)
+    }
+
+    /// Records a duration given in nanoseconds.
+    pub fn record_ns(&mut self, ns: u64) {
+        self.0.saturating_record(ns / 1000);
+    }
+
+    pub fn count(&self) -> u64 {
+        self.0.len()
+    }
+
+    pub fn max_us(&self) -> u64 {
+        self.0.max()
+    }
+
+    /// The figures written to `latency.json`.
+    pub fn figures(&self) -> Figures {
+        let h = &self.0;
+        let q = |p: f64| {
+            if h.is_empty() {
+                0
+            } else {
+                h.value_at_quantile(p)
+            }
+        };
+        Figures {
+            count: h.len(),
+            p50_us: q(0.5),
+            p99_us: q(0.99),
+            p999_us: q(0.999),
+            max_us: if h.is_empty() { 0 } else { h.max() },
+            mean_us: if h.is_empty() { 0.0 } else { h.mean() },
+        }
+    }
+}
+
+/// The summary figures of a [`Dist`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Figures {
+    pub count: u64,
+    pub p50_us: u64,
+    pub p99_us: u64,
+    pub p999_us: u64,
+    pub max_us: u64,
+    pub mean_us: f64,
+}
+
+/// The timing of one periodic loop.
+#[derive(Debug, Clone, Default)]
+pub struct LoopStats {
+    /// Wake-up time minus deadline: the loop's jitter.
+    pub lateness: Dist,
+    /// Time between consecutive wake-ups.
+    pub period: Dist,
+    /// Deadlines whose loop started only after the next deadline had passed.
+    pub misses: u64,
+    /// Longest time between consecutive wake-ups, ns.
+    pub longest_stall_ns: u64,
+}
+
+/// Sleeps a loop to absolute deadlines `origin + n * period` and measures it.
+#[derive(Debug)]
+pub struct Pacer {
+    period_ns: u64,
+    origin_ns: u64,
+    /// Index of the next deadline.
+    next: u64,
+    last_wake: Option<u64>,
+    catch_up: bool,
+    pub stats: LoopStats,
+}
+
+impl Pacer {
+    /// A loop of `rate_hz` whose deadline 0 is at `origin_ns` (`CLOCK_MONOTONIC`).
+    /// `catch_up`: after a stall, run the missed iterations back to back (the plant: every
+    /// tick must be integrated, so simulated time keeps up with the wall clock); otherwise
+    /// skip them (a controller only wants the newest state).
+    pub fn new(rate_hz: f64, origin_ns: u64, catch_up: bool) -> Pacer {
+        Pacer {
+            period_ns: (1e9 / rate_hz).round().max(1.0) as u64,
+            origin_ns,
+            next: 0,
+            last_wake: None,
+            catch_up,
+            stats: LoopStats::default(),
+        }
+    }
+
+    pub fn period_ns(&self) -> u64 {
+        self.period_ns
+    }
+
+    /// Deadline `n`, ns of `CLOCK_MONOTONIC`.
+    pub fn deadline(&self, n: u64) -> u64 {
+        self.origin_ns + n * self.period_ns
+    }
+
+    /// Sleeps to the next deadline and returns its index, or `None` on a stop request.
+    pub fn wait(&mut self) -> Option<u64> {
+        let mut n = self.next;
+        let now = monotonic_ns();
+        if !self.catch_up && now > self.deadline(n) + self.period_ns {
+            // Skip to the newest deadline already passed; the skipped ones are misses.
+            let newest = (now - self.origin_ns) / self.period_ns;
+            self.stats.misses += newest - n;
+            n = newest;
+        }
+        let deadline = self.deadline(n);
+        sleep_until(deadline)?;
+        let woke = monotonic_ns();
+        self.stats.lateness.record_ns(woke.saturating_sub(deadline));
+        if woke > deadline + self.period_ns {
+            self.stats.misses += 1;
+        }
+        if let Some(last) = self.last_wake {
+            let gap = woke.saturating_sub(last);
+            self.stats.period.record_ns(gap);
+            self.stats.longest_stall_ns = self.stats.longest_stall_ns.max(gap);
+        }
+        self.last_wake = Some(woke);
+        self.next = n + 1;
+        Some(n)
+    }
+
+    /// The process's report of this loop.
+    pub fn report(&self, role: &str, rate_hz: f64, sched: &Sched) -> Part {
+        Part {
+            role: role.to_string(),
+            rate_hz,
+            loops: self.next,
+            deadline_misses: self.stats.misses,
+            longest_stall_us: self.stats.longest_stall_ns / 1000,
+            jitter: self.stats.lateness.figures(),
+            period: self.stats.period.figures(),
+            sched: sched.clone(),
+            links: BTreeMap::new(),
+            end_to_end: None,
+            notes: BTreeMap::new(),
+        }
+    }
+}
+
+/// Sleeps until `deadline_ns` of `CLOCK_MONOTONIC`. `None` if a stop was requested.
+pub fn sleep_until(deadline_ns: u64) -> Option<()> {
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
+    loop {
+        if signals::stop_requested() {
+            return None;
+        }
+        // SAFETY: a valid timespec, and no remainder pointer (TIMER_ABSTIME ignores it).
+        let rc = unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
+        };
+        // EINTR (a signal): check the stop flag and sleep on to the same deadline.
+        if rc != libc::EINTR {
+            return Some(());
+        }
+    }
+}
+
+/// What the OS granted a process: scheduling class and CPUs.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Sched {
+    /// Whether `SCHED_FIFO` was granted.
+    pub fifo: bool,
+    /// Its priority, when granted.
+    pub priority: Option<i32>,
+    /// Why it was not, e.g. `Operation not permitted`.
+    pub fifo_error: Option<String>,
+    /// The CPUs asked for (`--cpus`), if any.
+    pub cpus_requested: Option<Vec<usize>>,
+    /// Whether the affinity was set.
+    pub cpus_granted: bool,
+    pub cpus_error: Option<String>,
+}
+
+/// Parses a `--cpus` list: `0,1`, `1`, `0-3`.
+pub fn parse_cpus(text: &str) -> anyhow::Result<Vec<usize>> {
+    let mut out = Vec::new();
+    for item in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let bad = || format!("--cpus {text:?}: {item:?} is not a CPU number or range a-b");
+        match item.split_once('-') {
+            Some((a, b)) => {
+                let a: usize = a.trim().parse().with_context(bad)?;
+                let b: usize = b.trim().parse().with_context(bad)?;
+                anyhow::ensure!(a <= b, bad());
+                out.extend(a..=b);
+            }
+            None => out.push(item.parse().with_context(bad)?),
+        }
+    }
+    anyhow::ensure!(!out.is_empty(), "--cpus {text:?} names no CPU");
+    Ok(out)
+}
+
+impl Sched {
+    /// Asks for `SCHED_FIFO` at `priority` (when `Some`) and pins to `cpus` (when
+    /// given); records what was granted. Refusals are not errors: an unprivileged user
+    /// gets the normal scheduler, and the report says so.
+    pub fn apply(priority: Option<i32>, cpus: Option<&[usize]>) -> Sched {
+        let mut s = Sched::default();
+        if let Some(p) = priority {
+            let param = libc::sched_param { sched_priority: p };
+            // SAFETY: pid 0 is the calling process; `param` is a valid sched_param.
+            let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+            if rc == 0 {
+                s.fifo = true;
+                s.priority = Some(p);
+            } else {
+                s.fifo_error = Some(std::io::Error::last_os_error().to_string());
+            }
+        }
+        if let Some(cpus) = cpus {
+            s.cpus_requested = Some(cpus.to_vec());
+            // SAFETY: an all-zero cpu_set_t is the empty set; CPU_SET is given numbers
+            // within the set's size (checked), and the size passed is the set's.
+            unsafe {
+                let mut set: libc::cpu_set_t = std::mem::zeroed();
+                let bits = 8 * size_of::<libc::cpu_set_t>();
+                for &c in cpus.iter().filter(|&&c| c < bits) {
+                    libc::CPU_SET(c, &mut set);
+                }
+                if libc::sched_setaffinity(0, size_of::<libc::cpu_set_t>(), &set) == 0 {
+                    s.cpus_granted = true;
+                } else {
+                    s.cpus_error = Some(std::io::Error::last_os_error().to_string());
+                }
+            }
+        }
+        s
+    }
+}
+
+/// One link's figures: the age of the newest sample each time the consumer used it.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct LinkFigures {
+    pub age: Figures,
+    /// Loops in which the sample was older than the link timeout (or none had come yet)
+    /// and was left out.
+    pub lost: u64,
+}
+
+/// What one process reports at exit.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Part {
+    pub role: String,
+    pub rate_hz: f64,
+    pub loops: u64,
+    pub deadline_misses: u64,
+    pub longest_stall_us: u64,
+    /// Lateness of each wake-up past its deadline.
+    pub jitter: Figures,
+    /// Time between consecutive wake-ups.
+    pub period: Figures,
+    pub sched: Sched,
+    /// `sender -> receiver` (e.g. `vehicle/2 -> vehicle/3`): sample age at use.
+    pub links: BTreeMap<String, LinkFigures>,
+    /// The plant only: sensor sample published to the command computed from it received.
+    pub end_to_end: Option<Figures>,
+    /// Counters worth a look (samples dropped by overflow, ...).
+    pub notes: BTreeMap<String, u64>,
+}
+
+impl Part {
+    /// Writes the part to `path` (if given).
+    pub fn write(&self, path: Option<&Path>) -> anyhow::Result<()> {
+        let Some(path) = path else { return Ok(()) };
+        let text = serde_json::to_string_pretty(self)?;
+        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+    }
+}
+
+/// Per-link age distributions of a consumer, keyed `sender -> receiver`.
+#[derive(Debug, Default)]
+pub struct LinkAges(BTreeMap<String, (Dist, u64)>);
+
+impl LinkAges {
+    pub fn age(&mut self, link: &str, ns: u64) {
+        self.0.entry(link.to_string()).or_default().0.record_ns(ns);
+    }
+
+    pub fn lost(&mut self, link: &str) {
+        self.0.entry(link.to_string()).or_default().1 += 1;
+    }
+
+    pub fn figures(&self) -> BTreeMap<String, LinkFigures> {
+        self.0
+            .iter()
+            .map(|(k, (d, lost))| {
+                (
+                    k.clone(),
+                    LinkFigures {
+                        age: d.figures(),
+                        lost: *lost,
+                    },
+                )
+            })
+            .collect()
+    }
+}
+
+/// `latency.json`: every process's part, the launcher's bare timer loop, and the
+/// end-to-end figures, side by side.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct LatencyReport {
+    /// A bare `clock_nanosleep` loop at the plant's rate in a launcher thread, during the
+    /// run: the host's own jitter and stalls, for comparison with every process's.
+    pub host: Part,
+    /// Per process (`plant`, `leader`, `topology`, `agent-<j>`, `recorder`).
+    pub processes: BTreeMap<String, Part>,
+    /// Every link, `sender -> receiver`.
+    pub links: BTreeMap<String, LinkFigures>,
+    /// Sensor sample published by the plant to the command computed from it received by
+    /// the plant.
+    pub end_to_end: Option<Figures>,
+    /// Roles whose part is missing (the process died before writing it).
+    pub missing: Vec<String>,
+}
+
+impl LatencyReport {
+    /// Merges the parts in `dir` (`<role>.json`) with the host loop's.
+    pub fn merge(dir: &Path, roles: &[String], host: Part) -> LatencyReport {
+        let mut r = LatencyReport {
+            host,
+            ..Default::default()
+        };
+        for role in roles {
+            let path = dir.join(format!("{role}.json"));
+            let part: Option<Part> = std::fs::read_to_string(&path)
+                .ok()
+                .and_then(|t| serde_json::from_str(&t).ok());
+            match part {
+                Some(p) => {
+                    r.links.extend(p.links.clone());
+                    if p.end_to_end.is_some() {
+                        r.end_to_end = p.end_to_end;
+                    }
+                    r.processes.insert(role.clone(), p);
+                }
+                None => r.missing.push(role.clone()),
+            }
+        }
+        r
+    }
+
+    /// The end-of-run table: per process jitter and misses next to the host's.
+    pub fn table(&self) -> String {
+        let mut out = String::new();
+        let head = format!(
+            "{:<12} {:>7} {:>8} {:>8} {:>8} {:>9} {:>7} {:>9} {:>5}\n",
+            "loop", "Hz", "p50 us", "p99 us", "p99.9 us", "max us", "misses", "stall us", "fifo"
+        );
+        out.push_str(&head);
+        let row = |name: &str, p: &Part| {
+            format!(
+                "{:<12} {:>7.0} {:>8} {:>8} {:>8} {:>9} {:>7} {:>9} {:>5}\n",
+                name,
+                p.rate_hz,
+                p.jitter.p50_us,
+                p.jitter.p99_us,
+                p.jitter.p999_us,
+                p.jitter.max_us,
+                p.deadline_misses,
+                p.longest_stall_us,
+                if p.sched.fifo { "yes" } else { "no" }
+            )
+        };
+        out.push_str(&row("host (bare)", &self.host));
+        for (name, p) in &self.processes {
+            out.push_str(&row(name, p));
+        }
+        if let Some(e) = &self.end_to_end {
+            out.push_str(&format!(
+                "end to end (sensor -> command at the plant): p50 {} us, p99 {} us, p99.9 {} us, max {} us ({} commands)\n",
+                e.p50_us, e.p99_us, e.p999_us, e.max_us, e.count
+            ));
+        }
+        let worst = self
+            .links
+            .iter()
+            .max_by_key(|(_, l)| l.age.p99_us)
+            .map(|(k, l)| (k.clone(), l.clone()));
+        let lost: u64 = self.links.values().map(|l| l.lost).sum();
+        if let Some((k, l)) = worst {
+            out.push_str(&format!(
+                "sample age: {} links, worst p99 {} us ({k}), max {} us; {lost} samples past the link timeout\n",
+                self.links.len(),
+                l.age.p99_us,
+                l.age.max_us
+            ));
+        }
+        out
+    }
+}
+
+/// Runs a bare periodic loop (the same [`Pacer`]) at `rate_hz` until `stop` is set: the
+/// host's share of the jitter. For a thread of the launcher.
+pub fn host_loop(rate_hz: f64, origin_ns: u64, stop: &std::sync::atomic::AtomicBool) -> Part {
+    let mut pacer = Pacer::new(rate_hz, origin_ns, false);
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+        if pacer.wait().is_none() {
+            break;
+        }
+    }
+    pacer.report("host", rate_hz, &Sched::default())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cpu_lists_parse() {
+        assert_eq!(parse_cpus("0,1").ok(), Some(vec![0, 1]));
+        assert_eq!(parse_cpus("0-2").ok(), Some(vec![0, 1, 2]));
+        assert!(parse_cpus("x").is_err());
+        assert!(parse_cpus("").is_err());
+    }
+
+    #[test]
+    fn a_pacer_keeps_its_rate() {
+        let start = monotonic_ns() + 1_000_000;
+        let mut p = Pacer::new(1000.0, start, false);
+        let mut last = 0;
+        for _ in 0..20 {
+            last = p.wait().unwrap_or(0);
+        }
+        assert!(last >= 19);
+        assert!(p.stats.lateness.count() == 20);
+    }
+}

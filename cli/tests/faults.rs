@@ -1,0 +1,367 @@
+//! Faults with real processes: the switching scenarios, the death of an agent process that
+//! the run survives (`on_vehicle_loss = "continue"`), and the runtime commands `cohort
+//! link` / `cohort vehicle` / `cohort status` sent to a live run.
+//!
+//! Every run has its own run id (test process id + a counter); the tests signal only
+//! processes they started or the children of those, by pid.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+use cohort::ipc::transport;
+
+const COHORT: &str = env!("CARGO_BIN_EXE_cohort");
+const TIMEOUT: Duration = Duration::from_secs(120);
+
+fn unique(tag: &str) -> String {
+    static N: AtomicU32 = AtomicU32::new(0);
+    format!(
+        "f{}-{tag}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::SeqCst)
+    )
+}
+
+fn scratch(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cohort-faults-{}", unique(tag)));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn run_cmd(scenario: &str, engine: &str, out: &Path, extra: &[&str]) -> Command {
+    let mut cmd = Command::new(COHORT);
+    cmd.args(["run", scenario, "--engine", engine, "--quiet", "--out"])
+        .arg(out)
+        .args(extra);
+    cmd
+}
+
+/// Runs `cmd` to its end, killing it (our own child) if it hangs.
+fn output(mut cmd: Command) -> Output {
+    let child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawning");
+    let pid = child.id();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(child.wait_with_output());
+    });
+    match rx.recv_timeout(TIMEOUT) {
+        Ok(out) => out.expect("collecting output"),
+        Err(_) => {
+            // SAFETY: `pid` is our own child, still unreaped (its waiter thread is blocked).
+            unsafe {
+                libc::kill(pid as libc::pid_t, libc::SIGKILL);
+            }
+            panic!("{cmd:?} did not end within {TIMEOUT:?}");
+        }
+    }
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn run_ok(scenario: &str, engine: &str, out: &Path, extra: &[&str]) {
+    let o = output(run_cmd(scenario, engine, out, extra));
+    assert!(
+        o.status.success(),
+        "cohort run {scenario} failed:\n{}",
+        text(&o)
+    );
+}
+
+fn summary(out: &Path) -> serde_json::Value {
+    let bytes = std::fs::read(out.join("summary.json")).expect("summary.json");
+    serde_json::from_slice(&bytes).expect("summary.json parses")
+}
+
+fn cohort(args: &[&str]) -> Output {
+    let mut cmd = Command::new(COHORT);
+    cmd.args(args);
+    output(cmd)
+}
+
+fn lines(path: &Path) -> usize {
+    std::fs::read(path)
+        .map(|b| b.iter().filter(|&&c| c == b'\n').count())
+        .unwrap_or(0)
+}
+
+/// Starts a processes run in the background and waits until it has recorded `ticks`
+/// ticks of its `m` followers.
+fn start(scenario: &str, out: &Path, id: &str, extra: &[&str], m: usize, ticks: usize) -> Child {
+    let mut child = run_cmd(scenario, "processes", out, &["--run-id", id])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawning cohort run");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while lines(&out.join("trajectory.csv")) < 1 + (m + 1) * ticks {
+        if Instant::now() > deadline || child.try_wait().ok().flatten().is_some() {
+            let _ = child.kill();
+            panic!("the run {id} did not get going");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child
+}
+
+fn finish(child: Child) -> Output {
+    let pid = child.id();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(child.wait_with_output());
+    });
+    match rx.recv_timeout(TIMEOUT) {
+        Ok(out) => out.expect("collecting output"),
+        Err(_) => {
+            // SAFETY: our own child, unreaped.
+            unsafe {
+                libc::kill(pid as libc::pid_t, libc::SIGKILL);
+            }
+            panic!("the run (pid {pid}) did not end");
+        }
+    }
+}
+
+fn assert_ok(status: ExitStatus, what: &str, o: &Output) {
+    assert!(status.success(), "{what} failed:\n{}", text(o));
+}
+
+/// The pid of the child of `parent` running `cohort-agent --vehicle <j>`.
+fn agent_of(parent: u32, j: usize) -> Option<u32> {
+    let want = ["--vehicle".to_string(), j.to_string()];
+    for entry in std::fs::read_dir("/proc").ok()?.flatten() {
+        let Some(pid) = entry
+            .file_name()
+            .to_str()
+            .and_then(|s| s.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+            continue;
+        };
+        let ppid = stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().nth(1))
+            .and_then(|p| p.parse::<u32>().ok());
+        if ppid != Some(parent) {
+            continue;
+        }
+        let Ok(cmdline) = std::fs::read(format!("/proc/{pid}/cmdline")) else {
+            continue;
+        };
+        let args: Vec<String> = cmdline
+            .split(|&b| b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        if args.first().is_some_and(|a| a.ends_with("cohort-agent"))
+            && args.windows(2).any(|w| w == want)
+        {
+            return Some(pid);
+        }
+    }
+    None
+}
+
+fn assert_no_shm(id: &str) {
+    let left = transport::shm_files(id);
+    assert!(left.is_empty(), "run {id} left /dev/shm files: {left:?}");
+}
+
+#[test]
+fn the_switching_scenarios_behave_as_processes() {
+    let base = scratch("switch");
+    // sim3-switching: neither graph alone has a spanning tree, the union does.
+    let out = base.join("switching");
+    let id = unique("sw");
+    run_ok("sim3-switching", "processes", &out, &["--run-id", &id]);
+    let s = summary(&out);
+    assert_eq!(s["bound_met"], true, "sim3-switching converges: {s}");
+    assert_no_shm(&id);
+    // The negative control: G1 only never converges.
+    let out = base.join("g1-only");
+    let id = unique("g1");
+    run_ok(
+        "sim3-switching-g1-only",
+        "processes",
+        &out,
+        &["--run-id", &id],
+    );
+    let s = summary(&out);
+    // A negative control: its check (bound_met) is that the error stays above 1.
+    assert_eq!(s["expect"], "no-convergence");
+    assert_eq!(s["bound_met"], true, "G1 alone must not converge: {s}");
+    assert!(s["final"]["max_position_error"].as_f64().unwrap_or(0.0) > 1.0);
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&base);
+}
+
+#[test]
+fn kill_9_of_an_agent_is_survived_when_the_scenario_says_continue() {
+    // faults-vehicle-loss: 1<-0, 2<-1, 3<-1, 4<-3, 5<-4, 2<-5. Nobody hears 2, so without
+    // it 1, 3, 4 (and 5 until its disable at 8 s) keep a spanning tree from the leader.
+    let out = scratch("kill");
+    let id = unique("kill");
+    let child = start(
+        "faults-vehicle-loss",
+        &out,
+        &id,
+        &["--duration", "14"],
+        5,
+        1000,
+    );
+    let agent = agent_of(child.id(), 2).expect("agent 2 is a child of the launcher");
+    // SAFETY: a child of our own child, found by its parent pid just now.
+    unsafe {
+        libc::kill(agent as libc::pid_t, libc::SIGKILL);
+    }
+    let o = finish(child);
+    assert_ok(o.status, "the run with a killed agent", &o);
+    let s = summary(&out);
+    assert_eq!(s["outcome"], "completed", "{s}");
+    assert_eq!(s["lost_vehicles"], serde_json::json!([2, 5]));
+    assert_eq!(s["bound_met"], true, "the survivors meet their bound: {s}");
+
+    // Vehicle 2 is marked lost from its death on, and only from then.
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).expect("trajectory.csv");
+    let mut rows = csv.lines();
+    let head: Vec<&str> = rows.next().expect("header").split(',').collect();
+    let col = |name: &str| head.iter().position(|c| *c == name).expect("column");
+    let (tick, vehicle, lost) = (col("tick"), col("vehicle"), col("lost"));
+    let marks: Vec<(u64, bool)> = rows
+        .map(|r| r.split(',').collect::<Vec<_>>())
+        .filter(|f| f[vehicle] == "2")
+        .map(|f| (f[tick].parse().expect("tick"), f[lost] == "1"))
+        .collect();
+    let death = marks
+        .iter()
+        .find(|(_, l)| *l)
+        .map(|(k, _)| *k)
+        .expect("vehicle 2 is marked lost");
+    assert!(death >= 1000, "marked lost before it was killed: {death}");
+    assert!(
+        marks.iter().all(|&(k, l)| l == (k >= death)),
+        "vehicle 2 is lost from tick {death} on, and only from then"
+    );
+    let events = std::fs::read_to_string(out.join("events.csv")).expect("events.csv");
+    let lost_at: u64 = events
+        .lines()
+        .find(|l| l.contains(",vehicle-lost,") && l.contains("vehicle=2 "))
+        .and_then(|l| l.split(',').next())
+        .and_then(|k| k.parse().ok())
+        .expect("a vehicle-lost event for 2");
+    assert!(
+        lost_at >= death,
+        "the topology drops it after its last command"
+    );
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn runtime_commands_reach_a_live_run() {
+    let base = scratch("link");
+    let out = base.join("live");
+    let id = unique("link");
+    let child = start("sim2-novel", &out, &id, &["--duration", "8"], 5, 500);
+
+    let st = cohort(&["status", &id]);
+    assert_ok(st.status, "cohort status", &st);
+    let table = String::from_utf8_lossy(&st.stdout).to_string();
+    for want in [
+        "tick",
+        "graph",
+        "spanning tree",
+        "yes",
+        "vehicles alive",
+        "1<-0",
+    ] {
+        assert!(table.contains(want), "status shows {want:?}:\n{table}");
+    }
+
+    // Refusals: a link in no graph, a vehicle that does not exist.
+    let bad = cohort(&["link", &id, "disable", "3", "2"]);
+    assert!(!bad.status.success());
+    assert!(
+        text(&bad).contains("none of the scenario's graphs"),
+        "{}",
+        text(&bad)
+    );
+    let bad = cohort(&["vehicle", &id, "disable", "9"]);
+    assert!(!bad.status.success());
+    assert!(text(&bad).contains("does not exist"), "{}", text(&bad));
+
+    let cmd = cohort(&["link", &id, "disable", "1", "0"]);
+    assert_ok(cmd.status, "cohort link", &cmd);
+    let said = String::from_utf8_lossy(&cmd.stdout).to_string();
+    let tick: u64 = said
+        .split("from tick ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|k| k.parse().ok())
+        .unwrap_or_else(|| panic!("the answer names the tick: {said}"));
+    let o = finish(child);
+    assert_ok(o.status, "the commanded run", &o);
+
+    let events = std::fs::read_to_string(out.join("events.csv")).expect("events.csv");
+    let logged = format!("{tick},");
+    assert!(
+        events
+            .lines()
+            .any(|l| l.starts_with(&logged) && l.contains(",command,\"disable link=1<-0\"")),
+        "events.csv logs the command at tick {tick}:\n{events}"
+    );
+    let reference = base.join("undisturbed");
+    run_ok("sim2-novel", "in-process", &reference, &["--duration", "8"]);
+    let (a, b) = (
+        std::fs::read(out.join("trajectory.csv")).expect("csv"),
+        std::fs::read(reference.join("trajectory.csv")).expect("csv"),
+    );
+    assert!(a != b, "disabling 1<-0 changes the trajectory");
+    // Same up to the tick the command took effect (7 rows a tick with the header).
+    let head = |t: &[u8]| -> Vec<u8> {
+        t.split(|&c| c == b'\n')
+            .take(1 + 6 * tick as usize)
+            .flat_map(|l| l.iter().copied().chain([b'\n']))
+            .collect()
+    };
+    assert!(
+        head(&a) == head(&b),
+        "the run is undisturbed before tick {tick}"
+    );
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&base);
+}
+
+#[test]
+fn commands_to_an_unknown_run_fail_clearly() {
+    let id = unique("nosuch");
+    for args in [
+        vec!["status", id.as_str()],
+        vec!["link", id.as_str(), "disable", "1", "0"],
+        vec!["vehicle", id.as_str(), "disable", "2"],
+    ] {
+        let o = cohort(&args);
+        assert!(!o.status.success(), "{args:?} must fail");
+        assert!(
+            text(&o).contains("no live run with id"),
+            "{args:?}: {}",
+            text(&o)
+        );
+    }
+    assert_no_shm(&id);
+    let o = cohort(&["status", "not_a_valid_id"]);
+    assert!(!o.status.success());
+}
