@@ -58,6 +58,11 @@ static BUILTINS: &[Builtin] = &[
         "Novel law (Thm 4.8-4.10), 5 unicycles, circle leader, tree with a cycle"
     ),
     builtin!(
+        "sim2-novel-64",
+        "Sim. II (scaled to 64 vehicles)",
+        "Novel law (Thm 4.8-4.10), 64 unicycles, circle leader, sim2-novel's graph in blocks of 5"
+    ),
+    builtin!(
         "sim3-exact",
         "Thm 5.1, Fig 5.1-5.6",
         "Cascade law + exact torque law (Thm 5.1), 4 dynamic unicycles, true parameters"

@@ -18,6 +18,7 @@ mod analysis;
 mod builtin;
 mod error;
 mod faults;
+mod fleet;
 mod locate;
 mod resolve;
 mod schema;
@@ -28,6 +29,10 @@ pub use analysis::{
     Analysis, GainReport, NamedGraphReport, ScheduleReport, Severity, Warning, validate,
 };
 pub use builtin::{Builtin, builtin, builtins};
+pub use fleet::{
+    BLOCK, novel_fleet_check, novel_fleet_edges, novel_fleet_initial, novel_fleet_radius,
+    novel_fleet_toml,
+};
 pub use error::{ErrorKind, ScenarioError};
 pub use resolve::{DEFAULT_PROJECTION, Realtime, Resolved, polygon};
 pub use schema::{
