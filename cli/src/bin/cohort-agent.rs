@@ -9,7 +9,7 @@
 
 use anyhow::{Context, bail};
 use clap::Parser;
-use cohort::ipc::process::{CommonArgs, Handshake, header, init_process};
+use cohort::ipc::process::{CommonArgs, Handshake, exit_code, header, init_process};
 use cohort::ipc::transport::{AHEAD_BUFFER, Kind, LOCKSTEP_BUFFER, next_at, receive, send};
 use cohort::ipc::{IpcError, Run, Waiter, Wake};
 use cohort_engine::{ActiveTopology, AgentRole, Model};
@@ -35,13 +35,8 @@ struct Args {
 
 fn main() -> std::process::ExitCode {
     let args = Args::parse();
-    match run(&args) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("cohort-agent {}: error: {e:#}", args.vehicle);
-            std::process::ExitCode::FAILURE
-        }
-    }
+    let who = format!("cohort-agent {}", args.vehicle);
+    exit_code(&who, run(&args))
 }
 
 /// One neighbour's broadcast service and the newest sample received from it.

@@ -4,7 +4,7 @@
 //! to `LOOKAHEAD` ticks ahead of the plant's clock and is never on the critical path.
 
 use clap::Parser;
-use cohort::ipc::process::{CommonArgs, Handshake, header, init_process, run_ahead};
+use cohort::ipc::process::{CommonArgs, Handshake, exit_code, header, init_process, run_ahead};
 use cohort::ipc::transport::{Kind, RECORDER_BUFFER, send};
 use cohort::ipc::{Run, Waiter};
 use cohort_engine::LeaderRole;
@@ -25,13 +25,7 @@ struct Args {
 
 fn main() -> std::process::ExitCode {
     let args = Args::parse();
-    match run(&args) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("cohort-leader: error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    exit_code("cohort-leader", run(&args))
 }
 
 fn run(args: &Args) -> anyhow::Result<()> {

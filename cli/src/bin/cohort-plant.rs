@@ -10,7 +10,7 @@
 
 use anyhow::Context;
 use clap::Parser;
-use cohort::ipc::process::{CommonArgs, Handshake, header, init_process, send_control};
+use cohort::ipc::process::{CommonArgs, Handshake, exit_code, header, init_process, send_control};
 use cohort::ipc::transport::{AHEAD_BUFFER, Kind, LOCKSTEP_BUFFER, next_at, send};
 use cohort::ipc::{Run, Waiter};
 use cohort_engine::PlantRole;
@@ -34,13 +34,7 @@ struct Args {
 
 fn main() -> std::process::ExitCode {
     let args = Args::parse();
-    match run(&args) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("cohort-plant: error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    exit_code("cohort-plant", run(&args))
 }
 
 fn run(args: &Args) -> anyhow::Result<()> {

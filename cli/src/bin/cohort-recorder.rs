@@ -12,7 +12,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Parser;
-use cohort::ipc::process::{CommonArgs, Handshake, init_process};
+use cohort::ipc::process::{CommonArgs, Handshake, exit_code, init_process};
 use cohort::ipc::transport::{Kind, RECORDER_BUFFER, Ticked, receive};
 use cohort::ipc::{IpcError, Run, Sub, WaitError, Waiter};
 use cohort_engine::ActiveTopology;
@@ -41,13 +41,7 @@ struct Args {
 
 fn main() -> std::process::ExitCode {
     let args = Args::parse();
-    match run(&args) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("cohort-recorder: error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    exit_code("cohort-recorder", run(&args))
 }
 
 /// A subscriber with a one-sample look-ahead slot.

@@ -16,7 +16,7 @@
 
 use anyhow::Context;
 use clap::Parser;
-use cohort::ipc::process::{ClockEnd, CommonArgs, Handshake, header, init_process};
+use cohort::ipc::process::{ClockEnd, CommonArgs, Handshake, exit_code, header, init_process};
 use cohort::ipc::transport::{Kind, LOOKAHEAD, RECORDER_BUFFER, Svc, receive, send};
 use cohort::ipc::{Pub, Run, Waiter, Wake};
 use cohort_engine::{ActiveTopology, CommandError, Model, TopologyCommand, TopologyRole};
@@ -42,13 +42,7 @@ struct Args {
 
 fn main() -> std::process::ExitCode {
     let args = Args::parse();
-    match run(&args) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("cohort-topology: error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    exit_code("cohort-topology", run(&args))
 }
 
 type ControlServer = Server<Svc, ControlRequest, (), ControlResponse, ()>;

@@ -107,6 +107,18 @@ impl CommonArgs {
 /// Sets up a process: stop signals, parent-death signal, logging to stderr (the launcher
 /// sends it to `logs/<role>.log`) and iceoryx2's own log level (warnings only unless
 /// `IOX2_LOG_LEVEL` says otherwise).
+/// The exit status of a role binary: success, or the error with the process's name in
+/// front (the launcher shows the last lines of a failed process's log).
+pub fn exit_code(who: &str, result: anyhow::Result<()>) -> std::process::ExitCode {
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{who}: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
 pub fn init_process(args: &CommonArgs) -> anyhow::Result<()> {
     signals::install();
     if args.parent_pid.is_some() && !signals::die_with_parent(args.parent_pid) {
