@@ -290,7 +290,7 @@ pub fn status_table(run_id: &str, r: &ControlResponse) -> String {
         (
             "tick",
             format!(
-                "{} of {} (t = {} s; the plant's clock)",
+                "{} of {} (t = {:.3} s; the plant's clock)",
                 r.plant_tick,
                 r.ticks,
                 r.plant_tick as f64 * r.header.sim_time / (r.header.tick.max(1)) as f64

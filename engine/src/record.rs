@@ -161,6 +161,8 @@ pub struct RunWriter {
     settle_time: f64,
     /// Time of the last tick whose max position error was above the tolerance.
     last_violation: Option<f64>,
+    /// Ticks at or after `settle_time` (0: the bound could not be checked).
+    settled_ticks: u64,
     first_t: Option<f64>,
     row: String,
     /// Whether `trajectory.csv` has the `lost` column.
@@ -282,6 +284,7 @@ impl RunWriter {
             summary,
             settle_time: r.settle_time.unwrap_or(0.0),
             last_violation: None,
+            settled_ticks: 0,
             first_t: None,
             row: String::with_capacity(256),
             lost_column,
@@ -449,6 +452,7 @@ impl RunWriter {
             self.last_violation = Some(t);
         }
         if t >= self.settle_time {
+            self.settled_ticks += 1;
             let s = &mut self.summary;
             s.max_position_error_after_settle = s.max_position_error_after_settle.max(max_pos);
             s.max_heading_error_after_settle = s.max_heading_error_after_settle.max(max_head);
@@ -626,6 +630,8 @@ impl RunWriter {
         };
         s.bound_met = match (s.expect.as_str(), &outcome) {
             (_, Outcome::Aborted(_)) => false,
+            // The run ended before `settle_time`: the bound was never checked.
+            _ if s.settle_time.is_some() && self.settled_ticks == 0 => false,
             // A negative control is met when the formation does not settle: a run that
             // diverges does not settle either.
             ("no-convergence", Outcome::Diverged(_)) => true,
