@@ -69,6 +69,9 @@ enum Bench {
     /// One-hop latency of cohort's messages between two processes: iceoryx2 polled and
     /// event-woken, next to a Unix domain socket and UDP on loopback.
     Latency(cohort::bench::LatencyArgs),
+    /// Ticks per second of lockstep runs as processes, per fleet size and wait strategy,
+    /// next to the in-process engine.
+    Lockstep(cohort::bench::LockstepArgs),
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
@@ -149,6 +152,10 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         Command::Bench(Bench::Latency(args)) => {
             cohort::bench::latency(&args)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench(Bench::Lockstep(args)) => {
+            cohort::bench::lockstep(&args)?;
             Ok(ExitCode::SUCCESS)
         }
     }

@@ -1,17 +1,24 @@
 //! `cohort bench latency --quick` end to end: it spawns the real peer binary for every
 //! transport x payload, and its JSON must hold every cell with sane figures, the machine
-//! facts, the plot files, and no leftover shared memory. Benchmarks are commands, not
-//! tests: nothing here asserts a timing.
+//! facts, the plot files, and no leftover shared memory. `cohort bench lockstep --quick`
+//! likewise runs every fleet x engine/strategy cell and writes each one to its JSON.
+//! Benchmarks are commands, not tests: nothing here asserts a timing.
 
 use std::path::PathBuf;
 
 use clap::Parser;
-use cohort::bench::{LatencyArgs, latency};
+use cohort::bench::{LatencyArgs, LockstepArgs, latency, lockstep};
 
 #[derive(Parser, Debug)]
 struct Cli {
     #[command(flatten)]
     args: LatencyArgs,
+}
+
+#[derive(Parser, Debug)]
+struct LockstepCli {
+    #[command(flatten)]
+    args: LockstepArgs,
 }
 
 fn scratch(name: &str) -> PathBuf {
@@ -128,4 +135,97 @@ fn flags_have_their_documented_defaults() {
     assert_eq!(a.payloads.len(), 3);
     assert!(a.json.is_none() && a.plot.is_none() && a.peer.is_none());
     assert!(Cli::try_parse_from(["bench", "--payloads", "sensor,nope"]).is_err());
+}
+
+#[test]
+fn quick_lockstep_writes_every_cell_to_json() {
+    let dir = scratch("lockstep");
+    let json = dir.join("out").join("lockstep.json");
+    let cli = LockstepCli::try_parse_from([
+        "bench".to_string(),
+        "--quick".to_string(),
+        "--json".to_string(),
+        json.display().to_string(),
+        "--bin-dir".to_string(),
+        // The role binaries sit next to this one's binary target.
+        std::path::Path::new(env!("CARGO_BIN_EXE_cohort-plant"))
+            .parent()
+            .expect("bin folder")
+            .display()
+            .to_string(),
+    ])
+    .expect("flags parse");
+    let report = lockstep(&cli.args).expect("the benchmark runs");
+
+    let text = std::fs::read_to_string(&json).expect("JSON written");
+    let v: serde_json::Value = serde_json::from_str(&text).expect("well-formed JSON");
+    assert_eq!(v["schema"], "cohort.bench.lockstep/1");
+    assert!(v["machine"]["nproc"].as_u64().is_some_and(|n| n >= 1));
+    assert_eq!(v["settings"]["repeat"], 1);
+    let results = v["results"].as_array().expect("results");
+    let labels = ["in-process", "block", "yield", "adaptive"];
+    assert_eq!(results.len(), 3 * labels.len());
+    for n in [5u64, 16, 64] {
+        for label in labels {
+            let cell = results
+                .iter()
+                .find(|r| r["vehicles"] == n && r["label"] == label)
+                .unwrap_or_else(|| panic!("no cell {n} / {label}"));
+            let f = |k: &str| {
+                cell[k]
+                    .as_f64()
+                    .unwrap_or_else(|| panic!("{n} / {label}: {k}"))
+            };
+            for k in [
+                "best_ticks_per_s",
+                "median_ticks_per_s",
+                "median_us_per_tick",
+                "ratio_to_in_process",
+            ] {
+                assert!(
+                    f(k) > 0.0 && f(k).is_finite(),
+                    "{n} / {label}: {k} = {}",
+                    f(k)
+                );
+            }
+            assert!(f("best_ticks_per_s") >= f("median_ticks_per_s"));
+            assert_eq!(cell["ticks"], 51, "{n} / {label}: 0.05 s of 1 ms ticks");
+            let runs = cell["ticks_per_s"].as_array().expect("runs");
+            assert_eq!(runs.len(), 1);
+            assert_eq!(
+                cell["engine"],
+                if label == "in-process" {
+                    "in-process"
+                } else {
+                    "processes"
+                }
+            );
+        }
+        let base = report
+            .get(n as usize, "in-process")
+            .expect("in-process cell");
+        assert_eq!(base.ratio_to_in_process, Some(1.0));
+    }
+    assert_eq!(
+        report.get(5, "block").map(|c| c.scenario.as_str()),
+        Some("sim2-novel")
+    );
+    assert_eq!(
+        report.get(64, "yield").map(|c| c.scenario.as_str()),
+        Some("sim2-novel-64")
+    );
+    assert!(report.table().contains("adaptive"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn lockstep_flags_have_their_documented_defaults() {
+    let cli = LockstepCli::try_parse_from(["bench"]).expect("no flag is required");
+    let a = &cli.args;
+    assert_eq!(a.vehicles, [5, 16, 64]);
+    let waits: Vec<&str> = a.waits.iter().map(|w| w.name()).collect();
+    assert_eq!(waits, ["block", "yield", "adaptive"]);
+    assert!(a.duration.is_empty() && !a.quick && a.json.is_none());
+    assert_eq!(a.repeat, 3);
+    assert!(LockstepCli::try_parse_from(["bench", "--waits", "block,nope"]).is_err());
 }

@@ -119,6 +119,13 @@ fn every_builtin_scenario_matches_the_in_process_engine_byte_for_byte() {
         extra.extend(["--duration", d.as_str()]);
     }
     for b in cohort_scenario::builtins() {
+        let mut extra = extra.clone();
+        // 66 debug processes run a few hundred ticks/s on 2 cores: a full 30 s of the
+        // 64-vehicle fleet would take minutes, and equality needs no convergence (its
+        // in-process convergence is tests/fleet.rs's).
+        if b.name == "sim2-novel-64" && duration.is_none() {
+            extra.extend(["--duration", "1"]);
+        }
         let reference = base.join(format!("{}-in-process", b.name));
         run_ok(b.name, "in-process", &reference, &extra);
         let id = unique("eq");

@@ -37,12 +37,14 @@ pub const BLOCK: usize = 5;
 /// The `[check]` written by [`novel_fleet_toml`]: (duration s, settle_time s, position
 /// tolerance m, heading tolerance rad).
 ///
-/// Measured in-process at n = 64 (see `scenarios/sim2-novel-64.toml`'s header): the
-/// estimators settle block by block down the chain; after that the error is
-/// sim2-novel's sampled sliding-mode chattering band. The tolerances leave a margin of
-/// about 2x over the measured band after `settle_time`.
+/// Measured in-process at n = 64 (release, 2026-12-12): the estimators settle block by
+/// block down the chain (the worst position error is a transient of ~130 m at t = 1 s,
+/// still 5 m at 15 s), the error stays below 0.05 m from 19.9 s on, and from 21 s on it
+/// is sim2-novel's sampled sliding-mode chattering band: at most 0.028 m and 0.0069 rad.
+/// The tolerances leave 1.4-1.8x over that band; 16 and 30 vehicles meet the same bound
+/// from 10.4 s and 12.7 s on.
 pub fn novel_fleet_check() -> (f64, f64, f64, f64) {
-    (25.0, 18.0, 0.05, 0.01)
+    (30.0, 22.0, 0.05, 0.01)
 }
 
 /// The formation radius for `n` vehicles, m.
@@ -94,8 +96,9 @@ fn fixed(x: f64) -> String {
     if s == "-0.0000" { "0.0000".into() } else { s }
 }
 
-/// The scenario file of sim2-novel scaled to `n` vehicles (`n >= 1`), named
-/// `sim2-novel-<n>`; see the module doc for what is kept and what scales.
+/// The scenario file of sim2-novel scaled to `n` vehicles, named `sim2-novel-<n>`; see
+/// the module doc for what is kept and what scales. `n = 0` is taken as 1; past 64 the
+/// text is written but does not resolve (the IPC messages hold at most 64 vehicles).
 pub fn novel_fleet_toml(n: usize) -> String {
     let n = n.max(1);
     let r = novel_fleet_radius(n);
@@ -122,7 +125,10 @@ pub fn novel_fleet_toml(n: usize) -> String {
     );
     let _ = writeln!(t, "thesis = \"Sim. II (scaled to {n} vehicles)\"");
     let _ = writeln!(t, "seed = 0\n");
-    let _ = writeln!(t, "[timing]\ndt = 0.001\nduration = {duration:.1}\nrecord_every = 1\n");
+    let _ = writeln!(
+        t,
+        "[timing]\ndt = 0.001\nduration = {duration:.1}\nrecord_every = 1\n"
+    );
     let _ = writeln!(
         t,
         "[check]\ntolerance = {tolerance}\nheading_tolerance = {heading}\nsettle_time = {settle:.1}\n"

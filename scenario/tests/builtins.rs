@@ -9,7 +9,7 @@ use cohort_topology::Schedule;
 
 #[test]
 fn every_builtin_loads_resolves_and_validates_as_expected() {
-    assert_eq!(builtins().len(), 14);
+    assert_eq!(builtins().len(), 15);
     for b in builtins() {
         let loaded = load(b.name).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(loaded.origin, format!("builtin:{}", b.name));

@@ -22,9 +22,10 @@ fn shipped_file_is_the_generators_output() {
 
 #[test]
 fn generated_fleets_validate_without_warnings() {
-    for n in [1, 5, 7, 16, 64, 100] {
+    for n in [1, 5, 7, 16, 33, 64] {
         let text = novel_fleet_toml(n);
-        let loaded = parse(&text, &format!("novel_fleet_toml({n})")).unwrap_or_else(|e| panic!("{e}"));
+        let loaded =
+            parse(&text, &format!("novel_fleet_toml({n})")).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(loaded.scenario.name, format!("sim2-novel-{n}"));
         let r = loaded.resolve().unwrap_or_else(|e| panic!("{n}: {e}"));
         assert_eq!(r.vehicles, n);

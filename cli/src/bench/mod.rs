@@ -5,9 +5,13 @@
 //! the same run, over a Unix domain socket and UDP on 127.0.0.1. The echoing process is the
 //! binary `cohort-bench-peer` (see [`peer`]); [`wire`] is what both sides agree on, and
 //! `plot` draws the CDF figure.
+//!
+//! [`lockstep`] (`cohort bench lockstep`) measures the ticks per second of whole lockstep
+//! runs as processes, per fleet size and wait strategy, next to the in-process engine.
 
 mod affinity;
 pub mod latency;
+pub mod lockstep;
 pub mod machine;
 pub mod peer;
 mod plot;
@@ -15,3 +19,4 @@ mod sockets;
 pub mod wire;
 
 pub use latency::{LatencyArgs, LatencyReport, latency};
+pub use lockstep::{LockstepArgs, LockstepReport, lockstep};

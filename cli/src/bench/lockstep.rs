@@ -1,0 +1,493 @@
+//! `cohort bench lockstep`: how fast the process engine runs a lockstep simulation, in
+//! ticks per second, for several fleet sizes and each `--wait` strategy, next to the
+//! in-process engine on the same scenario in the same run.
+//!
+//! Method: every cell is a real `cohort run` of a Simulation II fleet (5 vehicles is
+//! sim2-novel itself, larger fleets come from `cohort_scenario::novel_fleet_toml`) for a
+//! short simulated duration, with every process of a run (plant, leader, topology,
+//! recorder, one agent per vehicle). The figure is the plant's own loop rate, which it
+//! logs when it is done (`ticks_per_s=` in `logs/plant.log`: from the start signal to its
+//! last tick), so the start-up of tens of processes does not count; the launcher's wall
+//! time, start-up included, is kept next to it. The in-process figure is the engine's
+//! own ticks per second on the same model. Each cell runs `--repeat` times; the table
+//! shows the best and the median, and the median's ratio to the in-process median.
+//!
+//! Both engines write the same run folder (trajectory.csv with every tick), so the ratio
+//! compares the cost of the lockstep protocol, not of what is recorded.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use cohort_engine::{Model, Overrides};
+
+use super::machine::Machine;
+use crate::ipc::WaitStrategy;
+use crate::launcher::{ProcessArgs, launch};
+
+/// Version of the JSON layout.
+pub const JSON_SCHEMA: &str = "cohort.bench.lockstep/1";
+/// `--quick`: simulated seconds per cell, and one run per cell.
+pub const QUICK_DURATION: f64 = 0.05;
+/// Default `--repeat`.
+pub const DEFAULT_REPEAT: usize = 3;
+
+/// The default simulated duration for a fleet of `n`: long enough for a steady loop rate,
+/// short enough that the default benchmark takes about a minute on 2 cores (well within 3).
+pub fn default_duration(n: usize) -> f64 {
+    match n {
+        0..=5 => 10.0,
+        6..=16 => 5.0,
+        _ => 2.0,
+    }
+}
+
+/// `cohort bench lockstep`: ticks per second of the process engine per wait strategy.
+#[derive(clap::Args, Debug, Clone)]
+#[command(
+    about = "Ticks per second of a lockstep run as processes, per fleet size and wait \
+             strategy, next to the in-process engine",
+    long_about = "Runs Simulation II fleets (5 vehicles: sim2-novel; larger: sim2-novel's \
+        graph in blocks of 5, see cohort_scenario::novel_fleet_toml) with --engine processes \
+        once per --wait strategy, and with the in-process engine, for a short simulated \
+        duration each. Reports the plant's own loop rate (process start-up excluded), best \
+        and median of --repeat runs, and each one's ratio to the in-process engine. Prints a \
+        table, and with --json writes every figure and the machine facts."
+)]
+pub struct LockstepArgs {
+    /// Fleet sizes, comma separated (5 is sim2-novel itself; at most 64).
+    #[arg(long, value_name = "N,..", value_delimiter = ',', default_values_t = [5usize, 16, 64])]
+    pub vehicles: Vec<usize>,
+    /// Wait strategies of the process engine, comma separated: block, yield, adaptive,
+    /// spin (spin only when named: it needs a core per process).
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_values_t = [WaitStrategy::Block, WaitStrategy::Yield, WaitStrategy::Adaptive]
+    )]
+    pub waits: Vec<WaitStrategy>,
+    /// Simulated seconds per run: one value for every fleet, or one per --vehicles entry
+    /// [default: 10 s up to 5 vehicles, 5 s up to 16, 2 s beyond].
+    #[arg(long, value_name = "S,..", value_delimiter = ',')]
+    pub duration: Vec<f64>,
+    /// Runs per cell; the table shows the best and the median.
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_REPEAT)]
+    pub repeat: usize,
+    /// A smoke run: 0.05 simulated s per cell, one run each; overrides --duration and
+    /// --repeat.
+    #[arg(long)]
+    pub quick: bool,
+    /// Polling budget of --wait adaptive, in microseconds [default: the launcher's, 30 per
+    /// process of the run, at least 200].
+    #[arg(long, value_name = "US")]
+    pub poll_budget_us: Option<u64>,
+    /// Folder holding cohort-plant, cohort-agent, ... [default: the folder of this
+    /// executable, or its parent].
+    #[arg(long, value_name = "DIR")]
+    pub bin_dir: Option<PathBuf>,
+    /// Write every figure and the machine facts to this JSON file [default: none].
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+}
+
+/// The settings a benchmark ran with (after `--quick` and the defaults).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Settings {
+    pub vehicles: Vec<usize>,
+    /// Simulated seconds per run, one per fleet.
+    pub duration_s: Vec<f64>,
+    pub waits: Vec<String>,
+    pub repeat: usize,
+    pub quick: bool,
+    pub poll_budget_us: Option<u64>,
+}
+
+/// The figures of one fleet x engine (or wait strategy).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct LockstepCell {
+    pub vehicles: usize,
+    /// The scenario run (`sim2-novel`, `sim2-novel-16`, ...).
+    pub scenario: String,
+    /// `in-process` or `processes`.
+    pub engine: String,
+    /// The wait strategy (processes only).
+    pub wait: Option<String>,
+    /// The table's name: `in-process` or the wait strategy.
+    pub label: String,
+    /// Ticks per run (including tick 0).
+    pub ticks: u64,
+    pub duration_s: f64,
+    /// Ticks per second of each run: the plant's loop rate, or the in-process engine's.
+    pub ticks_per_s: Vec<f64>,
+    pub best_ticks_per_s: f64,
+    pub median_ticks_per_s: f64,
+    /// Microseconds per tick at the median.
+    pub median_us_per_tick: f64,
+    /// This median over the in-process median of the same fleet (None if that was not
+    /// measured).
+    pub ratio_to_in_process: Option<f64>,
+    /// Wall time of each run as the launcher saw it, start-up of every process included, s.
+    pub wall_s: Vec<f64>,
+}
+
+/// Everything `cohort bench lockstep` measured.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct LockstepReport {
+    /// [`JSON_SCHEMA`].
+    pub schema: String,
+    pub machine: Machine,
+    pub settings: Settings,
+    /// How the figures were obtained, in a sentence.
+    pub method: String,
+    /// Per fleet: in-process first, then the wait strategies in the order given.
+    pub results: Vec<LockstepCell>,
+    /// The JSON written, if any.
+    pub json: Option<PathBuf>,
+}
+
+impl LockstepReport {
+    /// The cell of fleet `vehicles` and `label` (`in-process` or a wait strategy's name).
+    pub fn get(&self, vehicles: usize, label: &str) -> Option<&LockstepCell> {
+        self.results
+            .iter()
+            .find(|c| c.vehicles == vehicles && c.label == label)
+    }
+
+    /// The aligned table printed on stdout.
+    pub fn table(&self) -> String {
+        let header = [
+            "vehicles",
+            "engine",
+            "ticks",
+            "best/s",
+            "median/s",
+            "us/tick",
+            "vs in-process",
+            "wall s",
+        ];
+        let mut rows: Vec<Vec<String>> = vec![header.iter().map(|s| s.to_string()).collect()];
+        for c in &self.results {
+            rows.push(vec![
+                c.vehicles.to_string(),
+                c.label.clone(),
+                c.ticks.to_string(),
+                format!("{:.0}", c.best_ticks_per_s),
+                format!("{:.0}", c.median_ticks_per_s),
+                format!("{:.1}", c.median_us_per_tick),
+                c.ratio_to_in_process
+                    .map_or_else(|| "-".to_string(), |r| format!("{r:.3}x")),
+                format!("{:.2}", median(&c.wall_s)),
+            ]);
+        }
+        let widths: Vec<usize> = (0..header.len())
+            .map(|i| rows.iter().map(|r| r[i].chars().count()).max().unwrap_or(0))
+            .collect();
+        let m = &self.machine;
+        let mut out = format!(
+            "lockstep ticks per second (processes: the plant's loop, start-up excluded; wall s: \
+             the launcher's, start-up included), median of {} run(s); {} CPUs, {}, {} build\n",
+            self.settings.repeat, m.nproc, m.kernel, m.build
+        );
+        for row in &rows {
+            let cells: Vec<String> = row
+                .iter()
+                .enumerate()
+                .map(|(i, text)| {
+                    // Names left, figures right.
+                    if i == 1 {
+                        format!("{text:<w$}", w = widths[i])
+                    } else {
+                        format!("{text:>w$}", w = widths[i])
+                    }
+                })
+                .collect();
+            out.push_str(cells.join("  ").trim_end());
+            out.push('\n');
+        }
+        out
+    }
+}
+
+/// Runs `cohort bench lockstep`, prints its table, writes its JSON if asked.
+pub fn lockstep(args: &LockstepArgs) -> Result<LockstepReport> {
+    let settings = settings(args)?;
+    let machine = Machine::probe();
+    let process_args = |wait| ProcessArgs {
+        wait,
+        poll_budget_us: args.poll_budget_us,
+        bin_dir: args.bin_dir.clone(),
+        ..ProcessArgs::default()
+    };
+    // Fail before the first run if the binaries are missing, not after the in-process one.
+    crate::launcher::find_bin_dir(args.bin_dir.as_deref())?;
+    let scratch = scratch_dir();
+    let mut results = Vec::new();
+    let measured = (|| -> Result<()> {
+        for (&n, &duration) in settings.vehicles.iter().zip(&settings.duration_s) {
+            let model = fleet_model(n, duration)?;
+            let mut cells = Vec::new();
+            let mut cell = new_cell(&model, n, duration, None);
+            for i in 0..settings.repeat {
+                eprintln!(
+                    "cohort bench lockstep: {} ({n} vehicles) in-process, run {}/{}",
+                    model.r.name,
+                    i + 1,
+                    settings.repeat
+                );
+                let out = scratch.join(format!("{n}-in-process-{i}"));
+                let start = Instant::now();
+                let s = cohort_engine::run_in_process(&model, &out, &mut |_| {})
+                    .with_context(|| format!("running {} in-process", model.r.name))?;
+                cell.wall_s.push(start.elapsed().as_secs_f64());
+                cell.ticks_per_s.push(s.ticks_per_second);
+                let _ = std::fs::remove_dir_all(&out);
+            }
+            cells.push(cell);
+            for &wait in &waits_of(args) {
+                let mut cell = new_cell(&model, n, duration, Some(wait));
+                for i in 0..settings.repeat {
+                    eprintln!(
+                        "cohort bench lockstep: {} ({n} vehicles) processes --wait {}, run {}/{}",
+                        model.r.name,
+                        wait.name(),
+                        i + 1,
+                        settings.repeat
+                    );
+                    let out = scratch.join(format!("{n}-{}-{i}", wait.name()));
+                    let start = Instant::now();
+                    launch(&model, &out, &process_args(wait), true).with_context(|| {
+                        format!("running {} --wait {}", model.r.name, wait.name())
+                    })?;
+                    cell.wall_s.push(start.elapsed().as_secs_f64());
+                    cell.ticks_per_s.push(plant_loop_rate(&out)?);
+                    let _ = std::fs::remove_dir_all(&out);
+                }
+                cells.push(cell);
+            }
+            finish(&mut cells);
+            results.extend(cells);
+        }
+        Ok(())
+    })();
+    let _ = std::fs::remove_dir_all(&scratch);
+    measured?;
+
+    let mut report = LockstepReport {
+        schema: JSON_SCHEMA.to_string(),
+        machine,
+        settings,
+        method: "Simulation II fleets run for a short simulated duration with --engine \
+                 processes once per wait strategy (figure: the plant's loop rate from the \
+                 start signal to its last tick, logged by cohort-plant) and with the \
+                 in-process engine (its own ticks per second); best and median of the \
+                 repeats; ratio = median / in-process median of the same fleet."
+            .to_string(),
+        results,
+        json: None,
+    };
+    if let Some(path) = &args.json {
+        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent)
+                .with_context(|| format!("cannot create {}", parent.display()))?;
+        }
+        report.json = Some(path.clone());
+        let text = serde_json::to_string_pretty(&report)?;
+        std::fs::write(path, text + "\n")
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    print!("{}", report.table());
+    Ok(report)
+}
+
+fn settings(args: &LockstepArgs) -> Result<Settings> {
+    let mut vehicles = Vec::new();
+    for &n in &args.vehicles {
+        if n == 0 || n > 64 {
+            bail!("--vehicles {n}: a fleet has 1 to 64 vehicles");
+        }
+        if !vehicles.contains(&n) {
+            vehicles.push(n);
+        }
+    }
+    let waits = waits_of(args)
+        .iter()
+        .map(|w| w.name().to_string())
+        .collect();
+    if vehicles.is_empty() {
+        bail!("nothing to measure: --vehicles needs at least one value");
+    }
+    let duration_s: Vec<f64> = if args.quick {
+        vec![QUICK_DURATION; vehicles.len()]
+    } else {
+        match args.duration.as_slice() {
+            [] => vehicles.iter().map(|&n| default_duration(n)).collect(),
+            [d] => vec![*d; vehicles.len()],
+            list if list.len() == args.vehicles.len() && vehicles.len() == list.len() => {
+                list.to_vec()
+            }
+            list => bail!(
+                "--duration has {} values for {} fleets: give one, or one per --vehicles entry",
+                list.len(),
+                vehicles.len()
+            ),
+        }
+    };
+    if let Some(d) = duration_s.iter().find(|d| !(d.is_finite() && **d > 0.0)) {
+        bail!("--duration {d}: must be a positive number of seconds");
+    }
+    let repeat = if args.quick { 1 } else { args.repeat };
+    if repeat == 0 {
+        bail!("--repeat must be at least 1");
+    }
+    Ok(Settings {
+        vehicles,
+        duration_s,
+        waits,
+        repeat,
+        quick: args.quick,
+        poll_budget_us: args.poll_budget_us,
+    })
+}
+
+/// `--waits` in the order given, each once.
+fn waits_of(args: &LockstepArgs) -> Vec<WaitStrategy> {
+    let mut waits = Vec::new();
+    for &w in &args.waits {
+        if !waits.contains(&w) {
+            waits.push(w);
+        }
+    }
+    waits
+}
+
+/// Simulation II with `n` vehicles: sim2-novel itself for 5, else the generated fleet.
+fn fleet_model(n: usize, duration: f64) -> Result<Model> {
+    let overrides = Overrides {
+        duration: Some(duration),
+        ..Overrides::default()
+    };
+    if n == 5 {
+        return Ok(Model::load_with("sim2-novel", &overrides)?);
+    }
+    let name = format!("novel_fleet_toml({n})");
+    let loaded = cohort_scenario::parse(&cohort_scenario::novel_fleet_toml(n), &name)?;
+    Model::from_loaded(&loaded, &overrides).with_context(|| format!("loading {name}"))
+}
+
+fn new_cell(model: &Model, n: usize, duration: f64, wait: Option<WaitStrategy>) -> LockstepCell {
+    LockstepCell {
+        vehicles: n,
+        scenario: model.r.name.clone(),
+        engine: if wait.is_some() {
+            "processes"
+        } else {
+            "in-process"
+        }
+        .to_string(),
+        wait: wait.map(|w| w.name().to_string()),
+        label: wait.map_or("in-process", |w| w.name()).to_string(),
+        ticks: model.ticks() + 1,
+        duration_s: duration,
+        ticks_per_s: Vec::new(),
+        best_ticks_per_s: 0.0,
+        median_ticks_per_s: 0.0,
+        median_us_per_tick: 0.0,
+        ratio_to_in_process: None,
+        wall_s: Vec::new(),
+    }
+}
+
+/// Fills best, median and the ratios of one fleet's cells (in-process first).
+fn finish(cells: &mut [LockstepCell]) {
+    for c in cells.iter_mut() {
+        c.best_ticks_per_s = c.ticks_per_s.iter().copied().fold(0.0, f64::max);
+        c.median_ticks_per_s = median(&c.ticks_per_s);
+        c.median_us_per_tick = 1e6 / c.median_ticks_per_s;
+    }
+    let base = cells
+        .iter()
+        .find(|c| c.wait.is_none())
+        .map(|c| c.median_ticks_per_s)
+        .filter(|b| *b > 0.0);
+    for c in cells.iter_mut() {
+        c.ratio_to_in_process = base.map(|b| c.median_ticks_per_s / b);
+    }
+}
+
+/// The median (mean of the middle two for an even count); 0 for none.
+fn median(xs: &[f64]) -> f64 {
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => 0.0,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+/// The plant's loop rate from its log's `plant done ... ticks_per_s=<rate>` line.
+fn plant_loop_rate(run: &Path) -> Result<f64> {
+    let path = run.join("logs/plant.log");
+    let log =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    log.lines()
+        .filter(|l| l.contains("plant done"))
+        .flat_map(str::split_whitespace)
+        .find_map(|w| w.strip_prefix("ticks_per_s="))
+        .and_then(|v| v.parse::<f64>().ok())
+        .filter(|r| r.is_finite() && *r > 0.0)
+        .with_context(|| {
+            format!(
+                "no `plant done ... ticks_per_s=` line in {}",
+                path.display()
+            )
+        })
+}
+
+/// A fresh scratch folder for the run folders of this invocation.
+fn scratch_dir() -> PathBuf {
+    // Pid and a counter: two benchmarks at once, or two calls in one test, never share it.
+    static CALLS: AtomicU64 = AtomicU64::new(0);
+    std::env::temp_dir().join(format!(
+        "cohort-bench-lockstep-{}-{}",
+        std::process::id(),
+        CALLS.fetch_add(1, Ordering::Relaxed)
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn median_and_ratios() {
+        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), 2.5);
+        let mk = |wait: Option<&str>, rates: Vec<f64>| LockstepCell {
+            vehicles: 5,
+            scenario: "x".into(),
+            engine: "e".into(),
+            wait: wait.map(str::to_string),
+            label: wait.unwrap_or("in-process").into(),
+            ticks: 1,
+            duration_s: 1.0,
+            ticks_per_s: rates,
+            best_ticks_per_s: 0.0,
+            median_ticks_per_s: 0.0,
+            median_us_per_tick: 0.0,
+            ratio_to_in_process: None,
+            wall_s: vec![],
+        };
+        let mut cells = vec![
+            mk(None, vec![100.0, 300.0, 200.0]),
+            mk(Some("yield"), vec![50.0]),
+        ];
+        finish(&mut cells);
+        assert_eq!(cells[0].best_ticks_per_s, 300.0);
+        assert_eq!(cells[0].ratio_to_in_process, Some(1.0));
+        assert_eq!(cells[1].ratio_to_in_process, Some(0.25));
+        assert_eq!(cells[1].median_us_per_tick, 20_000.0);
+    }
+}
