@@ -29,11 +29,11 @@ pub use analysis::{
     Analysis, GainReport, NamedGraphReport, ScheduleReport, Severity, Warning, validate,
 };
 pub use builtin::{Builtin, builtin, builtins};
+pub use error::{ErrorKind, ScenarioError};
 pub use fleet::{
     BLOCK, novel_fleet_check, novel_fleet_edges, novel_fleet_initial, novel_fleet_radius,
     novel_fleet_toml,
 };
-pub use error::{ErrorKind, ScenarioError};
 pub use resolve::{DEFAULT_PROJECTION, Realtime, Resolved, polygon};
 pub use schema::{
     Agents, Check, EtaKind, Expect, FaultEvent, Faults, Formation, GraphSection, IntervalSection,
