@@ -6,17 +6,13 @@ use cohort_scenario::{builtin, novel_fleet_toml, parse, validate};
 
 const SHIPPED: &str = "sim2-novel-64";
 
-fn shipped_path() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../scenarios/{SHIPPED}.toml"))
-}
-
 #[test]
 fn shipped_file_is_the_generators_output() {
     let b = builtin(SHIPPED).expect("registered as a built-in");
     assert!(
         b.toml == novel_fleet_toml(64),
         "scenarios/{SHIPPED}.toml differs from novel_fleet_toml(64); regenerate it with \
-         `cargo test -p cohort-scenario --test fleet -- --ignored regenerate`"
+         `cargo run -p cohort-scenario --example regenerate_fleet`"
     );
 }
 
@@ -32,11 +28,4 @@ fn generated_fleets_validate_without_warnings() {
         let a = validate(&r);
         assert!(a.warnings.is_empty(), "{n}: {a}");
     }
-}
-
-/// Rewrites the shipped file from the generator (run by hand after changing it).
-#[test]
-#[ignore = "writes scenarios/sim2-novel-64.toml"]
-fn regenerate() {
-    std::fs::write(shipped_path(), novel_fleet_toml(64)).expect("write the scenario");
 }
