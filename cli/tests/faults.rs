@@ -5,79 +5,25 @@
 //! Every run has its own run id (test process id + a counter); the tests signal only
 //! processes they started or the children of those, by pid.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
-use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
 use cohort::ipc::transport;
 
-const COHORT: &str = env!("CARGO_BIN_EXE_cohort");
-const TIMEOUT: Duration = Duration::from_secs(120);
-
-fn unique(tag: &str) -> String {
-    static N: AtomicU32 = AtomicU32::new(0);
-    format!(
-        "f{}-{tag}-{}",
-        std::process::id(),
-        N.fetch_add(1, Ordering::SeqCst)
-    )
-}
-
-fn scratch(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("cohort-faults-{}", unique(tag)));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
-
-fn run_cmd(scenario: &str, engine: &str, out: &Path, extra: &[&str]) -> Command {
-    let mut cmd = Command::new(COHORT);
-    cmd.args(["run", scenario, "--engine", engine, "--quiet", "--out"])
-        .arg(out)
-        .args(extra);
-    cmd
-}
+mod common;
+use common::{COHORT, run_cmd, scratch, text, unique};
 
 /// Runs `cmd` to its end, killing it (our own child) if it hangs.
-fn output(mut cmd: Command) -> Output {
-    let child = cmd
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawning");
-    let pid = child.id();
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let _ = tx.send(child.wait_with_output());
-    });
-    match rx.recv_timeout(TIMEOUT) {
-        Ok(out) => out.expect("collecting output"),
-        Err(_) => {
-            // SAFETY: `pid` is our own child, still unreaped (its waiter thread is blocked).
-            unsafe {
-                libc::kill(pid as libc::pid_t, libc::SIGKILL);
-            }
-            panic!("{cmd:?} did not end within {TIMEOUT:?}");
-        }
-    }
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
+fn output(cmd: Command) -> Output {
+    common::output_timeout(cmd, TIMEOUT)
 }
 
 fn run_ok(scenario: &str, engine: &str, out: &Path, extra: &[&str]) {
-    let o = output(run_cmd(scenario, engine, out, extra));
-    assert!(
-        o.status.success(),
-        "cohort run {scenario} failed:\n{}",
-        text(&o)
-    );
+    common::run_ok(scenario, engine, out, extra, TIMEOUT);
 }
+
+const TIMEOUT: Duration = Duration::from_secs(120);
 
 fn summary(out: &Path) -> serde_json::Value {
     let bytes = std::fs::read(out.join("summary.json")).expect("summary.json");

@@ -5,34 +5,24 @@
 //! shared-memory files of its own runs, so test binaries running at once never collide.
 //! Tests signal only processes they started (or the children of those), by pid.
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Output, Stdio};
-use std::sync::atomic::{AtomicU32, Ordering};
+use std::path::Path;
+use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use cohort::ipc::transport::{self, Kind};
 use cohort::ipc::{IpcError, Run};
 use cohort_ipc_schema::{Command as CommandMsg, SensorSample, names};
 
-const COHORT: &str = env!("CARGO_BIN_EXE_cohort");
+mod common;
+use common::{output_timeout, run_cmd, scratch, unique};
+
+fn run_ok(scenario: &str, engine: &str, out: &Path, extra: &[&str]) {
+    common::run_ok(scenario, engine, out, extra, RUN_TIMEOUT);
+}
+
 const AGENT: &str = env!("CARGO_BIN_EXE_cohort-agent");
 /// A run that takes longer than this is stuck.
 const RUN_TIMEOUT: Duration = Duration::from_secs(600);
-
-fn unique(tag: &str) -> String {
-    static N: AtomicU32 = AtomicU32::new(0);
-    format!(
-        "t{}-{tag}-{}",
-        std::process::id(),
-        N.fetch_add(1, Ordering::SeqCst)
-    )
-}
-
-fn scratch(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("cohort-test-{}", unique(tag)));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
 
 /// Simulated seconds per scenario in the equality test: the full scenario unless
 /// `COHORT_TEST_DURATION` says otherwise.
@@ -54,48 +44,6 @@ fn wait_timeout(child: &mut Child, timeout: Duration) -> ExitStatus {
         }
         std::thread::sleep(Duration::from_millis(20));
     }
-}
-
-fn output_timeout(mut cmd: Command, timeout: Duration) -> Output {
-    let child = cmd
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawning");
-    let pid = child.id();
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let _ = tx.send(child.wait_with_output());
-    });
-    match rx.recv_timeout(timeout) {
-        Ok(out) => out.expect("collecting output"),
-        Err(_) => {
-            // SAFETY: `pid` is our own child, still unreaped (its waiter thread is blocked).
-            unsafe {
-                libc::kill(pid as libc::pid_t, libc::SIGKILL);
-            }
-            panic!("{cmd:?} did not end within {timeout:?}");
-        }
-    }
-}
-
-fn run_cmd(scenario: &str, engine: &str, out: &Path, extra: &[&str]) -> Command {
-    let mut cmd = Command::new(COHORT);
-    cmd.args(["run", scenario, "--engine", engine, "--quiet", "--out"])
-        .arg(out)
-        .args(extra);
-    cmd
-}
-
-fn run_ok(scenario: &str, engine: &str, out: &Path, extra: &[&str]) {
-    let o = output_timeout(run_cmd(scenario, engine, out, extra), RUN_TIMEOUT);
-    assert!(
-        o.status.success(),
-        "cohort run {scenario} --engine {engine} failed ({}):\n{}\n{}",
-        o.status,
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
 }
 
 fn read(path: &Path) -> Vec<u8> {

@@ -19,27 +19,12 @@
 //! cut to 14 s (the bound holds from 10 s): 4 s of settled run is 800 control periods,
 //! plenty to see the band, and keeps the test at about 15 s of wall time.
 
-use std::path::PathBuf;
 use std::process::Command;
-use std::sync::atomic::{AtomicU32, Ordering};
 
-const COHORT: &str = env!("CARGO_BIN_EXE_cohort");
+mod common;
+use common::{COHORT, scratch, unique};
+
 const DURATION: f64 = 14.0;
-
-fn unique(tag: &str) -> String {
-    static N: AtomicU32 = AtomicU32::new(0);
-    format!(
-        "t{}-{tag}-{}",
-        std::process::id(),
-        N.fetch_add(1, Ordering::SeqCst)
-    )
-}
-
-fn scratch(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("cohort-test-{}", unique(tag)));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
 
 fn json(path: &std::path::Path) -> serde_json::Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));

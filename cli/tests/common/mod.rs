@@ -1,0 +1,85 @@
+//! Helpers shared by the end-to-end tests that run the real binaries: unique run ids and
+//! scratch folders (so test binaries running at once never collide), `cohort run` with a
+//! timeout, and output text for assertion messages. Tests signal only their own children,
+//! by pid.
+
+// Each test binary uses a different subset of these helpers.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::Duration;
+
+pub const COHORT: &str = env!("CARGO_BIN_EXE_cohort");
+
+/// A run id / name unique across test binaries (their pid) and within one (a counter).
+pub fn unique(tag: &str) -> String {
+    static N: AtomicU32 = AtomicU32::new(0);
+    format!(
+        "t{}-{tag}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::SeqCst)
+    )
+}
+
+/// An empty scratch folder path under the temp dir (not created).
+pub fn scratch(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cohort-test-{}", unique(tag)));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// `cohort run <scenario> --engine <engine> --quiet --out <out> <extra...>`.
+pub fn run_cmd(scenario: &str, engine: &str, out: &Path, extra: &[&str]) -> Command {
+    let mut cmd = Command::new(COHORT);
+    cmd.args(["run", scenario, "--engine", engine, "--quiet", "--out"])
+        .arg(out)
+        .args(extra);
+    cmd
+}
+
+/// Runs `cmd` to its end and collects its output, killing it (our own child, by pid)
+/// if it hangs past `timeout`.
+pub fn output_timeout(mut cmd: Command, timeout: Duration) -> Output {
+    let child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawning");
+    let pid = child.id();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(child.wait_with_output());
+    });
+    match rx.recv_timeout(timeout) {
+        Ok(out) => out.expect("collecting output"),
+        Err(_) => {
+            // SAFETY: `pid` is our own child, still unreaped (its waiter thread is blocked).
+            unsafe {
+                libc::kill(pid as libc::pid_t, libc::SIGKILL);
+            }
+            panic!("{cmd:?} did not end within {timeout:?}");
+        }
+    }
+}
+
+/// stdout and stderr of a finished command, for assertion messages.
+pub fn text(o: &Output) -> String {
+    format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// `cohort run` that must succeed within `timeout`.
+pub fn run_ok(scenario: &str, engine: &str, out: &Path, extra: &[&str], timeout: Duration) {
+    let o = output_timeout(run_cmd(scenario, engine, out, extra), timeout);
+    assert!(
+        o.status.success(),
+        "cohort run {scenario} --engine {engine} failed ({}):\n{}",
+        o.status,
+        text(&o)
+    );
+}
