@@ -175,6 +175,22 @@ fn sim2_novel_converges_in_realtime_and_reports_its_latency() {
         figures_ok(&l["age"], link);
         assert!(l["lost"].is_u64());
     }
+    // `cohort report` draws the realtime figure from latency.json.
+    let report = Command::new(COHORT)
+        .arg("report")
+        .arg(&out)
+        .output()
+        .expect("running cohort report");
+    assert!(
+        report.status.success(),
+        "{}",
+        String::from_utf8_lossy(&report.stderr)
+    );
+    for ext in ["png", "svg"] {
+        let f = out.join("figures").join(format!("latency.{ext}"));
+        let size = std::fs::metadata(&f).map(|m| m.len()).unwrap_or(0);
+        assert!(size > 10_000, "{} is missing or trivial", f.display());
+    }
     let _ = std::fs::remove_dir_all(&out);
     let _ = std::fs::remove_dir_all(&emulated_dir);
 }

@@ -56,6 +56,9 @@ pub fn build(run: &Run) -> Built {
     }
     add(internal_states(run));
     add(topology(run));
+    if let Some(l) = &run.latency {
+        add(super::latency::figure(l, title(run, "Realtime latency")));
+    }
     let thesis = thesis_numbers(run);
     for f in &mut figures {
         if let Some(n) = thesis.get(f.stem.as_str()) {

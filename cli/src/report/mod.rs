@@ -15,6 +15,7 @@ pub mod figure;
 mod figures;
 pub(crate) mod font;
 mod html;
+pub mod latency;
 pub mod run;
 pub mod series;
 

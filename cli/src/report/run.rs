@@ -749,6 +749,8 @@ pub struct Run {
     pub events: Vec<Event>,
     pub summary: Summary,
     pub scenario: Option<ScenarioInfo>,
+    /// The percentile distributions of a realtime run (`latency.json`).
+    pub latency: Option<super::latency::Latency>,
     /// What was missing, for the report page.
     pub notes: Vec<String>,
 }
@@ -788,12 +790,14 @@ impl Run {
             notes.push("scenario.toml is missing: no formation or graph figure".into());
             None
         };
+        let latency = super::latency::load(dir)?;
         Ok(Run {
             dir: dir.to_path_buf(),
             trajectory,
             events,
             summary,
             scenario,
+            latency,
             notes,
         })
     }
