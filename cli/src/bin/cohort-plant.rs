@@ -10,14 +10,12 @@
 
 use anyhow::Context;
 use clap::Parser;
-use cohort::ipc::process::{CommonArgs, Handshake, exit_code, header, init_process, send_control};
+use cohort::ipc::plant_ports::PlantPorts;
+use cohort::ipc::process::{CommonArgs, Handshake, exit_code, header, init_process};
 use cohort::ipc::transport::{AHEAD_BUFFER, Kind, LOCKSTEP_BUFFER, next_at, send};
 use cohort::ipc::{Run, Waiter};
 use cohort_engine::PlantRole;
-use cohort_ipc_schema::{
-    Applied, Command, EventRecord, MAX_VEHICLES, RunControl, SensorSample, Topology, control,
-    names, process_index, source,
-};
+use cohort_ipc_schema::{Command, SensorSample, Topology, control, names, process_index, source};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -65,12 +63,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     }
     let topo_name = names::topology(run_id);
     let topology = run.subscriber::<Topology>(&topo_name, Kind::Topology, AHEAD_BUFFER)?;
-    let applied_name = names::applied(run_id);
-    let applied_pub = run.publisher::<Applied>(&applied_name, Kind::Applied)?;
-    let clock_name = names::clock(run_id);
-    let clock = run.publisher::<RunControl>(&clock_name, Kind::Clock)?;
-    let events_name = names::events(run_id, "plant");
-    let events = run.publisher::<EventRecord>(&events_name, Kind::Events)?;
+    let ports = PlantPorts::open(&run)?;
     let clock_wakes = [
         run.wake_of("leader")?,
         run.wake_of("topology")?,
@@ -89,7 +82,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     for k in 0..=ticks {
         let t = model.time(k);
         if k % cohort::ipc::transport::CLOCK_BATCH == 0 {
-            send_control(&clock, &clock_name, source::PLANT, k, t, control::TICK, 0)?;
+            ports.control(k, t, control::TICK, 0)?;
             clock_wakes.iter().for_each(|w| w.notify());
         }
         for (j, ((publisher, service), wake)) in sensors.iter().zip(&agent_wakes).enumerate() {
@@ -143,46 +136,16 @@ fn run(args: &Args) -> anyhow::Result<()> {
             .with_context(|| format!("plant at tick {k}"))?;
         // A vehicle without a command gets its on_disable input, as a disabled one.
         let alive = topo.map_or(u64::MAX, |t| t.alive) & !gone;
-        let mut msg = Applied {
-            header: header(source::PLANT, k, t),
-            vehicles: m as u32,
-            reserved: 0,
-            saturations: plant.saturations(),
-            inputs: [[0.0; 2]; MAX_VEHICLES],
-        };
-        for (slot, u) in msg.inputs.iter_mut().zip(plant.inputs(&inputs, alive)) {
-            *slot = u;
-        }
-        send(&applied_pub, msg, &applied_name)?;
+        ports.applied(&plant, k, t, &inputs, alive)?;
         if k < ticks
             && let Err(d) = plant.advance_with(&inputs, alive)
         {
-            let text = d.to_string();
-            tracing::warn!("{text}");
-            let record = EventRecord::new(header(source::PLANT, k, t), "diverged", &text)?;
-            send(&events, record, &events_name)?;
-            send_control(
-                &clock,
-                &clock_name,
-                source::PLANT,
-                k,
-                t,
-                control::DIVERGED,
-                plant.saturations(),
-            )?;
+            ports.diverged(&plant, k, t, &d)?;
             clock_wakes.iter().for_each(|w| w.notify());
             return Ok(());
         }
     }
-    send_control(
-        &clock,
-        &clock_name,
-        source::PLANT,
-        ticks,
-        model.time(ticks),
-        control::DONE,
-        plant.saturations(),
-    )?;
+    ports.control(ticks, model.time(ticks), control::DONE, plant.saturations())?;
     clock_wakes.iter().for_each(|w| w.notify());
     let wall = started.elapsed().as_secs_f64();
     tracing::info!(

@@ -4,6 +4,7 @@
 //! `cohort-ipc-schema`.
 
 pub mod clock;
+pub mod plant_ports;
 pub mod process;
 pub mod signals;
 pub mod transport;

@@ -25,13 +25,14 @@ use anyhow::Context;
 use cohort_engine::{ActiveTopology, AgentRole, EXTRA_LEN, LeaderRole, Model, Outcome, PlantRole};
 use cohort_engine::{RunWriter, TopologyRole};
 use cohort_ipc_schema::{
-    Applied, Broadcast, Command, EventRecord, LeaderSample, MAX_VEHICLES, RunControl, SensorSample,
-    Topology, control, names, process_index, source,
+    Applied, Broadcast, Command, EventRecord, LeaderSample, RunControl, SensorSample, Topology,
+    control, names, process_index, source,
 };
 
 use super::{LinkAges, Pacer, Part, START_LEAD_NS, Sched, parse_cpus};
 use crate::ipc::clock::monotonic_ns;
-use crate::ipc::process::{CommonArgs, Handshake, header, send_control};
+use crate::ipc::plant_ports::PlantPorts;
+use crate::ipc::process::{CommonArgs, Handshake, header};
 use crate::ipc::transport::{Kind, RECORDER_BUFFER, receive, send};
 use crate::ipc::{Run, Sub, signals};
 
@@ -89,12 +90,7 @@ pub fn plant(c: &CommonArgs, model: &Model) -> anyhow::Result<()> {
     }
     let topo_name = names::topology(run_id);
     let topology = run.subscriber::<Topology>(&topo_name, Kind::Topology, NEWEST)?;
-    let applied_name = names::applied(run_id);
-    let applied_pub = run.publisher::<Applied>(&applied_name, Kind::Applied)?;
-    let clock_name = names::clock(run_id);
-    let clock = run.publisher::<RunControl>(&clock_name, Kind::Clock)?;
-    let events_name = names::events(run_id, "plant");
-    let events = run.publisher::<EventRecord>(&events_name, Kind::Events)?;
+    let ports = PlantPorts::open(&run)?;
     let granted = sched(c, Some(PRIO_PLANT))?;
     let start =
         handshake.ready_and_wait_start(std::time::Duration::from_secs_f64(c.start_timeout))?;
@@ -123,7 +119,7 @@ pub fn plant(c: &CommonArgs, model: &Model) -> anyhow::Result<()> {
         }
         let t = model.time(k);
         if k % crate::ipc::transport::CLOCK_BATCH == 0 {
-            send_control(&clock, &clock_name, source::PLANT, k, t, control::TICK, 0)?;
+            ports.control(k, t, control::TICK, 0)?;
         }
         let now = monotonic_ns();
         sent_ns[k as usize] = now;
@@ -160,48 +156,18 @@ pub fn plant(c: &CommonArgs, model: &Model) -> anyhow::Result<()> {
                 }
             }
         }
-        let mut msg = Applied {
-            header: header(source::PLANT, k, t),
-            vehicles: m as u32,
-            reserved: 0,
-            saturations: plant.saturations(),
-            inputs: [[0.0; 2]; MAX_VEHICLES],
-        };
-        for (slot, u) in msg.inputs.iter_mut().zip(plant.inputs(&inputs, alive)) {
-            *slot = u;
-        }
-        send(&applied_pub, msg, &applied_name)?;
+        ports.applied(&plant, k, t, &inputs, alive)?;
         if k < ticks
             && let Err(d) = plant.advance_with(&inputs, alive)
         {
-            let text = d.to_string();
-            tracing::warn!("{text}");
-            let record = EventRecord::new(header(source::PLANT, k, t), "diverged", &text)?;
-            send(&events, record, &events_name)?;
-            send_control(
-                &clock,
-                &clock_name,
-                source::PLANT,
-                k,
-                t,
-                control::DIVERGED,
-                plant.saturations(),
-            )?;
+            ports.diverged(&plant, k, t, &d)?;
             diverged = true;
             break;
         }
         finished = k == ticks;
     }
     if finished && !diverged {
-        send_control(
-            &clock,
-            &clock_name,
-            source::PLANT,
-            ticks,
-            model.time(ticks),
-            control::DONE,
-            plant.saturations(),
-        )?;
+        ports.control(ticks, model.time(ticks), control::DONE, plant.saturations())?;
     }
     let mut part = pacer.report("plant", rt.plant_rate, &granted);
     part.links = ages.figures();
