@@ -601,7 +601,7 @@ fn spawn(binary: &Path, extra: &[String], common: &[String], log: &Path) -> anyh
 }
 
 /// A progress bar over the ticks on a terminal, hidden otherwise.
-fn progress_bar(ticks: u64, quiet: bool) -> indicatif::ProgressBar {
+pub fn progress_bar(ticks: u64, quiet: bool) -> indicatif::ProgressBar {
     use std::io::IsTerminal;
     if quiet || !std::io::stderr().is_terminal() {
         return indicatif::ProgressBar::hidden();

@@ -2,7 +2,6 @@
 //! runs them (in one process, or as one OS process per role over iceoryx2), and draws
 //! the thesis's figures from a run folder.
 
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -225,7 +224,7 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         .unwrap_or_else(|| default_run_dir(&m.r.name, engine_name));
     let summary = match args.engine {
         Engine::InProcess => {
-            let bar = progress_bar(m.ticks(), args.quiet);
+            let bar = cohort::launcher::progress_bar(m.ticks(), args.quiet);
             let every = (m.ticks() / 200).max(1);
             let result = cohort_engine::run_in_process(&m, &out, &mut |k| {
                 if k % every == 0 {
@@ -260,19 +259,6 @@ fn default_run_dir(name: &str, engine: &str) -> PathBuf {
         .map(|d| d.as_secs())
         .unwrap_or(0);
     PathBuf::from("runs").join(format!("{name}-{engine}-{stamp}"))
-}
-
-fn progress_bar(ticks: u64, quiet: bool) -> indicatif::ProgressBar {
-    if quiet || !std::io::stderr().is_terminal() {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(ticks);
-    if let Ok(style) = indicatif::ProgressStyle::with_template(
-        "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} ticks ({per_sec}, eta {eta})",
-    ) {
-        bar.set_style(style);
-    }
-    bar
 }
 
 fn print_summary(s: &Summary, out: &Path) {

@@ -14,6 +14,11 @@ use cohort::ipc::transport;
 mod common;
 use common::{COHORT, run_cmd, scratch, text, unique};
 
+/// The pid of the child of `parent` running `cohort-agent --vehicle <j>`.
+fn agent_of(parent: u32, j: usize) -> Option<u32> {
+    common::find_child(parent, &["cohort-agent", "--vehicle", &j.to_string()])
+}
+
 /// Runs `cmd` to its end, killing it (our own child) if it hangs.
 fn output(cmd: Command) -> Output {
     common::output_timeout(cmd, TIMEOUT)
@@ -82,43 +87,6 @@ fn finish(child: Child) -> Output {
 
 fn assert_ok(status: ExitStatus, what: &str, o: &Output) {
     assert!(status.success(), "{what} failed:\n{}", text(o));
-}
-
-/// The pid of the child of `parent` running `cohort-agent --vehicle <j>`.
-fn agent_of(parent: u32, j: usize) -> Option<u32> {
-    let want = ["--vehicle".to_string(), j.to_string()];
-    for entry in std::fs::read_dir("/proc").ok()?.flatten() {
-        let Some(pid) = entry
-            .file_name()
-            .to_str()
-            .and_then(|s| s.parse::<u32>().ok())
-        else {
-            continue;
-        };
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
-            continue;
-        };
-        let ppid = stat
-            .rsplit_once(')')
-            .and_then(|(_, rest)| rest.split_whitespace().nth(1))
-            .and_then(|p| p.parse::<u32>().ok());
-        if ppid != Some(parent) {
-            continue;
-        }
-        let Ok(cmdline) = std::fs::read(format!("/proc/{pid}/cmdline")) else {
-            continue;
-        };
-        let args: Vec<String> = cmdline
-            .split(|&b| b == 0)
-            .map(|a| String::from_utf8_lossy(a).into_owned())
-            .collect();
-        if args.first().is_some_and(|a| a.ends_with("cohort-agent"))
-            && args.windows(2).any(|w| w == want)
-        {
-            return Some(pid);
-        }
-    }
-    None
 }
 
 fn assert_no_shm(id: &str) {

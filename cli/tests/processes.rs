@@ -14,7 +14,7 @@ use cohort::ipc::{IpcError, Run};
 use cohort_ipc_schema::{Command as CommandMsg, SensorSample, names};
 
 mod common;
-use common::{output_timeout, run_cmd, scratch, unique};
+use common::{children_of, find_child, output_timeout, run_cmd, scratch, unique};
 
 fn run_ok(scenario: &str, engine: &str, out: &Path, extra: &[&str]) {
     common::run_ok(scenario, engine, out, extra, RUN_TIMEOUT);
@@ -133,48 +133,6 @@ fn two_runs_at_once_do_not_interfere() {
         assert_no_shm(id);
     }
     let _ = std::fs::remove_dir_all(&base);
-}
-
-/// The pid of a child of `parent` running program `words[0]` with the arguments
-/// `words[1..]` in a row.
-fn find_child(parent: u32, words: &[&str]) -> Option<u32> {
-    for entry in std::fs::read_dir("/proc").ok()?.flatten() {
-        let Some(pid) = entry
-            .file_name()
-            .to_str()
-            .and_then(|s| s.parse::<u32>().ok())
-        else {
-            continue;
-        };
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
-            continue;
-        };
-        // The fields after the command name (which is in parentheses): state, ppid, ...
-        let Some(after) = stat.rsplit_once(')').map(|(_, rest)| rest) else {
-            continue;
-        };
-        let ppid = after
-            .split_whitespace()
-            .nth(1)
-            .and_then(|p| p.parse::<u32>().ok());
-        if ppid != Some(parent) {
-            continue;
-        }
-        let Ok(cmdline) = std::fs::read(format!("/proc/{pid}/cmdline")) else {
-            continue;
-        };
-        let args: Vec<String> = cmdline
-            .split(|&b| b == 0)
-            .map(|a| String::from_utf8_lossy(a).into_owned())
-            .collect();
-        // The program (its path ends with words[0]) and then the other words as
-        // consecutive arguments, e.g. `--vehicle 2`.
-        let program = args.first().is_some_and(|a| a.ends_with(words[0]));
-        if program && args.windows(words.len() - 1).any(|w| w == &words[1..]) {
-            return Some(pid);
-        }
-    }
-    None
 }
 
 fn lines(path: &Path) -> usize {
@@ -377,31 +335,6 @@ fn a_process_of_another_schema_version_is_refused() {
     drop(_sensor);
     drop(current);
     end_run(run, &id);
-}
-
-/// Pids of all children of `parent`.
-fn children_of(parent: u32) -> Vec<u32> {
-    let mut out = Vec::new();
-    for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
-        let Some(pid) = entry
-            .file_name()
-            .to_str()
-            .and_then(|s| s.parse::<u32>().ok())
-        else {
-            continue;
-        };
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
-            continue;
-        };
-        let ppid = stat
-            .rsplit_once(')')
-            .and_then(|(_, rest)| rest.split_whitespace().nth(1))
-            .and_then(|p| p.parse::<u32>().ok());
-        if ppid == Some(parent) {
-            out.push(pid);
-        }
-    }
-    out
 }
 
 fn gone(pid: u32) -> bool {

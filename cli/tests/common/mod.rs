@@ -83,3 +83,45 @@ pub fn run_ok(scenario: &str, engine: &str, out: &Path, extra: &[&str], timeout:
         text(&o)
     );
 }
+
+/// Pids of all children of `parent` (from `/proc`).
+pub fn children_of(parent: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Some(pid) = entry
+            .file_name()
+            .to_str()
+            .and_then(|s| s.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+            continue;
+        };
+        // The fields after the command name (which is in parentheses): state, ppid, ...
+        let ppid = stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().nth(1))
+            .and_then(|p| p.parse::<u32>().ok());
+        if ppid == Some(parent) {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+/// The child of `parent` whose program path ends with `words[0]` and whose arguments
+/// hold `words[1..]` consecutively, e.g. `["cohort-agent", "--vehicle", "2"]`.
+pub fn find_child(parent: u32, words: &[&str]) -> Option<u32> {
+    children_of(parent).into_iter().find(|pid| {
+        let Ok(cmdline) = std::fs::read(format!("/proc/{pid}/cmdline")) else {
+            return false;
+        };
+        let args: Vec<String> = cmdline
+            .split(|&b| b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        let program = args.first().is_some_and(|a| a.ends_with(words[0]));
+        program && args.windows(words.len() - 1).any(|w| w == &words[1..])
+    })
+}
