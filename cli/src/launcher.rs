@@ -29,6 +29,7 @@ use cohort_ipc_schema::{RunControl, control, names, process_index, source};
 
 use crate::ipc::process::send_control;
 use crate::ipc::transport::{self, Kind};
+use crate::ipc::tunnel::{Placement, TunnelStatus, role_name};
 use crate::ipc::{Run, WaitStrategy, signals};
 
 /// The flags of `cohort run` that only the process engine uses.
@@ -58,6 +59,37 @@ pub struct ProcessArgs {
     /// unpinned].
     #[arg(long, value_name = "LIST")]
     pub cpus: Option<String>,
+    /// Run only these roles on this host, for a run across hosts: a comma-separated list
+    /// of plant, leader, topology, recorder, agents, agent:J, agent:J-K. The host running
+    /// the plant (and the recorder) is the primary: it starts and stops the run and writes
+    /// the run folder. Every host needs the same scenario and --run-id, and a tunnel
+    /// (--tunnel-listen / --tunnel-connect / --zenoh-config) [default: every role, no
+    /// tunnel].
+    #[arg(long, value_name = "ROLES")]
+    pub only: Option<String>,
+    /// This host's tag: its iceoryx2 domain becomes cohort_<RUN_ID>.<TAG>_. Needed only when
+    /// several "hosts" share one machine (a test bed) [default: untagged].
+    #[arg(long, value_name = "TAG")]
+    pub host: Option<String>,
+    /// (--only) Zenoh endpoint this host's tunnel listens on, e.g. tcp/0.0.0.0:7447
+    /// (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub tunnel_listen: Vec<String>,
+    /// (--only) Zenoh endpoint this host's tunnel connects to, e.g. tcp/10.0.0.1:7447
+    /// (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub tunnel_connect: Vec<String>,
+    /// (--only) A Zenoh configuration file (JSON5) for this host's tunnel; the two flags
+    /// above apply on top of it.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+    /// (--only) Period of the tunnel's relay loop, in microseconds (at worst the latency
+    /// a sample gains per hop).
+    #[arg(long, value_name = "US", default_value_t = 500)]
+    pub tunnel_period_us: u64,
+    /// (--only) How many other hosts take part in the run.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub peers: usize,
     /// Run in realtime mode (set from `cohort run --mode realtime`).
     #[arg(skip)]
     pub realtime: bool,
@@ -72,10 +104,20 @@ impl Default for ProcessArgs {
             ready_timeout: 30.0,
             bin_dir: None,
             cpus: None,
+            only: None,
+            host: None,
+            tunnel_listen: Vec::new(),
+            tunnel_connect: Vec::new(),
+            zenoh_config: None,
+            tunnel_period_us: 500,
+            peers: 1,
             realtime: false,
         }
     }
 }
+
+/// The binary of the Zenoh tunnel (built from the separate `tunnel/` workspace).
+pub const TUNNEL_BINARY: &str = "cohort-tunnel";
 
 /// The binaries of the roles.
 pub const ROLE_BINARIES: [&str; 5] = [
@@ -223,6 +265,19 @@ fn tail(path: &Path, lines: usize) -> String {
 
 /// Runs model `m` as one process per role and writes the run folder `out`.
 pub fn launch(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::Result<Summary> {
+    launch_host(m, out, p, quiet)?.ok_or_else(|| {
+        anyhow!("this host runs no plant: the run's summary is written on the primary host")
+    })
+}
+
+/// [`launch`] for one host of a run across hosts (`--only`): the primary host (the one
+/// with the plant) returns the run's summary, a secondary one `None` once its roles ended.
+pub fn launch_host(
+    m: &Model,
+    out: &Path,
+    p: &ProcessArgs,
+    quiet: bool,
+) -> anyhow::Result<Option<Summary>> {
     // Ctrl-C / SIGTERM become a flag for the duration of the run, so the children are
     // stopped in order rather than this process dying under them.
     signals::install();
@@ -231,14 +286,70 @@ pub fn launch(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::Re
     result
 }
 
-fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::Result<Summary> {
-    let run_id = match &p.run_id {
-        Some(id) => id.clone(),
-        None => transport::fresh_run_id(),
+/// This host's share of a run across hosts.
+struct Split {
+    placement: Placement,
+    /// The tunnel, when one was asked for (without one, nothing crosses: the negative
+    /// control of the test bed).
+    tunnel: Option<Proc>,
+    status_path: PathBuf,
+    status: TunnelStatus,
+}
+
+impl Split {
+    fn refresh(&mut self) {
+        if let Some(s) = TunnelStatus::read(&self.status_path) {
+            self.status = s;
+        }
+    }
+
+    /// Who runs role `index`, for error messages.
+    fn whereabouts(&self, index: usize) -> String {
+        if self.placement.contains(index) {
+            return "this host".into();
+        }
+        match self.status.peers.iter().find(|p| p.roles.contains(&index)) {
+            Some(peer) => format!("host {}", peer.host),
+            None => "no host runs it".into(),
+        }
+    }
+}
+
+fn launch_inner(
+    m: &Model,
+    out: &Path,
+    p: &ProcessArgs,
+    quiet: bool,
+) -> anyhow::Result<Option<Summary>> {
+    let vehicles = m.vehicles();
+    let placement = match &p.only {
+        Some(spec) => Placement::parse(spec, vehicles)?,
+        None => Placement::all(vehicles),
+    };
+    let split = p.only.is_some();
+    let run_id = match (&p.run_id, split) {
+        (Some(id), _) => id.clone(),
+        (None, false) => transport::fresh_run_id(),
+        (None, true) => {
+            bail!("--only needs --run-id: every host of a run must be given the same run id")
+        }
     };
     cohort_ipc_schema::check_run_id(&run_id)?;
+    if split && !p.realtime {
+        bail!(
+            "--only runs in realtime mode only (add --mode realtime): lockstep across hosts is \
+             not offered, see the README, \"Running across machines\""
+        );
+    }
+    let wants_tunnel =
+        !p.tunnel_listen.is_empty() || !p.tunnel_connect.is_empty() || p.zenoh_config.is_some();
+    if wants_tunnel && !split {
+        bail!("--tunnel-listen, --tunnel-connect and --zenoh-config need --only");
+    }
+    transport::set_host(p.host.as_deref())?;
+    let domain = transport::domain_of(&run_id);
+    let primary = placement.is_primary();
     let bin_dir = find_bin_dir(p.bin_dir.as_deref())?;
-    let vehicles = m.vehicles();
     if vehicles > cohort_ipc_schema::MAX_VEHICLES {
         bail!(
             "{} vehicles: the process engine carries at most {}",
@@ -271,28 +382,82 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
         tracing::info!("removed the leftovers of the dead run {id}");
     }
     // A run id reused after a crash: clear what the dead processes left.
-    let (cleaned, _) = transport::cleanup_dead_nodes(&run_id)?;
+    let (cleaned, _) = transport::cleanup_dead_nodes(&domain)?;
     if cleaned > 0 {
         tracing::info!("removed {cleaned} dead node(s) of run {run_id}");
     }
-    let live = transport::live_nodes(&run_id)?;
+    let live = transport::live_nodes(&domain)?;
     if live > 0 {
         bail!("run id {run_id} is in use: {live} live process(es) are attached to it");
     }
     // Stale flags of an earlier run with this id would only cost useless notifications,
     // but start clean.
-    crate::ipc::wake_flags::WakeFlags::unlink(&run_id);
+    crate::ipc::wake_flags::WakeFlags::unlink(&domain);
     if let Some(cpus) = &p.cpus {
         crate::realtime::parse_cpus(cpus)?;
     }
-    let run = Run::join_mode(&run_id, "launcher", vehicles, p.realtime)?;
+    // The tunnel first: it pre-creates the services that cross hosts, which must exist
+    // (with room for its relay publisher) before anyone else opens them.
+    let mut split = if split {
+        let tunnel = if wants_tunnel {
+            Some(start_tunnel(
+                &bin_dir, &out, p, &run_id, vehicles, &placement,
+            )?)
+        } else {
+            tracing::warn!(
+                "--only without a tunnel: only the roles in this host's domain can be reached"
+            );
+            None
+        };
+        let mut split = Split {
+            placement: placement.clone(),
+            tunnel,
+            status_path: out.join("tunnel.json"),
+            status: TunnelStatus::default(),
+        };
+        if split.tunnel.is_some()
+            && let Err(e) = wait_tunnel_up(&mut split, p.ready_timeout, quiet)
+        {
+            stop_tunnel(&mut split);
+            return Err(e);
+        }
+        Some(split)
+    } else {
+        None
+    };
+    // A secondary host's processes keep the primary's clock.
+    let offset = split.as_ref().and_then(|s| s.status.offset_ns).unwrap_or(0);
+    crate::ipc::clock::set_offset_ns(offset);
+    let run = match Run::join_mode(&run_id, "launcher", vehicles, p.realtime) {
+        Ok(run) => run,
+        Err(e) => {
+            if let Some(s) = split.as_mut() {
+                stop_tunnel(s);
+            }
+            return Err(e.into());
+        }
+    };
     let latency_dir = out.join("latency");
     if p.realtime {
         std::fs::create_dir_all(&latency_dir)
             .with_context(|| format!("creating {}", latency_dir.display()))?;
     }
     let control_name = names::control(&run_id);
-    let control_pub = run.publisher::<RunControl>(&control_name, Kind::Control)?;
+    // Only the primary host's launcher starts and stops the run; a secondary one listens.
+    let control_pub = if primary {
+        Some(run.publisher::<RunControl>(&control_name, Kind::Control)?)
+    } else {
+        None
+    };
+    let control_sub = if primary {
+        None
+    } else {
+        Some(run.subscriber::<RunControl>(
+            &control_name,
+            Kind::Control,
+            transport::LOCKSTEP_BUFFER,
+        )?)
+    };
     let ready = run.listener(&names::ready(&run_id))?;
     // The plant's clock, for the progress bar.
     let clock_name = names::clock(&run_id);
@@ -320,6 +485,12 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
             if let Some(cpus) = &p.cpus {
                 args.extend(["--cpus".into(), cpus.clone()]);
             }
+        }
+        if let Some(host) = &p.host {
+            args.extend(["--host".into(), host.clone()]);
+        }
+        if offset != 0 {
+            args.extend(["--clock-offset-ns".into(), offset.to_string()]);
         }
         args
     };
@@ -353,6 +524,7 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
         ));
     }
 
+    plan.retain(|(_, index, _, _)| placement.contains(*index));
     let mut procs: Vec<Proc> = Vec::with_capacity(plan.len());
     for (role, index, binary, extra) in plan {
         let log = out.join("logs").join(format!("{role}.log"));
@@ -374,7 +546,10 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
             }),
             Err(e) => {
                 shutdown(&mut procs);
-                finish_ipc(run, &run_id);
+                finish_ipc(run, &domain);
+                if let Some(s) = split.as_mut() {
+                    stop_tunnel(s);
+                }
                 return Err(e.context(format!("starting {role}")));
             }
         }
@@ -397,12 +572,18 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
         );
     }
 
-    // Readiness.
-    let expected: BTreeSet<usize> = procs.iter().map(|p| p.index).collect();
+    // Readiness. The primary waits for every role of the run, wherever it runs (a remote
+    // role's notification arrives through the tunnel); a secondary for its own.
+    let expected: BTreeSet<usize> = if primary {
+        Placement::all(vehicles).indices().collect()
+    } else {
+        procs.iter().map(|p| p.index).collect()
+    };
     let mut up: BTreeSet<usize> = BTreeSet::new();
     let deadline = Instant::now() + Duration::from_secs_f64(p.ready_timeout.max(0.1));
     let mut failure: Option<String> = None;
-    while up != expected {
+    // A subset, not equality: through the tunnel a host also hears the others' roles.
+    while !expected.is_subset(&up) {
         let _ = ready.timed_wait_all(
             |id| {
                 up.insert(id.as_value());
@@ -420,11 +601,29 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
             ));
             break;
         }
+        if let Some(s) = split.as_mut()
+            && let Some(f) = tunnel_failure(s)
+        {
+            failure = Some(format!("{f} before the run started"));
+            break;
+        }
         if Instant::now() > deadline {
-            let missing: Vec<String> = procs
+            if let Some(s) = split.as_mut() {
+                s.refresh();
+            }
+            let missing: Vec<String> = expected
                 .iter()
-                .filter(|p| !up.contains(&p.index))
-                .map(|p| format!("{} (pid {})", p.role, p.pid()))
+                .filter(|i| !up.contains(i))
+                .map(|&i| match procs.iter().find(|p| p.index == i) {
+                    Some(p) => format!("{} (pid {})", p.role, p.pid()),
+                    None => format!(
+                        "{} ({})",
+                        role_name(i),
+                        split
+                            .as_ref()
+                            .map_or_else(String::new, |s| s.whereabouts(i))
+                    ),
+                })
                 .collect();
             failure = Some(format!(
                 "not ready after {:.1} s: {}",
@@ -440,7 +639,33 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
     // the whole run: what the host alone does to a periodic loop.
     let host_stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let mut host_thread = None;
-    if failure.is_none() {
+    if failure.is_none() && !primary {
+        // A secondary host: its roles run until the primary's STOP (which they see
+        // themselves), the tunnel fails, or they end.
+        let bar = progress_bar(m.ticks(), quiet);
+        let mut stopped = false;
+        failure = supervise(
+            &mut procs,
+            &mut || {
+                while let Ok(Some(msg)) = transport::receive(&clock, &clock_name) {
+                    bar.set_position(msg.header.tick);
+                }
+                if let Some(c) = &control_sub {
+                    while let Ok(Some(msg)) = transport::receive(c, &control_name) {
+                        stopped |= msg.command == control::STOP;
+                    }
+                }
+                stopped
+            },
+            &mut |_| false,
+        );
+        if failure.is_none()
+            && let Some(s) = split.as_mut()
+        {
+            failure = tunnel_failure(s);
+        }
+        bar.finish_and_clear();
+    } else if failure.is_none() {
         if p.realtime {
             let stop = host_stop.clone();
             let rate = m.r.realtime.plant_rate;
@@ -453,47 +678,76 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
                 part
             }));
         }
-        send_control(
-            &control_pub,
-            &control_name,
-            source::LAUNCHER,
-            0,
-            0.0,
-            control::START,
-            0,
-        )?;
+        if let Some(control_pub) = &control_pub {
+            send_control(
+                control_pub,
+                &control_name,
+                source::LAUNCHER,
+                0,
+                0.0,
+                control::START,
+                0,
+            )?;
+        }
         let bar = progress_bar(m.ticks(), quiet);
         let survive = m.r.faults.on_vehicle_loss == cohort_topology::OnVehicleLoss::Continue;
         let mut lose = |p: &Proc| -> bool {
             survive && p.role.starts_with("agent-") && vehicle_lost(&run, p, quiet)
         };
+        let mut tunnel_down = None;
         failure = supervise(
             &mut procs,
             &mut || {
                 while let Ok(Some(msg)) = transport::receive(&clock, &clock_name) {
                     bar.set_position(msg.header.tick);
                 }
+                if let Some(s) = split.as_mut()
+                    && tunnel_down.is_none()
+                {
+                    tunnel_down = tunnel_failure(s);
+                }
+                tunnel_down.is_some()
             },
             &mut lose,
         );
+        if failure.is_none() {
+            failure = tunnel_down;
+        }
         bar.finish_and_clear();
     }
     host_stop.store(true, std::sync::atomic::Ordering::Relaxed);
     shutdown(&mut procs);
     let host_part = host_thread.and_then(|t| t.join().ok());
-    let _ = send_control(
-        &control_pub,
-        &control_name,
-        source::LAUNCHER,
-        0,
-        0.0,
-        control::STOP,
-        0,
-    );
+    if let Some(control_pub) = &control_pub {
+        let _ = send_control(
+            control_pub,
+            &control_name,
+            source::LAUNCHER,
+            0,
+            0.0,
+            control::STOP,
+            0,
+        );
+    }
+    if let Some(s) = split.as_mut() {
+        // Let STOP cross, and the other hosts' roles end, before the tunnel closes.
+        let deadline = Instant::now() + Duration::from_secs(if primary { 3 } else { 0 });
+        while s.tunnel.is_some() && Instant::now() < deadline {
+            s.refresh();
+            if s.status.peers.iter().all(|p| p.done || p.silent_ms > 1000) {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
     drop(control_pub);
+    drop(control_sub);
     drop(ready);
     drop(clock);
-    let leftovers = finish_ipc(run, &run_id);
+    if let Some(s) = split.as_mut() {
+        stop_tunnel(s);
+    }
+    let leftovers = finish_ipc(run, &domain);
     if !quiet {
         eprintln!(
             "run {run_id}: processes ended after {:.3} s",
@@ -528,6 +782,9 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
         ));
         bail!(message);
     }
+    if !primary {
+        return Ok(None);
+    }
     if p.realtime {
         let roles: Vec<String> = procs.iter().map(|p| p.role.clone()).collect();
         let host = host_part.unwrap_or_default();
@@ -537,7 +794,150 @@ fn launch_inner(m: &Model, out: &Path, p: &ProcessArgs, quiet: bool) -> anyhow::
             eprint!("{}", report.table());
         }
     }
-    read_summary(&out.join("summary.json"))
+    read_summary(&out.join("summary.json")).map(Some)
+}
+
+/// Spawns this host's `cohort-tunnel` (supervised like a role, logging to
+/// `logs/tunnel.log`, reporting to `tunnel.json`).
+fn start_tunnel(
+    bin_dir: &Path,
+    out: &Path,
+    p: &ProcessArgs,
+    run_id: &str,
+    vehicles: usize,
+    placement: &Placement,
+) -> anyhow::Result<Proc> {
+    let binary = bin_dir.join(TUNNEL_BINARY);
+    if !binary.is_file() {
+        bail!(
+            "{} is not built: the Zenoh tunnel is a separate workspace that default builds \
+             skip; build it with `cargo build --release --manifest-path tunnel/Cargo.toml`",
+            binary.display()
+        );
+    }
+    let status = out.join("tunnel.json");
+    let _ = std::fs::remove_file(&status);
+    let mut args: Vec<String> = vec![
+        "--run-id".into(),
+        run_id.into(),
+        "--vehicles".into(),
+        vehicles.to_string(),
+        "--only".into(),
+        placement.spec(),
+        "--period-us".into(),
+        p.tunnel_period_us.to_string(),
+        "--peers".into(),
+        p.peers.to_string(),
+        "--status".into(),
+        status.display().to_string(),
+        "--parent-pid".into(),
+        std::process::id().to_string(),
+    ];
+    if p.realtime {
+        args.push("--realtime".into());
+    }
+    if let Some(h) = &p.host {
+        args.extend(["--host".into(), h.clone()]);
+    }
+    for e in &p.tunnel_listen {
+        args.extend(["--listen".into(), e.clone()]);
+    }
+    for e in &p.tunnel_connect {
+        args.extend(["--connect".into(), e.clone()]);
+    }
+    if let Some(z) = &p.zenoh_config {
+        args.extend(["--zenoh-config".into(), z.display().to_string()]);
+    }
+    let log = out.join("logs").join("tunnel.log");
+    let child = spawn(&binary, &args, &[], &log)?;
+    Ok(Proc {
+        role: "tunnel".into(),
+        index: usize::MAX,
+        child,
+        log,
+        status: None,
+        stopped: false,
+        lost: false,
+    })
+}
+
+/// Waits until the tunnel reports "up": every service relayed and every expected peer
+/// heard both ways (so nothing published from now on is lost for want of a subscriber).
+fn wait_tunnel_up(split: &mut Split, timeout: f64, quiet: bool) -> anyhow::Result<()> {
+    let deadline = Instant::now() + Duration::from_secs_f64(timeout.max(0.1));
+    loop {
+        split.refresh();
+        if split.status.up {
+            if !quiet {
+                let s = &split.status;
+                let peers: Vec<String> = s.peers.iter().map(|p| p.host.clone()).collect();
+                eprintln!(
+                    "tunnel up: {} services relayed, peer host(s) {}, clock offset {} us (round trip {} us)",
+                    s.services,
+                    peers.join(", "),
+                    s.offset_ns.unwrap_or(0) / 1000,
+                    s.rtt_ns.unwrap_or(0) / 1000
+                );
+            }
+            return Ok(());
+        }
+        if let Some(f) = tunnel_failure(split) {
+            bail!("{f} before the run started");
+        }
+        if signals::stop_requested() {
+            bail!(
+                "interrupted by signal {} while the tunnel came up",
+                signals::stop_signal()
+            );
+        }
+        if Instant::now() > deadline {
+            let heard: Vec<String> = split
+                .status
+                .peers
+                .iter()
+                .map(|p| format!("{} ({} beacons, echoed: {})", p.host, p.beacons, p.echoed))
+                .collect();
+            bail!(
+                "the tunnel is not up after {timeout:.1} s: heard from {} (is the other host's \
+                 `cohort run --only ...` started, with matching endpoints?)",
+                if heard.is_empty() {
+                    "no host".to_string()
+                } else {
+                    heard.join(", ")
+                }
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Whether the tunnel process died or gave up, as a failure message.
+fn tunnel_failure(split: &mut Split) -> Option<String> {
+    let t = split.tunnel.as_mut()?;
+    let status = t.poll()?;
+    split.status = TunnelStatus::read(&split.status_path).unwrap_or_default();
+    let why = split.status.error.clone().unwrap_or_default();
+    let tail = tail(&t.log, 5);
+    Some(format!(
+        "{}{}{}",
+        t.describe(status),
+        if why.is_empty() {
+            String::new()
+        } else {
+            format!(": {why}")
+        },
+        if tail.is_empty() {
+            String::new()
+        } else {
+            format!("\n--- last lines of {} ---\n{tail}", t.log.display())
+        }
+    ))
+}
+
+fn stop_tunnel(split: &mut Split) {
+    if let Some(t) = split.tunnel.as_mut() {
+        stop_group(vec![t], TERM_GRACE);
+    }
 }
 
 /// Writes `latency.json` and adds what the OS granted each process (and its deadline
@@ -621,7 +1021,7 @@ pub fn progress_bar(ticks: u64, quiet: bool) -> indicatif::ProgressBar {
 /// that worked: if not, the death ends the run as with "abort".
 fn vehicle_lost(run: &Run, p: &Proc, quiet: bool) -> bool {
     let status = p.status.map(describe_status).unwrap_or_default();
-    let _ = transport::cleanup_dead_nodes(run.run_id());
+    let _ = transport::cleanup_dead_nodes(run.domain());
     match crate::control::vehicle_died(run, p.index, Duration::from_secs(5)) {
         Ok(tick) => {
             let text = format!(
@@ -661,11 +1061,14 @@ fn first_failure(procs: &mut [Proc]) -> Option<String> {
 /// `lose(p)`: agent `p` ended badly; whether the run survives it.
 fn supervise(
     procs: &mut [Proc],
-    progress: &mut dyn FnMut(),
+    progress: &mut dyn FnMut() -> bool,
     lose: &mut dyn FnMut(&Proc) -> bool,
 ) -> Option<String> {
     loop {
-        progress();
+        // The run is over for this host (a secondary saw STOP, or the tunnel failed).
+        if progress() {
+            return None;
+        }
         for p in procs.iter_mut() {
             if !p.lost && !p.stopped && p.poll().is_some_and(|s| !s.success()) && lose(p) {
                 p.lost = true;
@@ -727,10 +1130,10 @@ fn stop_group(mut group: Vec<&mut Proc>, grace: Duration) {
 
 /// Drops the launcher's node, removes what killed children left, and returns the
 /// run's shared-memory files that remain (should be none).
-fn finish_ipc(run: Run, run_id: &str) -> Vec<String> {
+fn finish_ipc(run: Run, domain: &str) -> Vec<String> {
     drop(run);
-    let _ = transport::cleanup_dead_nodes(run_id);
-    transport::remove_domain_counter(run_id).unwrap_or_else(|_| transport::shm_files(run_id))
+    let _ = transport::cleanup_dead_nodes(domain);
+    transport::remove_domain_counter(domain).unwrap_or_else(|_| transport::shm_files(domain))
 }
 
 /// Reads `summary.json` back into a [`Summary`]. (Parsed by hand: `Summary` is

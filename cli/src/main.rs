@@ -61,6 +61,16 @@ enum Command {
     Vehicle(cohort::control::VehicleArgs),
     /// Show a live run's tick, graph in force, spanning tree and vehicles alive.
     Status(cohort::control::StatusArgs),
+    /// Run iceoryx2's Zenoh tunnel for one run on this host (normally started by
+    /// `cohort run --only ...`): execs `cohort-tunnel`, built from the separate `tunnel/`
+    /// workspace. `cohort tunnel --help` shows its flags.
+    #[command(disable_help_flag = true)]
+    Tunnel {
+        /// The flags of cohort-tunnel (--run-id, --vehicles, --only, --listen, --connect,
+        /// --zenoh-config, --period-us, ...).
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
 }
 
 #[derive(Subcommand, Debug)]
@@ -157,7 +167,25 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             cohort::bench::lockstep(&args)?;
             Ok(ExitCode::SUCCESS)
         }
+        Command::Tunnel { args } => exec_tunnel(&args),
     }
+}
+
+/// `cohort tunnel ...`: replaces this process with `cohort-tunnel ...` from the folder of
+/// the role binaries.
+fn exec_tunnel(args: &[String]) -> anyhow::Result<ExitCode> {
+    use std::os::unix::process::CommandExt;
+    let dir = cohort::launcher::find_bin_dir(None)?;
+    let binary = dir.join(cohort::launcher::TUNNEL_BINARY);
+    if !binary.is_file() {
+        anyhow::bail!(
+            "{} is not built: the Zenoh tunnel is a separate workspace that default builds \
+             skip; build it with `cargo build --release --manifest-path tunnel/Cargo.toml`",
+            binary.display()
+        );
+    }
+    let err = std::process::Command::new(&binary).args(args).exec();
+    Err(anyhow::anyhow!("starting {}: {err}", binary.display()))
 }
 
 fn list_scenarios() {
@@ -234,7 +262,19 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
             bar.finish_and_clear();
             result.with_context(|| format!("running {}", m.r.name))?
         }
-        Engine::Processes => cohort::launcher::launch(&m, &out, &args.process, args.quiet)?,
+        Engine::Processes => {
+            match cohort::launcher::launch_host(&m, &out, &args.process, args.quiet)? {
+                Some(summary) => summary,
+                None => {
+                    println!(
+                        "this host's roles have ended; the run folder (trajectory, summary) is \
+                         written on the primary host, the one running the plant. Logs: {}",
+                        out.join("logs").display()
+                    );
+                    return Ok(ExitCode::SUCCESS);
+                }
+            }
+        }
     };
     print_summary(&summary, &out);
     if args.report {

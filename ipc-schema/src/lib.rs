@@ -257,6 +257,47 @@ pub struct RunControl {
     pub arg: u64,
 }
 
+/// What a `cohort-tunnel` publishes every 100 ms on `tunnel/beacon`, relayed to every
+/// other host's tunnel: who it is, which roles its host runs, and an echo of the last
+/// beacon it heard, from which the other side estimates the clock offset between the hosts
+/// (NTP's four time stamps) and learns that the link carries samples both ways.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("cohort::TunnelBeacon")]
+#[repr(C)]
+pub struct TunnelBeacon {
+    /// [`SCHEMA_VERSION`] of the sender.
+    pub schema_version: u32,
+    /// [`beacon`] bits.
+    pub flags: u32,
+    /// The sender's host tag, NUL-padded (all NUL: an untagged host).
+    pub host: [u8; 16],
+    /// Random per tunnel process: tells two untagged hosts apart.
+    pub instance: u64,
+    /// Counts the sender's beacons from 1.
+    pub seq: u64,
+    /// Sender's own `CLOCK_MONOTONIC` at sending, ns.
+    pub t_send_ns: u64,
+    /// Instance whose beacon this one echoes; 0: none heard yet.
+    pub echo_instance: u64,
+    /// `seq` of the echoed beacon.
+    pub echo_seq: u64,
+    /// `t_send_ns` of the echoed beacon (its sender's clock), ns.
+    pub echo_t_send_ns: u64,
+    /// When the echoed beacon arrived here (this sender's clock), ns.
+    pub echo_t_recv_ns: u64,
+    /// Bit `i` set iff this host runs the role of process index `i` (see
+    /// [`process_index`]).
+    pub roles: [u64; 2],
+}
+
+/// [`TunnelBeacon::flags`] bits.
+pub mod beacon {
+    /// The sender's host runs the plant (the primary host, whose launcher starts the run).
+    pub const PRIMARY: u32 = 1;
+    /// The sender's roles have all ended; its tunnel is about to close.
+    pub const DONE: u32 = 2;
+}
+
 /// One row for `events.csv` (topology switches, faults, warnings): `events`.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("cohort::EventRecord")]
@@ -437,6 +478,7 @@ const _: () = assert!(size_of::<LeaderSample>() == 88 && align_of::<LeaderSample
 const _: () = assert!(size_of::<Broadcast>() == 72 && align_of::<Broadcast>() == 8);
 const _: () = assert!(size_of::<Topology>() == 576 && align_of::<Topology>() == 8);
 const _: () = assert!(size_of::<RunControl>() == 48 && align_of::<RunControl>() == 8);
+const _: () = assert!(size_of::<TunnelBeacon>() == 96 && align_of::<TunnelBeacon>() == 8);
 const _: () = assert!(size_of::<EventRecord>() == 520 && align_of::<EventRecord>() == 8);
 const _: () = assert!(size_of::<ControlRequest>() == 48 && align_of::<ControlRequest>() == 8);
 const _: () = assert!(size_of::<ControlResponse>() == 648 && align_of::<ControlResponse>() == 8);
@@ -513,6 +555,10 @@ pub mod names {
     pub fn wake(run_id: &str, who: &str) -> String {
         format!("cohort/{run_id}/wake/{who}")
     }
+    /// Every host's `cohort-tunnel` -> the others: [`crate::TunnelBeacon`].
+    pub fn tunnel_beacon(run_id: &str) -> String {
+        format!("cohort/{run_id}/tunnel/beacon")
+    }
 }
 
 /// Process indices used as event ids on the `ready` service: the leader 0, vehicles
@@ -557,17 +603,79 @@ pub fn check_run_id(run_id: &str) -> Result<(), BadRunId> {
     }
 }
 
-/// The iceoryx2 file prefix (`config.global.prefix`) of a run: every shared-memory and
-/// bookkeeping file of the run starts with it, so runs are isolated from each other and a
-/// run's leftovers can be found by name.
-pub fn domain_prefix(run_id: &str) -> String {
-    format!("cohort_{run_id}_")
+/// The iceoryx2 file prefix (`config.global.prefix`) of a domain (see [`domain_key`]):
+/// every shared-memory and bookkeeping file of the domain starts with it, so runs are
+/// isolated from each other and a run's leftovers can be found by name.
+pub fn domain_prefix(domain: &str) -> String {
+    format!("cohort_{domain}_")
+}
+
+/// Why a host tag is unusable.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BadHostTag(pub String);
+
+impl std::fmt::Display for BadHostTag {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "host tag {:?} is not 1 to 16 characters of [a-z0-9-]",
+            self.0
+        )
+    }
+}
+
+impl std::error::Error for BadHostTag {}
+
+/// Checks a host tag (`--host`): it names one of several iceoryx2 domains of the same run
+/// on one machine (a test bed standing in for several hosts).
+pub fn check_host_tag(host: &str) -> Result<(), BadHostTag> {
+    let ok = !host.is_empty()
+        && host.len() <= 16
+        && host
+            .bytes()
+            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-');
+    if ok {
+        Ok(())
+    } else {
+        Err(BadHostTag(host.to_string()))
+    }
+}
+
+/// The iceoryx2 domain of run `run_id` on host `host`: `<run-id>` for a run on one machine
+/// (or the untagged host of a run across machines), `<run-id>.<host>` for a tagged one.
+/// `.` is never part of a run id, so no domain key is a prefix of another run's.
+/// Service names do not change with the host (`cohort/<run-id>/...`): the Zenoh tunnel
+/// matches services across domains by name.
+pub fn domain_key(run_id: &str, host: Option<&str>) -> String {
+    match host {
+        Some(h) => format!("{run_id}.{h}"),
+        None => run_id.to_string(),
+    }
+}
+
+/// Checks a domain key: a run id, optionally followed by `.` and a host tag.
+pub fn check_domain_key(domain: &str) -> Result<(), BadRunId> {
+    let (run, host) = match domain.split_once('.') {
+        Some((run, host)) => (run, Some(host)),
+        None => (domain, None),
+    };
+    check_run_id(run)?;
+    match host {
+        Some(h) if check_host_tag(h).is_err() => Err(BadRunId(domain.to_string())),
+        _ => Ok(()),
+    }
 }
 
 /// The run id a shared-memory file name belongs to, if it is a cohort run's.
 pub fn run_id_of_file(name: &str) -> Option<&str> {
-    let id = name.strip_prefix("cohort_")?.split('_').next()?;
-    check_run_id(id).ok().map(|_| id)
+    domain_of_file(name).map(|d| d.split('.').next().unwrap_or(d))
+}
+
+/// The domain key (`<run-id>` or `<run-id>.<host>`) a shared-memory file name belongs
+/// to, if it is a cohort run's.
+pub fn domain_of_file(name: &str) -> Option<&str> {
+    let key = name.strip_prefix("cohort_")?.split('_').next()?;
+    check_domain_key(key).ok().map(|_| key)
 }
 
 #[cfg(test)]
@@ -610,6 +718,24 @@ mod tests {
         assert_eq!(run_id_of_file(&name), Some("t12-kill-3"));
         assert_eq!(run_id_of_file("iox2_abc.data"), None);
         assert_eq!(run_id_of_file("cohort__x"), None);
+        let tagged = format!("{}9204dd.data", domain_prefix(&domain_key("r1", Some("b"))));
+        assert_eq!(domain_of_file(&tagged), Some("r1.b"));
+        assert_eq!(run_id_of_file(&tagged), Some("r1"));
+        assert_eq!(
+            domain_of_file("cohort_r1.B_x"),
+            None,
+            "host tags are lower case"
+        );
+    }
+
+    #[test]
+    fn host_tags_are_checked() {
+        assert!(check_host_tag("host-b2").is_ok());
+        assert!(check_host_tag("").is_err());
+        assert!(check_host_tag("a.b").is_err());
+        assert!(check_host_tag(&"a".repeat(17)).is_err());
+        assert_eq!(domain_key("r1", None), "r1");
+        assert!(check_domain_key("r1.a").is_ok() && check_domain_key("r1.").is_err());
     }
 
     #[test]

@@ -67,6 +67,20 @@ pub struct CommonArgs {
     /// (--realtime) Pin this process to these CPUs, e.g. `0,1` or `1`.
     #[arg(long, value_name = "LIST")]
     pub cpus: Option<String>,
+    /// This host's tag: join the run in the iceoryx2 domain cohort_<RUN_ID>.<TAG>_ instead
+    /// of cohort_<RUN_ID>_ (set by the launcher when several hosts share one machine)
+    /// [default: untagged].
+    #[arg(long, value_name = "TAG")]
+    pub host: Option<String>,
+    /// Offset of the run clock from this host's CLOCK_MONOTONIC, in ns (set by the launcher
+    /// of a secondary host from its tunnel's estimate).
+    #[arg(
+        long,
+        value_name = "NS",
+        default_value_t = 0,
+        allow_hyphen_values = true
+    )]
+    pub clock_offset_ns: i64,
 }
 
 impl CommonArgs {
@@ -124,6 +138,8 @@ pub fn init_process(args: &CommonArgs) -> anyhow::Result<()> {
     if args.parent_pid.is_some() && !signals::die_with_parent(args.parent_pid) {
         bail!("the launcher (pid {:?}) is already gone", args.parent_pid);
     }
+    super::transport::set_host(args.host.as_deref())?;
+    super::clock::set_offset_ns(args.clock_offset_ns);
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
     let _ = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)

@@ -11,7 +11,10 @@
 
 use std::time::Duration;
 
-use cohort_ipc_schema::{SCHEMA_ATTRIBUTE, SCHEMA_VERSION, check_run_id, domain_prefix, names};
+use cohort_ipc_schema::{
+    SCHEMA_ATTRIBUTE, SCHEMA_VERSION, check_domain_key, check_host_tag, check_run_id, domain_key,
+    domain_prefix, names,
+};
 
 use super::wake_flags::{PeerFlag, WakeFlags};
 use iceoryx2::config::Config;
@@ -33,6 +36,9 @@ use iceoryx2::service::builder::publish_subscribe::{
 
 /// The iceoryx2 service variant of every cohort port: inter-process, single-threaded ports.
 pub type Svc = iceoryx2::service::ipc::Service;
+/// A cohort publish-subscribe service of `T` (keeps the service alive while held).
+pub type PubSubFactory<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>;
 /// A cohort publisher of `T`.
 pub type Pub<T> = Publisher<Svc, T, ()>;
 /// A cohort subscriber of `T`.
@@ -54,8 +60,12 @@ pub const AHEAD_BUFFER: usize = LOOKAHEAD as usize + 8;
 // A consumer of a run-ahead producer must hold the whole lookahead, and the recorder at
 // least as much as anyone.
 const _: () = assert!(AHEAD_BUFFER as u64 >= LOOKAHEAD && RECORDER_BUFFER >= AHEAD_BUFFER);
-/// Ports and nodes kept free on every service for a monitor or a tool.
+/// Ports and nodes kept free on every service for a monitor or a tool (or the Zenoh
+/// tunnel's relay ports and node).
 const SPARE: usize = 2;
+/// Publishers of a service that crosses hosts: its one cohort producer (on whichever host)
+/// and, in every domain, the tunnel relaying the other hosts' samples into it.
+pub const TUNNELED_PUBLISHERS: usize = 2;
 
 /// Errors of the transport layer.
 #[derive(Debug, thiserror::Error)]
@@ -124,6 +134,8 @@ pub enum Kind {
     Clock,
     /// `vehicle-lost`: plant, agents, recorder.
     Lost,
+    /// `tunnel/beacon`: every host's `cohort-tunnel`.
+    Beacon,
 }
 
 /// Limits of one service, identical for every process of a run because all of them derive
@@ -150,6 +162,7 @@ impl Kind {
             Kind::Clock => (3, RECORDER_BUFFER),
             // At most one notice per vehicle in a run: a buffer of MAX_VEHICLES never fills.
             Kind::Lost => (m + 2, cohort_ipc_schema::MAX_VEHICLES),
+            Kind::Beacon => (1, 16),
         };
         Limits {
             subscribers: subscribers + SPARE,
@@ -161,9 +174,43 @@ impl Kind {
     }
 }
 
+/// This process's host tag (`--host`), set once at start-up; `None`: untagged.
+static HOST: std::sync::OnceLock<Option<String>> = std::sync::OnceLock::new();
+
+/// Sets this process's host tag: the iceoryx2 domain of every run it joins becomes
+/// `<run-id>.<host>` (see [`cohort_ipc_schema::domain_key`]). Call once, before joining a
+/// run; a second call with another tag is refused.
+pub fn set_host(host: Option<&str>) -> Result<(), IpcError> {
+    if let Some(h) = host {
+        check_host_tag(h).map_err(|e| iox("host tag", h, e.to_string()))?;
+    }
+    let wanted = host.map(str::to_string);
+    let set = HOST.get_or_init(|| wanted.clone());
+    if *set != wanted {
+        return Err(iox(
+            "host tag",
+            host.unwrap_or(""),
+            "already set to another tag",
+        ));
+    }
+    Ok(())
+}
+
+/// This process's host tag, if any.
+pub fn host() -> Option<&'static str> {
+    HOST.get().and_then(|h| h.as_deref())
+}
+
+/// The domain key of run `run_id` on this process's host.
+pub fn domain_of(run_id: &str) -> String {
+    domain_key(run_id, host())
+}
+
 /// One process's attachment to one run: its iceoryx2 node in the run's domain.
 pub struct Run {
     run_id: String,
+    /// The iceoryx2 domain: the run id, or `<run-id>.<host>`.
+    domain: String,
     vehicles: usize,
     node: Node<Svc>,
     flags: std::sync::Arc<WakeFlags>,
@@ -183,29 +230,31 @@ impl std::fmt::Debug for Run {
     }
 }
 
-/// The iceoryx2 configuration of a run: the global one with the run's file prefix.
-pub fn run_config(run_id: &str) -> Result<Config, IpcError> {
-    check_run_id(run_id)?;
+/// The iceoryx2 configuration of a domain (a run id, or `<run-id>.<host>`, see
+/// [`domain_of`]): the global one with the domain's file prefix.
+pub fn run_config(domain: &str) -> Result<Config, IpcError> {
+    check_domain_key(domain)?;
     // iceoryx2's defaults, not a user's iceoryx2.toml: every process of a run must agree
     // on the settings, and cohort sets every limit it needs per service anyway.
     let mut config = Config::default();
-    let prefix = domain_prefix(run_id);
+    let prefix = domain_prefix(domain);
     config.global.prefix =
         FileName::new(prefix.as_bytes()).map_err(|e| iox("file prefix", &prefix, e))?;
     Ok(config)
 }
 
-/// Removes what dead processes of the run left behind (shared memory, node and port
-/// records), e.g. after a `kill -9`. Returns (cleaned, failed).
-pub fn cleanup_dead_nodes(run_id: &str) -> Result<(u64, u64), IpcError> {
-    let config = run_config(run_id)?;
+/// Removes what dead processes of the domain (a run id, see [`domain_of`]) left behind
+/// (shared memory, node and port records), e.g. after a `kill -9`. Returns (cleaned,
+/// failed).
+pub fn cleanup_dead_nodes(domain: &str) -> Result<(u64, u64), IpcError> {
+    let config = run_config(domain)?;
     let state = Node::<Svc>::try_cleanup_dead_nodes(&config);
     Ok((state.cleanups, state.failed_cleanups))
 }
 
-/// Number of live nodes of the run (any process still attached to it).
-pub fn live_nodes(run_id: &str) -> Result<usize, IpcError> {
-    let config = run_config(run_id)?;
+/// Number of live nodes of the domain (any process still attached to it).
+pub fn live_nodes(domain: &str) -> Result<usize, IpcError> {
+    let config = run_config(domain)?;
     let mut alive = 0;
     Node::<Svc>::list(&config, |state| {
         if let NodeState::Alive(_) = state {
@@ -213,7 +262,7 @@ pub fn live_nodes(run_id: &str) -> Result<usize, IpcError> {
         }
         CallbackProgression::Continue
     })
-    .map_err(|e| iox("listing nodes of run", run_id, e))?;
+    .map_err(|e| iox("listing nodes of domain", domain, e))?;
     Ok(alive)
 }
 
@@ -233,7 +282,24 @@ impl Run {
         vehicles: usize,
         realtime: bool,
     ) -> Result<Run, IpcError> {
-        let config = run_config(run_id)?;
+        Self::join_on(run_id, host(), role, vehicles, realtime)
+    }
+
+    /// [`Run::join_mode`] in the domain of run `run_id` on host `host` rather than this
+    /// process's own (a test bed playing several hosts on one machine).
+    pub fn join_on(
+        run_id: &str,
+        host: Option<&str>,
+        role: &str,
+        vehicles: usize,
+        realtime: bool,
+    ) -> Result<Run, IpcError> {
+        check_run_id(run_id)?;
+        if let Some(h) = host {
+            check_host_tag(h).map_err(|e| iox("host tag", h, e.to_string()))?;
+        }
+        let domain = domain_key(run_id, host);
+        let config = run_config(&domain)?;
         // iceoryx2 also cleans up on node creation, but only when it is configured to; do it
         // explicitly so it does not depend on a user's iceoryx2.toml.
         let _ = Node::<Svc>::try_cleanup_dead_nodes(&config);
@@ -248,9 +314,10 @@ impl Run {
             .map_err(|e| iox("creating node", role, e))?;
         Ok(Run {
             run_id: run_id.to_string(),
+            flags: WakeFlags::open(&domain)?,
+            domain,
             vehicles,
             node,
-            flags: WakeFlags::open(run_id)?,
             schema: SCHEMA_VERSION,
             safe_overflow: realtime,
         })
@@ -262,6 +329,21 @@ impl Run {
 
     pub fn vehicles(&self) -> usize {
         self.vehicles
+    }
+
+    /// The iceoryx2 domain this process joined the run in.
+    pub fn domain(&self) -> &str {
+        &self.domain
+    }
+
+    /// Whether the run's services overwrite their oldest sample (realtime runs).
+    pub fn safe_overflow(&self) -> bool {
+        self.safe_overflow
+    }
+
+    /// The process's iceoryx2 node.
+    pub fn node(&self) -> &Node<Svc> {
+        &self.node
     }
 
     /// The run's wake flags (see [`super::wake_flags`]).
@@ -313,15 +395,27 @@ impl Run {
         &self,
         service: &str,
         kind: Kind,
-    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, IpcError>
-    {
+    ) -> Result<PubSubFactory<T>, IpcError> {
+        self.pubsub_with::<T>(service, kind, 1)
+    }
+
+    /// Creates (or opens) `service` with room for `publishers` publishers: the Zenoh tunnel
+    /// pre-creates every service that crosses hosts with [`TUNNELED_PUBLISHERS`], before any
+    /// role starts (a role's opener asks for one publisher, which iceoryx2 takes as a lower
+    /// bound). Keep the factory alive for as long as the service must exist.
+    pub fn pubsub_with<T: std::fmt::Debug + ZeroCopySend>(
+        &self,
+        service: &str,
+        kind: Kind,
+        publishers: usize,
+    ) -> Result<PubSubFactory<T>, IpcError> {
         let name = Self::service_name(service)?;
         let limits = kind.limits(self.vehicles);
         let result = self
             .node
             .service_builder(&name)
             .publish_subscribe::<T>()
-            .max_publishers(1)
+            .max_publishers(publishers)
             .max_subscribers(limits.subscribers)
             .max_nodes(limits.nodes)
             .subscriber_max_buffer_size(limits.buffer)
@@ -388,7 +482,9 @@ impl Run {
             .map_err(|e| iox("creating subscriber", service, e))
     }
 
-    fn event(
+    /// Creates (or opens) the event `service` with cohort's settings (the tunnel
+    /// pre-creates `ready`). Keep the factory alive for as long as it must exist.
+    pub fn event(
         &self,
         service: &str,
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
@@ -597,7 +693,7 @@ impl Run {
 /// Whether run `run_id` has a topology manager to talk to, checked without joining the
 /// run (a node would leave a file behind in the domain of a run that does not exist).
 pub fn topology_control_exists(run_id: &str) -> Result<bool, IpcError> {
-    let config = run_config(run_id)?;
+    let config = run_config(&domain_of(run_id))?;
     let service = names::topology_control(run_id);
     let name = Run::service_name(&service)?;
     Svc::does_exist(&name, &config, MessagingPattern::RequestResponse)
@@ -631,9 +727,10 @@ fn base36(mut v: u64) -> String {
     String::from_utf8(out).unwrap_or_default()
 }
 
-/// Names of the files the run has in `/dev/shm` (its domain prefix), for leak checks.
-pub fn shm_files(run_id: &str) -> Vec<String> {
-    let prefix = domain_prefix(run_id);
+/// Names of the files the domain (a run id, see [`domain_of`]) has in `/dev/shm`, for
+/// leak checks.
+pub fn shm_files(domain: &str) -> Vec<String> {
+    let prefix = domain_prefix(domain);
     let Ok(dir) = std::fs::read_dir("/dev/shm") else {
         return Vec::new();
     };
@@ -647,23 +744,23 @@ pub fn shm_files(run_id: &str) -> Vec<String> {
 /// `/dev/shm`), which iceoryx2 keeps for ever by design (it numbers the nodes of a domain).
 /// Done only once no node of the run is alive, dead or alive: with one domain per run,
 /// nothing else will ever use it. Returns the files still left.
-pub fn remove_domain_counter(run_id: &str) -> Result<Vec<String>, IpcError> {
-    let config = run_config(run_id)?;
+pub fn remove_domain_counter(domain: &str) -> Result<Vec<String>, IpcError> {
+    let config = run_config(domain)?;
     let mut nodes = 0;
     Node::<Svc>::list(&config, |_| {
         nodes += 1;
         CallbackProgression::Continue
     })
-    .map_err(|e| iox("listing nodes of run", run_id, e))?;
+    .map_err(|e| iox("listing nodes of domain", domain, e))?;
     if nodes == 0 {
-        WakeFlags::unlink(run_id);
-        for name in shm_files(run_id) {
+        WakeFlags::unlink(domain);
+        for name in shm_files(domain) {
             if name.ends_with(".global_mgmt") {
                 let _ = std::fs::remove_file(std::path::Path::new("/dev/shm").join(&name));
             }
         }
     }
-    Ok(shm_files(run_id))
+    Ok(shm_files(domain))
 }
 
 /// Cleans up earlier runs whose processes are all gone but left files behind (their
@@ -677,7 +774,7 @@ pub fn sweep_dead_runs(min_age: Duration) -> Vec<String> {
     let mut ids = std::collections::BTreeSet::new();
     for entry in dir.flatten() {
         let name = entry.file_name();
-        let Some(id) = name.to_str().and_then(cohort_ipc_schema::run_id_of_file) else {
+        let Some(id) = name.to_str().and_then(cohort_ipc_schema::domain_of_file) else {
             continue;
         };
         let old = entry

@@ -26,9 +26,10 @@ const SLOT: usize = 64;
 const SLOTS: usize = process_index::MAX + 1;
 const SIZE: usize = SLOT * SLOTS;
 
-/// File name (in `/dev/shm`) of a run's wake flags.
-pub fn segment_name(run_id: &str) -> String {
-    format!("{}wake_flags", domain_prefix(run_id))
+/// File name (in `/dev/shm`) of a domain's wake flags (one per host: a wake flag only
+/// means something to the processes of its own machine).
+pub fn segment_name(domain: &str) -> String {
+    format!("{}wake_flags", domain_prefix(domain))
 }
 
 /// The mapped flag segment of one run.
@@ -43,8 +44,8 @@ unsafe impl Sync for WakeFlags {}
 
 impl WakeFlags {
     /// Opens (creating if needed) the run's flag segment.
-    pub fn open(run_id: &str) -> Result<Arc<WakeFlags>, IpcError> {
-        let name = segment_name(run_id);
+    pub fn open(domain: &str) -> Result<Arc<WakeFlags>, IpcError> {
+        let name = segment_name(domain);
         let fail = |what: &'static str| IpcError::Iceoryx {
             what,
             service: format!("/dev/shm/{name}"),
@@ -94,8 +95,8 @@ impl WakeFlags {
     }
 
     /// Removes the run's segment name (mappings stay valid until unmapped).
-    pub fn unlink(run_id: &str) {
-        if let Ok(c_name) = std::ffi::CString::new(format!("/{}", segment_name(run_id))) {
+    pub fn unlink(domain: &str) {
+        if let Ok(c_name) = std::ffi::CString::new(format!("/{}", segment_name(domain))) {
             // SAFETY: NUL-terminated name; failure (already gone) is harmless.
             unsafe {
                 libc::shm_unlink(c_name.as_ptr());

@@ -189,8 +189,11 @@ impl Pacer {
     }
 }
 
-/// Sleeps until `deadline_ns` of `CLOCK_MONOTONIC`. `None` if a stop was requested.
+/// Sleeps until `deadline_ns` of the run clock (see [`crate::ipc::clock`]). `None` if a
+/// stop was requested.
 pub fn sleep_until(deadline_ns: u64) -> Option<()> {
+    // The deadline is on the run clock; the kernel sleeps on this host's.
+    let deadline_ns = crate::ipc::clock::to_raw_monotonic(deadline_ns);
     let ts = libc::timespec {
         tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
         tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,

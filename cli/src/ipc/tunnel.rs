@@ -1,0 +1,653 @@
+//! The Zenoh-free half of a run across hosts: where the roles run ([`Placement`]), which
+//! services cross hosts and their pre-creation ([`precreate`]), the tunnels' beacon
+//! protocol with its clock-offset estimate ([`Beacons`], [`ClockSync`]) and the status a
+//! tunnel reports to its launcher ([`TunnelStatus`]).
+//!
+//! The Zenoh half, `cohort-tunnel`, lives in the separate `tunnel/` workspace so that the
+//! default build never compiles Zenoh; everything here is unit-tested by the default test
+//! command.
+//!
+//! Why pre-create: iceoryx2's tunnel (0.9.3) creates a service it learns of from a remote
+//! host without attributes, and every cohort opener refuses a service without
+//! `cohort.schema_version`. So each host's tunnel creates every crossing service with
+//! cohort's exact settings (and room for the tunnel's own relay publisher) before the
+//! tunnel or any role starts.
+
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+
+use cohort_ipc_schema::{
+    Broadcast, Command, LeaderSample, RunControl, SCHEMA_VERSION, SensorSample, Topology,
+    TunnelBeacon, beacon, names, process_index,
+};
+use serde::{Deserialize, Serialize};
+
+use super::transport::{IpcError, Kind, Pub, Run, Sub, TUNNELED_PUBLISHERS};
+
+/// Why a `--only` placement is unusable.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PlacementError {
+    #[error(
+        "--only {spec:?}: unknown role {role:?} (roles: plant, leader, topology, recorder, agents, agent:J, agent:J-K)"
+    )]
+    UnknownRole { spec: String, role: String },
+    #[error("--only {spec:?}: vehicle {vehicle} does not exist (the scenario has {vehicles})")]
+    NoSuchVehicle {
+        spec: String,
+        vehicle: usize,
+        vehicles: usize,
+    },
+    #[error(
+        "--only {spec:?}: the recorder runs with the plant (its run folder is written where \
+         the states are integrated); place both on the same host"
+    )]
+    RecorderWithoutPlant { spec: String },
+    #[error("--only {spec:?} names no role")]
+    Empty { spec: String },
+}
+
+/// The roles one host runs, as process indices (see [`process_index`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Placement {
+    roles: BTreeSet<usize>,
+    vehicles: usize,
+}
+
+impl Placement {
+    /// Every role of a run of `vehicles` followers (a run on one machine).
+    pub fn all(vehicles: usize) -> Placement {
+        let mut roles: BTreeSet<usize> = (1..=vehicles).collect();
+        roles.extend([
+            process_index::LEADER,
+            process_index::PLANT,
+            process_index::TOPOLOGY,
+            process_index::RECORDER,
+        ]);
+        Placement { roles, vehicles }
+    }
+
+    /// Parses `--only`: a comma-separated list of `plant`, `leader`, `topology`,
+    /// `recorder`, `agents` (every follower), `agent:J` or `agent:J-K`.
+    pub fn parse(spec: &str, vehicles: usize) -> Result<Placement, PlacementError> {
+        let mut roles = BTreeSet::new();
+        let unknown = |role: &str| PlacementError::UnknownRole {
+            spec: spec.to_string(),
+            role: role.to_string(),
+        };
+        for part in spec.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+            match part {
+                "plant" => {
+                    roles.insert(process_index::PLANT);
+                }
+                "leader" => {
+                    roles.insert(process_index::LEADER);
+                }
+                "topology" => {
+                    roles.insert(process_index::TOPOLOGY);
+                }
+                "recorder" => {
+                    roles.insert(process_index::RECORDER);
+                }
+                "agents" => roles.extend(1..=vehicles),
+                _ => {
+                    let range = part
+                        .strip_prefix("agent:")
+                        .or_else(|| part.strip_prefix("agent-"))
+                        .ok_or_else(|| unknown(part))?;
+                    let (a, b) = range.split_once('-').unwrap_or((range, range));
+                    let (a, b): (usize, usize) = match (a.parse(), b.parse()) {
+                        (Ok(a), Ok(b)) if a <= b => (a, b),
+                        _ => return Err(unknown(part)),
+                    };
+                    for j in a..=b {
+                        if j == 0 || j > vehicles {
+                            return Err(PlacementError::NoSuchVehicle {
+                                spec: spec.to_string(),
+                                vehicle: j,
+                                vehicles,
+                            });
+                        }
+                        roles.insert(j);
+                    }
+                }
+            }
+        }
+        if roles.is_empty() {
+            return Err(PlacementError::Empty {
+                spec: spec.to_string(),
+            });
+        }
+        if roles.contains(&process_index::PLANT) != roles.contains(&process_index::RECORDER) {
+            return Err(PlacementError::RecorderWithoutPlant {
+                spec: spec.to_string(),
+            });
+        }
+        Ok(Placement { roles, vehicles })
+    }
+
+    /// Whether this host runs the plant: it is then the primary host, whose launcher
+    /// starts and stops the run and writes the run folder.
+    pub fn is_primary(&self) -> bool {
+        self.roles.contains(&process_index::PLANT)
+    }
+
+    pub fn contains(&self, index: usize) -> bool {
+        self.roles.contains(&index)
+    }
+
+    /// The process indices of this host's roles.
+    pub fn indices(&self) -> impl Iterator<Item = usize> + '_ {
+        self.roles.iter().copied()
+    }
+
+    /// Whether this is every role of the run.
+    pub fn is_all(&self) -> bool {
+        *self == Placement::all(self.vehicles)
+    }
+
+    /// The roles as a [`TunnelBeacon::roles`] bit set.
+    pub fn mask(&self) -> [u64; 2] {
+        let mut mask = [0u64; 2];
+        for &i in &self.roles {
+            mask[i / 64] |= 1 << (i % 64);
+        }
+        mask
+    }
+
+    /// The `--only` text of this placement, for the tunnel's command line.
+    pub fn spec(&self) -> String {
+        self.roles
+            .iter()
+            .map(|&i| role_name(i).replace("agent-", "agent:"))
+            .collect::<Vec<_>>()
+            .join(",")
+    }
+}
+
+/// The indices in a [`TunnelBeacon::roles`] bit set.
+pub fn mask_indices(mask: [u64; 2]) -> Vec<usize> {
+    (0..128)
+        .filter(|i| mask[i / 64] >> (i % 64) & 1 == 1)
+        .collect()
+}
+
+/// The role of process index `index`: `plant`, `agent-3`, ...
+pub fn role_name(index: usize) -> String {
+    match index {
+        process_index::LEADER => "leader".into(),
+        process_index::PLANT => "plant".into(),
+        process_index::TOPOLOGY => "topology".into(),
+        process_index::RECORDER => "recorder".into(),
+        j => format!("agent-{j}"),
+    }
+}
+
+/// The publish-subscribe services that cross hosts, with their kinds: every one a role on
+/// one host may produce and a role on another consume. `events/*` and `plant/applied` are
+/// absent (plant, topology manager and recorder... the recorder stays with the plant, and
+/// the topology manager's events are read by the recorder only), as are the wake events
+/// (a wake flag is host-local: a remote consumer polls).
+pub fn tunneled_services(run_id: &str, vehicles: usize) -> Vec<(String, Kind)> {
+    let mut out = Vec::with_capacity(3 * vehicles + 6);
+    for j in 1..=vehicles {
+        out.push((names::sensor(run_id, j), Kind::Sensor));
+        out.push((names::command(run_id, j), Kind::Command));
+        out.push((names::broadcast(run_id, j), Kind::Broadcast));
+    }
+    out.push((names::leader(run_id), Kind::Leader));
+    out.push((names::topology(run_id), Kind::Topology));
+    out.push((names::control(run_id), Kind::Control));
+    out.push((names::clock(run_id), Kind::Clock));
+    out.push((names::vehicle_lost(run_id), Kind::Lost));
+    out
+}
+
+/// Every crossing service of a run, created in this host's domain and kept alive.
+pub struct Precreated {
+    _keep: Vec<Box<dyn std::any::Any>>,
+    /// The names, publish-subscribe ones first, then the `ready` event.
+    pub names: Vec<String>,
+}
+
+impl std::fmt::Debug for Precreated {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Precreated")
+            .field("names", &self.names)
+            .finish()
+    }
+}
+
+/// Creates every service of [`tunneled_services`] and the `ready` event in `run`'s domain
+/// with cohort's settings and room for the tunnel's relay publisher. Call it before the
+/// tunnel starts and before any role of this host.
+pub fn precreate(run: &Run) -> Result<Precreated, IpcError> {
+    let mut keep: Vec<Box<dyn std::any::Any>> = Vec::new();
+    let mut names_out = Vec::new();
+    let p = TUNNELED_PUBLISHERS;
+    for (name, kind) in tunneled_services(run.run_id(), run.vehicles()) {
+        let factory: Box<dyn std::any::Any> = match kind {
+            Kind::Sensor => Box::new(run.pubsub_with::<SensorSample>(&name, kind, p)?),
+            Kind::Command => Box::new(run.pubsub_with::<Command>(&name, kind, p)?),
+            Kind::Broadcast => Box::new(run.pubsub_with::<Broadcast>(&name, kind, p)?),
+            Kind::Leader => Box::new(run.pubsub_with::<LeaderSample>(&name, kind, p)?),
+            Kind::Topology => Box::new(run.pubsub_with::<Topology>(&name, kind, p)?),
+            _ => Box::new(run.pubsub_with::<RunControl>(&name, kind, p)?),
+        };
+        keep.push(factory);
+        names_out.push(name);
+    }
+    let ready = names::ready(run.run_id());
+    keep.push(Box::new(run.event(&ready)?));
+    names_out.push(ready);
+    Ok(Precreated {
+        _keep: keep,
+        names: names_out,
+    })
+}
+
+/// The beacon service's ports: created after the tunnel relays every other service, so
+/// that its relay is the last one declared (see [`Beacons`]).
+pub fn beacon_ports(run: &Run) -> Result<(Pub<TunnelBeacon>, Sub<TunnelBeacon>), IpcError> {
+    let name = names::tunnel_beacon(run.run_id());
+    // The factory's settings are those the subscriber and publisher below open with.
+    let _factory = run.pubsub_with::<TunnelBeacon>(&name, Kind::Beacon, TUNNELED_PUBLISHERS)?;
+    let publisher = run.publisher::<TunnelBeacon>(&name, Kind::Beacon)?;
+    let subscriber = run.subscriber::<TunnelBeacon>(&name, Kind::Beacon, 16)?;
+    Ok((publisher, subscriber))
+}
+
+/// A host tag as the beacon's NUL-padded bytes.
+pub fn host_bytes(host: Option<&str>) -> [u8; 16] {
+    let mut out = [0u8; 16];
+    if let Some(h) = host {
+        for (o, b) in out.iter_mut().zip(h.bytes()) {
+            *o = b;
+        }
+    }
+    out
+}
+
+/// The host tag in a beacon (`-` for an untagged host).
+pub fn host_text(bytes: &[u8; 16]) -> String {
+    let end = bytes.iter().position(|&b| b == 0).unwrap_or(16);
+    match std::str::from_utf8(&bytes[..end]) {
+        Ok("") => "-".into(),
+        Ok(s) => s.to_string(),
+        Err(_) => "?".into(),
+    }
+}
+
+/// NTP's clock filter over the four time stamps of beacon echoes: the offset of the peer's
+/// clock from ours, taken from the exchange with the shortest round trip of the last
+/// [`ClockSync::WINDOW`] (the one least skewed by queueing on either way).
+#[derive(Debug, Clone, Default)]
+pub struct ClockSync {
+    samples: VecDeque<(u64, i64)>,
+}
+
+impl ClockSync {
+    pub const WINDOW: usize = 64;
+
+    /// One exchange: we sent at `t1` (our clock), the peer received at `t2` and sent its
+    /// echo at `t3` (its clock), we received the echo at `t4`.
+    pub fn add(&mut self, t1: u64, t2: u64, t3: u64, t4: u64) {
+        let (t1, t2, t3, t4) = (t1 as i128, t2 as i128, t3 as i128, t4 as i128);
+        let rtt = (t4 - t1) - (t3 - t2);
+        if rtt < 0 {
+            return;
+        }
+        let offset = ((t2 - t1) + (t3 - t4)) / 2;
+        self.samples.push_back((rtt as u64, offset as i64));
+        if self.samples.len() > Self::WINDOW {
+            self.samples.pop_front();
+        }
+    }
+
+    /// (peer clock minus ours, round trip), both ns.
+    pub fn estimate(&self) -> Option<(i64, u64)> {
+        self.samples
+            .iter()
+            .min_by_key(|(rtt, _)| *rtt)
+            .map(|&(rtt, offset)| (offset, rtt))
+    }
+
+    pub fn len(&self) -> usize {
+        self.samples.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.samples.is_empty()
+    }
+}
+
+/// What one tunnel knows of another host's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PeerStatus {
+    pub host: String,
+    pub instance: u64,
+    pub primary: bool,
+    /// The peer said its roles have ended.
+    pub done: bool,
+    /// The process indices the peer's host runs.
+    pub roles: Vec<usize>,
+    /// The peer has echoed one of our beacons: samples cross both ways.
+    pub echoed: bool,
+    /// Milliseconds since its last beacon.
+    pub silent_ms: u64,
+    pub beacons: u64,
+}
+
+/// What `cohort-tunnel` tells its launcher, as JSON in its `--status` file (rewritten
+/// every beacon period).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TunnelStatus {
+    /// The services are relayed and every expected peer has echoed a beacon.
+    pub up: bool,
+    /// Services this tunnel relays.
+    pub services: usize,
+    pub peers: Vec<PeerStatus>,
+    /// Run clock (the primary's) minus this host's clock, ns; 0 on the primary.
+    pub offset_ns: Option<i64>,
+    /// Round trip of the exchange the offset comes from, ns.
+    pub rtt_ns: Option<u64>,
+    /// Round trips measured so far.
+    pub clock_samples: usize,
+    /// Why the tunnel gave up, if it did.
+    pub error: Option<String>,
+}
+
+impl TunnelStatus {
+    /// Reads a status file; `None` while it does not exist (or is being replaced).
+    pub fn read(path: &std::path::Path) -> Option<TunnelStatus> {
+        let text = std::fs::read_to_string(path).ok()?;
+        serde_json::from_str(&text).ok()
+    }
+
+    /// Writes the status file atomically (a reader never sees half of it).
+    pub fn write(&self, path: &std::path::Path) -> std::io::Result<()> {
+        let tmp = path.with_extension("json.tmp");
+        let text = serde_json::to_string_pretty(self).map_err(std::io::Error::other)?;
+        std::fs::write(&tmp, text)?;
+        std::fs::rename(&tmp, path)
+    }
+
+    /// The process indices the peers run.
+    pub fn remote_roles(&self) -> BTreeSet<usize> {
+        self.peers
+            .iter()
+            .flat_map(|p| p.roles.iter().copied())
+            .collect()
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Peer {
+    host: String,
+    primary: bool,
+    done: bool,
+    roles: [u64; 2],
+    echoed: bool,
+    last_heard_ns: u64,
+    beacons: u64,
+}
+
+/// One tunnel's side of the beacon protocol.
+///
+/// Every period a tunnel publishes a beacon that echoes the last beacon it heard (with
+/// the time it heard it). A peer's echo of *our* beacon proves that our samples reach it
+/// and its reach us; since each tunnel creates its beacon relay last and Zenoh declares a
+/// session's subscribers in order, it also proves that every other relay is declared on
+/// the far side, so nothing published from then on is dropped for want of a subscriber.
+/// A secondary host estimates its clock's offset from the primary's from the echoes the
+/// primary sends it.
+#[derive(Debug, Clone)]
+pub struct Beacons {
+    instance: u64,
+    host: [u8; 16],
+    flags: u32,
+    roles: [u64; 2],
+    seq: u64,
+    /// (instance, seq, its t_send, our t_recv) of the last beacon heard.
+    last_heard: Option<(u64, u64, u64, u64)>,
+    peers: BTreeMap<u64, Peer>,
+    sync: ClockSync,
+}
+
+impl Beacons {
+    pub fn new(instance: u64, host: Option<&str>, placement: &Placement) -> Beacons {
+        Beacons {
+            instance,
+            host: host_bytes(host),
+            flags: if placement.is_primary() {
+                beacon::PRIMARY
+            } else {
+                0
+            },
+            roles: placement.mask(),
+            seq: 0,
+            last_heard: None,
+            peers: BTreeMap::new(),
+            sync: ClockSync::default(),
+        }
+    }
+
+    /// Marks this host's roles as ended (sent with the next beacons).
+    pub fn set_done(&mut self) {
+        self.flags |= beacon::DONE;
+    }
+
+    /// The next beacon to publish, sent at `now_ns` (this host's clock).
+    pub fn next(&mut self, now_ns: u64) -> TunnelBeacon {
+        self.seq += 1;
+        let (ei, es, et1, et2) = self.last_heard.unwrap_or((0, 0, 0, 0));
+        TunnelBeacon {
+            schema_version: SCHEMA_VERSION,
+            flags: self.flags,
+            host: self.host,
+            instance: self.instance,
+            seq: self.seq,
+            t_send_ns: now_ns,
+            echo_instance: ei,
+            echo_seq: es,
+            echo_t_send_ns: et1,
+            echo_t_recv_ns: et2,
+            roles: self.roles,
+        }
+    }
+
+    /// Takes in a beacon received at `now_ns` (ours included: the subscriber also sees
+    /// this tunnel's own beacons, which are ignored).
+    pub fn receive(&mut self, b: &TunnelBeacon, now_ns: u64) {
+        if b.instance == self.instance || b.schema_version != SCHEMA_VERSION {
+            return;
+        }
+        self.last_heard = Some((b.instance, b.seq, b.t_send_ns, now_ns));
+        let peer = self.peers.entry(b.instance).or_insert(Peer {
+            host: host_text(&b.host),
+            primary: false,
+            done: false,
+            roles: [0; 2],
+            echoed: false,
+            last_heard_ns: now_ns,
+            beacons: 0,
+        });
+        peer.primary = b.flags & beacon::PRIMARY != 0;
+        peer.done = b.flags & beacon::DONE != 0;
+        peer.roles = b.roles;
+        peer.last_heard_ns = now_ns;
+        peer.beacons += 1;
+        if b.echo_instance == self.instance && b.echo_seq > 0 {
+            peer.echoed = true;
+            if peer.primary && self.flags & beacon::PRIMARY == 0 {
+                self.sync
+                    .add(b.echo_t_send_ns, b.echo_t_recv_ns, b.t_send_ns, now_ns);
+            }
+        }
+    }
+
+    /// The status at `now_ns`; `up` once `peers` peers have echoed (a secondary also
+    /// needs the primary among them and a clock estimate), and `services` are relayed.
+    pub fn status(&self, now_ns: u64, services: usize, peers: usize) -> TunnelStatus {
+        let primary = self.flags & beacon::PRIMARY != 0;
+        let echoed = self.peers.values().filter(|p| p.echoed).count();
+        let estimate = if primary {
+            Some((0, 0))
+        } else {
+            self.sync.estimate()
+        };
+        let primary_echoed = primary || self.peers.values().any(|p| p.primary && p.echoed);
+        TunnelStatus {
+            up: echoed >= peers && primary_echoed && estimate.is_some(),
+            services,
+            peers: self
+                .peers
+                .iter()
+                .map(|(&instance, p)| PeerStatus {
+                    host: p.host.clone(),
+                    instance,
+                    primary: p.primary,
+                    done: p.done,
+                    roles: mask_indices(p.roles),
+                    echoed: p.echoed,
+                    silent_ms: now_ns.saturating_sub(p.last_heard_ns) / 1_000_000,
+                    beacons: p.beacons,
+                })
+                .collect(),
+            offset_ns: estimate.map(|e| e.0),
+            rtt_ns: if primary { None } else { estimate.map(|e| e.1) },
+            clock_samples: self.sync.len(),
+            error: None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn placements_parse_and_explain_themselves() {
+        let p = Placement::parse("plant,leader,topology,recorder", 5).expect("valid");
+        assert!(p.is_primary() && !p.contains(1) && p.contains(process_index::LEADER));
+        let a = Placement::parse("agents", 5).expect("valid");
+        assert_eq!(a.indices().collect::<Vec<_>>(), vec![1, 2, 3, 4, 5]);
+        assert!(!a.is_primary());
+        let some = Placement::parse("agent:2, agent:4-5", 5).expect("valid");
+        assert_eq!(some.indices().collect::<Vec<_>>(), vec![2, 4, 5]);
+        assert_eq!(some.spec(), "agent:2,agent:4,agent:5");
+        assert_eq!(Placement::parse(&some.spec(), 5), Ok(some));
+        assert!(
+            Placement::parse("plant,recorder,leader,topology,agents", 5)
+                .expect("valid")
+                .is_all()
+        );
+        let e = Placement::parse("plant,leader", 5).expect_err("no recorder");
+        assert!(
+            e.to_string().contains("recorder runs with the plant"),
+            "{e}"
+        );
+        let e = Placement::parse("agent:6", 5).expect_err("no vehicle 6");
+        assert!(e.to_string().contains("vehicle 6 does not exist"), "{e}");
+        let e = Placement::parse("agnets", 5).expect_err("typo");
+        assert!(e.to_string().contains("unknown role \"agnets\""), "{e}");
+        assert!(Placement::parse(" , ", 5).is_err());
+    }
+
+    #[test]
+    fn role_masks_round_trip() {
+        let p = Placement::parse("plant,recorder,agent:3", 64).expect("valid");
+        assert_eq!(
+            mask_indices(p.mask()),
+            vec![3, process_index::PLANT, process_index::RECORDER]
+        );
+        assert_eq!(role_name(3), "agent-3");
+    }
+
+    #[test]
+    fn the_crossing_services_are_few() {
+        let s = tunneled_services("r1", 64);
+        assert_eq!(s.len(), 3 * 64 + 5);
+        assert!(s.iter().all(|(n, _)| n.starts_with("cohort/r1/")));
+        assert!(
+            !s.iter()
+                .any(|(n, _)| n.contains("/wake/") || n.contains("/events/"))
+        );
+    }
+
+    #[test]
+    fn host_tags_round_trip_through_beacons() {
+        assert_eq!(host_text(&host_bytes(Some("host-b"))), "host-b");
+        assert_eq!(host_text(&host_bytes(None)), "-");
+    }
+
+    #[test]
+    fn the_clock_filter_keeps_the_shortest_round_trip() {
+        // Peer clock = ours + 5 s. One-way delays 100 us out, 300 us back, then a queued
+        // exchange (10 ms back) that must not win.
+        let skew = 5_000_000_000i64;
+        let mut s = ClockSync::default();
+        let exchange = |s: &mut ClockSync, t1: u64, out: u64, hold: u64, back: u64| {
+            let t2 = (t1 as i64 + out as i64 + skew) as u64;
+            let t3 = t2 + hold;
+            let t4 = (t3 as i64 - skew) as u64 + back;
+            s.add(t1, t2, t3, t4);
+        };
+        exchange(&mut s, 1_000_000, 100_000, 50_000, 300_000);
+        exchange(&mut s, 2_000_000, 100_000, 50_000, 10_000_000);
+        let (offset, rtt) = s.estimate().expect("two samples");
+        assert_eq!(rtt, 400_000);
+        // The asymmetry (200 us) halves into the error, as with NTP.
+        assert_eq!(offset, skew - 100_000);
+    }
+
+    #[test]
+    fn two_tunnels_come_up_and_the_secondary_learns_the_offset() {
+        let skew = -3_000_000_000i64; // the secondary's clock is 3 s behind
+        let primary_place = Placement::parse("plant,leader,topology,recorder", 2).unwrap();
+        let agents = Placement::parse("agents", 2).unwrap();
+        let mut a = Beacons::new(11, Some("a"), &primary_place);
+        let mut b = Beacons::new(22, Some("b"), &agents);
+        assert!(!a.status(0, 10, 1).up && !b.status(0, 10, 1).up);
+        let delay = 200_000u64;
+        let mut now = 10_000_000_000u64; // the primary's clock
+        let b_clock = |t: u64| (t as i64 + skew) as u64;
+        for _ in 0..3 {
+            let from_a = a.next(now);
+            b.receive(&from_a, b_clock(now + delay));
+            now += 1_000_000;
+            let from_b = b.next(b_clock(now));
+            a.receive(&from_b, now + delay);
+            now += 1_000_000;
+        }
+        let sa = a.status(now, 10, 1);
+        let sb = b.status(b_clock(now), 10, 1);
+        assert!(sa.up && sb.up, "{sa:?} {sb:?}");
+        assert_eq!(sa.offset_ns, Some(0));
+        assert_eq!(
+            sb.offset_ns,
+            Some(-skew),
+            "symmetric delays: an exact estimate"
+        );
+        assert_eq!(sb.rtt_ns, Some(2 * delay));
+        assert_eq!(sa.remote_roles(), [1, 2].into_iter().collect());
+        assert!(sb.peers[0].primary && !sa.peers[0].primary);
+        // The own beacon coming back through the subscriber changes nothing.
+        let own = a.next(now);
+        a.receive(&own, now);
+        assert_eq!(a.status(now, 10, 1).peers.len(), 1);
+    }
+
+    #[test]
+    fn a_status_file_round_trips() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("tunnel.json");
+        assert!(TunnelStatus::read(&path).is_none());
+        let s = TunnelStatus {
+            up: true,
+            services: 20,
+            offset_ns: Some(-5),
+            ..TunnelStatus::default()
+        };
+        s.write(&path).expect("write");
+        assert_eq!(TunnelStatus::read(&path), Some(s));
+    }
+}

@@ -1,0 +1,315 @@
+//! `cohort-tunnel`: iceoryx2's Zenoh tunnel for one cohort run on one host.
+//!
+//! It joins the run's iceoryx2 domain on this host, pre-creates every service that crosses
+//! hosts (`cohort::ipc::tunnel::precreate`), relays them over Zenoh with
+//! `iceoryx2-services-tunnel`, and runs the beacon protocol with the other hosts' tunnels:
+//! it reports "up" in its status file once every expected peer has echoed a beacon, and a
+//! secondary host's tunnel estimates the offset of its clock from the primary's. Started by
+//! `cohort run --only ...` (or by hand through `cohort tunnel`); SIGINT/SIGTERM end it
+//! cleanly, and so does its launcher's death.
+//!
+//! The loop: `propagate()` every `--period-us`; `discover_over_backend()` every
+//! `--discover-ms` (its replies queue in a bounded channel that must be drained); a beacon
+//! every 100 ms. Local discovery runs twice at start-up and never again, so the set of
+//! relayed services is exactly the pre-created one plus the beacon, whose relay is
+//! declared last.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, anyhow, bail};
+use clap::Parser;
+use cohort::ipc::clock::host_ns;
+use cohort::ipc::transport::{self, Run, receive, send};
+use cohort::ipc::tunnel::{Beacons, Placement, TunnelStatus, beacon_ports, precreate};
+use cohort::ipc::{process::exit_code, signals};
+use cohort_ipc_schema::names;
+use iceoryx2_integrations_zenoh_tunnel_backend::ZenohBackend;
+use iceoryx2_services_tunnel::{Config as TunnelConfig, Tunnel};
+
+type Svc = iceoryx2::service::ipc::Service;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "cohort-tunnel",
+    version,
+    about = "Relays one cohort run's services between hosts over Zenoh (iceoryx2's tunnel)",
+    long_about = "Relays one cohort run's services between this host's iceoryx2 domain and \
+        the other hosts' over Zenoh, with iceoryx2's tunnel (iceoryx2-services-tunnel and its \
+        Zenoh backend, 0.9.3). One instance per host and run, started before the host's roles. \
+        Normally started by `cohort run --only ...`; see the README, \"Running across \
+        machines\"."
+)]
+struct Args {
+    /// The run to relay: every host of the run uses the same id.
+    #[arg(long, value_name = "ID")]
+    run_id: String,
+    /// This host's tag: its domain is cohort_<ID>.<TAG>_ (needed only when several hosts
+    /// share one machine) [default: untagged, cohort_<ID>_].
+    #[arg(long, value_name = "TAG")]
+    host: Option<String>,
+    /// Followers in the run (the scenario's vehicle count; every host must agree).
+    #[arg(long, value_name = "N")]
+    vehicles: usize,
+    /// The roles this host runs, as `cohort run --only` takes them (announced in the
+    /// beacons; the host running the plant is the primary).
+    #[arg(long, value_name = "ROLES")]
+    only: String,
+    /// The run is in realtime mode (services overwrite their oldest sample); lockstep
+    /// otherwise.
+    #[arg(long)]
+    realtime: bool,
+    /// A Zenoh configuration file (JSON5); the flags below are applied on top of it
+    /// [default: Zenoh's defaults].
+    #[arg(long, value_name = "FILE")]
+    zenoh_config: Option<PathBuf>,
+    /// Zenoh endpoints to listen on, e.g. tcp/0.0.0.0:7447 (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    listen: Vec<String>,
+    /// Zenoh endpoints to connect to, e.g. tcp/10.0.0.2:7447 (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    connect: Vec<String>,
+    /// Zenoh mode: peer, client or router [default: the config's, else peer].
+    #[arg(long, value_name = "MODE")]
+    zenoh_mode: Option<String>,
+    /// Keep Zenoh's multicast scouting on (off by default, unless a config file is given:
+    /// endpoints are explicit, and two runs on one network must not meet).
+    #[arg(long)]
+    multicast: bool,
+    /// Zenoh namespace prefixing every key [default: cohort/<ID>].
+    #[arg(long, value_name = "NS")]
+    namespace: Option<String>,
+    /// Period of the relay loop, in microseconds: the latency a sample gains per hop, at
+    /// worst (the tunnel cannot wait on data at 0.9.3). 0 = poll with yield.
+    #[arg(long, value_name = "US", default_value_t = 500)]
+    period_us: u64,
+    /// Period of the remote discovery, in milliseconds.
+    #[arg(long, value_name = "MS", default_value_t = 250)]
+    discover_ms: u64,
+    /// Other hosts' tunnels to hear from before this one reports "up".
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    peers: usize,
+    /// Write the tunnel's status (JSON) here every beacon period.
+    #[arg(long, value_name = "FILE")]
+    status: Option<PathBuf>,
+    /// Process id of the launcher: exit when it dies (set by the launcher).
+    #[arg(long, value_name = "PID")]
+    parent_pid: Option<u32>,
+}
+
+/// `SCHED_FIFO` priority of the tunnel in realtime runs.
+const TUNNEL_PRIORITY: i32 = 55;
+/// Beacon period.
+const BEACON_EVERY: Duration = Duration::from_millis(100);
+/// How long the last beacons (marked done) are sent at the end.
+const FAREWELL: Duration = Duration::from_millis(300);
+
+fn main() -> std::process::ExitCode {
+    let args = Args::parse();
+    let who = format!("cohort-tunnel {}", args.host.as_deref().unwrap_or("-"));
+    exit_code(&who, run(&args))
+}
+
+/// The Zenoh configuration: the file (if any) with the command line on top.
+fn zenoh_config(args: &Args) -> anyhow::Result<zenoh::Config> {
+    let mut z = match &args.zenoh_config {
+        Some(path) => zenoh::Config::from_file(path)
+            .map_err(|e| anyhow!("{}: {e}", path.display()))
+            .context("reading the Zenoh config")?,
+        None => zenoh::Config::default(),
+    };
+    let mut set = |key: &str, value: String| -> anyhow::Result<()> {
+        z.insert_json5(key, &value)
+            .map_err(|e| anyhow!("Zenoh config {key} = {value}: {e}"))
+    };
+    if let Some(mode) = &args.zenoh_mode {
+        if !["peer", "client", "router"].contains(&mode.as_str()) {
+            bail!("--zenoh-mode {mode:?}: expected peer, client or router");
+        }
+        set("mode", format!("{mode:?}"))?;
+    }
+    if !args.listen.is_empty() {
+        set("listen/endpoints", serde_json::to_string(&args.listen)?)?;
+    }
+    if !args.connect.is_empty() {
+        set("connect/endpoints", serde_json::to_string(&args.connect)?)?;
+    }
+    if args.zenoh_config.is_none() && !args.multicast {
+        set("scouting/multicast/enabled", "false".into())?;
+    }
+    let namespace = args
+        .namespace
+        .clone()
+        .unwrap_or_else(|| names::root(&args.run_id));
+    set("namespace", format!("{namespace:?}"))?;
+    // The backend publishes reliably but with Zenoh's default congestion control, which
+    // drops a sample when the send queue stays full for a millisecond: block instead.
+    set(
+        "qos/publication",
+        r#"[{ key_exprs: ["**"], config: { congestion_control: "block", express: true } }]"#.into(),
+    )?;
+    Ok(z)
+}
+
+fn run(args: &Args) -> anyhow::Result<()> {
+    signals::install();
+    if args.parent_pid.is_some() && !signals::die_with_parent(args.parent_pid) {
+        bail!("the launcher (pid {:?}) is already gone", args.parent_pid);
+    }
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
+    let _ = tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .try_init();
+    let placement = Placement::parse(&args.only, args.vehicles)?;
+    transport::set_host(args.host.as_deref())?;
+    if args.realtime {
+        // Between the agents (50) and the plant (60): on a loaded host the relay must not
+        // starve behind the controllers' loops. Set before Zenoh starts its runtime, so
+        // its threads inherit it.
+        let sched = cohort::realtime::Sched::apply(Some(TUNNEL_PRIORITY), None);
+        if !sched.fifo {
+            tracing::warn!(
+                "SCHED_FIFO {TUNNEL_PRIORITY} refused ({}): the relay may starve behind \
+                 the realtime roles",
+                sched.fifo_error.unwrap_or_default()
+            );
+        }
+    }
+    let z = zenoh_config(args)?;
+    let status_path = args.status.clone();
+    let report = |status: &TunnelStatus| {
+        if let Some(path) = &status_path
+            && let Err(e) = status.write(path)
+        {
+            tracing::warn!("writing {}: {e}", path.display());
+        }
+    };
+    let result = relay(args, &placement, z, &report);
+    if let Err(e) = &result {
+        report(&TunnelStatus {
+            error: Some(format!("{e:#}")),
+            ..TunnelStatus::default()
+        });
+    }
+    result
+}
+
+fn relay(
+    args: &Args,
+    placement: &Placement,
+    z: zenoh::Config,
+    report: &dyn Fn(&TunnelStatus),
+) -> anyhow::Result<()> {
+    let run = Run::join_on(
+        &args.run_id,
+        args.host.as_deref(),
+        "tunnel",
+        args.vehicles,
+        args.realtime,
+    )?;
+    let services = precreate(&run).context("pre-creating the run's crossing services")?;
+    let mut tunnel =
+        Tunnel::<Svc, ZenohBackend<Svc>>::create(&TunnelConfig::default(), run.node().config(), &z)
+            .map_err(|e| {
+                anyhow!("starting the Zenoh tunnel: {e:?} (is the listen endpoint taken?)")
+            })?;
+    tunnel
+        .discover_over_iceoryx()
+        .map_err(|e| anyhow!("relaying the run's services: {e:?}"))?;
+    let (beacon_pub, beacon_sub) = beacon_ports(&run)?;
+    tunnel
+        .discover_over_iceoryx()
+        .map_err(|e| anyhow!("relaying the beacon: {e:?}"))?;
+    let relayed = tunnel.tunneled_services().len();
+    let expected = services.names.len() + 1;
+    if relayed < expected {
+        bail!(
+            "the tunnel relays {relayed} of the run's {expected} crossing services (was a \
+             role of this host started before its tunnel?)"
+        );
+    }
+    let beacon_name = names::tunnel_beacon(&args.run_id);
+    let instance = instance_id();
+    let mut beacons = Beacons::new(instance, args.host.as_deref(), placement);
+    tracing::info!(
+        relayed,
+        instance,
+        host = args.host.as_deref().unwrap_or("-"),
+        "tunnel of run {} relaying",
+        args.run_id
+    );
+
+    let period = Duration::from_micros(args.period_us);
+    let discover_every = Duration::from_millis(args.discover_ms.max(10));
+    let mut next_discover = Instant::now();
+    let mut next_beacon = Instant::now();
+    let mut was_up = false;
+    let mut farewell: Option<Instant> = None;
+    loop {
+        tunnel
+            .propagate()
+            .map_err(|e| anyhow!("relaying samples: {e:?}"))?;
+        while let Some(b) = receive(&beacon_sub, &beacon_name)? {
+            beacons.receive(&b, host_ns());
+        }
+        let now = Instant::now();
+        if now >= next_discover {
+            // Also drains the replies of the remote discovery, which would otherwise fill
+            // the backend's channel and stall Zenoh's receive thread.
+            tunnel
+                .discover_over_backend()
+                .map_err(|e| anyhow!("remote discovery: {e:?}"))?;
+            next_discover = now + discover_every;
+        }
+        if now >= next_beacon {
+            send(&beacon_pub, beacons.next(host_ns()), &beacon_name)?;
+            let status = beacons.status(host_ns(), relayed, args.peers);
+            if status.up && !was_up {
+                tracing::info!(
+                    offset_ns = status.offset_ns,
+                    rtt_ns = status.rtt_ns,
+                    "tunnel up: {} peer(s)",
+                    status.peers.len()
+                );
+                was_up = true;
+            }
+            report(&status);
+            next_beacon = now + BEACON_EVERY;
+        }
+        match farewell {
+            None if signals::stop_requested() => {
+                beacons.set_done();
+                next_beacon = now;
+                farewell = Some(now + FAREWELL);
+            }
+            Some(end) if now >= end => break,
+            _ => {}
+        }
+        if period.is_zero() {
+            std::thread::yield_now();
+        } else {
+            std::thread::sleep(period);
+        }
+    }
+    tracing::info!("tunnel of run {} closing", args.run_id);
+    drop(tunnel);
+    drop(beacon_pub);
+    drop(beacon_sub);
+    drop(services);
+    drop(run);
+    Ok(())
+}
+
+/// A random-enough id of this tunnel process (time and pid).
+fn instance_id() -> u64 {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0);
+    (nanos ^ (u64::from(std::process::id()) << 40)) | 1
+}

@@ -1,0 +1,354 @@
+//! The fleet across hosts, on one machine: two iceoryx2 domains (`cohort_<run>.a_` and
+//! `cohort_<run>.b_`) stand for two hosts, joined only by two `cohort-tunnel`s over Zenoh
+//! on loopback. Host A runs the plant, leader, topology manager and recorder, host B the
+//! five agents of `sim2-novel`, in realtime mode.
+//!
+//! Nothing crosses except through the tunnel:
+//! * the negative control runs the same two launches without tunnels, and the primary
+//!   times out naming the agents it never heard from;
+//! * during the run, no process of one host has a mapping of the other's domain (its
+//!   `/proc/<pid>/maps`), while each has mappings of its own (so the check can fail).
+//!
+//! Needs the root workspace's binaries (`cargo build --workspace`, or the root test
+//! command, which builds them) next to `cohort-tunnel` in the shared target directory.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// The realtime runs share two cores: one test at a time.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+const DURATION: f64 = 14.0;
+
+fn bin_dir() -> PathBuf {
+    Path::new(env!("CARGO_BIN_EXE_cohort-tunnel"))
+        .parent()
+        .expect("target dir")
+        .to_path_buf()
+}
+
+fn cohort() -> PathBuf {
+    let path = bin_dir().join("cohort");
+    for b in ["cohort", "cohort-plant", "cohort-agent", "cohort-recorder"] {
+        assert!(
+            bin_dir().join(b).is_file(),
+            "{} is missing: build the root workspace first (`cargo build --workspace`)",
+            bin_dir().join(b).display()
+        );
+    }
+    path
+}
+
+fn unique(tag: &str) -> String {
+    static N: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+    format!(
+        "x{}-{tag}-{}",
+        std::process::id(),
+        N.fetch_add(1, std::sync::atomic::Ordering::SeqCst)
+    )
+}
+
+fn scratch(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cohort-tunnel-test-{}", unique(tag)));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// A loopback TCP port nobody listens on right now.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port")
+}
+
+/// One host's `cohort run --only ...`.
+fn host(run_id: &str, tag: &str, only: &str, out: &Path, extra: &[String]) -> Child {
+    Command::new(cohort())
+        .args(["run", "sim2-novel", "--mode", "realtime", "--quiet"])
+        .args(["--duration", &DURATION.to_string()])
+        .args(["--run-id", run_id, "--host", tag, "--only", only])
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawning cohort run")
+}
+
+/// Waits for `child` (ours), killing it by pid after `timeout`; its status and output.
+fn finish(child: Child, timeout: Duration) -> (std::process::ExitStatus, String) {
+    let pid = child.id();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(child.wait_with_output());
+    });
+    match rx.recv_timeout(timeout) {
+        Ok(out) => {
+            let out = out.expect("collecting output");
+            let text = format!(
+                "{}\n{}",
+                String::from_utf8_lossy(&out.stdout),
+                String::from_utf8_lossy(&out.stderr)
+            );
+            (out.status, text)
+        }
+        Err(_) => {
+            // SAFETY: `pid` is our own child, not yet reaped (its waiter thread blocks).
+            unsafe {
+                libc::kill(pid as libc::pid_t, libc::SIGKILL);
+            }
+            panic!("cohort run (pid {pid}) did not end within {timeout:?}");
+        }
+    }
+}
+
+/// `pid` and all its descendants (from `/proc`).
+fn tree(pid: u32) -> Vec<u32> {
+    let mut all = vec![pid];
+    let mut i = 0;
+    while i < all.len() {
+        let parent = all[i];
+        for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+            let Some(p) = entry
+                .file_name()
+                .to_str()
+                .and_then(|s| s.parse::<u32>().ok())
+            else {
+                continue;
+            };
+            let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
+                continue;
+            };
+            let ppid = stat
+                .rsplit_once(')')
+                .and_then(|(_, rest)| rest.split_whitespace().nth(1))
+                .and_then(|x| x.parse::<u32>().ok());
+            if ppid == Some(parent) && !all.contains(&p) {
+                all.push(p);
+            }
+        }
+        i += 1;
+    }
+    all
+}
+
+/// How many of `pids` map a file of domain `own` and how many one of domain `other`.
+fn mappings(pids: &[u32], own: &str, other: &str) -> (usize, Vec<String>) {
+    let (mut own_n, mut foreign) = (0, Vec::new());
+    for pid in pids {
+        let Ok(maps) = std::fs::read_to_string(format!("/proc/{pid}/maps")) else {
+            continue;
+        };
+        if maps.contains(own) {
+            own_n += 1;
+        }
+        for line in maps.lines().filter(|l| l.contains(other)) {
+            foreign.push(format!("pid {pid}: {line}"));
+        }
+    }
+    (own_n, foreign)
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// The 99th percentile of the followers' position and heading errors from t = 10 s.
+fn band(trajectory: &Path) -> (f64, f64, f64) {
+    let mut rows = csv::Reader::from_path(trajectory).expect("trajectory.csv");
+    let headers = rows.headers().expect("header").clone();
+    let col = |name: &str| headers.iter().position(|h| h == name).expect(name);
+    let (c_t, c_v, c_p, c_h) = (
+        col("t"),
+        col("vehicle"),
+        col("position_error"),
+        col("heading_error"),
+    );
+    let (mut pos, mut head) = (Vec::new(), Vec::new());
+    for r in rows.records() {
+        let r = r.expect("row");
+        let num = |c: usize| r[c].parse::<f64>().unwrap_or(f64::NAN);
+        if &r[c_v] != "0" && num(c_t) >= 10.0 {
+            pos.push(num(c_p));
+            head.push(num(c_h).abs());
+        }
+    }
+    assert!(!pos.is_empty(), "no rows after the settle time");
+    pos.sort_by(f64::total_cmp);
+    head.sort_by(f64::total_cmp);
+    let p99 = |v: &[f64]| v[(v.len() - 1) * 99 / 100];
+    (p99(&pos), p99(&head), pos[pos.len() - 1])
+}
+
+#[test]
+fn sim2_novel_converges_with_its_agents_behind_the_tunnel() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let run_id = unique("split");
+    let (out_a, out_b) = (scratch("a"), scratch("b"));
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let a = host(
+        &run_id,
+        "a",
+        "plant,leader,topology,recorder",
+        &out_a,
+        &["--tunnel-listen".into(), endpoint.clone()],
+    );
+    let b = host(
+        &run_id,
+        "b",
+        "agents",
+        &out_b,
+        &["--tunnel-connect".into(), endpoint],
+    );
+
+    // While it runs: neither host's processes touch the other's domain.
+    let (dom_a, dom_b) = (format!("cohort_{run_id}.a_"), format!("cohort_{run_id}.b_"));
+    let (pid_a, pid_b) = (a.id(), b.id());
+    let t0 = Instant::now();
+    let (mut checks, mut own_a_max, mut own_b_max) = (0, 0, 0);
+    while t0.elapsed() < Duration::from_secs_f64(DURATION - 2.0) {
+        std::thread::sleep(Duration::from_millis(500));
+        let (own_a, foreign_a) = mappings(&tree(pid_a), &dom_a, &dom_b);
+        let (own_b, foreign_b) = mappings(&tree(pid_b), &dom_b, &dom_a);
+        assert!(
+            foreign_a.is_empty(),
+            "host a maps host b's memory: {foreign_a:?}"
+        );
+        assert!(
+            foreign_b.is_empty(),
+            "host b maps host a's memory: {foreign_b:?}"
+        );
+        own_a_max = own_a_max.max(own_a);
+        own_b_max = own_b_max.max(own_b);
+        checks += 1;
+    }
+    let (status_a, text_a) = finish(a, Duration::from_secs(120));
+    let (status_b, text_b) = finish(b, Duration::from_secs(60));
+    assert!(status_a.success(), "host a failed ({status_a}):\n{text_a}");
+    assert!(status_b.success(), "host b failed ({status_b}):\n{text_b}");
+    // The launcher and its tunnel, plant, leader, topology manager, recorder map their own
+    // domain; on b the launcher, the tunnel and five agents.
+    assert!(
+        checks > 0 && own_a_max >= 6 && own_b_max >= 7,
+        "{own_a_max} {own_b_max}"
+    );
+
+    // The run folder is on the primary host only.
+    let summary = json(&out_a.join("summary.json"));
+    assert_eq!(summary["mode"], "realtime");
+    assert_eq!(summary["outcome"], "completed");
+    assert_eq!(summary["vehicles"], 5);
+    assert!(!out_b.join("summary.json").exists() && !out_b.join("trajectory.csv").exists());
+    for (out, peer) in [(&out_a, "b"), (&out_b, "a")] {
+        let t = json(&out.join("tunnel.json"));
+        assert_eq!(t["up"], true, "{t}");
+        assert_eq!(t["peers"][0]["host"], peer, "{t}");
+        assert_eq!(t["services"], 3 * 5 + 5 + 2, "{t}");
+    }
+    // On one machine the clocks agree: the estimate's error is at most half the round
+    // trip it comes from.
+    let tb = json(&out_b.join("tunnel.json"));
+    let (offset, rtt) = (
+        tb["offset_ns"].as_i64().expect("offset"),
+        tb["rtt_ns"].as_i64().expect("rtt"),
+    );
+    assert!(
+        offset.abs() <= rtt / 2 + 100_000,
+        "offset {offset} ns, round trip {rtt} ns"
+    );
+
+    // The agents' commands reached the plant through the tunnel, and the formation
+    // converged to the realtime bound (cli/tests/realtime.rs: three times the band of the
+    // same control timing emulated without jitter, at least 0.15 m / 0.03 rad).
+    let lat = json(&out_a.join("latency.json"));
+    assert!(
+        lat["end_to_end"]["count"].as_u64().unwrap_or(0) > 1000,
+        "{}",
+        lat["end_to_end"]
+    );
+    let model = cohort_engine::Model::load_with(
+        "sim2-novel",
+        &cohort_engine::Overrides {
+            duration: Some(DURATION),
+            ..Default::default()
+        },
+    )
+    .expect("loading sim2-novel");
+    let emulated = cohort::realtime::emulate::run_slow_control(&model, &scratch("emulated"), 5)
+        .expect("emulating 200 Hz control");
+    let pos_tol = (3.0 * emulated.max_position_error_after_settle).max(0.15);
+    let head_tol = (3.0 * emulated.max_heading_error_after_settle).max(0.03);
+    let (pos99, head99, pos_max) = band(&out_a.join("trajectory.csv"));
+    eprintln!(
+        "across the tunnel: position p99 {pos99:.4} m (tolerance {pos_tol:.4}), max {pos_max:.4} m; heading p99 {head99:.4} rad (tolerance {head_tol:.4}); end to end {}; clock offset {offset} ns (round trip {rtt} ns)",
+        lat["end_to_end"]
+    );
+    assert!(
+        pos99 < pos_tol,
+        "position error p99 after settle {pos99} m >= {pos_tol} m"
+    );
+    assert!(
+        head99 < head_tol,
+        "heading error p99 after settle {head99} rad >= {head_tol} rad"
+    );
+    assert!(pos_max < 2.0, "the formation lost the leader: {pos_max} m");
+
+    // Both hosts cleaned up after themselves.
+    let left: Vec<String> = std::fs::read_dir("/dev/shm")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| e.file_name().into_string().ok())
+        .filter(|n| n.contains(&format!("cohort_{run_id}.")))
+        .collect();
+    assert!(left.is_empty(), "shared memory left behind: {left:?}");
+}
+
+#[test]
+fn without_the_tunnel_nothing_crosses() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let run_id = unique("apart");
+    let (out_a, out_b) = (scratch("a"), scratch("b"));
+    let timeout = ["--ready-timeout".to_string(), "6".to_string()];
+    let b = host(&run_id, "b", "agents", &out_b, &timeout);
+    let a = host(
+        &run_id,
+        "a",
+        "plant,leader,topology,recorder",
+        &out_a,
+        &timeout,
+    );
+    let (status_a, text_a) = finish(a, Duration::from_secs(60));
+    assert!(
+        !status_a.success(),
+        "the primary started a run it cannot reach:\n{text_a}"
+    );
+    for j in 1..=5 {
+        assert!(
+            text_a.contains(&format!("agent-{j} (no host runs it)")),
+            "agent-{j} not named:\n{text_a}"
+        );
+    }
+    // Host b's agents are up but never got START: stop its launcher (our child, by pid);
+    // it stops them in order.
+    let pid_b = b.id();
+    let agents_b = tree(pid_b).len();
+    // SAFETY: our own child, not yet reaped.
+    unsafe {
+        libc::kill(pid_b as libc::pid_t, libc::SIGTERM);
+    }
+    let (status_b, text_b) = finish(b, Duration::from_secs(30));
+    assert!(agents_b >= 6, "host b ran {agents_b} processes:\n{text_b}");
+    assert!(!status_b.success(), "{text_b}");
+    assert!(text_b.contains("interrupted by signal"), "{text_b}");
+    let log = std::fs::read_to_string(out_b.join("logs").join("agent-1.log")).unwrap_or_default();
+    assert!(
+        log.contains("before the start"),
+        "agent 1 ran without a plant: {log}"
+    );
+}
