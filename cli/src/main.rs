@@ -180,7 +180,7 @@ fn exec_tunnel(args: &[String]) -> anyhow::Result<ExitCode> {
     if !binary.is_file() {
         anyhow::bail!(
             "{} is not built: the Zenoh tunnel is a separate workspace that default builds \
-             skip; build it with `cargo build --release --manifest-path tunnel/Cargo.toml`",
+             skip; build it with `cd tunnel && cargo build --release` (from tunnel/, so that its .cargo/config.toml puts it next to cohort)",
             binary.display()
         );
     }

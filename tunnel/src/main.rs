@@ -89,7 +89,11 @@ struct Args {
     /// Other hosts' tunnels to hear from before this one reports "up".
     #[arg(long, value_name = "N", default_value_t = 1)]
     peers: usize,
-    /// Write the tunnel's status (JSON) here every beacon period.
+    /// Period of the beacons, in milliseconds (`cohort bench latency --tunnel` sends them
+    /// fast, to measure the round trip).
+    #[arg(long, value_name = "MS", default_value_t = 100)]
+    beacon_ms: u64,
+    /// Write the tunnel's status (JSON) here every beacon period (at most every 100 ms).
     #[arg(long, value_name = "FILE")]
     status: Option<PathBuf>,
     /// Process id of the launcher: exit when it dies (set by the launcher).
@@ -99,8 +103,8 @@ struct Args {
 
 /// `SCHED_FIFO` priority of the tunnel in realtime runs.
 const TUNNEL_PRIORITY: i32 = 55;
-/// Beacon period.
-const BEACON_EVERY: Duration = Duration::from_millis(100);
+/// Period of the status reports.
+const REPORT_EVERY: Duration = Duration::from_millis(100);
 /// How long the last beacons (marked done) are sent at the end.
 const FAREWELL: Duration = Duration::from_millis(300);
 
@@ -248,6 +252,8 @@ fn relay(
     let discover_every = Duration::from_millis(args.discover_ms.max(10));
     let mut next_discover = Instant::now();
     let mut next_beacon = Instant::now();
+    let beacon_every = Duration::from_millis(args.beacon_ms.max(1));
+    let mut next_report = Instant::now();
     let mut was_up = false;
     let mut farewell: Option<Instant> = None;
     loop {
@@ -268,6 +274,9 @@ fn relay(
         }
         if now >= next_beacon {
             send(&beacon_pub, beacons.next(host_ns()), &beacon_name)?;
+            next_beacon = now + beacon_every;
+        }
+        if now >= next_report {
             let status = beacons.status(host_ns(), relayed, args.peers);
             if status.up && !was_up {
                 tracing::info!(
@@ -279,12 +288,13 @@ fn relay(
                 was_up = true;
             }
             report(&status);
-            next_beacon = now + BEACON_EVERY;
+            next_report = now + REPORT_EVERY;
         }
         match farewell {
             None if signals::stop_requested() => {
                 beacons.set_done();
                 next_beacon = now;
+                next_report = now;
                 farewell = Some(now + FAREWELL);
             }
             Some(end) if now >= end => break,

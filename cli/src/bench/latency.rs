@@ -127,6 +127,17 @@ pub struct LatencyArgs {
     /// parent folder].
     #[arg(long, value_name = "PATH")]
     pub peer: Option<PathBuf>,
+    /// Also measure one hop through iceoryx2's Zenoh tunnel: two domains on this machine
+    /// joined by two cohort-tunnel processes over loopback (needs `cd tunnel && cargo
+    /// build --release`).
+    #[arg(long)]
+    pub tunnel: bool,
+    /// (--tunnel) Seconds of beacon exchange (one round trip every 2 ms).
+    #[arg(long, value_name = "SECONDS", default_value_t = 10.0)]
+    pub tunnel_seconds: f64,
+    /// (--tunnel) Relay loop period of the tunnels, microseconds (cohort run's default).
+    #[arg(long, value_name = "US", default_value_t = 500)]
+    pub tunnel_period_us: u64,
 }
 
 /// Latency figures of one distribution, in ns.
@@ -226,6 +237,8 @@ pub struct LatencyReport {
     pub json: Option<PathBuf>,
     /// The plot files written.
     pub plots: Vec<PathBuf>,
+    /// One hop through the Zenoh tunnel (`--tunnel`).
+    pub tunnel: Option<super::tunnel::TunnelHop>,
 }
 
 impl LatencyReport {
@@ -359,7 +372,18 @@ fn run_benchmark(args: &LatencyArgs) -> Result<LatencyReport> {
         leftover_files,
         json: args.json.clone(),
         plots: Vec::new(),
+        tunnel: None,
     };
+    if args.tunnel {
+        let bin_dir = crate::launcher::find_bin_dir(None)?;
+        let id = format!("{}-tun", report.settings.run_id);
+        report.tunnel = Some(super::tunnel::measure(
+            &bin_dir,
+            &id,
+            args.tunnel_period_us,
+            args.tunnel_seconds.max(0.1),
+        )?);
+    }
     let plot_dir = args.plot.clone().or_else(|| {
         args.json.as_ref().map(|j| match j.parent() {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
@@ -379,6 +403,12 @@ fn run_benchmark(args: &LatencyArgs) -> Result<LatencyReport> {
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
     print!("{}", report.table());
+    if let Some(hop) = &report.tunnel {
+        let shm = report
+            .get(Transport::IoxPoll, Payload::Sensor)
+            .map(|c| c.one_way_ns.p50);
+        print!("{}", super::tunnel::table(hop, shm));
+    }
     for file in &report.leftover_files {
         eprintln!("cohort bench latency: warning: left behind {file}");
     }

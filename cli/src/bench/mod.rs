@@ -4,7 +4,7 @@
 //! messages between two processes, over iceoryx2 (polled and with event wake-up) and, in
 //! the same run, over a Unix domain socket and UDP on 127.0.0.1. The echoing process is the
 //! binary `cohort-bench-peer` (see [`peer`]); [`wire`] is what both sides agree on, and
-//! `plot` draws the CDF figure.
+//! `plot` draws the CDF figure. [`tunnel`] adds one hop through the Zenoh tunnel.
 //!
 //! [`lockstep`] (`cohort bench lockstep`) measures the ticks per second of whole lockstep
 //! runs as processes, per fleet size and wait strategy, next to the in-process engine.
@@ -16,6 +16,7 @@ pub mod machine;
 pub mod peer;
 mod plot;
 mod sockets;
+pub mod tunnel;
 pub mod wire;
 
 pub use latency::{LatencyArgs, LatencyReport, latency};

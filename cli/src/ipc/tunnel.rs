@@ -183,9 +183,9 @@ pub fn role_name(index: usize) -> String {
 
 /// The publish-subscribe services that cross hosts, with their kinds: every one a role on
 /// one host may produce and a role on another consume. `events/*` and `plant/applied` are
-/// absent (plant, topology manager and recorder... the recorder stays with the plant, and
-/// the topology manager's events are read by the recorder only), as are the wake events
-/// (a wake flag is host-local: a remote consumer polls).
+/// absent (only the recorder reads them, and it stays with the plant, whose host also runs
+/// the topology manager's events' only reader), as are the wake events (a wake flag is
+/// host-local: a remote consumer polls, as the realtime loops do).
 pub fn tunneled_services(run_id: &str, vehicles: usize) -> Vec<(String, Kind)> {
     let mut out = Vec::with_capacity(3 * vehicles + 6);
     for j in 1..=vehicles {
@@ -349,8 +349,12 @@ pub struct TunnelStatus {
     pub offset_ns: Option<i64>,
     /// Round trip of the exchange the offset comes from, ns.
     pub rtt_ns: Option<u64>,
-    /// Round trips measured so far.
+    /// Round trips measured so far with the primary (the clock filter's window).
     pub clock_samples: usize,
+    /// Every round trip of this tunnel's beacons through a peer and back (two hops of a
+    /// 96-byte sample: iceoryx2, tunnel, Zenoh, tunnel, iceoryx2), less the time the peer
+    /// held it.
+    pub round_trips: Option<RoundTrips>,
     /// Why the tunnel gave up, if it did.
     pub error: Option<String>,
 }
@@ -379,6 +383,15 @@ impl TunnelStatus {
     }
 }
 
+/// Percentiles of the beacons' round trips, in microseconds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RoundTrips {
+    pub count: u64,
+    pub p50_us: f64,
+    pub p99_us: f64,
+    pub max_us: f64,
+}
+
 #[derive(Debug, Clone)]
 struct Peer {
     host: String,
@@ -388,6 +401,8 @@ struct Peer {
     echoed: bool,
     last_heard_ns: u64,
     beacons: u64,
+    /// The newest of our beacons it echoed (an echo repeats until it hears a newer one).
+    last_echo: u64,
 }
 
 /// One tunnel's side of the beacon protocol.
@@ -410,6 +425,7 @@ pub struct Beacons {
     last_heard: Option<(u64, u64, u64, u64)>,
     peers: BTreeMap<u64, Peer>,
     sync: ClockSync,
+    round_trips: hdrhistogram::Histogram<u64>,
 }
 
 impl Beacons {
@@ -427,6 +443,9 @@ impl Beacons {
             last_heard: None,
             peers: BTreeMap::new(),
             sync: ClockSync::default(),
+            // 1 ns to 100 s, 3 significant digits: cannot fail.
+            round_trips: hdrhistogram::Histogram::new_with_bounds(1, 100_000_000_000, 3)
+                .unwrap_or_else(|_| hdrhistogram::Histogram::new(3).expect("3 digits")),
         }
     }
 
@@ -469,14 +488,21 @@ impl Beacons {
             echoed: false,
             last_heard_ns: now_ns,
             beacons: 0,
+            last_echo: 0,
         });
         peer.primary = b.flags & beacon::PRIMARY != 0;
         peer.done = b.flags & beacon::DONE != 0;
         peer.roles = b.roles;
         peer.last_heard_ns = now_ns;
         peer.beacons += 1;
-        if b.echo_instance == self.instance && b.echo_seq > 0 {
+        if b.echo_instance == self.instance && b.echo_seq > peer.last_echo {
             peer.echoed = true;
+            peer.last_echo = b.echo_seq;
+            let rtt = (now_ns as i128 - b.echo_t_send_ns as i128)
+                - (b.t_send_ns as i128 - b.echo_t_recv_ns as i128);
+            if rtt > 0 {
+                let _ = self.round_trips.record(rtt as u64);
+            }
             if peer.primary && self.flags & beacon::PRIMARY == 0 {
                 self.sync
                     .add(b.echo_t_send_ns, b.echo_t_recv_ns, b.t_send_ns, now_ns);
@@ -515,6 +541,15 @@ impl Beacons {
             offset_ns: estimate.map(|e| e.0),
             rtt_ns: if primary { None } else { estimate.map(|e| e.1) },
             clock_samples: self.sync.len(),
+            round_trips: (!self.round_trips.is_empty()).then(|| {
+                let us = |v: u64| v as f64 / 1000.0;
+                RoundTrips {
+                    count: self.round_trips.len(),
+                    p50_us: us(self.round_trips.value_at_quantile(0.5)),
+                    p99_us: us(self.round_trips.value_at_quantile(0.99)),
+                    max_us: us(self.round_trips.max()),
+                }
+            }),
             error: None,
         }
     }
@@ -628,6 +663,9 @@ mod tests {
             "symmetric delays: an exact estimate"
         );
         assert_eq!(sb.rtt_ns, Some(2 * delay));
+        let trips = sb.round_trips.expect("round trips");
+        assert_eq!(trips.count, 3);
+        assert!((trips.p50_us - 400.0).abs() < 1.0, "{trips:?}");
         assert_eq!(sa.remote_roles(), [1, 2].into_iter().collect());
         assert!(sb.peers[0].primary && !sa.peers[0].primary);
         // The own beacon coming back through the subscriber changes nothing.
