@@ -335,12 +335,16 @@ fn launch_inner(
         }
     };
     cohort_ipc_schema::check_run_id(&run_id)?;
-    if split && !p.realtime {
-        bail!(
-            "--only runs in realtime mode only (add --mode realtime): lockstep across hosts is \
-             not offered, see the README, \"Running across machines\""
-        );
-    }
+    // Lockstep across hosts polls: a wake flag is host-local, so a producer never wakes a
+    // consumer on another host, and a sleeping one would sleep out its whole time slice.
+    let wait = match (split && !p.realtime, p.wait) {
+        (true, WaitStrategy::Block) => bail!(
+            "--only in lockstep needs a polling wait (--wait yield or spin): a process \
+             sleeping on an event is never woken from another host"
+        ),
+        (true, WaitStrategy::Adaptive) => WaitStrategy::Yield,
+        (_, w) => w,
+    };
     let wants_tunnel =
         !p.tunnel_listen.is_empty() || !p.tunnel_connect.is_empty() || p.zenoh_config.is_some();
     if wants_tunnel && !split {
@@ -533,7 +537,7 @@ fn launch_inner(
             let part = latency_dir.join(format!("{role}.json"));
             extra.extend(["--latency-out".into(), part.display().to_string()]);
         }
-        let spawned = spawn(&bin_dir.join(binary), &extra, &common(p.wait), &log);
+        let spawned = spawn(&bin_dir.join(binary), &extra, &common(wait), &log);
         match spawned {
             Ok(child) => procs.push(Proc {
                 role,
@@ -566,7 +570,7 @@ fn launch_inner(
                     r.plant_rate, r.agent_rate, r.speed
                 )
             } else {
-                format!("wait {}", p.wait.name())
+                format!("wait {}", wait.name())
             },
             out.join("logs").display()
         );

@@ -102,7 +102,7 @@ struct Args {
 }
 
 /// `SCHED_FIFO` priority of the tunnel in realtime runs.
-const TUNNEL_PRIORITY: i32 = 55;
+const TUNNEL_PRIORITY: i32 = 35;
 /// Period of the status reports.
 const REPORT_EVERY: Duration = Duration::from_millis(100);
 /// How long the last beacons (marked done) are sent at the end.
@@ -172,9 +172,11 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let placement = Placement::parse(&args.only, args.vehicles)?;
     transport::set_host(args.host.as_deref())?;
     if args.realtime {
-        // Between the agents (50) and the plant (60): on a loaded host the relay must not
-        // starve behind the controllers' loops. Set before Zenoh starts its runtime, so
-        // its threads inherit it.
+        // Below every realtime role (plant 60, agents 50, leader and topology manager 40),
+        // above the normal scheduler: the relay polls (a fifth of a core or more), and
+        // above the roles it starved the leader for 74 ms once; at the normal priority it
+        // starved itself behind them (samples 190 ms old). Set before Zenoh starts its
+        // runtime, so its threads inherit it.
         let sched = cohort::realtime::Sched::apply(Some(TUNNEL_PRIORITY), None);
         if !sched.fifo {
             tracing::warn!(
@@ -256,10 +258,14 @@ fn relay(
     let mut next_report = Instant::now();
     let mut was_up = false;
     let mut farewell: Option<Instant> = None;
+    // The longest propagate and remote discovery, for the log: the relay's own stalls.
+    let (mut longest_propagate, mut longest_discover) = (Duration::ZERO, Duration::ZERO);
     loop {
+        let t = Instant::now();
         tunnel
             .propagate()
             .map_err(|e| anyhow!("relaying samples: {e:?}"))?;
+        longest_propagate = longest_propagate.max(t.elapsed());
         while let Some(b) = receive(&beacon_sub, &beacon_name)? {
             beacons.receive(&b, host_ns());
         }
@@ -270,6 +276,7 @@ fn relay(
             tunnel
                 .discover_over_backend()
                 .map_err(|e| anyhow!("remote discovery: {e:?}"))?;
+            longest_discover = longest_discover.max(now.elapsed());
             next_discover = now + discover_every;
         }
         if now >= next_beacon {
@@ -306,7 +313,12 @@ fn relay(
             std::thread::sleep(period);
         }
     }
-    tracing::info!("tunnel of run {} closing", args.run_id);
+    tracing::info!(
+        longest_propagate_us = longest_propagate.as_micros() as u64,
+        longest_discover_us = longest_discover.as_micros() as u64,
+        "tunnel of run {} closing",
+        args.run_id
+    );
     drop(tunnel);
     drop(beacon_pub);
     drop(beacon_sub);

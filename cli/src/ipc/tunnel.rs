@@ -664,7 +664,10 @@ mod tests {
         );
         assert_eq!(sb.rtt_ns, Some(2 * delay));
         let trips = sb.round_trips.expect("round trips");
-        assert_eq!(trips.count, 3);
+        assert_eq!(
+            trips.count, 2,
+            "the first beacon of a had nothing of b to echo"
+        );
         assert!((trips.p50_us - 400.0).abs() < 1.0, "{trips:?}");
         assert_eq!(sa.remote_roles(), [1, 2].into_iter().collect());
         assert!(sb.peers[0].primary && !sa.peers[0].primary);
