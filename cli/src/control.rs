@@ -20,8 +20,10 @@ pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(5);
 #[derive(Debug, thiserror::Error)]
 pub enum ControlError {
     #[error(
-        "no live run with id {0:?}: its topology manager is not running (the run ended, or \
-         the id is wrong; `cohort run` prints the id of each run)"
+        "no live run with id {0:?}: its topology manager is not running here (the run ended, \
+         the id is wrong, or the run spans hosts and this is not the primary one, where the \
+         topology manager runs: the tunnel does not relay requests; `cohort run` prints the \
+         id of each run)"
     )]
     NoSuchRun(String),
     #[error("run {run_id}: {message}")]
@@ -71,6 +73,10 @@ pub struct LinkArgs {
     /// Seconds to wait for the topology manager's answer.
     #[arg(long, value_name = "SECONDS", default_value_t = DEFAULT_TIMEOUT.as_secs_f64())]
     pub timeout: f64,
+    /// The host tag the run's topology manager was started with (`cohort run --host`;
+    /// only for several hosts on one machine) [default: untagged].
+    #[arg(long, value_name = "TAG")]
+    pub host: Option<String>,
 }
 
 /// `cohort vehicle <RUN_ID> disable <J>`.
@@ -84,6 +90,10 @@ pub struct VehicleArgs {
     /// Seconds to wait for the topology manager's answer.
     #[arg(long, value_name = "SECONDS", default_value_t = DEFAULT_TIMEOUT.as_secs_f64())]
     pub timeout: f64,
+    /// The host tag the run's topology manager was started with (`cohort run --host`;
+    /// only for several hosts on one machine) [default: untagged].
+    #[arg(long, value_name = "TAG")]
+    pub host: Option<String>,
 }
 
 /// `cohort status <RUN_ID>`.
@@ -94,6 +104,10 @@ pub struct StatusArgs {
     /// Seconds to wait for the topology manager's answer.
     #[arg(long, value_name = "SECONDS", default_value_t = DEFAULT_TIMEOUT.as_secs_f64())]
     pub timeout: f64,
+    /// The host tag the run's topology manager was started with (`cohort run --host`;
+    /// only for several hosts on one machine) [default: untagged].
+    #[arg(long, value_name = "TAG")]
+    pub host: Option<String>,
 }
 
 fn timeout_of(seconds: f64) -> Result<Duration, ControlError> {
@@ -204,6 +218,7 @@ fn check(
 /// `cohort link`: disables or enables a link of a live run; prints the tick it takes
 /// effect at.
 pub fn link(args: &LinkArgs) -> Result<ControlResponse, ControlError> {
+    transport::set_host(args.host.as_deref())?;
     let op = match args.action {
         LinkAction::Disable => control_op::DISABLE_LINK,
         LinkAction::Enable => control_op::ENABLE_LINK,
@@ -227,6 +242,7 @@ pub fn link(args: &LinkArgs) -> Result<ControlResponse, ControlError> {
 
 /// `cohort vehicle`: disables a vehicle of a live run; prints the tick it takes effect at.
 pub fn vehicle(args: &VehicleArgs) -> Result<ControlResponse, ControlError> {
+    transport::set_host(args.host.as_deref())?;
     let req = match args.action {
         VehicleAction::Disable => request(control_op::DISABLE_VEHICLE, 0, 0, args.vehicle),
     };
@@ -254,6 +270,7 @@ fn effective_time(r: &ControlResponse) -> f64 {
 /// `cohort status`: the tick, the graph in force, its spanning tree and the vehicles alive
 /// of a live run, as an aligned table.
 pub fn status(args: &StatusArgs) -> Result<ControlResponse, ControlError> {
+    transport::set_host(args.host.as_deref())?;
     let req = request(control_op::STATUS, 0, 0, 0);
     let r = ask(&args.run_id, req, timeout_of(args.timeout)?)?;
     print!("{}", status_table(&args.run_id, &r));

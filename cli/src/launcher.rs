@@ -37,7 +37,9 @@ use crate::ipc::{Run, WaitStrategy, signals};
 pub struct ProcessArgs {
     /// (--engine processes) How the processes wait for samples: block (sleep on an
     /// iceoryx2 event), yield (poll and yield the CPU), spin (poll in a tight loop),
-    /// adaptive (poll with yield for --poll-budget-us, then block).
+    /// adaptive (poll with yield for --poll-budget-us, then block). With --only in
+    /// lockstep, adaptive becomes yield and block is refused (nothing wakes a process
+    /// from another host).
     #[arg(long, value_enum, default_value_t = WaitStrategy::Adaptive)]
     pub wait: WaitStrategy,
     /// (--engine processes) Polling budget of --wait adaptive, in microseconds [default:
@@ -87,7 +89,8 @@ pub struct ProcessArgs {
     /// a sample gains per hop).
     #[arg(long, value_name = "US", default_value_t = 500)]
     pub tunnel_period_us: u64,
-    /// (--only) How many other hosts take part in the run.
+    /// (--only) How many other hosts' tunnels this host's waits for before it starts
+    /// (a run over three hosts: 2 on each).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub peers: usize,
     /// Run in realtime mode (set from `cohort run --mode realtime`).

@@ -472,6 +472,32 @@ fn a_secondary_host_on_another_clock_runs_on_the_primary_s() {
     no_leftovers(&run_id);
 }
 
+/// `cohort status <run> --host a` answers on the primary; on b it says where to ask:
+/// runtime control is request-response, which the tunnel does not relay.
+fn status_only_on_the_primary(run_id: &str) {
+    let on = |tag: &str| {
+        let o = Command::new(cohort())
+            .args(["status", run_id, "--host", tag])
+            .output()
+            .expect("cohort status");
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        (o.status.success(), text)
+    };
+    let ((ok_a, text_a), (ok_b, text_b)) = (on("a"), on("b"));
+    assert!(
+        ok_a && text_a.contains("spanning tree"),
+        "cohort status on a: {text_a}"
+    );
+    assert!(
+        !ok_b && text_b.contains("not the primary"),
+        "cohort status on b: {text_b}"
+    );
+}
+
 /// One host's share of a lockstep run ([`LOCKSTEP_RUN`]).
 fn lockstep_host(run_id: &str, tag: &str, only: &str, out: &Path, tunnel: [&str; 2]) -> Child {
     Command::new(cohort())
@@ -511,6 +537,16 @@ fn lockstep_across_hosts_equals_the_in_process_engine_byte_for_byte() {
         &out_b,
         ["--tunnel-connect", &endpoint],
     );
+    // Mid-run (the run takes 5-7 s once the tunnel is up; cohort status only reads).
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !std::fs::read_to_string(out_a.join("tunnel.json"))
+        .is_ok_and(|t| t.contains("\"up\": true"))
+    {
+        assert!(Instant::now() < deadline, "host a's tunnel did not come up");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    status_only_on_the_primary(&run_id);
     let (status_a, text_a) = finish(a, Duration::from_secs(300));
     let (status_b, text_b) = finish(b, Duration::from_secs(60));
     let wall = t0.elapsed();
