@@ -74,16 +74,14 @@ fn sim2_novel_converges_in_realtime_and_reports_its_latency() {
         },
     )
     .expect("loading sim2-novel");
-    let emulated_dir = scratch("rt-emulated");
     let every = (model.r.realtime.plant_rate / model.r.realtime.agent_rate).round() as u64;
     assert_eq!(
         every, 5,
         "sim2-novel runs its agents at 200 Hz against a 1 kHz plant"
     );
-    let emulated = cohort::realtime::emulate::run_slow_control(&model, &emulated_dir, every)
+    let emulated_dir = scratch("rt-emulated");
+    let (pos_tol, head_tol) = cohort::realtime::emulate::realtime_tolerance(&model, &emulated_dir)
         .expect("emulating 200 Hz control");
-    let pos_tol = (3.0 * emulated.max_position_error_after_settle).max(0.15);
-    let head_tol = (3.0 * emulated.max_heading_error_after_settle).max(0.03);
     // The band: the 99th percentile of every follower's error after the settle time. A
     // host stall (this VM stalls for 10-40 ms now and then, which the launcher's bare
     // timer loop shows as well) holds a command for the stall's length and leaves a
@@ -114,8 +112,7 @@ fn sim2_novel_converges_in_realtime_and_reports_its_latency() {
     let (pos99, head99) = (p99(&mut pos), p99(&mut head));
     let pos_max = pos.last().copied().unwrap_or(f64::NAN);
     eprintln!(
-        "realtime: position p99 {pos99:.4} m, max {pos_max:.4} m (tolerance {pos_tol:.4}, emulated {:.4}); heading p99 {head99:.4} rad (tolerance {head_tol:.4})",
-        emulated.max_position_error_after_settle
+        "realtime: position p99 {pos99:.4} m, max {pos_max:.4} m (tolerance {pos_tol:.4}, 3x the emulated band); heading p99 {head99:.4} rad (tolerance {head_tol:.4})"
     );
     assert!(
         pos99 < pos_tol,

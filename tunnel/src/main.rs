@@ -20,9 +20,10 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, anyhow, bail};
 use clap::Parser;
 use cohort::ipc::clock::host_ns;
-use cohort::ipc::transport::{self, Run, receive, send};
+use cohort::ipc::process::{exit_code, init_supervised};
+use cohort::ipc::signals;
+use cohort::ipc::transport::{Run, receive, send};
 use cohort::ipc::tunnel::{Beacons, Placement, TunnelStatus, beacon_ports, precreate};
-use cohort::ipc::{process::exit_code, signals};
 use cohort_ipc_schema::names;
 use iceoryx2_integrations_zenoh_tunnel_backend::ZenohBackend;
 use iceoryx2_services_tunnel::{Config as TunnelConfig, Tunnel};
@@ -156,21 +157,8 @@ fn zenoh_config(args: &Args) -> anyhow::Result<zenoh::Config> {
 }
 
 fn run(args: &Args) -> anyhow::Result<()> {
-    signals::install();
-    if args.parent_pid.is_some() && !signals::die_with_parent(args.parent_pid) {
-        bail!("the launcher (pid {:?}) is already gone", args.parent_pid);
-    }
-    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
-    let _ = tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_ansi(false)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .try_init();
+    init_supervised(args.parent_pid, args.host.as_deref())?;
     let placement = Placement::parse(&args.only, args.vehicles)?;
-    transport::set_host(args.host.as_deref())?;
     if args.realtime {
         // Below every realtime role (plant 60, agents 50, leader and topology manager 40),
         // above the normal scheduler: the relay polls (a fifth of a core or more), and

@@ -351,10 +351,9 @@ fn converged(out_a: &Path, note: &str) {
         },
     )
     .expect("loading sim2-novel");
-    let emulated = cohort::realtime::emulate::run_slow_control(&model, &scratch("emulated"), 5)
-        .expect("emulating 200 Hz control");
-    let pos_tol = (3.0 * emulated.max_position_error_after_settle).max(0.15);
-    let head_tol = (3.0 * emulated.max_heading_error_after_settle).max(0.03);
+    let (pos_tol, head_tol) =
+        cohort::realtime::emulate::realtime_tolerance(&model, &scratch("emulated"))
+            .expect("emulating 200 Hz control");
     let (pos90, head90, pos_max, end50) = band(&out_a.join("trajectory.csv"));
     eprintln!(
         "across the tunnel: position p90 {pos90:.4} m (tolerance {pos_tol:.4}), max {pos_max:.4} m, median of the last 2 s {end50:.4} m; heading p90 {head90:.4} rad (tolerance {head_tol:.4}); end to end {}; {note}",

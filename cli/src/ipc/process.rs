@@ -118,9 +118,6 @@ impl CommonArgs {
     }
 }
 
-/// Sets up a process: stop signals, parent-death signal, logging to stderr (the launcher
-/// sends it to `logs/<role>.log`) and iceoryx2's own log level (warnings only unless
-/// `IOX2_LOG_LEVEL` says otherwise).
 /// The exit status of a role binary: success, or the error with the process's name in
 /// front (the launcher shows the last lines of a failed process's log).
 pub fn exit_code(who: &str, result: anyhow::Result<()>) -> std::process::ExitCode {
@@ -133,13 +130,23 @@ pub fn exit_code(who: &str, result: anyhow::Result<()>) -> std::process::ExitCod
     }
 }
 
+/// Sets up a role process: [`init_supervised`], then the run clock's offset.
 pub fn init_process(args: &CommonArgs) -> anyhow::Result<()> {
-    signals::install();
-    if args.parent_pid.is_some() && !signals::die_with_parent(args.parent_pid) {
-        bail!("the launcher (pid {:?}) is already gone", args.parent_pid);
-    }
-    super::transport::set_host(args.host.as_deref())?;
+    init_supervised(args.parent_pid, args.host.as_deref())?;
     super::clock::set_offset_ns(args.clock_offset_ns);
+    Ok(())
+}
+
+/// Sets up a process the launcher supervises (a role, the tunnel): stop signals, exit on
+/// the launcher's death, the host tag, logging to stderr (the launcher sends it to
+/// `logs/<role>.log`) and iceoryx2's own log level (warnings only unless `IOX2_LOG_LEVEL`
+/// says otherwise).
+pub fn init_supervised(parent_pid: Option<u32>, host: Option<&str>) -> anyhow::Result<()> {
+    signals::install();
+    if parent_pid.is_some() && !signals::die_with_parent(parent_pid) {
+        bail!("the launcher (pid {parent_pid:?}) is already gone");
+    }
+    super::transport::set_host(host)?;
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
     let _ = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)

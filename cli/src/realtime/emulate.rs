@@ -55,3 +55,18 @@ pub fn run_slow_control(m: &Model, dir: &Path, every: u64) -> anyhow::Result<Sum
     writer.set_saturations(plant.saturations());
     Ok(writer.finish(outcome)?)
 }
+
+/// The tolerance the realtime tests hold a run of `m` to: three times the band of the same
+/// control timing emulated without jitter (about what a 67 Hz controller gives without
+/// delay), at least 0.15 m and 0.03 rad. Returns (position, heading); `dir` takes the
+/// emulated run's folder.
+pub fn realtime_tolerance(m: &Model, dir: &Path) -> anyhow::Result<(f64, f64)> {
+    let every = (m.r.realtime.plant_rate / m.r.realtime.agent_rate)
+        .round()
+        .max(1.0) as u64;
+    let emulated = run_slow_control(m, dir, every)?;
+    Ok((
+        (3.0 * emulated.max_position_error_after_settle).max(0.15),
+        (3.0 * emulated.max_heading_error_after_settle).max(0.03),
+    ))
+}
