@@ -15,12 +15,28 @@ use cohort_topology::{
     unreachable_in_masks,
 };
 
+use crate::error::number;
 use crate::resolve::Resolved;
 use crate::schema::Expect;
 
 /// Leader-rate sampling stops refining beyond this many samples (a long run is
 /// sampled more coarsely than `dt`, keeping `validate` fast).
 const MAX_RATE_SAMPLES: u64 = 1_000_000;
+
+/// A run of more ticks than this gets the `long-run` warning: at the tens of thousands
+/// of ticks per second a lockstep run of a few vehicles makes (BENCHMARKS.md), hours.
+pub const LONG_RUN_TICKS: u64 = 100_000_000;
+
+/// A run whose `trajectory.csv` would be larger than this many bytes (estimated) gets
+/// the `large-recording` warning.
+pub const LARGE_RECORDING_BYTES: u64 = 10_000_000_000;
+
+/// Estimated bytes of one float column of `trajectory.csv` (shortest round-trip form,
+/// e.g. `-0.12345678901234567`, and a comma).
+const FLOAT_COLUMN_BYTES: f64 = 25.0;
+
+/// Estimated bytes of one integer column (`tick`, `vehicle`, `lost`).
+const INT_COLUMN_BYTES: f64 = 10.0;
 
 /// How serious a [`Warning`] is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -36,7 +52,7 @@ pub enum Severity {
 /// Codes: `no-spanning-tree`, `union-spanning-tree-only`, `final-graph-no-spanning-tree`,
 /// `gain-below-rate`, `leader-not-turning`, `too-many-vehicles`, `settle-after-end`,
 /// `unused-graph`, `no-leader-link`, `switch-faster-than-dt`, `vehicle-loss-cuts-off`,
-/// `fault-after-end`.
+/// `fault-after-end`, `long-run`, `large-recording`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Warning {
     pub code: &'static str,
@@ -143,6 +159,7 @@ pub fn validate(r: &Resolved) -> Analysis {
             ),
         );
     }
+    size_warnings(r, &mut warn);
     if let Some(settle) = r.settle_time {
         if settle > r.duration {
             warn(
@@ -405,6 +422,73 @@ pub fn validate(r: &Resolved) -> Analysis {
     }
 }
 
+/// Findings about the size of the run: its tick count and the recorded
+/// `trajectory.csv`. Sizes are in f64: `ticks * rows` may not fit a u64.
+fn size_warnings(r: &Resolved, warn: &mut dyn FnMut(&'static str, Severity, String)) {
+    if r.ticks > LONG_RUN_TICKS {
+        warn(
+            "long-run",
+            Severity::Warning,
+            format!(
+                "timing.duration / timing.dt = {} / {} = {} ticks, more than {LONG_RUN_TICKS}: \
+                 at the tens of thousands of ticks per second a lockstep run makes, that is \
+                 hours or more; use a shorter duration (timing.duration or --duration) or a \
+                 longer timing.dt",
+                number(r.duration),
+                number(r.dt),
+                r.ticks
+            ),
+        );
+    }
+    let per_tick = (r.vehicles + 1) as f64;
+    let row = row_bytes(r);
+    let bytes = recorded_rows(r.ticks, r.record_every) * per_tick * row;
+    if bytes > LARGE_RECORDING_BYTES as f64 {
+        // The smallest record_every that brings the estimate under the threshold.
+        let rows_allowed = LARGE_RECORDING_BYTES as f64 / (per_tick * row) - 1.0;
+        let every = (r.ticks as f64 / rows_allowed.max(1.0)).ceil().max(1.0);
+        warn(
+            "large-recording",
+            Severity::Warning,
+            format!(
+                "trajectory.csv would be about {} GB, more than {} GB: {} rows of about \
+                 {row} bytes ({} recorded ticks = ticks / record_every + 1 = {} / {} + 1, \
+                 times {} vehicles and the leader); record fewer ticks with \
+                 timing.record_every (or --record-every; {} or more stays under {} GB), or \
+                 use a shorter duration",
+                approx(bytes / 1e9),
+                LARGE_RECORDING_BYTES / 1_000_000_000,
+                approx(recorded_rows(r.ticks, r.record_every) * per_tick),
+                approx(recorded_rows(r.ticks, r.record_every)),
+                r.ticks,
+                r.record_every,
+                r.vehicles,
+                every as u64,
+                LARGE_RECORDING_BYTES / 1_000_000_000,
+            ),
+        );
+    }
+}
+
+/// Rows per vehicle of `trajectory.csv`: every `record_every`-th tick and the last.
+fn recorded_rows(ticks: u64, record_every: u64) -> f64 {
+    (ticks / record_every.max(1)) as f64 + 1.0
+}
+
+/// Estimated bytes of one `trajectory.csv` row, from the model's columns (see
+/// `cohort-engine`'s recorder), the `lost` column and the law's extra columns.
+fn row_bytes(r: &Resolved) -> f64 {
+    // `t`, the state, input(s), reference and both errors.
+    let floats = match r.model {
+        cohort_plant::Model::SingleIntegrator => 6,
+        cohort_plant::Model::DoubleIntegrator => 8,
+        cohort_plant::Model::Unicycle => 11,
+        cohort_plant::Model::DynamicUnicycle(_) => 13,
+    } + cohort_agents::Agent::extra_columns(&r.law).len();
+    let ints = if r.faults.can_lose_vehicles() { 3 } else { 2 };
+    floats as f64 * FLOAT_COLUMN_BYTES + ints as f64 * INT_COLUMN_BYTES
+}
+
 /// Findings about `[faults]`: survivors the disabled vehicles cut off from the leader,
 /// and events that never happen.
 fn fault_warnings(
@@ -537,6 +621,20 @@ fn round_sig(x: f64) -> f64 {
     let digits = 6 - x.abs().log10().ceil() as i32;
     let scale = 10f64.powi(digits);
     (x * scale).round() / scale
+}
+
+/// Three significant digits, in exponent form past a million (a size estimate, not a
+/// measurement).
+fn approx(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() {
+        format!("{x}")
+    } else if x.abs() < 1e6 {
+        let digits = (2 - x.abs().log10().floor() as i32).max(0);
+        let scale = 10f64.powi(digits);
+        format!("{}", (x * scale).round() / scale)
+    } else {
+        format!("{x:.2e}")
+    }
 }
 
 fn gain_reports(r: &Resolved) -> Vec<GainReport> {

@@ -18,6 +18,9 @@ pub enum ErrorKind {
     NotFound,
     /// The file exists but could not be read (permissions, not UTF-8, ...).
     Io,
+    /// Larger, or nested deeper, than cohort reads ([`crate::MAX_SCENARIO_BYTES`],
+    /// [`crate::MAX_NESTING_DEPTH`]); checked before the TOML parser runs.
+    Limit,
     /// Not valid TOML.
     Syntax,
     /// Valid TOML that does not fit the schema: unknown key, wrong type, unknown kind,
@@ -150,6 +153,24 @@ impl ScenarioError {
         Self::new(ErrorKind::Io, Some(spec.to_owned()), None, message, None)
     }
 
+    /// Text past a limit of [`crate::limits`], at `location` when there is one.
+    pub(crate) fn limit(
+        origin: &str,
+        key: Option<String>,
+        location: Option<(usize, usize)>,
+        message: String,
+    ) -> Self {
+        let mut e = Self::new(
+            ErrorKind::Limit,
+            Some(origin.to_owned()),
+            key,
+            message,
+            None,
+        );
+        e.0.location = location;
+        e
+    }
+
     /// An error writing a scenario back to TOML.
     pub(crate) fn write(message: String) -> Self {
         Self::new(ErrorKind::Invalid, None, None, message, None)
@@ -262,6 +283,17 @@ fn with_suggestion(message: &str, word: &str) -> String {
     }
 }
 
+/// A number for a message: as written in a file (`0.001`, `20`) in the usual range,
+/// in exponent form (`1e300`, `1e-12`) where Rust's `{}` would print hundreds of digits.
+pub(crate) fn number(x: f64) -> String {
+    let a = x.abs();
+    if a != 0.0 && a.is_finite() && !(1e-6..1e16).contains(&a) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
 /// The closest candidate within a small edit distance, if any.
 pub(crate) fn suggest<'a>(word: &str, candidates: &[&'a str]) -> Option<&'a str> {
     let limit = (word.chars().count() / 3).max(1);
@@ -308,6 +340,15 @@ mod tests {
         assert_eq!(suggest("alpah1", &["alpha1", "ku"]), Some("alpha1"));
         assert_eq!(suggest("novl", &["novel", "cascade"]), Some("novel"));
         assert_eq!(suggest("zzz", &["novel", "cascade"]), None);
+    }
+
+    #[test]
+    fn numbers_for_messages() {
+        assert_eq!(number(0.001), "0.001");
+        assert_eq!(number(20.0), "20");
+        assert_eq!(number(1e300), "1e300");
+        assert_eq!(number(1e-12), "1e-12");
+        assert_eq!(number(f64::INFINITY), "inf");
     }
 
     #[test]

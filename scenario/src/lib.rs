@@ -19,6 +19,7 @@ mod builtin;
 mod error;
 mod faults;
 mod fleet;
+mod limits;
 mod locate;
 mod resolve;
 mod schema;
@@ -26,7 +27,8 @@ mod schema;
 use std::sync::Arc;
 
 pub use analysis::{
-    Analysis, GainReport, NamedGraphReport, ScheduleReport, Severity, Warning, validate,
+    Analysis, GainReport, LARGE_RECORDING_BYTES, LONG_RUN_TICKS, NamedGraphReport, ScheduleReport,
+    Severity, Warning, validate,
 };
 pub use builtin::{Builtin, builtin, builtins};
 pub use error::{ErrorKind, ScenarioError};
@@ -34,6 +36,7 @@ pub use fleet::{
     BLOCK, novel_fleet_check, novel_fleet_edges, novel_fleet_initial, novel_fleet_radius,
     novel_fleet_toml,
 };
+pub use limits::{MAX_NESTING_DEPTH, MAX_SCENARIO_BYTES, check_limits};
 pub use resolve::{DEFAULT_PROJECTION, Realtime, Resolved, polygon};
 pub use schema::{
     Agents, Check, EtaKind, Expect, FaultEvent, Faults, Formation, GraphSection, IntervalSection,
@@ -65,8 +68,9 @@ impl Loaded {
 /// Loads a scenario: `spec` is the name of a built-in scenario (see [`builtins`]) or a
 /// path to a TOML file. A built-in name wins; write `./name` for a file of that name.
 ///
-/// Only syntax and schema errors (unknown key, wrong type, unknown kind, missing key)
-/// are reported here; semantic errors come from [`Scenario::resolve`].
+/// Only limits (see [`parse`]), syntax and schema errors (unknown key, wrong type,
+/// unknown kind, missing key) are reported here; semantic errors come from
+/// [`Scenario::resolve`].
 pub fn load(spec: &str) -> Result<Loaded, ScenarioError> {
     if let Some(b) = builtin(spec) {
         return parse(b.toml, &format!("builtin:{}", b.name));
@@ -83,14 +87,16 @@ pub fn load(spec: &str) -> Result<Loaded, ScenarioError> {
         }
         return Err(ScenarioError::not_found(spec, message));
     }
-    let source = std::fs::read_to_string(path)
-        .map_err(|e| ScenarioError::io(spec, format!("cannot read: {e}")))?;
+    let source = limits::read_file(path, spec)?;
     parse(&source, spec)
 }
 
 /// Parses scenario text; `origin` names it in error messages (a path, `builtin:x`, or
-/// anything else that helps the user find it).
+/// anything else that helps the user find it). Text larger than [`MAX_SCENARIO_BYTES`]
+/// or nested deeper than [`MAX_NESTING_DEPTH`] is refused before the TOML parser sees
+/// it ([`check_limits`]).
 pub fn parse(source: &str, origin: &str) -> Result<Loaded, ScenarioError> {
+    check_limits(source, origin)?;
     // Two passes: a generic parse tells syntax errors from schema errors and gives the
     // error messages the `kind` of each section; the typed pass is the real one.
     let document: toml::Table = toml::from_str(source)

@@ -12,7 +12,7 @@ use cohort_plant::{DynamicParams, Model, State};
 use cohort_topology::{Edge, Graph, GraphError, Interval, MAX_VEHICLES, Schedule, ScheduleError};
 use serde_spanned::Spanned;
 
-use crate::error::{ScenarioError, suggest};
+use crate::error::{ScenarioError, number, suggest};
 use crate::schema::{
     Agents, EtaKind, Expect, Formation, GraphSection, LawKind, Leader, LeaderKind, ModelKind,
     Nominal, Present, Scenario, ScheduleKind, ScheduleSection, Torque, TorqueKind, keys_for,
@@ -87,10 +87,18 @@ pub struct Realtime {
     pub agent_rate: f64,
     /// Publishing rate of the leader (Hz, wall clock).
     pub leader_rate: f64,
-    /// Age (s, wall clock) past which a neighbour's sample counts as lost.
+    /// Age (s of simulated time, ticks * dt) of the sample's state past which a
+    /// neighbour's broadcast counts as lost; equal to wall-clock age at speed 1.
     pub link_timeout: f64,
     /// Simulated seconds per wall-clock second.
     pub speed: f64,
+    /// Age (s of simulated time) past which the plant treats a command as lost and
+    /// applies `faults.on_disable` until a fresh one comes; at least one control period.
+    pub command_timeout: f64,
+    /// Position error bound (m) of a realtime run; `None`: the run computes it.
+    pub tolerance: Option<f64>,
+    /// Heading error bound (rad) of a realtime run; `None`: the run computes it.
+    pub heading_tolerance: Option<f64>,
 }
 
 impl Realtime {
@@ -98,6 +106,9 @@ impl Realtime {
     pub const DEFAULT_AGENT_RATE: f64 = 200.0;
     /// Default link timeout (s).
     pub const DEFAULT_LINK_TIMEOUT: f64 = 0.05;
+    /// Default command timeout, in control periods: a command may run up to three
+    /// periods late (jitter, a descheduled agent) before the plant acts on its loss.
+    pub const DEFAULT_COMMAND_TIMEOUT_PERIODS: f64 = 4.0;
 
     /// The control period of an agent in simulated seconds: the Euler step of its
     /// estimators.
@@ -207,12 +218,36 @@ fn realtime(section: Option<&crate::schema::RealtimeSection>, dt: f64) -> Result
             ));
         }
     }
+    let control_period = speed / agent_rate;
+    let command_timeout = match &s.command_timeout {
+        None => Realtime::DEFAULT_COMMAND_TIMEOUT_PERIODS * control_period,
+        Some(v) => {
+            let t = positive("realtime.command_timeout", v)?;
+            // Relative slack: a timeout of exactly one period, written as a decimal,
+            // may round just below speed / agent_rate.
+            if t < control_period * (1.0 - 1e-9) {
+                return Err(err(
+                    "realtime.command_timeout",
+                    Some(v.span()),
+                    format!(
+                        "{t} s is shorter than one control period ({control_period} s = \
+                         speed / agent_rate = {speed} / {agent_rate} Hz): every command would \
+                         count as lost before the next could come"
+                    ),
+                ));
+            }
+            t
+        }
+    };
     Ok(Realtime {
         plant_rate,
         agent_rate,
         leader_rate,
         link_timeout,
         speed,
+        command_timeout,
+        tolerance: opt("realtime.tolerance", &s.tolerance)?,
+        heading_tolerance: opt("realtime.heading_tolerance", &s.heading_tolerance)?,
     })
 }
 
@@ -308,7 +343,22 @@ impl Scenario {
         let ratio = duration / dt;
         let ticks = ratio.round();
         let dspan = Some(t.duration.span());
-        if (ratio - ticks).abs() > TICK_SLACK {
+        if !ratio.is_finite() || ticks > MAX_TICKS {
+            return Err(err(
+                "timing.duration",
+                dspan,
+                format!(
+                    "duration / dt = {} / {} = {} steps is more than cohort can count \
+                     exactly (2^53): make timing.duration shorter or timing.dt longer",
+                    number(duration),
+                    number(dt),
+                    number(ratio)
+                ),
+            ));
+        }
+        // Past ~1e10 ticks a division's rounding error exceeds the absolute slack.
+        let slack = TICK_SLACK.max(4.0 * f64::EPSILON * ratio);
+        if (ratio - ticks).abs() > slack {
             return Err(err(
                 "timing.duration",
                 dspan,
@@ -323,13 +373,6 @@ impl Scenario {
                 "timing.duration",
                 dspan,
                 format!("{duration} s is shorter than one step (dt = {dt} s)"),
-            ));
-        }
-        if ticks > MAX_TICKS {
-            return Err(err(
-                "timing.duration",
-                dspan,
-                format!("{ratio} steps is more than cohort can count exactly (2^53)"),
             ));
         }
         let record_every = *t.record_every.get_ref();
@@ -1276,6 +1319,9 @@ mod tests {
             leader_rate: 200.0,
             link_timeout: 0.05,
             speed: 1.0,
+            command_timeout: 0.02,
+            tolerance: None,
+            heading_tolerance: None,
         };
         assert_eq!(r, Some(want));
         let r = with_realtime("agent_rate = 100.0\nspeed = 0.5\nlink_timeout = 0.02")
@@ -1289,9 +1335,125 @@ mod tests {
                 leader_rate: 100.0,
                 link_timeout: 0.02,
                 speed: 0.5,
+                command_timeout: 0.02,
+                tolerance: None,
+                heading_tolerance: None,
             })
         );
         assert!((want.control_period() - 0.005).abs() < 1e-15);
+    }
+
+    #[test]
+    fn realtime_command_timeout_and_tolerances() {
+        // The default follows the control period: 4 * speed / agent_rate.
+        let r = with_realtime("agent_rate = 100.0").map(|r| r.realtime).ok();
+        assert_eq!(r.map(|r| r.command_timeout), Some(0.04));
+        let r = with_realtime("speed = 0.5").map(|r| r.realtime).ok();
+        assert_eq!(r.map(|r| r.command_timeout), Some(0.01));
+        let r = with_realtime("command_timeout = 0.1\ntolerance = 0.3\nheading_tolerance = 0.2")
+            .map(|r| r.realtime)
+            .ok();
+        assert_eq!(
+            r.map(|r| (r.command_timeout, r.tolerance, r.heading_tolerance)),
+            Some((0.1, Some(0.3), Some(0.2)))
+        );
+        // Exactly one control period is allowed.
+        let r = with_realtime("command_timeout = 0.005").map(|r| r.realtime.command_timeout);
+        assert_eq!(r.ok(), Some(0.005));
+    }
+
+    #[test]
+    fn realtime_new_keys_name_the_key() {
+        for (section, key, says) in [
+            (
+                "command_timeout = 0.0",
+                "realtime.command_timeout",
+                "must be > 0",
+            ),
+            (
+                "command_timeout = -0.1",
+                "realtime.command_timeout",
+                "must be > 0",
+            ),
+            (
+                "command_timeout = nan",
+                "realtime.command_timeout",
+                "not a finite",
+            ),
+            (
+                "command_timeout = inf",
+                "realtime.command_timeout",
+                "not a finite",
+            ),
+            (
+                "command_timeout = 0.004",
+                "realtime.command_timeout",
+                "shorter than one control period",
+            ),
+            (
+                "agent_rate = 100.0\ncommand_timeout = 0.009",
+                "realtime.command_timeout",
+                "(0.01 s = speed / agent_rate",
+            ),
+            ("tolerance = 0.0", "realtime.tolerance", "must be > 0"),
+            ("tolerance = inf", "realtime.tolerance", "not a finite"),
+            (
+                "heading_tolerance = -1.0",
+                "realtime.heading_tolerance",
+                "must be > 0",
+            ),
+            (
+                "heading_tolerance = nan",
+                "realtime.heading_tolerance",
+                "not a finite",
+            ),
+        ] {
+            let e = with_realtime(section).err();
+            assert_eq!(
+                e.as_ref().and_then(|e| e.key()),
+                Some(key),
+                "{section}: {e:?}"
+            );
+            let e = e.map(|e| e.to_string()).unwrap_or_default();
+            assert!(e.contains(says), "{section}: {e}");
+            // Located at the value in the file.
+            assert!(e.starts_with("test.toml:"), "{e}");
+        }
+    }
+
+    #[test]
+    fn realtime_keys_round_trip_through_to_toml() {
+        let text = crate::builtin("sim2-novel")
+            .map(|b| b.toml.to_string())
+            .unwrap_or_default();
+        let written = |section: &str| -> String {
+            crate::parse(&format!("{text}\n{section}\n"), "test.toml")
+                .and_then(|l| l.scenario.to_toml())
+                .unwrap_or_default()
+        };
+        let rt = "[realtime]\ncommand_timeout = 0.03\ntolerance = 0.25\nheading_tolerance = 0.5";
+        let out = written(rt);
+        for line in [
+            "command_timeout = 0.03",
+            "tolerance = 0.25",
+            "heading_tolerance = 0.5",
+        ] {
+            assert!(out.contains(line), "{line} missing from\n{out}");
+        }
+        let again = crate::parse(&out, "again.toml").and_then(|l| l.resolve());
+        assert_eq!(
+            again.map(|r| r.realtime).ok(),
+            with_realtime("command_timeout = 0.03\ntolerance = 0.25\nheading_tolerance = 0.5")
+                .map(|r| r.realtime)
+                .ok()
+        );
+        // Absent optional keys stay absent (the run computes the tolerances).
+        let out = written("[realtime]\nagent_rate = 100.0");
+        let section = out.split("[realtime]").nth(1).unwrap_or_default();
+        assert!(section.contains("agent_rate = 100.0"), "{out}");
+        for key in ["command_timeout", "tolerance"] {
+            assert!(!section.contains(key), "{key} written:\n{out}");
+        }
     }
 
     #[test]

@@ -114,13 +114,26 @@ pub struct RealtimeSection {
     /// The leader's publishing rate, Hz [default: `agent_rate`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub leader_rate: Option<Spanned<f64>>,
-    /// A neighbour sample older than this (s of wall-clock time) counts as lost
-    /// [default: 0.05].
+    /// Age (s of simulated time, ticks * dt) of the sample's state: a neighbour's
+    /// broadcast computed from a state older than this counts as lost [default: 0.05].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub link_timeout: Option<Spanned<f64>>,
     /// Simulated seconds per wall-clock second [default: `plant_rate * timing.dt`, else 1].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub speed: Option<Spanned<f64>>,
+    /// Age (s of simulated time) past which the plant treats a vehicle's command as lost
+    /// and applies `faults.on_disable` until a fresh one comes [default: 4 control
+    /// periods, `4 * speed / agent_rate`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub command_timeout: Option<Spanned<f64>>,
+    /// Position error bound (m) a realtime run is judged against [default: computed by
+    /// the run].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tolerance: Option<Spanned<f64>>,
+    /// Heading error bound (rad) a realtime run is judged against [default: computed by
+    /// the run].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heading_tolerance: Option<Spanned<f64>>,
 }
 
 /// `[check]`: the bound of `scenarios.md` the run must meet.
