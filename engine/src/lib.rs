@@ -9,6 +9,7 @@
 //! `trajectory.csv` files are equal byte for byte.
 
 mod error;
+mod freshness;
 mod manager;
 mod model;
 mod record;
@@ -16,6 +17,7 @@ mod roles;
 mod run;
 
 pub use error::{Divergence, EngineError};
+pub use freshness::{Freshness, Stamped};
 pub use manager::{CommandError, TopologyCommand, TopologyRole};
 pub use model::{Model, Overrides};
 pub use record::{FAULT_KINDS, FaultEntry};
@@ -24,7 +26,7 @@ pub use roles::{
     ActiveTopology, AgentRole, BRAKE_TIME, EXTRA_LEN, Event, LeaderRole, PlantRole, all_alive,
     disabled_input,
 };
-pub use run::{run_in_process, run_in_process_with};
+pub use run::{Options, run_in_process, run_in_process_opts, run_in_process_with};
 
 pub use cohort_agents::Broadcast;
 pub use cohort_leader::LeaderSample;

@@ -8,7 +8,7 @@ use cohort_leader::LeaderSample;
 use cohort_plant::{Input, State};
 use cohort_topology::{Link, LossyLink, MAX_VEHICLES, OnDisable, unreachable_in_masks};
 
-use crate::{Divergence, Model};
+use crate::{Divergence, Freshness, Model, Stamped};
 
 /// How many law-internal values a command carries for the recorder (e.g. `m_hat, I_hat`).
 pub const EXTRA_LEN: usize = 4;
@@ -283,8 +283,10 @@ pub struct AgentRole {
     agent: Agent,
     dt: f64,
     seed: u64,
-    /// The tick of the next [`AgentRole::command`] call.
-    tick: u64,
+    /// How old a neighbour's or the leader's sample may be (the realtime link timeout).
+    freshness: Freshness,
+    /// Samples of links in force left out for being too old or missing.
+    stale: u64,
     /// Per graph: `(i, a_ji)` in ascending `i`, and `b_j`.
     neighbourhoods: Vec<(Vec<(usize, f64)>, f64)>,
     /// One receiving end per sender this agent may ever hear, ascending sender.
@@ -310,7 +312,8 @@ impl AgentRole {
             agent: Agent::new(&m.r.law, offset),
             dt: m.r.dt,
             seed: m.r.seed,
-            tick: 0,
+            freshness: Freshness::from_seconds(m.r.realtime.link_timeout, m.r.dt),
+            stale: 0,
             neighbourhoods,
             inbox: Vec::new(),
             leader_inbox: None,
@@ -398,26 +401,35 @@ impl AgentRole {
         self.leader_inbox.as_ref().and_then(LossyLink::held)
     }
 
-    /// Computes this tick's command and advances the law's internal states by one
+    /// How many samples of links in force were left out so far for being older than the
+    /// link timeout, or missing (the realtime mode; never in lockstep, where every
+    /// sample is of the tick it is used at).
+    pub fn stale(&self) -> u64 {
+        self.stale
+    }
+
+    /// Computes the command of tick `k` and advances the law's internal states by one
     /// control period. Returns the command and the law's recorded internal values
     /// as they were at `t_k`.
     ///
-    /// Call once per tick, from tick 0 on, in order (the agent counts the ticks: the
-    /// loss model's drop decisions and delay lines are indexed by them). `neighbour(i)`
-    /// gives `i`'s tick-`k` broadcast and is asked only for [`AgentRole::hears`];
-    /// `leader` is the leader's tick-`k` sample. A vehicle that is not alive in `topo`
-    /// stops controlling: its law does not advance and the command is zero (the plant
-    /// ignores it and applies `faults.on_disable`).
+    /// Call with increasing ticks (every tick in lockstep; the ticks of the states it
+    /// acts on when it runs slower than the plant): the loss model's drop decisions and
+    /// delay lines are indexed by them. `neighbour(i)` gives `i`'s newest broadcast and
+    /// the tick of the state it was computed from, and is asked only for the links in
+    /// force ([`AgentRole::hears`]); `leader` is the leader's newest sample. A sample older
+    /// than the link timeout ([`Freshness`]), or none at all, leaves its link out of this
+    /// tick's sums, as a link not in force. A vehicle that is not alive in `topo` stops
+    /// controlling: its law does not advance and the command is zero (the plant ignores
+    /// it and applies `faults.on_disable`).
     pub fn command(
         &mut self,
+        k: u64,
         own: &State,
-        leader: &LeaderSample,
+        leader: Option<Stamped<&LeaderSample>>,
         topo: &ActiveTopology,
-        neighbour: &dyn Fn(usize) -> Broadcast,
+        neighbour: &dyn Fn(usize) -> Option<Stamped<Broadcast>>,
     ) -> (Input, [f64; EXTRA_LEN]) {
         let j = self.vehicle;
-        let k = self.tick;
-        self.tick += 1;
         let mut extras = [0.0; EXTRA_LEN];
         for (slot, v) in extras.iter_mut().zip(self.agent.extra_values()) {
             *slot = v;
@@ -429,8 +441,15 @@ impl AgentRole {
             let (n, b) = &self.neighbourhoods[topo.graph as usize];
             (n, *b)
         };
+        let freshness = self.freshness;
+        let mut stale = 0;
+        let mut usable = |sample: Option<Stamped<Broadcast>>| {
+            let fresh = sample.filter(|s| freshness.fresh(s.tick, k));
+            stale += u64::from(fresh.is_none());
+            fresh.map(|s| (s.tick, s.value))
+        };
         // Every receiving end steps every tick (links not in force step with `None`),
-        // so each delay line stays aligned with the tick count.
+        // so each delay line sees every tick this agent acts at.
         let mut heard = std::mem::take(&mut self.heard);
         heard.clear();
         let mut next = in_force.iter().peekable();
@@ -441,18 +460,25 @@ impl AgentRole {
                 .next_if(|&&(x, _)| x == i)
                 .map(|&(_, w)| w)
                 .filter(|_| topo.link(j, i) && topo.is_alive(i));
-            let sent = weight.map(|_| neighbour(i));
+            let sent = weight.and_then(|_| usable(neighbour(i)));
             if let (Some(values), Some(weight)) = (link.step(self.seed, k, sent), weight) {
                 heard.push(Neighbour { weight, values });
             }
         }
         let leader_sample = match &mut self.leader_inbox {
             Some(link) => {
-                let on = b > 0.0 && topo.link(j, 0);
-                link.step(self.seed, k, on.then_some(*leader))
+                let sent = if b > 0.0 && topo.link(j, 0) {
+                    let fresh = leader.filter(|s| freshness.fresh(s.tick, k));
+                    stale += u64::from(fresh.is_none());
+                    fresh.map(|s| (s.tick, *s.value))
+                } else {
+                    None
+                };
+                link.step(self.seed, k, sent)
             }
             None => None,
         };
+        self.stale += stale;
         let leader = leader_sample
             .as_ref()
             .map(|sample| LeaderLink { weight: b, sample });

@@ -10,14 +10,31 @@
 use std::path::Path;
 
 use crate::{
-    AgentRole, EXTRA_LEN, EngineError, LeaderRole, Model, Outcome, PlantRole, RunWriter, Summary,
-    TopologyRole,
+    AgentRole, EXTRA_LEN, EngineError, LeaderRole, Model, Outcome, PlantRole, RunWriter, Stamped,
+    Summary, TopologyRole,
 };
 
 fn io_err(dir: &Path) -> impl Fn(std::io::Error) -> EngineError + '_ {
     move |source| EngineError::Io {
         path: dir.display().to_string(),
         source,
+    }
+}
+
+/// How the in-process engine runs a model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Options {
+    /// The agents compute a command every `control_every`-th tick, with `control_every *
+    /// dt` as the Euler step of their estimators, and the plant holds it in between: a
+    /// controller that many times slower than the plant, without delay or jitter (what
+    /// the realtime mode's control rate alone does to the error). 1: every tick, the
+    /// lockstep reference.
+    pub control_every: u64,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options { control_every: 1 }
     }
 }
 
@@ -42,13 +59,33 @@ pub fn run_in_process_with(
     control: &mut dyn FnMut(u64, &mut TopologyRole),
     progress: &mut dyn FnMut(u64),
 ) -> Result<Summary, EngineError> {
+    run_in_process_opts(m, dir, &Options::default(), control, progress)
+}
+
+/// [`run_in_process_with`] with [`Options`].
+pub fn run_in_process_opts(
+    m: &Model,
+    dir: &Path,
+    options: &Options,
+    control: &mut dyn FnMut(u64, &mut TopologyRole),
+    progress: &mut dyn FnMut(u64),
+) -> Result<Summary, EngineError> {
     let err = io_err(dir);
     let n = m.vehicles();
+    let every = options.control_every.max(1);
     let mut plant = PlantRole::new(m);
     let leader = LeaderRole::new(m);
     let mut topology = TopologyRole::new(m);
-    let mut agents: Vec<AgentRole> = (1..=n).map(|j| AgentRole::new(m, j)).collect();
-    let mut writer = RunWriter::create(m, dir, "in-process", "lockstep").map_err(&err)?;
+    let period = m.dt() * every as f64;
+    let mut agents: Vec<AgentRole> = (1..=n)
+        .map(|j| AgentRole::new(m, j).with_control_period(period))
+        .collect();
+    let mode = if every == 1 {
+        "lockstep"
+    } else {
+        "emulated-slow-control"
+    };
+    let mut writer = RunWriter::create(m, dir, "in-process", mode).map_err(&err)?;
 
     let mut broadcasts = vec![[0.0; cohort_agents::BROADCAST_LEN]; n];
     let mut commands = vec![[0.0; 2]; n];
@@ -63,13 +100,19 @@ pub fn run_in_process_with(
         let sample = leader.sample(k);
         let states = plant.states();
         // 3. every agent broadcasts from its own tick-k state, then computes its command
-        for (b, (agent, x)) in broadcasts.iter_mut().zip(agents.iter().zip(states)) {
-            *b = agent.broadcast(x);
-        }
-        for (j, agent) in agents.iter_mut().enumerate() {
-            let (u, e) = agent.command(&states[j], &sample, &active, &|i| broadcasts[i - 1]);
-            commands[j] = u;
-            extras[j] = e;
+        // (a slow controller only every `every`-th tick; the plant holds the last one)
+        if k % every == 0 {
+            for (b, (agent, x)) in broadcasts.iter_mut().zip(agents.iter().zip(states)) {
+                *b = agent.broadcast(x);
+            }
+            let lead = Stamped::new(k, &sample);
+            for (j, agent) in agents.iter_mut().enumerate() {
+                let (u, e) = agent.command(k, &states[j], Some(lead), &active, &|i| {
+                    Some(Stamped::new(k, broadcasts[i - 1]))
+                });
+                commands[j] = u;
+                extras[j] = e;
+            }
         }
         // 5. the recorder, with the inputs the plant applies (hold or brake for a
         // disabled vehicle)

@@ -481,7 +481,9 @@ fn a_delayed_link_uses_the_broadcast_of_exactly_d_ticks_ago() {
         sent.push(b.clone());
         let mut commands = Vec::new();
         for (j, a) in agents.iter_mut().enumerate() {
-            commands.push(a.command(&states[j], &sample, &active, &|i| b[i - 1]).0);
+            let lead = Some(cohort_engine::Stamped::new(k, &sample));
+            let heard = |i: usize| Some(cohort_engine::Stamped::new(k, b[i - 1]));
+            commands.push(a.command(k, &states[j], lead, &active, &heard).0);
         }
         // 2 hears 1 three ticks late, and nothing before tick 3.
         let want = k.checked_sub(3).map(|s| sent[s as usize][0]);
@@ -527,7 +529,9 @@ fn disabled_run(
             .collect();
         let mut commands = Vec::new();
         for (j, a) in agents.iter_mut().enumerate() {
-            commands.push(a.command(&states[j], &sample, &active, &|i| b[i - 1]).0);
+            let lead = Some(cohort_engine::Stamped::new(k, &sample));
+            let heard = |i: usize| Some(cohort_engine::Stamped::new(k, b[i - 1]));
+            commands.push(a.command(k, &states[j], lead, &active, &heard).0);
         }
         let applied = plant.inputs(&commands, active.alive);
         out.push((states[0], applied[0]));

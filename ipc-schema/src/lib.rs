@@ -13,7 +13,7 @@ use iceoryx2::prelude::ZeroCopySend;
 /// Version of this wire contract. Bump it whenever a layout, a meaning or a service changes.
 /// Every service is created with it as the attribute [`SCHEMA_ATTRIBUTE`], and a process
 /// speaking another version is refused when it opens the service.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// Key of the service attribute that carries [`SCHEMA_VERSION`] (decimal text).
 pub const SCHEMA_ATTRIBUTE: &str = "cohort.schema_version";
@@ -298,6 +298,27 @@ pub mod beacon {
     pub const DONE: u32 = 2;
 }
 
+/// A process of the run that ended without being asked to, seen by the launcher of its
+/// host (as its child, or as a dead iceoryx2 node): `exits`, to the primary host's
+/// launcher, which handles a death on another host as one on its own.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("cohort::ProcessExit")]
+#[repr(C)]
+pub struct ProcessExit {
+    /// `header.tick`: the last tick of the plant's clock the sender had seen.
+    pub header: Header,
+    /// The process index of the role (see [`process_index`]).
+    pub index: u32,
+    /// Its process id on its host (0: unknown).
+    pub pid: u32,
+    /// Its exit status, or -1 if it did not exit normally (or is unknown).
+    pub code: i32,
+    /// The signal that ended it, 0 if none (or unknown).
+    pub signal: i32,
+    /// The tag of the host it ran on, NUL-padded (all NUL: untagged).
+    pub host: [u8; 16],
+}
+
 /// One row for `events.csv` (topology switches, faults, warnings): `events`.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("cohort::EventRecord")]
@@ -480,6 +501,7 @@ const _: () = assert!(size_of::<Topology>() == 576 && align_of::<Topology>() == 
 const _: () = assert!(size_of::<RunControl>() == 48 && align_of::<RunControl>() == 8);
 const _: () = assert!(size_of::<TunnelBeacon>() == 96 && align_of::<TunnelBeacon>() == 8);
 const _: () = assert!(size_of::<EventRecord>() == 520 && align_of::<EventRecord>() == 8);
+const _: () = assert!(size_of::<ProcessExit>() == 64 && align_of::<ProcessExit>() == 8);
 const _: () = assert!(size_of::<ControlRequest>() == 48 && align_of::<ControlRequest>() == 8);
 const _: () = assert!(size_of::<ControlResponse>() == 648 && align_of::<ControlResponse>() == 8);
 const _: () = assert!(core::mem::offset_of!(ControlResponse, links) == 96);
@@ -554,6 +576,11 @@ pub mod names {
     /// `recorder` or `vehicle/<j>`.
     pub fn wake(run_id: &str, who: &str) -> String {
         format!("cohort/{run_id}/wake/{who}")
+    }
+    /// Every host's launcher -> the primary host's: [`crate::ProcessExit`], one per
+    /// process of the run that died.
+    pub fn exits(run_id: &str) -> String {
+        format!("cohort/{run_id}/exits")
     }
     /// Every host's `cohort-tunnel` -> the others: [`crate::TunnelBeacon`].
     pub fn tunnel_beacon(run_id: &str) -> String {

@@ -12,6 +12,7 @@
 //! keeps a spanning tree rooted at the leader, and a fault plan is a way to probe that
 //! condition with failures that are not a designed switching schedule.
 
+use std::collections::VecDeque;
 use std::fmt;
 
 use rand::{Rng, SeedableRng};
@@ -510,31 +511,42 @@ pub fn dropped(seed: u64, tick: u64, link: Link, p: f64) -> bool {
     p > 0.0 && loss_uniform(seed, tick, link) < p
 }
 
-/// The receiving end of one lossy link, at the receiver: a ring buffer of the last
-/// `delay + 1` samples sent on it and the sample currently held.
+/// The receiving end of one lossy link, at the receiver: the samples in flight on it and
+/// the sample currently held.
 ///
-/// Semantics, per tick `k` (see [`LossyLink::step`]): a link in force carries the
-/// sender's tick-`k` sample into the delay line; the sample sent at `k - delay` (if the
-/// link was in force then) arrives, unless [`dropped`]; the receiver uses the last
-/// sample that arrived and holds it through drops. A link that is not in force is
-/// absent and forgets its held sample, so a link that (re)appears counts as absent
-/// until its first sample arrives, `delay` ticks later.
+/// Semantics, per step at tick `k` (see [`LossyLink::step`]): a link in force carries
+/// the sender's newest sample, stamped with the tick it belongs to, into the delay line;
+/// a sample stamped `s` is due at tick `s + delay` and arrives then, unless [`dropped`]
+/// (decided by `(seed, s + delay, link)`); the receiver uses the last sample that
+/// arrived and holds it through drops. A link that is not in force is absent: it forgets
+/// its held sample, and a sample that falls due while it is absent is lost, so a link
+/// that (re)appears counts as absent until its first sample arrives, `delay` ticks
+/// later.
+///
+/// Stepped at every tick with that tick's samples (the lockstep engines), this is a
+/// delay line of `delay` ticks. Stepped less often (a controller slower than the plant:
+/// the realtime mode, or the in-process engine's slow-control option), a sample due at
+/// a tick between two steps arrives at the next step, and a sample seen again at a
+/// later step is not sent twice: one mechanism for every mode.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LossyLink<T> {
     link: Link,
     loss: LinkLoss,
-    ring: Vec<Option<T>>,
+    /// Samples sent and not yet due, oldest first, with the tick each belongs to.
+    in_flight: VecDeque<(u64, T)>,
+    /// The tick of the newest sample sent.
+    last_sent: Option<u64>,
     held: Option<T>,
     dropped: u64,
 }
 
 impl<T: Copy> LossyLink<T> {
     pub fn new(link: Link, loss: LinkLoss) -> Self {
-        let len = loss.delay.min(MAX_DELAY_TICKS) as usize + 1;
         LossyLink {
             link,
             loss,
-            ring: vec![None; len],
+            in_flight: VecDeque::with_capacity(loss.delay.min(MAX_DELAY_TICKS) as usize + 1),
+            last_sent: None,
             held: None,
             dropped: 0,
         }
@@ -548,25 +560,34 @@ impl<T: Copy> LossyLink<T> {
         self.loss
     }
 
-    /// Advances to tick `k` (call once per tick, in order). `sent` is the sender's
-    /// tick-`k` sample if the link is in force at `k`, `None` if not. Returns the
-    /// sample the receiver uses at `k`, `None` if the link counts as absent.
-    pub fn step(&mut self, seed: u64, k: u64, sent: Option<T>) -> Option<T> {
-        let len = self.ring.len() as u64;
-        self.ring[(k % len) as usize] = sent;
-        if sent.is_none() {
-            self.held = None;
-            return None;
+    /// Advances to tick `k` (ticks increase from call to call; they may skip).
+    /// `sent` is the sender's newest sample and the tick it belongs to if the link is in
+    /// force at `k`, `None` if not. Returns the sample the receiver uses at `k`, `None`
+    /// if the link counts as absent.
+    pub fn step(&mut self, seed: u64, k: u64, sent: Option<(u64, T)>) -> Option<T> {
+        let present = sent.is_some();
+        if let Some((tick, value)) = sent
+            && self.last_sent.is_none_or(|last| tick > last)
+        {
+            self.in_flight.push_back((tick, value));
+            self.last_sent = Some(tick);
         }
         let d = self.loss.delay;
-        if k >= d {
-            if let Some(v) = self.ring[((k - d) % len) as usize] {
-                if dropped(seed, k, self.link, self.loss.drop) {
-                    self.dropped += 1;
-                } else {
-                    self.held = Some(v);
-                }
+        while let Some(&(tick, value)) = self.in_flight.front()
+            && tick + d <= k
+        {
+            self.in_flight.pop_front();
+            if !present {
+                continue;
             }
+            if dropped(seed, tick + d, self.link, self.loss.drop) {
+                self.dropped += 1;
+            } else {
+                self.held = Some(value);
+            }
+        }
+        if !present {
+            self.held = None;
         }
         self.held
     }
@@ -707,7 +728,7 @@ mod tests {
                 },
             );
             for k in 0..50u64 {
-                let got = l.step(0, k, Some(k));
+                let got = l.step(0, k, Some((k, k)));
                 let want = k.checked_sub(d);
                 assert_eq!(got, want, "d = {d}, k = {k}");
             }
@@ -727,7 +748,7 @@ mod tests {
         let mut last = None;
         let mut drops = 0;
         for k in 0..1000u64 {
-            let got = l.step(11, k, Some(k));
+            let got = l.step(11, k, Some((k, k)));
             if k >= 2 && !dropped(11, k, link, 0.4) {
                 last = Some(k - 2);
             } else if k >= 2 {
@@ -747,13 +768,40 @@ mod tests {
             },
         );
         for k in 0..5 {
-            l.step(0, k, Some(k));
+            l.step(0, k, Some((k, k)));
         }
         assert_eq!(l.step(0, 5, None), None);
-        assert_eq!(l.step(0, 6, Some(6)), Some(4));
+        assert_eq!(l.step(0, 6, Some((6, 6))), Some(4));
         // Nothing arrives (tick 5's sample was never sent): the receiver holds 4.
-        assert_eq!(l.step(0, 7, Some(7)), Some(4));
-        assert_eq!(l.step(0, 8, Some(8)), Some(6));
+        assert_eq!(l.step(0, 7, Some((7, 7))), Some(4));
+        assert_eq!(l.step(0, 8, Some((8, 8))), Some(6));
+    }
+
+    #[test]
+    fn a_link_stepped_less_often_than_every_tick_delivers_what_fell_due() {
+        let link = Link::new(2, 1);
+        let loss = |delay| LinkLoss { drop: 0.0, delay };
+        // Stepped every 5 ticks, delay 2: each step receives the previous step's sample.
+        let mut l = LossyLink::new(link, loss(2));
+        assert_eq!(l.step(0, 0, Some((0, 0))), None);
+        assert_eq!(l.step(0, 5, Some((5, 5))), Some(0));
+        assert_eq!(l.step(0, 10, Some((10, 10))), Some(5));
+        // Delay 0: the sample sent is the sample used, as at every tick.
+        let mut l = LossyLink::new(link, loss(0));
+        assert_eq!(l.step(0, 3, Some((1, 7))), Some(7));
+        // A sample seen again at the next step (the sender had nothing newer) is not
+        // sent twice, so it cannot be dropped twice either.
+        let mut l = LossyLink::new(link, LinkLoss { drop: 1.0, delay: 0 });
+        for k in 0..4 {
+            assert_eq!(l.step(0, k, Some((0, 9))), None);
+        }
+        assert_eq!(l.dropped(), 1);
+        // A sample due while the link is absent is lost.
+        let mut l = LossyLink::new(link, loss(2));
+        l.step(0, 0, Some((0, 1)));
+        assert_eq!(l.step(0, 5, None), None);
+        assert_eq!(l.step(0, 6, Some((6, 2))), None);
+        assert_eq!(l.step(0, 8, Some((6, 2))), Some(2));
     }
 
     fn plan(events: Vec<TimedFault>) -> FaultPlan {

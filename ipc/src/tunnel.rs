@@ -16,12 +16,12 @@
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
 use cohort_ipc_schema::{
-    Broadcast, Command, LeaderSample, RunControl, SCHEMA_VERSION, SensorSample, Topology,
+    Broadcast, Command, LeaderSample, ProcessExit, RunControl, SCHEMA_VERSION, SensorSample, Topology,
     TunnelBeacon, beacon, names, process_index,
 };
 use serde::{Deserialize, Serialize};
 
-use super::transport::{IpcError, Kind, Pub, Run, Sub, TUNNELED_PUBLISHERS};
+use crate::transport::{IpcError, Kind, Pub, Run, Sub, TUNNELED_PUBLISHERS};
 
 /// Why a `--only` placement is unusable.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -198,6 +198,7 @@ pub fn tunneled_services(run_id: &str, vehicles: usize) -> Vec<(String, Kind)> {
     out.push((names::control(run_id), Kind::Control));
     out.push((names::clock(run_id), Kind::Clock));
     out.push((names::vehicle_lost(run_id), Kind::Lost));
+    out.push((names::exits(run_id), Kind::Exits));
     out
 }
 
@@ -230,6 +231,7 @@ pub fn precreate(run: &Run) -> Result<Precreated, IpcError> {
             Kind::Broadcast => Box::new(run.pubsub_with::<Broadcast>(&name, kind, p)?),
             Kind::Leader => Box::new(run.pubsub_with::<LeaderSample>(&name, kind, p)?),
             Kind::Topology => Box::new(run.pubsub_with::<Topology>(&name, kind, p)?),
+            Kind::Exits => Box::new(run.pubsub_with::<ProcessExit>(&name, kind, p)?),
             _ => Box::new(run.pubsub_with::<RunControl>(&name, kind, p)?),
         };
         keep.push(factory);
@@ -600,7 +602,7 @@ mod tests {
     #[test]
     fn the_crossing_services_are_few() {
         let s = tunneled_services("r1", 64);
-        assert_eq!(s.len(), 3 * 64 + 5);
+        assert_eq!(s.len(), 3 * 64 + 6);
         assert!(s.iter().all(|(n, _)| n.starts_with("cohort/r1/")));
         assert!(
             !s.iter()

@@ -14,13 +14,15 @@
 //! no listener, so its notifications cost the producer nothing and never pile up in a socket
 //! buffer nobody reads (the pitfall the note measured at 60x).
 
+use std::sync::OnceLock;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::Listener;
 
-use super::signals;
-use super::transport::{IpcError, Run, Svc, wake_index};
-use super::wake_flags::SleepFlag;
+use crate::signals;
+use crate::transport::{IpcError, Run, Svc, wake_index};
+use crate::wake_flags::SleepFlag;
 
 /// The `--wait` strategies.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -65,6 +67,37 @@ pub fn auto_budget(processes: usize) -> Duration {
 /// Longest single sleep: how often a sleeping process rechecks the stop flag even if no
 /// notification comes.
 const SLEEP_SLICE: Duration = Duration::from_millis(20);
+
+/// Lines a process writes to its stderr when it has waited past the watchdog time
+/// ([`set_watchdog`]) start with this, so that the launcher (which reads every child's
+/// stderr) can tell the user which process waits for what.
+pub const WAIT_REPORT: &str = "cohort-wait:";
+
+/// The watchdog time in ns (0: never report) and the name reports give this process.
+static WATCHDOG_NS: AtomicU64 = AtomicU64::new(0);
+static WHO: OnceLock<String> = OnceLock::new();
+
+/// Makes every wait of this process that lasts `after` or more say so on stderr
+/// ([`WAIT_REPORT`]), with `who` (e.g. `plant`) as the process's name: a lockstep run
+/// that stops making progress then says who waits for what, instead of hanging silently.
+pub fn set_watchdog(who: &str, after: Duration) {
+    let _ = WHO.set(who.to_string());
+    WATCHDOG_NS.store(after.as_nanos().min(u64::MAX as u128) as u64, Ordering::Relaxed);
+}
+
+/// The watchdog time, if one is set.
+pub fn watchdog() -> Option<Duration> {
+    match WATCHDOG_NS.load(Ordering::Relaxed) {
+        0 => None,
+        ns => Some(Duration::from_nanos(ns)),
+    }
+}
+
+/// Writes a [`WAIT_REPORT`] line: `cohort-wait: <who>: <text>`.
+pub fn report_wait(text: &str) {
+    let who = WHO.get().map_or("process", String::as_str);
+    crate::process::say(&format!("{WAIT_REPORT} {who}: {text}"));
+}
 
 /// Why a wait ended without its samples.
 #[derive(Debug, thiserror::Error)]
@@ -155,8 +188,16 @@ impl Waiter {
         mut poll: impl FnMut() -> Result<Option<T>, IpcError>,
     ) -> Result<T, WaitError> {
         let mut started: Option<Instant> = None;
+        let mut reported = false;
         loop {
             if let Some(value) = poll()? {
+                if reported && let Some(t) = started {
+                    report_wait(&format!(
+                        "resumed after {:.1} s waiting for {}",
+                        t.elapsed().as_secs_f64(),
+                        what()
+                    ));
+                }
                 self.done(started);
                 return Ok(value);
             }
@@ -164,6 +205,17 @@ impl Waiter {
                 return Err(WaitError::Stopped);
             }
             let start = *started.get_or_insert_with(Instant::now);
+            if !reported
+                && let Some(after) = watchdog()
+                && start.elapsed() >= after
+            {
+                reported = true;
+                report_wait(&format!(
+                    "waiting {:.1} s for {}",
+                    start.elapsed().as_secs_f64(),
+                    what()
+                ));
+            }
             if let Some(patience) = self.patience
                 && start.elapsed() > patience
             {

@@ -19,7 +19,7 @@ use std::sync::atomic::{AtomicU32, Ordering, fence};
 
 use cohort_ipc_schema::{domain_prefix, process_index};
 
-use super::transport::IpcError;
+use crate::transport::IpcError;
 
 /// Bytes per flag: one cache line, so processes never contend on a shared line.
 const SLOT: usize = 64;

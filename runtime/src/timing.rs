@@ -1,30 +1,25 @@
-//! The realtime mode (`cohort run --mode realtime`): every process runs on its own timer
-//! against the wall clock, at the rate the scenario's `[realtime]` section gives its role,
-//! using the newest sample it has (the services overwrite their oldest sample instead of
-//! holding the producer).
+//! Realtime timing: every process's loop on absolute deadlines and what it measured.
 //!
 //! * [`Pacer`]: sleeps to absolute deadlines (`clock_nanosleep(TIMER_ABSTIME)`, so a late
 //!   wake-up never shifts the later deadlines) and measures the loop: lateness of each
 //!   wake-up past its deadline (the jitter), the period between wake-ups, deadline misses,
-//!   the longest stall.
-//! * [`Sched`]: `SCHED_FIFO` and CPU affinity, where the OS grants them; what was granted
-//!   goes into the process's report.
+//!   the longest stall, and every stall longer than [`STALL_NS`] with its time.
 //! * [`Dist`]: an `hdrhistogram` distribution in microseconds and its JSON figures.
+//! * [`Meter`]: what a task measures on top of its loop (sample age per link, end to end,
+//!   counters), with the links registered once so that recording allocates nothing.
 //! * [`Part`]: what one process writes at exit (`--latency-out`); the launcher merges the
-//!   parts and its own bare timer loop (the host's share of the jitter) into `latency.json`.
-
-pub mod emulate;
-pub mod roles;
+//!   parts and its own bare timer loop (the host's share of the jitter) into
+//!   `latency.json` ([`LatencyReport`]).
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use anyhow::Context;
 use hdrhistogram::Histogram;
 use serde::{Deserialize, Serialize};
 
-use crate::ipc::clock::monotonic_ns;
-use crate::ipc::signals;
+use cohort_ipc::clock::monotonic_ns;
+use cohort_ipc::sched::Sched;
+use cohort_ipc::signals;
 
 /// Delay between the launcher's `START` and the common time origin `t = 0` of a
 /// realtime run, so that every process has seen `START` before its first deadline.
@@ -105,6 +100,23 @@ pub struct LoopStats {
     pub misses: u64,
     /// Longest time between consecutive wake-ups, ns.
     pub longest_stall_ns: u64,
+    /// Every gap between wake-ups longer than [`STALL_NS`] and longer than three periods
+    /// (at most [`MAX_STALLS`], the longest kept).
+    pub stalls: Vec<Stall>,
+}
+
+/// A gap between wake-ups this long (and longer than three periods) is a stall, listed
+/// with its time in the loop's [`Part`].
+pub const STALL_NS: u64 = 10_000_000;
+/// How many stalls a part lists at most (the longest ones).
+pub const MAX_STALLS: usize = 200;
+
+/// A stall of a loop: the time it began (s since the run's time origin, `t = 0`, on the
+/// wall clock) and how long the loop did not wake.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Stall {
+    pub t: f64,
+    pub length_ms: f64,
 }
 
 /// Sleeps a loop to absolute deadlines `origin + n * period` and measures it.
@@ -165,14 +177,42 @@ impl Pacer {
             let gap = woke.saturating_sub(last);
             self.stats.period.record_ns(gap);
             self.stats.longest_stall_ns = self.stats.longest_stall_ns.max(gap);
+            if gap > STALL_NS && gap > 3 * self.period_ns {
+                self.stall(last, gap);
+            }
         }
         self.last_wake = Some(woke);
         self.next = n + 1;
         Some(n)
     }
 
+    fn stall(&mut self, from_ns: u64, gap_ns: u64) {
+        let stall = Stall {
+            t: from_ns.saturating_sub(self.origin_ns) as f64 * 1e-9,
+            length_ms: gap_ns as f64 * 1e-6,
+        };
+        let stalls = &mut self.stats.stalls;
+        if stalls.len() < MAX_STALLS {
+            stalls.push(stall);
+        } else if let Some((i, shortest)) = stalls
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1.length_ms.total_cmp(&b.1.length_ms))
+            && shortest.length_ms < stall.length_ms
+        {
+            stalls[i] = stall;
+        }
+    }
+
+    /// The time origin `t = 0` of the loop's deadlines, ns of the run clock.
+    pub fn origin_ns(&self) -> u64 {
+        self.origin_ns
+    }
+
     /// The process's report of this loop.
     pub fn report(&self, role: &str, rate_hz: f64, sched: &Sched) -> Part {
+        let mut stalls = self.stats.stalls.clone();
+        stalls.sort_by(|a, b| a.t.total_cmp(&b.t));
         Part {
             role: role.to_string(),
             rate_hz,
@@ -182,18 +222,17 @@ impl Pacer {
             jitter: self.stats.lateness.figures(),
             period: self.stats.period.figures(),
             sched: sched.clone(),
-            links: BTreeMap::new(),
-            end_to_end: None,
-            notes: BTreeMap::new(),
+            stalls,
+            ..Part::default()
         }
     }
 }
 
-/// Sleeps until `deadline_ns` of the run clock (see [`crate::ipc::clock`]). `None` if a
+/// Sleeps until `deadline_ns` of the run clock (see [`cohort_ipc::clock`]). `None` if a
 /// stop was requested.
 pub fn sleep_until(deadline_ns: u64) -> Option<()> {
     // The deadline is on the run clock; the kernel sleeps on this host's.
-    let deadline_ns = crate::ipc::clock::to_raw_monotonic(deadline_ns);
+    let deadline_ns = cohort_ipc::clock::to_raw_monotonic(deadline_ns);
     let ts = libc::timespec {
         tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
         tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
@@ -215,79 +254,6 @@ pub fn sleep_until(deadline_ns: u64) -> Option<()> {
         if rc != libc::EINTR {
             return Some(());
         }
-    }
-}
-
-/// What the OS granted a process: scheduling class and CPUs.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct Sched {
-    /// Whether `SCHED_FIFO` was granted.
-    pub fifo: bool,
-    /// Its priority, when granted.
-    pub priority: Option<i32>,
-    /// Why it was not, e.g. `Operation not permitted`.
-    pub fifo_error: Option<String>,
-    /// The CPUs asked for (`--cpus`), if any.
-    pub cpus_requested: Option<Vec<usize>>,
-    /// Whether the affinity was set.
-    pub cpus_granted: bool,
-    pub cpus_error: Option<String>,
-}
-
-/// Parses a `--cpus` list: `0,1`, `1`, `0-3`.
-pub fn parse_cpus(text: &str) -> anyhow::Result<Vec<usize>> {
-    let mut out = Vec::new();
-    for item in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-        let bad = || format!("--cpus {text:?}: {item:?} is not a CPU number or range a-b");
-        match item.split_once('-') {
-            Some((a, b)) => {
-                let a: usize = a.trim().parse().with_context(bad)?;
-                let b: usize = b.trim().parse().with_context(bad)?;
-                anyhow::ensure!(a <= b, bad());
-                out.extend(a..=b);
-            }
-            None => out.push(item.parse().with_context(bad)?),
-        }
-    }
-    anyhow::ensure!(!out.is_empty(), "--cpus {text:?} names no CPU");
-    Ok(out)
-}
-
-impl Sched {
-    /// Asks for `SCHED_FIFO` at `priority` (when `Some`) and pins to `cpus` (when
-    /// given); records what was granted. Refusals are not errors: an unprivileged user
-    /// gets the normal scheduler, and the report says so.
-    pub fn apply(priority: Option<i32>, cpus: Option<&[usize]>) -> Sched {
-        let mut s = Sched::default();
-        if let Some(p) = priority {
-            let param = libc::sched_param { sched_priority: p };
-            // SAFETY: pid 0 is the calling process; `param` is a valid sched_param.
-            let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
-            if rc == 0 {
-                s.fifo = true;
-                s.priority = Some(p);
-            } else {
-                s.fifo_error = Some(std::io::Error::last_os_error().to_string());
-            }
-        }
-        if let Some(cpus) = cpus {
-            s.cpus_requested = Some(cpus.to_vec());
-            // SAFETY: an all-zero cpu_set_t is the empty set; CPU_SET is given numbers
-            // within the set's size (checked), and the size passed is the set's.
-            unsafe {
-                let mut set: libc::cpu_set_t = std::mem::zeroed();
-                let bits = 8 * size_of::<libc::cpu_set_t>();
-                for &c in cpus.iter().filter(|&&c| c < bits) {
-                    libc::CPU_SET(c, &mut set);
-                }
-                if libc::sched_setaffinity(0, size_of::<libc::cpu_set_t>(), &set) == 0 {
-                    s.cpus_granted = true;
-                } else {
-                    s.cpus_error = Some(std::io::Error::last_os_error().to_string());
-                }
-            }
-        }
-        s
     }
 }
 
@@ -313,6 +279,9 @@ pub struct Part {
     /// Time between consecutive wake-ups.
     pub period: Figures,
     pub sched: Sched,
+    /// The loop's stalls (see [`STALL_NS`]), in time order.
+    #[serde(default)]
+    pub stalls: Vec<Stall>,
     /// `sender -> receiver` (e.g. `vehicle/2 -> vehicle/3`): sample age at use.
     pub links: BTreeMap<String, LinkFigures>,
     /// The plant only: sensor sample published to the command computed from it received.
@@ -322,40 +291,100 @@ pub struct Part {
 }
 
 impl Part {
-    /// Writes the part to `path` (if given).
-    pub fn write(&self, path: Option<&Path>) -> anyhow::Result<()> {
+    /// Writes the part to `path` (if given), whole or not at all.
+    pub fn write(&self, path: Option<&Path>) -> std::io::Result<()> {
         let Some(path) = path else { return Ok(()) };
-        let text = serde_json::to_string_pretty(self)?;
-        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+        let text = serde_json::to_string_pretty(self).map_err(std::io::Error::other)?;
+        cohort_runfolder::write_atomic(path, text.as_bytes())
     }
 }
 
-/// Per-link age distributions of a consumer, keyed `sender -> receiver`.
+/// A link a [`Meter`] measures, by index (registered once, so recording allocates
+/// nothing).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LinkId(usize);
+
+/// What a task measures besides its loop: the age of each sample it uses, per link
+/// (`sender -> receiver`), the samples it left out as too old, the plant's end-to-end
+/// figure, and counters. Off in lockstep, where ages mean nothing: every call returns at
+/// once.
 #[derive(Debug, Default)]
-pub struct LinkAges(BTreeMap<String, (Dist, u64)>);
+pub struct Meter {
+    on: bool,
+    links: Vec<(String, Dist, u64)>,
+    end_to_end: Option<Dist>,
+    pub notes: BTreeMap<String, u64>,
+}
 
-impl LinkAges {
-    pub fn age(&mut self, link: &str, ns: u64) {
-        self.0.entry(link.to_string()).or_default().0.record_ns(ns);
+impl Meter {
+    /// A meter that measures (`on`) or ignores everything.
+    pub fn new(on: bool) -> Meter {
+        Meter {
+            on,
+            ..Meter::default()
+        }
     }
 
-    pub fn lost(&mut self, link: &str) {
-        self.0.entry(link.to_string()).or_default().1 += 1;
+    pub fn is_on(&self) -> bool {
+        self.on
     }
 
-    pub fn figures(&self) -> BTreeMap<String, LinkFigures> {
-        self.0
+    /// Registers the link `name` (`sender -> receiver`).
+    pub fn link(&mut self, name: String) -> LinkId {
+        self.links.push((name, Dist::new(), 0));
+        LinkId(self.links.len() - 1)
+    }
+
+    /// The sample used on `link` was sent `ns` ago.
+    pub fn age(&mut self, link: LinkId, ns: u64) {
+        if self.on
+            && let Some(l) = self.links.get_mut(link.0)
+        {
+            l.1.record_ns(ns);
+        }
+    }
+
+    /// The link's sample was too old, or none had come yet, and was left out.
+    pub fn lost(&mut self, link: LinkId) {
+        if self.on
+            && let Some(l) = self.links.get_mut(link.0)
+        {
+            l.2 += 1;
+        }
+    }
+
+    /// One end-to-end time (the plant: sensor sample published to the command computed
+    /// from it received).
+    pub fn end_to_end(&mut self, ns: u64) {
+        if self.on {
+            self.end_to_end.get_or_insert_with(Dist::new).record_ns(ns);
+        }
+    }
+
+    /// Adds `n` to the counter `name`.
+    pub fn count(&mut self, name: &str, n: u64) {
+        if self.on {
+            *self.notes.entry(name.to_string()).or_default() += n;
+        }
+    }
+
+    /// Adds what was measured to a loop's part.
+    pub fn fill(&self, part: &mut Part) {
+        part.links = self
+            .links
             .iter()
-            .map(|(k, (d, lost))| {
+            .map(|(name, d, lost)| {
                 (
-                    k.clone(),
+                    name.clone(),
                     LinkFigures {
                         age: d.figures(),
                         lost: *lost,
                     },
                 )
             })
-            .collect()
+            .collect();
+        part.end_to_end = self.end_to_end.as_ref().map(Dist::figures);
+        part.notes.extend(self.notes.clone());
     }
 }
 
@@ -468,14 +497,6 @@ pub fn host_loop(rate_hz: f64, origin_ns: u64, stop: &std::sync::atomic::AtomicB
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn cpu_lists_parse() {
-        assert_eq!(parse_cpus("0,1").ok(), Some(vec![0, 1]));
-        assert_eq!(parse_cpus("0-2").ok(), Some(vec![0, 1, 2]));
-        assert!(parse_cpus("x").is_err());
-        assert!(parse_cpus("").is_err());
-    }
 
     #[test]
     fn a_pacer_keeps_its_rate() {

@@ -16,7 +16,7 @@ use cohort_ipc_schema::{
     domain_prefix, names,
 };
 
-use super::wake_flags::{PeerFlag, WakeFlags};
+use crate::wake_flags::{PeerFlag, WakeFlags};
 use iceoryx2::config::Config;
 use iceoryx2::node::{Node, NodeBuilder, NodeState};
 use iceoryx2::port::listener::Listener;
@@ -25,7 +25,7 @@ use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::{BackpressureAction, BackpressureInfo};
 use iceoryx2::prelude::{
-    AttributeVerifier, BackpressureStrategy, CallbackProgression, EventId, FileName,
+    AttributeVerifier, BackpressureStrategy, CallbackProgression, EventId, FileName, Path as IoxPath,
     MessagingPattern, NodeName, SemanticString, ServiceName, SignalHandlingMode, ZeroCopySend,
 };
 use iceoryx2::service::Service as _;
@@ -60,12 +60,16 @@ pub const AHEAD_BUFFER: usize = LOOKAHEAD as usize + 8;
 // A consumer of a run-ahead producer must hold the whole lookahead, and the recorder at
 // least as much as anyone.
 const _: () = assert!(AHEAD_BUFFER as u64 >= LOOKAHEAD && RECORDER_BUFFER >= AHEAD_BUFFER);
-/// Ports and nodes kept free on every service for a monitor or a tool (or the Zenoh
-/// tunnel's relay ports and node).
+/// Nodes kept free on every service for a tool (`cohort status`) or the Zenoh tunnel.
+/// Ports are not: every subscriber slot belongs to a role (see [`Kind::limits`]).
 const SPARE: usize = 2;
 /// Publishers of a service that crosses hosts: its one cohort producer (on whichever host)
 /// and, in every domain, the tunnel relaying the other hosts' samples into it.
 pub const TUNNELED_PUBLISHERS: usize = 2;
+
+/// The words before a subscriber's port id in a back-pressure report (see
+/// [`Run::subscriber_of_port`]).
+pub const BLOCKED_BY: &str = "subscriber port";
 
 /// Errors of the transport layer.
 #[derive(Debug, thiserror::Error)]
@@ -136,6 +140,8 @@ pub enum Kind {
     Lost,
     /// `tunnel/beacon`: every host's `cohort-tunnel`.
     Beacon,
+    /// `exits`: every host's launcher to the primary's, one notice per process that died.
+    Exits,
 }
 
 /// Limits of one service, identical for every process of a run because all of them derive
@@ -152,20 +158,39 @@ impl Kind {
     /// The limits of this kind of service in a run of `vehicles` followers.
     pub fn limits(self, vehicles: usize) -> Limits {
         let m = vehicles;
+        // Every subscriber a role opens, counted.
         let (subscribers, buffer) = match self {
-            Kind::Sensor | Kind::Command | Kind::Events => (2, RECORDER_BUFFER),
-            Kind::Applied => (1, RECORDER_BUFFER),
+            // Agent j and the recorder.
+            Kind::Sensor => (2, RECORDER_BUFFER),
+            // The plant and the recorder.
+            Kind::Command => (2, RECORDER_BUFFER),
+            // The recorder.
+            Kind::Events | Kind::Applied => (1, RECORDER_BUFFER),
+            // The agents that may hear j: at most m - 1.
             Kind::Broadcast => (m, LOCKSTEP_BUFFER),
+            // Every agent and the recorder.
             Kind::Leader => (m + 1, RECORDER_BUFFER),
+            // Every agent, the plant and the recorder.
             Kind::Topology => (m + 2, RECORDER_BUFFER),
-            Kind::Control => (m + 4, LOCKSTEP_BUFFER),
-            Kind::Clock => (3, RECORDER_BUFFER),
-            // At most one notice per vehicle in a run: a buffer of MAX_VEHICLES never fills.
+            // Every role, and a secondary host's launcher.
+            Kind::Control => (m + 5, LOCKSTEP_BUFFER),
+            // The leader, the topology manager, the recorder and the launcher.
+            Kind::Clock => (4, RECORDER_BUFFER),
+            // The plant, the agents and the recorder. At most one notice per vehicle in
+            // a run: a buffer of MAX_VEHICLES never fills.
             Kind::Lost => (m + 2, cohort_ipc_schema::MAX_VEHICLES),
+            // The primary host's launcher; a notice per process of the run at most.
+            Kind::Exits => (1, cohort_ipc_schema::process_index::MAX + 1),
+            // The tunnel.
             Kind::Beacon => (1, 16),
         };
+        // No spare subscriber slot: in lockstep a subscriber that never reads holds its
+        // publisher by back-pressure, so a stray one (a tool, a bug, a rogue process of
+        // the same user) could freeze the run. With every slot taken by the roles that
+        // need it, such a subscriber is refused when it tries to attach. An observer
+        // reads the recorder's run folder instead.
         Limits {
-            subscribers: subscribers + SPARE,
+            subscribers,
             // Every process of the run may open any service (a tool, a monitor): nodes are
             // cheap, ports are what costs memory.
             nodes: m + 6 + SPARE,
@@ -240,7 +265,73 @@ pub fn run_config(domain: &str) -> Result<Config, IpcError> {
     let prefix = domain_prefix(domain);
     config.global.prefix =
         FileName::new(prefix.as_bytes()).map_err(|e| iox("file prefix", &prefix, e))?;
+    let root = iceoryx2_root()?;
+    let path = IoxPath::new(root.as_bytes()).map_err(|e| iox("iceoryx2 root", &root, e))?;
+    config.global.set_root_path(&path);
     Ok(config)
+}
+
+/// Environment variable naming the folder iceoryx2 keeps cohort's node and service
+/// records in, instead of [`iceoryx2_root`]'s per-user default.
+pub const ROOT_ENV: &str = "COHORT_IOX2_ROOT";
+
+/// The folder iceoryx2 keeps the node and service records of cohort's runs in:
+/// `$COHORT_IOX2_ROOT`, else `/tmp/cohort-<uid>/iceoryx2/`. One per Unix user, so that
+/// users of a shared machine never meet in each other's records (iceoryx2's own default,
+/// `/tmp/iceoryx2/`, is created by the first user with group read access only, which
+/// locks every other user out). Every process of a run, a controller written elsewhere
+/// included, must use the same folder. Shared memory stays in `/dev/shm`, named by the
+/// run's domain prefix.
+pub fn iceoryx2_root() -> Result<String, IpcError> {
+    static ROOT: std::sync::OnceLock<Result<String, String>> = std::sync::OnceLock::new();
+    ROOT.get_or_init(|| {
+        if let Some(dir) = std::env::var_os(ROOT_ENV) {
+            let mut dir = dir.to_string_lossy().into_owned();
+            if !dir.ends_with('/') {
+                dir.push('/');
+            }
+            return Ok(dir);
+        }
+        // SAFETY: getuid has no preconditions.
+        let uid = unsafe { libc::getuid() };
+        let base = std::path::PathBuf::from(format!("/tmp/cohort-{uid}"));
+        private_dir(&base, uid)?;
+        Ok(format!("{}/iceoryx2/", base.display()))
+    })
+    .clone()
+    .map_err(|detail| IpcError::Iceoryx {
+        what: "iceoryx2 root folder",
+        service: "/tmp".into(),
+        detail,
+    })
+}
+
+/// Creates `dir` readable by its owner only, or checks that an existing one is ours and
+/// private (a folder of that name made by another user must not receive our records).
+fn private_dir(dir: &std::path::Path, uid: u32) -> Result<(), String> {
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt};
+    match std::fs::DirBuilder::new().mode(0o700).create(dir) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+            let meta = std::fs::symlink_metadata(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+            if !meta.is_dir() || meta.uid() != uid {
+                Err(format!(
+                    "{} exists but is not a folder of user {uid}: remove it, or set {ROOT_ENV} \
+                     to a folder of your own",
+                    dir.display()
+                ))
+            } else if meta.mode() & 0o077 != 0 {
+                Err(format!(
+                    "{} is open to other users (mode {:o}): chmod 700 it",
+                    dir.display(),
+                    meta.mode() & 0o777
+                ))
+            } else {
+                Ok(())
+            }
+        }
+        Err(e) => Err(format!("creating {}: {e}", dir.display())),
+    }
 }
 
 /// Removes what dead processes of the domain (a run id, see [`domain_of`]) left behind
@@ -250,6 +341,68 @@ pub fn cleanup_dead_nodes(domain: &str) -> Result<(u64, u64), IpcError> {
     let config = run_config(domain)?;
     let state = Node::<Svc>::try_cleanup_dead_nodes(&config);
     Ok((state.cleanups, state.failed_cleanups))
+}
+
+/// One node of a domain as [`nodes`] lists it: its name (the role, e.g. `agent-3`), the
+/// process that made it, and whether that process is gone.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NodeEntry {
+    pub name: String,
+    pub pid: u32,
+    pub dead: bool,
+    /// iceoryx2's id of the node.
+    pub id: u128,
+}
+
+/// Every node of the domain (a run id, see [`domain_of`]) this user may see, alive or
+/// dead: how a process of a run that is not one's child (a split run's, a controller
+/// started by hand) is seen to die.
+pub fn nodes(domain: &str) -> Result<Vec<NodeEntry>, IpcError> {
+    use iceoryx2::node::NodeView;
+    let config = run_config(domain)?;
+    let mut out = Vec::new();
+    Node::<Svc>::list(&config, |state| {
+        let (view_name, id, dead) = match &state {
+            NodeState::Alive(v) => (v.details().as_ref().map(|d| d.name().to_string()), *v.id(), false),
+            NodeState::Dead(v) => (v.details().as_ref().map(|d| d.name().to_string()), *v.id(), true),
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => return CallbackProgression::Continue,
+        };
+        out.push(NodeEntry {
+            name: view_name.unwrap_or_default(),
+            pid: u32::try_from(id.pid().value()).unwrap_or(0),
+            dead,
+            id: id.value(),
+        });
+        CallbackProgression::Continue
+    })
+    .map_err(|e| iox("listing nodes of domain", domain, e))?;
+    Ok(out)
+}
+
+/// Removes what the dead node `id` of the domain left behind (its ports' shared memory and
+/// records), so that the processes that fed it are no longer held by its full queues.
+/// Whether it was there to remove.
+pub fn remove_dead_node(domain: &str, id: u128) -> Result<bool, IpcError> {
+    use iceoryx2::node::NodeView;
+    let config = run_config(domain)?;
+    let mut found = None;
+    Node::<Svc>::list(&config, |state| {
+        if let NodeState::Dead(view) = state
+            && view.id().value() == id
+        {
+            found = Some(view);
+            return CallbackProgression::Stop;
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| iox("listing nodes of domain", domain, e))?;
+    match found {
+        Some(view) => view
+            .try_remove_stale_resources()
+            .map(|()| true)
+            .map_err(|e| iox("removing a dead node of domain", domain, e)),
+        None => Ok(false),
+    }
 }
 
 /// Number of live nodes of the domain (any process still attached to it).
@@ -346,7 +499,7 @@ impl Run {
         &self.node
     }
 
-    /// The run's wake flags (see [`super::wake_flags`]).
+    /// The run's wake flags (see [`crate::wake_flags`]).
     pub fn flags(&self) -> &std::sync::Arc<WakeFlags> {
         &self.flags
     }
@@ -411,12 +564,14 @@ impl Run {
     ) -> Result<PubSubFactory<T>, IpcError> {
         let name = Self::service_name(service)?;
         let limits = kind.limits(self.vehicles);
+        // A relayed service (the tunnel pre-creates it) has the tunnel's subscriber too.
+        let relay = usize::from(publishers > 1);
         let result = self
             .node
             .service_builder(&name)
             .publish_subscribe::<T>()
             .max_publishers(publishers)
-            .max_subscribers(limits.subscribers)
+            .max_subscribers(limits.subscribers + relay)
             .max_nodes(limits.nodes)
             .subscriber_max_buffer_size(limits.buffer)
             .subscriber_max_borrowed_samples(1)
@@ -443,6 +598,8 @@ impl Run {
         service: &str,
         kind: Kind,
     ) -> Result<Pub<T>, IpcError> {
+        let reported = std::sync::atomic::AtomicBool::new(false);
+        let service_name = service.to_string();
         self.pubsub::<T>(service, kind)?
             .publisher_builder()
             .max_loaned_samples(1)
@@ -450,13 +607,26 @@ impl Run {
             // never lose a sample, the lockstep must never skip one).
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
             // ...but not past a stop request: a consumer that died (or was stopped) would
-            // otherwise hold this process in iceoryx2's retry loop, deaf to SIGTERM.
-            .set_backpressure_handler(|_: &BackpressureInfo| {
-                if super::signals::stop_requested() {
-                    BackpressureAction::DiscardDataAndFail
-                } else {
-                    BackpressureAction::Retry
+            // otherwise hold this process in iceoryx2's retry loop, deaf to SIGTERM. And a
+            // consumer that does not read for the watchdog time is named (by its port: the
+            // launcher finds its process), as a waiting process is.
+            .set_backpressure_handler(move |info: &BackpressureInfo| {
+                if crate::signals::stop_requested() {
+                    return BackpressureAction::DiscardDataAndFail;
                 }
+                match crate::wait::watchdog() {
+                    Some(after) if info.elapsed_time >= after => {
+                        if !reported.swap(true, std::sync::atomic::Ordering::Relaxed) {
+                            crate::wait::report_wait(&format!(
+                                "blocked {:.1} s delivering on {service_name}: {BLOCKED_BY} {:032x} does not read",
+                                info.elapsed_time.as_secs_f64(),
+                                info.receiver_port_id
+                            ));
+                        }
+                    }
+                    _ => reported.store(false, std::sync::atomic::Ordering::Relaxed),
+                }
+                BackpressureAction::Retry
             })
             .create()
             .map_err(|e| match e {
@@ -546,6 +716,51 @@ impl Run {
         let mut wake = self.notifier(&names::wake(&self.run_id, who))?;
         wake.peer = Some(PeerFlag::new(self.flags.clone(), index));
         Ok(wake)
+    }
+}
+
+impl Run {
+    /// The node (name and process id) that owns the subscriber port `port` of `service`
+    /// (from a back-pressure report, [`BLOCKED_BY`]), if it is still there.
+    pub fn subscriber_of_port(&self, service: &str, port: u128) -> Option<(String, u32)> {
+        use cohort_ipc_schema as s;
+        use iceoryx2::prelude::PortFactory as _;
+        let mut owner = None;
+        macro_rules! find {
+            ($t:ty, $kind:expr) => {{
+                let factory = self.pubsub::<$t>(service, $kind).ok()?;
+                factory.dynamic_config().list_subscribers(|d| {
+                    if d.subscriber_id.value() == port {
+                        owner = Some(d.node_id);
+                        return CallbackProgression::Stop;
+                    }
+                    CallbackProgression::Continue
+                });
+            }};
+        }
+        let last = service.rsplit('/').next().unwrap_or("");
+        match last {
+            "sensor" => find!(s::SensorSample, Kind::Sensor),
+            "command" => find!(s::Command, Kind::Command),
+            "broadcast" => find!(s::Broadcast, Kind::Broadcast),
+            "leader" => find!(s::LeaderSample, Kind::Leader),
+            "topology" if !service.contains("/events/") => find!(s::Topology, Kind::Topology),
+            "applied" => find!(s::Applied, Kind::Applied),
+            "control" => find!(s::RunControl, Kind::Control),
+            "clock" => find!(s::RunControl, Kind::Clock),
+            "vehicle-lost" => find!(s::RunControl, Kind::Lost),
+            "exits" => find!(s::ProcessExit, Kind::Exits),
+            _ if service.contains("/events/") => find!(s::EventRecord, Kind::Events),
+            _ => return None,
+        }
+        let owner = owner?;
+        let pid = u32::try_from(owner.pid().value()).unwrap_or(0);
+        let name = nodes(&self.domain)
+            .ok()?
+            .into_iter()
+            .find(|n| n.id == owner.value())
+            .map_or_else(|| "?".to_string(), |n| n.name);
+        Some((name, pid))
     }
 }
 

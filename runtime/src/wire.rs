@@ -1,0 +1,115 @@
+//! The conversions between the engine's values and the wire's messages, each written
+//! once: every task builds and reads its messages through these.
+
+use cohort_engine::{ActiveTopology, Event, Input, Model, State};
+use cohort_ipc::clock::monotonic_ns;
+use cohort_ipc_schema::{
+    Broadcast, Command, EventRecord, EventTextError, Header, SensorSample, Topology,
+    command_kind, source,
+};
+
+/// A header for a message of `src` at `tick`, stamped with the run clock now.
+pub fn header(src: u32, tick: u64, sim_time: f64) -> Header {
+    Header::new(src, tick, sim_time, monotonic_ns())
+}
+
+/// The topology a `Topology` message carries.
+pub fn active_topology(msg: &Topology) -> ActiveTopology {
+    ActiveTopology {
+        graph: msg.graph,
+        epoch: msg.epoch,
+        links: msg.links,
+        leader_links: msg.leader_links,
+        alive: msg.alive,
+    }
+}
+
+/// The `Topology` message of tick `k`, after `events` event records.
+pub fn topology_msg(k: u64, t: f64, active: &ActiveTopology, events: usize) -> Topology {
+    Topology {
+        header: header(source::TOPOLOGY, k, t),
+        graph: active.graph,
+        events: events as u32,
+        epoch: active.epoch,
+        links: active.links,
+        leader_links: active.leader_links,
+        alive: active.alive,
+    }
+}
+
+/// The leader's reference a `LeaderSample` message carries.
+pub fn leader_sample(msg: &cohort_ipc_schema::LeaderSample) -> cohort_engine::LeaderSample {
+    cohort_engine::LeaderSample {
+        t: msg.header.sim_time,
+        pose: msg.pose,
+        vel: msg.vel,
+        acc: msg.acc,
+    }
+}
+
+/// The `LeaderSample` message of tick `k`.
+pub fn leader_msg(k: u64, s: &cohort_engine::LeaderSample) -> cohort_ipc_schema::LeaderSample {
+    cohort_ipc_schema::LeaderSample {
+        header: header(source::LEADER, k, s.t),
+        pose: s.pose,
+        vel: s.vel,
+        acc: s.acc,
+    }
+}
+
+/// Vehicle `j`'s `SensorSample` of tick `k`.
+pub fn sensor_msg(j: usize, k: u64, t: f64, state: &State) -> SensorSample {
+    SensorSample {
+        header: header(source::PLANT, k, t),
+        vehicle: j as u32,
+        alive: 1,
+        state: *state,
+    }
+}
+
+/// Agent `j`'s `Broadcast` of tick `k`.
+pub fn broadcast_msg(j: usize, k: u64, t: f64, values: cohort_engine::Broadcast) -> Broadcast {
+    Broadcast {
+        header: header(j as u32, k, t),
+        vehicle: j as u32,
+        reserved: 0,
+        values,
+    }
+}
+
+/// How `Command::input` is to be read for this model.
+pub fn command_kind(model: &Model) -> u32 {
+    match model.r.model {
+        cohort_plant::Model::SingleIntegrator | cohort_plant::Model::DoubleIntegrator => {
+            command_kind::SCALAR
+        }
+        cohort_plant::Model::Unicycle => command_kind::VELOCITIES,
+        cohort_plant::Model::DynamicUnicycle(_) => command_kind::TORQUES,
+    }
+}
+
+/// What agent `j` sends for tick `k`: the tick of the state it acted on (the plant's
+/// end-to-end measurement and command freshness use it).
+pub struct CommandOut {
+    pub kind: u32,
+    pub input: Input,
+    pub extras: [f64; cohort_engine::EXTRA_LEN],
+    pub dropped: u64,
+}
+
+/// Agent `j`'s `Command` of tick `k`.
+pub fn command_msg(j: usize, k: u64, t: f64, c: &CommandOut) -> Command {
+    Command {
+        header: header(j as u32, k, t),
+        vehicle: j as u32,
+        kind: c.kind,
+        input: c.input,
+        extras: c.extras,
+        dropped: c.dropped,
+    }
+}
+
+/// An event for `events.csv`, as `src` publishes it.
+pub fn event_msg(src: u32, e: &Event, t: f64) -> Result<EventRecord, EventTextError> {
+    EventRecord::new(header(src, e.tick, t), e.kind, &e.detail)
+}
