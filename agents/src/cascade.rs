@@ -1,4 +1,4 @@
-//! The "cascade" distributed law (Thm 4.5-4.7, control-laws.md section 3b) and its
+//! The "cascade" distributed law (Thm 4.5-4.7, docs/control-laws.md §6) and its
 //! dynamic extension with the analytic `eta'` (Thm 5.1, 5.2, 5.4).
 
 use cohort_plant::{Input, State, chained};
@@ -93,8 +93,8 @@ impl CascadeLaw {
             Some(stage) => {
                 let own = inputs.own;
                 let [mu1, mu2] = chained::to_chained_velocity(own[3], own[4], q[2]);
-                // Analytic eta' (control-laws.md s. 4): d/dt e_j(q1) = e_j(u1) with the
-                // measured u1 of everybody (dq1 = w), the leader's being u10.
+                // Analytic eta' (docs/control-laws.md §8.2): d/dt e_j(q1) = e_j(u1) with
+                // the measured u1 of everybody (dq1 = w), the leader's being u10.
                 let e_u1 = inputs.e_j(mu1, SLOT_U1, lead.map(|c| c.u1));
                 let eta1_dot = -e_u1 + dd1;
                 // d/dt of (4.30) with dq2 = u2, dq3 = q2 u1 (measured).

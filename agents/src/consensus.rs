@@ -26,7 +26,7 @@ pub fn saturate(x: f64, phi: f64) -> f64 {
     }
 }
 
-/// Local disagreement of follower `j`, section 2 of control-laws.md (Ch. 2):
+/// Local disagreement of follower `j`, docs/control-laws.md §1 (Ch. 2):
 /// `e_j(s) = sum_i a_ji (s_j - s_i) + b_j (s_j - s0)`.
 ///
 /// `neighbours` yields `(a_ji, s_i)` and must be in ascending sender id; the leader term
@@ -49,10 +49,10 @@ pub fn disagreement(
 }
 
 /// Scalar sliding-mode estimator (3.8): `ds/dt = -e(s) - p sign(e(s))`, advanced by
-/// forward Euler over the control period (control-laws.md section 5).
+/// forward Euler over the control period (docs/control-laws.md §10).
 ///
 /// Used for the cascade law's `d1`, `d2` (4.27)-(4.28) and the novel law's `zeta1`
-/// (4.55). It starts at 0 (scenarios.md).
+/// (4.55). It starts at 0 (docs/scenarios.md).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SlidingEstimator {
     /// Current estimate.

@@ -1,6 +1,6 @@
 //! `cohort-agents`: the control laws of Chen (2014) as pure state machines.
 //!
-//! Every law of `control-laws.md` is a state struct with a `broadcast` (from the own
+//! Every law of `docs/control-laws.md` is a state struct with a `broadcast` (from the own
 //! tick-`k` state only) and a `step` (the command; then forward-Euler updates of the
 //! estimator, filter and adaptive states), wrapped by [`Agent`]:
 //!

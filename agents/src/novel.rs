@@ -1,4 +1,4 @@
-//! The "novel" distributed law (Thm 4.8-4.10, control-laws.md section 3c) and its
+//! The "novel" distributed law (Thm 4.8-4.10, docs/control-laws.md §7) and its
 //! dynamic extension behind the command filter (Thm 5.3).
 
 use cohort_plant::{Input, State, chained};

@@ -1,4 +1,4 @@
-//! The leader's chained-form values (control-laws.md section 3, (4.12)-(4.14)) and
+//! The leader's chained-form values (docs/control-laws.md §3, (4.12)-(4.14)) and
 //! their time derivatives, shared by the vehicle laws and by [`crate::rate_demands`].
 
 use cohort_leader::LeaderSample;

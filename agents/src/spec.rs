@@ -4,7 +4,7 @@
 use cohort_plant::DynamicParams;
 use thiserror::Error;
 
-/// Which control law an agent runs, with its gains (control-laws.md sections 2-4).
+/// Which control law an agent runs, with its gains (docs/control-laws.md §4-§8).
 #[derive(Debug, Clone, PartialEq)]
 pub enum LawSpec {
     /// Ex 3.1: single integrators, `u = -e(s) - p sign(e(s))` (3.8).
@@ -31,7 +31,7 @@ pub enum LawSpec {
     },
 }
 
-/// The torque stage of a dynamic vehicle (control-laws.md section 4).
+/// The torque stage of a dynamic vehicle (docs/control-laws.md §8).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TorqueSpec {
     /// Exact, robust or adaptive torque law.
@@ -64,7 +64,7 @@ pub enum TorqueLaw {
 /// The source of `eta'`.
 #[derive(Debug, Clone, PartialEq)]
 pub enum EtaDerivative {
-    /// The cascade law's exact derivative (control-laws.md section 4). Not defined for
+    /// The cascade law's exact derivative (docs/control-laws.md §8.2). Not defined for
     /// the novel law (its `eta` contains sign terms); [`LawSpec::validate`] rejects that
     /// combination and the agent then falls back to a filter with
     /// [`DEFAULT_FILTER_WF`].

@@ -1,4 +1,4 @@
-//! The torque stage of the dynamic vehicle (Ch. 5, control-laws.md section 4): the
+//! The torque stage of the dynamic vehicle (Ch. 5, docs/control-laws.md §8): the
 //! kinematic law supplies the desired chained velocity `eta`, this stage turns it into
 //! wheel torques with the exact (Thm 5.1), robust (Thm 5.2) or adaptive (Thm 5.3) law,
 //! optionally behind the command filter that supplies `(f, f')` for `(eta, eta')`.
@@ -158,7 +158,8 @@ impl TorqueController {
         let tau = [tau_v[0], tau_v[1]];
         if let TorqueLaw::Adaptive { gamma, projection } = self.law {
             // a_hat' = -Gamma Y^T ut, then projection onto [a_min, a_max]: without it the
-            // estimate can drift negative and the loop blows up (control-laws.md s. 4).
+            // estimate can drift negative and the loop blows up (docs/control-laws.md
+            // §8.5).
             let g = y.transpose() * ut;
             let [lo, hi] = projection;
             for i in 0..2 {

@@ -187,7 +187,7 @@ fn sim3_adaptive_negative_control_without_adaptation_or_projection() {
         assert_eq!(a.extra_values()[1..], [0.8, 0.8]);
     }
     // With the projection box the estimate never leaves [0.1, 10]; without it, the
-    // transient drives m_hat negative (control-laws.md s. 4).
+    // transient drives m_hat negative (docs/control-laws.md §8.5).
     let (_, _, boxed) = run_adaptive(&adaptive([0.1, 10.0]));
     let (_, worst, free) = run_adaptive(&adaptive([f64::MIN, f64::MAX]));
     eprintln!("lowest m_hat: projected {boxed}, unprojected {free} (pos on [30, 40] s {worst:e})");
@@ -197,7 +197,8 @@ fn sim3_adaptive_negative_control_without_adaptation_or_projection() {
 
 #[test]
 fn ill_conditioned_exact_law_diverges() {
-    // m = 10, I = 0.5 (truth = controller) with a scalar k = 5 (control-laws.md s. 4):
+    // m = 10, I = 0.5 (truth = controller) with a scalar k = 5 (docs/control-laws.md
+    // §2.5):
     // lambda_min(M) ~ I / (q3^2 + 1) shrinks with the distance from the origin while
     // lambda_max ~ m q3^2 grows, so ut decays at k / lambda_max (slowly) along one
     // direction and the held torque over-corrects (k dt / lambda_min > 2) along the
@@ -333,7 +334,7 @@ fn exact_law_lyapunov_function_decreases_sim3_exact() {
 
 #[test]
 fn cascade_analytic_eta_dot_matches_finite_difference() {
-    // With p1 = p2 = 0 eta is smooth; the analytic eta' of control-laws.md s. 4 must
+    // With p1 = p2 = 0 eta is smooth; the analytic eta' of docs/control-laws.md §8.2 must
     // match the difference quotient of eta along the run (trapezoid: O(dt) from the
     // Euler estimators, O(dt^2) from the RK4 plant).
     let mut sim = sim3(&cascade(0.0, TorqueLaw::Exact, 20.0, TRUTH), TRUTH);

@@ -155,7 +155,7 @@ fn unknown_scenario_names_the_builtins() {
     assert!(text(&o).contains("sim2-novel"), "{}", text(&o));
 }
 
-/// scenarios.md's ill-conditioned negative control, run from the command line: exit
+/// docs/scenarios.md's ill-conditioned negative control, run from the command line: exit
 /// status 3, a message saying it diverged, `diverged` in summary.json, and no non-finite
 /// number in the CSV.
 #[test]

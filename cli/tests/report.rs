@@ -37,7 +37,7 @@ fn polygon(n: usize, r: f64, phase: f64) -> Vec<[f64; 2]> {
         .collect()
 }
 
-/// The circle leader of scenarios.md: `(2 sin 0.5t, -2 cos 0.5t, 0.5t)`.
+/// The circle leader of docs/scenarios.md: `(2 sin 0.5t, -2 cos 0.5t, 0.5t)`.
 fn leader(t: f64) -> [f64; 3] {
     [2.0 * (0.5 * t).sin(), -2.0 * (0.5 * t).cos(), 0.5 * t]
 }

@@ -1,5 +1,5 @@
 //! The topology manager's role: the single authority over which links exist and which
-//! vehicles are alive at each tick (architecture.md, "Links and faults"). It follows
+//! vehicles are alive at each tick (docs/design.md, section "Links and faults"). It follows
 //! the scenario's switching schedule (thesis section 5.5) and fault plan, applies
 //! runtime commands one tick after they arrive, and monitors whether the graph in
 //! force, and its union over a sliding window, has a spanning tree rooted at the

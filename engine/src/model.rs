@@ -81,7 +81,7 @@ impl Model {
         self.r.dt
     }
 
-    /// `t_k`, computed the same way everywhere (control-laws.md section 5).
+    /// `t_k`, computed the same way everywhere (docs/control-laws.md §10).
     pub fn time(&self, tick: u64) -> f64 {
         tick as f64 * self.r.dt
     }

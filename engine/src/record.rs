@@ -1,6 +1,6 @@
 //! The run folder: `scenario.toml`, `trajectory.csv`, `events.csv` and `summary.json`
-//! (architecture.md, "Outputs"). Both engines write rows through [`RunWriter`], so the
-//! multi-process recorder produces the same bytes as the in-process engine.
+//! (docs/design.md, section "Outputs"). Both engines write rows through [`RunWriter`], so
+//! the multi-process recorder produces the same bytes as the in-process engine.
 //!
 //! Floats are written with `{}` (Rust's shortest round-trip form): the CSV holds the
 //! run's numbers exactly, and equal runs give equal files.

@@ -161,7 +161,7 @@ impl PlantRole {
         self.saturations
     }
 
-    /// Advances every vehicle from `t_k` to `t_{k+1}` (control-laws.md section 5: RK4,
+    /// Advances every vehicle from `t_k` to `t_{k+1}` (docs/control-laws.md §10: RK4,
     /// input held). A non-finite or runaway state is quarantined: the step is refused and
     /// the states stay at `t_k`. Every vehicle is taken as alive: see
     /// [`PlantRole::advance_with`].

@@ -1,5 +1,5 @@
 //! The in-process engine: every role in one loop, in the order of one lockstep tick
-//! (architecture.md, "One lockstep tick"). This is the reference every multi-process
+//! (docs/design.md, section "One lockstep tick"). This is the reference every multi-process
 //! run is checked against.
 //!
 //! With a fault plan the same loop applies it through the same role functions: the

@@ -1,5 +1,6 @@
 //! Every built-in scenario, run by the in-process engine, meets the bound its `[check]`
-//! states (scenarios.md), and each negative control fails the way scenarios.md says.
+//! states (docs/scenarios.md), and each negative control fails the way docs/scenarios.md
+//! says.
 
 use cohort_engine::{Model, Overrides, Summary, run_in_process};
 
@@ -118,7 +119,7 @@ fn run_model(m: &Model) -> Summary {
 fn sim2_novel_negative_control_rho1_below_leader_rate() {
     let m = variant("sim2-novel", &[("rho1 = 2.0", "rho1 = 0.6")]);
     let s = run_model(&m);
-    // scenarios.md: the heading error stays near 0.8 rad.
+    // docs/scenarios.md: the heading error stays near 0.8 rad.
     let h = s.final_errors.max_heading_error;
     assert!((0.6..1.0).contains(&h), "heading error {h}");
     assert!(!s.bound_met);
@@ -145,7 +146,7 @@ fn sim3_adaptive_tracks_and_estimates_the_mass() {
     let dir = tempfile::tempdir().expect("temp dir");
     let s = run_in_process(&m, dir.path(), &mut |_| {}).expect("runs");
     assert!(s.bound_met, "{:?}", s.final_errors);
-    // m_hat -> 1.0 +- 0.05 (scenarios.md), read back from the last rows of the CSV.
+    // m_hat -> 1.0 +- 0.05 (docs/scenarios.md), read back from the last rows of the CSV.
     let text = std::fs::read_to_string(dir.path().join("trajectory.csv")).expect("csv");
     let mut lines = text.lines();
     let head: Vec<&str> = lines.next().expect("header").split(',').collect();
@@ -186,7 +187,7 @@ fn sim3_switching_g1_only_does_not_converge() {
     );
 }
 
-/// scenarios.md's ill-conditioned negative control: a scalar `k = 5` on a vehicle with
+/// docs/scenarios.md's ill-conditioned negative control: a scalar `k = 5` on a vehicle with
 /// `m = 10, I = 0.5` (badly conditioned `M`) runs away; the run says so instead of
 /// writing the runaway into the CSV as if it were a result.
 #[test]

@@ -2,7 +2,7 @@
 //! 4.7) sampled at any time, with their velocities and accelerations.
 //!
 //! Pure math, no IPC, no state: a leader is evaluated at `t_k`, never integrated
-//! (control-laws.md section 5). Headings are continuous, never wrapped.
+//! (docs/control-laws.md §10). Headings are continuous, never wrapped.
 
 mod curve;
 mod error;

@@ -27,7 +27,7 @@ pub enum Trajectory {
         omega: f64,
     },
     /// Straight line from `start` at constant `heading` and `speed`; `w0 = 0`, so the
-    /// chained-form laws cannot steer `q3` (control-laws.md section 3).
+    /// chained-form laws cannot steer `q3` (docs/control-laws.md §3).
     Line {
         start: [f64; 2],
         heading: f64,
@@ -220,7 +220,7 @@ impl Trajectory {
 
     /// The largest `f(sample)` over samples at `t = 0, step, 2 step, ...` up to and
     /// including `horizon`: a sampled bound on a leader rate, e.g. the `sup |ds0/dt|`
-    /// that the sliding-mode gain of (3.8) must exceed (control-laws.md section 2).
+    /// that the sliding-mode gain of (3.8) must exceed (docs/control-laws.md §4).
     ///
     /// Only `t = 0` is sampled if `horizon` or `step` is not positive and finite. NaN
     /// values of `f` are ignored. The cost is `horizon / step` samples.
@@ -249,7 +249,7 @@ impl Trajectory {
     }
 
     /// Whether the leader keeps turning, as the chained-form laws need (`u10 = w0`
-    /// persistently exciting, control-laws.md section 3).
+    /// persistently exciting, docs/control-laws.md §3).
     ///
     /// False for a line and for scalar leaders (not applicable); true for a valid
     /// circle. A figure-eight or sinusoid turns back and forth (`w0` crosses zero at

@@ -1,5 +1,5 @@
 //! Chained-form transform of the unicycle with a formation offset, thesis (4.12)-(4.14)
-//! as repaired in control-laws.md section 3.
+//! as repaired in docs/control-laws.md §3.
 //!
 //! With `q = (q1, q2, q3)` and chained velocities `(u1, u2)` the unicycle (4.1) becomes
 //! `dq1 = u1`, `dq2 = u2`, `dq3 = q2 u1`. The leader uses offset `(0, 0)`.

@@ -1,5 +1,5 @@
 //! The dynamic unicycle in chained velocities, thesis (5.6)-(5.7) as repaired in
-//! control-laws.md section 4: `M(q3) u' + C(q, u1) u = Bt(q3) tau`, and the regressor
+//! docs/control-laws.md §2.5: `M(q3) u' + C(q, u1) u = Bt(q3) tau`, and the regressor
 //! `Y` with `M eta' + C eta = Y a`, `a = (m, I)`.
 
 use nalgebra::{Matrix2, Vector2};

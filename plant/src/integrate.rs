@@ -1,5 +1,5 @@
-//! Classic fourth-order Runge-Kutta with the input held over the step (control-laws.md
-//! section 5), written so that every process computes the same bits.
+//! Classic fourth-order Runge-Kutta with the input held over the step (docs/control-laws.md
+//! §10), written so that every process computes the same bits.
 //!
 //! Reproducibility: the in-process engine and the plant process must agree bit for bit.
 //! So the step is strictly sequential, every sum is spelled out in a fixed left-to-right

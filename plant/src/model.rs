@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::{Input, PlantError, State};
 
-/// Physical parameters of the dynamic unicycle (control-laws.md section 4).
+/// Physical parameters of the dynamic unicycle (docs/control-laws.md §2.4).
 ///
 /// `b` is the half axle length; the thesis's (5.1) is the case `b = 1`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -1,4 +1,4 @@
-//! The built-in scenarios of `scenarios.md`, embedded from `scenarios/*.toml` so that
+//! The built-in scenarios of `docs/scenarios.md`, embedded from `scenarios/*.toml` so that
 //! the binaries need no data directory. The files are the source of truth; a test
 //! checks that the names and descriptions listed here match them.
 
@@ -104,7 +104,7 @@ static BUILTINS: &[Builtin] = &[
     ),
 ];
 
-/// Every built-in scenario, in the order of `scenarios.md` (Ch. 3 to Ch. 5), then the
+/// Every built-in scenario, in the order of `docs/scenarios.md` (Ch. 3 to Ch. 5), then the
 /// fault-injection scenarios (`faults-*`).
 pub fn builtins() -> &'static [Builtin] {
     BUILTINS

@@ -1,6 +1,6 @@
 //! Scenario files of cohort: the TOML schema, loading with precise errors, resolution to
 //! the read-only model the engine runs, validation that explains, and the built-in
-//! scenarios of `scenarios.md`.
+//! scenarios of `docs/scenarios.md`.
 //!
 //! Pure: no IPC, no I/O beyond reading the scenario file.
 //!

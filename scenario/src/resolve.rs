@@ -19,8 +19,8 @@ use crate::schema::{
     unplaced,
 };
 
-/// Default projection interval of the adaptive law's estimates (control-laws.md
-/// section 4: projection must be on by default).
+/// Default projection interval of the adaptive law's estimates (docs/control-laws.md
+/// §8.5: projection must be on by default).
 pub const DEFAULT_PROJECTION: [f64; 2] = [0.1, 10.0];
 
 /// A tick count must be an integer to within this many ticks (`duration / dt` carries
@@ -122,7 +122,7 @@ impl Resolved {
     }
 }
 
-/// `polygon(n, r, phase)` of scenarios.md: `r (cos(phase + 2 pi k/n), sin(phase + 2 pi
+/// `polygon(n, r, phase)` of docs/scenarios.md: `r (cos(phase + 2 pi k/n), sin(phase + 2 pi
 /// k/n))` for `k = 0..n-1`, vehicle `k + 1` at index `k`.
 pub fn polygon(n: usize, radius: f64, phase: f64) -> Vec<[f64; 2]> {
     (0..n)
@@ -680,7 +680,7 @@ impl Scenario {
                         "law.torque.eta_derivative",
                         eta_span,
                         "the novel law has sign terms, so eta' has impulses and no analytic \
-                         form: use \"filter\" with filter_wf (control-laws.md section 4)",
+                         form: use \"filter\" with filter_wf (docs/control-laws.md §8.2)",
                     ));
                 }
                 if let Some(wf) = &t.filter_wf {

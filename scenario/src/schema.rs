@@ -123,7 +123,7 @@ pub struct RealtimeSection {
     pub speed: Option<Spanned<f64>>,
 }
 
-/// `[check]`: the bound of `scenarios.md` the run must meet.
+/// `[check]`: the bound of `docs/scenarios.md` the run must meet.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Check {

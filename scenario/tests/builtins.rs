@@ -1,5 +1,5 @@
-//! Every built-in scenario loads, resolves to scenarios.md's parameters, validates with
-//! exactly the expected findings, and round-trips through `to_toml`.
+//! Every built-in scenario loads, resolves to docs/scenarios.md's parameters, validates
+//! with exactly the expected findings, and round-trips through `to_toml`.
 
 use cohort_agents::{EtaDerivative, LawSpec, TorqueLaw};
 use cohort_leader::Trajectory;

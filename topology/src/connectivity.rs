@@ -42,7 +42,7 @@ pub struct WindowFailure {
 
 /// Whether, for every window of length `window` inside `[0, horizon]`, the union of the
 /// graphs in force has a spanning tree rooted at the leader (Thm 5.4,
-/// control-laws.md section 4).
+/// docs/control-laws.md §9).
 ///
 /// Sampled, not exact: the schedule is read at `t_k = k dt` (the engine's tick times)
 /// for `t_k <= horizon`, and a window is `round(window / dt)` consecutive samples (at

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::GraphError;
 
 /// A directed link: `receiver` receives from `sender` with weight `a_ji > 0`
-/// (`b_j` when `sender == 0`, the leader). Control-laws.md section 1.
+/// (`b_j` when `sender == 0`, the leader). docs/control-laws.md §1.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Edge {
     pub receiver: usize,

@@ -10,7 +10,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::{Edge, GraphError, GraphReport, MAX_VEHICLES, parse_edge};
 
 /// A communication graph: `a[(j-1, i-1)] = a_ji` (follower `j` receives from `i`) and
-/// `b[j-1] = b_j` (from the leader). Control-laws.md section 1.
+/// `b[j-1] = b_j` (from the leader). docs/control-laws.md §1.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Graph {
     m: usize,
@@ -141,7 +141,7 @@ impl Graph {
         self.a.clone()
     }
 
-    /// `L = D - A`, `D = diag(sum_i a_ji)` (thesis Ch. 2, control-laws.md section 1).
+    /// `L = D - A`, `D = diag(sum_i a_ji)` (thesis Ch. 2, docs/control-laws.md §1).
     pub fn laplacian(&self) -> DMatrix<f64> {
         let mut l = -self.a.clone();
         for j in 0..self.m {
@@ -164,8 +164,8 @@ impl Graph {
     ///
     /// `H` is not symmetric in general, so this uses the real Schur decomposition and
     /// reads the eigenvalues off its 1x1 and 2x2 diagonal blocks. Every eigenvalue has
-    /// positive real part iff the leader roots a spanning tree (control-laws.md
-    /// section 1). Repeated eigenvalues of a defective `H` (a chain `1<-0, 2<-1, ...`)
+    /// positive real part iff the leader roots a spanning tree (docs/control-laws.md
+    /// §1). Repeated eigenvalues of a defective `H` (a chain `1<-0, 2<-1, ...`)
     /// are only accurate to about `eps^(1/k)` for a Jordan block of size `k`, as with
     /// any eigen solver. If the QR iteration fails to converge, even after random
     /// orthogonal similarity transforms, the values are NaN (never seen in practice).
@@ -206,7 +206,7 @@ impl Graph {
 
     /// The union of graphs over the same followers: a link is present if it is in any
     /// of them, with the largest of its weights. Used for the switching-graph
-    /// condition of Thm 5.4 (control-laws.md section 4).
+    /// condition of Thm 5.4 (docs/control-laws.md §9).
     pub fn union(graphs: &[&Graph]) -> Result<Graph, GraphError> {
         let (first, rest) = graphs.split_first().ok_or(GraphError::EmptyUnion)?;
         let mut union = (*first).clone();

@@ -4,7 +4,7 @@
 //!
 //! Pure math, no IPC. Followers are numbered `1..=m`, the virtual leader is `0`, and an
 //! edge `j <- i` with weight `a_ji` means follower `j` receives from `i`
-//! (`control-laws.md` section 1).
+//! (`docs/control-laws.md` §1).
 
 mod connectivity;
 mod edge;

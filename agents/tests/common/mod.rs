@@ -1,7 +1,7 @@
 //! Closed-loop test harness: `m` followers with their laws and plants, stepped exactly
-//! as control-laws.md section 5 prescribes (at tick k every agent broadcasts from its
+//! as docs/control-laws.md §10 prescribes (at tick k every agent broadcasts from its
 //! tick-k state, then each computes its command from the tick-k broadcasts, then RK4
-//! advances every plant with the input held), plus the scenarios of scenarios.md.
+//! advances every plant with the input held), plus the scenarios of docs/scenarios.md.
 
 #![allow(dead_code)]
 
@@ -13,7 +13,7 @@ use cohort_plant::{DynamicParams, Input, Model, State, rk4_step};
 
 pub const DT: f64 = 1e-3;
 
-/// Start poses of followers 1..5 (scenarios.md).
+/// Start poses of followers 1..5 (docs/scenarios.md).
 pub const POSES: [[f64; 3]; 5] = [
     [1.0, -3.0, 0.0],
     [-1.5, -1.0, 0.5],
@@ -29,7 +29,7 @@ pub const EX3_EDGES: [(usize, usize); 5] = [(1, 0), (2, 1), (3, 1), (4, 2), (5, 
 /// Sim III graph `1<-0, 2<-1, 3<-2, 4<-3, 4<-1`.
 pub const SIM3_EDGES: [(usize, usize); 5] = [(1, 0), (2, 1), (3, 2), (4, 3), (4, 1)];
 
-/// The true dynamic vehicle of scenarios.md.
+/// The true dynamic vehicle of docs/scenarios.md.
 pub const TRUTH: DynamicParams = DynamicParams {
     m: 1.0,
     inertia: 1.0,

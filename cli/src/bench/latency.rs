@@ -15,9 +15,9 @@
 //! copy the bytes into and out of the kernel on each hop, and wake the reader through the
 //! kernel (blocking) or poll it (`uds-poll`, `udp-poll`).
 //!
-//! Event pitfall (shared/notes/lockstep-floor.md): a polling row creates no listener at
-//! all, and a blocking row notifies only a peer that announced its sleep (cohort's wake
-//! flags), so no notification is ever sent that nobody consumes.
+//! Event pitfall (BENCHMARKS.md, "Why lockstep processes poll"): a polling row creates
+//! no listener at all, and a blocking row notifies only a peer that announced its sleep
+//! (cohort's wake flags), so no notification is ever sent that nobody consumes.
 
 use std::ffi::OsString;
 use std::net::UdpSocket;

@@ -531,7 +531,7 @@ impl Run {
 
     /// A listener of the event `service`. Only create one for a process that really sleeps
     /// on it: notifications that nobody consumes fill the socket buffer and every later
-    /// `notify` fails and logs (see shared/notes/lockstep-floor.md).
+    /// `notify` fails and logs (see BENCHMARKS.md, "Why lockstep processes poll").
     pub fn listener(&self, service: &str) -> Result<Listener<Svc>, IpcError> {
         self.event(service)?
             .listener_builder()

@@ -1,9 +1,9 @@
 //! How a lockstep process waits for the samples it needs (`--wait`).
 //!
-//! Measured on the 2-vCPU VM (shared/notes/lockstep-floor.md): waking a sleeping process on
-//! the other core costs 40-60 us, a switch between runnable processes about 2 us, so polling
-//! with `yield_now` beats sleeping by about 10x for a run that goes as fast as it can, while
-//! sleeping is right for a process that is idle for long.
+//! Measured on the 2-vCPU VM (BENCHMARKS.md, "Why lockstep processes poll"): waking a
+//! sleeping process on the other core costs 40-60 us, a switch between runnable processes
+//! about 2 us, so polling with `yield_now` beats sleeping by about 10x for a run that goes
+//! as fast as it can, while sleeping is right for a process that is idle for long.
 //!
 //! * `block`: sleep on the process's own iceoryx2 wake event until a producer notifies it.
 //! * `yield`: poll, `std::thread::yield_now()` between polls.
@@ -12,7 +12,7 @@
 //!
 //! Producers always notify their consumers' wake events; a process that only polls creates
 //! no listener, so its notifications cost the producer nothing and never pile up in a socket
-//! buffer nobody reads (the pitfall the note measured at 60x).
+//! buffer nobody reads (the pitfall BENCHMARKS.md measured at 60x).
 
 use std::time::{Duration, Instant};
 

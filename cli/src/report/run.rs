@@ -640,7 +640,7 @@ fn number(v: &toml::Value) -> Option<f64> {
 fn formation_offsets(formation: &toml::Value, count: Option<usize>) -> Option<Vec<[f64; 2]>> {
     if let Some(polygon) = formation.get("polygon") {
         let radius = number(polygon.get("radius")?)?;
-        // scenarios.md: the default phase is pi/2.
+        // docs/scenarios.md: the default phase is pi/2.
         let phase = polygon
             .get("phase")
             .and_then(number)
