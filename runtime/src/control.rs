@@ -10,8 +10,8 @@ use cohort_ipc_schema::{
     ControlRequest, ControlResponse, Header, control_op, control_status, source, topology_flags,
 };
 
-use crate::ipc::clock::monotonic_ns;
-use crate::ipc::transport::{self, IpcError, Run};
+use cohort_ipc::clock::monotonic_ns;
+use cohort_ipc::transport::{self, IpcError, Run};
 
 /// How long a client waits for the manager's answer by default.
 pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(5);
@@ -32,6 +32,15 @@ pub enum ControlError {
     NoAnswer { run_id: String, timeout: Duration },
     #[error("run {run_id}: the topology manager went away before answering")]
     Gone { run_id: String },
+    #[error(
+        "run {run_id}: its topology manager serves {clients} clients at once and all were \
+         taken for {timeout:?}: try again, or pass a longer --timeout"
+    )]
+    Busy {
+        run_id: String,
+        clients: usize,
+        timeout: Duration,
+    },
     #[error("{0} is out of range")]
     OutOfRange(String),
     #[error(transparent)]
@@ -138,9 +147,41 @@ pub fn ask(
     if !transport::topology_control_exists(run_id)? {
         return Err(ControlError::NoSuchRun(run_id.to_string()));
     }
-    // Vehicle count 0: a client only opens services, with the limits they were created with.
-    let run = Run::join(run_id, "control-client", 0)?;
-    ask_with(&run, req, timeout)
+    // A run's manager serves a few clients at once (`CONTROL_CLIENTS`): when they are all
+    // taken, try again until the timeout rather than fail with iceoryx2's error.
+    let deadline = Instant::now() + timeout;
+    loop {
+        // Vehicle count 0: a client only opens services, with the limits they were created
+        // with.
+        let attempt = Run::join(run_id, "control-client", 0)
+            .map_err(ControlError::from)
+            .and_then(|run| ask_with(&run, req, deadline.saturating_duration_since(Instant::now())));
+        match attempt {
+            Err(e) if e.is_busy() && Instant::now() < deadline => {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            Err(e) if e.is_busy() => {
+                return Err(ControlError::Busy {
+                    run_id: run_id.to_string(),
+                    clients: transport::CONTROL_CLIENTS,
+                    timeout,
+                });
+            }
+            other => return other,
+        }
+    }
+}
+
+impl ControlError {
+    /// Whether the manager's service had no room for another client just now.
+    fn is_busy(&self) -> bool {
+        let text = match self {
+            ControlError::Iceoryx { detail, .. } => detail.as_str(),
+            ControlError::Ipc(IpcError::Iceoryx { detail, .. }) => detail.as_str(),
+            _ => return false,
+        };
+        text.contains("ExceedsMax")
+    }
 }
 
 /// [`ask`] through an existing attachment to the run (the launcher's).
