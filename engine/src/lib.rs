@@ -18,8 +18,10 @@ mod run;
 pub use error::{Divergence, EngineError};
 pub use manager::{CommandError, TopologyCommand, TopologyRole};
 pub use model::{Model, Overrides};
-pub use record::{FAULT_KINDS, FaultEntry};
-pub use record::{FinalErrors, Outcome, RunWriter, Summary, VehicleFinal};
+pub use record::{Outcome, RunWriter};
+// The summary moved to `cohort-runfolder` (shared with the readers); re-exported so that
+// `cohort_engine::Summary` and friends keep working.
+pub use cohort_runfolder::{FAULT_KINDS, FaultEntry, FinalErrors, Summary, VehicleFinal};
 pub use roles::{
     ActiveTopology, AgentRole, BRAKE_TIME, EXTRA_LEN, Event, LeaderRole, PlantRole, all_alive,
     disabled_input,

@@ -1,6 +1,8 @@
-//! The run folder: `scenario.toml`, `trajectory.csv`, `events.csv` and `summary.json`
-//! (architecture.md, "Outputs"). Both engines write rows through [`RunWriter`], so the
-//! multi-process recorder produces the same bytes as the in-process engine.
+//! Writing the run folder: `scenario.toml`, `trajectory.csv`, `events.csv` and
+//! `summary.json` (architecture.md, "Outputs"). Both engines write rows through
+//! [`RunWriter`], so the multi-process recorder produces the same bytes as the in-process
+//! engine. The layout itself (file names, columns, headers, [`Summary`]) is
+//! `cohort-runfolder`'s, shared with the readers; this module fills it in.
 //!
 //! Floats are written with `{}` (Rust's shortest round-trip form): the CSV holds the
 //! run's numbers exactly, and equal runs give equal files.
@@ -19,29 +21,12 @@ use std::time::Instant;
 use cohort_agents::{Agent, LawSpec};
 use cohort_leader::LeaderSample;
 use cohort_plant::{Input, Model as PlantModel, State};
-use serde::{Deserialize, Serialize};
+use cohort_runfolder::{
+    Columns, EVENTS, EVENTS_HEADER, FAULT_KINDS, FaultEntry, FinalErrors, ModelKind, SCENARIO,
+    SUMMARY, Summary, TRAJECTORY, VehicleFinal,
+};
 
 use crate::{ActiveTopology, EXTRA_LEN, Model};
-
-/// The `events.csv` kinds that are faults, copied into `summary.json`'s `faults`.
-pub const FAULT_KINDS: &[&str] = &[
-    "command",
-    "link-down",
-    "link-up",
-    "vehicle-disabled",
-    "vehicle-lost",
-];
-
-/// One entry of `summary.json`'s `faults`: a fault event as in `events.csv`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FaultEntry {
-    pub tick: u64,
-    pub t: f64,
-    /// One of [`FAULT_KINDS`].
-    pub kind: String,
-    /// `key=value` pairs, e.g. `link=1<-0 cause=event`.
-    pub detail: String,
-}
 
 /// How a run ended.
 #[derive(Debug, Clone, PartialEq)]
@@ -53,101 +38,11 @@ pub enum Outcome {
     Aborted(String),
 }
 
-/// JSON has no NaN: serde_json writes a NaN error (a run stopped before its first
-/// tick was measured) as `null`; reading it back gives NaN again.
-fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
-pub struct VehicleFinal {
-    pub vehicle: usize,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub position_error: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub heading_error: f64,
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
-pub struct FinalErrors {
-    pub t: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub max_position_error: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub max_heading_error: f64,
-    pub per_vehicle: Vec<VehicleFinal>,
-}
-
-/// `summary.json`. Field names are part of the command-line contract. Reading one back
-/// tolerates missing fields (older run folders), which take their defaults.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
-#[serde(default)]
-pub struct Summary {
-    pub scenario: String,
-    pub description: String,
-    pub thesis: Option<String>,
-    pub origin: String,
-    pub law: String,
-    pub model: String,
-    pub engine: String,
-    pub mode: String,
-    pub vehicles: usize,
-    pub seed: u64,
-    pub dt: f64,
-    pub duration_s: f64,
-    pub ticks: u64,
-    pub ticks_run: u64,
-    pub wall_time_s: f64,
-    pub ticks_per_second: f64,
-    #[serde(rename = "final")]
-    pub final_errors: FinalErrors,
-    pub convergence_time_s: Option<f64>,
-    pub tolerance: f64,
-    pub heading_tolerance: Option<f64>,
-    pub settle_time: Option<f64>,
-    /// Largest errors from `settle_time` on (the whole run if there is none).
-    pub max_position_error_after_settle: f64,
-    pub max_heading_error_after_settle: f64,
-    /// Smallest max-over-vehicles position error from `settle_time` on: a negative
-    /// control (`expect = "no-convergence"`) must keep it above the tolerance.
-    pub min_position_error_after_settle: f64,
-    /// `converge`, or `no-convergence` for a negative control.
-    pub expect: String,
-    /// Whether the scenario's `[check]` bound holds.
-    pub bound_met: bool,
-    pub dropped_samples: u64,
-    /// Samples the links' loss model (`faults.loss`) dropped at the receivers.
-    pub link_drops: u64,
-    pub torque_saturations: u64,
-    /// Every fault event of the run (runtime commands, link outages, disabled and lost
-    /// vehicles), in order.
-    pub faults: Vec<FaultEntry>,
-    /// Vehicles disabled or lost during the run, ascending; left out of the errors.
-    pub lost_vehicles: Vec<usize>,
-    /// Fraction of the recorded ticks at which the graph in force had a spanning tree
-    /// rooted at the leader over the alive vehicles; `null` if the topology was not
-    /// recorded.
-    pub fraction_connected: Option<f64>,
-    /// Longest stretch (s) without such a spanning tree; `null` as above.
-    pub longest_disconnected_s: Option<f64>,
-    pub diverged: bool,
-    pub outcome: String,
-    pub warnings: Vec<String>,
-}
-
-/// Column layout of `trajectory.csv`, chosen by the plant model.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Layout {
-    Single,
-    Double,
-    Unicycle,
-    Dynamic,
-}
-
 /// Writes one run folder. Call [`RunWriter::record`] for every tick, in order.
 pub struct RunWriter {
     dir: PathBuf,
-    layout: Layout,
+    /// Which columns the rows hold (`cohort-runfolder` has the one list of them).
+    model: ModelKind,
     offsets: Vec<[f64; 2]>,
     extras: usize,
     record_every: u64,
@@ -183,39 +78,30 @@ impl RunWriter {
     /// Creates `dir` and writes `scenario.toml` and the CSV headers.
     pub fn create(m: &Model, dir: &Path, engine: &str, mode: &str) -> io::Result<Self> {
         std::fs::create_dir_all(dir)?;
-        std::fs::write(dir.join("scenario.toml"), &m.resolved_toml)?;
-        let layout = match m.r.model {
-            PlantModel::SingleIntegrator => Layout::Single,
-            PlantModel::DoubleIntegrator => Layout::Double,
-            PlantModel::Unicycle => Layout::Unicycle,
-            PlantModel::DynamicUnicycle(_) => Layout::Dynamic,
+        // Atomically: the process roles may be loading the scenario.toml the launcher
+        // wrote while the recorder writes it again.
+        cohort_runfolder::write_atomic(&dir.join(SCENARIO), m.resolved_toml.as_bytes())?;
+        let model = match m.r.model {
+            PlantModel::SingleIntegrator => ModelKind::SingleIntegrator,
+            PlantModel::DoubleIntegrator => ModelKind::DoubleIntegrator,
+            PlantModel::Unicycle => ModelKind::Unicycle,
+            PlantModel::DynamicUnicycle(_) => ModelKind::DynamicUnicycle,
         };
         let extra_names = Agent::extra_columns(&m.r.law);
         let extras = extra_names.len().min(EXTRA_LEN);
-        let mut trajectory = BufWriter::new(File::create(dir.join("trajectory.csv"))?);
-        let head = match layout {
-            Layout::Single => "tick,t,vehicle,state,u,reference,position_error,heading_error",
-            Layout::Double => {
-                "tick,t,vehicle,state,d,u,reference,d_ref,position_error,heading_error"
-            }
-            Layout::Unicycle => {
-                "tick,t,vehicle,x,y,theta,v,w,x_ref,y_ref,theta_ref,position_error,heading_error"
-            }
-            Layout::Dynamic => {
-                "tick,t,vehicle,x,y,theta,v,w,tau1,tau2,x_ref,y_ref,theta_ref,position_error,heading_error"
-            }
-        };
-        trajectory.write_all(head.as_bytes())?;
         let lost_column = m.r.faults.can_lose_vehicles();
-        if lost_column {
-            trajectory.write_all(b",lost")?;
-        }
-        for name in &extra_names[..extras] {
-            write!(trajectory, ",{name}")?;
-        }
-        trajectory.write_all(b"\n")?;
-        let mut events = BufWriter::new(File::create(dir.join("events.csv"))?);
-        events.write_all(b"tick,t,kind,detail\n")?;
+        let columns = Columns::new(
+            model,
+            lost_column,
+            extra_names[..extras]
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+        );
+        let mut trajectory = BufWriter::new(File::create(dir.join(TRAJECTORY))?);
+        writeln!(trajectory, "{}", columns.header_line())?;
+        let mut events = BufWriter::new(File::create(dir.join(EVENTS))?);
+        writeln!(events, "{EVENTS_HEADER}")?;
         let r = &m.r;
         let analysis = cohort_scenario::validate(r);
         let warnings: Vec<String> = analysis
@@ -271,7 +157,7 @@ impl RunWriter {
         };
         let mut w = RunWriter {
             dir: dir.to_path_buf(),
-            layout,
+            model,
             offsets: r.offsets.clone(),
             extras,
             record_every: r.record_every.max(1),
@@ -469,9 +355,11 @@ impl RunWriter {
     }
 
     fn errors(&self, j: usize, x: &State, leader: &LeaderSample) -> (f64, f64) {
-        match self.layout {
-            Layout::Single | Layout::Double => ((x[0] - leader.pose[0]).abs(), 0.0),
-            Layout::Unicycle | Layout::Dynamic => {
+        match self.model {
+            ModelKind::SingleIntegrator | ModelKind::DoubleIntegrator => {
+                ((x[0] - leader.pose[0]).abs(), 0.0)
+            }
+            ModelKind::Unicycle | ModelKind::DynamicUnicycle => {
                 let [px, py] = self.offsets[j];
                 let dx = x[0] - (leader.pose[0] + px);
                 let dy = x[1] - (leader.pose[1] + py);
@@ -485,12 +373,17 @@ impl RunWriter {
         let r = &mut self.row;
         let [x, y, th] = l.pose;
         let [v, w] = l.vel;
-        // Writing into a String cannot fail.
-        let _ = match self.layout {
-            Layout::Single => write!(r, "{tick},{t},0,{x},{v},{x},0,0"),
-            Layout::Double => write!(r, "{tick},{t},0,{x},{v},{},{x},{v},0,0", l.acc[0]),
-            Layout::Unicycle => write!(r, "{tick},{t},0,{x},{y},{th},{v},{w},{x},{y},{th},0,0"),
-            Layout::Dynamic => {
+        // Writing into a String cannot fail. The fields follow
+        // `ModelKind::base_columns` (tests compare the bytes with the header).
+        let _ = match self.model {
+            ModelKind::SingleIntegrator => write!(r, "{tick},{t},0,{x},{v},{x},0,0"),
+            ModelKind::DoubleIntegrator => {
+                write!(r, "{tick},{t},0,{x},{v},{},{x},{v},0,0", l.acc[0])
+            }
+            ModelKind::Unicycle => {
+                write!(r, "{tick},{t},0,{x},{y},{th},{v},{w},{x},{y},{th},0,0")
+            }
+            ModelKind::DynamicUnicycle => {
                 write!(r, "{tick},{t},0,{x},{y},{th},{v},{w},0,0,{x},{y},{th},0,0")
             }
         };
@@ -521,18 +414,18 @@ impl RunWriter {
         let r = &mut self.row;
         let id = j + 1;
         let [px, py] = self.offsets[j];
-        let _ = match self.layout {
-            Layout::Single => write!(
+        let _ = match self.model {
+            ModelKind::SingleIntegrator => write!(
                 r,
                 "{tick},{t},{id},{},{},{},{pos},{head}",
                 x[0], u[0], l.pose[0]
             ),
-            Layout::Double => write!(
+            ModelKind::DoubleIntegrator => write!(
                 r,
                 "{tick},{t},{id},{},{},{},{},{},{pos},{head}",
                 x[0], x[1], u[0], l.pose[0], l.vel[0]
             ),
-            Layout::Unicycle => write!(
+            ModelKind::Unicycle => write!(
                 r,
                 "{tick},{t},{id},{},{},{},{},{},{},{},{},{pos},{head}",
                 x[0],
@@ -544,7 +437,7 @@ impl RunWriter {
                 l.pose[1] + py,
                 l.pose[2]
             ),
-            Layout::Dynamic => write!(
+            ModelKind::DynamicUnicycle => write!(
                 r,
                 "{tick},{t},{id},{},{},{},{},{},{},{},{},{},{},{pos},{head}",
                 x[0],
@@ -651,8 +544,9 @@ impl RunWriter {
         if !s.min_position_error_after_settle.is_finite() {
             s.min_position_error_after_settle = s.final_errors.max_position_error;
         }
-        let json = serde_json::to_string_pretty(&self.summary).map_err(io::Error::other)?;
-        std::fs::write(self.dir.join("summary.json"), json + "\n")?;
+        // Atomically: whoever waits for the file (the launcher, a script polling the run
+        // folder) sees all of it or none.
+        cohort_runfolder::write_summary(&self.dir.join(SUMMARY), &self.summary)?;
         Ok(self.summary)
     }
 }
