@@ -26,6 +26,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, anyhow, bail};
 use cohort_engine::{Model, Summary};
 use cohort_ipc_schema::{RunControl, control, names, process_index, source};
+use cohort_runfolder::{LATENCY, LOGS, SCENARIO, SUMMARY};
 
 use crate::ipc::process::send_control;
 use crate::ipc::transport::{self, Kind};
@@ -365,12 +366,12 @@ fn launch_inner(
         );
     }
 
-    std::fs::create_dir_all(out.join("logs"))
-        .with_context(|| format!("creating {}", out.join("logs").display()))?;
+    std::fs::create_dir_all(out.join(LOGS))
+        .with_context(|| format!("creating {}", out.join(LOGS).display()))?;
     let out = std::fs::canonicalize(out).with_context(|| format!("resolving {}", out.display()))?;
     // Every child loads the resolved scenario the launcher was given (overrides applied);
     // check it resolves to the very same model, or the runs could not be equal.
-    let scenario = out.join("scenario.toml");
+    let scenario = out.join(SCENARIO);
     std::fs::write(&scenario, &m.resolved_toml)
         .with_context(|| format!("writing {}", scenario.display()))?;
     let scenario_arg = scenario
@@ -534,7 +535,7 @@ fn launch_inner(
     plan.retain(|(_, index, _, _)| placement.contains(*index));
     let mut procs: Vec<Proc> = Vec::with_capacity(plan.len());
     for (role, index, binary, extra) in plan {
-        let log = out.join("logs").join(format!("{role}.log"));
+        let log = out.join(LOGS).join(format!("{role}.log"));
         let mut extra = extra;
         if p.realtime {
             let part = latency_dir.join(format!("{role}.json"));
@@ -575,7 +576,7 @@ fn launch_inner(
             } else {
                 format!("wait {}", wait.name())
             },
-            out.join("logs").display()
+            out.join(LOGS).display()
         );
     }
 
@@ -785,7 +786,7 @@ fn launch_inner(
         message.push_str(&format!(
             "\nthe run folder {} holds every tick recorded up to then; logs in {}",
             out.display(),
-            out.join("logs").display()
+            out.join(LOGS).display()
         ));
         bail!(message);
     }
@@ -801,7 +802,7 @@ fn launch_inner(
             eprint!("{}", report.table());
         }
     }
-    read_summary(&out.join("summary.json")).map(Some)
+    read_summary(&out.join(SUMMARY)).map(Some)
 }
 
 /// Spawns this host's `cohort-tunnel` (supervised like a role, logging to
@@ -855,7 +856,7 @@ fn start_tunnel(
     if let Some(z) = &p.zenoh_config {
         args.extend(["--zenoh-config".into(), z.display().to_string()]);
     }
-    let log = out.join("logs").join("tunnel.log");
+    let log = out.join(LOGS).join("tunnel.log");
     let child = spawn(&binary, &args, &[], &log)?;
     Ok(Proc {
         role: "tunnel".into(),
@@ -950,14 +951,12 @@ fn stop_tunnel(split: &mut Split) {
 /// Writes `latency.json` and adds what the OS granted each process (and its deadline
 /// misses) to `summary.json` under `realtime`.
 fn write_latency(out: &Path, report: &crate::realtime::LatencyReport) -> anyhow::Result<()> {
-    let path = out.join("latency.json");
+    let path = out.join(LATENCY);
     std::fs::write(&path, serde_json::to_string_pretty(report)?)
         .with_context(|| format!("writing {}", path.display()))?;
-    let summary_path = out.join("summary.json");
-    let text = std::fs::read_to_string(&summary_path)
-        .with_context(|| format!("reading {}", summary_path.display()))?;
-    let mut summary: serde_json::Value = serde_json::from_str(&text)
-        .with_context(|| format!("parsing {}", summary_path.display()))?;
+    let summary_path = out.join(SUMMARY);
+    // As JSON, every field kept: the typed Summary would drop what it does not know.
+    let mut summary = cohort_runfolder::read_summary_json(&summary_path)?;
     let granted: serde_json::Map<String, serde_json::Value> = report
         .processes
         .iter()
@@ -975,18 +974,20 @@ fn write_latency(out: &Path, report: &crate::realtime::LatencyReport) -> anyhow:
             )
         })
         .collect();
-    if let Some(obj) = summary.as_object_mut() {
-        obj.insert(
-            "realtime".into(),
-            serde_json::json!({
-                "granted": granted,
-                "missing_reports": report.missing,
-                "latency": "latency.json",
-            }),
-        );
-    }
-    std::fs::write(&summary_path, serde_json::to_string_pretty(&summary)?)
-        .with_context(|| format!("writing {}", summary_path.display()))?;
+    summary.insert(
+        "realtime".into(),
+        serde_json::json!({
+            "granted": granted,
+            "missing_reports": report.missing,
+            "latency": LATENCY,
+        }),
+    );
+    // Atomically, as the recorder wrote it: a reader never sees half a summary.
+    cohort_runfolder::write_atomic(
+        &summary_path,
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )
+    .with_context(|| format!("writing {}", summary_path.display()))?;
     Ok(())
 }
 
@@ -1143,10 +1144,7 @@ fn finish_ipc(run: Run, domain: &str) -> Vec<String> {
     transport::remove_domain_counter(domain).unwrap_or_else(|_| transport::shm_files(domain))
 }
 
-/// Reads `summary.json` back into a [`Summary`]. (Parsed by hand: `Summary` is
-/// serialise-only, and a NaN is written as `null`.)
+/// Reads `summary.json` back into a [`Summary`] (a `null` error is NaN again).
 pub fn read_summary(path: &Path) -> anyhow::Result<Summary> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+    Ok(cohort_runfolder::read_summary(path)?)
 }

@@ -7,4 +7,3 @@ pub mod control;
 pub mod ipc;
 pub mod launcher;
 pub mod realtime;
-pub mod report;

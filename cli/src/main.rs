@@ -269,7 +269,7 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
                     println!(
                         "this host's roles have ended; the run folder (trajectory, summary) is \
                          written on the primary host, the one running the plant. Logs: {}",
-                        out.join("logs").display()
+                        out.join(cohort_runfolder::LOGS).display()
                     );
                     return Ok(ExitCode::SUCCESS);
                 }
@@ -278,10 +278,10 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     };
     print_summary(&summary, &out);
     if args.report {
-        let written = cohort::report::render(&out)?;
+        let written = cohort_report::render(&out)?;
         println!(
             "figures: {} ({} files)",
-            out.join("figures").display(),
+            written.dir.display(),
             written.files.len()
         );
     }
@@ -351,9 +351,9 @@ fn report(
     let written = match (run_dir, compare) {
         (_, Some(pair)) => {
             let out = out.unwrap_or_else(|| pair[0].join("compare"));
-            cohort::report::compare(&pair[0], &pair[1], &out)?
+            cohort_report::compare(&pair[0], &pair[1], &out)?
         }
-        (Some(dir), None) => cohort::report::render(&dir)?,
+        (Some(dir), None) => cohort_report::render(&dir)?,
         (None, None) => anyhow::bail!("give a run folder, or --compare RUN_A RUN_B"),
     };
     for f in &written.files {

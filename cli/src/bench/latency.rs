@@ -1005,7 +1005,7 @@ fn colour_of(t: Transport) -> (u8, u8, u8) {
         Transport::UdsPoll => 5,
         Transport::UdpPoll => 6,
     };
-    crate::report::figure::vehicle_colour(index)
+    cohort_report::figure::vehicle_colour(index)
 }
 
 /// The peer process of a cell; killed and reaped by pid if still running when dropped

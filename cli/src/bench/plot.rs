@@ -9,7 +9,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use crate::report::font::{FAMILY, ensure as ensure_font};
+use cohort_report::font::{FAMILY, ensure as ensure_font};
 
 /// One transport's curve: `(one-way latency in us, fraction of round trips at most that)`.
 #[derive(Debug, Clone)]

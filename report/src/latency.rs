@@ -38,7 +38,7 @@ pub struct Latency {
 
 /// Reads `dir/latency.json` if the run has one.
 pub fn load(dir: &Path) -> Result<Option<Latency>> {
-    let path = dir.join("latency.json");
+    let path = dir.join(cohort_runfolder::LATENCY);
     if !path.exists() {
         return Ok(None);
     }

@@ -1,5 +1,5 @@
 //! The embedded font. Figures must render the same on every machine, and a bare CI
-//! machine has no fontconfig, so DejaVu Sans (see `cli/assets/DejaVuSans-LICENSE.txt`)
+//! machine has no fontconfig, so DejaVu Sans (see `report/assets/DejaVuSans-LICENSE.txt`)
 //! is compiled in and registered with plotters' `ab_glyph` text renderer.
 
 use std::sync::OnceLock;
@@ -10,7 +10,7 @@ use plotters::style::FontStyle;
 /// The family name every text style of the report uses.
 pub const FAMILY: &str = "sans-serif";
 
-static DEJAVU_SANS: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+static DEJAVU_SANS: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 
 /// Registers the font once per process.
 pub fn ensure() -> Result<()> {

@@ -1,4 +1,6 @@
 //! Reading a run folder: `trajectory.csv`, `events.csv`, `summary.json`, `scenario.toml`.
+//! Their names, the trajectory columns and the events header come from
+//! `cohort-runfolder`, the definition the engine writes with.
 //!
 //! Only `trajectory.csv` is required: a report of a run whose other files are missing
 //! still shows the trajectories, and says what it could not draw. A file that exists
@@ -10,113 +12,11 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, anyhow, bail};
+use cohort_runfolder::{Columns, EVENTS, SCENARIO, SUMMARY, TRAJECTORY};
 
-/// The plant model of a run, told by the columns of `trajectory.csv`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ModelKind {
-    SingleIntegrator,
-    DoubleIntegrator,
-    Unicycle,
-    DynamicUnicycle,
-}
-
-impl ModelKind {
-    /// The columns every row of this model has, after `tick, t, vehicle`.
-    pub fn base_columns(self) -> &'static [&'static str] {
-        match self {
-            ModelKind::SingleIntegrator => {
-                &["state", "u", "reference", "position_error", "heading_error"]
-            }
-            ModelKind::DoubleIntegrator => &[
-                "state",
-                "d",
-                "u",
-                "reference",
-                "d_ref",
-                "position_error",
-                "heading_error",
-            ],
-            ModelKind::Unicycle => &[
-                "x",
-                "y",
-                "theta",
-                "v",
-                "w",
-                "x_ref",
-                "y_ref",
-                "theta_ref",
-                "position_error",
-                "heading_error",
-            ],
-            ModelKind::DynamicUnicycle => &[
-                "x",
-                "y",
-                "theta",
-                "v",
-                "w",
-                "tau1",
-                "tau2",
-                "x_ref",
-                "y_ref",
-                "theta_ref",
-                "position_error",
-                "heading_error",
-            ],
-        }
-    }
-
-    /// Scalar agents (thesis Ch. 3) rather than vehicles in the plane.
-    pub fn is_scalar(self) -> bool {
-        matches!(
-            self,
-            ModelKind::SingleIntegrator | ModelKind::DoubleIntegrator
-        )
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            ModelKind::SingleIntegrator => "single integrator",
-            ModelKind::DoubleIntegrator => "double integrator",
-            ModelKind::Unicycle => "unicycle",
-            ModelKind::DynamicUnicycle => "dynamic unicycle",
-        }
-    }
-
-    /// Tells the model from the header. The columns that matter must all be there;
-    /// anything after them is an extra (estimator) column.
-    pub fn detect(columns: &[String]) -> Result<ModelKind> {
-        let has = |name: &str| columns.iter().any(|c| c == name);
-        let kind = if has("x") && has("y") && has("theta") {
-            if has("tau1") || has("tau2") {
-                ModelKind::DynamicUnicycle
-            } else {
-                ModelKind::Unicycle
-            }
-        } else if has("state") {
-            if has("d") {
-                ModelKind::DoubleIntegrator
-            } else {
-                ModelKind::SingleIntegrator
-            }
-        } else {
-            bail!("the header names neither x,y,theta (a vehicle) nor state (a scalar agent)");
-        };
-        let missing: Vec<&str> = kind
-            .base_columns()
-            .iter()
-            .copied()
-            .filter(|c| !has(c))
-            .collect();
-        if !missing.is_empty() {
-            bail!(
-                "a {} header lacks the column(s) {}",
-                kind.name(),
-                missing.join(", ")
-            );
-        }
-        Ok(kind)
-    }
-}
+/// The plant model of a run, told by the columns of `trajectory.csv` (defined with the
+/// column lists in `cohort-runfolder`; re-exported here for the report's users).
+pub use cohort_runfolder::ModelKind;
 
 /// The recorded rows of one vehicle (or of the virtual leader, vehicle 0), column-wise.
 #[derive(Debug, Clone, Default)]
@@ -143,8 +43,10 @@ pub struct Trajectory {
     pub model: ModelKind,
     /// The data columns after `tick, t, vehicle`, in header order.
     pub columns: Vec<String>,
-    /// The columns beyond the model's base columns (law-specific estimator states).
+    /// The law's columns after the model's base columns and `lost` (estimator states).
     pub extras: Vec<String>,
+    /// Whether the run has the `lost` column (its fault plan can disable vehicles).
+    pub lost: bool,
     /// Vehicle id -> its rows, in file order. Vehicle 0 is the virtual leader.
     pub tracks: BTreeMap<usize, Track>,
 }
@@ -171,20 +73,14 @@ impl Trajectory {
             .iter()
             .map(str::to_string)
             .collect();
-        if header.len() < 4 || header[0] != "tick" || header[1] != "t" || header[2] != "vehicle" {
-            bail!(
-                "the header must start with tick,t,vehicle, found {:?}",
-                header.join(",")
-            );
-        }
-        let columns: Vec<String> = header[3..].to_vec();
-        let model = ModelKind::detect(&columns)?;
-        let base = model.base_columns();
-        let extras = columns
-            .iter()
-            .filter(|c| !base.contains(&c.as_str()))
-            .cloned()
-            .collect();
+        // The one definition of the layout, the writer's: the model, `lost` and the
+        // extras are told apart by position, and a wrong header is named column by column.
+        let Columns {
+            model,
+            lost,
+            extras,
+        } = Columns::parse(&header)?;
+        let columns: Vec<String> = header[cohort_runfolder::KEY_COLUMNS.len()..].to_vec();
         let mut tracks: BTreeMap<usize, Track> = BTreeMap::new();
         let mut record = csv::StringRecord::new();
         loop {
@@ -232,6 +128,7 @@ impl Trajectory {
             model,
             columns,
             extras,
+            lost,
             tracks,
         })
     }
@@ -316,12 +213,7 @@ pub fn parse_events(reader: impl Read) -> Result<Vec<Event>> {
         .iter()
         .map(|h| h.trim().to_string())
         .collect();
-    if header.len() < 4 || header[..4] != ["tick", "t", "kind", "detail"] {
-        bail!(
-            "the header must be tick,t,kind,detail, found {:?}",
-            header.join(",")
-        );
-    }
+    cohort_runfolder::check_events_header(&header)?;
     let mut events = Vec::new();
     for record in csv.records() {
         let record = record.map_err(|e| anyhow!("{e}"))?;
@@ -355,15 +247,14 @@ pub struct Summary {
 }
 
 impl Summary {
+    /// Reads the file as JSON, every field kept (the typed `cohort_runfolder::Summary`
+    /// would drop what this version does not know, such as the launcher's `realtime`
+    /// block, and fill in defaults where the table should say "missing").
     pub fn load(path: &Path) -> Result<Summary> {
-        let text =
-            fs::read_to_string(path).with_context(|| format!("cannot open {}", path.display()))?;
-        let json: serde_json::Value = serde_json::from_str(&text)
-            .with_context(|| format!("{} is not valid JSON", path.display()))?;
-        if !json.is_object() {
-            bail!("{} is not a JSON object", path.display());
-        }
-        Ok(Summary { json })
+        let map = cohort_runfolder::read_summary_json(path)?;
+        Ok(Summary {
+            json: serde_json::Value::Object(map),
+        })
     }
 
     pub fn text(&self, key: &str) -> Option<String> {
@@ -760,23 +651,23 @@ impl Run {
         if !dir.is_dir() {
             bail!("run folder {} does not exist", dir.display());
         }
-        let trajectory = Trajectory::load(&dir.join("trajectory.csv"))?;
+        let trajectory = Trajectory::load(&dir.join(TRAJECTORY))?;
         let mut notes = Vec::new();
-        let events_path = dir.join("events.csv");
+        let events_path = dir.join(EVENTS);
         let events = if events_path.exists() {
             load_events(&events_path)?
         } else {
             notes.push("events.csv is missing: no topology timeline or event marks".into());
             Vec::new()
         };
-        let summary_path = dir.join("summary.json");
+        let summary_path = dir.join(SUMMARY);
         let summary = if summary_path.exists() {
             Summary::load(&summary_path)?
         } else {
             notes.push("summary.json is missing: no tolerances, convergence time or table".into());
             Summary::default()
         };
-        let scenario_path = dir.join("scenario.toml");
+        let scenario_path = dir.join(SCENARIO);
         let scenario = if scenario_path.exists() {
             let info = ScenarioInfo::load(&scenario_path)?;
             if let Some(why) = &info.resolve_error {
@@ -847,23 +738,26 @@ mod tests {
     fn models_are_told_by_the_header() {
         let cols = |s: &str| s.split(',').map(str::to_string).collect::<Vec<_>>();
         let uni = "x,y,theta,v,w,x_ref,y_ref,theta_ref,position_error,heading_error,d1";
-        assert_eq!(ModelKind::detect(&cols(uni)).unwrap(), ModelKind::Unicycle);
+        assert_eq!(
+            ModelKind::from_columns(&cols(uni)).unwrap(),
+            ModelKind::Unicycle
+        );
         let dynu = "x,y,theta,v,w,tau1,tau2,x_ref,y_ref,theta_ref,position_error,heading_error";
         assert_eq!(
-            ModelKind::detect(&cols(dynu)).unwrap(),
+            ModelKind::from_columns(&cols(dynu)).unwrap(),
             ModelKind::DynamicUnicycle
         );
         let si = "state,u,reference,position_error,heading_error";
         assert_eq!(
-            ModelKind::detect(&cols(si)).unwrap(),
+            ModelKind::from_columns(&cols(si)).unwrap(),
             ModelKind::SingleIntegrator
         );
         let di = "state,d,u,reference,d_ref,position_error,heading_error";
         assert_eq!(
-            ModelKind::detect(&cols(di)).unwrap(),
+            ModelKind::from_columns(&cols(di)).unwrap(),
             ModelKind::DoubleIntegrator
         );
-        let err = ModelKind::detect(&cols("x,y,theta,v"))
+        let err = ModelKind::from_columns(&cols("x,y,theta,v"))
             .unwrap_err()
             .to_string();
         assert!(err.contains("x_ref"), "{err}");

@@ -1,4 +1,6 @@
-//! `cohort report`: the thesis's figures from a run folder.
+//! `cohort report`: the thesis's figures from a run folder (crate `cohort-report`, called
+//! by `cohort report` and `cohort run --report`; a crate of its own so that the figures
+//! build and test without the process runtime and iceoryx2).
 //!
 //! [`render`] reads `trajectory.csv`, `events.csv`, `summary.json` and `scenario.toml`
 //! of a run and writes `RUN_DIR/figures/`: every figure as PNG and SVG, and an
@@ -8,12 +10,14 @@
 //! The work is cut in four steps that can be tested apart: [`run`] parses the folder,
 //! [`series`] extracts the exact series behind each plot, `figures` turns them into
 //! declarative [`figure::Figure`]s (decimated for drawing), and `draw` renders those
-//! with plotters.
+//! with plotters. What the files hold (names, columns, headers, summary) is
+//! `cohort-runfolder`'s, the same definition the engine writes with.
 
 mod draw;
 pub mod figure;
 mod figures;
-pub(crate) mod font;
+/// Public for `cohort bench`, whose plots use the same embedded font.
+pub mod font;
 mod html;
 pub mod latency;
 pub mod run;
@@ -23,6 +27,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use cohort_runfolder::FIGURES;
 
 pub use figures::MAX_POINTS;
 pub use run::Run;
@@ -47,7 +52,7 @@ impl ReportOutput {
 
 /// Writes `RUN_DIR/figures/` for the run in `run_dir`.
 pub fn render(run_dir: &Path) -> Result<ReportOutput> {
-    render_to(run_dir, &run_dir.join("figures"))
+    render_to(run_dir, &run_dir.join(FIGURES))
 }
 
 /// Writes the figures of the run in `run_dir` to `out`.

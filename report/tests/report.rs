@@ -1,4 +1,4 @@
-//! Tests of `cohort::report` on synthetic run folders: every expected file is written
+//! Tests of `cohort-report` on synthetic run folders: every expected file is written
 //! and valid, and the series behind the plots are exactly the CSV columns they come
 //! from. Set `COHORT_KEEP_TEST_RUNS=1` to keep the folders (under the temp dir) for a
 //! look at the figures.
@@ -8,9 +8,9 @@ use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use cohort::report::run::{ModelKind, Run, Trajectory};
-use cohort::report::series::{self, Axis};
-use cohort::report::{self as report, MAX_POINTS};
+use cohort_report::run::{ModelKind, Run, Trajectory};
+use cohort_report::series::{self, Axis};
+use cohort_report::{self as report, MAX_POINTS};
 
 /// A fresh, empty folder for one test.
 fn scratch(name: &str) -> PathBuf {
@@ -339,14 +339,14 @@ fn extraction_equals_the_csv_columns() {
 
 #[test]
 fn scenario_toml_gives_offsets_and_graphs() {
-    let info = cohort::report::run::ScenarioInfo::parse(UNICYCLE_TOML).unwrap();
+    let info = cohort_report::run::ScenarioInfo::parse(UNICYCLE_TOML).unwrap();
     let offsets = info.offsets.unwrap();
     assert_eq!(offsets.len(), 5);
     assert!((offsets[0][0]).abs() < 1e-12 && (offsets[0][1] - 0.5).abs() < 1e-12);
     assert_eq!(info.graphs.len(), 2);
     assert_eq!(info.graphs[1].0, "G2");
     assert_eq!(info.graphs[1].1[4].weight, 0.5);
-    let explicit = cohort::report::run::ScenarioInfo::parse(
+    let explicit = cohort_report::run::ScenarioInfo::parse(
         "[agents]\nformation = { offsets = [[1.0, 2.0], [3, 4]] }\n[graph]\nedges = [\"1<-0\", \"2 <- 1\"]\n",
     )
     .unwrap();
@@ -646,7 +646,7 @@ fn a_large_run_renders_quickly() {
 
 #[test]
 fn builtin_scenarios_read_the_same_with_and_without_cohort_scenario() {
-    use cohort::report::run::ScenarioInfo;
+    use cohort_report::run::ScenarioInfo;
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
     let mut seen = 0;
     for entry in fs::read_dir(&dir).expect("scenarios/") {
@@ -673,7 +673,7 @@ fn builtin_scenarios_read_the_same_with_and_without_cohort_scenario() {
             (Some(a), None) => assert!(a.iter().all(|p| p == &[0.0, 0.0]), "{name}"),
             other => panic!("{name}: {other:?}"),
         }
-        let key = |g: &(String, Vec<cohort::report::run::Link>)| {
+        let key = |g: &(String, Vec<cohort_report::run::Link>)| {
             let mut e: Vec<(usize, usize, u64)> =
                 g.1.iter()
                     .map(|l| (l.receiver, l.sender, l.weight.to_bits()))
