@@ -8,6 +8,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use cohort_engine::{Model, Overrides, Summary};
+use cohort_runtime::Mode;
 
 /// Exit status for a scenario that cannot be loaded or is invalid.
 const EXIT_INVALID: u8 = 2;
@@ -55,12 +56,14 @@ enum Command {
     /// Measure what communication costs on this machine (benchmarks, not tests).
     #[command(subcommand)]
     Bench(Bench),
-    /// Disable or enable a link of a live run (processes engine), from its next tick on.
-    Link(cohort::control::LinkArgs),
-    /// Disable a vehicle of a live run (processes engine), from its next tick on.
-    Vehicle(cohort::control::VehicleArgs),
+    /// Disable or enable a link of a live run (processes engine, either mode), from its
+    /// next tick on.
+    Link(cohort_runtime::control::LinkArgs),
+    /// Disable a vehicle of a live run (processes engine, either mode), from its next
+    /// tick on.
+    Vehicle(cohort_runtime::control::VehicleArgs),
     /// Show a live run's tick, graph in force, spanning tree and vehicles alive.
-    Status(cohort::control::StatusArgs),
+    Status(cohort_runtime::control::StatusArgs),
     /// Run iceoryx2's Zenoh tunnel for one run on this host (normally started by
     /// `cohort run --only ...`): execs `cohort-tunnel`, built from the separate `tunnel/`
     /// workspace. `cohort tunnel --help` shows its flags.
@@ -77,10 +80,10 @@ enum Command {
 enum Bench {
     /// One-hop latency of cohort's messages between two processes: iceoryx2 polled and
     /// event-woken, next to a Unix domain socket and UDP on loopback.
-    Latency(cohort::bench::LatencyArgs),
+    Latency(cohort_bench::LatencyArgs),
     /// Ticks per second of lockstep runs as processes, per fleet size and wait strategy,
     /// next to the in-process engine.
-    Lockstep(cohort::bench::LockstepArgs),
+    Lockstep(cohort_bench::LockstepArgs),
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
@@ -101,9 +104,17 @@ struct RunArgs {
     /// Where the roles run.
     #[arg(long, value_enum, default_value_t = Engine::Processes)]
     engine: Engine,
-    /// Lockstep (deterministic, as fast as possible) or realtime (against the wall clock).
-    #[arg(long, default_value = "lockstep")]
-    mode: String,
+    /// Lockstep (deterministic, as fast as possible: bit for bit the in-process run) or
+    /// realtime (every process on its own timer against the wall clock; needs --engine
+    /// processes).
+    #[arg(long, value_enum, default_value_t = Mode::Lockstep)]
+    mode: Mode,
+    /// (--engine in-process) The agents compute a command every N-th tick and the plant
+    /// holds it in between: what a controller N times slower than the plant does to the
+    /// error, without delay or jitter. (In realtime the control rate is the scenario's
+    /// `[realtime] agent_rate`.)
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    control_every: u64,
     /// Override the scenario's duration, in seconds.
     #[arg(long)]
     duration: Option<f64>,
@@ -120,7 +131,7 @@ struct RunArgs {
     #[arg(long)]
     quiet: bool,
     #[command(flatten)]
-    process: cohort::launcher::ProcessArgs,
+    process: cohort_runtime::launcher::ProcessArgs,
 }
 
 fn main() -> ExitCode {
@@ -148,23 +159,23 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             out,
         } => report(run_dir, compare, out),
         Command::Link(args) => {
-            cohort::control::link(&args)?;
+            cohort_runtime::control::link(&args)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Vehicle(args) => {
-            cohort::control::vehicle(&args)?;
+            cohort_runtime::control::vehicle(&args)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Status(args) => {
-            cohort::control::status(&args)?;
+            cohort_runtime::control::status(&args)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench(Bench::Latency(args)) => {
-            cohort::bench::latency(&args)?;
+            cohort_bench::latency(&args)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench(Bench::Lockstep(args)) => {
-            cohort::bench::lockstep(&args)?;
+            cohort_bench::lockstep(&args)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Tunnel { args } => exec_tunnel(&args),
@@ -175,8 +186,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
 /// the role binaries.
 fn exec_tunnel(args: &[String]) -> anyhow::Result<ExitCode> {
     use std::os::unix::process::CommandExt;
-    let dir = cohort::launcher::find_bin_dir(None)?;
-    let binary = dir.join(cohort::launcher::TUNNEL_BINARY);
+    let dir = cohort_runtime::launcher::find_bin_dir(None)?;
+    let binary = dir.join(cohort_runtime::launcher::TUNNEL_BINARY);
     if !binary.is_file() {
         anyhow::bail!(
             "{} is not built: the Zenoh tunnel is a separate workspace that default builds \
@@ -218,26 +229,34 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         duration: args.duration,
         seed: args.seed,
         record_every: args.record_every,
+        ..Overrides::default()
     };
     let m = match load(&args.scenario, &overrides) {
         Ok(m) => m,
         Err(code) => return Ok(code),
     };
     let mut args = args;
-    match (args.mode.as_str(), args.engine) {
-        ("lockstep", _) => {}
-        ("realtime", Engine::Processes) => args.process.realtime = true,
-        ("realtime", Engine::InProcess) => {
+    match (args.mode, args.engine) {
+        (Mode::Realtime, Engine::InProcess) => {
             eprintln!(
                 "error: --mode realtime needs --engine processes: the in-process engine has \
-                 no clocks of its own to run against (it is the lockstep reference)"
+                 no clocks of its own to run against (it is the lockstep reference; \
+                 --control-every N emulates a slower controller in it)"
             );
             return Ok(ExitCode::from(EXIT_INVALID));
         }
-        (other, _) => {
-            eprintln!("error: --mode {other}: expected lockstep or realtime");
+        (_, Engine::Processes) if args.control_every != 1 => {
+            eprintln!(
+                "error: --control-every is an option of --engine in-process; in realtime the \
+                 control rate is the scenario's [realtime] agent_rate"
+            );
             return Ok(ExitCode::from(EXIT_INVALID));
         }
+        (_, Engine::InProcess) if args.control_every == 0 => {
+            eprintln!("error: --control-every 0: give a number of ticks, 1 or more");
+            return Ok(ExitCode::from(EXIT_INVALID));
+        }
+        (mode, _) => args.process.mode = mode,
     }
     for w in &cohort_scenario::validate(&m.r).warnings {
         eprintln!("warning: [{}] {}", w.code, w.message);
@@ -252,18 +271,29 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         .unwrap_or_else(|| default_run_dir(&m.r.name, engine_name));
     let summary = match args.engine {
         Engine::InProcess => {
-            let bar = cohort::launcher::progress_bar(m.ticks(), args.quiet);
+            let bar = cohort_runtime::launcher::progress_bar(m.ticks(), args.quiet);
             let every = (m.ticks() / 200).max(1);
-            let result = cohort_engine::run_in_process(&m, &out, &mut |k| {
-                if k % every == 0 {
-                    bar.set_position(k);
-                }
-            });
+            // Ctrl-C ends the run through its normal exit, with a summary that says so.
+            cohort_ipc::signals::install();
+            let options = cohort_engine::Options {
+                control_every: args.control_every,
+                stop: || {
+                    cohort_ipc::signals::stop_requested()
+                        .then(|| format!("signal {}", cohort_ipc::signals::stop_signal()))
+                },
+            };
+            let result =
+                cohort_engine::run_in_process_opts(&m, &out, &options, &mut |_, _| {}, &mut |k| {
+                    if k % every == 0 {
+                        bar.set_position(k);
+                    }
+                });
+            cohort_ipc::signals::restore_default();
             bar.finish_and_clear();
             result.with_context(|| format!("running {}", m.r.name))?
         }
         Engine::Processes => {
-            match cohort::launcher::launch_host(&m, &out, &args.process, args.quiet)? {
+            match cohort_runtime::launcher::launch_host(&m, &out, &args.process, args.quiet)? {
                 Some(summary) => summary,
                 None => {
                     println!(
@@ -288,8 +318,11 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     Ok(if summary.diverged {
         eprintln!("error: the run {}", summary.outcome);
         ExitCode::from(EXIT_DIVERGED)
-    } else {
+    } else if summary.outcome == "completed" {
         ExitCode::SUCCESS
+    } else {
+        eprintln!("error: the run {}", summary.outcome);
+        ExitCode::FAILURE
     })
 }
 

@@ -32,6 +32,8 @@ pub enum EngineError {
         #[source]
         source: std::io::Error,
     },
+    #[error(transparent)]
+    Write(#[from] crate::WriteError),
     #[error("{0}")]
     Diverged(Divergence),
 }

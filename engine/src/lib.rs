@@ -8,6 +8,7 @@
 //! functions in exactly the same order (see [`run_in_process`]), which is why their
 //! `trajectory.csv` files are equal byte for byte.
 
+mod csvfile;
 mod error;
 mod freshness;
 mod manager;
@@ -16,11 +17,12 @@ mod record;
 mod roles;
 mod run;
 
+pub use csvfile::WriteError;
 pub use error::{Divergence, EngineError};
 pub use freshness::{Freshness, Stamped};
 pub use manager::{CommandError, TopologyCommand, TopologyRole};
 pub use model::{Model, Overrides};
-pub use record::{Outcome, RunWriter};
+pub use record::{Outcome, RunWriter, law_name, summary_skeleton};
 // The summary moved to `cohort-runfolder` (shared with the readers); re-exported so that
 // `cohort_engine::Summary` and friends keep working.
 pub use cohort_runfolder::{FAULT_KINDS, FaultEntry, FinalErrors, Summary, VehicleFinal};

@@ -14,6 +14,9 @@ pub struct Overrides {
     pub duration: Option<f64>,
     pub seed: Option<u64>,
     pub record_every: Option<u64>,
+    /// `[realtime] tolerance` and `heading_tolerance`: the band a realtime run is judged
+    /// against, when the launcher computed it.
+    pub realtime_tolerance: Option<(f64, Option<f64>)>,
 }
 
 impl Overrides {
@@ -55,6 +58,9 @@ impl Model {
         if let Some(n) = overrides.record_every {
             scenario.set_record_every(n);
         }
+        if let Some((position, heading)) = overrides.realtime_tolerance {
+            scenario.set_realtime_tolerance(position, heading);
+        }
         let text = scenario.to_toml()?;
         // Re-parse the written text: the run folder's scenario.toml is then, by
         // construction, a file that reproduces this very run, and an override is
@@ -65,6 +71,14 @@ impl Model {
             origin: loaded.origin.clone(),
             resolved_toml: text,
         })
+    }
+
+    /// This model with `overrides` applied, as if they had been given when it was loaded
+    /// (its resolved TOML is parsed again, so the result has a scenario.toml that
+    /// reproduces it).
+    pub fn with_overrides(&self, overrides: &Overrides) -> Result<Model, EngineError> {
+        let loaded = cohort_scenario::parse(&self.resolved_toml, &self.origin)?;
+        Self::from_loaded(&loaded, overrides)
     }
 
     pub fn vehicles(&self) -> usize {

@@ -13,8 +13,6 @@
 //! listed in `lost_vehicles`. [`RunWriter::record_with`] also measures how much of the
 //! run the graph in force had a spanning tree rooted at the leader.
 
-use std::fs::File;
-use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -22,10 +20,11 @@ use cohort_agents::{Agent, LawSpec};
 use cohort_leader::LeaderSample;
 use cohort_plant::{Input, Model as PlantModel, State};
 use cohort_runfolder::{
-    Columns, EVENTS, EVENTS_HEADER, FAULT_KINDS, FaultEntry, FinalErrors, ModelKind, SCENARIO,
-    SUMMARY, Summary, TRAJECTORY, VehicleFinal,
+    Columns, EVENTS, EVENTS_HEADER, Excursion, FAULT_KINDS, FaultEntry, FinalErrors,
+    MAX_EXCURSIONS, ModelKind, SCENARIO, SUMMARY, Summary, TRAJECTORY, VehicleFinal,
 };
 
+use crate::csvfile::{CsvFile, WriteError};
 use crate::{ActiveTopology, EXTRA_LEN, Model};
 
 /// How a run ended.
@@ -36,6 +35,10 @@ pub enum Outcome {
     Diverged(String),
     /// Stopped early by the user or by a failed process; the message says why.
     Aborted(String),
+    /// The run folder could not be written (a full disk); the message names the file.
+    Failed(String),
+    /// Stopped by the user (Ctrl-C, SIGTERM); the message says how and when.
+    Interrupted(String),
 }
 
 /// Writes one run folder. Call [`RunWriter::record`] for every tick, in order.
@@ -48,14 +51,17 @@ pub struct RunWriter {
     record_every: u64,
     last_tick: u64,
     dt: f64,
-    trajectory: BufWriter<File>,
-    events: BufWriter<File>,
+    trajectory: CsvFile,
+    events: CsvFile,
     durable: bool,
     started: Instant,
     summary: Summary,
     settle_time: f64,
     /// Time of the last tick whose max position error was above the tolerance.
     last_violation: Option<f64>,
+    /// The excursion after the settle time under way: first tick's time, last tick's
+    /// time, peak.
+    excursion: Option<Excursion>,
     /// Ticks at or after `settle_time` (0: the bound could not be checked).
     settled_ticks: u64,
     first_t: Option<f64>,
@@ -76,11 +82,17 @@ pub struct RunWriter {
 
 impl RunWriter {
     /// Creates `dir` and writes `scenario.toml` and the CSV headers.
-    pub fn create(m: &Model, dir: &Path, engine: &str, mode: &str) -> io::Result<Self> {
-        std::fs::create_dir_all(dir)?;
+    pub fn create(m: &Model, dir: &Path, engine: &str, mode: &str) -> Result<Self, WriteError> {
+        std::fs::create_dir_all(dir).map_err(|e| WriteError::new(dir, e))?;
         // Atomically: the process roles may be loading the scenario.toml the launcher
         // wrote while the recorder writes it again.
-        cohort_runfolder::write_atomic(&dir.join(SCENARIO), m.resolved_toml.as_bytes())?;
+        let scenario = dir.join(SCENARIO);
+        // Only if it differs: the launcher wrote it before starting any process, and a
+        // process may be reading it now (a rename would be safe too, but is not needed).
+        if std::fs::read(&scenario).ok().as_deref() != Some(m.resolved_toml.as_bytes()) {
+            cohort_runfolder::write_atomic(&scenario, m.resolved_toml.as_bytes())
+                .map_err(|e| WriteError::new(&scenario, e))?;
+        }
         let model = match m.r.model {
             PlantModel::SingleIntegrator => ModelKind::SingleIntegrator,
             PlantModel::DoubleIntegrator => ModelKind::DoubleIntegrator,
@@ -98,63 +110,11 @@ impl RunWriter {
                 .map(|s| s.to_string())
                 .collect(),
         );
-        let mut trajectory = BufWriter::new(File::create(dir.join(TRAJECTORY))?);
-        writeln!(trajectory, "{}", columns.header_line())?;
-        let mut events = BufWriter::new(File::create(dir.join(EVENTS))?);
-        writeln!(events, "{EVENTS_HEADER}")?;
+        let trajectory = CsvFile::create(dir.join(TRAJECTORY), &columns.header_line())?;
+        let events = CsvFile::create(dir.join(EVENTS), EVENTS_HEADER)?;
         let r = &m.r;
-        let analysis = cohort_scenario::validate(r);
-        let warnings: Vec<String> = analysis
-            .warnings
-            .iter()
-            .map(|w| format!("{}: {}", w.code, w.message))
-            .collect();
-        let summary = Summary {
-            scenario: r.name.clone(),
-            description: r.description.clone(),
-            thesis: r.thesis.clone(),
-            origin: m.origin.clone(),
-            law: law_name(&r.law),
-            model: r.model.name().to_string(),
-            engine: engine.to_string(),
-            mode: mode.to_string(),
-            vehicles: r.vehicles,
-            seed: r.seed,
-            dt: r.dt,
-            duration_s: r.duration,
-            ticks: r.ticks,
-            ticks_run: 0,
-            wall_time_s: 0.0,
-            ticks_per_second: 0.0,
-            final_errors: FinalErrors {
-                t: 0.0,
-                max_position_error: f64::NAN,
-                max_heading_error: f64::NAN,
-                per_vehicle: Vec::new(),
-            },
-            convergence_time_s: None,
-            tolerance: r.tolerance,
-            heading_tolerance: r.heading_tolerance,
-            settle_time: r.settle_time,
-            max_position_error_after_settle: 0.0,
-            max_heading_error_after_settle: 0.0,
-            min_position_error_after_settle: f64::INFINITY,
-            expect: match r.expect {
-                cohort_scenario::Expect::Converge => "converge".into(),
-                cohort_scenario::Expect::NoConvergence => "no-convergence".into(),
-            },
-            bound_met: false,
-            dropped_samples: 0,
-            link_drops: 0,
-            torque_saturations: 0,
-            faults: Vec::new(),
-            lost_vehicles: Vec::new(),
-            fraction_connected: None,
-            longest_disconnected_s: None,
-            diverged: false,
-            outcome: String::new(),
-            warnings: warnings.clone(),
-        };
+        let summary = summary_skeleton(m, engine, mode);
+        let warnings = summary.warnings.clone();
         let mut w = RunWriter {
             dir: dir.to_path_buf(),
             model,
@@ -170,6 +130,7 @@ impl RunWriter {
             summary,
             settle_time: r.settle_time.unwrap_or(0.0),
             last_violation: None,
+            excursion: None,
             settled_ticks: 0,
             first_t: None,
             row: String::with_capacity(256),
@@ -194,7 +155,7 @@ impl RunWriter {
 
     /// Writes what is buffered to disk now (a recorder that has caught up calls this
     /// instead of flushing after every tick).
-    pub fn flush(&mut self) -> io::Result<()> {
+    pub fn flush(&mut self) -> Result<(), WriteError> {
         self.trajectory.flush()?;
         self.events.flush()
     }
@@ -231,7 +192,7 @@ impl RunWriter {
         states: &[State],
         commands: &[Input],
         extras: &[[f64; EXTRA_LEN]],
-    ) -> io::Result<f64> {
+    ) -> Result<f64, WriteError> {
         self.record_rows(tick, leader, states, commands, extras, u64::MAX)
     }
 
@@ -252,7 +213,7 @@ impl RunWriter {
         commands: &[Input],
         extras: &[[f64; EXTRA_LEN]],
         topo: &ActiveTopology,
-    ) -> io::Result<f64> {
+    ) -> Result<f64, WriteError> {
         let connected = match &self.topo_cache {
             Some((c, verdict))
                 if c.links == topo.links
@@ -286,7 +247,7 @@ impl RunWriter {
         commands: &[Input],
         extras: &[[f64; EXTRA_LEN]],
         alive: u64,
-    ) -> io::Result<f64> {
+    ) -> Result<f64, WriteError> {
         let t = tick as f64 * self.dt;
         let write = tick % self.record_every == 0 || tick == self.last_tick;
         let mut max_pos = 0.0f64;
@@ -328,7 +289,7 @@ impl RunWriter {
             }
         }
         if write {
-            self.trajectory.write_all(self.row.as_bytes())?;
+            self.trajectory.write(&self.row)?;
             if self.durable {
                 self.trajectory.flush()?;
             }
@@ -336,6 +297,9 @@ impl RunWriter {
         self.first_t.get_or_insert(t);
         if max_pos > self.summary.tolerance {
             self.last_violation = Some(t);
+        }
+        if t >= self.settle_time {
+            self.track_excursion(t, max_pos, max_head);
         }
         if t >= self.settle_time {
             self.settled_ticks += 1;
@@ -352,6 +316,43 @@ impl RunWriter {
             per_vehicle,
         };
         Ok(max_pos)
+    }
+
+    /// Follows the stretches after the settle time with an error above its tolerance.
+    fn track_excursion(&mut self, t: f64, max_pos: f64, max_head: f64) {
+        let s = &self.summary;
+        let above = max_pos > s.tolerance
+            || max_pos.is_nan()
+            || s.heading_tolerance.is_some_and(|h| max_head > h);
+        match (&mut self.excursion, above) {
+            (Some(e), true) => {
+                e.to = t;
+                e.peak = e.peak.max(max_pos);
+                e.heading_peak = e.heading_peak.max(max_head);
+            }
+            (None, true) => {
+                self.excursion = Some(Excursion {
+                    from: t,
+                    to: t,
+                    peak: max_pos,
+                    heading_peak: max_head,
+                    after_host_stall: None,
+                })
+            }
+            (Some(_), false) => {
+                if let Some(e) = self.excursion.take() {
+                    self.push_excursion(e);
+                }
+            }
+            (None, false) => {}
+        }
+    }
+
+    fn push_excursion(&mut self, e: Excursion) {
+        self.summary.excursion_count += 1;
+        if self.summary.excursions.len() < MAX_EXCURSIONS {
+            self.summary.excursions.push(e);
+        }
     }
 
     fn errors(&self, j: usize, x: &State, leader: &LeaderSample) -> (f64, f64) {
@@ -463,7 +464,7 @@ impl RunWriter {
 
     /// Appends a row to `events.csv` (flushed at once: events are rare and precious).
     /// Faults ([`FAULT_KINDS`]) also go to `summary.json`'s `faults`.
-    pub fn event(&mut self, tick: u64, kind: &str, detail: &str) -> io::Result<()> {
+    pub fn event(&mut self, tick: u64, kind: &str, detail: &str) -> Result<(), WriteError> {
         let t = tick as f64 * self.dt;
         if FAULT_KINDS.contains(&kind) {
             self.summary.faults.push(FaultEntry {
@@ -473,15 +474,26 @@ impl RunWriter {
                 detail: detail.to_owned(),
             });
         }
+        if kind == "command-timeout" {
+            self.summary.command_timeouts += 1;
+        }
         let quoted = detail.replace('"', "\"\"");
-        writeln!(self.events, "{tick},{t},{kind},\"{quoted}\"")?;
+        self.events
+            .write(&format!("{tick},{t},{kind},\"{quoted}\"\n"))?;
         self.events.flush()
     }
 
     /// Flushes the CSVs and writes `summary.json`.
-    pub fn finish(mut self, outcome: Outcome) -> io::Result<Summary> {
-        self.trajectory.flush()?;
-        self.events.flush()?;
+    pub fn finish(mut self, outcome: Outcome) -> Result<Summary, WriteError> {
+        // A file that failed already is cut at its last row; the summary still says so.
+        let flushed = self.trajectory.flush().and(self.events.flush());
+        let outcome = match (&flushed, outcome) {
+            (Err(e), Outcome::Completed) => Outcome::Failed(format!("{e}: {}", e.source)),
+            (_, o) => o,
+        };
+        if let Some(e) = self.excursion.take() {
+            self.push_excursion(e);
+        }
         let wall = self.started.elapsed().as_secs_f64();
         let s = &mut self.summary;
         s.wall_time_s = wall;
@@ -508,6 +520,8 @@ impl RunWriter {
             Outcome::Completed => "completed".into(),
             Outcome::Diverged(m) => format!("diverged: {m}"),
             Outcome::Aborted(m) => format!("aborted: {m}"),
+            Outcome::Failed(m) => format!("failed: {m}"),
+            Outcome::Interrupted(m) => format!("interrupted: {m}"),
         };
         let heading_ok = |e: f64| s.heading_tolerance.is_none_or(|h| e <= h);
         let (pos, head) = if s.settle_time.is_some() {
@@ -522,7 +536,7 @@ impl RunWriter {
             )
         };
         s.bound_met = match (s.expect.as_str(), &outcome) {
-            (_, Outcome::Aborted(_)) => false,
+            (_, Outcome::Aborted(_) | Outcome::Failed(_) | Outcome::Interrupted(_)) => false,
             // The run ended before `settle_time`: the bound was never checked.
             _ if s.settle_time.is_some() && self.settled_ticks == 0 => false,
             // A negative control is met when the formation does not settle: a run that
@@ -546,8 +560,77 @@ impl RunWriter {
         }
         // Atomically: whoever waits for the file (the launcher, a script polling the run
         // folder) sees all of it or none.
-        cohort_runfolder::write_summary(&self.dir.join(SUMMARY), &self.summary)?;
+        let path = self.dir.join(SUMMARY);
+        cohort_runfolder::write_summary(&path, &self.summary)
+            .map_err(|e| WriteError::new(&path, e))?;
+        flushed?;
         Ok(self.summary)
+    }
+}
+
+/// The summary of a run of `m` before its first tick: what the scenario says, every
+/// result still empty. The launcher starts from it when the recorder died before
+/// writing its own.
+pub fn summary_skeleton(m: &Model, engine: &str, mode: &str) -> Summary {
+    let r = &m.r;
+    // A realtime run is judged against the band its control rate can reach: `[realtime]
+    // tolerance`, stated in the scenario or computed and written in by the launcher.
+    let (tolerance, heading_tolerance) = match (mode, r.realtime.tolerance) {
+        ("realtime", Some(t)) => (t, r.realtime.heading_tolerance.or(r.heading_tolerance)),
+        _ => (r.tolerance, r.heading_tolerance),
+    };
+    let analysis = cohort_scenario::validate(r);
+    let warnings: Vec<String> = analysis
+        .warnings
+        .iter()
+        .map(|w| format!("{}: {}", w.code, w.message))
+        .collect();
+    Summary {
+        scenario: r.name.clone(),
+        description: r.description.clone(),
+        thesis: r.thesis.clone(),
+        origin: m.origin.clone(),
+        law: law_name(&r.law),
+        model: r.model.name().to_string(),
+        engine: engine.to_string(),
+        mode: mode.to_string(),
+        vehicles: r.vehicles,
+        seed: r.seed,
+        dt: r.dt,
+        duration_s: r.duration,
+        ticks: r.ticks,
+        ticks_run: 0,
+        wall_time_s: 0.0,
+        ticks_per_second: 0.0,
+        final_errors: FinalErrors {
+            t: 0.0,
+            max_position_error: f64::NAN,
+            max_heading_error: f64::NAN,
+            per_vehicle: Vec::new(),
+        },
+        convergence_time_s: None,
+        tolerance,
+        heading_tolerance,
+        settle_time: r.settle_time,
+        max_position_error_after_settle: 0.0,
+        max_heading_error_after_settle: 0.0,
+        min_position_error_after_settle: f64::INFINITY,
+        expect: match r.expect {
+            cohort_scenario::Expect::Converge => "converge".into(),
+            cohort_scenario::Expect::NoConvergence => "no-convergence".into(),
+        },
+        bound_met: false,
+        dropped_samples: 0,
+        link_drops: 0,
+        torque_saturations: 0,
+        faults: Vec::new(),
+        lost_vehicles: Vec::new(),
+        fraction_connected: None,
+        longest_disconnected_s: None,
+        diverged: false,
+        outcome: String::new(),
+        warnings,
+        ..Summary::default()
     }
 }
 

@@ -11,18 +11,11 @@ use std::path::Path;
 
 use crate::{
     AgentRole, EXTRA_LEN, EngineError, LeaderRole, Model, Outcome, PlantRole, RunWriter, Stamped,
-    Summary, TopologyRole,
+    Summary, TopologyRole, WriteError,
 };
 
-fn io_err(dir: &Path) -> impl Fn(std::io::Error) -> EngineError + '_ {
-    move |source| EngineError::Io {
-        path: dir.display().to_string(),
-        source,
-    }
-}
-
 /// How the in-process engine runs a model.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy)]
 pub struct Options {
     /// The agents compute a command every `control_every`-th tick, with `control_every *
     /// dt` as the Euler step of their estimators, and the plant holds it in between: a
@@ -30,11 +23,17 @@ pub struct Options {
     /// the realtime mode's control rate alone does to the error). 1: every tick, the
     /// lockstep reference.
     pub control_every: u64,
+    /// Asked after every tick: a reason ends the run there, as `Outcome::Interrupted` (a
+    /// Ctrl-C).
+    pub stop: fn() -> Option<String>,
 }
 
 impl Default for Options {
     fn default() -> Self {
-        Options { control_every: 1 }
+        Options {
+            control_every: 1,
+            stop: || None,
+        }
     }
 }
 
@@ -70,7 +69,6 @@ pub fn run_in_process_opts(
     control: &mut dyn FnMut(u64, &mut TopologyRole),
     progress: &mut dyn FnMut(u64),
 ) -> Result<Summary, EngineError> {
-    let err = io_err(dir);
     let n = m.vehicles();
     let every = options.control_every.max(1);
     let mut plant = PlantRole::new(m);
@@ -85,58 +83,65 @@ pub fn run_in_process_opts(
     } else {
         "emulated-slow-control"
     };
-    let mut writer = RunWriter::create(m, dir, "in-process", mode).map_err(&err)?;
+    let mut writer = RunWriter::create(m, dir, "in-process", mode)?;
 
     let mut broadcasts = vec![[0.0; cohort_agents::BROADCAST_LEN]; n];
     let mut commands = vec![[0.0; 2]; n];
     let mut extras = vec![[0.0; EXTRA_LEN]; n];
-    let mut outcome = Outcome::Completed;
-    for k in 0..=m.ticks() {
-        // 1-2. topology, leader, and the plant's tick-k states
-        let (active, events) = topology.at(k);
-        for e in &events {
-            writer.event(e.tick, e.kind, &e.detail).map_err(&err)?;
-        }
-        let sample = leader.sample(k);
-        let states = plant.states();
-        // 3. every agent broadcasts from its own tick-k state, then computes its command
-        // (a slow controller only every `every`-th tick; the plant holds the last one)
-        if k % every == 0 {
-            for (b, (agent, x)) in broadcasts.iter_mut().zip(agents.iter().zip(states)) {
-                *b = agent.broadcast(x);
+    let mut run = || -> Result<Outcome, WriteError> {
+        for k in 0..=m.ticks() {
+            // 1-2. topology, leader, and the plant's tick-k states
+            let (active, events) = topology.at(k);
+            for e in &events {
+                writer.event(e.tick, e.kind, &e.detail)?;
             }
-            let lead = Stamped::new(k, &sample);
-            for (j, agent) in agents.iter_mut().enumerate() {
-                let (u, e) = agent.command(k, &states[j], Some(lead), &active, &|i| {
-                    Some(Stamped::new(k, broadcasts[i - 1]))
-                });
-                commands[j] = u;
-                extras[j] = e;
+            let sample = leader.sample(k);
+            let states = plant.states();
+            // 3. every agent broadcasts from its own tick-k state, then computes its command
+            // (a slow controller only every `every`-th tick; the plant holds the last one)
+            if k % every == 0 {
+                for (b, (agent, x)) in broadcasts.iter_mut().zip(agents.iter().zip(states)) {
+                    *b = agent.broadcast(x);
+                }
+                let lead = Stamped::new(k, &sample);
+                for (j, agent) in agents.iter_mut().enumerate() {
+                    let (u, e) = agent.command(k, &states[j], Some(lead), &active, &|i| {
+                        Some(Stamped::new(k, broadcasts[i - 1]))
+                    });
+                    commands[j] = u;
+                    extras[j] = e;
+                }
             }
-        }
-        // 5. the recorder, with the inputs the plant applies (hold or brake for a
-        // disabled vehicle)
-        let applied = plant.inputs(&commands, active.alive);
-        let max_pos = writer
-            .record_with(k, &sample, states, &applied, &extras, &active)
-            .map_err(&err)?;
-        control(k, &mut topology);
-        progress(k);
-        if let Some(why) = m.divergence(k, max_pos) {
-            writer.event(k, "diverged", &why).map_err(&err)?;
-            outcome = Outcome::Diverged(why);
-            break;
-        }
-        // 4. the plant integrates to k+1 (the last tick is recorded, not advanced)
-        if k < m.ticks() {
-            if let Err(d) = plant.advance_with(&commands, active.alive) {
-                writer.event(k, "diverged", &d.to_string()).map_err(&err)?;
-                outcome = Outcome::Diverged(d.to_string());
-                break;
+            // 5. the recorder, with the inputs the plant applies (hold or brake for a
+            // disabled vehicle)
+            let applied = plant.inputs(&commands, active.alive);
+            let max_pos = writer.record_with(k, &sample, states, &applied, &extras, &active)?;
+            control(k, &mut topology);
+            progress(k);
+            if let Some(why) = m.divergence(k, max_pos) {
+                writer.event(k, "diverged", &why)?;
+                return Ok(Outcome::Diverged(why));
+            }
+            // 4. the plant integrates to k+1 (the last tick is recorded, not advanced)
+            if k < m.ticks() {
+                if let Err(d) = plant.advance_with(&commands, active.alive) {
+                    writer.event(k, "diverged", &d.to_string())?;
+                    return Ok(Outcome::Diverged(d.to_string()));
+                }
             }
         }
-    }
+        Ok(Outcome::Completed)
+    };
+    let outcome = run();
     writer.set_saturations(plant.saturations());
     writer.add_link_drops(agents.iter().map(AgentRole::dropped).sum());
-    writer.finish(outcome).map_err(&err)
+    match outcome {
+        Ok(outcome) => Ok(writer.finish(outcome)?),
+        // The run folder could not be written: say so in the summary if the disk takes
+        // it, and hand the first error out.
+        Err(e) => {
+            let _ = writer.finish(Outcome::Failed(format!("{e}: {}", e.source)));
+            Err(e.into())
+        }
+    }
 }

@@ -25,8 +25,9 @@ use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::{BackpressureAction, BackpressureInfo};
 use iceoryx2::prelude::{
-    AttributeVerifier, BackpressureStrategy, CallbackProgression, EventId, FileName, Path as IoxPath,
-    MessagingPattern, NodeName, SemanticString, ServiceName, SignalHandlingMode, ZeroCopySend,
+    AttributeVerifier, BackpressureStrategy, CallbackProgression, EventId, FileName,
+    MessagingPattern, NodeName, Path as IoxPath, SemanticString, ServiceName, SignalHandlingMode,
+    ZeroCopySend,
 };
 use iceoryx2::service::Service as _;
 use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
@@ -313,7 +314,8 @@ fn private_dir(dir: &std::path::Path, uid: u32) -> Result<(), String> {
     match std::fs::DirBuilder::new().mode(0o700).create(dir) {
         Ok(()) => Ok(()),
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-            let meta = std::fs::symlink_metadata(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+            let meta =
+                std::fs::symlink_metadata(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
             if !meta.is_dir() || meta.uid() != uid {
                 Err(format!(
                     "{} exists but is not a folder of user {uid}: remove it, or set {ROOT_ENV} \
@@ -363,9 +365,19 @@ pub fn nodes(domain: &str) -> Result<Vec<NodeEntry>, IpcError> {
     let mut out = Vec::new();
     Node::<Svc>::list(&config, |state| {
         let (view_name, id, dead) = match &state {
-            NodeState::Alive(v) => (v.details().as_ref().map(|d| d.name().to_string()), *v.id(), false),
-            NodeState::Dead(v) => (v.details().as_ref().map(|d| d.name().to_string()), *v.id(), true),
-            NodeState::Inaccessible(_) | NodeState::Undefined(_) => return CallbackProgression::Continue,
+            NodeState::Alive(v) => (
+                v.details().as_ref().map(|d| d.name().to_string()),
+                *v.id(),
+                false,
+            ),
+            NodeState::Dead(v) => (
+                v.details().as_ref().map(|d| d.name().to_string()),
+                *v.id(),
+                true,
+            ),
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => {
+                return CallbackProgression::Continue;
+            }
         };
         out.push(NodeEntry {
             name: view_name.unwrap_or_default(),

@@ -16,8 +16,8 @@
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
 use cohort_ipc_schema::{
-    Broadcast, Command, LeaderSample, ProcessExit, RunControl, SCHEMA_VERSION, SensorSample, Topology,
-    TunnelBeacon, beacon, names, process_index,
+    Broadcast, Command, LeaderSample, ProcessExit, RunControl, SCHEMA_VERSION, SensorSample,
+    Topology, TunnelBeacon, beacon, names, process_index,
 };
 use serde::{Deserialize, Serialize};
 

@@ -82,7 +82,10 @@ static WHO: OnceLock<String> = OnceLock::new();
 /// that stops making progress then says who waits for what, instead of hanging silently.
 pub fn set_watchdog(who: &str, after: Duration) {
     let _ = WHO.set(who.to_string());
-    WATCHDOG_NS.store(after.as_nanos().min(u64::MAX as u128) as u64, Ordering::Relaxed);
+    WATCHDOG_NS.store(
+        after.as_nanos().min(u64::MAX as u128) as u64,
+        Ordering::Relaxed,
+    );
 }
 
 /// The watchdog time, if one is set.

@@ -27,8 +27,9 @@ pub use columns::{Columns, HeaderError, KEY_COLUMNS, LOST, ModelKind};
 pub use events::{EVENT_COLUMNS, EVENTS_HEADER, check_events_header};
 pub use fs::write_atomic;
 pub use summary::{
-    FAULT_KINDS, FaultEntry, FinalErrors, RunFolderError, Summary, VehicleFinal, read_summary,
-    read_summary_json, write_summary,
+    Excursion, FAULT_KINDS, FaultEntry, FinalErrors, Granted, MAX_EXCURSIONS, ProcessFailure,
+    RealtimeSummary, RunFolderError, Stall, Summary, VehicleFinal, read_summary, read_summary_json,
+    write_summary,
 };
 
 /// The resolved scenario the run was made from.

@@ -74,7 +74,9 @@ pub struct Summary {
     pub duration_s: f64,
     pub ticks: u64,
     pub ticks_run: u64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub wall_time_s: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub ticks_per_second: f64,
     #[serde(rename = "final")]
     pub final_errors: FinalErrors,
@@ -83,10 +85,13 @@ pub struct Summary {
     pub heading_tolerance: Option<f64>,
     pub settle_time: Option<f64>,
     /// Largest errors from `settle_time` on (the whole run if there is none).
+    #[serde(deserialize_with = "nan_if_null")]
     pub max_position_error_after_settle: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub max_heading_error_after_settle: f64,
     /// Smallest max-over-vehicles position error from `settle_time` on: a negative
     /// control (`expect = "no-convergence"`) must keep it above the tolerance.
+    #[serde(deserialize_with = "nan_if_null")]
     pub min_position_error_after_settle: f64,
     /// `converge`, or `no-convergence` for a negative control.
     pub expect: String,
@@ -110,6 +115,105 @@ pub struct Summary {
     pub diverged: bool,
     pub outcome: String,
     pub warnings: Vec<String>,
+    /// `command-timeout` events: commands the plant took as lost for being older than
+    /// `[realtime] command_timeout` (realtime runs; never in lockstep).
+    pub command_timeouts: u64,
+    /// Stretches after the settle time during which the error was above the tolerance,
+    /// in time order (at most [`MAX_EXCURSIONS`]; the count is `excursion_count`).
+    pub excursions: Vec<Excursion>,
+    pub excursion_count: u64,
+    /// The process whose death ended the run (or that the run survived, see
+    /// `lost_vehicles`), as the launcher saw it.
+    pub process_failure: Option<ProcessFailure>,
+    /// Realtime runs: the bound's source, the host's stalls, and what the OS granted.
+    pub realtime: Option<RealtimeSummary>,
+}
+
+/// How many excursions `summary.json` lists at most.
+pub const MAX_EXCURSIONS: usize = 100;
+
+/// A stretch after the settle time with the position error (or the heading error) above
+/// its tolerance.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+pub struct Excursion {
+    /// First and last tick's time, s (simulated).
+    pub from: f64,
+    pub to: f64,
+    /// The largest position error in it, m.
+    #[serde(deserialize_with = "nan_if_null")]
+    pub peak: f64,
+    /// The largest heading error in it, rad.
+    #[serde(default, deserialize_with = "nan_if_null")]
+    pub heading_peak: f64,
+    /// Realtime: the host stall (measured by the launcher's bare timer loop) that began
+    /// before it, within the recovery time; such an excursion is the host's, not the
+    /// control's, and does not count against the bound.
+    #[serde(default)]
+    pub after_host_stall: Option<Stall>,
+}
+
+/// A stall of a periodic loop: when it began (s since the run's time origin) and how long
+/// the loop did not wake.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+pub struct Stall {
+    pub t: f64,
+    pub length_ms: f64,
+}
+
+/// A process of the run that ended without being asked to.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+#[serde(default)]
+pub struct ProcessFailure {
+    /// `plant`, `agent-3`, ...
+    pub role: String,
+    pub pid: u32,
+    /// The tag of the host it ran on (`None`: this one, or untagged).
+    pub host: Option<String>,
+    /// How it ended: `exited with status 1`, `was killed by signal 9 (SIGKILL)`, `died
+    /// (its iceoryx2 node is dead)`.
+    pub status: String,
+    /// The last tick of the plant's clock the launcher had seen.
+    pub tick: u64,
+    /// Whether the run went on without it (`on_vehicle_loss = "continue"`).
+    pub survived: bool,
+}
+
+/// What a realtime run adds to its summary.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+#[serde(default)]
+pub struct RealtimeSummary {
+    /// Where `tolerance` and `heading_tolerance` came from: `scenario` (a stated
+    /// `[realtime] tolerance`) or `emulated` (three times the band the agents' control
+    /// rate reaches without delay or jitter, at least `[check]`'s tolerance).
+    pub tolerance_source: String,
+    /// The band of the emulation, when it was run: position (m) and heading (rad).
+    pub emulated_band: Option<(f64, f64)>,
+    /// The `[check]` tolerance of the scenario (the lockstep bound).
+    pub lockstep_tolerance: f64,
+    /// Stalls of the launcher's bare timer loop (the host's, not cohort's), in time order.
+    pub host_stalls: Vec<Stall>,
+    /// Excursions the run had after host stalls, not counted against the bound.
+    pub excused_excursions: u64,
+    /// Per process: what the OS granted it (scheduling class, priority, CPUs, locked
+    /// memory) and its deadline misses.
+    pub granted: std::collections::BTreeMap<String, Granted>,
+    /// Processes whose timing report is missing (they died before writing it).
+    pub missing_reports: Vec<String>,
+    /// The file with the timing figures.
+    pub latency: String,
+}
+
+/// What the OS granted one realtime process.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+#[serde(default)]
+pub struct Granted {
+    pub sched_fifo: bool,
+    pub priority: Option<i32>,
+    pub sched_error: Option<String>,
+    pub cpus: Option<Vec<usize>>,
+    pub cpus_granted: bool,
+    pub memory_locked: bool,
+    pub deadline_misses: u64,
 }
 
 /// A run-folder file that could not be read; every variant names the file, the cause

@@ -215,6 +215,7 @@ impl RoleArgs {
             duration: self.duration,
             seed: self.seed,
             record_every: self.record_every,
+            ..Overrides::default()
         };
         let mut model = Model::load_with(&self.scenario, &overrides)
             .with_context(|| format!("loading scenario {}", self.scenario))?;

@@ -155,7 +155,13 @@ pub fn ask(
         // with.
         let attempt = Run::join(run_id, "control-client", 0)
             .map_err(ControlError::from)
-            .and_then(|run| ask_with(&run, req, deadline.saturating_duration_since(Instant::now())));
+            .and_then(|run| {
+                ask_with(
+                    &run,
+                    req,
+                    deadline.saturating_duration_since(Instant::now()),
+                )
+            });
         match attempt {
             Err(e) if e.is_busy() && Instant::now() < deadline => {
                 std::thread::sleep(Duration::from_millis(20));

@@ -205,7 +205,7 @@ fn run_ahead<T: Task>(
 ) -> anyhow::Result<End> {
     let mut next = 0u64;
     let mut plant_tick = 0u64;
-    let mut advance = |task: &mut T, io: &mut Io, target: u64, next: &mut u64| {
+    let advance = |task: &mut T, io: &mut Io, target: u64, next: &mut u64| {
         let target = target.min(ticks + 1);
         while *next < target {
             if let Flow::End(e) = task.process(*next, io)? {
@@ -229,7 +229,9 @@ fn run_ahead<T: Task>(
                 // Hand the error out below.
                 return Ok(Some(None));
             }
-            Ok(receive(clock, clock_name)?.and_then(|m| clock_message(&m)).map(Some))
+            Ok(receive(clock, clock_name)?
+                .and_then(|m| clock_message(&m))
+                .map(Some))
         })?;
         served?;
         match msg {
@@ -354,8 +356,8 @@ pub fn run_role<T: Task>(
         Mode::Realtime => Sched::apply(id.priority, cpus.as_deref()),
         Mode::Lockstep => Sched::default(),
     };
-    let start = handshake
-        .ready_and_wait_start(Duration::from_secs_f64(args.start_timeout.max(0.0)))?;
+    let start =
+        handshake.ready_and_wait_start(Duration::from_secs_f64(args.start_timeout.max(0.0)))?;
     tracing::info!(role = %id.node, mode = mode.name(), ?granted, "started");
     let ticks = model.ticks();
     let (end, report) = match mode {

@@ -177,10 +177,7 @@ impl Ports<'_> {
     }
 
     /// The wake notifiers of `who` (`plant`, `vehicle/<j>`, ...).
-    pub fn wakes<'w>(
-        &self,
-        who: impl IntoIterator<Item = &'w str>,
-    ) -> Result<Vec<Wake>, IpcError> {
+    pub fn wakes<'w>(&self, who: impl IntoIterator<Item = &'w str>) -> Result<Vec<Wake>, IpcError> {
         who.into_iter().map(|w| self.run.wake_of(w)).collect()
     }
 }

@@ -111,13 +111,7 @@ pub const STALL_NS: u64 = 10_000_000;
 /// How many stalls a part lists at most (the longest ones).
 pub const MAX_STALLS: usize = 200;
 
-/// A stall of a loop: the time it began (s since the run's time origin, `t = 0`, on the
-/// wall clock) and how long the loop did not wake.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct Stall {
-    pub t: f64,
-    pub length_ms: f64,
-}
+pub use cohort_runfolder::Stall;
 
 /// Sleeps a loop to absolute deadlines `origin + n * period` and measures it.
 #[derive(Debug)]

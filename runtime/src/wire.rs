@@ -4,8 +4,8 @@
 use cohort_engine::{ActiveTopology, Event, Input, Model, State};
 use cohort_ipc::clock::monotonic_ns;
 use cohort_ipc_schema::{
-    Broadcast, Command, EventRecord, EventTextError, Header, SensorSample, Topology,
-    command_kind, source,
+    Broadcast, Command, EventRecord, EventTextError, Header, SensorSample, Topology, command_kind,
+    source,
 };
 
 /// A header for a message of `src` at `tick`, stamped with the run clock now.

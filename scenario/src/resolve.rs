@@ -1003,6 +1003,15 @@ impl Scenario {
     pub fn set_record_every(&mut self, every: u64) {
         self.timing.record_every = unplaced(every);
     }
+
+    /// Sets the bound a realtime run is judged against (`[realtime] tolerance` and
+    /// `heading_tolerance`): the launcher writes the band it computed for a run into the
+    /// run folder's scenario, so that every process, and a later reader, uses the same.
+    pub fn set_realtime_tolerance(&mut self, position: f64, heading: Option<f64>) {
+        let section = self.realtime.get_or_insert_with(Default::default);
+        section.tolerance = Some(unplaced(position));
+        section.heading_tolerance = heading.map(unplaced);
+    }
 }
 
 /// `key = [a, b, ...]` longer than a line: one element per line, as a person would

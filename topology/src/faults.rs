@@ -791,7 +791,13 @@ mod tests {
         assert_eq!(l.step(0, 3, Some((1, 7))), Some(7));
         // A sample seen again at the next step (the sender had nothing newer) is not
         // sent twice, so it cannot be dropped twice either.
-        let mut l = LossyLink::new(link, LinkLoss { drop: 1.0, delay: 0 });
+        let mut l = LossyLink::new(
+            link,
+            LinkLoss {
+                drop: 1.0,
+                delay: 0,
+            },
+        );
         for k in 0..4 {
             assert_eq!(l.step(0, k, Some((0, 9))), None);
         }

@@ -3,7 +3,7 @@
 //! joins it by pid when the cell is done.
 
 use clap::Parser;
-use cohort::bench::peer::{PeerArgs, run};
+use cohort_bench::peer::{PeerArgs, run};
 
 #[derive(Parser, Debug)]
 #[command(

@@ -1,52 +1,52 @@
-//! `cohort run --engine processes`: spawns one OS process per role, starts them in
-//! lockstep once all are up, supervises them, and shuts them down in order.
+//! `cohort run --engine processes`: one OS process per role, in five steps.
 //!
-//! * A fresh run id per run (unless `--run-id`); the run's iceoryx2 domain is cleaned of
-//!   dead nodes before the start and after the end, so a `kill -9` leaves nothing behind.
-//! * The binaries are found next to the running executable (or `--bin-dir`).
-//! * Readiness: every child notifies the run's `ready` event with its process index once
-//!   its ports are up; the launcher waits for all of them (with a timeout naming who did
-//!   not come up), then publishes `START` on `control`.
-//! * Supervision: a child that exits with an error or is killed ends the run with a
-//!   message naming it and its exit status; the recorder has every complete tick on disk.
-//!   Except an agent when the scenario says `on_vehicle_loss = "continue"`: the launcher
-//!   frees what the dead process held and tells the topology manager (`crate::control`),
-//!   and the run goes on without that vehicle.
-//! * Ctrl-C / SIGTERM: the producers (plant, agents, leader, topology manager) are
-//!   stopped first, the recorder last, so it records every tick that is complete.
-//! * Only the pids this launcher spawned are ever signalled.
-//! * Every child's stdout and stderr go to `<out>/logs/<role>.log`.
+//! 1. [`plan`]: decide everything (run id, this host's roles and their command lines,
+//!    the wait strategy, where the binaries are) and refuse bad arguments before anything
+//!    exists.
+//! 2. Prepare: the realtime bound ([`crate::band`]), the resolved scenario written
+//!    atomically into the run folder before any process starts (every role loads that
+//!    file), what dead runs left in `/dev/shm` swept, the run id checked free, this host's
+//!    tunnel up ([`split`], runs across hosts).
+//! 3. Spawn ([`procs`]) and ready: every child notifies the run's `ready` event with its
+//!    process index once its ports are up; the primary host waits for every role of the
+//!    run, wherever it runs, then publishes `START`.
+//! 4. Supervise ([`supervise`]): deaths (a child's, a dead node's, another host's), the
+//!    run's progress, Ctrl-C.
+//! 5. Finish: producers stopped first and the recorder last (it records every tick that
+//!    is complete), `STOP` published (the end of every run, for processes the launcher
+//!    did not start), shared memory removed, `summary.json` and `latency.json` completed
+//!    ([`finish`]).
+
+pub mod finish;
+pub mod plan;
+pub mod procs;
+pub mod split;
+pub mod supervise;
 
 use std::collections::BTreeSet;
-use std::fs::File;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow, bail};
-use cohort_engine::{Model, Summary};
-use cohort_ipc_schema::{RunControl, control, names, process_index, source};
-use cohort_runfolder::{LATENCY, LOGS, SCENARIO, SUMMARY};
+use cohort_engine::{Model, Overrides, Summary};
+use cohort_ipc::transport::{self, LOCKSTEP_BUFFER, RECORDER_BUFFER};
+use cohort_ipc::tunnel::{Placement, TunnelStatus, role_name};
+use cohort_ipc::{Kind, Run, signals};
+use cohort_ipc_schema::{ProcessExit, RunControl, control, names, source};
 
-use crate::ipc::process::send_control;
-use crate::ipc::transport::{self, Kind};
-use crate::ipc::tunnel::{Placement, TunnelStatus, role_name};
-use crate::ipc::{Run, WaitStrategy, signals};
+use crate::args::{Mode, SharedArgs};
+use crate::band::{Band, realtime_band};
+pub use plan::{Plan, ROLE_BINARIES, TUNNEL_BINARY, find_bin_dir};
+pub use procs::describe_status;
+use procs::{Proc, shutdown};
+use split::{Split, start_tunnel, stop_tunnel, tunnel_failure, wait_tunnel_up};
+use supervise::{Failure, Supervisor};
 
 /// The flags of `cohort run` that only the process engine uses.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ProcessArgs {
-    /// (--engine processes) How the processes wait for samples: block (sleep on an
-    /// iceoryx2 event), yield (poll and yield the CPU), spin (poll in a tight loop),
-    /// adaptive (poll with yield for --poll-budget-us, then block). With --only in
-    /// lockstep, adaptive becomes yield and block is refused (nothing wakes a process
-    /// from another host).
-    #[arg(long, value_enum, default_value_t = WaitStrategy::Adaptive)]
-    pub wait: WaitStrategy,
-    /// (--engine processes) Polling budget of --wait adaptive, in microseconds [default:
-    /// 30 per process of the run, at least 200].
-    #[arg(long, value_name = "US")]
-    pub poll_budget_us: Option<u64>,
+    #[command(flatten)]
+    pub shared: SharedArgs,
     /// (--engine processes) The run id naming the run's services and shared memory
     /// [default: a fresh one].
     #[arg(long, value_name = "ID")]
@@ -54,14 +54,15 @@ pub struct ProcessArgs {
     /// (--engine processes) Seconds to wait for every process to come up.
     #[arg(long, value_name = "SECONDS", default_value_t = 30.0)]
     pub ready_timeout: f64,
+    /// (--engine processes) End the run as failed when it has made no progress for this
+    /// many seconds, saying who waits for what [default: never; the watchdog only
+    /// reports].
+    #[arg(long, value_name = "SECONDS")]
+    pub stall_timeout: Option<f64>,
     /// (--engine processes) Folder holding cohort-plant, cohort-agent, ... [default: the
     /// folder of the running executable].
     #[arg(long, value_name = "DIR")]
     pub bin_dir: Option<PathBuf>,
-    /// (--mode realtime) Pin every process to these CPUs, e.g. `0,1` or `1` [default:
-    /// unpinned].
-    #[arg(long, value_name = "LIST")]
-    pub cpus: Option<String>,
     /// Run only these roles on this host, for a run across hosts: a comma-separated list
     /// of plant, leader, topology, recorder, agents, agent:J, agent:J-K. The host running
     /// the plant (and the recorder) is the primary: it starts and stops the run and writes
@@ -70,20 +71,16 @@ pub struct ProcessArgs {
     /// tunnel].
     #[arg(long, value_name = "ROLES")]
     pub only: Option<String>,
-    /// This host's tag: its iceoryx2 domain becomes cohort_<RUN_ID>.<TAG>_. Needed only when
-    /// several "hosts" share one machine (a test bed) [default: untagged].
-    #[arg(long, value_name = "TAG")]
-    pub host: Option<String>,
     /// (--only) Zenoh endpoint this host's tunnel listens on, e.g. tcp/0.0.0.0:7447
-    /// (repeatable).
+    /// (repeatable) [default: none].
     #[arg(long, value_name = "ENDPOINT")]
     pub tunnel_listen: Vec<String>,
     /// (--only) Zenoh endpoint this host's tunnel connects to, e.g. tcp/10.0.0.1:7447
-    /// (repeatable).
+    /// (repeatable) [default: none].
     #[arg(long, value_name = "ENDPOINT")]
     pub tunnel_connect: Vec<String>,
     /// (--only) A Zenoh configuration file (JSON5) for this host's tunnel; the two flags
-    /// above apply on top of it.
+    /// above apply on top of it [default: Zenoh's defaults].
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,
     /// (--only) Period of the tunnel's relay loop, in microseconds (at worst the latency
@@ -94,177 +91,28 @@ pub struct ProcessArgs {
     /// (a run over three hosts: 2 on each).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub peers: usize,
-    /// Run in realtime mode (set from `cohort run --mode realtime`).
+    /// Lockstep or realtime (set from `cohort run --mode`).
     #[arg(skip)]
-    pub realtime: bool,
+    pub mode: Mode,
 }
 
 impl Default for ProcessArgs {
     fn default() -> Self {
         ProcessArgs {
-            wait: WaitStrategy::Adaptive,
-            poll_budget_us: None,
+            shared: SharedArgs::default(),
             run_id: None,
             ready_timeout: 30.0,
+            stall_timeout: None,
             bin_dir: None,
-            cpus: None,
             only: None,
-            host: None,
             tunnel_listen: Vec::new(),
             tunnel_connect: Vec::new(),
             zenoh_config: None,
             tunnel_period_us: 500,
             peers: 1,
-            realtime: false,
+            mode: Mode::Lockstep,
         }
     }
-}
-
-/// The binary of the Zenoh tunnel (built from the separate `tunnel/` workspace).
-pub const TUNNEL_BINARY: &str = "cohort-tunnel";
-
-/// The binaries of the roles.
-pub const ROLE_BINARIES: [&str; 5] = [
-    "cohort-plant",
-    "cohort-leader",
-    "cohort-topology",
-    "cohort-recorder",
-    "cohort-agent",
-];
-
-/// How long a stopped child may take before it is killed.
-const TERM_GRACE: Duration = Duration::from_secs(3);
-/// The recorder gets longer: it drains and flushes what it has.
-const RECORDER_GRACE: Duration = Duration::from_secs(10);
-
-/// One spawned child.
-struct Proc {
-    role: String,
-    index: usize,
-    child: Child,
-    log: PathBuf,
-    status: Option<ExitStatus>,
-    /// We asked it to stop; its exit status is then not a failure.
-    stopped: bool,
-    /// An agent whose death the run survives (`on_vehicle_loss = "continue"`).
-    lost: bool,
-}
-
-impl Proc {
-    fn pid(&self) -> u32 {
-        self.child.id()
-    }
-
-    /// Polls the child; returns its status once it has exited.
-    fn poll(&mut self) -> Option<ExitStatus> {
-        if self.status.is_none()
-            && let Ok(Some(status)) = self.child.try_wait()
-        {
-            self.status = Some(status);
-        }
-        self.status
-    }
-
-    fn terminate(&mut self) {
-        if self.poll().is_none() {
-            self.stopped = true;
-            // SAFETY: kill(2) on the pid of a child we spawned and have not reaped yet, so
-            // the pid cannot have been reused by another process.
-            unsafe {
-                libc::kill(self.pid() as libc::pid_t, libc::SIGTERM);
-            }
-        }
-    }
-
-    fn kill(&mut self) {
-        if self.poll().is_none() {
-            self.stopped = true;
-            let _ = self.child.kill();
-            if let Ok(status) = self.child.wait() {
-                self.status = Some(status);
-            }
-        }
-    }
-
-    fn describe(&self, status: ExitStatus) -> String {
-        format!(
-            "{} (pid {}) {}",
-            self.role,
-            self.pid(),
-            describe_status(status)
-        )
-    }
-}
-
-/// "exited with status 1", "was killed by signal 9 (SIGKILL)".
-pub fn describe_status(status: ExitStatus) -> String {
-    use std::os::unix::process::ExitStatusExt;
-    if let Some(code) = status.code() {
-        format!("exited with status {code}")
-    } else if let Some(signal) = status.signal() {
-        format!("was killed by signal {signal} ({})", signal_name(signal))
-    } else {
-        format!("ended ({status})")
-    }
-}
-
-fn signal_name(signal: i32) -> &'static str {
-    match signal {
-        libc::SIGKILL => "SIGKILL",
-        libc::SIGTERM => "SIGTERM",
-        libc::SIGINT => "SIGINT",
-        libc::SIGSEGV => "SIGSEGV",
-        libc::SIGABRT => "SIGABRT",
-        libc::SIGBUS => "SIGBUS",
-        libc::SIGFPE => "SIGFPE",
-        libc::SIGHUP => "SIGHUP",
-        libc::SIGPIPE => "SIGPIPE",
-        _ => "signal",
-    }
-}
-
-/// Finds the folder holding the role binaries: `--bin-dir`, else the running executable's
-/// folder, else its parent (a test binary runs from `target/<profile>/deps`).
-pub fn find_bin_dir(explicit: Option<&Path>) -> anyhow::Result<PathBuf> {
-    let has_all = |dir: &Path| ROLE_BINARIES.iter().all(|b| dir.join(b).is_file());
-    if let Some(dir) = explicit {
-        if has_all(dir) {
-            return Ok(dir.to_path_buf());
-        }
-        bail!(
-            "--bin-dir {} does not hold all of {}",
-            dir.display(),
-            ROLE_BINARIES.join(", ")
-        );
-    }
-    let exe = std::env::current_exe().context("locating the running executable")?;
-    let mut candidates = Vec::new();
-    if let Some(dir) = exe.parent() {
-        candidates.push(dir.to_path_buf());
-        if let Some(parent) = dir.parent() {
-            candidates.push(parent.to_path_buf());
-        }
-    }
-    for dir in &candidates {
-        if has_all(dir) {
-            return Ok(dir.clone());
-        }
-    }
-    bail!(
-        "cannot find the process binaries ({}) next to {}; build them (`cargo build -p \
-         cohort`) or pass --bin-dir",
-        ROLE_BINARIES.join(", "),
-        exe.display()
-    )
-}
-
-fn tail(path: &Path, lines: usize) -> String {
-    let Ok(text) = std::fs::read_to_string(path) else {
-        return String::new();
-    };
-    let all: Vec<&str> = text.lines().collect();
-    let from = all.len().saturating_sub(lines);
-    all[from..].join("\n")
 }
 
 /// Runs model `m` as one process per role and writes the run folder `out`.
@@ -290,32 +138,60 @@ pub fn launch_host(
     result
 }
 
-/// This host's share of a run across hosts.
-struct Split {
-    placement: Placement,
-    /// The tunnel, when one was asked for (without one, nothing crosses: the negative
-    /// control of the test bed).
-    tunnel: Option<Proc>,
-    status_path: PathBuf,
-    status: TunnelStatus,
+/// The launcher's own ports in the run.
+struct Ports {
+    run: Run,
+    /// The primary's: START and STOP.
+    control_pub: Option<cohort_ipc::Pub<RunControl>>,
+    /// A secondary's: the primary's START and STOP.
+    control_sub: Option<cohort_ipc::Sub<RunControl>>,
+    ready: iceoryx2::port::listener::Listener<transport::Svc>,
+    clock: cohort_ipc::Sub<RunControl>,
 }
 
-impl Split {
-    fn refresh(&mut self) {
-        if let Some(s) = TunnelStatus::read(&self.status_path) {
-            self.status = s;
-        }
+impl Ports {
+    fn open(plan: &Plan, vehicles: usize) -> anyhow::Result<Ports> {
+        let run = Run::join_mode(&plan.run_id, "launcher", vehicles, plan.mode.is_realtime())?;
+        let control = names::control(&plan.run_id);
+        Ok(Ports {
+            control_pub: plan
+                .primary
+                .then(|| run.publisher::<RunControl>(&control, Kind::Control))
+                .transpose()?,
+            control_sub: (!plan.primary)
+                .then(|| run.subscriber::<RunControl>(&control, Kind::Control, LOCKSTEP_BUFFER))
+                .transpose()?,
+            ready: run.listener(&names::ready(&plan.run_id))?,
+            clock: run.subscriber(&names::clock(&plan.run_id), Kind::Clock, RECORDER_BUFFER)?,
+            run,
+        })
     }
 
-    /// Who runs role `index`, for error messages.
-    fn whereabouts(&self, index: usize) -> String {
-        if self.placement.contains(index) {
-            return "this host".into();
+    /// START or STOP to every process of the run (the primary only).
+    fn send(&self, command: u32) -> anyhow::Result<()> {
+        if let Some(publisher) = &self.control_pub {
+            let msg = RunControl {
+                header: crate::wire::header(source::LAUNCHER, 0, 0.0),
+                command,
+                reserved: 0,
+                arg: 0,
+            };
+            transport::send(publisher, msg, &names::control(self.run.run_id()))?;
         }
-        match self.status.peers.iter().find(|p| p.roles.contains(&index)) {
-            Some(peer) => format!("host {}", peer.host),
-            None => "no host runs it".into(),
+        Ok(())
+    }
+
+    /// Whether the primary has sent STOP (a secondary's view).
+    fn stop_seen(&self) -> bool {
+        let Some(sub) = &self.control_sub else {
+            return false;
+        };
+        let name = names::control(self.run.run_id());
+        let mut seen = false;
+        while let Ok(Some(msg)) = transport::receive(sub, &name) {
+            seen |= msg.command == control::STOP;
         }
+        seen
     }
 }
 
@@ -325,91 +201,22 @@ fn launch_inner(
     p: &ProcessArgs,
     quiet: bool,
 ) -> anyhow::Result<Option<Summary>> {
+    let plan = Plan::new(m, out, p)?;
+    let (m, band) = prepare(m, &plan)?;
+    let m = &m;
     let vehicles = m.vehicles();
-    let placement = match &p.only {
-        Some(spec) => Placement::parse(spec, vehicles)?,
-        None => Placement::all(vehicles),
-    };
-    let split = p.only.is_some();
-    let run_id = match (&p.run_id, split) {
-        (Some(id), _) => id.clone(),
-        (None, false) => transport::fresh_run_id(),
-        (None, true) => {
-            bail!("--only needs --run-id: every host of a run must be given the same run id")
-        }
-    };
-    cohort_ipc_schema::check_run_id(&run_id)?;
-    // Lockstep across hosts polls: a wake flag is host-local, so a producer never wakes a
-    // consumer on another host, and a sleeping one would sleep out its whole time slice.
-    let wait = match (split && !p.realtime, p.wait) {
-        (true, WaitStrategy::Block) => bail!(
-            "--only in lockstep needs a polling wait (--wait yield or spin): a process \
-             sleeping on an event is never woken from another host"
-        ),
-        (true, WaitStrategy::Adaptive) => WaitStrategy::Yield,
-        (_, w) => w,
-    };
-    let wants_tunnel =
-        !p.tunnel_listen.is_empty() || !p.tunnel_connect.is_empty() || p.zenoh_config.is_some();
-    if wants_tunnel && !split {
-        bail!("--tunnel-listen, --tunnel-connect and --zenoh-config need --only");
-    }
-    transport::set_host(p.host.as_deref())?;
-    let domain = transport::domain_of(&run_id);
-    let primary = placement.is_primary();
-    let bin_dir = find_bin_dir(p.bin_dir.as_deref())?;
-    if vehicles > cohort_ipc_schema::MAX_VEHICLES {
-        bail!(
-            "{} vehicles: the process engine carries at most {}",
-            vehicles,
-            cohort_ipc_schema::MAX_VEHICLES
-        );
-    }
 
-    std::fs::create_dir_all(out.join(LOGS))
-        .with_context(|| format!("creating {}", out.join(LOGS).display()))?;
-    let out = std::fs::canonicalize(out).with_context(|| format!("resolving {}", out.display()))?;
-    // Every child loads the resolved scenario the launcher was given (overrides applied);
-    // check it resolves to the very same model, or the runs could not be equal.
-    let scenario = out.join(SCENARIO);
-    std::fs::write(&scenario, &m.resolved_toml)
-        .with_context(|| format!("writing {}", scenario.display()))?;
-    let scenario_arg = scenario
-        .to_str()
-        .ok_or_else(|| anyhow!("the run folder path {} is not UTF-8", out.display()))?
-        .to_string();
-    let again = Model::load(&scenario_arg).context("re-loading the resolved scenario")?;
-    if format!("{:?}", again.r) != format!("{:?}", m.r) {
-        bail!(
-            "the resolved scenario does not load back to the same model; cannot run it as processes"
-        );
-    }
-
-    // Runs whose launcher died (kill -9) left their bookkeeping files: sweep them.
-    for id in transport::sweep_dead_runs(Duration::from_secs(10)) {
-        tracing::info!("removed the leftovers of the dead run {id}");
-    }
-    // A run id reused after a crash: clear what the dead processes left.
-    let (cleaned, _) = transport::cleanup_dead_nodes(&domain)?;
-    if cleaned > 0 {
-        tracing::info!("removed {cleaned} dead node(s) of run {run_id}");
-    }
-    let live = transport::live_nodes(&domain)?;
-    if live > 0 {
-        bail!("run id {run_id} is in use: {live} live process(es) are attached to it");
-    }
-    // Stale flags of an earlier run with this id would only cost useless notifications,
-    // but start clean.
-    crate::ipc::wake_flags::WakeFlags::unlink(&domain);
-    if let Some(cpus) = &p.cpus {
-        crate::realtime::parse_cpus(cpus)?;
-    }
     // The tunnel first: it pre-creates the services that cross hosts, which must exist
     // (with room for its relay publisher) before anyone else opens them.
-    let mut split = if split {
-        let tunnel = if wants_tunnel {
+    let mut split = if plan.split {
+        let tunnel = if plan.wants_tunnel {
             Some(start_tunnel(
-                &bin_dir, &out, p, &run_id, vehicles, &placement,
+                &plan.bin_dir,
+                &plan.out,
+                p,
+                &plan.run_id,
+                vehicles,
+                &plan.placement,
             )?)
         } else {
             tracing::warn!(
@@ -418,9 +225,9 @@ fn launch_inner(
             None
         };
         let mut split = Split {
-            placement: placement.clone(),
+            placement: plan.placement.clone(),
             tunnel,
-            status_path: out.join("tunnel.json"),
+            status_path: plan.out.join("tunnel.json"),
             status: TunnelStatus::default(),
         };
         if split.tunnel.is_some()
@@ -435,188 +242,304 @@ fn launch_inner(
     };
     // A secondary host's processes keep the primary's clock.
     let offset = split.as_ref().and_then(|s| s.status.offset_ns).unwrap_or(0);
-    crate::ipc::clock::set_offset_ns(offset);
-    let run = match Run::join_mode(&run_id, "launcher", vehicles, p.realtime) {
-        Ok(run) => run,
+    cohort_ipc::clock::set_offset_ns(offset);
+    let ports = match Ports::open(&plan, vehicles) {
+        Ok(ports) => ports,
         Err(e) => {
             if let Some(s) = split.as_mut() {
                 stop_tunnel(s);
             }
-            return Err(e.into());
+            return Err(e);
         }
     };
-    let latency_dir = out.join("latency");
-    if p.realtime {
+    let latency_dir = plan.out.join("latency");
+    if plan.mode.is_realtime() {
         std::fs::create_dir_all(&latency_dir)
             .with_context(|| format!("creating {}", latency_dir.display()))?;
     }
-    let control_name = names::control(&run_id);
-    // Only the primary host's launcher starts and stops the run; a secondary one listens.
-    let control_pub = if primary {
-        Some(run.publisher::<RunControl>(&control_name, Kind::Control)?)
-    } else {
-        None
-    };
-    let control_sub = if primary {
-        None
-    } else {
-        Some(run.subscriber::<RunControl>(
-            &control_name,
-            Kind::Control,
-            transport::LOCKSTEP_BUFFER,
-        )?)
-    };
-    let ready = run.listener(&names::ready(&run_id))?;
-    // The plant's clock, for the progress bar.
-    let clock_name = names::clock(&run_id);
-    let clock =
-        run.subscriber::<RunControl>(&clock_name, Kind::Clock, transport::RECORDER_BUFFER)?;
 
-    let common = |wait: WaitStrategy| -> Vec<String> {
-        let mut args: Vec<String> = vec![
-            "--scenario".into(),
-            scenario_arg.clone(),
-            "--origin".into(),
-            m.origin.clone(),
-            "--run-id".into(),
-            run_id.clone(),
-            "--wait".into(),
-            wait.name().into(),
-            "--parent-pid".into(),
-            std::process::id().to_string(),
-        ];
-        if let Some(us) = p.poll_budget_us {
-            args.extend(["--poll-budget-us".into(), us.to_string()]);
-        }
-        if p.realtime {
-            args.push("--realtime".into());
-            if let Some(cpus) = &p.cpus {
-                args.extend(["--cpus".into(), cpus.clone()]);
-            }
-        }
-        if let Some(host) = &p.host {
-            args.extend(["--host".into(), host.clone()]);
-        }
-        if offset != 0 {
-            args.extend(["--clock-offset-ns".into(), offset.to_string()]);
-        }
-        args
-    };
-    let mut plan: Vec<(String, usize, &str, Vec<String>)> = Vec::new();
-    let out_arg = out.display().to_string();
-    plan.push((
-        "recorder".into(),
-        process_index::RECORDER,
-        "cohort-recorder",
-        vec!["--out".into(), out_arg],
-    ));
-    plan.push(("plant".into(), process_index::PLANT, "cohort-plant", vec![]));
-    plan.push((
-        "leader".into(),
-        process_index::LEADER,
-        "cohort-leader",
-        vec![],
-    ));
-    plan.push((
-        "topology".into(),
-        process_index::TOPOLOGY,
-        "cohort-topology",
-        vec![],
-    ));
-    for j in 1..=vehicles {
-        plan.push((
-            format!("agent-{j}"),
-            j,
-            "cohort-agent",
-            vec!["--vehicle".into(), j.to_string()],
-        ));
-    }
-
-    plan.retain(|(_, index, _, _)| placement.contains(*index));
-    let mut procs: Vec<Proc> = Vec::with_capacity(plan.len());
-    for (role, index, binary, extra) in plan {
-        let log = out.join(LOGS).join(format!("{role}.log"));
-        let mut extra = extra;
-        if p.realtime {
-            let part = latency_dir.join(format!("{role}.json"));
-            extra.extend(["--latency-out".into(), part.display().to_string()]);
-        }
-        let spawned = spawn(&bin_dir.join(binary), &extra, &common(wait), &log);
-        match spawned {
-            Ok(child) => procs.push(Proc {
-                role,
-                index,
-                child,
-                log,
-                status: None,
-                stopped: false,
-                lost: false,
-            }),
+    // Spawn.
+    let base = plan.role_args(m, p, offset);
+    let mut procs: Vec<Proc> = Vec::with_capacity(plan.roles.len());
+    for role in &plan.roles {
+        let log = plan.logs().join(format!("{}.log", role.name));
+        let argv = plan.argv(role, &base, &latency_dir);
+        match Proc::spawn(
+            &role.name,
+            role.index,
+            &plan.bin_dir.join(role.binary),
+            &argv,
+            log,
+        ) {
+            Ok(proc) => procs.push(proc),
             Err(e) => {
                 shutdown(&mut procs);
-                finish_ipc(run, &domain);
+                finish_ipc(ports.run, &plan.domain);
                 if let Some(s) = split.as_mut() {
                     stop_tunnel(s);
                 }
-                return Err(e.context(format!("starting {role}")));
+                return Err(e.context(format!("starting {}", role.name)));
             }
         }
     }
     if !quiet {
         eprintln!(
-            "run {run_id}: {} processes ({} agents), {}, logs in {}",
+            "run {}: {} processes ({} agents), {}, logs in {}",
+            plan.run_id,
             procs.len(),
             vehicles,
-            if p.realtime {
-                let r = &m.r.realtime;
-                format!(
-                    "realtime (plant {} Hz, agents {} Hz, speed {})",
-                    r.plant_rate, r.agent_rate, r.speed
-                )
-            } else {
-                format!("wait {}", wait.name())
+            match plan.mode {
+                Mode::Realtime => {
+                    let r = &m.r.realtime;
+                    format!(
+                        "realtime (plant {} Hz, agents {} Hz, speed {})",
+                        r.plant_rate, r.agent_rate, r.speed
+                    )
+                }
+                Mode::Lockstep => format!("wait {}", plan.wait.name()),
             },
-            out.join(LOGS).display()
+            plan.logs().display()
         );
     }
 
-    // Readiness. The primary waits for every role of the run, wherever it runs (a remote
-    // role's notification arrives through the tunnel); a secondary for its own.
-    let expected: BTreeSet<usize> = if primary {
+    let mut failure = await_ready(
+        &plan,
+        vehicles,
+        &ports,
+        &mut procs,
+        split.as_mut(),
+        p.ready_timeout,
+    );
+    let started = Instant::now();
+    // Realtime: a bare timer loop at the plant's rate, in a thread of this process, for
+    // the whole run: what the host alone does to a periodic loop.
+    let host_stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let mut host_thread = None;
+    let bar = progress_bar(m.ticks(), quiet);
+    let mut sup = Supervisor::new(
+        &ports.run,
+        vehicles,
+        plan.primary,
+        m.r.faults.on_vehicle_loss == cohort_topology::OnVehicleLoss::Continue,
+        quiet,
+        &ports.clock,
+        p.shared.watchdog(),
+        p.stall_timeout
+            .and_then(|s| Duration::try_from_secs_f64(s).ok()),
+    );
+    if failure.is_none() {
+        let exits = names::exits(&plan.run_id);
+        if plan.primary {
+            sup.exits_in = Some((
+                ports.run.subscriber::<ProcessExit>(
+                    &exits,
+                    Kind::Exits,
+                    cohort_ipc_schema::process_index::MAX + 1,
+                )?,
+                exits,
+            ));
+            if plan.mode.is_realtime() {
+                let stop = host_stop.clone();
+                let rate = m.r.realtime.plant_rate;
+                let origin = cohort_ipc::clock::monotonic_ns() + crate::drive::START_LEAD_NS;
+                host_thread = Some(std::thread::spawn(move || {
+                    // The plant's scheduling, so the comparison is like for like.
+                    let sched = cohort_ipc::sched::Sched::apply(
+                        Some(cohort_ipc::sched::priority::PLANT),
+                        None,
+                    );
+                    let mut part = crate::timing::host_loop(rate, origin, &stop);
+                    part.sched = sched;
+                    part
+                }));
+            }
+            ports.send(control::START)?;
+        } else if plan.split {
+            sup.exits_out = Some((
+                ports.run.publisher::<ProcessExit>(&exits, Kind::Exits)?,
+                exits,
+            ));
+        }
+        failure = supervise_run(&plan, &ports, &mut sup, &mut procs, split.as_mut(), &bar);
+    }
+    bar.finish_and_clear();
+    host_stop.store(true, std::sync::atomic::Ordering::Relaxed);
+
+    // Finish.
+    shutdown(&mut procs);
+    let host_part = host_thread.and_then(|t| t.join().ok());
+    let _ = ports.send(control::STOP);
+    if let Some(s) = split.as_mut() {
+        // Let STOP cross, and the other hosts' roles end, before the tunnel closes.
+        let deadline = Instant::now() + Duration::from_secs(if plan.primary { 3 } else { 0 });
+        while s.tunnel.is_some() && Instant::now() < deadline {
+            s.refresh();
+            if s.status.peers.iter().all(|p| p.done || p.silent_ms > 1000) {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+    let tick = sup.tick;
+    let survived = std::mem::take(&mut sup.survived);
+    drop(sup);
+    // Every port before the node it belongs to, or iceoryx2 cannot remove the node.
+    let Ports {
+        run,
+        control_pub,
+        control_sub,
+        ready,
+        clock,
+    } = ports;
+    drop((control_pub, control_sub, ready, clock));
+    if let Some(s) = split.as_mut() {
+        stop_tunnel(s);
+    }
+    let leftovers = finish_ipc(run, &plan.domain);
+    if !quiet {
+        eprintln!(
+            "run {}: processes ended after {:.3} s",
+            plan.run_id,
+            started.elapsed().as_secs_f64()
+        );
+    }
+    if !leftovers.is_empty() {
+        tracing::warn!(
+            "run {} left shared memory behind: {}",
+            plan.run_id,
+            leftovers.join(", ")
+        );
+    }
+    if !plan.primary {
+        return match failure {
+            Some(f) => Err(anyhow!(failure_message(&plan, &f, &mut procs))),
+            None => Ok(None),
+        };
+    }
+    let roles: Vec<String> = procs.iter().map(|p| p.role.clone()).collect();
+    let verdict = finish::Verdict {
+        model: m,
+        out: &plan.out,
+        failure: failure.as_ref(),
+        survived: &survived,
+        tick,
+        realtime: band.map(|b| (b, host_part.unwrap_or_default(), roles.as_slice())),
+    };
+    let summary = verdict.write();
+    if let Some(f) = &failure {
+        bail!(failure_message(&plan, f, &mut procs));
+    }
+    let summary = summary?;
+    if plan.mode.is_realtime()
+        && !quiet
+        && let Ok(text) = std::fs::read_to_string(plan.out.join(cohort_runfolder::LATENCY))
+        && let Ok(report) = serde_json::from_str::<crate::timing::LatencyReport>(&text)
+    {
+        eprint!("{}", report.table());
+    }
+    Ok(Some(summary))
+}
+
+/// Step 2: the realtime bound, the resolved scenario in the run folder, a clean run id.
+/// Returns the model the roles will load (with the realtime bound written in) and the
+/// bound.
+fn prepare(m: &Model, plan: &Plan) -> anyhow::Result<(Model, Option<Band>)> {
+    let (m, band) = match plan.mode {
+        Mode::Realtime if plan.primary => {
+            let dir = plan.out.join(".emulated");
+            let band = realtime_band(m, &dir).context("emulating the realtime control rate")?;
+            let _ = std::fs::remove_dir_all(&dir);
+            let m = m.with_overrides(&Overrides {
+                realtime_tolerance: Some((band.position, band.heading)),
+                ..Overrides::default()
+            })?;
+            (m, Some(band))
+        }
+        _ => (m.clone(), None),
+    };
+    std::fs::create_dir_all(plan.logs())
+        .with_context(|| format!("creating {}", plan.logs().display()))?;
+    // Every role loads this file; written whole (rename) before any of them starts, and
+    // never again (the recorder leaves an equal file alone).
+    cohort_runfolder::write_atomic(&plan.scenario_file, m.resolved_toml.as_bytes())
+        .with_context(|| format!("writing {}", plan.scenario_file.display()))?;
+    // Every child loads the resolved scenario (overrides applied): check it resolves to
+    // the very same model, or the runs could not be equal.
+    let again = Model::load(&plan.scenario_file.display().to_string())
+        .context("re-loading the resolved scenario")?;
+    if format!("{:?}", again.r) != format!("{:?}", m.r) {
+        bail!(
+            "the resolved scenario does not load back to the same model; cannot run it as processes"
+        );
+    }
+    // Runs whose launcher died (kill -9) left their bookkeeping files: sweep them.
+    for id in transport::sweep_dead_runs(Duration::from_secs(10)) {
+        tracing::info!("removed the leftovers of the dead run {id}");
+    }
+    // A run id reused after a crash: clear what the dead processes left.
+    let (cleaned, _) = transport::cleanup_dead_nodes(&plan.domain)?;
+    if cleaned > 0 {
+        tracing::info!("removed {cleaned} dead node(s) of run {}", plan.run_id);
+    }
+    let live = transport::live_nodes(&plan.domain)?;
+    if live > 0 {
+        bail!(
+            "run id {} is in use: {live} live process(es) are attached to it",
+            plan.run_id
+        );
+    }
+    // Stale flags of an earlier run with this id would only cost useless notifications,
+    // but start clean.
+    cohort_ipc::wake_flags::WakeFlags::unlink(&plan.domain);
+    Ok((m, band))
+}
+
+/// Step 3's wait: every expected process ready. The primary waits for every role of the
+/// run, wherever it runs (a remote role's notification arrives through the tunnel); a
+/// secondary for its own.
+fn await_ready(
+    plan: &Plan,
+    vehicles: usize,
+    ports: &Ports,
+    procs: &mut [Proc],
+    mut split: Option<&mut Split>,
+    timeout: f64,
+) -> Option<Failure> {
+    let expected: BTreeSet<usize> = if plan.primary {
         Placement::all(vehicles).indices().collect()
     } else {
         procs.iter().map(|p| p.index).collect()
     };
     let mut up: BTreeSet<usize> = BTreeSet::new();
-    let deadline = Instant::now() + Duration::from_secs_f64(p.ready_timeout.max(0.1));
-    let mut failure: Option<String> = None;
+    let deadline = Instant::now() + Duration::from_secs_f64(timeout.max(0.1));
     // A subset, not equality: through the tunnel a host also hears the others' roles.
     while !expected.is_subset(&up) {
-        let _ = ready.timed_wait_all(
+        let _ = ports.ready.timed_wait_all(
             |id| {
                 up.insert(id.as_value());
             },
             Duration::from_millis(20),
         );
-        if let Some(f) = first_failure(&mut procs) {
-            failure = Some(format!("{f} before the run started"));
-            break;
+        if let Some(p) = procs
+            .iter_mut()
+            .find_map(|p| p.failed().is_some().then_some(p))
+            && let Some(status) = p.poll()
+        {
+            return Some(Failure::Other(format!(
+                "{} before the run started",
+                p.describe(status)
+            )));
         }
         if signals::stop_requested() {
-            failure = Some(format!(
-                "interrupted by signal {} before the run started",
-                signals::stop_signal()
-            ));
-            break;
+            return Some(Failure::Interrupted(signals::stop_signal()));
         }
-        if let Some(s) = split.as_mut()
+        if let Some(s) = split.as_deref_mut()
             && let Some(f) = tunnel_failure(s)
         {
-            failure = Some(format!("{f} before the run started"));
-            break;
+            return Some(Failure::Other(format!("{f} before the run started")));
         }
         if Instant::now() > deadline {
-            if let Some(s) = split.as_mut() {
+            if let Some(s) = split.as_deref_mut() {
                 s.refresh();
             }
             let missing: Vec<String> = expected
@@ -628,384 +551,98 @@ fn launch_inner(
                         "{} ({})",
                         role_name(i),
                         split
-                            .as_ref()
-                            .map_or_else(String::new, |s| s.whereabouts(i))
+                            .as_deref()
+                            .map_or_else(|| "not started".to_string(), |s| s.whereabouts(i))
                     ),
                 })
                 .collect();
-            failure = Some(format!(
-                "not ready after {:.1} s: {}",
-                p.ready_timeout,
+            return Some(Failure::Other(format!(
+                "not ready after {timeout:.1} s: {}",
                 missing.join(", ")
-            ));
-            break;
+            )));
         }
     }
-
-    let started = Instant::now();
-    // Realtime: a bare timer loop at the plant's rate, in a thread of this process, for
-    // the whole run: what the host alone does to a periodic loop.
-    let host_stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let mut host_thread = None;
-    if failure.is_none() && !primary {
-        // A secondary host: its roles run until the primary's STOP (which they see
-        // themselves), the tunnel fails, or they end.
-        let bar = progress_bar(m.ticks(), quiet);
-        let mut stopped = false;
-        failure = supervise(
-            &mut procs,
-            &mut || {
-                while let Ok(Some(msg)) = transport::receive(&clock, &clock_name) {
-                    bar.set_position(msg.header.tick);
-                }
-                if let Some(c) = &control_sub {
-                    while let Ok(Some(msg)) = transport::receive(c, &control_name) {
-                        stopped |= msg.command == control::STOP;
-                    }
-                }
-                stopped
-            },
-            &mut |_| false,
-        );
-        if failure.is_none()
-            && let Some(s) = split.as_mut()
-        {
-            failure = tunnel_failure(s);
-        }
-        bar.finish_and_clear();
-    } else if failure.is_none() {
-        if p.realtime {
-            let stop = host_stop.clone();
-            let rate = m.r.realtime.plant_rate;
-            let origin = crate::ipc::clock::monotonic_ns() + crate::realtime::START_LEAD_NS;
-            host_thread = Some(std::thread::spawn(move || {
-                // The plant's scheduling, so the comparison is like for like.
-                let sched = crate::realtime::Sched::apply(Some(60), None);
-                let mut part = crate::realtime::host_loop(rate, origin, &stop);
-                part.sched = sched;
-                part
-            }));
-        }
-        if let Some(control_pub) = &control_pub {
-            send_control(
-                control_pub,
-                &control_name,
-                source::LAUNCHER,
-                0,
-                0.0,
-                control::START,
-                0,
-            )?;
-        }
-        let bar = progress_bar(m.ticks(), quiet);
-        let survive = m.r.faults.on_vehicle_loss == cohort_topology::OnVehicleLoss::Continue;
-        let mut lose = |p: &Proc| -> bool {
-            survive && p.role.starts_with("agent-") && vehicle_lost(&run, p, quiet)
-        };
-        let mut tunnel_down = None;
-        failure = supervise(
-            &mut procs,
-            &mut || {
-                while let Ok(Some(msg)) = transport::receive(&clock, &clock_name) {
-                    bar.set_position(msg.header.tick);
-                }
-                if let Some(s) = split.as_mut()
-                    && tunnel_down.is_none()
-                {
-                    tunnel_down = tunnel_failure(s);
-                }
-                tunnel_down.is_some()
-            },
-            &mut lose,
-        );
-        if failure.is_none() {
-            failure = tunnel_down;
-        }
-        bar.finish_and_clear();
-    }
-    host_stop.store(true, std::sync::atomic::Ordering::Relaxed);
-    shutdown(&mut procs);
-    let host_part = host_thread.and_then(|t| t.join().ok());
-    if let Some(control_pub) = &control_pub {
-        let _ = send_control(
-            control_pub,
-            &control_name,
-            source::LAUNCHER,
-            0,
-            0.0,
-            control::STOP,
-            0,
-        );
-    }
-    if let Some(s) = split.as_mut() {
-        // Let STOP cross, and the other hosts' roles end, before the tunnel closes.
-        let deadline = Instant::now() + Duration::from_secs(if primary { 3 } else { 0 });
-        while s.tunnel.is_some() && Instant::now() < deadline {
-            s.refresh();
-            if s.status.peers.iter().all(|p| p.done || p.silent_ms > 1000) {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-    drop(control_pub);
-    drop(control_sub);
-    drop(ready);
-    drop(clock);
-    if let Some(s) = split.as_mut() {
-        stop_tunnel(s);
-    }
-    let leftovers = finish_ipc(run, &domain);
-    if !quiet {
-        eprintln!(
-            "run {run_id}: processes ended after {:.3} s",
-            started.elapsed().as_secs_f64()
-        );
-    }
-    if !leftovers.is_empty() {
-        tracing::warn!(
-            "run {run_id} left shared memory behind: {}",
-            leftovers.join(", ")
-        );
-    }
-
-    if let Some(f) = failure {
-        let culprit_log = procs
-            .iter()
-            .find(|p| f.starts_with(&format!("{} (", p.role)))
-            .map(|p| (p.log.clone(), tail(&p.log, 5)));
-        let mut message = format!("run {run_id}: {f}");
-        if let Some((log, text)) = culprit_log
-            && !text.is_empty()
-        {
-            message.push_str(&format!(
-                "\n--- last lines of {} ---\n{text}",
-                log.display()
-            ));
-        }
-        message.push_str(&format!(
-            "\nthe run folder {} holds every tick recorded up to then; logs in {}",
-            out.display(),
-            out.join(LOGS).display()
-        ));
-        bail!(message);
-    }
-    if !primary {
-        return Ok(None);
-    }
-    if p.realtime {
-        let roles: Vec<String> = procs.iter().map(|p| p.role.clone()).collect();
-        let host = host_part.unwrap_or_default();
-        let report = crate::realtime::LatencyReport::merge(&latency_dir, &roles, host);
-        write_latency(&out, &report)?;
-        if !quiet {
-            eprint!("{}", report.table());
-        }
-    }
-    read_summary(&out.join(SUMMARY)).map(Some)
+    None
 }
 
-/// Spawns this host's `cohort-tunnel` (supervised like a role, logging to
-/// `logs/tunnel.log`, reporting to `tunnel.json`).
-fn start_tunnel(
-    bin_dir: &Path,
-    out: &Path,
-    p: &ProcessArgs,
-    run_id: &str,
-    vehicles: usize,
-    placement: &Placement,
-) -> anyhow::Result<Proc> {
-    let binary = bin_dir.join(TUNNEL_BINARY);
-    if !binary.is_file() {
-        bail!(
-            "{} is not built: the Zenoh tunnel is a separate workspace that default builds \
-             skip; build it with `cd tunnel && cargo build --release` (from tunnel/, so that its .cargo/config.toml puts it next to cohort)",
-            binary.display()
-        );
-    }
-    let status = out.join("tunnel.json");
-    let _ = std::fs::remove_file(&status);
-    let mut args: Vec<String> = vec![
-        "--run-id".into(),
-        run_id.into(),
-        "--vehicles".into(),
-        vehicles.to_string(),
-        "--only".into(),
-        placement.spec(),
-        "--period-us".into(),
-        p.tunnel_period_us.to_string(),
-        "--peers".into(),
-        p.peers.to_string(),
-        "--status".into(),
-        status.display().to_string(),
-        "--parent-pid".into(),
-        std::process::id().to_string(),
-    ];
-    if p.realtime {
-        args.push("--realtime".into());
-    }
-    if let Some(h) = &p.host {
-        args.extend(["--host".into(), h.clone()]);
-    }
-    for e in &p.tunnel_listen {
-        args.extend(["--listen".into(), e.clone()]);
-    }
-    for e in &p.tunnel_connect {
-        args.extend(["--connect".into(), e.clone()]);
-    }
-    if let Some(z) = &p.zenoh_config {
-        args.extend(["--zenoh-config".into(), z.display().to_string()]);
-    }
-    let log = out.join(LOGS).join("tunnel.log");
-    let child = spawn(&binary, &args, &[], &log)?;
-    Ok(Proc {
-        role: "tunnel".into(),
-        index: usize::MAX,
-        child,
-        log,
-        status: None,
-        stopped: false,
-        lost: false,
-    })
-}
-
-/// Waits until the tunnel reports "up": every service relayed and every expected peer
-/// heard both ways (so nothing published from now on is lost for want of a subscriber).
-fn wait_tunnel_up(split: &mut Split, timeout: f64, quiet: bool) -> anyhow::Result<()> {
-    let deadline = Instant::now() + Duration::from_secs_f64(timeout.max(0.1));
+/// Step 4: until the run is over for this host.
+fn supervise_run(
+    plan: &Plan,
+    ports: &Ports,
+    sup: &mut Supervisor,
+    procs: &mut [Proc],
+    mut split: Option<&mut Split>,
+    bar: &indicatif::ProgressBar,
+) -> Option<Failure> {
     loop {
-        split.refresh();
-        if split.status.up {
-            if !quiet {
-                let s = &split.status;
-                let peers: Vec<String> = s.peers.iter().map(|p| p.host.clone()).collect();
-                eprintln!(
-                    "tunnel up: {} services relayed, peer host(s) {}, clock offset {} us (round trip {} us)",
-                    s.services,
-                    peers.join(", "),
-                    s.offset_ns.unwrap_or(0) / 1000,
-                    s.rtt_ns.unwrap_or(0) / 1000
-                );
+        sup.read_clock(bar);
+        if let Some(f) = sup.poll(procs) {
+            return Some(f);
+        }
+        if let Some(s) = split.as_deref_mut()
+            && let Some(f) = tunnel_failure(s)
+        {
+            return Some(Failure::Other(f));
+        }
+        if plan.primary {
+            // The recorder has written the summary: the run is over, whatever the others
+            // still do (after a divergence they wait for a tick that will not come).
+            let recorder_done = procs
+                .iter_mut()
+                .find(|p| p.role == "recorder")
+                .and_then(|p| p.poll())
+                .is_some_and(|s| s.success());
+            if recorder_done {
+                return None;
             }
-            return Ok(());
+        } else if ports.stop_seen() {
+            // A secondary: the primary has ended the run.
+            return None;
         }
-        if let Some(f) = tunnel_failure(split) {
-            bail!("{f} before the run started");
+        if procs.iter_mut().all(|p| p.poll().is_some()) {
+            return None;
         }
-        if signals::stop_requested() {
-            bail!(
-                "interrupted by signal {} while the tunnel came up",
-                signals::stop_signal()
-            );
-        }
-        if Instant::now() > deadline {
-            let heard: Vec<String> = split
-                .status
-                .peers
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// The error a failed launch reports: the cause, the culprit's last words (kept in
+/// memory, so a full disk does not lose them), and where the run folder is.
+fn failure_message(plan: &Plan, f: &Failure, procs: &mut [Proc]) -> String {
+    let (cause, culprit) = match f {
+        Failure::Died(d) => (supervise::text(d), Some(d.role.clone())),
+        Failure::Interrupted(s) => (
+            format!("interrupted by signal {s} ({})", procs::signal_name(*s)),
+            None,
+        ),
+        Failure::Stalled(why) => (format!("stalled: {why}"), None),
+        Failure::Other(why) => {
+            let culprit = procs
                 .iter()
-                .map(|p| format!("{} ({} beacons, echoed: {})", p.host, p.beacons, p.echoed))
-                .collect();
-            bail!(
-                "the tunnel is not up after {timeout:.1} s: heard from {} (is the other host's \
-                 `cohort run --only ...` started, with matching endpoints?)",
-                if heard.is_empty() {
-                    "no host".to_string()
-                } else {
-                    heard.join(", ")
-                }
-            );
+                .find(|p| why.starts_with(&format!("{} (", p.role)))
+                .map(|p| p.role.clone());
+            (why.clone(), culprit)
         }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
-/// Whether the tunnel process died or gave up, as a failure message.
-fn tunnel_failure(split: &mut Split) -> Option<String> {
-    let t = split.tunnel.as_mut()?;
-    let status = t.poll()?;
-    split.status = TunnelStatus::read(&split.status_path).unwrap_or_default();
-    let why = split.status.error.clone().unwrap_or_default();
-    let tail = tail(&t.log, 5);
-    Some(format!(
-        "{}{}{}",
-        t.describe(status),
-        if why.is_empty() {
-            String::new()
-        } else {
-            format!(": {why}")
-        },
-        if tail.is_empty() {
-            String::new()
-        } else {
-            format!("\n--- last lines of {} ---\n{tail}", t.log.display())
+    };
+    let mut message = format!("run {}: {cause}", plan.run_id);
+    if let Some(p) = culprit.and_then(|c| procs.iter_mut().find(|p| p.role == c)) {
+        let (lines, log_error) = p.last_lines(5);
+        if !lines.is_empty() {
+            message.push_str(&format!(
+                "\n--- last lines of {} ---\n{lines}",
+                p.log.display()
+            ));
         }
-    ))
-}
-
-fn stop_tunnel(split: &mut Split) {
-    if let Some(t) = split.tunnel.as_mut() {
-        stop_group(vec![t], TERM_GRACE);
+        if let Some(e) = log_error {
+            message.push_str(&format!("\n(its log could not be written: {e})"));
+        }
     }
-}
-
-/// Writes `latency.json` and adds what the OS granted each process (and its deadline
-/// misses) to `summary.json` under `realtime`.
-fn write_latency(out: &Path, report: &crate::realtime::LatencyReport) -> anyhow::Result<()> {
-    let path = out.join(LATENCY);
-    std::fs::write(&path, serde_json::to_string_pretty(report)?)
-        .with_context(|| format!("writing {}", path.display()))?;
-    let summary_path = out.join(SUMMARY);
-    // As JSON, every field kept: the typed Summary would drop what it does not know.
-    let mut summary = cohort_runfolder::read_summary_json(&summary_path)?;
-    let granted: serde_json::Map<String, serde_json::Value> = report
-        .processes
-        .iter()
-        .map(|(role, p)| {
-            (
-                role.clone(),
-                serde_json::json!({
-                    "sched_fifo": p.sched.fifo,
-                    "priority": p.sched.priority,
-                    "sched_error": p.sched.fifo_error,
-                    "cpus": p.sched.cpus_requested,
-                    "cpus_granted": p.sched.cpus_granted,
-                    "deadline_misses": p.deadline_misses,
-                }),
-            )
-        })
-        .collect();
-    summary.insert(
-        "realtime".into(),
-        serde_json::json!({
-            "granted": granted,
-            "missing_reports": report.missing,
-            "latency": LATENCY,
-        }),
-    );
-    // Atomically, as the recorder wrote it: a reader never sees half a summary.
-    cohort_runfolder::write_atomic(
-        &summary_path,
-        serde_json::to_string_pretty(&summary)?.as_bytes(),
-    )
-    .with_context(|| format!("writing {}", summary_path.display()))?;
-    Ok(())
-}
-
-fn spawn(binary: &Path, extra: &[String], common: &[String], log: &Path) -> anyhow::Result<Child> {
-    use std::os::unix::process::CommandExt;
-    let file = File::create(log).with_context(|| format!("creating {}", log.display()))?;
-    let err = file.try_clone()?;
-    Command::new(binary)
-        .args(extra)
-        .args(common)
-        .stdin(Stdio::null())
-        .stdout(file)
-        .stderr(err)
-        // Its own process group: a Ctrl-C in the terminal reaches the launcher only,
-        // which then stops the children in order.
-        .process_group(0)
-        .spawn()
-        .with_context(|| format!("spawning {}", binary.display()))
+    message.push_str(&format!(
+        "\nthe run folder {} holds every tick recorded up to then; logs in {}",
+        plan.out.display(),
+        plan.logs().display()
+    ));
+    message
 }
 
 /// A progress bar over the ticks on a terminal, hidden otherwise.
@@ -1023,119 +660,6 @@ pub fn progress_bar(ticks: u64, quiet: bool) -> indicatif::ProgressBar {
     bar
 }
 
-/// An agent process died and the scenario says the run goes on: frees what it held (its
-/// full queues would hold the publishers feeding it) and tells the topology manager, which
-/// marks it lost from its next tick and tells the others to stop waiting for it. Whether
-/// that worked: if not, the death ends the run as with "abort".
-fn vehicle_lost(run: &Run, p: &Proc, quiet: bool) -> bool {
-    let status = p.status.map(describe_status).unwrap_or_default();
-    let _ = transport::cleanup_dead_nodes(run.domain());
-    match crate::control::vehicle_died(run, p.index, Duration::from_secs(5)) {
-        Ok(tick) => {
-            let text = format!(
-                "{} (pid {}) {status}: vehicle {} lost from tick {tick}, the run goes on (on_vehicle_loss = \"continue\")",
-                p.role,
-                p.pid(),
-                p.index
-            );
-            tracing::warn!("{text}");
-            if !quiet {
-                eprintln!("run {}: {text}", run.run_id());
-            }
-            true
-        }
-        Err(e) => {
-            tracing::warn!("could not report the loss of {}: {e}", p.role);
-            false
-        }
-    }
-}
-
-/// The first child that ended badly, if any.
-fn first_failure(procs: &mut [Proc]) -> Option<String> {
-    for p in procs.iter_mut() {
-        if let Some(status) = p.poll()
-            && !status.success()
-            && !p.stopped
-            && !p.lost
-        {
-            return Some(p.describe(status));
-        }
-    }
-    None
-}
-
-/// Waits for the run to end. Returns the reason if it failed.
-/// `lose(p)`: agent `p` ended badly; whether the run survives it.
-fn supervise(
-    procs: &mut [Proc],
-    progress: &mut dyn FnMut() -> bool,
-    lose: &mut dyn FnMut(&Proc) -> bool,
-) -> Option<String> {
-    loop {
-        // The run is over for this host (a secondary saw STOP, or the tunnel failed).
-        if progress() {
-            return None;
-        }
-        for p in procs.iter_mut() {
-            if !p.lost && !p.stopped && p.poll().is_some_and(|s| !s.success()) && lose(p) {
-                p.lost = true;
-            }
-        }
-        if let Some(f) = first_failure(procs) {
-            return Some(f);
-        }
-        if signals::stop_requested() {
-            return Some(format!("interrupted by signal {}", signals::stop_signal()));
-        }
-        let done = |role: &str, procs: &mut [Proc]| {
-            procs
-                .iter_mut()
-                .find(|p| p.role == role)
-                .and_then(|p| p.poll())
-                .is_some_and(|s| s.success())
-        };
-        // The recorder has written the summary: the run is over, whatever the others
-        // still do (after a divergence they wait for a tick that will not come).
-        if done("recorder", procs) {
-            return None;
-        }
-        if procs.iter_mut().all(|p| p.poll().is_some()) {
-            return None;
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
-}
-
-/// Stops whatever still runs: the producers first, then the recorder, which records every
-/// tick that is complete before it writes the summary.
-fn shutdown(procs: &mut [Proc]) {
-    let (recorder, producers): (Vec<&mut Proc>, Vec<&mut Proc>) =
-        procs.iter_mut().partition(|p| p.role == "recorder");
-    stop_group(producers, TERM_GRACE);
-    stop_group(recorder, RECORDER_GRACE);
-}
-
-fn stop_group(mut group: Vec<&mut Proc>, grace: Duration) {
-    for p in group.iter_mut() {
-        p.terminate();
-    }
-    let deadline = Instant::now() + grace;
-    while Instant::now() < deadline && group.iter_mut().any(|p| p.poll().is_none()) {
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    for p in group.iter_mut() {
-        if p.poll().is_none() {
-            tracing::warn!(
-                "{} (pid {}) did not stop in {grace:?}: killing it",
-                p.role,
-                p.pid()
-            );
-            p.kill();
-        }
-    }
-}
-
 /// Drops the launcher's node, removes what killed children left, and returns the
 /// run's shared-memory files that remain (should be none).
 fn finish_ipc(run: Run, domain: &str) -> Vec<String> {
@@ -1144,7 +668,7 @@ fn finish_ipc(run: Run, domain: &str) -> Vec<String> {
     transport::remove_domain_counter(domain).unwrap_or_else(|_| transport::shm_files(domain))
 }
 
-/// Reads `summary.json` back into a [`Summary`] (a `null` error is NaN again).
+/// Reads `summary.json` back into a [`Summary`].
 pub fn read_summary(path: &Path) -> anyhow::Result<Summary> {
     Ok(cohort_runfolder::read_summary(path)?)
 }

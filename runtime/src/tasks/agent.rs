@@ -55,13 +55,12 @@ impl AgentTask {
             "--vehicle {j} is not a follower of this scenario (1..={m})"
         );
         let run_id = ports.run.run_id();
-        let role = AgentRole::new(model, j)
-            .with_control_period(match ports.mode {
-                crate::args::Mode::Lockstep => model.dt(),
-                // The thesis's discrete law has a fixed step: the nominal control period,
-                // not the measured one, which would only add noise.
-                crate::args::Mode::Realtime => model.r.realtime.control_period(),
-            });
+        let role = AgentRole::new(model, j).with_control_period(match ports.mode {
+            crate::args::Mode::Lockstep => model.dt(),
+            // The thesis's discrete law has a fixed step: the nominal control period,
+            // not the measured one, which would only add noise.
+            crate::args::Mode::Realtime => model.r.realtime.control_period(),
+        });
         let mut neighbours = Vec::new();
         for i in role.listens_to() {
             neighbours.push(Neighbour {
@@ -127,11 +126,17 @@ impl AgentTask {
         };
         use_sample(self.sensor_link, Some((k, own.header.send_time_ns)));
         if leader {
-            let l = self.leader.latest().map(|l| (l.header.tick, l.header.send_time_ns));
+            let l = self
+                .leader
+                .latest()
+                .map(|l| (l.header.tick, l.header.send_time_ns));
             use_sample(self.leader_link, l);
         }
         for n in self.neighbours.iter().filter(|n| heard.contains(&n.id)) {
-            let b = n.inbox.latest().map(|b| (b.header.tick, b.header.send_time_ns));
+            let b = n
+                .inbox
+                .latest()
+                .map(|b| (b.header.tick, b.header.send_time_ns));
             use_sample(n.link, b);
         }
     }
@@ -227,7 +232,8 @@ impl Task for AgentTask {
             extras,
             dropped: self.role.dropped() + self.role.stale(),
         };
-        self.command.send_and_wake(wire::command_msg(j, k, t, &out))?;
+        self.command
+            .send_and_wake(wire::command_msg(j, k, t, &out))?;
         io.meter.count("commands", 1);
         Ok(Flow::Next)
     }

@@ -19,8 +19,9 @@ pub struct LeaderTask {
 
 impl LeaderTask {
     pub fn open(model: &Model, ports: &Ports) -> anyhow::Result<LeaderTask> {
-        let mut consumers: Vec<String> =
-            (1..=model.vehicles()).map(|j| format!("vehicle/{j}")).collect();
+        let mut consumers: Vec<String> = (1..=model.vehicles())
+            .map(|j| format!("vehicle/{j}"))
+            .collect();
         consumers.push("recorder".into());
         let out = ports
             .outbox(names::leader(ports.run.run_id()), Kind::Leader)?

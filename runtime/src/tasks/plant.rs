@@ -132,7 +132,8 @@ impl PlantTask {
     fn take_commands(&mut self, k: u64, alive: &mut u64, io: &mut Io) -> anyhow::Result<()> {
         if io.meter.is_on() && self.links.is_empty() {
             for j in 1..=self.commands.len() {
-                self.links.push(io.meter.link(format!("vehicle/{j} -> plant")));
+                self.links
+                    .push(io.meter.link(format!("vehicle/{j} -> plant")));
             }
         }
         let now = io.now_ns();
@@ -172,10 +173,8 @@ impl PlantTask {
                         if self.timed_out & bit == 0 {
                             self.timed_out |= bit;
                             self.timeouts += 1;
-                            let last = other.map_or_else(
-                                || "none".to_string(),
-                                |c| c.header.tick.to_string(),
-                            );
+                            let last = other
+                                .map_or_else(|| "none".to_string(), |c| c.header.tick.to_string());
                             self.event(
                                 k,
                                 "command-timeout",
@@ -255,7 +254,11 @@ impl Task for PlantTask {
             saturations: self.role.saturations(),
             inputs: [[0.0; 2]; MAX_VEHICLES],
         };
-        for (slot, u) in msg.inputs.iter_mut().zip(self.role.inputs(&self.inputs, alive)) {
+        for (slot, u) in msg
+            .inputs
+            .iter_mut()
+            .zip(self.role.inputs(&self.inputs, alive))
+        {
             *slot = u;
         }
         self.applied.send(msg)?;

@@ -189,7 +189,10 @@ impl Intake for Durable {
         let applied = self.applied.take().context("applied inputs vanished")?;
         let mut gone = 0u64;
         for j in 0..frame.states.len() {
-            frame.states[j] = self.sensors[j].take().context("sensor sample vanished")?.state;
+            frame.states[j] = self.sensors[j]
+                .take()
+                .context("sensor sample vanished")?
+                .state;
             frame.inputs[j] = applied.inputs[j];
             match self.commands[j].latest() {
                 Some(cmd) if cmd.header.tick == k => {
@@ -350,8 +353,9 @@ impl Intake for Newest {
     }
 
     fn over(&self) -> bool {
-        (matches!(self.clock.end, Some((control::DONE, _, _))) && self.applied_q.is_empty())
-            || self.next > self.ticks
+        // The plant's DONE (it carries the saturation count) follows its last tick.
+        matches!(self.clock.end, Some((control::DONE, _, _)))
+            && (self.applied_q.is_empty() || self.next > self.ticks)
     }
 
     fn skipped(&self) -> u64 {
@@ -386,11 +390,23 @@ impl RecorderTask {
                 let mut sensors = Vec::with_capacity(m);
                 let mut commands = Vec::with_capacity(m);
                 for j in 1..=m {
-                    sensors.push(ports.inbox(names::sensor(run_id, j), Kind::Sensor, Depth::Record)?);
-                    commands.push(ports.inbox(names::command(run_id, j), Kind::Command, Depth::Record)?);
+                    sensors.push(ports.inbox(
+                        names::sensor(run_id, j),
+                        Kind::Sensor,
+                        Depth::Record,
+                    )?);
+                    commands.push(ports.inbox(
+                        names::command(run_id, j),
+                        Kind::Command,
+                        Depth::Record,
+                    )?);
                 }
                 Box::new(Durable {
-                    topology: ports.inbox(names::topology(run_id), Kind::Topology, Depth::Record)?,
+                    topology: ports.inbox(
+                        names::topology(run_id),
+                        Kind::Topology,
+                        Depth::Record,
+                    )?,
                     leader: ports.inbox(names::leader(run_id), Kind::Leader, Depth::Record)?,
                     applied: ports.inbox(names::applied(run_id), Kind::Applied, Depth::Record)?,
                     sensors,
@@ -478,7 +494,8 @@ impl RecorderTask {
     fn write_events(&mut self) -> anyhow::Result<()> {
         let events = std::mem::take(&mut self.frame.events);
         for e in &events {
-            self.writer()?.event(e.header.tick, e.kind()?, e.detail()?)?;
+            self.writer()?
+                .event(e.header.tick, e.kind()?, e.detail()?)?;
         }
         self.frame.events = events;
         Ok(())
@@ -571,7 +588,9 @@ impl Task for RecorderTask {
                 }
                 None => Outcome::Aborted("stopped before the plant's end of run".into()),
             },
-            (None, End::Diverged(tick)) => Outcome::Diverged(format!("the plant diverged at tick {tick}")),
+            (None, End::Diverged(tick)) => {
+                Outcome::Diverged(format!("the plant diverged at tick {tick}"))
+            }
             (None, End::Stopped) => Outcome::Aborted(format!(
                 "stopped at tick {} of {ticks} (signal {})",
                 self.recorded,
@@ -582,7 +601,8 @@ impl Task for RecorderTask {
         let mut writer = self.writer.take().context("the run folder is closed")?;
         writer.add_dropped(skipped);
         writer.add_link_drops(self.frame.dropped.iter().sum());
-        io.meter.count("rows", self.recorded.saturating_sub(skipped));
+        io.meter
+            .count("rows", self.recorded.saturating_sub(skipped));
         io.meter.count("skipped_ticks", skipped);
         let summary = writer.finish(outcome).context("writing summary.json")?;
         tracing::info!(recorded = self.recorded, outcome = %summary.outcome, "recorder done");

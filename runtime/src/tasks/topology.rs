@@ -48,8 +48,9 @@ pub struct TopologyTask {
 impl TopologyTask {
     pub fn open(model: &Model, ports: &Ports) -> anyhow::Result<TopologyTask> {
         let run_id = ports.run.run_id();
-        let mut consumers: Vec<String> =
-            (1..=model.vehicles()).map(|j| format!("vehicle/{j}")).collect();
+        let mut consumers: Vec<String> = (1..=model.vehicles())
+            .map(|j| format!("vehicle/{j}"))
+            .collect();
         consumers.extend(["plant".into(), "recorder".into()]);
         let wakes = || ports.wakes(consumers.iter().map(String::as_str));
         let service = ports.run.create_topology_control()?;

@@ -20,8 +20,8 @@ use super::wire::{
     Blob, Message, PEER_WAKE, Payload, PollMode, READY, SELF_WAKE, STOP, Transport, bytes_of,
     echo_service, ping_service,
 };
-use crate::ipc::transport::LOCKSTEP_BUFFER;
-use crate::ipc::{IpcError, Run, WaitError, WaitStrategy, Waiter, signals};
+use cohort_ipc::transport::LOCKSTEP_BUFFER;
+use cohort_ipc::{IpcError, Run, WaitError, WaitStrategy, Waiter, signals};
 
 /// How often a blocking peer looks at its stop flag while no message comes.
 const SLICE: Duration = Duration::from_millis(200);

@@ -1,17 +1,79 @@
-//! Helpers shared by the end-to-end tests that run the real binaries: unique run ids and
-//! scratch folders (so test binaries running at once never collide), `cohort run` with a
-//! timeout, and output text for assertion messages. Tests signal only their own children,
-//! by pid.
-
-// Each test binary uses a different subset of these helpers.
-#![allow(dead_code)]
+//! The test kit of cohort's end-to-end tests (this package's `tests/`, and the tunnel's):
+//! the real binaries found next to the test executable, unique run ids and scratch
+//! folders (so test binaries running at once never collide), `cohort run` with a timeout,
+//! the children of a process from `/proc`, and output text for assertion messages. Tests
+//! signal only their own children, by pid.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
+use std::sync::LazyLock;
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
 
-pub const COHORT: &str = env!("CARGO_BIN_EXE_cohort");
+/// The binaries the end-to-end tests run, all built from the `cohort` package.
+pub const BINARIES: [&str; 7] = [
+    "cohort",
+    "cohort-plant",
+    "cohort-leader",
+    "cohort-topology",
+    "cohort-recorder",
+    "cohort-agent",
+    "cohort-bench-peer",
+];
+
+/// The folder of the binaries: the profile folder of the target directory the test
+/// executable runs from (`target/<profile>/deps/<test>` -> `target/<profile>`), which is
+/// where cargo puts the `cohort` package's binaries. `cargo test --workspace` builds them
+/// before any test runs (the `cohort` package has tests of its own); a test run alone,
+/// without them, builds them first with the cargo that runs it.
+pub fn bin_dir() -> &'static Path {
+    static DIR: LazyLock<PathBuf> = LazyLock::new(|| {
+        let exe = std::env::current_exe().expect("the test executable's path");
+        let profile = exe
+            .parent()
+            .and_then(Path::parent)
+            .expect("a test executable lives in target/<profile>/deps")
+            .to_path_buf();
+        let complete = |dir: &Path| BINARIES.iter().all(|b| dir.join(b).is_file());
+        if !complete(&profile) {
+            build_binaries(&profile);
+        }
+        assert!(
+            complete(&profile),
+            "the binaries {BINARIES:?} are not in {}: build them with `cargo build --workspace`",
+            profile.display()
+        );
+        profile
+    });
+    &DIR
+}
+
+/// Builds the `cohort` package's binaries into the profile folder `profile` with the
+/// cargo that runs the tests (`$CARGO`).
+fn build_binaries(profile: &Path) {
+    let Some(cargo) = std::env::var_os("CARGO") else {
+        return;
+    };
+    let manifest = Path::new(env!("CARGO_MANIFEST_DIR")).join("../Cargo.toml");
+    let mut cmd = Command::new(cargo);
+    cmd.args(["build", "-p", "cohort", "--bins", "--manifest-path"])
+        .arg(&manifest);
+    if profile.file_name().is_some_and(|n| n == "release") {
+        cmd.arg("--release");
+    }
+    if let Some(target) = profile.parent() {
+        cmd.arg("--target-dir").arg(target);
+    }
+    let _ = cmd.status();
+}
+
+/// The path of binary `name` (one of [`BINARIES`], or `cohort-tunnel` when built).
+pub fn bin(name: &str) -> PathBuf {
+    bin_dir().join(name)
+}
+
+/// The `cohort` binary.
+pub static COHORT: LazyLock<PathBuf> = LazyLock::new(|| bin("cohort"));
 
 /// A run id / name unique across test binaries (their pid) and within one (a counter).
 pub fn unique(tag: &str) -> String {
@@ -32,7 +94,7 @@ pub fn scratch(tag: &str) -> PathBuf {
 
 /// `cohort run <scenario> --engine <engine> --quiet --out <out> <extra...>`.
 pub fn run_cmd(scenario: &str, engine: &str, out: &Path, extra: &[&str]) -> Command {
-    let mut cmd = Command::new(COHORT);
+    let mut cmd = Command::new(&*COHORT);
     cmd.args(["run", scenario, "--engine", engine, "--quiet", "--out"])
         .arg(out)
         .args(extra);

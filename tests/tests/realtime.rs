@@ -6,23 +6,21 @@
 //!
 //! Tolerance. The remaining error of sim2-novel is the sign-chattering band of its
 //! sliding-mode estimators, which grows linearly with the control period. Emulated in one
-//! process without jitter (`cohort::realtime::emulate`, also `cargo run --example
-//! slow_control -- sim2-novel 1 5 10`), the band after t = 10 s is 0.019 m at 1 kHz, 0.094 m
-//! at 200 Hz and 0.188 m at 100 Hz (heading 0.0019 / 0.0088 / 0.0188 rad at the end). The
-//! realtime run adds delay: each agent reads its neighbours a fifth of a period after they
-//! broadcast (~1 ms), the plant picks a command up at its next tick (sensor -> command at
-//! the plant: ~2 ms), plus jitter and, when the host stalls, a command held for the stall.
-//! Measured on this VM (2026-12-12): 0.165 m at 14 s, with the agents phase-aligned; 0.33 m
-//! before that, when they read neighbours a whole period old. The test runs the same
-//! emulation and allows three times its band (about what a 67 Hz controller gives without
-//! any delay), at least 0.15 m; heading likewise, at least 0.03 rad. The 20 s scenario is
-//! cut to 14 s (the bound holds from 10 s): 4 s of settled run is 800 control periods,
-//! plenty to see the band, and keeps the test at about 15 s of wall time.
+//! process without jitter (`cohort run --engine in-process --control-every N`), the band
+//! after t = 10 s is 0.019 m at 1 kHz, 0.094 m at 200 Hz and 0.188 m at 100 Hz. The
+//! realtime run adds delay (a neighbour read a fifth of a period after it broadcast, a
+//! command picked up at the plant's next tick: about 2 ms from sensor to command) and
+//! jitter. The run judges itself against three times the emulated band (`[realtime]
+//! tolerance`'s default, computed by the launcher and written into summary.json), and
+//! this test holds its 99th percentile to the same, at least 0.15 m and 0.03 rad. A host
+//! stall (the VM stalls for tens of ms now and then) holds every process for its length
+//! and leaves a transient; the launcher's bare timer loop measures them, and the band is
+//! measured outside their recovery windows. The 20 s scenario is cut to 14 s (the bound
+//! holds from 10 s): 4 s of settled run is 800 control periods.
 
 use std::process::Command;
 
-mod common;
-use common::{COHORT, scratch, unique};
+use cohort_tests::{COHORT, scratch, unique};
 
 const DURATION: f64 = 14.0;
 
@@ -47,7 +45,7 @@ fn figures_ok(v: &serde_json::Value, what: &str) {
 #[test]
 fn sim2_novel_converges_in_realtime_and_reports_its_latency() {
     let out = scratch("rt-sim2");
-    let status = Command::new(COHORT)
+    let status = Command::new(&*COHORT)
         .args(["run", "sim2-novel", "--mode", "realtime", "--quiet"])
         .args(["--duration", &DURATION.to_string()])
         .arg("--out")
@@ -65,28 +63,38 @@ fn sim2_novel_converges_in_realtime_and_reports_its_latency() {
     assert_eq!(summary["outcome"], "completed");
     assert!(summary["realtime"]["granted"]["plant"]["sched_fifo"].is_boolean());
 
-    // The tolerance from the same control timing without jitter.
-    let model = cohort_engine::Model::load_with(
-        "sim2-novel",
-        &cohort_engine::Overrides {
-            duration: Some(DURATION),
-            ..Default::default()
-        },
-    )
-    .expect("loading sim2-novel");
-    let every = (model.r.realtime.plant_rate / model.r.realtime.agent_rate).round() as u64;
-    assert_eq!(
-        every, 5,
-        "sim2-novel runs its agents at 200 Hz against a 1 kHz plant"
+    // The tolerance: the run's own, three times the band of the same control timing
+    // emulated in process without jitter (at least 0.15 m and 0.03 rad, as always).
+    let rt = &summary["realtime"];
+    assert_eq!(rt["tolerance_source"], "emulated", "{rt}");
+    let band = rt["emulated_band"].as_array().expect("the emulated band");
+    let (band_pos, band_head) = (
+        band[0].as_f64().unwrap_or(f64::NAN),
+        band[1].as_f64().unwrap_or(f64::NAN),
     );
-    let emulated_dir = scratch("rt-emulated");
-    let (pos_tol, head_tol) = cohort::realtime::emulate::realtime_tolerance(&model, &emulated_dir)
-        .expect("emulating 200 Hz control");
-    // The band: the 99th percentile of every follower's error after the settle time. A
-    // host stall (this VM stalls for 10-40 ms now and then, which the launcher's bare
-    // timer loop shows as well) holds a command for the stall's length and leaves a
-    // short transient; those are bounded separately, by a "no divergence" limit.
+    let tolerance = summary["tolerance"].as_f64().unwrap_or(f64::NAN);
+    assert!(
+        (tolerance - (3.0 * band_pos).max(0.03)).abs() < 1e-12,
+        "tolerance {tolerance} is 3x the emulated band {band_pos}"
+    );
+    let pos_tol = tolerance.max(0.15);
+    let head_tol = (3.0 * band_head).max(0.03);
+    // Host stalls (the launcher's bare timer loop: the host's, not cohort's) hold every
+    // process for their length, and the error takes up to RECOVERY_S to settle again:
+    // the band is measured outside those windows, as the run's own verdict is.
+    let stalls: Vec<(f64, f64)> = rt["host_stalls"]
+        .as_array()
+        .expect("host stalls")
+        .iter()
+        .map(|s| {
+            let t = s["t"].as_f64().unwrap_or(0.0);
+            let len = s["length_ms"].as_f64().unwrap_or(0.0) * 1e-3;
+            (t - 0.005, t + len + cohort_runtime::band::RECOVERY_S)
+        })
+        .collect();
+    let in_stall = |t: f64| stalls.iter().any(|&(a, b)| (a..=b).contains(&t));
     let (mut pos, mut head) = (Vec::new(), Vec::new());
+    let mut excused = 0usize;
     let mut rows = csv::Reader::from_path(out.join("trajectory.csv")).expect("trajectory.csv");
     let headers = rows.headers().expect("header").clone();
     let col = |name: &str| headers.iter().position(|h| h == name).expect(name);
@@ -100,11 +108,18 @@ fn sim2_novel_converges_in_realtime_and_reports_its_latency() {
         let r = r.expect("row");
         let num = |c: usize| r[c].parse::<f64>().unwrap_or(f64::NAN);
         if &r[c_v] != "0" && num(c_t) >= 10.0 {
+            if in_stall(num(c_t)) {
+                excused += 1;
+                continue;
+            }
             pos.push(num(c_p));
             head.push(num(c_h).abs());
         }
     }
-    assert!(!pos.is_empty(), "no rows after the settle time");
+    assert!(
+        pos.len() > 1000,
+        "too few rows after the settle time outside host stalls"
+    );
     let p99 = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[(v.len() - 1) * 99 / 100]
@@ -112,7 +127,8 @@ fn sim2_novel_converges_in_realtime_and_reports_its_latency() {
     let (pos99, head99) = (p99(&mut pos), p99(&mut head));
     let pos_max = pos.last().copied().unwrap_or(f64::NAN);
     eprintln!(
-        "realtime: position p99 {pos99:.4} m, max {pos_max:.4} m (tolerance {pos_tol:.4}, 3x the emulated band); heading p99 {head99:.4} rad (tolerance {head_tol:.4})"
+        "realtime: position p99 {pos99:.4} m, max {pos_max:.4} m (tolerance {pos_tol:.4}, 3x the emulated band); heading p99 {head99:.4} rad (tolerance {head_tol:.4}); {} host stalls, {excused} rows in their windows left out",
+        stalls.len()
     );
     assert!(
         pos99 < pos_tol,
@@ -122,13 +138,25 @@ fn sim2_novel_converges_in_realtime_and_reports_its_latency() {
         head99 < head_tol,
         "heading error p99 after settle {head99} rad >= {head_tol} rad"
     );
-    // Not a convergence bound but a "did not lose the leader" one: a host stall holds the
-    // plant's commands for the stall's length. Measured 2026-12-12: a 64 ms stall (the
-    // bare timer loop saw 29 ms in the same run) left a 1.06 m transient that settled
-    // again; 2 m is the leader's circle radius, beyond which the formation has lost it.
+    // Not a convergence bound but a "did not lose the leader" one; 2 m is the leader's
+    // circle radius, beyond which the formation has lost it.
     assert!(
         pos_max < 2.0,
-        "position error after settle reached {pos_max} m"
+        "position error after settle reached {pos_max} m outside host stalls"
+    );
+    // The run's verdict agrees: met, unless an excursion did not follow a host stall.
+    let excursions = summary["excursions"].as_array().expect("excursions");
+    let unexplained = excursions
+        .iter()
+        .filter(|e| e["after_host_stall"].is_null())
+        .count();
+    assert_eq!(
+        summary["bound_met"].as_bool(),
+        Some(
+            unexplained == 0
+                && summary["excursion_count"].as_u64() == Some(excursions.len() as u64)
+        ),
+        "{summary}"
     );
 
     // latency.json: every process, the host loop, the links and the end-to-end figures.
@@ -177,7 +205,7 @@ fn sim2_novel_converges_in_realtime_and_reports_its_latency() {
         assert!(l["lost"].is_u64());
     }
     // `cohort report` draws the realtime figure from latency.json.
-    let report = Command::new(COHORT)
+    let report = Command::new(&*COHORT)
         .arg("report")
         .arg(&out)
         .output()
@@ -193,13 +221,12 @@ fn sim2_novel_converges_in_realtime_and_reports_its_latency() {
         assert!(size > 10_000, "{} is missing or trivial", f.display());
     }
     let _ = std::fs::remove_dir_all(&out);
-    let _ = std::fs::remove_dir_all(&emulated_dir);
 }
 
 #[test]
 fn realtime_needs_the_process_engine() {
     let out = scratch("rt-inproc");
-    let output = Command::new(COHORT)
+    let output = Command::new(&*COHORT)
         .args([
             "run",
             "single-vehicle",

@@ -10,7 +10,7 @@
 use cohort_ipc_schema::{Header, MAX_VEHICLES, SensorSample, Topology, names, source};
 use iceoryx2::prelude::ZeroCopySend;
 
-use crate::ipc::Kind;
+use cohort_ipc::Kind;
 
 /// Sequence number of the peer's "my ports are up" message (iceoryx2 rows).
 pub const READY: u64 = u64::MAX - 1;
@@ -156,10 +156,10 @@ impl PollMode {
     }
 
     /// cohort's `--wait` strategy for this mode.
-    pub fn strategy(self) -> crate::ipc::WaitStrategy {
+    pub fn strategy(self) -> cohort_ipc::WaitStrategy {
         match self {
-            PollMode::Yield => crate::ipc::WaitStrategy::Yield,
-            PollMode::Spin => crate::ipc::WaitStrategy::Spin,
+            PollMode::Yield => cohort_ipc::WaitStrategy::Yield,
+            PollMode::Spin => cohort_ipc::WaitStrategy::Spin,
         }
     }
 }

@@ -23,8 +23,9 @@ use anyhow::{Context, Result, bail};
 use cohort_engine::{Model, Overrides};
 
 use super::machine::Machine;
-use crate::ipc::WaitStrategy;
-use crate::launcher::{ProcessArgs, launch};
+use cohort_ipc::WaitStrategy;
+use cohort_runtime::SharedArgs;
+use cohort_runtime::launcher::{ProcessArgs, launch};
 
 /// Version of the JSON layout.
 pub const JSON_SCHEMA: &str = "cohort.bench.lockstep/1";
@@ -215,13 +216,16 @@ pub fn lockstep(args: &LockstepArgs) -> Result<LockstepReport> {
     let settings = settings(args)?;
     let machine = Machine::probe();
     let process_args = |wait| ProcessArgs {
-        wait,
-        poll_budget_us: args.poll_budget_us,
+        shared: SharedArgs {
+            wait,
+            poll_budget_us: args.poll_budget_us,
+            ..SharedArgs::default()
+        },
         bin_dir: args.bin_dir.clone(),
         ..ProcessArgs::default()
     };
     // Fail before the first run if the binaries are missing, not after the in-process one.
-    crate::launcher::find_bin_dir(args.bin_dir.as_deref())?;
+    cohort_runtime::launcher::find_bin_dir(args.bin_dir.as_deref())?;
     let scratch = scratch_dir();
     let mut results = Vec::new();
     let measured = (|| -> Result<()> {

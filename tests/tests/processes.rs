@@ -9,18 +9,18 @@ use std::path::Path;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-use cohort::ipc::transport::{self, Kind};
-use cohort::ipc::{IpcError, Run};
+use cohort_ipc::transport::{self, Kind};
+use cohort_ipc::{IpcError, Run};
 use cohort_ipc_schema::{Command as CommandMsg, SensorSample, names};
 
-mod common;
-use common::{children_of, find_child, output_timeout, run_cmd, scratch, unique};
+use cohort_tests::{children_of, find_child, output_timeout, run_cmd, scratch, unique};
 
 fn run_ok(scenario: &str, engine: &str, out: &Path, extra: &[&str]) {
-    common::run_ok(scenario, engine, out, extra, RUN_TIMEOUT);
+    cohort_tests::run_ok(scenario, engine, out, extra, RUN_TIMEOUT);
 }
 
-const AGENT: &str = env!("CARGO_BIN_EXE_cohort-agent");
+static AGENT: std::sync::LazyLock<std::path::PathBuf> =
+    std::sync::LazyLock::new(|| cohort_tests::bin("cohort-agent"));
 /// A run that takes longer than this is stuck.
 const RUN_TIMEOUT: Duration = Duration::from_secs(600);
 
@@ -257,7 +257,7 @@ fn await_ready(
 }
 
 fn agent_cmd(id: &str, vehicle: usize) -> Command {
-    let mut cmd = Command::new(AGENT);
+    let mut cmd = Command::new(&*AGENT);
     cmd.args(["--scenario", "sim2-novel", "--run-id", id, "--vehicle"])
         .arg(vehicle.to_string());
     cmd

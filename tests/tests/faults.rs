@@ -9,23 +9,22 @@ use std::path::Path;
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use cohort::ipc::transport;
+use cohort_ipc::transport;
 
-mod common;
-use common::{COHORT, run_cmd, scratch, text, unique};
+use cohort_tests::{COHORT, run_cmd, scratch, text, unique};
 
 /// The pid of the child of `parent` running `cohort-agent --vehicle <j>`.
 fn agent_of(parent: u32, j: usize) -> Option<u32> {
-    common::find_child(parent, &["cohort-agent", "--vehicle", &j.to_string()])
+    cohort_tests::find_child(parent, &["cohort-agent", "--vehicle", &j.to_string()])
 }
 
 /// Runs `cmd` to its end, killing it (our own child) if it hangs.
 fn output(cmd: Command) -> Output {
-    common::output_timeout(cmd, TIMEOUT)
+    cohort_tests::output_timeout(cmd, TIMEOUT)
 }
 
 fn run_ok(scenario: &str, engine: &str, out: &Path, extra: &[&str]) {
-    common::run_ok(scenario, engine, out, extra, TIMEOUT);
+    cohort_tests::run_ok(scenario, engine, out, extra, TIMEOUT);
 }
 
 const TIMEOUT: Duration = Duration::from_secs(120);
@@ -36,7 +35,7 @@ fn summary(out: &Path) -> serde_json::Value {
 }
 
 fn cohort(args: &[&str]) -> Output {
-    let mut cmd = Command::new(COHORT);
+    let mut cmd = Command::new(&*COHORT);
     cmd.args(args);
     output(cmd)
 }

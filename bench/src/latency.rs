@@ -38,11 +38,11 @@ use super::wire::{
     Blob, Message, PEER_WAKE, Payload, PollMode, READY, SELF_WAKE, STOP, Transport, bytes_of,
     echo_service, ping_service, seq_of_bytes, set_seq_bytes,
 };
-use crate::ipc::transport::{
+use cohort_ipc::transport::{
     LOCKSTEP_BUFFER, cleanup_dead_nodes, remove_domain_counter, run_config,
 };
-use crate::ipc::{IpcError, Run, WaitStrategy, Waiter, signals};
-use crate::launcher::describe_status;
+use cohort_ipc::{IpcError, Run, WaitStrategy, Waiter, signals};
+use cohort_runtime::launcher::describe_status;
 
 /// Default round trips per cell for the sensor sample and the topology message.
 pub const DEFAULT_SAMPLES: u64 = 20_000;
@@ -375,7 +375,7 @@ fn run_benchmark(args: &LatencyArgs) -> Result<LatencyReport> {
         tunnel: None,
     };
     if args.tunnel {
-        let bin_dir = crate::launcher::find_bin_dir(None)?;
+        let bin_dir = cohort_runtime::launcher::find_bin_dir(None)?;
         let id = format!("{}-tun", report.settings.run_id);
         report.tunnel = Some(super::tunnel::measure(
             &bin_dir,

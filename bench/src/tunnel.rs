@@ -14,8 +14,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 
-use crate::ipc::transport;
-use crate::ipc::tunnel::{RoundTrips, TunnelStatus};
+use cohort_ipc::transport;
+use cohort_ipc::tunnel::{RoundTrips, TunnelStatus};
 
 /// What `--tunnel` measured.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -28,7 +28,7 @@ pub struct TunnelHop {
 
 /// Runs the two tunnels for `seconds` and returns the round trips host b measured.
 pub fn measure(bin_dir: &Path, run_id: &str, period_us: u64, seconds: f64) -> Result<TunnelHop> {
-    let binary = bin_dir.join(crate::launcher::TUNNEL_BINARY);
+    let binary = bin_dir.join(cohort_runtime::launcher::TUNNEL_BINARY);
     if !binary.is_file() {
         bail!(
             "--tunnel: {} is not built (`cd tunnel && cargo build --release`)",

@@ -7,7 +7,7 @@
 use std::path::PathBuf;
 
 use clap::Parser;
-use cohort::bench::{LatencyArgs, LockstepArgs, latency, lockstep};
+use cohort_bench::{LatencyArgs, LockstepArgs, latency, lockstep};
 
 #[derive(Parser, Debug)]
 struct Cli {
@@ -49,7 +49,7 @@ fn quick_latency_writes_every_cell_to_json() {
         "--json".into(),
         json.display().to_string(),
         "--peer".into(),
-        env!("CARGO_BIN_EXE_cohort-bench-peer").to_string(),
+        cohort_tests::bin("cohort-bench-peer").display().to_string(),
     ])
     .expect("flags parse");
     let report = latency(&cli.args).expect("the benchmark runs");
@@ -148,7 +148,7 @@ fn quick_lockstep_writes_every_cell_to_json() {
         json.display().to_string(),
         "--bin-dir".to_string(),
         // The role binaries sit next to this one's binary target.
-        std::path::Path::new(env!("CARGO_BIN_EXE_cohort-plant"))
+        cohort_tests::bin("cohort-plant")
             .parent()
             .expect("bin folder")
             .display()

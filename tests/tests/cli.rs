@@ -5,7 +5,7 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 fn cohort(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_cohort"))
+    Command::new(&*cohort_tests::COHORT)
         .args(args)
         .output()
         .expect("cohort runs")
