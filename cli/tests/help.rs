@@ -41,12 +41,15 @@ fn role_flags_state_their_defaults() {
         .expect("running cohort-agent");
     let text = String::from_utf8_lossy(&o.stdout);
     for flag in ["--mode", "--wait", "--watchdog", "--start-timeout"] {
-        let line = text
+        // The flag's paragraph: from its line to the next flag's.
+        // (clap indents a flag's line by 6 spaces and its text by 10.)
+        let is_flag = |l: &str| l.starts_with("      -") || l.starts_with("  -");
+        let mut lines = text
             .lines()
-            .skip_while(|l| !l.contains(flag))
-            .take(8)
-            .collect::<Vec<_>>()
-            .join(" ");
+            .skip_while(|l| !(is_flag(l) && l.trim_start().starts_with(flag)));
+        let first = lines.next().unwrap_or_default();
+        let rest: Vec<&str> = lines.take_while(|l| !is_flag(l)).collect();
+        let line = format!("{first} {}", rest.join(" "));
         assert!(line.contains("default"), "{flag} states no default: {line}");
     }
 }

@@ -360,6 +360,7 @@ pub fn run_role<T: Task>(
         handshake.ready_and_wait_start(Duration::from_secs_f64(args.start_timeout.max(0.0)))?;
     tracing::info!(role = %id.node, mode = mode.name(), ?granted, "started");
     let ticks = model.ticks();
+    let started = Instant::now();
     let (end, report) = match mode {
         Mode::Lockstep => (lockstep(&mut task, &mut io, clock.as_ref(), ticks)?, None),
         Mode::Realtime => {
@@ -390,7 +391,17 @@ pub fn run_role<T: Task>(
         part.write(args.latency_out.as_deref())
             .with_context(|| "writing the timing report")?;
     }
-    tracing::info!(role = %id.node, ?end, stats = ?io.waiter().stats(), "done");
+    // `cohort bench lockstep` reads the plant's loop rate from this line.
+    let wall = started.elapsed().as_secs_f64();
+    tracing::info!(
+        ticks = ticks + 1,
+        wall_s = wall,
+        ticks_per_s = (ticks + 1) as f64 / wall.max(1e-9),
+        ?end,
+        stats = ?io.waiter().stats(),
+        "{} done",
+        id.node
+    );
     match end {
         // In lockstep a stop mid-run is a failure the launcher must see (unless it asked
         // for it, which it knows); in realtime it is how most roles end.
