@@ -36,7 +36,14 @@ pub struct CsvFile {
 impl CsvFile {
     /// Creates (truncates) `path` and writes `header` as its first line.
     pub fn create(path: PathBuf, header: &str) -> Result<CsvFile, WriteError> {
-        let file = File::create(&path).map_err(|e| WriteError::new(&path, e))?;
+        // Readable too: cutting a torn row reads the file's tail back.
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(&path)
+            .map_err(|e| WriteError::new(&path, e))?;
         let mut f = CsvFile {
             path,
             out: Some(BufWriter::with_capacity(64 * 1024, file)),
@@ -127,6 +134,20 @@ mod tests {
             std::fs::read_to_string(&path).ok().as_deref(),
             Some("a,b\n1,2\n")
         );
+    }
+
+    #[test]
+    fn a_file_written_by_csvfile_can_be_cut() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("t.csv");
+        let mut f = CsvFile::create(path.clone(), "a,b").expect("create");
+        f.write("1,2\n3,").expect("write");
+        f.flush().expect("flush");
+        // What a failed write does to the file it holds.
+        let e = f.fail(io::Error::other("disk full"));
+        assert!(e.to_string().contains("t.csv"));
+        assert_eq!(std::fs::read_to_string(&path).ok().as_deref(), Some("a,b\n1,2\n"));
+        assert!(f.write("5,6\n").is_err(), "a failed file stays failed");
     }
 
     #[test]

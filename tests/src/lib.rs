@@ -5,7 +5,7 @@
 //! signal only their own children, by pid.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Child, Command, Output, Stdio};
 use std::sync::LazyLock;
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
@@ -109,6 +109,12 @@ pub fn output_timeout(mut cmd: Command, timeout: Duration) -> Output {
         .stderr(Stdio::piped())
         .spawn()
         .expect("spawning");
+    wait_output(child, timeout)
+}
+
+/// Waits for `child` (spawned with piped output) and collects its output, killing it
+/// (our own child, by pid) if it hangs past `timeout`.
+pub fn wait_output(child: Child, timeout: Duration) -> Output {
     let pid = child.id();
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
@@ -117,13 +123,89 @@ pub fn output_timeout(mut cmd: Command, timeout: Duration) -> Output {
     match rx.recv_timeout(timeout) {
         Ok(out) => out.expect("collecting output"),
         Err(_) => {
-            // SAFETY: `pid` is our own child, still unreaped (its waiter thread is blocked).
-            unsafe {
-                libc::kill(pid as libc::pid_t, libc::SIGKILL);
-            }
-            panic!("{cmd:?} did not end within {timeout:?}");
+            signal(pid, libc::SIGKILL);
+            panic!("process {pid} did not end within {timeout:?}");
         }
     }
+}
+
+/// Sends `sig` to `pid`: one of our own children, or a child of one.
+pub fn signal(pid: u32, sig: i32) {
+    // SAFETY: kill(2) has no memory-safety preconditions; the callers pass pids of
+    // processes they started (or found as children of those just now).
+    unsafe {
+        libc::kill(pid as libc::pid_t, sig);
+    }
+}
+
+/// `cohort <args>` to its end (at most two minutes).
+pub fn cohort(args: &[&str]) -> Output {
+    let mut cmd = Command::new(&*COHORT);
+    cmd.args(args);
+    output_timeout(cmd, Duration::from_secs(120))
+}
+
+/// Newlines in `path` (0 if it is not there yet).
+pub fn lines(path: &Path) -> usize {
+    std::fs::read(path)
+        .map(|b| b.iter().filter(|&&c| c == b'\n').count())
+        .unwrap_or(0)
+}
+
+/// A file's bytes.
+pub fn read(path: &Path) -> Vec<u8> {
+    std::fs::read(path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()))
+}
+
+/// The run folder's `summary.json`.
+pub fn summary(out: &Path) -> serde_json::Value {
+    let bytes = read(&out.join("summary.json"));
+    serde_json::from_slice(&bytes).expect("summary.json parses")
+}
+
+/// The run's shared-memory files are gone.
+pub fn assert_no_shm(run_id: &str) {
+    let prefix = format!("cohort_{run_id}_");
+    let left: Vec<String> = std::fs::read_dir("/dev/shm")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| e.file_name().into_string().ok())
+        .filter(|n| n.starts_with(&prefix))
+        .collect();
+    assert!(left.is_empty(), "run {run_id} left /dev/shm files: {left:?}");
+}
+
+/// Starts `cohort run <scenario> --engine processes --run-id <id> <extra>` in the
+/// background (output piped) and waits until it has recorded `ticks` ticks of its `m`
+/// followers.
+pub fn start_run(
+    scenario: &str,
+    out: &Path,
+    id: &str,
+    extra: &[&str],
+    m: usize,
+    ticks: usize,
+) -> Child {
+    let mut child = run_cmd(scenario, "processes", out, &["--run-id", id])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawning cohort run");
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while lines(&out.join("trajectory.csv")) < 1 + (m + 1) * ticks {
+        if std::time::Instant::now() > deadline || child.try_wait().ok().flatten().is_some() {
+            let _ = child.kill();
+            let o = child.wait_with_output().ok();
+            panic!(
+                "the run {id} did not get going: {}",
+                o.map(|o| text(&o)).unwrap_or_default()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child
 }
 
 /// stdout and stderr of a finished command, for assertion messages.
@@ -184,6 +266,6 @@ pub fn find_child(parent: u32, words: &[&str]) -> Option<u32> {
             .map(|a| String::from_utf8_lossy(a).into_owned())
             .collect();
         let program = args.first().is_some_and(|a| a.ends_with(words[0]));
-        program && args.windows(words.len() - 1).any(|w| w == &words[1..])
+        program && (words.len() == 1 || args.windows(words.len() - 1).any(|w| w == &words[1..]))
     })
 }

@@ -6,21 +6,14 @@
 //! processes they started or the children of those, by pid.
 
 use std::path::Path;
-use std::process::{Child, Command, ExitStatus, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Child, ExitStatus, Output};
+use std::time::Duration;
 
-use cohort_ipc::transport;
-
-use cohort_tests::{COHORT, run_cmd, scratch, text, unique};
+use cohort_tests::{assert_no_shm, cohort, scratch, summary, text, unique, wait_output};
 
 /// The pid of the child of `parent` running `cohort-agent --vehicle <j>`.
 fn agent_of(parent: u32, j: usize) -> Option<u32> {
     cohort_tests::find_child(parent, &["cohort-agent", "--vehicle", &j.to_string()])
-}
-
-/// Runs `cmd` to its end, killing it (our own child) if it hangs.
-fn output(cmd: Command) -> Output {
-    cohort_tests::output_timeout(cmd, TIMEOUT)
 }
 
 fn run_ok(scenario: &str, engine: &str, out: &Path, extra: &[&str]) {
@@ -29,68 +22,16 @@ fn run_ok(scenario: &str, engine: &str, out: &Path, extra: &[&str]) {
 
 const TIMEOUT: Duration = Duration::from_secs(120);
 
-fn summary(out: &Path) -> serde_json::Value {
-    let bytes = std::fs::read(out.join("summary.json")).expect("summary.json");
-    serde_json::from_slice(&bytes).expect("summary.json parses")
-}
-
-fn cohort(args: &[&str]) -> Output {
-    let mut cmd = Command::new(&*COHORT);
-    cmd.args(args);
-    output(cmd)
-}
-
-fn lines(path: &Path) -> usize {
-    std::fs::read(path)
-        .map(|b| b.iter().filter(|&&c| c == b'\n').count())
-        .unwrap_or(0)
-}
-
-/// Starts a processes run in the background and waits until it has recorded `ticks`
-/// ticks of its `m` followers.
 fn start(scenario: &str, out: &Path, id: &str, extra: &[&str], m: usize, ticks: usize) -> Child {
-    let mut child = run_cmd(scenario, "processes", out, &["--run-id", id])
-        .args(extra)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawning cohort run");
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while lines(&out.join("trajectory.csv")) < 1 + (m + 1) * ticks {
-        if Instant::now() > deadline || child.try_wait().ok().flatten().is_some() {
-            let _ = child.kill();
-            panic!("the run {id} did not get going");
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    child
+    cohort_tests::start_run(scenario, out, id, extra, m, ticks)
 }
 
 fn finish(child: Child) -> Output {
-    let pid = child.id();
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let _ = tx.send(child.wait_with_output());
-    });
-    match rx.recv_timeout(TIMEOUT) {
-        Ok(out) => out.expect("collecting output"),
-        Err(_) => {
-            // SAFETY: our own child, unreaped.
-            unsafe {
-                libc::kill(pid as libc::pid_t, libc::SIGKILL);
-            }
-            panic!("the run (pid {pid}) did not end");
-        }
-    }
+    wait_output(child, TIMEOUT)
 }
 
 fn assert_ok(status: ExitStatus, what: &str, o: &Output) {
     assert!(status.success(), "{what} failed:\n{}", text(o));
-}
-
-fn assert_no_shm(id: &str) {
-    let left = transport::shm_files(id);
-    assert!(left.is_empty(), "run {id} left /dev/shm files: {left:?}");
 }
 
 #[test]

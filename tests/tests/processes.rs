@@ -13,7 +13,9 @@ use cohort_ipc::transport::{self, Kind};
 use cohort_ipc::{IpcError, Run};
 use cohort_ipc_schema::{Command as CommandMsg, SensorSample, names};
 
-use cohort_tests::{children_of, find_child, output_timeout, run_cmd, scratch, unique};
+use cohort_tests::{
+    assert_no_shm, children_of, find_child, lines, output_timeout, read, run_cmd, scratch, unique,
+};
 
 fn run_ok(scenario: &str, engine: &str, out: &Path, extra: &[&str]) {
     cohort_tests::run_ok(scenario, engine, out, extra, RUN_TIMEOUT);
@@ -46,17 +48,7 @@ fn wait_timeout(child: &mut Child, timeout: Duration) -> ExitStatus {
     }
 }
 
-fn read(path: &Path) -> Vec<u8> {
-    std::fs::read(path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()))
-}
 
-fn assert_no_shm(run_id: &str) {
-    let left = transport::shm_files(run_id);
-    assert!(
-        left.is_empty(),
-        "run {run_id} left /dev/shm files: {left:?}"
-    );
-}
 
 #[test]
 fn every_builtin_scenario_matches_the_in_process_engine_byte_for_byte() {
@@ -135,11 +127,6 @@ fn two_runs_at_once_do_not_interfere() {
     let _ = std::fs::remove_dir_all(&base);
 }
 
-fn lines(path: &Path) -> usize {
-    std::fs::read(path)
-        .map(|b| b.iter().filter(|&&c| c == b'\n').count())
-        .unwrap_or(0)
-}
 
 /// Starts a long processes run and waits until it has recorded `ticks` ticks.
 fn start_long_run(out: &Path, id: &str, ticks: usize) -> Child {

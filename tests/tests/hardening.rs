@@ -1,0 +1,308 @@
+//! What a hostile probe of cohort found broken, each fixed and kept so: a race on the
+//! run folder's scenario, absurd scenario files, a lockstep run that hangs silently, a
+//! stray subscriber, a full disk, a second Unix user.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use cohort_ipc::transport::Kind;
+use cohort_ipc::{IpcError, Run};
+use cohort_tests::{
+    COHORT, assert_no_shm, cohort, find_child, run_cmd, scratch, signal, start_run, summary,
+    text, unique, wait_output,
+};
+
+const TIMEOUT: Duration = Duration::from_secs(120);
+
+#[test]
+fn forty_short_runs_in_a_row_all_start() {
+    // The launcher wrote scenario.toml and the recorder rewrote it while the other roles
+    // read it: about 2% of runs failed with "missing field 'name'".
+    let base = scratch("forty");
+    for i in 0..40 {
+        let out = base.join(i.to_string());
+        let o = cohort_tests::output_timeout(
+            run_cmd("sim2-novel", "processes", &out, &["--duration", "0.2"]),
+            TIMEOUT,
+        );
+        assert!(o.status.success(), "run {i} failed: {}", text(&o));
+    }
+    let _ = std::fs::remove_dir_all(&base);
+}
+
+/// Runs `cmd` to its end and returns its exit status, wall time and peak resident
+/// memory (KiB) from `wait4`.
+fn measured(mut cmd: Command) -> (std::process::ExitStatus, Duration, i64, String) {
+    use std::os::unix::process::ExitStatusExt;
+    let started = Instant::now();
+    let child = cmd
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawning");
+    let pid = child.id() as libc::pid_t;
+    let mut status = 0;
+    // SAFETY: an all-zero rusage is valid; wait4 fills it for our own child `pid`.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: `pid` is our child, `status` and `usage` are valid for writing.
+    let rc = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
+    assert_eq!(rc, pid, "wait4");
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr {
+        use std::io::Read;
+        let _ = e.read_to_string(&mut err);
+    }
+    (
+        std::process::ExitStatus::from_raw(status),
+        started.elapsed(),
+        usage.ru_maxrss,
+        err,
+    )
+}
+
+#[test]
+fn a_deeply_nested_scenario_is_refused_at_once() {
+    let dir = scratch("nested");
+    std::fs::create_dir_all(&dir).expect("scratch");
+    for (name, text) in [
+        (
+            "arrays.toml",
+            format!("name = \"a\"\nx = {}{}\n", "[".repeat(10_000), "]".repeat(10_000)),
+        ),
+        (
+            "tables.toml",
+            format!("name = \"a\"\nx = {}1{}\n", "{a=".repeat(5_000), "}".repeat(5_000)),
+        ),
+    ] {
+        let path = dir.join(name);
+        std::fs::write(&path, text).expect("writing the file");
+        for command in ["validate", "run"] {
+            let mut cmd = Command::new(&*COHORT);
+            cmd.arg(command).arg(&path);
+            let (status, took, rss_kib, err) = measured(cmd);
+            assert_eq!(status.code(), Some(2), "{command} {name}: {err}");
+            assert!(err.contains("32"), "{command} {name}: the message names the limit: {err}");
+            assert!(took < Duration::from_secs(1), "{command} {name}: took {took:?}");
+            assert!(rss_kib < 100 * 1024, "{command} {name}: {rss_kib} KiB");
+        }
+    }
+    // A file past the size limit, and an endless one.
+    let big = dir.join("big.toml");
+    std::fs::write(&big, format!("name = \"a\"\n# {}\n", "x".repeat(2 << 20))).expect("write");
+    for path in [big.as_path(), Path::new("/dev/zero")] {
+        let o = cohort(&["validate", &path.display().to_string()]);
+        assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+        assert!(text(&o).contains("MiB"), "the message names the limit: {}", text(&o));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn an_absurdly_long_run_is_warned_about() {
+    let dir = scratch("long");
+    std::fs::create_dir_all(&dir).expect("scratch");
+    let text_of = |from: &str, to: &str| -> String {
+        let base = cohort_scenario::builtin("sim2-novel").expect("built-in").toml;
+        assert!(base.contains(from), "{from}");
+        base.replacen(from, to, 1)
+    };
+    for (name, toml, code) in [
+        ("ticks.toml", text_of("duration = 20.0", "duration = 1e12"), "long-run"),
+        ("size.toml", text_of("dt = 0.001", "dt = 1e-9"), "large-recording"),
+    ] {
+        let path = dir.join(name);
+        std::fs::write(&path, toml).expect("write");
+        let o = cohort(&["validate", &path.display().to_string()]);
+        assert!(o.status.success(), "{}", text(&o));
+        assert!(text(&o).contains(code), "{name} warns {code}: {}", text(&o));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_stopped_process_in_lockstep_is_reported_and_the_run_ends_on_the_stall_timeout() {
+    let out = scratch("stall");
+    let id = unique("stall");
+    let child = start_run(
+        "sim2-novel",
+        &out,
+        &id,
+        &["--watchdog", "1", "--stall-timeout", "4"],
+        5,
+        300,
+    );
+    let agent = find_child(child.id(), &["cohort-agent", "--vehicle", "3"]).expect("agent 3");
+    let stopped = Instant::now();
+    signal(agent, libc::SIGSTOP);
+    let o = wait_output(child, TIMEOUT);
+    let said = text(&o);
+    assert!(!o.status.success(), "a stalled run fails: {said}");
+    assert!(
+        stopped.elapsed() < Duration::from_secs(30),
+        "the stall timeout ended the run"
+    );
+    // The plant waits for vehicle 3's command: the watchdog says so, then the timeout.
+    assert!(
+        said.contains("no progress for") && said.contains("plant: waiting"),
+        "the watchdog says who waits for what: {said}"
+    );
+    assert!(said.contains("stalled"), "{said}");
+    let s = summary(&out);
+    assert!(
+        s["outcome"].as_str().unwrap_or("").starts_with("aborted: stalled"),
+        "{s}"
+    );
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_subscriber_that_does_not_read_is_named_by_the_watchdog() {
+    // The recorder stopped: its queues fill, and the plant is held delivering to it.
+    let out = scratch("pressure");
+    let id = unique("pressure");
+    let child = start_run(
+        "sim2-novel",
+        &out,
+        &id,
+        &["--watchdog", "1", "--stall-timeout", "5"],
+        5,
+        300,
+    );
+    let recorder = find_child(child.id(), &["cohort-recorder"]).expect("the recorder");
+    signal(recorder, libc::SIGSTOP);
+    let o = wait_output(child, TIMEOUT);
+    let said = text(&o);
+    assert!(
+        said.contains("delivering on") && said.contains(&format!("node 'recorder', pid {recorder}")),
+        "the watchdog names the subscriber that does not read: {said}"
+    );
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_stray_subscriber_cannot_attach_to_a_lockstep_run() {
+    let out = scratch("stray");
+    let id = unique("stray");
+    let child = start_run("sim2-novel", &out, &id, &["--duration", "6"], 5, 200);
+    let run = Run::join(&id, "stray", 5).expect("joining the run");
+    let got = run.subscriber::<cohort_ipc_schema::Command>(
+        &cohort_ipc_schema::names::command(&id, 3),
+        Kind::Command,
+        4,
+    );
+    assert!(
+        matches!(&got, Err(IpcError::Iceoryx { detail, .. }) if detail.contains("ExceedsMaxSupportedSubscribers")),
+        "every subscriber slot of a command service is a role's: {:?}",
+        got.err()
+    );
+    drop(got);
+    drop(run);
+    let o = wait_output(child, TIMEOUT);
+    assert!(o.status.success(), "the run goes on undisturbed: {}", text(&o));
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// A tmpfs of `kib` KiB mounted on a fresh folder, or why not.
+fn small_tmpfs(kib: u64) -> Result<std::path::PathBuf, String> {
+    let dir = scratch("tmpfs");
+    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    let o = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", &format!("size={kib}k"), "tmpfs"])
+        .arg(&dir)
+        .output()
+        .map_err(|e| format!("mount: {e}"))?;
+    if o.status.success() {
+        Ok(dir)
+    } else {
+        Err(String::from_utf8_lossy(&o.stderr).into_owned())
+    }
+}
+
+fn unmount(dir: &Path) {
+    let _ = Command::new("umount").arg(dir).status();
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_full_disk_ends_the_run_naming_the_file_and_tears_no_row() {
+    let disk = match small_tmpfs(600) {
+        Ok(d) => d,
+        Err(why) => {
+            eprintln!("SKIPPED (not counted as passed): cannot mount a tmpfs here: {why}");
+            return;
+        }
+    };
+    for engine in ["processes", "in-process"] {
+        let out = disk.join(engine);
+        let id = unique("full");
+        let o = cohort_tests::output_timeout(
+            run_cmd("sim2-novel", engine, &out, &["--run-id", &id, "--duration", "10"]),
+            TIMEOUT,
+        );
+        let said = text(&o);
+        assert_eq!(o.status.code(), Some(1), "{engine}: {said}");
+        assert!(
+            said.contains("trajectory.csv") && said.contains("No space left on device"),
+            "{engine}: the message names the file and why: {said}"
+        );
+        assert!(!said.contains("panicked"), "{engine}: {said}");
+        if engine == "in-process" {
+            assert_eq!(
+                said.matches("No space left on device").count(),
+                1,
+                "the in-process engine says it once: {said}"
+            );
+        }
+        // Every row that made it is whole.
+        let csv = std::fs::read(out.join("trajectory.csv")).expect("trajectory.csv");
+        assert_eq!(csv.last(), Some(&b'\n'), "{engine}: the last row is whole");
+        let text = String::from_utf8_lossy(&csv);
+        let mut rows = text.lines();
+        let fields = rows.next().map(|h| h.split(',').count()).unwrap_or(0);
+        assert!(rows.all(|r| r.split(',').count() == fields), "{engine}: a torn row");
+        assert_no_shm(&id);
+        let _ = std::fs::remove_dir_all(&out);
+    }
+    unmount(&disk);
+}
+
+#[test]
+fn a_second_unix_user_runs_beside_the_first() {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("SKIPPED (not counted as passed): switching user needs root");
+        return;
+    }
+    use std::os::unix::fs::PermissionsExt;
+    use std::os::unix::process::CommandExt;
+    // This user first (its records under its own root folder), then `nobody`.
+    let mine = scratch("user-root");
+    cohort_tests::run_ok("sim2-novel", "processes", &mine, &["--duration", "0.2"], TIMEOUT);
+    let theirs = scratch("user-nobody");
+    std::fs::create_dir_all(&theirs).expect("scratch");
+    std::fs::set_permissions(&theirs, std::fs::Permissions::from_mode(0o777)).expect("chmod");
+    let id = unique("nobody");
+    let mut cmd = run_cmd(
+        "sim2-novel",
+        "processes",
+        &theirs.join("run"),
+        &["--duration", "0.2", "--run-id", &id],
+    );
+    cmd.uid(65534).gid(65534).env("HOME", &theirs).env_remove("COHORT_IOX2_ROOT");
+    let o = cohort_tests::output_timeout(cmd, TIMEOUT);
+    let said = text(&o);
+    if said.contains("Permission denied") && said.contains("spawning") {
+        eprintln!("SKIPPED (not counted as passed): user nobody cannot run {}: {said}", COHORT.display());
+        return;
+    }
+    assert!(o.status.success(), "a second user's run: {said}");
+    assert!(!said.contains("InsufficientPermissions"), "{said}");
+    assert!(Path::new("/tmp/cohort-65534/iceoryx2").is_dir(), "its own root folder");
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&mine);
+    let _ = std::fs::remove_dir_all(&theirs);
+}
