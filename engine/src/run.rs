@@ -118,6 +118,9 @@ pub fn run_in_process_opts(
             let max_pos = writer.record_with(k, &sample, states, &applied, &extras, &active)?;
             control(k, &mut topology);
             progress(k);
+            if let Some(why) = (options.stop)() {
+                return Ok(Outcome::Interrupted(why));
+            }
             if let Some(why) = m.divergence(k, max_pos) {
                 writer.event(k, "diverged", &why)?;
                 return Ok(Outcome::Diverged(why));

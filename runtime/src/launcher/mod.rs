@@ -321,7 +321,6 @@ fn launch_inner(
         vehicles,
         plan.primary,
         m.r.faults.on_vehicle_loss == cohort_topology::OnVehicleLoss::Continue,
-        quiet,
         &ports.clock,
         p.shared.watchdog(),
         p.stall_timeout

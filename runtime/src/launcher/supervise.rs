@@ -51,7 +51,6 @@ pub struct Supervisor<'a> {
     pub primary: bool,
     /// `on_vehicle_loss = "continue"`.
     pub survive_agents: bool,
-    pub quiet: bool,
     pub clock: &'a Sub<RunControl>,
     pub clock_name: String,
     /// The primary's view of the other hosts' deaths.
@@ -80,7 +79,6 @@ impl<'a> Supervisor<'a> {
         vehicles: usize,
         primary: bool,
         survive_agents: bool,
-        quiet: bool,
         clock: &'a Sub<RunControl>,
         watchdog: Duration,
         stall_timeout: Option<Duration>,
@@ -91,7 +89,6 @@ impl<'a> Supervisor<'a> {
             vehicles,
             primary,
             survive_agents,
-            quiet,
             clock,
             exits_in: None,
             exits_out: None,
@@ -311,11 +308,11 @@ impl<'a> Supervisor<'a> {
         }
     }
 
+    /// A warning for the user: printed even with `--quiet` (which silences progress,
+    /// not news of a death or a stall).
     fn say(&self, text: &str) {
         tracing::warn!("{text}");
-        if !self.quiet {
-            cohort_ipc::process::say(&format!("run {}: {text}", self.run.run_id()));
-        }
+        cohort_ipc::process::say(&format!("run {}: {text}", self.run.run_id()));
     }
 }
 
