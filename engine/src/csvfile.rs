@@ -146,7 +146,10 @@ mod tests {
         // What a failed write does to the file it holds.
         let e = f.fail(io::Error::other("disk full"));
         assert!(e.to_string().contains("t.csv"));
-        assert_eq!(std::fs::read_to_string(&path).ok().as_deref(), Some("a,b\n1,2\n"));
+        assert_eq!(
+            std::fs::read_to_string(&path).ok().as_deref(),
+            Some("a,b\n1,2\n")
+        );
         assert!(f.write("5,6\n").is_err(), "a failed file stays failed");
     }
 

@@ -249,7 +249,7 @@ impl RunWriter {
         alive: u64,
     ) -> Result<f64, WriteError> {
         let t = tick as f64 * self.dt;
-        let write = tick % self.record_every == 0 || tick == self.last_tick;
+        let write = tick.is_multiple_of(self.record_every) || tick == self.last_tick;
         let mut max_pos = 0.0f64;
         let mut max_head = 0.0f64;
         let mut per_vehicle = Vec::new();

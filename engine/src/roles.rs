@@ -199,10 +199,10 @@ impl PlantRole {
         let result = self.step(&applied);
         if result.is_ok() {
             for (j, held) in self.held.iter_mut().enumerate() {
-                if alive >> j & 1 == 1 {
-                    if let Some(u) = commands.get(j) {
-                        *held = *u;
-                    }
+                if alive >> j & 1 == 1
+                    && let Some(u) = commands.get(j)
+                {
+                    *held = *u;
                 }
             }
         }

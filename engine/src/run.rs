@@ -126,11 +126,11 @@ pub fn run_in_process_opts(
                 return Ok(Outcome::Diverged(why));
             }
             // 4. the plant integrates to k+1 (the last tick is recorded, not advanced)
-            if k < m.ticks() {
-                if let Err(d) = plant.advance_with(&commands, active.alive) {
-                    writer.event(k, "diverged", &d.to_string())?;
-                    return Ok(Outcome::Diverged(d.to_string()));
-                }
+            if k < m.ticks()
+                && let Err(d) = plant.advance_with(&commands, active.alive)
+            {
+                writer.event(k, "diverged", &d.to_string())?;
+                return Ok(Outcome::Diverged(d.to_string()));
             }
         }
         Ok(Outcome::Completed)

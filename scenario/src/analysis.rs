@@ -160,18 +160,18 @@ pub fn validate(r: &Resolved) -> Analysis {
         );
     }
     size_warnings(r, &mut warn);
-    if let Some(settle) = r.settle_time {
-        if settle > r.duration {
-            warn(
-                "settle-after-end",
-                Severity::Warning,
-                format!(
-                    "check.settle_time = {settle} s is after the end of the run \
+    if let Some(settle) = r.settle_time
+        && settle > r.duration
+    {
+        warn(
+            "settle-after-end",
+            Severity::Warning,
+            format!(
+                "check.settle_time = {settle} s is after the end of the run \
                      (duration = {} s): the bound cannot be checked",
-                    r.duration
-                ),
-            );
-        }
+                r.duration
+            ),
+        );
     }
 
     // Graphs.

@@ -947,18 +947,18 @@ impl Scenario {
         if let Some(f) = &s.faults {
             s.faults = Some(crate::faults::normalized(f));
         }
-        if let (Some(named), None) = (&s.graphs, &s.schedule) {
-            if let [(name, _)] = named.0.as_slice() {
-                s.schedule = Some(ScheduleSection {
-                    kind: unplaced(ScheduleKind::Fixed),
-                    graph: Some(unplaced(name.clone())),
-                    negative: None,
-                    otherwise: None,
-                    period: None,
-                    sequence: None,
-                    intervals: None,
-                });
-            }
+        if let (Some(named), None) = (&s.graphs, &s.schedule)
+            && let [(name, _)] = named.0.as_slice()
+        {
+            s.schedule = Some(ScheduleSection {
+                kind: unplaced(ScheduleKind::Fixed),
+                graph: Some(unplaced(name.clone())),
+                negative: None,
+                otherwise: None,
+                period: None,
+                sequence: None,
+                intervals: None,
+            });
         }
         s
     }

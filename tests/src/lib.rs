@@ -173,7 +173,10 @@ pub fn assert_no_shm(run_id: &str) {
         .filter_map(|e| e.file_name().into_string().ok())
         .filter(|n| n.starts_with(&prefix))
         .collect();
-    assert!(left.is_empty(), "run {run_id} left /dev/shm files: {left:?}");
+    assert!(
+        left.is_empty(),
+        "run {run_id} left /dev/shm files: {left:?}"
+    );
 }
 
 /// Starts `cohort run <scenario> --engine processes --run-id <id> <extra>` in the

@@ -71,7 +71,10 @@ fn a_death_is_seen_without_being_the_parent() {
     agent.kill().expect("killing our own agent");
     let _ = agent.wait();
     let o = wait_output(launcher, TIMEOUT);
-    assert!(!o.status.success(), "a death ends a run with on_vehicle_loss = abort");
+    assert!(
+        !o.status.success(),
+        "a death ends a run with on_vehicle_loss = abort"
+    );
     let said = text(&o);
     assert!(
         said.contains(&format!("agent-5 (pid {pid}")) && said.contains("at tick"),
@@ -80,7 +83,13 @@ fn a_death_is_seen_without_being_the_parent() {
     let s = summary(&out);
     assert_eq!(s["process_failure"]["role"], "agent-5", "{s}");
     assert_eq!(s["process_failure"]["pid"], pid, "{s}");
-    assert!(s["outcome"].as_str().unwrap_or("").starts_with("aborted: agent-5"), "{s}");
+    assert!(
+        s["outcome"]
+            .as_str()
+            .unwrap_or("")
+            .starts_with("aborted: agent-5"),
+        "{s}"
+    );
     assert_no_shm(&id);
     let _ = std::fs::remove_dir_all(&out);
 }
@@ -99,7 +108,11 @@ fn a_death_without_being_the_parent_is_survived_when_the_scenario_says_continue(
     agent.kill().expect("killing our own agent");
     let _ = agent.wait();
     let o = wait_output(launcher, TIMEOUT);
-    assert!(o.status.success(), "the run goes on without vehicle 5: {}", text(&o));
+    assert!(
+        o.status.success(),
+        "the run goes on without vehicle 5: {}",
+        text(&o)
+    );
     let s = summary(&out);
     assert_eq!(s["outcome"], "completed", "{s}");
     assert_eq!(s["lost_vehicles"], serde_json::json!([5]), "{s}");
@@ -119,7 +132,10 @@ fn the_recorders_death_still_leaves_a_summary_naming_it() {
     let o = wait_output(child, TIMEOUT);
     assert!(!o.status.success());
     let said = text(&o);
-    assert!(said.contains("recorder (pid") && said.contains("signal 9"), "{said}");
+    assert!(
+        said.contains("recorder (pid") && said.contains("signal 9"),
+        "{said}"
+    );
     let s = summary(&out);
     assert_eq!(s["process_failure"]["role"], "recorder", "{s}");
     assert!(
@@ -152,19 +168,29 @@ fn ctrl_c_is_an_interruption_not_a_failure_of_a_process() {
             .expect("spawning cohort run");
         let deadline = Instant::now() + Duration::from_secs(60);
         while lines(&out.join("trajectory.csv")) < 1 + rows {
-            assert!(Instant::now() < deadline, "{engine}: the run did not get going");
+            assert!(
+                Instant::now() < deadline,
+                "{engine}: the run did not get going"
+            );
             std::thread::sleep(Duration::from_millis(5));
         }
         signal(child.id(), libc::SIGINT);
         let o = wait_output(child, TIMEOUT);
-        assert!(!o.status.success(), "{engine}: an interrupted run must fail");
+        assert!(
+            !o.status.success(),
+            "{engine}: an interrupted run must fail"
+        );
         let s = summary(&out);
         let outcome = s["outcome"].as_str().unwrap_or("");
         assert!(
             outcome.starts_with("interrupted: signal 2"),
             "{engine}: {outcome}"
         );
-        assert!(!text(&o).contains("another process of the run ended"), "{}", text(&o));
+        assert!(
+            !text(&o).contains("another process of the run ended"),
+            "{}",
+            text(&o)
+        );
         assert_no_shm(&id);
         let _ = std::fs::remove_dir_all(&out);
     }
@@ -188,7 +214,11 @@ fn an_aborted_realtime_run_still_merges_its_timing() {
     assert!(!o.status.success(), "sim2-novel does not survive a death");
     let latency: serde_json::Value =
         serde_json::from_slice(&cohort_tests::read(&out.join("latency.json"))).expect("JSON");
-    assert_eq!(latency["missing"], serde_json::json!(["agent-2"]), "{latency}");
+    assert_eq!(
+        latency["missing"],
+        serde_json::json!(["agent-2"]),
+        "{latency}"
+    );
     assert!(latency["processes"]["plant"]["loops"].as_u64().unwrap_or(0) > 0);
     let s = summary(&out);
     assert_eq!(s["process_failure"]["role"], "agent-2", "{s}");
@@ -222,5 +252,9 @@ fn many_status_calls_at_once_all_get_an_answer() {
     let _ = std::fs::remove_dir_all(&out);
     // And a run that is over says so.
     let o = cohort(&["status", &id]);
-    assert!(!o.status.success() && text(&o).contains("no live run"), "{}", text(&o));
+    assert!(
+        !o.status.success() && text(&o).contains("no live run"),
+        "{}",
+        text(&o)
+    );
 }

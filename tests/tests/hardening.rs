@@ -9,8 +9,8 @@ use std::time::{Duration, Instant};
 use cohort_ipc::transport::Kind;
 use cohort_ipc::{IpcError, Run};
 use cohort_tests::{
-    COHORT, assert_no_shm, cohort, find_child, run_cmd, scratch, signal, start_run, summary,
-    text, unique, wait_output,
+    COHORT, assert_no_shm, cohort, find_child, run_cmd, scratch, signal, start_run, summary, text,
+    unique, wait_output,
 };
 
 const TIMEOUT: Duration = Duration::from_secs(120);
@@ -33,6 +33,8 @@ fn forty_short_runs_in_a_row_all_start() {
 
 /// Runs `cmd` to its end and returns its exit status, wall time and peak resident
 /// memory (KiB) from `wait4`.
+// The child is reaped by wait4 (which also returns its rusage), not by `Child::wait`.
+#[allow(clippy::zombie_processes)]
 fn measured(mut cmd: Command) -> (std::process::ExitStatus, Duration, i64, String) {
     use std::os::unix::process::ExitStatusExt;
     let started = Instant::now();
@@ -68,11 +70,19 @@ fn a_deeply_nested_scenario_is_refused_at_once() {
     for (name, text) in [
         (
             "arrays.toml",
-            format!("name = \"a\"\nx = {}{}\n", "[".repeat(10_000), "]".repeat(10_000)),
+            format!(
+                "name = \"a\"\nx = {}{}\n",
+                "[".repeat(10_000),
+                "]".repeat(10_000)
+            ),
         ),
         (
             "tables.toml",
-            format!("name = \"a\"\nx = {}1{}\n", "{a=".repeat(5_000), "}".repeat(5_000)),
+            format!(
+                "name = \"a\"\nx = {}1{}\n",
+                "{a=".repeat(5_000),
+                "}".repeat(5_000)
+            ),
         ),
     ] {
         let path = dir.join(name);
@@ -82,8 +92,14 @@ fn a_deeply_nested_scenario_is_refused_at_once() {
             cmd.arg(command).arg(&path);
             let (status, took, rss_kib, err) = measured(cmd);
             assert_eq!(status.code(), Some(2), "{command} {name}: {err}");
-            assert!(err.contains("32"), "{command} {name}: the message names the limit: {err}");
-            assert!(took < Duration::from_secs(1), "{command} {name}: took {took:?}");
+            assert!(
+                err.contains("32"),
+                "{command} {name}: the message names the limit: {err}"
+            );
+            assert!(
+                took < Duration::from_secs(1),
+                "{command} {name}: took {took:?}"
+            );
             assert!(rss_kib < 100 * 1024, "{command} {name}: {rss_kib} KiB");
         }
     }
@@ -93,7 +109,11 @@ fn a_deeply_nested_scenario_is_refused_at_once() {
     for path in [big.as_path(), Path::new("/dev/zero")] {
         let o = cohort(&["validate", &path.display().to_string()]);
         assert_eq!(o.status.code(), Some(2), "{}", text(&o));
-        assert!(text(&o).contains("MiB"), "the message names the limit: {}", text(&o));
+        assert!(
+            text(&o).contains("MiB"),
+            "the message names the limit: {}",
+            text(&o)
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -103,13 +123,23 @@ fn an_absurdly_long_run_is_warned_about() {
     let dir = scratch("long");
     std::fs::create_dir_all(&dir).expect("scratch");
     let text_of = |from: &str, to: &str| -> String {
-        let base = cohort_scenario::builtin("sim2-novel").expect("built-in").toml;
+        let base = cohort_scenario::builtin("sim2-novel")
+            .expect("built-in")
+            .toml;
         assert!(base.contains(from), "{from}");
         base.replacen(from, to, 1)
     };
     for (name, toml, code) in [
-        ("ticks.toml", text_of("duration = 20.0", "duration = 1e12"), "long-run"),
-        ("size.toml", text_of("dt = 0.001", "dt = 1e-9"), "large-recording"),
+        (
+            "ticks.toml",
+            text_of("duration = 20.0", "duration = 1e12"),
+            "long-run",
+        ),
+        (
+            "size.toml",
+            text_of("dt = 0.001", "dt = 1e-9"),
+            "large-recording",
+        ),
     ] {
         let path = dir.join(name);
         std::fs::write(&path, toml).expect("write");
@@ -150,7 +180,10 @@ fn a_stopped_process_in_lockstep_is_reported_and_the_run_ends_on_the_stall_timeo
     assert!(said.contains("stalled"), "{said}");
     let s = summary(&out);
     assert!(
-        s["outcome"].as_str().unwrap_or("").starts_with("aborted: stalled"),
+        s["outcome"]
+            .as_str()
+            .unwrap_or("")
+            .starts_with("aborted: stalled"),
         "{s}"
     );
     assert_no_shm(&id);
@@ -175,7 +208,8 @@ fn a_subscriber_that_does_not_read_is_named_by_the_watchdog() {
     let o = wait_output(child, TIMEOUT);
     let said = text(&o);
     assert!(
-        said.contains("delivering on") && said.contains(&format!("node 'recorder', pid {recorder}")),
+        said.contains("delivering on")
+            && said.contains(&format!("node 'recorder', pid {recorder}")),
         "the watchdog names the subscriber that does not read: {said}"
     );
     assert_no_shm(&id);
@@ -201,7 +235,11 @@ fn a_stray_subscriber_cannot_attach_to_a_lockstep_run() {
     drop(got);
     drop(run);
     let o = wait_output(child, TIMEOUT);
-    assert!(o.status.success(), "the run goes on undisturbed: {}", text(&o));
+    assert!(
+        o.status.success(),
+        "the run goes on undisturbed: {}",
+        text(&o)
+    );
     assert_no_shm(&id);
     let _ = std::fs::remove_dir_all(&out);
 }
@@ -240,7 +278,12 @@ fn a_full_disk_ends_the_run_naming_the_file_and_tears_no_row() {
         let out = disk.join(engine);
         let id = unique("full");
         let o = cohort_tests::output_timeout(
-            run_cmd("sim2-novel", engine, &out, &["--run-id", &id, "--duration", "10"]),
+            run_cmd(
+                "sim2-novel",
+                engine,
+                &out,
+                &["--run-id", &id, "--duration", "10"],
+            ),
             TIMEOUT,
         );
         let said = text(&o);
@@ -263,7 +306,10 @@ fn a_full_disk_ends_the_run_naming_the_file_and_tears_no_row() {
         let text = String::from_utf8_lossy(&csv);
         let mut rows = text.lines();
         let fields = rows.next().map(|h| h.split(',').count()).unwrap_or(0);
-        assert!(rows.all(|r| r.split(',').count() == fields), "{engine}: a torn row");
+        assert!(
+            rows.all(|r| r.split(',').count() == fields),
+            "{engine}: a torn row"
+        );
         assert_no_shm(&id);
         let _ = std::fs::remove_dir_all(&out);
     }
@@ -281,7 +327,13 @@ fn a_second_unix_user_runs_beside_the_first() {
     use std::os::unix::process::CommandExt;
     // This user first (its records under its own root folder), then `nobody`.
     let mine = scratch("user-root");
-    cohort_tests::run_ok("sim2-novel", "processes", &mine, &["--duration", "0.2"], TIMEOUT);
+    cohort_tests::run_ok(
+        "sim2-novel",
+        "processes",
+        &mine,
+        &["--duration", "0.2"],
+        TIMEOUT,
+    );
     let theirs = scratch("user-nobody");
     std::fs::create_dir_all(&theirs).expect("scratch");
     std::fs::set_permissions(&theirs, std::fs::Permissions::from_mode(0o777)).expect("chmod");
@@ -292,16 +344,25 @@ fn a_second_unix_user_runs_beside_the_first() {
         &theirs.join("run"),
         &["--duration", "0.2", "--run-id", &id],
     );
-    cmd.uid(65534).gid(65534).env("HOME", &theirs).env_remove("COHORT_IOX2_ROOT");
+    cmd.uid(65534)
+        .gid(65534)
+        .env("HOME", &theirs)
+        .env_remove("COHORT_IOX2_ROOT");
     let o = cohort_tests::output_timeout(cmd, TIMEOUT);
     let said = text(&o);
     if said.contains("Permission denied") && said.contains("spawning") {
-        eprintln!("SKIPPED (not counted as passed): user nobody cannot run {}: {said}", COHORT.display());
+        eprintln!(
+            "SKIPPED (not counted as passed): user nobody cannot run {}: {said}",
+            COHORT.display()
+        );
         return;
     }
     assert!(o.status.success(), "a second user's run: {said}");
     assert!(!said.contains("InsufficientPermissions"), "{said}");
-    assert!(Path::new("/tmp/cohort-65534/iceoryx2").is_dir(), "its own root folder");
+    assert!(
+        Path::new("/tmp/cohort-65534/iceoryx2").is_dir(),
+        "its own root folder"
+    );
     assert_no_shm(&id);
     let _ = std::fs::remove_dir_all(&mine);
     let _ = std::fs::remove_dir_all(&theirs);

@@ -48,8 +48,6 @@ fn wait_timeout(child: &mut Child, timeout: Duration) -> ExitStatus {
     }
 }
 
-
-
 #[test]
 fn every_builtin_scenario_matches_the_in_process_engine_byte_for_byte() {
     let base = scratch("equal");
@@ -126,7 +124,6 @@ fn two_runs_at_once_do_not_interfere() {
     }
     let _ = std::fs::remove_dir_all(&base);
 }
-
 
 /// Starts a long processes run and waits until it has recorded `ticks` ticks.
 fn start_long_run(out: &Path, id: &str, ticks: usize) -> Child {

@@ -64,7 +64,14 @@ fn runtime_control_reaches_a_realtime_run() {
     let st = cohort(&["status", &id]);
     assert!(st.status.success(), "cohort status: {}", text(&st));
     let table = String::from_utf8_lossy(&st.stdout).to_string();
-    for want in ["graph", "spanning tree", "yes", "vehicles alive", "5 of 5", "1<-0"] {
+    for want in [
+        "graph",
+        "spanning tree",
+        "yes",
+        "vehicles alive",
+        "5 of 5",
+        "1<-0",
+    ] {
         assert!(table.contains(want), "status shows {want:?}:\n{table}");
     }
     // In realtime the manager publishes up to the wall clock's tick, no further: it is
@@ -91,10 +98,18 @@ fn runtime_control_reaches_a_realtime_run() {
     // Refusals work as in lockstep.
     let bad = cohort(&["link", &id, "disable", "3", "2"]);
     assert!(!bad.status.success());
-    assert!(text(&bad).contains("none of the scenario's graphs"), "{}", text(&bad));
+    assert!(
+        text(&bad).contains("none of the scenario's graphs"),
+        "{}",
+        text(&bad)
+    );
 
     let o = wait_output(child, TIMEOUT);
-    assert!(o.status.success(), "the commanded realtime run: {}", text(&o));
+    assert!(
+        o.status.success(),
+        "the commanded realtime run: {}",
+        text(&o)
+    );
     assert_eq!(
         event_tick(&out, "command", "disable link=1<-0"),
         Some(link_tick),
@@ -135,7 +150,11 @@ fn kill_9_of_an_agent_is_survived_in_realtime() {
         .expect("agent 2 is a child of the launcher");
     signal(agent, libc::SIGKILL);
     let o = wait_output(child, TIMEOUT);
-    assert!(o.status.success(), "the run with a killed agent: {}", text(&o));
+    assert!(
+        o.status.success(),
+        "the run with a killed agent: {}",
+        text(&o)
+    );
     let said = text(&o);
     assert!(
         said.contains(&format!("agent-2 (pid {agent}")) && said.contains("the run goes on"),
@@ -188,19 +207,26 @@ fn a_stalled_controller_meets_the_plants_command_timeout() {
         .find(|l| l.contains(",command-timeout,") && l.contains("vehicle=3 "))
         .unwrap_or_else(|| panic!("a command-timeout of vehicle 3:\n{events}"));
     let field = |line: &str, key: &str| -> u64 {
-        line.split(|c: char| c == ' ' || c == '"')
+        line.split([' ', '"'])
             .find_map(|w| w.strip_prefix(key))
             .and_then(|v| v.parse().ok())
             .unwrap_or_else(|| panic!("{key} in {line}"))
     };
-    let at: u64 = timeout.split(',').next().and_then(|k| k.parse().ok()).expect("tick");
+    let at: u64 = timeout
+        .split(',')
+        .next()
+        .and_then(|k| k.parse().ok())
+        .expect("tick");
     let last = field(timeout, "command_tick=");
     let limit = field(timeout, "timeout_ticks=");
     assert_eq!(limit, 20, "4 control periods of 200 Hz: 20 ms at 1 kHz");
     // Braked once the last command was older than the timeout, not later.
     assert_eq!(at, last + limit + 1, "{timeout}");
     let resumed = event_tick(&out, "command-resumed", "vehicle=3 ").expect("command-resumed");
-    assert!(resumed > at + 500, "resumed after the stop: {resumed} vs {at}");
+    assert!(
+        resumed > at + 500,
+        "resumed after the stop: {resumed} vs {at}"
+    );
     // In between vehicle 3 was braked: (v, w) = (0, 0) is what the plant applied.
     let csv = std::fs::read_to_string(out.join("trajectory.csv")).expect("trajectory.csv");
     let mut rows = csv.lines();
@@ -210,7 +236,10 @@ fn a_stalled_controller_meets_the_plants_command_timeout() {
     for f in rows.map(|r| r.split(',').collect::<Vec<_>>()) {
         let k: u64 = f[tick].parse().expect("tick");
         if f[vehicle] == "3" && k >= at && k < resumed {
-            assert!(f[v] == "0" && f[w] == "0", "vehicle 3 braked at tick {k}: {f:?}");
+            assert!(
+                f[v] == "0" && f[w] == "0",
+                "vehicle 3 braked at tick {k}: {f:?}"
+            );
         }
     }
     assert_no_shm(&id);

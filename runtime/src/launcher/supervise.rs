@@ -123,9 +123,8 @@ impl<'a> Supervisor<'a> {
     /// One round of supervision; `Some` when the run must end early.
     pub fn poll(&mut self, procs: &mut [Proc]) -> Option<Failure> {
         // This host's children.
-        for i in 0..procs.len() {
-            if let Some(status) = procs[i].failed() {
-                let p = &procs[i];
+        for p in procs.iter_mut() {
+            if let Some(status) = p.failed() {
                 let death = ProcessFailure {
                     role: p.role.clone(),
                     pid: p.pid(),
@@ -134,8 +133,8 @@ impl<'a> Supervisor<'a> {
                     tick: self.tick,
                     survived: false,
                 };
-                procs[i].lost = true;
-                if let Some(f) = self.died(procs[i].index, death) {
+                p.lost = true;
+                if let Some(f) = self.died(p.index, death) {
                     return Some(f);
                 }
             }

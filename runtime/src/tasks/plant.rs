@@ -209,7 +209,7 @@ impl Task for PlantTask {
 
     fn process(&mut self, k: u64, io: &mut Io) -> anyhow::Result<Flow> {
         let t = self.model.time(k);
-        if k % CLOCK_BATCH == 0 {
+        if k.is_multiple_of(CLOCK_BATCH) {
             self.control(k, control::TICK, 0)?;
         }
         self.sent[k as usize % SENT_RING] = (k, io.now_ns());

@@ -56,7 +56,7 @@ enum Step {
     Diverged {
         tick: u64,
         saturations: u64,
-        event: Option<EventRecord>,
+        event: Option<Box<EventRecord>>,
     },
 }
 
@@ -180,7 +180,7 @@ impl Intake for Durable {
             return Ok(Some(Step::Diverged {
                 tick,
                 saturations,
-                event: Some(event),
+                event: Some(Box::new(event)),
             }));
         }
         self.next = k + 1;
@@ -344,7 +344,7 @@ impl Intake for Newest {
                 .iter()
                 .rev()
                 .find(|e| e.kind().is_ok_and(|k| k == "diverged"))
-                .copied(),
+                .map(|e| Box::new(*e)),
         }))
     }
 
