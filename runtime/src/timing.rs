@@ -493,6 +493,43 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_pacer_names_its_stalls() {
+        let start = monotonic_ns() + 1_000_000;
+        let mut p = Pacer::new(1000.0, start, false);
+        p.wait();
+        std::thread::sleep(std::time::Duration::from_millis(30));
+        p.wait();
+        p.wait();
+        let part = p.report("probe", 1000.0, &Sched::default());
+        assert_eq!(part.stalls.len(), 1, "{:?}", part.stalls);
+        assert!(part.stalls[0].length_ms >= 30.0);
+        assert!(part.deadline_misses >= 20, "the skipped deadlines are misses");
+    }
+
+    #[test]
+    fn a_meter_that_is_off_records_nothing() {
+        let mut off = Meter::new(false);
+        let link = off.link("a -> b".into());
+        off.age(link, 1000);
+        off.lost(link);
+        off.count("x", 1);
+        let mut part = Part::default();
+        off.fill(&mut part);
+        assert_eq!(part.links["a -> b"].age.count, 0);
+        assert!(part.notes.is_empty());
+        let mut on = Meter::new(true);
+        let link = on.link("a -> b".into());
+        on.age(link, 2_000_000);
+        on.lost(link);
+        on.end_to_end(3_000_000);
+        let mut part = Part::default();
+        on.fill(&mut part);
+        assert_eq!(part.links["a -> b"].age.count, 1);
+        assert_eq!(part.links["a -> b"].lost, 1);
+        assert_eq!(part.end_to_end.map(|f| f.count), Some(1));
+    }
+
+    #[test]
     fn a_pacer_keeps_its_rate() {
         let start = monotonic_ns() + 1_000_000;
         let mut p = Pacer::new(1000.0, start, false);

@@ -272,3 +272,76 @@ pub fn find_child(parent: u32, words: &[&str]) -> Option<u32> {
         program && (words.len() == 1 || args.windows(words.len() - 1).any(|w| w == &words[1..]))
     })
 }
+
+/// `pid` and all its descendants (from `/proc`).
+pub fn tree(pid: u32) -> Vec<u32> {
+    let mut all = vec![pid];
+    let mut i = 0;
+    while i < all.len() {
+        for child in children_of(all[i]) {
+            if !all.contains(&child) {
+                all.push(child);
+            }
+        }
+        i += 1;
+    }
+    all
+}
+
+/// The recovery windows after the host stalls a realtime run measured (its summary's
+/// `realtime.host_stalls`, as `[from, to]` in seconds of the run): a stall holds every
+/// process for its length and the error takes up to `cohort_runtime`'s `RECOVERY_S` to
+/// settle again. The run's own verdict leaves these out; so do the tests.
+pub fn stall_windows(summary: &serde_json::Value, recovery_s: f64) -> Vec<(f64, f64)> {
+    summary["realtime"]["host_stalls"]
+        .as_array()
+        .map(|stalls| {
+            stalls
+                .iter()
+                .map(|s| {
+                    let t = s["t"].as_f64().unwrap_or(0.0);
+                    let len = s["length_ms"].as_f64().unwrap_or(0.0) * 1e-3;
+                    (t - 0.005, t + len + recovery_s)
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// The followers' errors of a run folder's `trajectory.csv` from time `from` on, outside
+/// `windows`: `(t, position error, |heading error|)` per row, and how many rows the
+/// windows left out.
+pub fn errors_after(out: &Path, from: f64, windows: &[(f64, f64)]) -> (Vec<(f64, f64, f64)>, usize) {
+    let text = std::fs::read_to_string(out.join("trajectory.csv")).expect("trajectory.csv");
+    let mut rows = text.lines();
+    let head: Vec<&str> = rows.next().expect("header").split(',').collect();
+    let col = |name: &str| head.iter().position(|c| *c == name).expect(name);
+    let (c_t, c_v, c_p, c_h) = (
+        col("t"),
+        col("vehicle"),
+        col("position_error"),
+        col("heading_error"),
+    );
+    let (mut kept, mut left_out) = (Vec::new(), 0);
+    for r in rows {
+        let f: Vec<&str> = r.split(',').collect();
+        let num = |c: usize| f[c].parse::<f64>().unwrap_or(f64::NAN);
+        let t = num(c_t);
+        if f[c_v] == "0" || t < from {
+            continue;
+        }
+        if windows.iter().any(|&(a, b)| (a..=b).contains(&t)) {
+            left_out += 1;
+            continue;
+        }
+        kept.push((t, num(c_p), num(c_h).abs()));
+    }
+    (kept, left_out)
+}
+
+/// The `p`-th percentile (0..=100) of `values` (sorted here).
+pub fn percentile(values: &mut [f64], p: usize) -> f64 {
+    assert!(!values.is_empty(), "no values");
+    values.sort_by(f64::total_cmp);
+    values[(values.len() - 1) * p / 100]
+}

@@ -20,7 +20,7 @@
 
 use std::process::Command;
 
-use cohort_tests::{COHORT, scratch, unique};
+use cohort_tests::{COHORT, percentile, scratch, unique};
 
 const DURATION: f64 = 14.0;
 
@@ -82,49 +82,12 @@ fn sim2_novel_converges_in_realtime_and_reports_its_latency() {
     // Host stalls (the launcher's bare timer loop: the host's, not cohort's) hold every
     // process for their length, and the error takes up to RECOVERY_S to settle again:
     // the band is measured outside those windows, as the run's own verdict is.
-    let stalls: Vec<(f64, f64)> = rt["host_stalls"]
-        .as_array()
-        .expect("host stalls")
-        .iter()
-        .map(|s| {
-            let t = s["t"].as_f64().unwrap_or(0.0);
-            let len = s["length_ms"].as_f64().unwrap_or(0.0) * 1e-3;
-            (t - 0.005, t + len + cohort_runtime::band::RECOVERY_S)
-        })
-        .collect();
-    let in_stall = |t: f64| stalls.iter().any(|&(a, b)| (a..=b).contains(&t));
-    let (mut pos, mut head) = (Vec::new(), Vec::new());
-    let mut excused = 0usize;
-    let mut rows = csv::Reader::from_path(out.join("trajectory.csv")).expect("trajectory.csv");
-    let headers = rows.headers().expect("header").clone();
-    let col = |name: &str| headers.iter().position(|h| h == name).expect(name);
-    let (c_t, c_v, c_p, c_h) = (
-        col("t"),
-        col("vehicle"),
-        col("position_error"),
-        col("heading_error"),
-    );
-    for r in rows.records() {
-        let r = r.expect("row");
-        let num = |c: usize| r[c].parse::<f64>().unwrap_or(f64::NAN);
-        if &r[c_v] != "0" && num(c_t) >= 10.0 {
-            if in_stall(num(c_t)) {
-                excused += 1;
-                continue;
-            }
-            pos.push(num(c_p));
-            head.push(num(c_h).abs());
-        }
-    }
-    assert!(
-        pos.len() > 1000,
-        "too few rows after the settle time outside host stalls"
-    );
-    let p99 = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[(v.len() - 1) * 99 / 100]
-    };
-    let (pos99, head99) = (p99(&mut pos), p99(&mut head));
+    let stalls = cohort_tests::stall_windows(&summary, cohort_runtime::band::RECOVERY_S);
+    let (rows, excused) = cohort_tests::errors_after(&out, 10.0, &stalls);
+    assert!(rows.len() > 1000, "too few rows after the settle time outside host stalls");
+    let mut pos: Vec<f64> = rows.iter().map(|r| r.1).collect();
+    let mut head: Vec<f64> = rows.iter().map(|r| r.2).collect();
+    let (pos99, head99) = (percentile(&mut pos, 99), percentile(&mut head, 99));
     let pos_max = pos.last().copied().unwrap_or(f64::NAN);
     eprintln!(
         "realtime: position p99 {pos99:.4} m, max {pos_max:.4} m (tolerance {pos_tol:.4}, 3x the emulated band); heading p99 {head99:.4} rad (tolerance {head_tol:.4}); {} host stalls, {excused} rows in their windows left out",

@@ -1,7 +1,7 @@
 //! `cohort-tunnel`: iceoryx2's Zenoh tunnel for one cohort run on one host.
 //!
 //! It joins the run's iceoryx2 domain on this host, pre-creates every service that crosses
-//! hosts (`cohort::ipc::tunnel::precreate`), relays them over Zenoh with
+//! hosts (`cohort_ipc::tunnel::precreate`), relays them over Zenoh with
 //! `iceoryx2-services-tunnel`, and runs the beacon protocol with the other hosts' tunnels:
 //! it reports "up" in its status file once every expected peer has echoed a beacon, and a
 //! secondary host's tunnel estimates the offset of its clock from the primary's. Started by
@@ -19,11 +19,12 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow, bail};
 use clap::Parser;
-use cohort::ipc::clock::host_ns;
-use cohort::ipc::process::{exit_code, init_supervised};
-use cohort::ipc::signals;
-use cohort::ipc::transport::{Run, receive, send};
-use cohort::ipc::tunnel::{Beacons, Placement, TunnelStatus, beacon_ports, precreate};
+use cohort_ipc::clock::host_ns;
+use cohort_ipc::process::{exit_code, init_supervised};
+use cohort_ipc::sched::{Sched, priority};
+use cohort_ipc::signals;
+use cohort_ipc::transport::{Run, receive, send};
+use cohort_ipc::tunnel::{Beacons, Placement, TunnelStatus, beacon_ports, precreate};
 use cohort_ipc_schema::names;
 use iceoryx2_integrations_zenoh_tunnel_backend::ZenohBackend;
 use iceoryx2_services_tunnel::{Config as TunnelConfig, Tunnel};
@@ -103,7 +104,7 @@ struct Args {
 }
 
 /// `SCHED_FIFO` priority of the tunnel in realtime runs.
-const TUNNEL_PRIORITY: i32 = 35;
+const TUNNEL_PRIORITY: i32 = priority::TUNNEL;
 /// Period of the status reports.
 const REPORT_EVERY: Duration = Duration::from_millis(100);
 /// How long the last beacons (marked done) are sent at the end.
@@ -165,7 +166,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
         // above the roles it starved the leader for 74 ms once; at the normal priority it
         // starved itself behind them (samples 190 ms old). Set before Zenoh starts its
         // runtime, so its threads inherit it.
-        let sched = cohort::realtime::Sched::apply(Some(TUNNEL_PRIORITY), None);
+        let sched = Sched::apply(Some(TUNNEL_PRIORITY), None);
         if !sched.fifo {
             tracing::warn!(
                 "SCHED_FIFO {TUNNEL_PRIORITY} refused ({}): the relay may starve behind \

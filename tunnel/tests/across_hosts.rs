@@ -17,44 +17,25 @@ use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+use cohort_tests::{
+    COHORT, percentile, scratch, summary as json_summary, tree, unique, wait_output,
+};
+
 /// The realtime runs share two cores: one test at a time.
 static SERIAL: Mutex<()> = Mutex::new(());
 
 /// The whole scenario: the band is measured over its last 10 s (5 vehicles, 50 000 rows).
 const DURATION: f64 = 20.0;
 
-fn bin_dir() -> PathBuf {
-    Path::new(env!("CARGO_BIN_EXE_cohort-tunnel"))
-        .parent()
-        .expect("target dir")
-        .to_path_buf()
+fn cohort() -> &'static Path {
+    &COHORT
 }
 
-fn cohort() -> PathBuf {
-    let path = bin_dir().join("cohort");
-    for b in ["cohort", "cohort-plant", "cohort-agent", "cohort-recorder"] {
-        assert!(
-            bin_dir().join(b).is_file(),
-            "{} is missing: build the root workspace first (`cargo build --workspace`)",
-            bin_dir().join(b).display()
-        );
-    }
-    path
-}
-
-fn unique(tag: &str) -> String {
-    static N: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
-    format!(
-        "x{}-{tag}-{}",
-        std::process::id(),
-        N.fetch_add(1, std::sync::atomic::Ordering::SeqCst)
-    )
-}
-
-fn scratch(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("cohort-tunnel-test-{}", unique(tag)));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+/// Waits for `child` (ours, output piped), killing it after `timeout`; its status and
+/// output.
+fn finish(child: Child, timeout: Duration) -> (std::process::ExitStatus, String) {
+    let out = wait_output(child, timeout);
+    (out.status, cohort_tests::text(&out))
 }
 
 /// A loopback TCP port nobody listens on right now.
@@ -65,13 +46,17 @@ fn free_port() -> u16 {
         .expect("a free port")
 }
 
-/// One host's `cohort run --only ...`.
+/// One host's `cohort run --only ...` of sim2-novel.
 fn host(run_id: &str, tag: &str, only: &str, out: &Path, extra: &[String]) -> Child {
-    host_with(run_id, tag, only, out, extra, &[])
+    host_with("sim2-novel", DURATION, run_id, tag, only, out, extra, &[])
 }
 
-/// [`host`] with environment variables (a clock skew).
+/// One host's `cohort run <scenario> --mode realtime --only ...`, with environment
+/// variables (a clock skew).
+#[allow(clippy::too_many_arguments)]
 fn host_with(
+    scenario: &str,
+    duration: f64,
     run_id: &str,
     tag: &str,
     only: &str,
@@ -80,8 +65,8 @@ fn host_with(
     env: &[(&str, String)],
 ) -> Child {
     Command::new(cohort())
-        .args(["run", "sim2-novel", "--mode", "realtime", "--quiet"])
-        .args(["--duration", &DURATION.to_string()])
+        .args(["run", scenario, "--mode", "realtime", "--quiet"])
+        .args(["--duration", &duration.to_string()])
         .args(["--run-id", run_id, "--host", tag, "--only", only])
         .arg("--out")
         .arg(out)
@@ -91,63 +76,6 @@ fn host_with(
         .stderr(Stdio::piped())
         .spawn()
         .expect("spawning cohort run")
-}
-
-/// Waits for `child` (ours), killing it by pid after `timeout`; its status and output.
-fn finish(child: Child, timeout: Duration) -> (std::process::ExitStatus, String) {
-    let pid = child.id();
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let _ = tx.send(child.wait_with_output());
-    });
-    match rx.recv_timeout(timeout) {
-        Ok(out) => {
-            let out = out.expect("collecting output");
-            let text = format!(
-                "{}\n{}",
-                String::from_utf8_lossy(&out.stdout),
-                String::from_utf8_lossy(&out.stderr)
-            );
-            (out.status, text)
-        }
-        Err(_) => {
-            // SAFETY: `pid` is our own child, not yet reaped (its waiter thread blocks).
-            unsafe {
-                libc::kill(pid as libc::pid_t, libc::SIGKILL);
-            }
-            panic!("cohort run (pid {pid}) did not end within {timeout:?}");
-        }
-    }
-}
-
-/// `pid` and all its descendants (from `/proc`).
-fn tree(pid: u32) -> Vec<u32> {
-    let mut all = vec![pid];
-    let mut i = 0;
-    while i < all.len() {
-        let parent = all[i];
-        for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
-            let Some(p) = entry
-                .file_name()
-                .to_str()
-                .and_then(|s| s.parse::<u32>().ok())
-            else {
-                continue;
-            };
-            let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
-                continue;
-            };
-            let ppid = stat
-                .rsplit_once(')')
-                .and_then(|(_, rest)| rest.split_whitespace().nth(1))
-                .and_then(|x| x.parse::<u32>().ok());
-            if ppid == Some(parent) && !all.contains(&p) {
-                all.push(p);
-            }
-        }
-        i += 1;
-    }
-    all
 }
 
 /// How many of `pids` map a file of domain `own` and how many one of domain `other`.
@@ -172,50 +100,31 @@ fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
-/// The 90th percentile of the followers' position and heading errors from t = 10 s, the
-/// largest position error, and the median position error of the last 2 s.
+/// The 90th percentile of the followers' position and heading errors from t = 10 s
+/// outside the recovery windows of the host stalls the run measured, and the median
+/// position error of the last 2 s.
 ///
-/// Not the 99th: on this 2-vCPU VM every process below the plant's priority now and then
-/// stalls for ~60 ms at once (the launcher's bare timer loop sees part of it, so it is the
-/// host's), and the sliding-mode estimators of the novel law then take up to 1.2 s to
-/// settle again (measured: error above 0.3 m from 11.1 s to 12.3 s). One such stall is
-/// 2 % of the window. A tunnel that delivered late or lost samples would lift the whole
-/// distribution, which the 90th percentile sees. A held command's excursion is about its
-/// speed times the stall (22 m/s x 84 ms = 1.9 m, measured), so instead of a limit on the
-/// largest error the formation must have recovered by the end: the median of the last 2 s
-/// is within the bound.
-fn band(trajectory: &Path) -> (f64, f64, f64, f64) {
-    let mut rows = csv::Reader::from_path(trajectory).expect("trajectory.csv");
-    let headers = rows.headers().expect("header").clone();
-    let col = |name: &str| headers.iter().position(|h| h == name).expect(name);
-    let (c_t, c_v, c_p, c_h) = (
-        col("t"),
-        col("vehicle"),
-        col("position_error"),
-        col("heading_error"),
-    );
-    let (mut pos, mut head, mut end) = (Vec::new(), Vec::new(), Vec::new());
-    for r in rows.records() {
-        let r = r.expect("row");
-        let num = |c: usize| r[c].parse::<f64>().unwrap_or(f64::NAN);
-        if &r[c_v] != "0" && num(c_t) >= 10.0 {
-            pos.push(num(c_p));
-            head.push(num(c_h).abs());
-            if num(c_t) >= DURATION - 2.0 {
-                end.push(num(c_p));
-            }
-        }
-    }
-    end.sort_by(f64::total_cmp);
-    assert!(!pos.is_empty(), "no rows after the settle time");
-    pos.sort_by(f64::total_cmp);
-    head.sort_by(f64::total_cmp);
-    let p90 = |v: &[f64]| v[(v.len() - 1) * 90 / 100];
+/// Not the 99th: on this 2-vCPU VM a process now and then stalls for tens of ms beyond
+/// what the launcher's bare timer loop sees, and the sliding-mode estimators of the novel
+/// law then take up to 1.2 s to settle again; one such stall is 2 % of the window. A
+/// tunnel that delivered late or lost samples would lift the whole distribution, which
+/// the 90th percentile sees; and the formation must have recovered by the end: the
+/// median of the last 2 s is within the bound.
+fn band(out: &Path) -> (f64, f64, f64) {
+    let s = json_summary(out);
+    let windows = cohort_tests::stall_windows(&s, cohort_runtime::band::RECOVERY_S);
+    let (rows, _) = cohort_tests::errors_after(out, 10.0, &windows);
+    let mut pos: Vec<f64> = rows.iter().map(|r| r.1).collect();
+    let mut head: Vec<f64> = rows.iter().map(|r| r.2).collect();
+    let mut end: Vec<f64> = rows
+        .iter()
+        .filter(|r| r.0 >= DURATION - 2.0)
+        .map(|r| r.1)
+        .collect();
     (
-        p90(&pos),
-        p90(&head),
-        pos[pos.len() - 1],
-        end[end.len() / 2],
+        percentile(&mut pos, 90),
+        percentile(&mut head, 90),
+        percentile(&mut end, 50),
     )
 }
 
@@ -241,6 +150,8 @@ fn split(tag: &str, env_b: &[(&str, String)]) -> Split {
         &["--tunnel-listen".into(), endpoint.clone()],
     );
     let b = host_with(
+        "sim2-novel",
+        DURATION,
         &run_id,
         "b",
         "agents",
@@ -310,7 +221,9 @@ fn sim2_novel_converges_with_its_agents_behind_the_tunnel() {
         let t = json(&out.join("tunnel.json"));
         assert_eq!(t["up"], true, "{t}");
         assert_eq!(t["peers"][0]["host"], peer, "{t}");
-        assert_eq!(t["services"], 3 * 5 + 5 + 2, "{t}");
+        // 3 per vehicle, leader, topology, control, clock, vehicle-lost, exits, and
+        // the ready and beacon services.
+        assert_eq!(t["services"], 3 * 5 + 6 + 2, "{t}");
     }
     // On one machine the clocks agree: the estimate's error is at most half the round
     // trip it comes from.
@@ -334,8 +247,8 @@ fn sim2_novel_converges_with_its_agents_behind_the_tunnel() {
 }
 
 /// The agents' commands reached the plant through the tunnel, and the formation converged
-/// to the realtime bound (cli/tests/realtime.rs: three times the band of the same control
-/// timing emulated without jitter, at least 0.15 m / 0.03 rad).
+/// to the run's own realtime bound (three times the band of the same control timing
+/// emulated without jitter; at least 0.15 m / 0.03 rad, as tests/tests/realtime.rs).
 fn converged(out_a: &Path, note: &str) {
     let lat = json(&out_a.join("latency.json"));
     assert!(
@@ -343,20 +256,15 @@ fn converged(out_a: &Path, note: &str) {
         "{}",
         lat["end_to_end"]
     );
-    let model = cohort_engine::Model::load_with(
-        "sim2-novel",
-        &cohort_engine::Overrides {
-            duration: Some(DURATION),
-            ..Default::default()
-        },
-    )
-    .expect("loading sim2-novel");
-    let (pos_tol, head_tol) =
-        cohort::realtime::emulate::realtime_tolerance(&model, &scratch("emulated"))
-            .expect("emulating 200 Hz control");
-    let (pos90, head90, pos_max, end50) = band(&out_a.join("trajectory.csv"));
+    let s = json_summary(out_a);
+    let pos_tol = s["tolerance"].as_f64().unwrap_or(f64::NAN).max(0.15);
+    let head_band = s["realtime"]["emulated_band"][1]
+        .as_f64()
+        .unwrap_or(f64::NAN);
+    let head_tol = (3.0 * head_band).max(0.03);
+    let (pos90, head90, end50) = band(out_a);
     eprintln!(
-        "across the tunnel: position p90 {pos90:.4} m (tolerance {pos_tol:.4}), max {pos_max:.4} m, median of the last 2 s {end50:.4} m; heading p90 {head90:.4} rad (tolerance {head_tol:.4}); end to end {}; {note}",
+        "across the tunnel: position p90 {pos90:.4} m (tolerance {pos_tol:.4}), median of the last 2 s {end50:.4} m; heading p90 {head90:.4} rad (tolerance {head_tol:.4}); end to end {}; {note}",
         lat["end_to_end"]
     );
     assert!(
@@ -413,10 +321,7 @@ fn without_the_tunnel_nothing_crosses() {
     // it stops them in order.
     let pid_b = b.id();
     let agents_b = tree(pid_b).len();
-    // SAFETY: our own child, not yet reaped.
-    unsafe {
-        libc::kill(pid_b as libc::pid_t, libc::SIGTERM);
-    }
+    cohort_tests::signal(pid_b, libc::SIGTERM);
     let (status_b, text_b) = finish(b, Duration::from_secs(30));
     assert!(agents_b >= 6, "host b ran {agents_b} processes:\n{text_b}");
     assert!(!status_b.success(), "{text_b}");
@@ -570,5 +475,60 @@ fn lockstep_across_hosts_equals_the_in_process_engine_byte_for_byte() {
         summary["ticks"],
         wall.as_secs_f64()
     );
+    no_leftovers(&run_id);
+}
+
+#[test]
+fn a_dead_agent_on_a_secondary_host_is_reported_to_the_primary() {
+    // faults-vehicle-loss: nobody hears 2, and the scenario says the run goes on.
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let run_id = unique("death");
+    let (out_a, out_b) = (scratch("a"), scratch("b"));
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let scenario = "faults-vehicle-loss";
+    let a = host_with(
+        scenario,
+        14.0,
+        &run_id,
+        "a",
+        "plant,leader,topology,recorder",
+        &out_a,
+        &["--tunnel-listen".into(), endpoint.clone()],
+        &[],
+    );
+    let b = host_with(
+        scenario,
+        14.0,
+        &run_id,
+        "b",
+        "agents",
+        &out_b,
+        &["--tunnel-connect".into(), endpoint],
+        &[],
+    );
+    // Three seconds in, agent 2 (on host b, a child of b's launcher) dies.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while cohort_tests::lines(&out_a.join("trajectory.csv")) < 1 + 6 * 3000 {
+        assert!(Instant::now() < deadline, "the split run did not get going");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let agent = cohort_tests::find_child(b.id(), &["cohort-agent", "--vehicle", "2"])
+        .expect("agent 2 on host b");
+    cohort_tests::signal(agent, libc::SIGKILL);
+    let (status_a, text_a) = finish(a, Duration::from_secs(120));
+    let (status_b, text_b) = finish(b, Duration::from_secs(60));
+    assert!(status_a.success(), "host a failed ({status_a}):\n{text_a}");
+    assert!(status_b.success(), "host b failed ({status_b}):\n{text_b}");
+    assert!(
+        text_a.contains(&format!("agent-2 (pid {agent}, host b)"))
+            && text_a.contains("the run goes on"),
+        "the primary names the secondary's dead agent:\n{text_a}"
+    );
+    assert!(text_b.contains("reported to the primary host"), "{text_b}");
+    let s = json_summary(&out_a);
+    assert_eq!(s["outcome"], "completed", "{s}");
+    assert_eq!(s["lost_vehicles"], serde_json::json!([2, 5]), "{s}");
+    assert_eq!(s["process_failure"]["host"], "b", "{s}");
+    assert_eq!(s["process_failure"]["survived"], true, "{s}");
     no_leftovers(&run_id);
 }
