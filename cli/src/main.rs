@@ -362,17 +362,59 @@ fn print_summary(s: &Summary, out: &Path) {
             format!("{:.6e}", s.max_position_error_after_settle),
         ),
         ("convergence time", fmt_opt(s.convergence_time_s)),
-        ("tolerance", format!("{}", s.tolerance)),
-        (
-            "bound met",
-            if s.bound_met { "yes" } else { "NO" }.to_string(),
-        ),
+        ("tolerance", tolerance_text(s)),
+        ("bound met", bound_text(s)),
         ("outcome", s.outcome.clone()),
         ("run folder", out.display().to_string()),
     ];
+    let mut rows = rows.to_vec();
+    if let Some(rt) = &s.realtime {
+        let longest = rt
+            .host_stalls
+            .iter()
+            .map(|h| h.length_ms)
+            .fold(0.0f64, f64::max);
+        rows.insert(
+            rows.len() - 2,
+            (
+                "host stalls",
+                format!(
+                    "{} (longest {longest:.0} ms; measured by the launcher's bare timer loop)",
+                    rt.host_stalls.len()
+                ),
+            ),
+        );
+    }
     let width = rows.iter().map(|(k, _)| k.len()).max().unwrap_or(0);
     for (k, v) in rows {
         println!("{k:width$}  {v}");
+    }
+}
+
+/// The tolerance, and for a realtime run where it came from.
+fn tolerance_text(s: &Summary) -> String {
+    match &s.realtime {
+        Some(rt) if rt.tolerance_source == "emulated" => format!(
+            "{:.4} (3x the band the agents' rate reaches without delay or jitter; lockstep {})",
+            s.tolerance, rt.lockstep_tolerance
+        ),
+        Some(rt) => format!(
+            "{} ([realtime] tolerance; lockstep {})",
+            s.tolerance, rt.lockstep_tolerance
+        ),
+        None => format!("{}", s.tolerance),
+    }
+}
+
+/// Whether the bound holds, and what a realtime run did not count.
+fn bound_text(s: &Summary) -> String {
+    let verdict = if s.bound_met { "yes" } else { "NO" };
+    match &s.realtime {
+        Some(rt) if rt.excused_excursions > 0 => format!(
+            "{verdict} ({} excursion(s) right after host stalls not counted: see summary.json)",
+            rt.excused_excursions
+        ),
+        _ => verdict.to_string(),
     }
 }
 

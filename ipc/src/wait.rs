@@ -192,6 +192,7 @@ impl Waiter {
     ) -> Result<T, WaitError> {
         let mut started: Option<Instant> = None;
         let mut reported = false;
+        let mut polls = 0u32;
         loop {
             if let Some(value) = poll()? {
                 if reported && let Some(t) = started {
@@ -208,7 +209,10 @@ impl Waiter {
                 return Err(WaitError::Stopped);
             }
             let start = *started.get_or_insert_with(Instant::now);
+            polls = polls.wrapping_add(1);
+            // The clock only now and then: a polling wait loops every microsecond or so.
             if !reported
+                && polls % 1024 == 0
                 && let Some(after) = watchdog()
                 && start.elapsed() >= after
             {

@@ -8,11 +8,14 @@
 //!
 //! * consumer, before it sleeps: `flag = 1; fence(SeqCst); poll again`, sleep only if the
 //!   poll still finds nothing; `flag = 0` after waking;
-//! * producer, after it published: `fence(SeqCst); if flag != 0 { notify }`.
+//! * producer, after it published: `fence(SeqCst); if flag != 0 && swap(flag, 0) != 0 {
+//!   notify }`.
 //!
-//! Either the consumer's second poll sees the sample or the producer sees the flag, so no
-//! wake-up is lost; and a consumer that polls (yield, spin, the fast path of adaptive) never
-//! receives a notification at all. The launcher removes the segment with the run.
+//! Either the consumer's second poll sees the sample or a producer sees the flag, so no
+//! wake-up is lost; the first producer to see it takes it, so a sleeper gets one
+//! notification however many producers publish for it (others find it awake, polling,
+//! which sees their samples); and a consumer that polls (yield, spin, the fast path of
+//! adaptive) never receives a notification at all. The launcher removes the segment with the run.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU32, Ordering, fence};
@@ -149,9 +152,38 @@ impl PeerFlag {
         PeerFlag { flags, index }
     }
 
-    /// Call after publishing: true if the consumer must be notified.
+    /// Call after publishing: true if this producer must notify the consumer. Only the
+    /// first producer to find it asleep is told to (it takes the flag), so a sleeper gets
+    /// one notification however many producers publish for it: an event socket holds
+    /// only a few datagrams (Linux's `max_dgram_qlen` is 10), and with 64 agents notifying
+    /// the plant every further one failed, each failure logged by iceoryx2 at length.
     pub fn asleep(&self) -> bool {
         fence(Ordering::SeqCst);
-        self.flags.flag(self.index).load(Ordering::Relaxed) != 0
+        let flag = self.flags.flag(self.index);
+        // A load first: while the consumer polls, producers only read the line.
+        flag.load(Ordering::Relaxed) != 0 && flag.swap(0, Ordering::SeqCst) != 0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sleeper_is_notified_once_however_many_producers_publish() {
+        let domain = format!("wf{}", std::process::id());
+        let flags = WakeFlags::open(&domain).expect("segment");
+        let consumer = SleepFlag::new(flags.clone(), 65);
+        let producers: Vec<PeerFlag> = (0..64).map(|_| PeerFlag::new(flags.clone(), 65)).collect();
+        // Polling: nobody notifies.
+        assert_eq!(producers.iter().filter(|p| p.asleep()).count(), 0);
+        // Asleep: the first producer notifies, the others find it taken.
+        consumer.announce();
+        assert_eq!(producers.iter().filter(|p| p.asleep()).count(), 1);
+        // Awake again and asleep again: one more.
+        consumer.withdraw();
+        consumer.announce();
+        assert_eq!(producers.iter().filter(|p| p.asleep()).count(), 1);
+        WakeFlags::unlink(&domain);
     }
 }

@@ -477,9 +477,15 @@ impl LatencyReport {
 }
 
 /// Runs a bare periodic loop (the same [`Pacer`]) at `rate_hz` until `stop` is set: the
-/// host's share of the jitter. For a thread of the launcher.
+/// host's share of the jitter. For a thread of the launcher, at the plant's priority.
+///
+/// It catches up after a stall as the plant does, so that the two are compared like for
+/// like: after a host stall of 60 ms both wake 60 ticks late and run those ticks back to
+/// back, and each of them counts as late in both distributions (a loop that skipped them
+/// would show one late wake-up where the plant shows sixty, and the plant's 99.9th
+/// percentile would look 30 times the host's for no fault of its own).
 pub fn host_loop(rate_hz: f64, origin_ns: u64, stop: &std::sync::atomic::AtomicBool) -> Part {
-    let mut pacer = Pacer::new(rate_hz, origin_ns, false);
+    let mut pacer = Pacer::new(rate_hz, origin_ns, true);
     while !stop.load(std::sync::atomic::Ordering::Relaxed) {
         if pacer.wait().is_none() {
             break;
@@ -503,7 +509,10 @@ mod tests {
         let part = p.report("probe", 1000.0, &Sched::default());
         assert_eq!(part.stalls.len(), 1, "{:?}", part.stalls);
         assert!(part.stalls[0].length_ms >= 30.0);
-        assert!(part.deadline_misses >= 20, "the skipped deadlines are misses");
+        assert!(
+            part.deadline_misses >= 20,
+            "the skipped deadlines are misses"
+        );
     }
 
     #[test]

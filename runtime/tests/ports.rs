@@ -46,7 +46,14 @@ fn lockstep_inboxes_deliver_every_tick_in_order() {
     assert_eq!(inbox.stamped().map(|s| s.tick), Some(1));
     // Tick 3 where 2 was due: out of step.
     out.send(sample(3)).expect("send");
-    assert!(matches!(inbox.poll(2), Err(IpcError::OutOfStep { expected: 2, got: 3, .. })));
+    assert!(matches!(
+        inbox.poll(2),
+        Err(IpcError::OutOfStep {
+            expected: 2,
+            got: 3,
+            ..
+        })
+    ));
     drop((out, inbox));
     end(run);
 }

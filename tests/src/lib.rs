@@ -311,7 +311,11 @@ pub fn stall_windows(summary: &serde_json::Value, recovery_s: f64) -> Vec<(f64, 
 /// The followers' errors of a run folder's `trajectory.csv` from time `from` on, outside
 /// `windows`: `(t, position error, |heading error|)` per row, and how many rows the
 /// windows left out.
-pub fn errors_after(out: &Path, from: f64, windows: &[(f64, f64)]) -> (Vec<(f64, f64, f64)>, usize) {
+pub fn errors_after(
+    out: &Path,
+    from: f64,
+    windows: &[(f64, f64)],
+) -> (Vec<(f64, f64, f64)>, usize) {
     let text = std::fs::read_to_string(out.join("trajectory.csv")).expect("trajectory.csv");
     let mut rows = text.lines();
     let head: Vec<&str> = rows.next().expect("header").split(',').collect();
@@ -344,4 +348,24 @@ pub fn percentile(values: &mut [f64], p: usize) -> f64 {
     assert!(!values.is_empty(), "no values");
     values.sort_by(f64::total_cmp);
     values[(values.len() - 1) * p / 100]
+}
+
+/// The file where [`skip`] lists the tests that could not run here: `.ci/run` fails when
+/// it is not empty, so a skipped test is never taken for a passed one in CI.
+pub fn skipped_list() -> PathBuf {
+    bin_dir().join("cohort-skipped-tests.txt")
+}
+
+/// Records that the calling test could not run on this machine, and why (it then
+/// returns without asserting anything). Printed, and listed in [`skipped_list`].
+pub fn skip(test: &str, why: &str) {
+    use std::io::Write as _;
+    eprintln!("SKIPPED {test}: {why}");
+    if let Ok(mut f) = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(skipped_list())
+    {
+        let _ = writeln!(f, "{test}: {why}");
+    }
 }

@@ -270,7 +270,7 @@ fn a_full_disk_ends_the_run_naming_the_file_and_tears_no_row() {
     let disk = match small_tmpfs(600) {
         Ok(d) => d,
         Err(why) => {
-            eprintln!("SKIPPED (not counted as passed): cannot mount a tmpfs here: {why}");
+            cohort_tests::skip("a_full_disk", &format!("cannot mount a tmpfs here: {why}"));
             return;
         }
     };
@@ -320,7 +320,7 @@ fn a_full_disk_ends_the_run_naming_the_file_and_tears_no_row() {
 fn a_second_unix_user_runs_beside_the_first() {
     // SAFETY: geteuid has no preconditions.
     if unsafe { libc::geteuid() } != 0 {
-        eprintln!("SKIPPED (not counted as passed): switching user needs root");
+        cohort_tests::skip("a_second_unix_user", "switching user needs root");
         return;
     }
     use std::os::unix::fs::PermissionsExt;
@@ -348,15 +348,22 @@ fn a_second_unix_user_runs_beside_the_first() {
         .gid(65534)
         .env("HOME", &theirs)
         .env_remove("COHORT_IOX2_ROOT");
-    let o = cohort_tests::output_timeout(cmd, TIMEOUT);
-    let said = text(&o);
-    if said.contains("Permission denied") && said.contains("spawning") {
-        eprintln!(
-            "SKIPPED (not counted as passed): user nobody cannot run {}: {said}",
-            COHORT.display()
+    // The binaries must be readable and executable by `nobody` (a checkout under a
+    // private home folder is not).
+    let probe = Command::new(&*COHORT)
+        .arg("--version")
+        .uid(65534)
+        .gid(65534)
+        .output();
+    if !probe.as_ref().is_ok_and(|o| o.status.success()) {
+        cohort_tests::skip(
+            "a_second_unix_user",
+            &format!("user nobody cannot run {}: {probe:?}", COHORT.display()),
         );
         return;
     }
+    let o = cohort_tests::output_timeout(cmd, TIMEOUT);
+    let said = text(&o);
     assert!(o.status.success(), "a second user's run: {said}");
     assert!(!said.contains("InsufficientPermissions"), "{said}");
     assert!(

@@ -84,7 +84,10 @@ fn sim2_novel_converges_in_realtime_and_reports_its_latency() {
     // the band is measured outside those windows, as the run's own verdict is.
     let stalls = cohort_tests::stall_windows(&summary, cohort_runtime::band::RECOVERY_S);
     let (rows, excused) = cohort_tests::errors_after(&out, 10.0, &stalls);
-    assert!(rows.len() > 1000, "too few rows after the settle time outside host stalls");
+    assert!(
+        rows.len() > 1000,
+        "too few rows after the settle time outside host stalls"
+    );
     let mut pos: Vec<f64> = rows.iter().map(|r| r.1).collect();
     let mut head: Vec<f64> = rows.iter().map(|r| r.2).collect();
     let (pos99, head99) = (percentile(&mut pos, 99), percentile(&mut head, 99));
