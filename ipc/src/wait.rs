@@ -212,7 +212,7 @@ impl Waiter {
             polls = polls.wrapping_add(1);
             // The clock only now and then: a polling wait loops every microsecond or so.
             if !reported
-                && polls % 1024 == 0
+                && polls.is_multiple_of(1024)
                 && let Some(after) = watchdog()
                 && start.elapsed() >= after
             {
