@@ -195,14 +195,7 @@ impl Waiter {
         let mut polls = 0u32;
         loop {
             if let Some(value) = poll()? {
-                if reported && let Some(t) = started {
-                    report_wait(&format!(
-                        "resumed after {:.1} s waiting for {}",
-                        t.elapsed().as_secs_f64(),
-                        what()
-                    ));
-                }
-                self.done(started);
+                self.done(started, reported, what);
                 return Ok(value);
             }
             if signals::stop_requested() {
@@ -210,9 +203,15 @@ impl Waiter {
             }
             let start = *started.get_or_insert_with(Instant::now);
             polls = polls.wrapping_add(1);
-            // The clock only now and then: a polling wait loops every microsecond or so.
+            let sleeps = match self.strategy {
+                WaitStrategy::Block => true,
+                WaitStrategy::Adaptive => start.elapsed() >= self.budget,
+                WaitStrategy::Yield | WaitStrategy::Spin => false,
+            };
+            // The clock only now and then while polling (a loop of a microsecond or so);
+            // before every sleep (a slice of up to 20 ms) always.
             if !reported
-                && polls.is_multiple_of(1024)
+                && (sleeps || polls.is_multiple_of(1024))
                 && let Some(after) = watchdog()
                 && start.elapsed() >= after
             {
@@ -228,21 +227,28 @@ impl Waiter {
             {
                 return Err(WaitError::TimedOut(patience, what()));
             }
-            match self.strategy {
-                WaitStrategy::Spin => std::hint::spin_loop(),
-                WaitStrategy::Yield => std::thread::yield_now(),
-                WaitStrategy::Adaptive if start.elapsed() < self.budget => std::thread::yield_now(),
-                WaitStrategy::Adaptive | WaitStrategy::Block => {
-                    if let Some(value) = self.sleep(&mut poll)? {
-                        self.done(started);
-                        return Ok(value);
-                    }
+            if sleeps {
+                if let Some(value) = self.sleep(&mut poll)? {
+                    self.done(started, reported, what);
+                    return Ok(value);
                 }
+            } else if self.strategy == WaitStrategy::Spin {
+                std::hint::spin_loop();
+            } else {
+                std::thread::yield_now();
             }
         }
     }
 
-    fn done(&mut self, started: Option<Instant>) {
+    /// A wait ended with its samples: counts it, and says so if the watchdog had spoken.
+    fn done(&mut self, started: Option<Instant>, reported: bool, what: &dyn Fn() -> String) {
+        if reported && let Some(t) = started {
+            report_wait(&format!(
+                "resumed after {:.1} s waiting for {}",
+                t.elapsed().as_secs_f64(),
+                what()
+            ));
+        }
         self.stats.waits += 1;
         match started {
             None => self.stats.immediate += 1,
