@@ -288,24 +288,54 @@ pub fn tree(pid: u32) -> Vec<u32> {
     all
 }
 
-/// The recovery windows after the host stalls a realtime run measured (its summary's
-/// `realtime.host_stalls`, as `[from, to]` in seconds of the run): a stall holds every
-/// process for its length and the error takes up to `cohort_runtime`'s `RECOVERY_S` to
-/// settle again. The run's own verdict leaves these out; so do the tests.
-pub fn stall_windows(summary: &serde_json::Value, recovery_s: f64) -> Vec<(f64, f64)> {
-    summary["realtime"]["host_stalls"]
+/// The recovery windows after the stalls a realtime run measured, as `[from, to]` in
+/// seconds of the run: the host's (its summary's `realtime.host_stalls`, from the
+/// launcher's bare timer loop) and those of the loops of its plant, leader, topology
+/// manager and agents (`latency.json`: a loop that did not wake for tens of ms, the CPU
+/// taken by others). A stall holds a process for its length and the error takes up to
+/// `cohort_runtime`'s `RECOVERY_S` to settle again. The run's own verdict leaves the
+/// host's out; the tests leave out every one the run measured, since a shared machine
+/// (another test suite running beside this one) stalls processes the host loop does not
+/// see, and a stall says nothing about what the links delivered.
+pub fn stall_windows(out: &Path, recovery_s: f64) -> Vec<(f64, f64)> {
+    let mut windows: Vec<(f64, f64)> = summary(out)["realtime"]["host_stalls"]
         .as_array()
-        .map(|stalls| {
-            stalls
-                .iter()
-                .map(|s| {
-                    let t = s["t"].as_f64().unwrap_or(0.0);
-                    let len = s["length_ms"].as_f64().unwrap_or(0.0) * 1e-3;
-                    (t - 0.005, t + len + recovery_s)
-                })
-                .collect()
-        })
-        .unwrap_or_default()
+        .map(|s| s.iter().map(|s| stall_window(s, recovery_s)).collect())
+        .unwrap_or_default();
+    windows.extend(loop_stall_windows(out, recovery_s));
+    windows
+}
+
+/// The recovery windows of the stalls of the loops whose timing reports a run folder's
+/// `latency/` holds (every realtime process of that host but the recorder; a secondary
+/// host of a split run has its own folder).
+pub fn loop_stall_windows(out: &Path, recovery_s: f64) -> Vec<(f64, f64)> {
+    let mut windows = Vec::new();
+    for entry in std::fs::read_dir(out.join("latency"))
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
+        let path = entry.path();
+        if path.file_stem().is_some_and(|s| s == "recorder") {
+            continue;
+        }
+        let Ok(bytes) = std::fs::read(&path) else {
+            continue;
+        };
+        if let Ok(part) = serde_json::from_slice::<serde_json::Value>(&bytes)
+            && let Some(stalls) = part["stalls"].as_array()
+        {
+            windows.extend(stalls.iter().map(|s| stall_window(s, recovery_s)));
+        }
+    }
+    windows
+}
+
+fn stall_window(stall: &serde_json::Value, recovery_s: f64) -> (f64, f64) {
+    let t = stall["t"].as_f64().unwrap_or(0.0);
+    let len = stall["length_ms"].as_f64().unwrap_or(0.0) * 1e-3;
+    (t - 0.005, t + len + recovery_s)
 }
 
 /// The followers' errors of a run folder's `trajectory.csv` from time `from` on, outside

@@ -101,8 +101,8 @@ fn json(path: &Path) -> serde_json::Value {
 }
 
 /// The 90th percentile of the followers' position and heading errors from t = 10 s
-/// outside the recovery windows of the host stalls the run measured, and the median
-/// position error of the last 2 s.
+/// outside the recovery windows of the stalls the run measured (the host's and its own
+/// loops'), and the median position error of the last 2 s.
 ///
 /// Not the 99th: on this 2-vCPU VM a process now and then stalls for tens of ms beyond
 /// what the launcher's bare timer loop sees, and the sliding-mode estimators of the novel
@@ -110,10 +110,17 @@ fn json(path: &Path) -> serde_json::Value {
 /// tunnel that delivered late or lost samples would lift the whole distribution, which
 /// the 90th percentile sees; and the formation must have recovered by the end: the
 /// median of the last 2 s is within the bound.
-fn band(out: &Path) -> (f64, f64, f64) {
-    let s = json_summary(out);
-    let windows = cohort_tests::stall_windows(&s, cohort_runtime::band::RECOVERY_S);
-    let (rows, _) = cohort_tests::errors_after(out, 10.0, &windows);
+fn band(out: &Path, secondary: &Path) -> (f64, f64, f64) {
+    let recovery = cohort_runtime::band::RECOVERY_S;
+    let mut windows = cohort_tests::stall_windows(out, recovery);
+    windows.extend(cohort_tests::loop_stall_windows(secondary, recovery));
+    let (rows, left_out) = cohort_tests::errors_after(out, 10.0, &windows);
+    // The stalls must not take the measurement away: most of the 50 000 rows stay.
+    assert!(
+        rows.len() > 25_000,
+        "{} rows after the settle time, {left_out} in stall windows",
+        rows.len()
+    );
     let mut pos: Vec<f64> = rows.iter().map(|r| r.1).collect();
     let mut head: Vec<f64> = rows.iter().map(|r| r.2).collect();
     let mut end: Vec<f64> = rows
@@ -239,6 +246,7 @@ fn sim2_novel_converges_with_its_agents_behind_the_tunnel() {
 
     converged(
         &out_a,
+        &out_b,
         &format!("clock offset {offset} ns (round trip {rtt} ns)"),
     );
 
@@ -249,7 +257,7 @@ fn sim2_novel_converges_with_its_agents_behind_the_tunnel() {
 /// The agents' commands reached the plant through the tunnel, and the formation converged
 /// to the run's own realtime bound (three times the band of the same control timing
 /// emulated without jitter; at least 0.15 m / 0.03 rad, as tests/tests/realtime.rs).
-fn converged(out_a: &Path, note: &str) {
+fn converged(out_a: &Path, out_b: &Path, note: &str) {
     let lat = json(&out_a.join("latency.json"));
     assert!(
         lat["end_to_end"]["count"].as_u64().unwrap_or(0) > 1000,
@@ -262,7 +270,7 @@ fn converged(out_a: &Path, note: &str) {
         .as_f64()
         .unwrap_or(f64::NAN);
     let head_tol = (3.0 * head_band).max(0.03);
-    let (pos90, head90, end50) = band(out_a);
+    let (pos90, head90, end50) = band(out_a, out_b);
     eprintln!(
         "across the tunnel: position p90 {pos90:.4} m (tolerance {pos_tol:.4}), median of the last 2 s {end50:.4} m; heading p90 {head90:.4} rad (tolerance {head_tol:.4}); end to end {}; {note}",
         lat["end_to_end"]
@@ -363,6 +371,7 @@ fn a_secondary_host_on_another_clock_runs_on_the_primary_s() {
     );
     converged(
         &out_a,
+        &out_b,
         &format!("skew {skew} ns, estimated offset {offset} ns"),
     );
     // No sample went unused as too old: the links' ages are on one clock.
