@@ -5,7 +5,7 @@
 use cohort_ipc::{IpcError, Kind, Run};
 use cohort_ipc_schema::{SensorSample, names};
 use cohort_runtime::Mode;
-use cohort_runtime::ports::{Depth, Ports};
+use cohort_runtime::ports::{Depth, Inbox, Outbox, Ports};
 
 fn sample(tick: u64) -> SensorSample {
     cohort_runtime::wire::sensor_msg(1, tick, tick as f64 * 0.001, &[tick as f64; 5])
@@ -13,6 +13,18 @@ fn sample(tick: u64) -> SensorSample {
 
 fn run_id(tag: &str) -> String {
     format!("p{}-{tag}", std::process::id())
+}
+
+/// A run of this test alone in `mode`, with vehicle 1's sensor service: its outbox and
+/// an inbox on it.
+fn open(tag: &str, mode: Mode) -> (Run, Outbox<SensorSample>, Inbox<SensorSample>) {
+    let id = run_id(tag);
+    let run = Run::join_mode(&id, "probe", 5, mode.is_realtime()).expect("joining");
+    let ports = Ports { run: &run, mode };
+    let name = names::sensor(&id, 1);
+    let out = ports.outbox(name.clone(), Kind::Sensor).expect("outbox");
+    let inbox = ports.inbox(name, Kind::Sensor, Depth::Step).expect("inbox");
+    (run, out, inbox)
 }
 
 fn end(run: Run) {
@@ -24,19 +36,7 @@ fn end(run: Run) {
 
 #[test]
 fn lockstep_inboxes_deliver_every_tick_in_order() {
-    let id = run_id("exact");
-    let run = Run::join_mode(&id, "probe", 5, false).expect("joining");
-    let ports = Ports {
-        run: &run,
-        mode: Mode::Lockstep,
-    };
-    let name = names::sensor(&id, 1);
-    let out = ports
-        .outbox::<SensorSample>(name.clone(), Kind::Sensor)
-        .expect("outbox");
-    let mut inbox = ports
-        .inbox::<SensorSample>(name, Kind::Sensor, Depth::Step)
-        .expect("inbox");
+    let (run, out, mut inbox) = open("exact", Mode::Lockstep);
     assert!(!inbox.poll(0).expect("poll"), "nothing yet");
     out.send(sample(0)).expect("send");
     out.send(sample(1)).expect("send");
@@ -60,19 +60,7 @@ fn lockstep_inboxes_deliver_every_tick_in_order() {
 
 #[test]
 fn realtime_inboxes_hold_the_newest_sample() {
-    let id = run_id("newest");
-    let run = Run::join_mode(&id, "probe", 5, true).expect("joining");
-    let ports = Ports {
-        run: &run,
-        mode: Mode::Realtime,
-    };
-    let name = names::sensor(&id, 1);
-    let out = ports
-        .outbox::<SensorSample>(name.clone(), Kind::Sensor)
-        .expect("outbox");
-    let mut inbox = ports
-        .inbox::<SensorSample>(name, Kind::Sensor, Depth::Step)
-        .expect("inbox");
+    let (run, out, mut inbox) = open("newest", Mode::Realtime);
     assert!(!inbox.poll(0).expect("poll"));
     // More than the buffer holds: the oldest are overwritten, the newest is kept, and
     // the tick asked for does not matter.

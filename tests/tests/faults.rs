@@ -11,11 +11,6 @@ use std::time::Duration;
 
 use cohort_tests::{assert_no_shm, cohort, scratch, summary, text, unique, wait_output};
 
-/// The pid of the child of `parent` running `cohort-agent --vehicle <j>`.
-fn agent_of(parent: u32, j: usize) -> Option<u32> {
-    cohort_tests::find_child(parent, &["cohort-agent", "--vehicle", &j.to_string()])
-}
-
 fn run_ok(scenario: &str, engine: &str, out: &Path, extra: &[&str]) {
     cohort_tests::run_ok(scenario, engine, out, extra, TIMEOUT);
 }
@@ -64,29 +59,39 @@ fn the_switching_scenarios_behave_as_processes() {
 
 #[test]
 fn kill_9_of_an_agent_is_survived_when_the_scenario_says_continue() {
-    // faults-vehicle-loss: 1<-0, 2<-1, 3<-1, 4<-3, 5<-4, 2<-5. Nobody hears 2, so without
-    // it 1, 3, 4 (and 5 until its disable at 8 s) keep a spanning tree from the leader.
+    survives_a_killed_agent(&["--duration", "14"], 1000);
+}
+
+#[test]
+fn kill_9_of_an_agent_is_survived_in_realtime() {
+    // The survivors meet the realtime bound: the band their 200 Hz control reaches, host
+    // stalls named and excused.
+    survives_a_killed_agent(&["--mode", "realtime", "--duration", "14"], 2000);
+}
+
+/// faults-vehicle-loss: 1<-0, 2<-1, 3<-1, 4<-3, 5<-4, 2<-5. Nobody hears 2, so without it
+/// 1, 3, 4 (and 5 until its disable at 8 s) keep a spanning tree from the leader. Agent 2
+/// is killed `after` ticks into a run with `extra` flags.
+fn survives_a_killed_agent(extra: &[&str], after: usize) {
     let out = scratch("kill");
     let id = unique("kill");
-    let child = start(
-        "faults-vehicle-loss",
-        &out,
-        &id,
-        &["--duration", "14"],
-        5,
-        1000,
-    );
-    let agent = agent_of(child.id(), 2).expect("agent 2 is a child of the launcher");
-    // SAFETY: a child of our own child, found by its parent pid just now.
-    unsafe {
-        libc::kill(agent as libc::pid_t, libc::SIGKILL);
-    }
+    let child = start("faults-vehicle-loss", &out, &id, extra, 5, after);
+    let agent = cohort_tests::find_child(child.id(), &["cohort-agent", "--vehicle", "2"])
+        .expect("agent 2 is a child of the launcher");
+    cohort_tests::signal(agent, libc::SIGKILL);
     let o = finish(child);
     assert_ok(o.status, "the run with a killed agent", &o);
+    let said = text(&o);
+    assert!(
+        said.contains(&format!("agent-2 (pid {agent}")) && said.contains("the run goes on"),
+        "the launcher names the dead agent: {said}"
+    );
     let s = summary(&out);
     assert_eq!(s["outcome"], "completed", "{s}");
     assert_eq!(s["lost_vehicles"], serde_json::json!([2, 5]));
     assert_eq!(s["bound_met"], true, "the survivors meet their bound: {s}");
+    assert_eq!(s["process_failure"]["role"], "agent-2", "{s}");
+    assert_eq!(s["process_failure"]["survived"], true, "{s}");
 
     // Vehicle 2 is marked lost from its death on, and only from then.
     let csv = std::fs::read_to_string(out.join("trajectory.csv")).expect("trajectory.csv");
@@ -104,7 +109,10 @@ fn kill_9_of_an_agent_is_survived_when_the_scenario_says_continue() {
         .find(|(_, l)| *l)
         .map(|(k, _)| *k)
         .expect("vehicle 2 is marked lost");
-    assert!(death >= 1000, "marked lost before it was killed: {death}");
+    assert!(
+        death >= after as u64,
+        "marked lost before it was killed: {death}"
+    );
     assert!(
         marks.iter().all(|&(k, l)| l == (k >= death)),
         "vehicle 2 is lost from tick {death} on, and only from then"

@@ -1,7 +1,7 @@
 //! What lockstep runs can do, realtime runs do too, over real processes: runtime control
-//! (`cohort status`, `cohort link`, `cohort vehicle`), the death of an agent the run
-//! survives (`on_vehicle_loss = "continue"`), and a stalled controller met by the
-//! plant's command timeout.
+//! (`cohort status`, `cohort link`, `cohort vehicle`) and a stalled controller met by the
+//! plant's command timeout. (The death of an agent the run survives is
+//! `faults.rs`'s, in both modes.)
 //!
 //! No timing is asserted (the host is a shared 2-vCPU VM): the tests check what happened
 //! and when, in ticks of the run's own record.
@@ -128,48 +128,6 @@ fn runtime_control_reaches_a_realtime_run() {
     assert_eq!(s["lost_vehicles"], serde_json::json!([4]), "{s}");
     // Without the leader link nobody tracks the leader: the formation drifts off.
     assert_eq!(s["bound_met"], false, "{s}");
-    assert_no_shm(&id);
-    let _ = std::fs::remove_dir_all(&out);
-}
-
-#[test]
-fn kill_9_of_an_agent_is_survived_in_realtime() {
-    // faults-vehicle-loss: nobody hears 2, so without it 1, 3, 4 (and 5 until its
-    // disable at 8 s) keep a spanning tree from the leader.
-    let out = scratch("rt-kill");
-    let id = unique("rtkill");
-    let child = start_run(
-        "faults-vehicle-loss",
-        &out,
-        &id,
-        &["--mode", "realtime", "--duration", "14"],
-        5,
-        2000,
-    );
-    let agent = find_child(child.id(), &["cohort-agent", "--vehicle", "2"])
-        .expect("agent 2 is a child of the launcher");
-    signal(agent, libc::SIGKILL);
-    let o = wait_output(child, TIMEOUT);
-    assert!(
-        o.status.success(),
-        "the run with a killed agent: {}",
-        text(&o)
-    );
-    let said = text(&o);
-    assert!(
-        said.contains(&format!("agent-2 (pid {agent}")) && said.contains("the run goes on"),
-        "the launcher names the dead agent: {said}"
-    );
-    let s = summary(&out);
-    assert_eq!(s["outcome"], "completed", "{s}");
-    assert_eq!(s["lost_vehicles"], serde_json::json!([2, 5]), "{s}");
-    assert_eq!(s["process_failure"]["role"], "agent-2", "{s}");
-    assert_eq!(s["process_failure"]["survived"], true, "{s}");
-    let lost_at = event_tick(&out, "vehicle-lost", "vehicle=2 ").expect("a vehicle-lost event");
-    assert!(lost_at >= 2000, "lost after its death: {lost_at}");
-    // The survivors meet the realtime bound (the band their 200 Hz control reaches,
-    // host stalls named and excused).
-    assert_eq!(s["bound_met"], true, "the survivors meet their bound: {s}");
     assert_no_shm(&id);
     let _ = std::fs::remove_dir_all(&out);
 }
