@@ -290,11 +290,19 @@ impl Intake for Newest {
                 self.applied_q.pop_front();
                 continue;
             }
-            // Wait for the sensor samples of tick k (published before it).
+            // Wait for the sensor samples of tick k (published before it), and for the
+            // topology in force at k (published each of the manager's periods, up to the
+            // wall clock's tick), unless the run is over.
+            let topology_in = self
+                .topologies
+                .back()
+                .or(self.topology_now.as_ref())
+                .is_some_and(|t| t.header.tick >= k);
             if self
                 .queues
                 .iter()
                 .any(|q| q.back().is_none_or(|s| s.header.tick < k))
+                || (!topology_in && self.clock.end.is_none())
             {
                 break;
             }
