@@ -282,7 +282,8 @@ impl Newest {
 impl Intake for Newest {
     fn next(&mut self, _k: u64, _io: &mut Io, frame: &mut Frame) -> anyhow::Result<Option<Step>> {
         self.drain()?;
-        frame.events.clear();
+        // Events not yet written stay in the frame: they are written after this call
+        // whether it yields a tick or not (see `RecorderTask::process`).
         frame.events.append(&mut self.events);
         while let Some(a) = self.applied_q.front().copied() {
             let k = a.header.tick;
@@ -500,11 +501,13 @@ impl RecorderTask {
     }
 
     fn write_events(&mut self) -> anyhow::Result<()> {
-        let events = std::mem::take(&mut self.frame.events);
+        let mut events = std::mem::take(&mut self.frame.events);
         for e in &events {
             self.writer()?
                 .event(e.header.tick, e.kind()?, e.detail()?)?;
         }
+        // Written once: the buffer comes back empty (its capacity kept).
+        events.clear();
         self.frame.events = events;
         Ok(())
     }
@@ -579,6 +582,8 @@ impl Task for RecorderTask {
                 break;
             }
         }
+        // Realtime: events that came in the last call, which found no complete tick.
+        self.write_events()?;
         if self.intake.over() {
             return Ok(Flow::End(End::Done));
         }
