@@ -111,6 +111,19 @@ impl Agent {
         }
     }
 
+    /// What each [`Agent::broadcast`] slot holds under `spec`, as the slot table above
+    /// (`"0"`: always 0). A foreign agent must fill them the same way: its neighbours'
+    /// laws read them by position.
+    pub fn broadcast_slots(spec: &LawSpec) -> [&'static str; crate::BROADCAST_LEN] {
+        match spec {
+            LawSpec::FirstOrder { .. } => ["s", "0", "0", "0"],
+            LawSpec::DoubleIntegrator { .. } => ["chi", "0", "0", "0"],
+            LawSpec::SingleVehicle { .. } => ["q1", "q2", "q3", "0"],
+            LawSpec::Cascade { .. } => ["q1", "d1", "d2", "u1"],
+            LawSpec::Novel { .. } => ["zeta1", "z2", "0", "0"],
+        }
+    }
+
     /// Names of the recorder columns beyond the plant state: `[]` for the Ch. 3 laws and
     /// Thm 4.4, `["d1", "d2"]` for the cascade law, `["zeta1"]` for the novel law, each
     /// followed by `"m_hat", "I_hat"` with the adaptive torque law.
@@ -269,6 +282,21 @@ mod tests {
                 LawSpec::Novel { torque: Some(t), .. } if t.eta_derivative == EtaDerivative::Analytic
             );
             assert_eq!(spec.validate().is_err(), analytic_novel, "{spec:?}");
+        }
+    }
+
+    #[test]
+    fn broadcast_slots_name_what_broadcast_fills() {
+        let own = [1.0, -3.0, 0.2, 0.1, 0.05];
+        for spec in all_specs() {
+            let slots = Agent::broadcast_slots(&spec);
+            let values = Agent::new(&spec, [0.5, 0.0]).broadcast(&own);
+            for (name, v) in slots.iter().zip(values) {
+                if *name == "0" {
+                    assert_eq!(v, 0.0, "{spec:?}: slot {name}");
+                }
+            }
+            assert_ne!(slots[0], "0", "{spec:?}");
         }
     }
 

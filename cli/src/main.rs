@@ -41,7 +41,7 @@ enum Command {
         scenario: String,
     },
     /// Run a scenario and write its run folder.
-    Run(RunArgs),
+    Run(Box<RunArgs>),
     /// Draw the figures of a run folder into <RUN_DIR>/figures (PNG + SVG + index.html).
     Report {
         /// The run folder written by `cohort run`.
@@ -53,6 +53,10 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Print the wire contract: every message's layout, every service with its settings,
+    /// the process indices, what each law broadcasts; with --scenario and --vehicle, all
+    /// a controller written elsewhere needs to take that vehicle's place.
+    Schema(cohort_runtime::schema::SchemaArgs),
     /// Measure what communication costs on this machine (benchmarks, not tests).
     #[command(subcommand)]
     Bench(Bench),
@@ -152,7 +156,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Validate { scenario } => validate(&scenario),
-        Command::Run(args) => run(args),
+        Command::Run(args) => run(*args),
         Command::Report {
             run_dir,
             compare,
@@ -179,6 +183,17 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Tunnel { args } => exec_tunnel(&args),
+        Command::Schema(args) => {
+            let model = match &args.scenario {
+                Some(spec) => match load(spec, &Overrides::default()) {
+                    Ok(m) => Some(m),
+                    Err(code) => return Ok(code),
+                },
+                None => None,
+            };
+            cohort_runtime::schema::print(&args, model.as_ref())?;
+            Ok(ExitCode::SUCCESS)
+        }
     }
 }
 

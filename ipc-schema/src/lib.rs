@@ -10,6 +10,8 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
+pub mod layout;
+
 /// Version of this wire contract. Bump it whenever a layout, a meaning or a service changes.
 /// Every service is created with it as the attribute [`SCHEMA_ATTRIBUTE`], and a process
 /// speaking another version is refused when it opens the service.

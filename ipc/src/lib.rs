@@ -7,6 +7,7 @@
 //! `cohort-ipc-schema`; what the processes do with them is `cohort-runtime`'s.
 
 pub mod clock;
+pub mod contract;
 pub mod process;
 pub mod sched;
 pub mod signals;

@@ -35,6 +35,18 @@ use iceoryx2::service::builder::publish_subscribe::{
     PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
 };
 
+/// What an opener asks of a publish-subscribe service, to name what an existing one lacks.
+struct Requested {
+    type_name: &'static str,
+    size: usize,
+    align: usize,
+    publishers: usize,
+    subscribers: usize,
+    nodes: usize,
+    buffer: usize,
+    safe_overflow: bool,
+}
+
 /// The iceoryx2 service variant of every cohort port: inter-process, single-threaded ports.
 pub type Svc = iceoryx2::service::ipc::Service;
 /// A cohort publish-subscribe service of `T` (keeps the service alive while held).
@@ -63,7 +75,7 @@ pub const AHEAD_BUFFER: usize = LOOKAHEAD as usize + 8;
 const _: () = assert!(AHEAD_BUFFER as u64 >= LOOKAHEAD && RECORDER_BUFFER >= AHEAD_BUFFER);
 /// Nodes kept free on every service for a tool (`cohort status`) or the Zenoh tunnel.
 /// Ports are not: every subscriber slot belongs to a role (see [`Kind::limits`]).
-const SPARE: usize = 2;
+pub(crate) const SPARE: usize = 2;
 /// Publishers of a service that crosses hosts: its one cohort producer (on whichever host)
 /// and, in every domain, the tunnel relaying the other hosts' samples into it.
 pub const TUNNELED_PUBLISHERS: usize = 2;
@@ -85,6 +97,15 @@ pub enum IpcError {
         service: String,
         theirs: String,
         ours: u32,
+    },
+    #[error(
+        "service {service} exists with other settings than this process asks for: {}; \
+         every process of a run must open it as `cohort schema` says",
+        differences.join("; ")
+    )]
+    SettingsMismatch {
+        service: String,
+        differences: Vec<String>,
     },
     #[error(
         "service {service} already has its publisher: only one process may publish on it \
@@ -586,22 +607,118 @@ impl Run {
             .max_subscribers(limits.subscribers + relay)
             .max_nodes(limits.nodes)
             .subscriber_max_buffer_size(limits.buffer)
-            .subscriber_max_borrowed_samples(1)
-            .history_size(0)
+            .subscriber_max_borrowed_samples(crate::contract::BORROWED_SAMPLES)
+            .history_size(crate::contract::HISTORY)
             .enable_safe_overflow(self.safe_overflow)
             .open_or_create_with_attributes(&self.verifier(service)?);
         use PublishSubscribeOpenError as O;
         match result {
             Ok(factory) => Ok(factory),
             Err(PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
-                O::IncompatibleAttributes | O::IncompatibleTypes,
-            )) => Err(IpcError::SchemaMismatch {
-                service: service.to_string(),
-                theirs: self.their_version(&name, MessagingPattern::PublishSubscribe),
-                ours: self.schema,
-            }),
+                e @ (O::IncompatibleAttributes
+                | O::IncompatibleTypes
+                | O::DoesNotSupportRequestedMinBufferSize
+                | O::DoesNotSupportRequestedMinHistorySize
+                | O::DoesNotSupportRequestedMinSubscriberBorrowedSamples
+                | O::DoesNotSupportRequestedAmountOfPublishers
+                | O::DoesNotSupportRequestedAmountOfSubscribers
+                | O::DoesNotSupportRequestedAmountOfNodes
+                | O::IncompatibleOverflowBehavior),
+            )) => {
+                let theirs = self.their_version(&name, MessagingPattern::PublishSubscribe);
+                if theirs != self.schema.to_string() {
+                    return Err(IpcError::SchemaMismatch {
+                        service: service.to_string(),
+                        theirs,
+                        ours: self.schema,
+                    });
+                }
+                let ours = Requested {
+                    type_name: crate::contract::type_name_of::<T>(),
+                    size: size_of::<T>(),
+                    align: align_of::<T>(),
+                    publishers,
+                    subscribers: limits.subscribers + relay,
+                    nodes: limits.nodes,
+                    buffer: limits.buffer,
+                    safe_overflow: self.safe_overflow,
+                };
+                let mut differences = self.pubsub_differences(&name, &ours);
+                if differences.is_empty() {
+                    differences.push(format!("{e:?}"));
+                }
+                Err(IpcError::SettingsMismatch {
+                    service: service.to_string(),
+                    differences,
+                })
+            }
             Err(e) => Err(iox("opening service", service, e)),
         }
+    }
+
+    /// What an existing publish-subscribe service has that an opener asking for `ours`
+    /// cannot accept, one sentence per setting (empty if it cannot be read).
+    fn pubsub_differences(&self, name: &ServiceName, ours: &Requested) -> Vec<String> {
+        let details =
+            match Svc::details(name, self.node.config(), MessagingPattern::PublishSubscribe) {
+                Ok(Some(details)) => details,
+                _ => return Vec::new(),
+            };
+        let config = details.static_details.publish_subscribe();
+        let payload = &config.message_type_details().payload;
+        let mut out = Vec::new();
+        let theirs_type = payload.type_name().to_string();
+        if theirs_type != ours.type_name
+            || payload.size() != ours.size
+            || payload.alignment() != ours.align
+        {
+            out.push(format!(
+                "payload type: the service has {theirs_type} ({} bytes, alignment {}), this \
+                 process {} ({} bytes, alignment {})",
+                payload.size(),
+                payload.alignment(),
+                ours.type_name,
+                ours.size,
+                ours.align
+            ));
+        }
+        let mut at_least = |what: &str, theirs: usize, wanted: usize| {
+            if theirs < wanted {
+                out.push(format!(
+                    "{what}: the service has {theirs}, this process needs {wanted}"
+                ));
+            }
+        };
+        at_least("max_publishers", config.max_publishers(), ours.publishers);
+        at_least(
+            "max_subscribers",
+            config.max_subscribers(),
+            ours.subscribers,
+        );
+        at_least("max_nodes", config.max_nodes(), ours.nodes);
+        at_least(
+            "subscriber_max_buffer_size",
+            config.subscriber_max_buffer_size(),
+            ours.buffer,
+        );
+        at_least(
+            "subscriber_max_borrowed_samples",
+            config.subscriber_max_borrowed_samples(),
+            crate::contract::BORROWED_SAMPLES,
+        );
+        if config.has_safe_overflow() != ours.safe_overflow {
+            out.push(format!(
+                "enable_safe_overflow: the service has {}, this process needs {} (a {} run)",
+                config.has_safe_overflow(),
+                ours.safe_overflow,
+                if ours.safe_overflow {
+                    "realtime"
+                } else {
+                    "lockstep"
+                }
+            ));
+        }
+        out
     }
 
     /// The one publisher of `service`. A second one is refused ([`IpcError::PublisherTaken`]).
@@ -672,16 +789,15 @@ impl Run {
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
         let name = Self::service_name(service)?;
         let m = self.vehicles;
+        let settings = crate::contract::event_settings();
         let result = self
             .node
             .service_builder(&name)
             .event()
-            // Everyone may notify a wake or ready event: each agent, its neighbours, the
-            // plant, leader, topology manager and launcher.
-            .max_notifiers(m + 6 + SPARE)
-            .max_listeners(1 + SPARE)
-            .max_nodes(m + 6 + SPARE)
-            .event_id_max_value(cohort_ipc_schema::process_index::MAX)
+            .max_notifiers(settings.max_notifiers.at(m))
+            .max_listeners(settings.max_listeners)
+            .max_nodes(settings.max_nodes.at(m))
+            .event_id_max_value(settings.event_id_max_value)
             .open_or_create_with_attributes(&self.verifier(service)?);
         match result {
             Ok(factory) => Ok(factory),
@@ -873,16 +989,17 @@ impl Run {
         (),
         Svc,
     > {
+        let c = crate::contract::control_settings();
         self.node
             .service_builder(name)
             .request_response::<cohort_ipc_schema::ControlRequest, cohort_ipc_schema::ControlResponse>()
-            .max_servers(1)
-            .max_clients(CONTROL_CLIENTS)
-            .max_nodes(CONTROL_CLIENTS + 2)
-            .max_active_requests_per_client(2)
-            .max_response_buffer_size(2)
-            .enable_safe_overflow_for_requests(false)
-            .enable_safe_overflow_for_responses(false)
+            .max_servers(c.max_servers)
+            .max_clients(c.max_clients)
+            .max_nodes(c.max_nodes)
+            .max_active_requests_per_client(c.max_active_requests_per_client)
+            .max_response_buffer_size(c.max_response_buffer_size)
+            .enable_safe_overflow_for_requests(c.safe_overflow_requests)
+            .enable_safe_overflow_for_responses(c.safe_overflow_responses)
     }
 
     /// The topology manager's side of `control/topology` (its one server is what makes
@@ -1094,6 +1211,71 @@ mod tests {
             "every process of a run may open a service"
         );
         assert!(Kind::Broadcast.limits(64).subscribers >= 63);
+    }
+
+    /// A foreign build's `Command` of the old documented size (88 bytes, no `dropped`).
+    #[derive(Debug, Clone, Copy, ZeroCopySend)]
+    #[type_name("cohort::Command")]
+    #[repr(C)]
+    struct OldCommand {
+        header: cohort_ipc_schema::Header,
+        rest: [u64; 7],
+    }
+
+    #[test]
+    fn a_service_of_another_layout_or_mode_is_refused_naming_what_differs() {
+        let id = format!("mismatch-{}", std::process::id());
+        let name = names::command(&id, 1);
+        let foreign = Run::join(&id, "foreign", 5).expect("joining");
+        let _old = foreign
+            .subscriber::<OldCommand>(&name, Kind::Command, 2)
+            .expect("the foreign build creates it first");
+        let ours = Run::join(&id, "ours", 5).expect("joining");
+        let err = ours
+            .subscriber::<cohort_ipc_schema::Command>(&name, Kind::Command, 2)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(
+            err.contains("payload type") && err.contains("88 bytes") && err.contains("96 bytes"),
+            "{err}"
+        );
+        // The right layout, but a realtime opener of a lockstep service.
+        let sensor = names::sensor(&id, 1);
+        let _lockstep = foreign
+            .subscriber::<cohort_ipc_schema::SensorSample>(&sensor, Kind::Sensor, 2)
+            .expect("creating");
+        let realtime = Run::join_mode(&id, "realtime", 5, true).expect("joining");
+        let err = realtime
+            .subscriber::<cohort_ipc_schema::SensorSample>(&sensor, Kind::Sensor, 2)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(
+            err.contains("enable_safe_overflow") && err.contains("realtime"),
+            "{err}"
+        );
+        // And a run of more vehicles needs more subscriber slots than five vehicles give.
+        let leader = names::leader(&id);
+        let _small = foreign
+            .subscriber::<cohort_ipc_schema::LeaderSample>(&leader, Kind::Leader, 2)
+            .expect("creating");
+        let big = Run::join(&id, "big", 64).expect("joining");
+        let err = big
+            .subscriber::<cohort_ipc_schema::LeaderSample>(&leader, Kind::Leader, 2)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(
+            err.contains("max_subscribers: the service has 6, this process needs 65"),
+            "{err}"
+        );
+        drop((_old, _lockstep, _small));
+        drop((foreign, ours, realtime, big));
+        assert_eq!(
+            remove_domain_counter(&id).expect("cleaning up"),
+            Vec::<String>::new()
+        );
     }
 
     #[test]

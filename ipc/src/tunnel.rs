@@ -23,15 +23,20 @@ use serde::{Deserialize, Serialize};
 
 use crate::transport::{IpcError, Kind, Pub, Run, Sub, TUNNELED_PUBLISHERS};
 
-/// Why a `--only` placement is unusable.
+/// Why a `--only` placement (or an `--external` list) is unusable.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum PlacementError {
     #[error(
-        "--only {spec:?}: unknown role {role:?} (roles: plant, leader, topology, recorder, agents, agent:J, agent:J-K)"
+        "{flag} {spec:?}: unknown role {role:?} (roles: plant, leader, topology, recorder, agents, agent:J, agent:J-K)"
     )]
-    UnknownRole { spec: String, role: String },
-    #[error("--only {spec:?}: vehicle {vehicle} does not exist (the scenario has {vehicles})")]
+    UnknownRole {
+        flag: &'static str,
+        spec: String,
+        role: String,
+    },
+    #[error("{flag} {spec:?}: vehicle {vehicle} does not exist (the scenario has {vehicles})")]
     NoSuchVehicle {
+        flag: &'static str,
         spec: String,
         vehicle: usize,
         vehicles: usize,
@@ -41,8 +46,14 @@ pub enum PlacementError {
          the states are integrated); place both on the same host"
     )]
     RecorderWithoutPlant { spec: String },
-    #[error("--only {spec:?} names no role")]
-    Empty { spec: String },
+    #[error(
+        "--external {spec:?}: only agents and the leader can be left to a process cohort does \
+         not start (the plant is the run's clock, the topology manager serves runtime control \
+         and the recorder writes the run folder)"
+    )]
+    NotExternal { spec: String },
+    #[error("{flag} {spec:?} names no role")]
+    Empty { flag: &'static str, spec: String },
 }
 
 /// The roles one host runs, as process indices (see [`process_index`]).
@@ -68,60 +79,33 @@ impl Placement {
     /// Parses `--only`: a comma-separated list of `plant`, `leader`, `topology`,
     /// `recorder`, `agents` (every follower), `agent:J` or `agent:J-K`.
     pub fn parse(spec: &str, vehicles: usize) -> Result<Placement, PlacementError> {
-        let mut roles = BTreeSet::new();
-        let unknown = |role: &str| PlacementError::UnknownRole {
-            spec: spec.to_string(),
-            role: role.to_string(),
-        };
-        for part in spec.split(',').map(str::trim).filter(|p| !p.is_empty()) {
-            match part {
-                "plant" => {
-                    roles.insert(process_index::PLANT);
-                }
-                "leader" => {
-                    roles.insert(process_index::LEADER);
-                }
-                "topology" => {
-                    roles.insert(process_index::TOPOLOGY);
-                }
-                "recorder" => {
-                    roles.insert(process_index::RECORDER);
-                }
-                "agents" => roles.extend(1..=vehicles),
-                _ => {
-                    let range = part
-                        .strip_prefix("agent:")
-                        .or_else(|| part.strip_prefix("agent-"))
-                        .ok_or_else(|| unknown(part))?;
-                    let (a, b) = range.split_once('-').unwrap_or((range, range));
-                    let (a, b): (usize, usize) = match (a.parse(), b.parse()) {
-                        (Ok(a), Ok(b)) if a <= b => (a, b),
-                        _ => return Err(unknown(part)),
-                    };
-                    for j in a..=b {
-                        if j == 0 || j > vehicles {
-                            return Err(PlacementError::NoSuchVehicle {
-                                spec: spec.to_string(),
-                                vehicle: j,
-                                vehicles,
-                            });
-                        }
-                        roles.insert(j);
-                    }
-                }
-            }
-        }
-        if roles.is_empty() {
-            return Err(PlacementError::Empty {
-                spec: spec.to_string(),
-            });
-        }
+        let roles = parse_roles("--only", spec, vehicles)?;
         if roles.contains(&process_index::PLANT) != roles.contains(&process_index::RECORDER) {
             return Err(PlacementError::RecorderWithoutPlant {
                 spec: spec.to_string(),
             });
         }
         Ok(Placement { roles, vehicles })
+    }
+
+    /// Parses `--external` (the same role list as `--only`): the roles of a run on this
+    /// host that a process cohort does not start takes (agents and the leader only).
+    pub fn parse_external(spec: &str, vehicles: usize) -> Result<Placement, PlacementError> {
+        let roles = parse_roles("--external", spec, vehicles)?;
+        if roles.iter().any(|&i| i > vehicles) {
+            return Err(PlacementError::NotExternal {
+                spec: spec.to_string(),
+            });
+        }
+        Ok(Placement { roles, vehicles })
+    }
+
+    /// This placement without the roles of `other`.
+    pub fn without(&self, other: &Placement) -> Placement {
+        Placement {
+            roles: self.roles.difference(&other.roles).copied().collect(),
+            vehicles: self.vehicles,
+        }
     }
 
     /// Whether this host runs the plant: it is then the primary host, whose launcher
@@ -161,6 +145,66 @@ impl Placement {
             .collect::<Vec<_>>()
             .join(",")
     }
+}
+
+/// The process indices a role list names (`--only`, `--external`).
+fn parse_roles(
+    flag: &'static str,
+    spec: &str,
+    vehicles: usize,
+) -> Result<BTreeSet<usize>, PlacementError> {
+    let mut roles = BTreeSet::new();
+    let unknown = |role: &str| PlacementError::UnknownRole {
+        flag,
+        spec: spec.to_string(),
+        role: role.to_string(),
+    };
+    for part in spec.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        match part {
+            "plant" => {
+                roles.insert(process_index::PLANT);
+            }
+            "leader" => {
+                roles.insert(process_index::LEADER);
+            }
+            "topology" => {
+                roles.insert(process_index::TOPOLOGY);
+            }
+            "recorder" => {
+                roles.insert(process_index::RECORDER);
+            }
+            "agents" => roles.extend(1..=vehicles),
+            _ => {
+                let range = part
+                    .strip_prefix("agent:")
+                    .or_else(|| part.strip_prefix("agent-"))
+                    .ok_or_else(|| unknown(part))?;
+                let (a, b) = range.split_once('-').unwrap_or((range, range));
+                let (a, b): (usize, usize) = match (a.parse(), b.parse()) {
+                    (Ok(a), Ok(b)) if a <= b => (a, b),
+                    _ => return Err(unknown(part)),
+                };
+                for j in a..=b {
+                    if j == 0 || j > vehicles {
+                        return Err(PlacementError::NoSuchVehicle {
+                            flag,
+                            spec: spec.to_string(),
+                            vehicle: j,
+                            vehicles,
+                        });
+                    }
+                    roles.insert(j);
+                }
+            }
+        }
+    }
+    if roles.is_empty() {
+        return Err(PlacementError::Empty {
+            flag,
+            spec: spec.to_string(),
+        });
+    }
+    Ok(roles)
 }
 
 /// The indices in a [`TunnelBeacon::roles`] bit set.

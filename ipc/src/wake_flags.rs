@@ -25,9 +25,9 @@ use cohort_ipc_schema::{domain_prefix, process_index};
 use crate::transport::IpcError;
 
 /// Bytes per flag: one cache line, so processes never contend on a shared line.
-const SLOT: usize = 64;
+pub const SLOT: usize = 64;
 const SLOTS: usize = process_index::MAX + 1;
-const SIZE: usize = SLOT * SLOTS;
+pub const SIZE: usize = SLOT * SLOTS;
 
 /// File name (in `/dev/shm`) of a domain's wake flags (one per host: a wake flag only
 /// means something to the processes of its own machine).

@@ -11,6 +11,7 @@
 //! * [`control`]: the client of a live run's topology manager (`cohort link`, `cohort
 //!   vehicle`, `cohort status`).
 //! * [`args`]: the flags of a run's processes, declared once.
+//! * [`schema`]: `cohort schema`, the wire contract as one document.
 
 pub mod args;
 pub mod band;
@@ -18,6 +19,7 @@ pub mod control;
 pub mod drive;
 pub mod launcher;
 pub mod ports;
+pub mod schema;
 pub mod task;
 pub mod tasks;
 pub mod timing;

@@ -39,6 +39,18 @@ pub enum Depth {
     Record,
 }
 
+/// The subscriber buffer and reading policy of an inbox of `depth` in `mode` (also what
+/// `cohort schema` tells a foreign process to ask for).
+pub fn inbox_setup(mode: Mode, depth: Depth) -> (usize, Policy) {
+    match (mode, depth) {
+        (Mode::Lockstep, Depth::Step) => (LOCKSTEP_BUFFER, Policy::Exact),
+        (Mode::Lockstep, Depth::Ahead) => (AHEAD_BUFFER, Policy::Exact),
+        (Mode::Lockstep, Depth::Record) => (RECORDER_BUFFER, Policy::Exact),
+        (Mode::Realtime, Depth::Record) => (RECORDER_BUFFER, Policy::Newest),
+        (Mode::Realtime, _) => (NEWEST, Policy::Newest),
+    }
+}
+
 /// One subscriber and the newest sample it received.
 pub struct Inbox<T: Ticked> {
     sub: Sub<T>,
@@ -147,13 +159,7 @@ impl Ports<'_> {
         kind: Kind,
         depth: Depth,
     ) -> Result<Inbox<T>, IpcError> {
-        let (buffer, policy) = match (self.mode, depth) {
-            (Mode::Lockstep, Depth::Step) => (LOCKSTEP_BUFFER, Policy::Exact),
-            (Mode::Lockstep, Depth::Ahead) => (AHEAD_BUFFER, Policy::Exact),
-            (Mode::Lockstep, Depth::Record) => (RECORDER_BUFFER, Policy::Exact),
-            (Mode::Realtime, Depth::Record) => (RECORDER_BUFFER, Policy::Newest),
-            (Mode::Realtime, _) => (NEWEST, Policy::Newest),
-        };
+        let (buffer, policy) = inbox_setup(self.mode, depth);
         Ok(Inbox {
             sub: self.run.subscriber(&service, kind, buffer)?,
             name: service,

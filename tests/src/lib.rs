@@ -373,6 +373,77 @@ pub fn errors_after(
     (kept, left_out)
 }
 
+/// Asserts that a realtime run folder stays within the band the realtime tests hold every
+/// run to: the run's own tolerance (three times the band of the same control timing
+/// emulated in process without jitter, written into summary.json by the launcher), at
+/// least 0.15 m and 0.03 rad, as the 99th percentile of the errors from `settle` s on,
+/// outside the recovery windows (`recovery_s`) of every stall the run measured; never
+/// beyond 2 m (the leader's circle: the formation has lost it); and a verdict that agrees.
+pub fn assert_in_realtime_band(out: &Path, settle: f64, recovery_s: f64) {
+    let summary = summary(out);
+    // The tolerance: the run's own, three times the band of the same control timing
+    // emulated in process without jitter (at least 0.15 m and 0.03 rad, as always).
+    let rt = &summary["realtime"];
+    assert_eq!(rt["tolerance_source"], "emulated", "{rt}");
+    let band = rt["emulated_band"].as_array().expect("the emulated band");
+    let (band_pos, band_head) = (
+        band[0].as_f64().unwrap_or(f64::NAN),
+        band[1].as_f64().unwrap_or(f64::NAN),
+    );
+    let tolerance = summary["tolerance"].as_f64().unwrap_or(f64::NAN);
+    assert!(
+        (tolerance - (3.0 * band_pos).max(0.03)).abs() < 1e-12,
+        "tolerance {tolerance} is 3x the emulated band {band_pos}"
+    );
+    let pos_tol = tolerance.max(0.15);
+    let head_tol = (3.0 * band_head).max(0.03);
+    // Stalls (the host's, seen by the launcher's bare timer loop, and those of the run's
+    // own loops) hold processes for their length, and the error takes up to RECOVERY_S
+    // to settle again: the band is measured outside those windows.
+    let stalls = stall_windows(out, recovery_s);
+    let (rows, excused) = errors_after(out, settle, &stalls);
+    assert!(
+        rows.len() > 1000,
+        "too few rows after the settle time outside host stalls"
+    );
+    let mut pos: Vec<f64> = rows.iter().map(|r| r.1).collect();
+    let mut head: Vec<f64> = rows.iter().map(|r| r.2).collect();
+    let (pos99, head99) = (percentile(&mut pos, 99), percentile(&mut head, 99));
+    let pos_max = pos.last().copied().unwrap_or(f64::NAN);
+    eprintln!(
+        "realtime: position p99 {pos99:.4} m, max {pos_max:.4} m (tolerance {pos_tol:.4}, 3x the emulated band); heading p99 {head99:.4} rad (tolerance {head_tol:.4}); {} stalls, {excused} rows in their windows left out",
+        stalls.len()
+    );
+    assert!(
+        pos99 < pos_tol,
+        "position error p99 after settle {pos99} m >= {pos_tol} m"
+    );
+    assert!(
+        head99 < head_tol,
+        "heading error p99 after settle {head99} rad >= {head_tol} rad"
+    );
+    // Not a convergence bound but a "did not lose the leader" one; 2 m is the leader's
+    // circle radius, beyond which the formation has lost it.
+    assert!(
+        pos_max < 2.0,
+        "position error after settle reached {pos_max} m outside host stalls"
+    );
+    // The run's verdict agrees: met, unless an excursion did not follow a host stall.
+    let excursions = summary["excursions"].as_array().expect("excursions");
+    let unexplained = excursions
+        .iter()
+        .filter(|e| e["after_host_stall"].is_null())
+        .count();
+    assert_eq!(
+        summary["bound_met"].as_bool(),
+        Some(
+            unexplained == 0
+                && summary["excursion_count"].as_u64() == Some(excursions.len() as u64)
+        ),
+        "{summary}"
+    );
+}
+
 /// The `p`-th percentile (0..=100) of `values` (sorted here).
 pub fn percentile(values: &mut [f64], p: usize) -> f64 {
     assert!(!values.is_empty(), "no values");
@@ -398,4 +469,97 @@ pub fn skip(test: &str, why: &str) {
     {
         let _ = writeln!(f, "{test}: {why}");
     }
+}
+
+/// The Python interpreter of a virtual environment holding this checkout's cohort package
+/// (`python/`) and its pinned dependencies, as `python/setup-venv.sh` makes it (what
+/// `.ci/run` does before the tests): `$COHORT_PYTHON` if set, else
+/// `<target>/python-venv/bin/python`, made on first use, and remade when the installed
+/// package differs from the checkout's. `Err` says why there is none (no `python3`, no
+/// package registry): the caller [`skip`]s.
+pub fn python() -> Result<PathBuf, String> {
+    static PYTHON: LazyLock<Result<PathBuf, String>> = LazyLock::new(make_python);
+    PYTHON.clone()
+}
+
+/// The checkout's Python package folder.
+pub fn python_package() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../python")
+}
+
+fn make_python() -> Result<PathBuf, String> {
+    if let Some(p) = std::env::var_os("COHORT_PYTHON") {
+        return Ok(PathBuf::from(p));
+    }
+    let target = bin_dir()
+        .parent()
+        .ok_or("the target directory")?
+        .to_path_buf();
+    let venv = target.join("python-venv");
+    let python = venv.join("bin/python");
+    // One maker at a time across test binaries (an advisory lock next to the venv).
+    let lock = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(target.join("python-venv.lock"))
+        .map_err(|e| format!("the venv lock: {e}"))?;
+    // SAFETY: flock on an open descriptor we own; released when `lock` is closed.
+    unsafe {
+        libc::flock(std::os::fd::AsRawFd::as_raw_fd(&lock), libc::LOCK_EX);
+    }
+    if python.is_file() && installed_is_current(&python) {
+        return Ok(python);
+    }
+    let setup = python_package().join("setup-venv.sh");
+    let o = Command::new("bash")
+        .arg(&setup)
+        .arg(&venv)
+        .output()
+        .map_err(|e| format!("running {}: {e}", setup.display()))?;
+    if !o.status.success() || !python.is_file() {
+        return Err(format!(
+            "{} failed: {}",
+            setup.display(),
+            String::from_utf8_lossy(&o.stderr)
+        ));
+    }
+    Ok(python)
+}
+
+/// Whether the package installed in the venv of `python` is file for file the checkout's.
+fn installed_is_current(python: &Path) -> bool {
+    let o = Command::new(python)
+        .current_dir("/")
+        .args([
+            "-c",
+            "import cohort, os; print(os.path.dirname(cohort.__file__))",
+        ])
+        .output();
+    let Ok(o) = o else { return false };
+    if !o.status.success() {
+        return false;
+    }
+    let installed = PathBuf::from(String::from_utf8_lossy(&o.stdout).trim());
+    let source = python_package().join("cohort");
+    let mut stack = vec![PathBuf::new()];
+    while let Some(rel) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(source.join(&rel)) else {
+            return false;
+        };
+        for e in entries.flatten() {
+            let name = e.file_name();
+            let rel = rel.join(&name);
+            if e.path().is_dir() {
+                if name != "__pycache__" {
+                    stack.push(rel);
+                }
+            } else if std::fs::read(source.join(&rel)).ok()
+                != std::fs::read(installed.join(&rel)).ok()
+            {
+                return false;
+            }
+        }
+    }
+    true
 }

@@ -20,7 +20,7 @@
 
 use std::process::Command;
 
-use cohort_tests::{COHORT, percentile, scratch, unique};
+use cohort_tests::{COHORT, scratch, unique};
 
 const DURATION: f64 = 14.0;
 
@@ -63,67 +63,7 @@ fn sim2_novel_converges_in_realtime_and_reports_its_latency() {
     assert_eq!(summary["outcome"], "completed");
     assert!(summary["realtime"]["granted"]["plant"]["sched_fifo"].is_boolean());
 
-    // The tolerance: the run's own, three times the band of the same control timing
-    // emulated in process without jitter (at least 0.15 m and 0.03 rad, as always).
-    let rt = &summary["realtime"];
-    assert_eq!(rt["tolerance_source"], "emulated", "{rt}");
-    let band = rt["emulated_band"].as_array().expect("the emulated band");
-    let (band_pos, band_head) = (
-        band[0].as_f64().unwrap_or(f64::NAN),
-        band[1].as_f64().unwrap_or(f64::NAN),
-    );
-    let tolerance = summary["tolerance"].as_f64().unwrap_or(f64::NAN);
-    assert!(
-        (tolerance - (3.0 * band_pos).max(0.03)).abs() < 1e-12,
-        "tolerance {tolerance} is 3x the emulated band {band_pos}"
-    );
-    let pos_tol = tolerance.max(0.15);
-    let head_tol = (3.0 * band_head).max(0.03);
-    // Stalls (the host's, seen by the launcher's bare timer loop, and those of the run's
-    // own loops) hold processes for their length, and the error takes up to RECOVERY_S
-    // to settle again: the band is measured outside those windows.
-    let stalls = cohort_tests::stall_windows(&out, cohort_runtime::band::RECOVERY_S);
-    let (rows, excused) = cohort_tests::errors_after(&out, 10.0, &stalls);
-    assert!(
-        rows.len() > 1000,
-        "too few rows after the settle time outside host stalls"
-    );
-    let mut pos: Vec<f64> = rows.iter().map(|r| r.1).collect();
-    let mut head: Vec<f64> = rows.iter().map(|r| r.2).collect();
-    let (pos99, head99) = (percentile(&mut pos, 99), percentile(&mut head, 99));
-    let pos_max = pos.last().copied().unwrap_or(f64::NAN);
-    eprintln!(
-        "realtime: position p99 {pos99:.4} m, max {pos_max:.4} m (tolerance {pos_tol:.4}, 3x the emulated band); heading p99 {head99:.4} rad (tolerance {head_tol:.4}); {} stalls, {excused} rows in their windows left out",
-        stalls.len()
-    );
-    assert!(
-        pos99 < pos_tol,
-        "position error p99 after settle {pos99} m >= {pos_tol} m"
-    );
-    assert!(
-        head99 < head_tol,
-        "heading error p99 after settle {head99} rad >= {head_tol} rad"
-    );
-    // Not a convergence bound but a "did not lose the leader" one; 2 m is the leader's
-    // circle radius, beyond which the formation has lost it.
-    assert!(
-        pos_max < 2.0,
-        "position error after settle reached {pos_max} m outside host stalls"
-    );
-    // The run's verdict agrees: met, unless an excursion did not follow a host stall.
-    let excursions = summary["excursions"].as_array().expect("excursions");
-    let unexplained = excursions
-        .iter()
-        .filter(|e| e["after_host_stall"].is_null())
-        .count();
-    assert_eq!(
-        summary["bound_met"].as_bool(),
-        Some(
-            unexplained == 0
-                && summary["excursion_count"].as_u64() == Some(excursions.len() as u64)
-        ),
-        "{summary}"
-    );
+    cohort_tests::assert_in_realtime_band(&out, 10.0, cohort_runtime::band::RECOVERY_S);
 
     // latency.json: every process, the host loop, the links and the end-to-end figures.
     let lat = json(&out.join("latency.json"));

@@ -17,6 +17,7 @@
 //!    did not start), shared memory removed, `summary.json` and `latency.json` completed
 //!    ([`finish`]).
 
+pub mod external;
 pub mod finish;
 pub mod plan;
 pub mod procs;
@@ -51,9 +52,23 @@ pub struct ProcessArgs {
     /// [default: a fresh one].
     #[arg(long, value_name = "ID")]
     pub run_id: Option<String>,
-    /// (--engine processes) Seconds to wait for every process to come up.
-    #[arg(long, value_name = "SECONDS", default_value_t = 30.0)]
-    pub ready_timeout: f64,
+    /// (--engine processes) Seconds to wait for every process of the run to notify
+    /// ready, an --external one included [default: 30; 600 with --external].
+    #[arg(
+        long = "start-timeout",
+        alias = "ready-timeout",
+        value_name = "SECONDS"
+    )]
+    pub start_timeout: Option<f64>,
+    /// (--engine processes) Leave these roles to processes cohort does not start: your
+    /// own controller, in any language (a comma-separated list of agent:J, agent:J-K,
+    /// agents, leader). The launcher starts every other role, prints the run id and the
+    /// services each outside process must open, writes its contract (`cohort schema`) to
+    /// <OUT>/external/<role>.json, waits --start-timeout for its ready, and treats its
+    /// death like any other. One that attached before the launcher is accepted
+    /// [default: none].
+    #[arg(long, value_name = "ROLES", conflicts_with = "only")]
+    pub external: Option<String>,
     /// (--engine processes) End the run as failed when it has made no progress for this
     /// many seconds, saying who waits for what [default: never; the watchdog only
     /// reports].
@@ -101,7 +116,8 @@ impl Default for ProcessArgs {
         ProcessArgs {
             shared: SharedArgs::default(),
             run_id: None,
-            ready_timeout: 30.0,
+            start_timeout: None,
+            external: None,
             stall_timeout: None,
             bin_dir: None,
             only: None,
@@ -112,6 +128,23 @@ impl Default for ProcessArgs {
             peers: 1,
             mode: Mode::Lockstep,
         }
+    }
+}
+
+/// Default of `--start-timeout`.
+pub const START_TIMEOUT_S: f64 = 30.0;
+/// Default of `--start-timeout` with `--external`: a person may have to start the outside
+/// process by hand.
+pub const EXTERNAL_START_TIMEOUT_S: f64 = 600.0;
+
+impl ProcessArgs {
+    /// `--start-timeout`, or its default.
+    pub fn start_timeout(&self) -> f64 {
+        self.start_timeout.unwrap_or(if self.external.is_some() {
+            EXTERNAL_START_TIMEOUT_S
+        } else {
+            START_TIMEOUT_S
+        })
     }
 }
 
@@ -231,7 +264,7 @@ fn launch_inner(
             status: TunnelStatus::default(),
         };
         if split.tunnel.is_some()
-            && let Err(e) = wait_tunnel_up(&mut split, p.ready_timeout, quiet)
+            && let Err(e) = wait_tunnel_up(&mut split, p.start_timeout(), quiet)
         {
             stop_tunnel(&mut split);
             return Err(e);
@@ -283,11 +316,24 @@ fn launch_inner(
         }
     }
     if !quiet {
+        let external = if plan.external.is_empty() {
+            String::new()
+        } else {
+            let names: Vec<String> = plan
+                .external
+                .iter()
+                .map(|&i| cohort_ipc::tunnel::role_name(i))
+                .collect();
+            format!(", external: {}", names.join(", "))
+        };
         eprintln!(
-            "run {}: {} processes ({} agents), {}, logs in {}",
+            "run {}: {} processes ({} agents{external}), {}, logs in {}",
             plan.run_id,
             procs.len(),
-            vehicles,
+            procs
+                .iter()
+                .filter(|p| (1..=vehicles).contains(&p.index))
+                .count(),
             match plan.mode {
                 Mode::Realtime => {
                     let r = &m.r.realtime;
@@ -302,13 +348,18 @@ fn launch_inner(
         );
     }
 
+    if let Err(e) = external::announce(m, &plan) {
+        shutdown(&mut procs);
+        finish_ipc(ports.run, &plan.domain);
+        return Err(e);
+    }
     let mut failure = await_ready(
         &plan,
         vehicles,
         &ports,
         &mut procs,
         split.as_mut(),
-        p.ready_timeout,
+        p.start_timeout(),
     );
     let started = Instant::now();
     // Realtime: a bare timer loop at the plant's rate, in a thread of this process, for
@@ -327,6 +378,7 @@ fn launch_inner(
             .and_then(|s| Duration::try_from_secs_f64(s).ok()),
     );
     if failure.is_none() {
+        sup.watch_external(&plan.external);
         let exits = names::exits(&plan.run_id);
         if plan.primary {
             sup.exits_in = Some((
@@ -368,6 +420,7 @@ fn launch_inner(
     shutdown(&mut procs);
     let host_part = host_thread.and_then(|t| t.join().ok());
     let _ = ports.send(control::STOP);
+    external::await_departure(&plan);
     if let Some(s) = split.as_mut() {
         // Let STOP cross, and the other hosts' roles end, before the tunnel closes.
         let deadline = Instant::now() + Duration::from_secs(if plan.primary { 3 } else { 0 });
@@ -480,16 +533,37 @@ fn prepare(m: &Model, plan: &Plan) -> anyhow::Result<(Model, Option<Band>)> {
     if cleaned > 0 {
         tracing::info!("removed {cleaned} dead node(s) of run {}", plan.run_id);
     }
-    let live = transport::live_nodes(&plan.domain)?;
-    if live > 0 {
+    // A process of an --external role may attach before the launcher: it is expected.
+    let (early, others): (Vec<_>, Vec<_>) = transport::nodes(&plan.domain)?
+        .into_iter()
+        .filter(|n| !n.dead)
+        .partition(|n| {
+            plan.external
+                .iter()
+                .any(|&i| n.name == cohort_ipc::tunnel::role_name(i))
+        });
+    if !others.is_empty() {
+        let who: Vec<String> = others
+            .iter()
+            .map(|n| format!("{} (pid {})", n.name, n.pid))
+            .collect();
         bail!(
-            "run id {} is in use: {live} live process(es) are attached to it",
-            plan.run_id
+            "run id {} is in use: {} live process(es) are attached to it: {}{}",
+            plan.run_id,
+            others.len(),
+            who.join(", "),
+            if plan.external.is_empty() {
+                ""
+            } else {
+                " (only the --external roles may attach before the launcher)"
+            }
         );
     }
     // Stale flags of an earlier run with this id would only cost useless notifications,
-    // but start clean.
-    cohort_ipc::wake_flags::WakeFlags::unlink(&plan.domain);
+    // but start clean; not under a process that already mapped them.
+    if early.is_empty() {
+        cohort_ipc::wake_flags::WakeFlags::unlink(&plan.domain);
+    }
     Ok((m, band))
 }
 
@@ -546,6 +620,7 @@ fn await_ready(
                 .filter(|i| !up.contains(i))
                 .map(|&i| match procs.iter().find(|p| p.index == i) {
                     Some(p) => format!("{} (pid {})", p.role, p.pid()),
+                    None if plan.external.contains(&i) => external::whereabouts(plan, i),
                     None => format!(
                         "{} ({})",
                         role_name(i),

@@ -60,6 +60,10 @@ pub struct Plan {
     pub scenario_file: PathBuf,
     /// This host's roles, the recorder first.
     pub roles: Vec<RolePlan>,
+    /// The roles left to processes cohort does not start (`--external`), as indices.
+    pub external: Vec<usize>,
+    /// How long the launcher waits for every process's ready (s).
+    pub start_timeout: f64,
 }
 
 impl Plan {
@@ -75,6 +79,12 @@ impl Plan {
         let placement = match &p.only {
             Some(spec) => Placement::parse(spec, vehicles)?,
             None => Placement::all(vehicles),
+        };
+        let external: Vec<usize> = match &p.external {
+            Some(spec) => Placement::parse_external(spec, vehicles)?
+                .indices()
+                .collect(),
+            None => Vec::new(),
         };
         let split = p.only.is_some();
         let run_id = match (&p.run_id, split) {
@@ -130,7 +140,7 @@ impl Plan {
                 extra: vec!["--vehicle".into(), j.to_string()],
             });
         }
-        roles.retain(|r| placement.contains(r.index));
+        roles.retain(|r| placement.contains(r.index) && !external.contains(&r.index));
         Ok(Plan {
             domain: transport::domain_of(&run_id),
             primary: placement.is_primary(),
@@ -144,6 +154,8 @@ impl Plan {
             bin_dir,
             out,
             roles,
+            external,
+            start_timeout: p.start_timeout(),
         })
     }
 
@@ -156,6 +168,9 @@ impl Plan {
             shared,
             parent_pid: Some(std::process::id()),
             clock_offset_ns,
+            // The roles wait for START longer than the launcher waits for everyone's
+            // ready, so that a slow outside process never leaves them gone.
+            start_timeout: p.start_timeout() + 30.0,
             ..RoleArgs::new(
                 &self.scenario_file.display().to_string(),
                 &self.run_id,
@@ -253,6 +268,8 @@ mod tests {
             out: dir.clone(),
             scenario_file: dir.join("scenario.toml"),
             roles: Vec::new(),
+            external: Vec::new(),
+            start_timeout: 30.0,
         };
         let base = plan.role_args(&m, &p, 0);
         assert_eq!(

@@ -70,7 +70,18 @@ pub struct Supervisor<'a> {
     dead: BTreeSet<usize>,
     /// Deaths the run survived, in order.
     pub survived: Vec<ProcessFailure>,
+    /// Roles of the run no launcher started (`--external`): seen die as dead nodes, or
+    /// leave (their node gone) before the run is over.
+    pub external: BTreeSet<usize>,
+    /// External roles seen attached, with when each was first seen gone.
+    external_seen: std::collections::BTreeMap<usize, (u32, Option<Instant>)>,
+    /// The plant has said the run is over (DONE or DIVERGED).
+    pub over: bool,
 }
+
+/// How long an external role's node may be gone before the plant says the run is over
+/// (it may leave right after its last command, before the plant's `DONE`).
+const LEAVE_GRACE: Duration = Duration::from_secs(1);
 
 impl<'a> Supervisor<'a> {
     #[allow(clippy::too_many_arguments)]
@@ -101,6 +112,9 @@ impl<'a> Supervisor<'a> {
             dead_nodes: BTreeSet::new(),
             dead: BTreeSet::new(),
             survived: Vec::new(),
+            external: BTreeSet::new(),
+            external_seen: std::collections::BTreeMap::new(),
+            over: false,
         }
     }
 
@@ -117,6 +131,7 @@ impl<'a> Supervisor<'a> {
             over |= msg.command == control::DONE || msg.command == control::DIVERGED;
             bar.set_position(self.tick);
         }
+        self.over |= over;
         over
     }
 
@@ -178,6 +193,9 @@ impl<'a> Supervisor<'a> {
     fn check_nodes(&mut self, procs: &[Proc]) -> Option<Failure> {
         let domain = self.run.domain().to_string();
         let nodes = transport::nodes(&domain).ok()?;
+        if let Some(f) = self.check_external(&nodes) {
+            return Some(f);
+        }
         for n in nodes.into_iter().filter(|n| n.dead) {
             if !self.dead_nodes.insert(n.id) {
                 continue;
@@ -194,6 +212,64 @@ impl<'a> Supervisor<'a> {
                 pid: n.pid,
                 host: transport::host().map(str::to_string),
                 status: "died (its iceoryx2 node is dead)".into(),
+                tick: self.tick,
+                survived: false,
+            };
+            if let Some(f) = self.died(index, death) {
+                return Some(f);
+            }
+        }
+        None
+    }
+
+    /// Watches the external roles `indices` (all ready: attached): from now on, a node of
+    /// theirs that is gone before the run is over is a death.
+    pub fn watch_external(&mut self, indices: &[usize]) {
+        let nodes = transport::nodes(self.run.domain()).unwrap_or_default();
+        for &index in indices {
+            let name = role_name(index);
+            let pid = nodes.iter().find(|n| n.name == name).map_or(0, |n| n.pid);
+            self.external.insert(index);
+            self.external_seen.insert(index, (pid, None));
+        }
+    }
+
+    /// External roles that left cleanly (their node is gone, not dead) before the run was
+    /// over: a death like any other. A dead node is the caller's to handle.
+    fn check_external(&mut self, nodes: &[transport::NodeEntry]) -> Option<Failure> {
+        let now = Instant::now();
+        for &index in &self.external {
+            let name = role_name(index);
+            match nodes.iter().find(|n| n.name == name) {
+                Some(n) => {
+                    if let Some(seen) = self.external_seen.get_mut(&index) {
+                        *seen = (n.pid, None);
+                    }
+                }
+                None => {
+                    if let Some((_, gone)) = self.external_seen.get_mut(&index) {
+                        gone.get_or_insert(now);
+                    }
+                }
+            }
+        }
+        if self.over {
+            return None;
+        }
+        let left: Vec<(usize, u32)> = self
+            .external_seen
+            .iter()
+            .filter(|(i, (_, gone))| {
+                !self.dead.contains(i) && gone.is_some_and(|t| now.duration_since(t) >= LEAVE_GRACE)
+            })
+            .map(|(&i, &(pid, _))| (i, pid))
+            .collect();
+        for (index, pid) in left {
+            let death = ProcessFailure {
+                role: role_name(index),
+                pid,
+                host: transport::host().map(str::to_string),
+                status: "left the run before its end (its iceoryx2 node is gone)".into(),
                 tick: self.tick,
                 survived: false,
             };

@@ -23,6 +23,45 @@ use crate::task::{End, Flow, Io, Schedule, Task};
 use crate::timing::LinkId;
 use crate::wire::{self, CommandOut};
 
+/// Whom agent `j` hears and who hears it: the one description of its ports that the agent
+/// task opens and `cohort schema` hands a foreign agent.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AgentPorts {
+    pub j: usize,
+    /// Every sender `j` may hear in any of the scenario's graphs, ascending: one
+    /// `broadcast` subscriber each.
+    pub hears: Vec<usize>,
+    /// Whether the leader link may ever be in force for `j`.
+    pub hears_leader: bool,
+    /// Every agent that may hear `j`, ascending: the wake events its broadcast notifies.
+    pub heard_by: Vec<usize>,
+}
+
+/// Whom an agent's command wakes.
+pub const COMMAND_WAKES: [&str; 1] = ["plant"];
+
+impl AgentPorts {
+    pub fn new(model: &Model, j: usize) -> AgentPorts {
+        let role = AgentRole::new(model, j);
+        AgentPorts {
+            j,
+            hears: role.listens_to(),
+            hears_leader: role.listens_to_leader(),
+            heard_by: (1..=model.vehicles())
+                .filter(|&i| i != j && AgentRole::new(model, i).listens_to().contains(&j))
+                .collect(),
+        }
+    }
+
+    /// The wake names its broadcast notifies (`vehicle/<i>`).
+    pub fn broadcast_wakes(&self) -> Vec<String> {
+        self.heard_by
+            .iter()
+            .map(|i| format!("vehicle/{i}"))
+            .collect()
+    }
+}
+
 /// One neighbour this agent may hear.
 struct Neighbour {
     id: usize,
@@ -61,25 +100,22 @@ impl AgentTask {
             // not the measured one, which would only add noise.
             crate::args::Mode::Realtime => model.r.realtime.control_period(),
         });
+        let plan = AgentPorts::new(model, j);
         let mut neighbours = Vec::new();
-        for i in role.listens_to() {
+        for &i in &plan.hears {
             neighbours.push(Neighbour {
                 id: i,
                 inbox: ports.inbox(names::broadcast(run_id, i), Kind::Broadcast, Depth::Step)?,
                 link: None,
             });
         }
-        // Wake exactly the agents that listen to this one, and the plant.
-        let listeners: Vec<String> = (1..=m)
-            .filter(|&i| i != j && AgentRole::new(model, i).listens_to().contains(&j))
-            .map(|i| format!("vehicle/{i}"))
-            .collect();
+        let listeners = plan.broadcast_wakes();
         let broadcast = ports
             .outbox(names::broadcast(run_id, j), Kind::Broadcast)?
             .waking(ports.wakes(listeners.iter().map(String::as_str))?);
         let command = ports
             .outbox(names::command(run_id, j), Kind::Command)?
-            .waking(ports.wakes(["plant"])?);
+            .waking(ports.wakes(COMMAND_WAKES)?);
         Ok(AgentTask {
             j,
             kind: wire::command_kind(model),

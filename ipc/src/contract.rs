@@ -1,0 +1,340 @@
+//! Every service of a run with the settings its opener must request, as one table: the
+//! transport builds its services from it, `cohort schema` prints it, and a test checks
+//! `ipc-schema/README.md` against it. A foreign process that requests exactly these settings
+//! opens the services cohort creates (and creates them so that cohort can open them).
+
+use serde::Serialize;
+
+use crate::transport::{CONTROL_CLIENTS, Kind, SPARE};
+use cohort_ipc_schema::process_index;
+
+/// A count that grows with the number of followers `m`: `per_vehicle * m + plus`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Count {
+    pub per_vehicle: usize,
+    pub plus: usize,
+}
+
+impl Count {
+    /// The count in a run of `m` followers.
+    pub fn at(self, m: usize) -> usize {
+        self.per_vehicle * m + self.plus
+    }
+
+    /// `m`, `m + 2`, `4`, as the README writes it.
+    pub fn text(self) -> String {
+        match (self.per_vehicle, self.plus) {
+            (0, p) => p.to_string(),
+            (1, 0) => "m".to_string(),
+            (1, p) => format!("m + {p}"),
+            (k, 0) => format!("{k} m"),
+            (k, p) => format!("{k} m + {p}"),
+        }
+    }
+
+    /// Reads a count off a function of `m` that is affine in `m` (checked at 64).
+    fn of(f: impl Fn(usize) -> usize) -> Count {
+        let plus = f(0);
+        let count = Count {
+            per_vehicle: f(1) - plus,
+            plus,
+        };
+        debug_assert_eq!(count.at(64), f(64), "not affine in m");
+        count
+    }
+}
+
+/// One publish-subscribe service.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PubSubService {
+    /// Below `cohort/<run-id>/`; `<j>` stands for a vehicle.
+    pub name: &'static str,
+    /// The payload's documentation name (`SensorSample`); its iceoryx2 type name is
+    /// `cohort::` followed by it.
+    pub payload: &'static str,
+    pub publisher: &'static str,
+    pub subscribers: &'static str,
+    #[serde(skip)]
+    pub kind: Kind,
+    pub max_publishers: usize,
+    pub max_subscribers: Count,
+    pub max_nodes: Count,
+    pub subscriber_max_buffer_size: usize,
+    pub subscriber_max_borrowed_samples: usize,
+    pub history_size: usize,
+    /// `enable_safe_overflow` in a lockstep run; a realtime run has the opposite.
+    pub safe_overflow_lockstep: bool,
+    /// The Zenoh tunnel relays it between hosts (pre-created with one more publisher and
+    /// one more subscriber, the tunnel's).
+    pub crosses_hosts: bool,
+}
+
+/// Settings every publish-subscribe service shares.
+pub const BORROWED_SAMPLES: usize = 1;
+/// No late joiner is ever sent old samples.
+pub const HISTORY: usize = 0;
+
+/// Every publish-subscribe service of a run, in the README's order.
+pub fn pubsub_services() -> Vec<PubSubService> {
+    use Kind::*;
+    let row = |name, payload, publisher, subscribers, kind: Kind, crosses_hosts| {
+        let limits = |m| kind.limits(m);
+        PubSubService {
+            name,
+            payload,
+            publisher,
+            subscribers,
+            kind,
+            max_publishers: 1,
+            max_subscribers: Count::of(|m| limits(m).subscribers),
+            max_nodes: Count::of(|m| limits(m).nodes),
+            subscriber_max_buffer_size: limits(1).buffer,
+            subscriber_max_borrowed_samples: BORROWED_SAMPLES,
+            history_size: HISTORY,
+            safe_overflow_lockstep: false,
+            crosses_hosts,
+        }
+    };
+    vec![
+        row(
+            "vehicle/<j>/sensor",
+            "SensorSample",
+            "plant",
+            "agent `j`, recorder",
+            Sensor,
+            true,
+        ),
+        row(
+            "vehicle/<j>/command",
+            "Command",
+            "agent `j`",
+            "plant, recorder",
+            Command,
+            true,
+        ),
+        row(
+            "vehicle/<j>/broadcast",
+            "Broadcast",
+            "agent `j`",
+            "every agent that may hear `j`",
+            Broadcast,
+            true,
+        ),
+        row(
+            "leader",
+            "LeaderSample",
+            "leader",
+            "every agent, recorder",
+            Leader,
+            true,
+        ),
+        row(
+            "topology",
+            "Topology",
+            "topology manager",
+            "every agent, the plant, recorder",
+            Topology,
+            true,
+        ),
+        row(
+            "plant/applied",
+            "Applied",
+            "plant",
+            "recorder",
+            Applied,
+            false,
+        ),
+        row(
+            "events/topology",
+            "EventRecord",
+            "topology manager",
+            "recorder",
+            Events,
+            false,
+        ),
+        row(
+            "events/plant",
+            "EventRecord",
+            "plant",
+            "recorder",
+            Events,
+            false,
+        ),
+        row(
+            "clock",
+            "RunControl",
+            "plant",
+            "leader, topology manager, recorder, launcher",
+            Clock,
+            true,
+        ),
+        row(
+            "control",
+            "RunControl",
+            "launcher",
+            "every process, and a secondary host's launcher",
+            Control,
+            true,
+        ),
+        row(
+            "exits",
+            "ProcessExit",
+            "a secondary host's launcher",
+            "the primary host's launcher",
+            Exits,
+            true,
+        ),
+        row(
+            "vehicle-lost",
+            "RunControl",
+            "topology manager",
+            "plant, every agent, recorder",
+            Lost,
+            true,
+        ),
+    ]
+}
+
+/// One event service.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EventService {
+    pub name: &'static str,
+    pub listener: &'static str,
+    pub notified_by: &'static str,
+    pub event_id: &'static str,
+}
+
+/// The settings of every event service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct EventSettings {
+    pub max_notifiers: Count,
+    pub max_listeners: usize,
+    pub max_nodes: Count,
+    pub event_id_max_value: usize,
+}
+
+/// Every event service of a run.
+pub fn event_services() -> Vec<EventService> {
+    vec![
+        EventService {
+            name: "ready",
+            listener: "launcher",
+            notified_by: "every process, once its ports are up",
+            event_id: "its process index",
+        },
+        EventService {
+            name: "wake/<who>",
+            listener: "that process, only when it sleeps",
+            notified_by: "whoever publishes something it waits for",
+            event_id: "0",
+        },
+    ]
+}
+
+/// Who may be woken: `wake/plant`, `wake/leader`, `wake/topology`, `wake/recorder`,
+/// `wake/vehicle/<j>`.
+pub const WAKE_NAMES: [&str; 5] = ["plant", "leader", "topology", "recorder", "vehicle/<j>"];
+
+/// The settings every event service is created with: anyone may notify a wake or ready
+/// event (each agent, its neighbours, the plant, leader, topology manager and launcher).
+pub fn event_settings() -> EventSettings {
+    EventSettings {
+        max_notifiers: Count {
+            per_vehicle: 1,
+            plus: 6 + SPARE,
+        },
+        max_listeners: 1 + SPARE,
+        max_nodes: Count {
+            per_vehicle: 1,
+            plus: 6 + SPARE,
+        },
+        event_id_max_value: process_index::MAX,
+    }
+}
+
+/// The request-response service of the topology manager.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct ControlSettings {
+    pub name: &'static str,
+    pub request: &'static str,
+    pub response: &'static str,
+    pub max_servers: usize,
+    pub max_clients: usize,
+    pub max_nodes: usize,
+    pub max_active_requests_per_client: usize,
+    pub max_response_buffer_size: usize,
+    pub safe_overflow_requests: bool,
+    pub safe_overflow_responses: bool,
+}
+
+/// `control/topology`, as the manager creates it and every client opens it.
+pub fn control_settings() -> ControlSettings {
+    ControlSettings {
+        name: "control/topology",
+        request: "ControlRequest",
+        response: "ControlResponse",
+        max_servers: 1,
+        max_clients: CONTROL_CLIENTS,
+        max_nodes: CONTROL_CLIENTS + 2,
+        max_active_requests_per_client: 2,
+        max_response_buffer_size: 2,
+        safe_overflow_requests: false,
+        safe_overflow_responses: false,
+    }
+}
+
+/// The iceoryx2 type name of a payload type (`cohort::SensorSample`).
+pub fn type_name_of<T: iceoryx2::prelude::ZeroCopySend>() -> &'static str {
+    // SAFETY: `type_name` only returns the name given by `#[type_name]`; it reads nothing.
+    unsafe { T::type_name() }
+}
+
+/// The publish-subscribe service a concrete name (below `cohort/<run-id>/`) belongs to.
+pub fn service_of(name: &str) -> Option<PubSubService> {
+    let pattern = match name.split('/').collect::<Vec<_>>().as_slice() {
+        ["vehicle", j, last] if j.parse::<usize>().is_ok() => format!("vehicle/<j>/{last}"),
+        _ => name.to_string(),
+    };
+    pubsub_services().into_iter().find(|s| s.name == pattern)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counts_are_affine_and_read_as_the_readme_writes_them() {
+        for s in pubsub_services() {
+            for m in [1, 5, 64] {
+                assert_eq!(s.max_subscribers.at(m), s.kind.limits(m).subscribers);
+                assert_eq!(s.max_nodes.at(m), s.kind.limits(m).nodes);
+            }
+        }
+        let broadcast = service_of("vehicle/3/broadcast").expect("known");
+        assert_eq!(broadcast.max_subscribers.text(), "m");
+        assert_eq!(
+            service_of("topology")
+                .expect("known")
+                .max_subscribers
+                .text(),
+            "m + 2"
+        );
+        assert_eq!(
+            service_of("clock").expect("known").max_subscribers.text(),
+            "4"
+        );
+        assert!(service_of("vehicle/x/sensor").is_none());
+    }
+
+    #[test]
+    fn the_crossing_services_are_the_tunnels() {
+        let crossing: Vec<String> = crate::tunnel::tunneled_services("r", 1)
+            .into_iter()
+            .map(|(n, _)| n["cohort/r/".len()..].to_string())
+            .collect();
+        for s in pubsub_services() {
+            let concrete = s.name.replace("<j>", "1");
+            assert_eq!(s.crosses_hosts, crossing.contains(&concrete), "{}", s.name);
+        }
+    }
+}

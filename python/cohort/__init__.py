@@ -1,0 +1,15 @@
+"""cohort for Python: take a vehicle's place in a cohort run.
+
+* :mod:`cohort.wire`: the message types as ctypes, from ``schema.json``
+  (``cohort schema --json``);
+* :class:`Contract`: one vehicle's part of a run;
+* :class:`Agent`: the handshake and the tick loop (lockstep or realtime) of cohort's own
+  agent, around a law of yours;
+* :mod:`cohort.laws`: reference laws that reproduce cohort's bit for bit.
+"""
+
+from .agent import Agent, RunStats, Stopped
+from .contract import Contract
+from . import laws, links, wire
+
+__all__ = ["Agent", "Contract", "RunStats", "Stopped", "laws", "links", "wire"]

@@ -1,0 +1,656 @@
+"""`Agent`: one vehicle's controller in a cohort run, over iceoryx2's Python bindings.
+
+It does what cohort's own agent process does (``runtime/src/tasks/agent.rs`` and
+``AgentRole::command`` in ``engine/src/roles.rs``), in the same order, so that a law that
+computes the same numbers yields the same run bit for bit:
+
+1. join the run's iceoryx2 domain as node ``agent-<j>`` (iceoryx2's default config with
+   cohort's prefix and root path), open the ports the contract lists, notify ``ready``
+   with the process index ``j`` until ``START``;
+2. per tick ``k`` (lockstep: every tick ``0..=N``, waiting for each sample of tick ``k``;
+   realtime: on its own timer at ``agent_rate``, with the newest samples): its own
+   ``SensorSample``, then its ``Broadcast`` (a function of that state only), the leader's
+   sample and the topology, the broadcasts of the neighbours the topology lets it hear,
+   the command (link weights of the graph in force, ascending sender, loss model, link
+   timeout) and its ``Command``;
+3. wake the consumers that sleep (the run's wake flags), and poll politely itself
+   (``sched_yield`` between polls: a Python loop that spins starves a 2-core machine);
+4. after ``STOP`` (the end of every run), leave.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import mmap
+import os
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Dict, List, Optional, Tuple
+
+import iceoryx2 as iox2
+import numpy as np
+
+from . import wire
+from .contract import Contract
+from .laws import LeaderLink, LeaderSample, Neighbour
+from .links import LossyLink, fresh
+
+#: The realtime time origin is this long after START's send time (``START_LEAD_NS``).
+START_LEAD_NS = 50_000_000
+#: An agent's realtime loop starts this fraction of a plant period after each tick.
+AGENT_PHASE = 0.25
+#: How often a wait checks the control service for STOP, in polls.
+STOP_CHECK_POLLS = 256
+#: A wait that lasts this long says what it waits for (cohort's default --watchdog).
+WATCHDOG_S = 10.0
+
+
+class Stopped(Exception):
+    """The launcher sent STOP (or a signal arrived) before the run's end."""
+
+
+def iceoryx2_root() -> str:
+    """cohort's per-user iceoryx2 root: ``$COHORT_IOX2_ROOT``, else
+    ``/tmp/cohort-<uid>/iceoryx2/`` (created private, as cohort does)."""
+    env = os.environ.get("COHORT_IOX2_ROOT")
+    if env:
+        return env if env.endswith("/") else env + "/"
+    base = f"/tmp/cohort-{os.getuid()}"
+    try:
+        os.mkdir(base, 0o700)
+    except FileExistsError:
+        pass
+    return base + "/iceoryx2/"
+
+
+def _count(c: Dict[str, int], m: int) -> int:
+    return c["per_vehicle"] * m + c["plus"]
+
+
+def _service_pattern(suffix: str) -> str:
+    parts = suffix.split("/")
+    if len(parts) == 3 and parts[0] == "vehicle" and parts[1].isdigit():
+        return f"vehicle/<j>/{parts[2]}"
+    return suffix
+
+
+class _Atomics:
+    """A full fence and an atomic swap on a ``u32`` in shared memory, from libatomic
+    (Python has neither): the wake-flag protocol needs both."""
+
+    def __init__(self) -> None:
+        path = ctypes.util.find_library("atomic") or "libatomic.so.1"
+        try:
+            lib = ctypes.CDLL(path)
+            self._fence = lib.atomic_thread_fence
+            self._fence.argtypes = [ctypes.c_int]
+            self._xchg = lib.__atomic_exchange_4
+            self._xchg.argtypes = [ctypes.c_void_p, ctypes.c_uint32, ctypes.c_int]
+            self._xchg.restype = ctypes.c_uint32
+            self.ok = True
+        except (OSError, AttributeError):
+            self.ok = False
+
+    def fence(self) -> None:
+        if self.ok:
+            self._fence(5)  # memory_order_seq_cst
+
+    def swap_to_zero(self, address: int) -> int:
+        if self.ok:
+            return int(self._xchg(address, 0, 5))
+        value = ctypes.c_uint32.from_address(address)
+        old = value.value
+        value.value = 0
+        return old
+
+
+class WakeFlags:
+    """The producer's half of cohort's wake protocol: after publishing, wake a consumer
+    only if its flag says it sleeps (a notification nobody reads would fill its socket).
+    This process never sleeps on an event, so nobody ever needs to wake it."""
+
+    def __init__(self, shm_name: str, size: int, slot: int) -> None:
+        fd = os.open("/dev/shm" + shm_name, os.O_RDWR | os.O_CREAT, 0o600)
+        try:
+            if os.fstat(fd).st_size < size:
+                os.ftruncate(fd, size)
+            self._map = mmap.mmap(fd, size)
+        finally:
+            os.close(fd)
+        self._base = ctypes.addressof(ctypes.c_char.from_buffer(self._map))
+        self._slot = slot
+        self._atomics = _Atomics()
+
+    def address(self, index: int) -> int:
+        return self._base + self._slot * index
+
+    def asleep(self, index: int) -> bool:
+        """Fence, then take the flag (one notification per sleep)."""
+        self._atomics.fence()
+        address = self.address(index)
+        if ctypes.c_uint32.from_address(address).value == 0:
+            return False
+        return self._atomics.swap_to_zero(address) != 0
+
+
+def _wake_index(who: str) -> int:
+    indices = wire.CONSTANTS["process_index"]
+    if who in indices:
+        return int(indices[who])
+    if who.startswith("vehicle/"):
+        return int(who.split("/")[1])
+    raise ValueError(f"unknown wake name {who!r}")
+
+
+class _Inbox:
+    """A subscriber and the newest sample it received (copied out of shared memory)."""
+
+    def __init__(self, sub, cls, name: str) -> None:
+        self.sub = sub
+        self.cls = cls
+        self.size = ctypes.sizeof(cls)
+        self.name = name
+        self.latest = None
+
+    def _take(self) -> bool:
+        sample = self.sub.receive()
+        if sample is None:
+            return False
+        value = self.cls()
+        ctypes.memmove(ctypes.addressof(value), sample.payload_ptr, self.size)
+        sample.delete()
+        self.latest = value
+        return True
+
+    def poll_exact(self, k: int) -> bool:
+        """Lockstep: receives up to tick ``k``; whether tick ``k``'s sample is in."""
+        while True:
+            v = self.latest
+            if v is not None and v.header.tick >= k:
+                if v.header.tick != k:
+                    raise RuntimeError(
+                        f"protocol violation on {self.name}: expected tick {k}, "
+                        f"received tick {v.header.tick}"
+                    )
+                return True
+            if not self._take():
+                return False
+
+    def poll_newest(self) -> bool:
+        """Realtime: takes every sample waiting; whether any sample is held."""
+        while self._take():
+            pass
+        return self.latest is not None
+
+
+@dataclass
+class RunStats:
+    """What one run of an :class:`Agent` did."""
+
+    ticks: int = 0
+    wall_s: float = 0.0
+    dropped: int = 0
+    stale: int = 0
+    misses: int = 0
+    commands: int = 0
+    notes: List[str] = field(default_factory=list)
+
+    @property
+    def ticks_per_s(self) -> float:
+        return self.ticks / self.wall_s if self.wall_s > 0 else 0.0
+
+
+class Agent:
+    """Vehicle ``contract.vehicle``'s controller in run ``contract.run_id``, computing its
+    commands with ``law`` (see :mod:`cohort.laws` for the interface)."""
+
+    def __init__(
+        self,
+        contract: Contract,
+        law,
+        realtime: Optional[bool] = None,
+        start_timeout: float = 120.0,
+        log: Callable[[str], None] = lambda s: print(s, file=sys.stderr, flush=True),
+    ) -> None:
+        if contract.run_id is None:
+            raise ValueError("the contract names no run id")
+        self.c = contract
+        self.law = law
+        self.realtime = (contract.mode == "realtime") if realtime is None else realtime
+        self.start_timeout = start_timeout
+        self.log = log
+        self.run_id = contract.run_id
+        self.j = contract.vehicle
+        self.m = contract.vehicles
+        self.stats = RunStats()
+        j = self.j
+        self.links = {
+            i: LossyLink(j, i, contract.loss_of(i).delay_ticks, contract.loss_of(i).drop)
+            for i in contract.hears
+        }
+        self.leader_link = None
+        if contract.hears_leader:
+            l = contract.loss_of(0)
+            self.leader_link = LossyLink(j, 0, l.delay_ticks, l.drop)
+        # Per graph: {i: a_ji} and b_j.
+        self.graphs = [(dict(g.neighbours), g.leader_weight) for g in contract.graphs]
+        self._stop_requested = False
+        self._stop_seen = False
+
+    # -- joining the run -------------------------------------------------------------
+
+    def _settings(self, suffix: str) -> Dict[str, object]:
+        pattern = _service_pattern(suffix)
+        for s in wire.SCHEMA["publish_subscribe"]:
+            if s["name"] == pattern:
+                return s
+        raise KeyError(f"no service {pattern} in the schema")
+
+    def _pubsub(self, suffix: str, cls):
+        s = self._settings(suffix)
+        overflow = bool(s["safe_overflow_lockstep"]) != self.realtime
+        return (
+            self.node.service_builder(iox2.ServiceName.new(f"cohort/{self.run_id}/{suffix}"))
+            .publish_subscribe(cls)
+            .max_publishers(int(s["max_publishers"]))
+            .max_subscribers(_count(s["max_subscribers"], self.m))
+            .max_nodes(_count(s["max_nodes"], self.m))
+            .subscriber_max_buffer_size(int(s["subscriber_max_buffer_size"]))
+            .subscriber_max_borrowed_samples(int(s["subscriber_max_borrowed_samples"]))
+            .history_size(int(s["history_size"]))
+            .enable_safe_overflow(overflow)
+            .open_or_create_with_attributes(self._verifier)
+        )
+
+    def _inbox(self, suffix: str, cls, buffer: int) -> _Inbox:
+        sub = self._pubsub(suffix, cls).subscriber_builder().buffer_size(buffer).create()
+        self._ports.append(sub)
+        return _Inbox(sub, cls, f"cohort/{self.run_id}/{suffix}")
+
+    def _publisher(self, suffix: str, cls):
+        p = (
+            self._pubsub(suffix, cls)
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .backpressure_strategy(iox2.BackpressureStrategy.RetryUntilDelivered)
+            .create()
+        )
+        self._ports.append(p)
+        return p
+
+    def _notifier(self, suffix: str):
+        e = wire.SCHEMA["events"]["settings"]
+        event = (
+            self.node.service_builder(iox2.ServiceName.new(f"cohort/{self.run_id}/{suffix}"))
+            .event()
+            .max_notifiers(_count(e["max_notifiers"], self.m))
+            .max_listeners(int(e["max_listeners"]))
+            .max_nodes(_count(e["max_nodes"], self.m))
+            .event_id_max_value(int(e["event_id_max_value"]))
+            .open_or_create_with_attributes(self._verifier)
+        )
+        n = event.notifier_builder().create()
+        self._ports.append(n)
+        return n
+
+    def _buffer(self, suffix: str) -> int:
+        name = f"cohort/{self.run_id}/{suffix}"
+        for p in self.c.ports:
+            if p["service"] == name and p.get("buffer_size"):
+                return int(p["buffer_size"])
+        raise KeyError(f"the contract has no subscriber on {name} (is it for run {self.run_id}?)")
+
+    def open(self) -> None:
+        """Joins the run and opens every port (subscribers first), as the contract says."""
+        cfg = iox2.config.default()
+        cfg.global_cfg.prefix = iox2.FileName.new(f"cohort_{self.run_id}_")
+        cfg.global_cfg.root_path = iox2.Path.new(iceoryx2_root())
+        self.node = (
+            iox2.NodeBuilder.new()
+            .name(iox2.NodeName.new(self.c.node_name))
+            .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+            .config(cfg)
+            .create(iox2.ServiceType.Ipc)
+        )
+        self._verifier = iox2.AttributeVerifier.new().require(
+            iox2.AttributeKey.new(wire.SCHEMA["iceoryx2"]["attribute_key"]),
+            iox2.AttributeValue.new(str(wire.SCHEMA_VERSION)),
+        )
+        self._ports: List[object] = []
+        j = self.j
+        self.control = self._inbox("control", wire.RunControl, self._buffer("control"))
+        self.ready = self._notifier("ready")
+        self.neighbours = {
+            i: self._inbox(f"vehicle/{i}/broadcast", wire.Broadcast, self._buffer(f"vehicle/{i}/broadcast"))
+            for i in self.c.hears
+        }
+        self.broadcast_pub = self._publisher(f"vehicle/{j}/broadcast", wire.Broadcast)
+        self.command_pub = self._publisher(f"vehicle/{j}/command", wire.Command)
+        self.sensor = self._inbox(f"vehicle/{j}/sensor", wire.SensorSample, self._buffer(f"vehicle/{j}/sensor"))
+        self.leader = self._inbox("leader", wire.LeaderSample, self._buffer("leader"))
+        self.topology = self._inbox("topology", wire.Topology, self._buffer("topology"))
+        self.lost = self._inbox("vehicle-lost", wire.RunControl, self._buffer("vehicle-lost"))
+        self.dead = 0
+        flags = wire.SCHEMA["wake_flags"]
+        self.flags = WakeFlags(
+            flags["shm_name"].replace("<run-id>", self.run_id), int(flags["size"]), int(flags["slot"])
+        )
+        self.broadcast_wakes = [
+            (_wake_index(w), self._notifier(f"wake/{w}")) for w in self.c.broadcast_wakes
+        ]
+        self.command_wakes = [
+            (_wake_index(w), self._notifier(f"wake/{w}")) for w in self.c.command_wakes
+        ]
+        self._wake_id = iox2.EventId.new(0)
+
+    def close(self) -> None:
+        """Leaves the run: every port, then the node."""
+        for p in reversed(getattr(self, "_ports", [])):
+            p.delete()
+        self._ports = []
+        self.node = None
+
+    # -- the handshake ---------------------------------------------------------------
+
+    def _control_command(self) -> Optional[int]:
+        """The newest control command waiting, if any (STOP wins, and is remembered)."""
+        seen = None
+        while self.control._take():
+            cmd = self.control.latest.command
+            if seen != wire.STOP:
+                seen = cmd
+        if seen == wire.STOP:
+            self._stop_seen = True
+        return seen
+
+    def wait_start(self) -> "wire.RunControl":
+        """Notifies ready (event id ``j``) every 0.5 s until START; returns START."""
+        ready_id = iox2.EventId.new(self.j)
+        deadline = time.monotonic() + self.start_timeout
+        last = 0.0
+        while True:
+            now = time.monotonic()
+            if now - last >= 0.5:
+                self.ready.notify_with_custom_event_id(ready_id)
+                last = now
+            while self.control._take():
+                msg = self.control.latest
+                if msg.command == wire.START:
+                    return msg
+                if msg.command == wire.STOP:
+                    raise Stopped("the launcher stopped the run before its start")
+            if self._stop_requested:
+                raise Stopped("stopped by a signal before the start")
+            if now > deadline:
+                raise TimeoutError(
+                    f"no START from run {self.run_id} within {self.start_timeout:.0f} s "
+                    f"(is `cohort run ... --external agent:{self.j} --run-id {self.run_id}` started?)"
+                )
+            time.sleep(0.0002)
+
+    # -- waiting ---------------------------------------------------------------------
+
+    def _wait(self, what: Callable[[], str], ready: Callable[[], bool]) -> None:
+        """Lockstep: polls ``ready`` until it holds, yielding the CPU between polls;
+        checks for STOP now and then, and says what it waits for after a long wait."""
+        if ready():
+            return
+        started = time.monotonic()
+        reported = False
+        polls = 0
+        while not ready():
+            os.sched_yield()
+            polls += 1
+            if polls % STOP_CHECK_POLLS == 0:
+                if self._stop_requested or self._control_command() == wire.STOP:
+                    raise Stopped(f"stopped while waiting for {what()}")
+                if not reported and time.monotonic() - started > WATCHDOG_S:
+                    reported = True
+                    self.log(f"cohort-wait: agent-{self.j} waited {WATCHDOG_S:.0f} s for {what()}")
+
+    def _dead_now(self) -> int:
+        while self.lost._take():
+            msg = self.lost.latest
+            if msg.command == wire.VEHICLE_LOST and 1 <= msg.arg <= 64:
+                self.dead |= 1 << (msg.arg - 1)
+        return self.dead
+
+    # -- one tick --------------------------------------------------------------------
+
+    def _publish(self, publisher, msg, wakes) -> None:
+        publisher.send_copy(msg)
+        for index, notifier in wakes:
+            if self.flags.asleep(index):
+                notifier.notify_with_custom_event_id(self._wake_id)
+
+    def _header(self, k: int, t: float) -> "wire.Header":
+        return wire.Header(
+            schema_version=wire.SCHEMA_VERSION,
+            source=self.j,
+            tick=k,
+            sim_time=t,
+            send_time_ns=time.clock_gettime_ns(time.CLOCK_MONOTONIC),
+        )
+
+    def _hears(self, topo) -> List[int]:
+        """The senders whose broadcasts the topology in force lets ``j`` hear."""
+        j = self.j
+        row = topo.links[j - 1]
+        return [
+            i
+            for i in self.graphs[topo.graph][0]
+            if row >> (i - 1) & 1 and topo.alive >> (i - 1) & 1
+        ]
+
+    def command(self, k: int, own: np.ndarray, topo) -> Tuple[Tuple[float, float], List[float]]:
+        """``AgentRole::command``: the command of tick ``k`` and the law's recorded values
+        as they were at ``t_k``; the law advances by one control period."""
+        j = self.j
+        extras = list(self.law.extras()) + [0.0] * wire.CONSTANTS["extras_len"]
+        extras = extras[: wire.CONSTANTS["extras_len"]]
+        if not topo.alive >> (j - 1) & 1:
+            return (0.0, 0.0), extras
+        weights, b = self.graphs[topo.graph]
+        row = topo.links[j - 1]
+        max_age = self.c.link_timeout_ticks
+        seed = self.c.seed
+        heard: List[Neighbour] = []
+        for i, link in self.links.items():
+            w = weights.get(i)
+            if w is not None and not (row >> (i - 1) & 1 and topo.alive >> (i - 1) & 1):
+                w = None
+            sent = None
+            if w is not None:
+                msg = self.neighbours[i].latest
+                if msg is not None and fresh(max_age, msg.header.tick, k):
+                    sent = (msg.header.tick, tuple(msg.values))
+                else:
+                    self.stats.stale += 1
+            values = link.step(seed, k, sent)
+            if values is not None and w is not None:
+                heard.append(Neighbour(w, values))
+        leader = None
+        if self.leader_link is not None:
+            sent = None
+            if b > 0.0 and topo.leader_links >> (j - 1) & 1:
+                msg = self.leader.latest
+                if msg is not None and fresh(max_age, msg.header.tick, k):
+                    sample = LeaderSample(
+                        msg.header.sim_time, tuple(msg.pose), tuple(msg.vel), tuple(msg.acc)
+                    )
+                    sent = (msg.header.tick, sample)
+                else:
+                    self.stats.stale += 1
+            held = self.leader_link.step(seed, k, sent)
+            if held is not None:
+                leader = LeaderLink(b, held)
+        u = self.law.step(own, leader, heard, self.c.control_period)
+        return (float(u[0]), float(u[1])), extras
+
+    def _act(self, k: int, t: float, own: np.ndarray, topo) -> None:
+        u, extras = self.command(k, own, topo)
+        dropped = sum(l.dropped for l in self.links.values())
+        if self.leader_link is not None:
+            dropped += self.leader_link.dropped
+        msg = wire.Command(
+            header=self._header(k, t),
+            vehicle=self.j,
+            kind=self.c.command_kind,
+            input=(ctypes.c_double * 2)(*u),
+            extras=(ctypes.c_double * len(extras))(*extras),
+            dropped=dropped + self.stats.stale,
+        )
+        self._publish(self.command_pub, msg, self.command_wakes)
+        self.stats.commands += 1
+
+    def _broadcast(self, k: int, t: float, own: np.ndarray) -> None:
+        values = self.law.broadcast(own)
+        msg = wire.Broadcast(
+            header=self._header(k, t),
+            vehicle=self.j,
+            reserved=0,
+            values=(ctypes.c_double * 4)(*values),
+        )
+        self._publish(self.broadcast_pub, msg, self.broadcast_wakes)
+
+    def lockstep_tick(self, k: int) -> None:
+        """One lockstep tick ``k``: every sample waited for, in cohort's order."""
+        sensor = self.sensor
+        self._wait(lambda: f"sensor sample {k}", lambda: sensor.poll_exact(k))
+        s = sensor.latest
+        own = np.frombuffer(s.state, dtype=np.float64)
+        t = s.header.sim_time
+        self._broadcast(k, t, own)
+        leader, topology = self.leader, self.topology
+        self._wait(
+            lambda: f"the leader's sample and the topology of tick {k}",
+            lambda: leader.poll_exact(k) & topology.poll_exact(k),
+        )
+        topo = topology.latest
+        hears = self._hears(topo)
+
+        def neighbours_in() -> bool:
+            ok = True
+            dead = None
+            for i, inbox in self.neighbours.items():
+                if not inbox.poll_exact(k) and i in hears:
+                    if dead is None:
+                        dead = self._dead_now()
+                    if not dead >> (i - 1) & 1:
+                        ok = False
+            return ok
+
+        self._wait(lambda: f"the broadcasts of {hears} at tick {k}", neighbours_in)
+        self._act(k, t, own, topo)
+
+    # -- the run ---------------------------------------------------------------------
+
+    def _install_signals(self) -> None:
+        def on_signal(signum, frame):  # noqa: ARG001
+            self._stop_requested = True
+
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, on_signal)
+
+    def run(self) -> RunStats:
+        """The whole life: join, hand-shake, every tick, wait for STOP, leave."""
+        self._install_signals()
+        self.open()
+        try:
+            start = self.wait_start()
+            if self.realtime:
+                self._realtime_scheduling()
+            began = time.monotonic()
+            if self.realtime:
+                self._realtime(start)
+            else:
+                for k in range(self.c.ticks + 1):
+                    if self._stop_requested:
+                        raise Stopped(f"stopped by a signal at tick {k}")
+                    self.lockstep_tick(k)
+                self.stats.ticks = self.c.ticks + 1
+            self.stats.wall_s = time.monotonic() - began
+            if not self._stop_seen:
+                self._await_stop(10.0)
+        finally:
+            self.close()
+        return self.stats
+
+    def _await_stop(self, timeout: float) -> None:
+        """Keeps the ports up until the launcher's STOP (consumers read at their pace)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and not self._stop_requested:
+            if self._control_command() == wire.STOP:
+                return
+            time.sleep(0.001)
+        self.stats.notes.append(f"no STOP within {timeout:.0f} s after the last tick")
+
+    def _realtime_scheduling(self) -> None:
+        """Realtime: the scheduling cohort's agents take, ``SCHED_FIFO`` at the
+        contract's priority with memory locked, where the user may (else a note)."""
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.c.realtime_priority))
+        except (PermissionError, OSError, AttributeError) as e:
+            self.stats.notes.append(f"SCHED_FIFO refused ({e}): timing is the default scheduler's")
+            return
+        libc = ctypes.CDLL(None, use_errno=True)
+        mcl_current, mcl_future = 1, 2
+        if libc.mlockall(mcl_current | mcl_future) != 0:
+            self.stats.notes.append(f"mlockall refused (errno {ctypes.get_errno()})")
+
+    def _realtime(self, start) -> None:
+        """On a timer at ``agent_rate`` from the run's time origin, with the newest
+        samples, until STOP."""
+        origin = start.header.send_time_ns + START_LEAD_NS
+        plant_period = 1e9 / self.c.plant_rate
+        period = max(1, round(1e9 / self.c.agent_rate))
+        first = origin + int(AGENT_PHASE * plant_period)
+        gather = period // 5
+        n = 0
+        while True:
+            now = time.clock_gettime_ns(time.CLOCK_MONOTONIC)
+            if now > first + n * period + period:
+                newest = (now - first) // period
+                self.stats.misses += newest - n
+                n = newest
+            deadline = first + n * period
+            if not self._sleep_until(deadline):
+                return
+            n += 1
+            if self._control_command() == wire.STOP:
+                return
+            if not self.sensor.poll_newest():
+                continue
+            s = self.sensor.latest
+            k = s.header.tick
+            t = s.header.sim_time
+            own = np.frombuffer(s.state, dtype=np.float64)
+            self._broadcast(k, t, own)
+            if not self._sleep_until(deadline + gather):
+                return
+            self.leader.poll_newest()
+            if not self.topology.poll_newest():
+                continue
+            for inbox in self.neighbours.values():
+                inbox.poll_newest()
+            self._act(k, t, own, self.topology.latest)
+            self.stats.ticks += 1
+
+    def _sleep_until(self, deadline_ns: int) -> bool:
+        """Sleeps to ``deadline_ns`` of ``CLOCK_MONOTONIC`` (coarse sleep, then a yield
+        loop for the last fraction of a millisecond); ``False`` on a signal."""
+        while True:
+            left = deadline_ns - time.clock_gettime_ns(time.CLOCK_MONOTONIC)
+            if self._stop_requested:
+                return False
+            if left <= 0:
+                return True
+            # The kernel's timer is late by tens of us: sleep to just before, then
+            # yield the rest.
+            if left > 150_000:
+                time.sleep((left - 100_000) / 1e9)
+            else:
+                os.sched_yield()

@@ -1,0 +1,196 @@
+"""One vehicle's part of a run: what ``cohort schema --json --scenario S --vehicle J``
+prints and ``cohort run --external agent:J`` writes to ``<run>/external/agent-J.json``.
+
+It carries everything a foreign agent needs to act exactly as cohort's own: the law and
+its gains, the formation offset, the link weights of every graph in the order the
+neighbour terms are summed, the loss model, the link timeout, the control period and the
+services with their buffer sizes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import subprocess
+from dataclasses import dataclass
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+
+@dataclass(frozen=True)
+class Graph:
+    """One scenario graph as vehicle ``j`` sees it."""
+
+    index: int
+    name: str
+    #: ``(i, a_ji)``, ascending ``i``: the order of the neighbour terms of ``e_j``.
+    neighbours: Tuple[Tuple[int, float], ...]
+    #: ``b_j``; 0 when ``j`` does not hear the leader in this graph.
+    leader_weight: float
+
+
+@dataclass(frozen=True)
+class Loss:
+    """The loss model of the link ``j <- sender`` (sender 0 is the leader)."""
+
+    sender: int
+    delay_ticks: int
+    drop: float
+
+
+@dataclass(frozen=True)
+class Contract:
+    """Vehicle ``vehicle``'s part of a run (see the module doc)."""
+
+    raw: Dict[str, Any]
+    vehicle: int
+    vehicles: int
+    node_name: str
+    mode: str
+    run_id: Optional[str]
+    dt: float
+    ticks: int
+    control_period: float
+    agent_rate: float
+    plant_rate: float
+    realtime_priority: int
+    link_timeout_ticks: int
+    offset: Tuple[float, float]
+    law: Dict[str, Any]
+    command_kind: int
+    graphs: Tuple[Graph, ...]
+    hears: Tuple[int, ...]
+    hears_leader: bool
+    seed: int
+    loss: Tuple[Loss, ...]
+    broadcast_wakes: Tuple[str, ...]
+    command_wakes: Tuple[str, ...]
+    ports: Tuple[Dict[str, Any], ...]
+
+    @staticmethod
+    def from_json(doc: Dict[str, Any]) -> "Contract":
+        """From the whole ``cohort schema --json`` document (with its ``vehicle`` part)."""
+        v = doc.get("vehicle")
+        if v is None:
+            raise ValueError(
+                "this schema has no vehicle part: make it with "
+                "`cohort schema --json --scenario S --vehicle J`"
+            )
+        return Contract(
+            raw=doc,
+            vehicle=v["vehicle"],
+            vehicles=v["vehicles"],
+            node_name=v["node_name"],
+            mode=v["mode"],
+            run_id=v.get("run_id"),
+            dt=v["dt"],
+            ticks=v["ticks"],
+            control_period=v["control_period"],
+            agent_rate=v["agent_rate"],
+            plant_rate=v["plant_rate"],
+            realtime_priority=v["realtime_priority"],
+            link_timeout_ticks=v["link_timeout_ticks"],
+            offset=(v["offset"][0], v["offset"][1]),
+            law=v["law"],
+            command_kind=v["command_kind"],
+            graphs=tuple(
+                Graph(
+                    index=g["index"],
+                    name=g["name"],
+                    neighbours=tuple((int(i), float(w)) for i, w in g["neighbours"]),
+                    leader_weight=float(g["leader_weight"]),
+                )
+                for g in v["graphs"]
+            ),
+            hears=tuple(v["hears"]),
+            hears_leader=v["hears_leader"],
+            seed=v["seed"],
+            loss=tuple(Loss(l["sender"], l["delay_ticks"], l["drop"]) for l in v["loss"]),
+            broadcast_wakes=tuple(v["broadcast_wakes"]),
+            command_wakes=tuple(v["command_wakes"]),
+            ports=tuple(v["ports"]),
+        )
+
+    @staticmethod
+    def load(path: str) -> "Contract":
+        """From a file (``<run>/external/agent-J.json``)."""
+        with open(path, encoding="utf-8") as f:
+            return Contract.from_json(json.load(f))
+
+    @staticmethod
+    def from_cohort(
+        scenario: str,
+        vehicle: int,
+        run_id: Optional[str] = None,
+        mode: str = "lockstep",
+        cohort: Optional[str] = None,
+    ) -> "Contract":
+        """Asks the ``cohort`` binary (``$COHORT``, else on ``PATH``) for the part of
+        vehicle ``vehicle`` of ``scenario``."""
+        exe = cohort or os.environ.get("COHORT") or shutil.which("cohort")
+        if exe is None:
+            raise FileNotFoundError(
+                "no cohort binary: put it on PATH, set $COHORT, or pass a contract file"
+            )
+        args: List[str] = [exe, "schema", "--json", "--scenario", scenario]
+        args += ["--vehicle", str(vehicle), "--mode", mode]
+        if run_id is not None:
+            args += ["--run-id", run_id]
+        out = subprocess.run(args, check=True, capture_output=True, text=True)
+        return Contract.from_json(json.loads(out.stdout))
+
+    def law_kind(self) -> str:
+        return str(self.law["kind"])
+
+    def service(self, suffix: str, run_id: str) -> str:
+        """The full name of one of this run's services (``vehicle/2/sensor``)."""
+        return f"cohort/{run_id}/{suffix}"
+
+    def loss_of(self, sender: int) -> Loss:
+        for l in self.loss:
+            if l.sender == sender:
+                return l
+        return Loss(sender, 0, 0.0)
+
+    def with_run_id(self, run_id: str) -> "Contract":
+        """The same contract for another run id."""
+        return dataclasses.replace(self, run_id=run_id)
+
+
+def parse_args_contract(argv: Optional[Sequence[str]], description: str):
+    """The command line every example shares: where the contract comes from and which
+    run to join. Returns the parsed arguments and the contract."""
+    import argparse
+
+    p = argparse.ArgumentParser(description=description)
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--contract", help="a contract file (cohort run --external writes one)")
+    src.add_argument("--scenario", help="a scenario (path or built-in name); needs --vehicle")
+    p.add_argument("--vehicle", type=int, help="(--scenario) the vehicle to replace")
+    p.add_argument("--run-id", help="the run to join [default: the contract's]")
+    p.add_argument(
+        "--mode",
+        choices=["lockstep", "realtime"],
+        help="(--scenario) the run's mode [default: lockstep]",
+    )
+    p.add_argument("--cohort", help="(--scenario) the cohort binary [default: $COHORT or PATH]")
+    p.add_argument(
+        "--start-timeout",
+        type=float,
+        default=120.0,
+        help="seconds to wait for the launcher's START [default: 120]",
+    )
+    args = p.parse_args(argv)
+    if args.contract:
+        contract = Contract.load(args.contract)
+    else:
+        if args.vehicle is None:
+            p.error("--scenario needs --vehicle")
+        contract = Contract.from_cohort(
+            args.scenario, args.vehicle, args.run_id, args.mode or "lockstep", args.cohort
+        )
+    run_id = args.run_id or contract.run_id
+    if run_id is None:
+        p.error("no run id: give --run-id (the contract has none)")
+    return args, contract.with_run_id(run_id)

@@ -1,0 +1,134 @@
+//! `cohort run --external ROLES`: roles of the run that a process cohort does not start
+//! takes (a controller of the user's, in any language). The launcher tells the user what
+//! that process must open (and writes its contract, `cohort schema`, into the run folder),
+//! accepts it if it attached first, waits for its `ready` like for its own children's, and
+//! after `STOP` gives it a moment to leave before the run's shared memory is removed.
+
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use cohort_engine::Model;
+use cohort_ipc::transport;
+use cohort_ipc::tunnel::role_name;
+use cohort_ipc_schema::{names, process_index};
+
+use super::plan::Plan;
+use crate::schema;
+
+/// The folder of the run folder holding the outside processes' contracts.
+pub const CONTRACTS: &str = "external";
+
+/// How long the launcher waits, after `STOP`, for an outside process to leave the run.
+pub const DEPARTURE: Duration = Duration::from_secs(3);
+
+/// Writes each external agent's contract to `<out>/external/agent-<j>.json` and tells the
+/// user what to start.
+pub fn announce(m: &Model, plan: &Plan) -> anyhow::Result<()> {
+    if plan.external.is_empty() {
+        return Ok(());
+    }
+    let dir = plan.out.join(CONTRACTS);
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let root = transport::iceoryx2_root()?;
+    let id = &plan.run_id;
+    for &i in &plan.external {
+        let role = role_name(i);
+        let mut text = format!(
+            "run {id}: {role} is external: start it as iceoryx2 node \"{role}\" with \
+             config.global.prefix \"{}\" and root_path \"{root}\"; it opens\n",
+            cohort_ipc_schema::domain_prefix(&plan.domain)
+        );
+        if i == process_index::LEADER {
+            for (port, service) in [
+                ("subscriber", names::control(id)),
+                ("subscriber", names::clock(id)),
+                ("publisher ", names::leader(id)),
+                ("notifier  ", names::ready(id)),
+            ] {
+                text.push_str(&format!("  {port} {service}\n"));
+            }
+            text.push_str("  (`cohort schema` gives every layout and setting)\n");
+        } else {
+            let contract = schema::contract(Some((m, i)), Some(id), plan.mode)?;
+            let path = dir.join(format!("{role}.json"));
+            cohort_runfolder::write_atomic(
+                &path,
+                serde_json::to_string_pretty(&contract)?.as_bytes(),
+            )
+            .with_context(|| format!("writing {}", path.display()))?;
+            if let Some(v) = &contract.vehicle {
+                for p in &v.ports {
+                    text.push_str(&format!("  {:<10} {}\n", p.port, p.service));
+                }
+            }
+            text.push_str(&format!(
+                "  its contract (law, link weights, settings): {}\n",
+                path.display()
+            ));
+        }
+        text.push_str(&format!(
+            "  waiting up to {:.0} s for it to notify ready (--start-timeout)",
+            plan.start_timeout
+        ));
+        // Said even with --quiet: someone has to start that process.
+        cohort_ipc::process::say(&text);
+    }
+    Ok(())
+}
+
+/// Why external role `index` is not ready, for the launcher's timeout message.
+pub fn whereabouts(plan: &Plan, index: usize) -> String {
+    let role = role_name(index);
+    let node = transport::nodes(&plan.domain)
+        .ok()
+        .and_then(|nodes| nodes.into_iter().find(|n| n.name == role));
+    match node {
+        Some(n) if !n.dead => format!(
+            "{role} (external: attached as pid {}, but it never notified ready on {})",
+            n.pid,
+            names::ready(&plan.run_id)
+        ),
+        Some(n) => format!("{role} (external: attached as pid {}, and died)", n.pid),
+        None => format!(
+            "{role} (external: no process attached as node \"{role}\" in run {})",
+            plan.run_id
+        ),
+    }
+}
+
+/// After `STOP`: waits up to [`DEPARTURE`] for the outside processes to leave the run (the
+/// launcher removes the run's shared memory next).
+pub fn await_departure(plan: &Plan) {
+    if plan.external.is_empty() {
+        return;
+    }
+    let names: Vec<String> = plan.external.iter().map(|&i| role_name(i)).collect();
+    let deadline = Instant::now() + DEPARTURE;
+    loop {
+        let staying: Vec<String> = transport::nodes(&plan.domain)
+            .map(|nodes| {
+                nodes
+                    .into_iter()
+                    .filter(|n| !n.dead && names.contains(&n.name))
+                    .map(|n| format!("{} (pid {})", n.name, n.pid))
+                    .collect()
+            })
+            .unwrap_or_default();
+        if staying.is_empty() {
+            return;
+        }
+        if Instant::now() > deadline {
+            let text = format!(
+                "run {}: {} still attached {:.0} s after STOP; what it holds in shared memory \
+                 stays until it exits",
+                plan.run_id,
+                staying.join(", "),
+                DEPARTURE.as_secs_f64()
+            );
+            tracing::warn!("{text}");
+            cohort_ipc::process::say(&format!("warning: {text}"));
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}

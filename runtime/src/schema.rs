@@ -1,0 +1,860 @@
+//! `cohort schema`: the whole wire contract as one document, built from the definitions
+//! the processes themselves use (message layouts from `cohort-ipc-schema`, service
+//! settings from `cohort_ipc::contract`, slot meanings from `cohort-agents`, an agent's
+//! ports from [`crate::tasks::agent::AgentPorts`]), so that what a foreign process is told
+//! is what cohort does. With a scenario and a vehicle it adds everything a foreign agent
+//! needs to replace that vehicle and match cohort's own agent bit for bit.
+
+use cohort_agents::{Agent, LawSpec};
+use cohort_engine::{AgentRole, Freshness, Model};
+use cohort_ipc::contract::{self, ControlSettings, EventService, EventSettings, PubSubService};
+use cohort_ipc::transport::{self, CLOCK_BATCH, LOOKAHEAD};
+use cohort_ipc_schema::layout::{FieldType, TypeLayout, layouts};
+use cohort_ipc_schema::{self as s, names, process_index};
+use cohort_topology::Link;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+use crate::args::Mode;
+use crate::ports::{Depth, inbox_setup};
+use crate::tasks::agent::{AgentPorts, COMMAND_WAKES};
+
+/// The version of iceoryx2 cohort speaks (the workspace pins it with `=`).
+pub const ICEORYX2_VERSION: &str = "0.9.3";
+
+/// The document.
+#[derive(Debug, Clone, Serialize)]
+pub struct Contract {
+    pub schema_version: u32,
+    pub iceoryx2: Iceoryx2,
+    pub constants: Constants,
+    pub types: Vec<TypeJson>,
+    pub publish_subscribe: Vec<PubSubService>,
+    pub events: Events,
+    pub request_response: ControlSettings,
+    pub wake_flags: WakeFlagsJson,
+    pub laws: Vec<LawSlots>,
+    /// With `--scenario` and `--vehicle`: that agent's part.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vehicle: Option<VehicleContract>,
+}
+
+/// How to join a run's iceoryx2 domain.
+#[derive(Debug, Clone, Serialize)]
+pub struct Iceoryx2 {
+    pub version: &'static str,
+    /// `ipc` (iceoryx2's inter-process service type).
+    pub service_type: &'static str,
+    pub config: &'static str,
+    /// `config.global.prefix`.
+    pub prefix: String,
+    /// The prefix on a host with a tag (runs across hosts).
+    pub prefix_on_tagged_host: &'static str,
+    /// `config.global.root_path`.
+    pub root_path: String,
+    pub root_path_env: &'static str,
+    pub services_root: String,
+    pub attribute_key: &'static str,
+    pub attribute_value: String,
+    pub payload_type_name_prefix: &'static str,
+    pub user_header: &'static str,
+    pub publisher_backpressure: &'static str,
+    pub publisher_max_loaned_samples: usize,
+    pub signal_handling: &'static str,
+}
+
+/// Numbers every message refers to.
+#[derive(Debug, Clone, Serialize)]
+pub struct Constants {
+    pub max_vehicles: usize,
+    pub broadcast_len: usize,
+    pub extras_len: usize,
+    pub lookahead_ticks: u64,
+    pub clock_batch_ticks: u64,
+    pub source: BTreeMap<&'static str, u32>,
+    pub process_index: BTreeMap<&'static str, usize>,
+    pub command_kind: BTreeMap<&'static str, u32>,
+    pub control: BTreeMap<&'static str, u32>,
+    pub control_op: BTreeMap<&'static str, u32>,
+    pub control_status: BTreeMap<&'static str, u32>,
+}
+
+/// A message type as JSON: what a ctypes or C struct needs.
+#[derive(Debug, Clone, Serialize)]
+pub struct TypeJson {
+    pub name: &'static str,
+    pub type_name: &'static str,
+    pub size: usize,
+    pub align: usize,
+    pub fields: Vec<FieldJson>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct FieldJson {
+    pub name: &'static str,
+    pub offset: usize,
+    pub size: usize,
+    /// `u32`, `f64[5]`, `Header`.
+    #[serde(rename = "type")]
+    pub ty: String,
+    /// The element: `u8`, `u32`, `i32`, `u64`, `f64` or `Header`.
+    pub scalar: &'static str,
+    /// Array dimensions, outermost first; empty for a plain field.
+    pub dims: Vec<usize>,
+}
+
+impl From<&TypeLayout> for TypeJson {
+    fn from(l: &TypeLayout) -> TypeJson {
+        TypeJson {
+            name: l.name,
+            type_name: l.type_name,
+            size: l.size,
+            align: l.align,
+            fields: l
+                .fields
+                .iter()
+                .map(|f| {
+                    let (scalar, dims) = match &f.ty {
+                        FieldType::Scalar(s) => (s.name(), Vec::new()),
+                        FieldType::Array { of, dims } => (of.name(), dims.clone()),
+                        FieldType::Header => ("Header", Vec::new()),
+                    };
+                    FieldJson {
+                        name: f.name,
+                        offset: f.offset,
+                        size: f.ty.size(),
+                        ty: f.ty.text(),
+                        scalar,
+                        dims,
+                    }
+                })
+                .collect(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Events {
+    pub settings: EventSettings,
+    pub services: Vec<EventService>,
+    pub wake_names: [&'static str; 5],
+}
+
+/// The shared-memory "asleep" flags (see `cohort_ipc::wake_flags`).
+#[derive(Debug, Clone, Serialize)]
+pub struct WakeFlagsJson {
+    /// `shm_open` name.
+    pub shm_name: String,
+    pub size: usize,
+    /// Byte offset of process index `i`'s flag: `slot * i`.
+    pub slot: usize,
+    pub flag: &'static str,
+    pub consumer: &'static str,
+    pub producer: &'static str,
+}
+
+/// What a law puts in `Broadcast.values` and `Command.extras`.
+#[derive(Debug, Clone, Serialize)]
+pub struct LawSlots {
+    pub law: &'static str,
+    pub theorem: &'static str,
+    pub broadcast: [&'static str; s::BROADCAST_LEN],
+    /// Without a torque stage, or with the exact or robust one.
+    pub extras: Vec<&'static str>,
+    /// With the adaptive torque law (Thm 5.3).
+    pub extras_adaptive: Vec<&'static str>,
+}
+
+/// One port a foreign agent opens.
+#[derive(Debug, Clone, Serialize)]
+pub struct PortJson {
+    pub service: String,
+    pub payload: &'static str,
+    /// `subscriber`, `publisher`, `notifier`.
+    pub port: &'static str,
+    /// A subscriber's `buffer_size`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub buffer_size: Option<usize>,
+    /// What the port is for.
+    pub purpose: String,
+}
+
+/// One graph of the scenario as vehicle `j` sees it.
+#[derive(Debug, Clone, Serialize)]
+pub struct GraphJson {
+    pub index: usize,
+    pub name: String,
+    /// `(i, a_ji)`, ascending `i`: the order the neighbour terms are summed in.
+    pub neighbours: Vec<(usize, f64)>,
+    /// `b_j`; 0: no leader link in this graph.
+    pub leader_weight: f64,
+}
+
+/// The loss model of one of `j`'s incoming links.
+#[derive(Debug, Clone, Serialize)]
+pub struct LossJson {
+    /// 0 is the leader.
+    pub sender: usize,
+    pub delay_ticks: u64,
+    pub drop: f64,
+}
+
+/// Everything agent `j` of a scenario must know.
+#[derive(Debug, Clone, Serialize)]
+pub struct VehicleContract {
+    pub vehicle: usize,
+    pub vehicles: usize,
+    pub node_name: String,
+    pub process_index: usize,
+    pub header_source: usize,
+    pub mode: &'static str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub run_id: Option<String>,
+    pub scenario: String,
+    pub plant_model: &'static str,
+    pub state: Vec<&'static str>,
+    pub input: Vec<&'static str>,
+    pub command_kind: u32,
+    pub dt: f64,
+    /// The last tick `N`: ticks run `0..=N`.
+    pub ticks: u64,
+    /// The Euler step of the law's internal states: `dt` in lockstep, `speed / agent_rate`
+    /// in realtime.
+    pub control_period: f64,
+    pub agent_rate: f64,
+    pub plant_rate: f64,
+    /// Realtime: the `SCHED_FIFO` priority cohort's agents take (the plant runs above
+    /// them, the leader and topology manager below); granted if the user may.
+    pub realtime_priority: i32,
+    /// A sample older than this many ticks is left out (realtime; never in lockstep).
+    pub link_timeout_ticks: u64,
+    pub offset: [f64; 2],
+    /// The resolved `[law]` table of the scenario (kind and gains).
+    pub law: serde_json::Value,
+    pub broadcast: [&'static str; s::BROADCAST_LEN],
+    pub extras: Vec<&'static str>,
+    pub graphs: Vec<GraphJson>,
+    /// Every sender `j` may hear, ascending (one delay line each).
+    pub hears: Vec<usize>,
+    pub hears_leader: bool,
+    pub seed: u64,
+    /// The loss model of every link `j` may hear (the leader as sender 0).
+    pub loss: Vec<LossJson>,
+    pub ports: Vec<PortJson>,
+    /// Wake names its broadcast notifies (`vehicle/<i>`), and its command.
+    pub broadcast_wakes: Vec<String>,
+    pub command_wakes: Vec<String>,
+}
+
+/// The contract; with `vehicle`, the part of agent `j` of `model` in `mode` (service
+/// names concrete if `run_id` is given).
+pub fn contract(
+    vehicle: Option<(&Model, usize)>,
+    run_id: Option<&str>,
+    mode: Mode,
+) -> anyhow::Result<Contract> {
+    let id = run_id.unwrap_or("<run-id>");
+    let root_path = match run_id {
+        Some(_) => transport::iceoryx2_root()?,
+        None => format!("/tmp/cohort-<uid>/iceoryx2/ (or ${})", transport::ROOT_ENV),
+    };
+    let vehicle = vehicle
+        .map(|(m, j)| vehicle_contract(m, j, run_id, mode))
+        .transpose()?;
+    Ok(Contract {
+        schema_version: s::SCHEMA_VERSION,
+        iceoryx2: Iceoryx2 {
+            version: ICEORYX2_VERSION,
+            service_type: "ipc",
+            config: "iceoryx2's built-in defaults (not a user iceoryx2.toml), with prefix and root_path set",
+            prefix: s::domain_prefix(id),
+            prefix_on_tagged_host: "cohort_<run-id>.<host>_",
+            root_path,
+            root_path_env: transport::ROOT_ENV,
+            services_root: format!("{}/", names::root(id)),
+            attribute_key: s::SCHEMA_ATTRIBUTE,
+            attribute_value: s::SCHEMA_VERSION.to_string(),
+            payload_type_name_prefix: "cohort::",
+            user_header: "() (iceoryx2's unit type: name \"()\", size 0, alignment 1)",
+            publisher_backpressure: "RetryUntilDelivered",
+            publisher_max_loaned_samples: 1,
+            signal_handling: "the process's own (cohort's processes disable iceoryx2's)",
+        },
+        constants: constants(),
+        types: layouts().iter().map(TypeJson::from).collect(),
+        publish_subscribe: contract::pubsub_services(),
+        events: Events {
+            settings: contract::event_settings(),
+            services: contract::event_services(),
+            wake_names: contract::WAKE_NAMES,
+        },
+        request_response: contract::control_settings(),
+        wake_flags: WakeFlagsJson {
+            shm_name: format!("/{}", cohort_ipc::wake_flags::segment_name(id)),
+            size: cohort_ipc::wake_flags::SIZE,
+            slot: cohort_ipc::wake_flags::SLOT,
+            flag: "u32",
+            consumer: "before sleeping: store 1, full fence, poll once more, sleep on wake/<who> only if still nothing; store 0 after waking",
+            producer: "after publishing: full fence; if the consumer's flag is not 0, atomically swap it to 0 and, if it was not 0, notify its wake/<who> event (event id 0)",
+        },
+        laws: law_slots(),
+        vehicle,
+    })
+}
+
+fn constants() -> Constants {
+    use s::{command_kind as ck, control as c, control_op as op, control_status as st};
+    Constants {
+        max_vehicles: s::MAX_VEHICLES,
+        broadcast_len: s::BROADCAST_LEN,
+        extras_len: s::EXTRAS_LEN,
+        lookahead_ticks: LOOKAHEAD,
+        clock_batch_ticks: CLOCK_BATCH,
+        source: BTreeMap::from([
+            ("leader", s::source::LEADER),
+            ("plant", s::source::PLANT),
+            ("topology", s::source::TOPOLOGY),
+            ("recorder", s::source::RECORDER),
+            ("launcher", s::source::LAUNCHER),
+            ("tool", s::source::TOOL),
+        ]),
+        process_index: BTreeMap::from([
+            ("leader", process_index::LEADER),
+            ("plant", process_index::PLANT),
+            ("topology", process_index::TOPOLOGY),
+            ("recorder", process_index::RECORDER),
+        ]),
+        command_kind: BTreeMap::from([
+            ("velocities", ck::VELOCITIES),
+            ("torques", ck::TORQUES),
+            ("scalar", ck::SCALAR),
+        ]),
+        control: BTreeMap::from([
+            ("START", c::START),
+            ("STOP", c::STOP),
+            ("TICK", c::TICK),
+            ("DIVERGED", c::DIVERGED),
+            ("DONE", c::DONE),
+            ("VEHICLE_LOST", c::VEHICLE_LOST),
+        ]),
+        control_op: BTreeMap::from([
+            ("DISABLE_LINK", op::DISABLE_LINK),
+            ("ENABLE_LINK", op::ENABLE_LINK),
+            ("DISABLE_VEHICLE", op::DISABLE_VEHICLE),
+            ("STATUS", op::STATUS),
+            ("VEHICLE_DIED", op::VEHICLE_DIED),
+        ]),
+        control_status: BTreeMap::from([
+            ("OK", st::OK),
+            ("NO_SUCH_LINK", st::NO_SUCH_LINK),
+            ("NO_SUCH_VEHICLE", st::NO_SUCH_VEHICLE),
+            ("BAD_REQUEST", st::BAD_REQUEST),
+            ("RUN_OVER", st::RUN_OVER),
+        ]),
+    }
+}
+
+/// One law of each kind, to read the slot names off.
+fn law_slots() -> Vec<LawSlots> {
+    use cohort_agents::{EtaDerivative, TorqueLaw, TorqueSpec};
+    let adaptive = || {
+        Some(TorqueSpec {
+            law: TorqueLaw::Adaptive {
+                gamma: [1.0, 1.0],
+                projection: [0.1, 10.0],
+            },
+            k: 1.0,
+            nominal: cohort_plant::DynamicParams {
+                m: 1.0,
+                inertia: 1.0,
+                r1: 0.1,
+                r2: 0.1,
+                b: 0.25,
+            },
+            eta_derivative: EtaDerivative::Analytic,
+        })
+    };
+    let cascade = |torque| LawSpec::Cascade {
+        k2: 1.0,
+        k3: 1.0,
+        p1: 1.0,
+        p2: 1.0,
+        torque,
+    };
+    let novel = |torque| LawSpec::Novel {
+        alpha1: 1.0,
+        ku: 1.0,
+        rho1: 1.0,
+        rho2: 1.0,
+        torque,
+    };
+    let rows: [(&str, &str, LawSpec, LawSpec); 5] = [
+        (
+            "first-order",
+            "Ex 3.1, (3.8)",
+            LawSpec::FirstOrder { p: 1.0 },
+            LawSpec::FirstOrder { p: 1.0 },
+        ),
+        (
+            "double-integrator",
+            "Ex 3.2, (3.20)",
+            LawSpec::DoubleIntegrator { k1: 1.0, p: 1.0 },
+            LawSpec::DoubleIntegrator { k1: 1.0, p: 1.0 },
+        ),
+        (
+            "single-vehicle",
+            "Thm 4.4",
+            LawSpec::SingleVehicle {
+                k1: 1.0,
+                k2: 1.0,
+                k3: 1.0,
+            },
+            LawSpec::SingleVehicle {
+                k1: 1.0,
+                k2: 1.0,
+                k3: 1.0,
+            },
+        ),
+        (
+            "cascade",
+            "Thm 4.5-4.7 (+ Thm 5.1-5.3)",
+            cascade(None),
+            cascade(adaptive()),
+        ),
+        (
+            "novel",
+            "Thm 4.8-4.10 (+ Thm 5.1-5.3)",
+            novel(None),
+            novel(adaptive()),
+        ),
+    ];
+    rows.into_iter()
+        .map(|(law, theorem, plain, adaptive)| LawSlots {
+            law,
+            theorem,
+            broadcast: Agent::broadcast_slots(&plain),
+            extras: Agent::extra_columns(&plain).to_vec(),
+            extras_adaptive: Agent::extra_columns(&adaptive).to_vec(),
+        })
+        .collect()
+}
+
+fn vehicle_contract(
+    m: &Model,
+    j: usize,
+    run_id: Option<&str>,
+    mode: Mode,
+) -> anyhow::Result<VehicleContract> {
+    let vehicles = m.vehicles();
+    anyhow::ensure!(
+        (1..=vehicles).contains(&j),
+        "--vehicle {j}: {} has vehicles 1..={vehicles}",
+        m.r.name
+    );
+    let id = run_id.unwrap_or("<run-id>");
+    let plan = AgentPorts::new(m, j);
+    let role = AgentRole::new(m, j);
+    let rt = &m.r.realtime;
+    let control_period = match mode {
+        Mode::Lockstep => m.dt(),
+        Mode::Realtime => rt.control_period(),
+    };
+    let law: toml::Value = toml::from_str::<toml::Table>(&m.resolved_toml)?
+        .remove("law")
+        .unwrap_or(toml::Value::Table(toml::Table::new()));
+    let loss = std::iter::once(0)
+        .filter(|_| plan.hears_leader)
+        .chain(plan.hears.iter().copied())
+        .map(|i| {
+            let l = m.r.faults.loss.for_link(Link::new(j, i));
+            LossJson {
+                sender: i,
+                delay_ticks: l.delay,
+                drop: l.drop,
+            }
+        })
+        .collect();
+    let graphs =
+        m.r.graphs
+            .iter()
+            .enumerate()
+            .map(|(index, (name, g))| GraphJson {
+                index,
+                name: name.clone(),
+                neighbours: g.in_neighbours(j),
+                leader_weight: g.leader_weight(j),
+            })
+            .collect();
+    let sub =
+        |service: String, payload, depth: Option<Depth>, buffer: usize, purpose: &str| PortJson {
+            service,
+            payload,
+            port: "subscriber",
+            buffer_size: Some(depth.map_or(buffer, |d| inbox_setup(mode, d).0)),
+            purpose: purpose.to_string(),
+        };
+    let publ = |service: String, payload, purpose: &str| PortJson {
+        service,
+        payload,
+        port: "publisher",
+        buffer_size: None,
+        purpose: purpose.to_string(),
+    };
+    let mut ports = vec![
+        sub(
+            names::control(id),
+            "RunControl",
+            None,
+            transport::LOCKSTEP_BUFFER,
+            "START (begin), STOP (the run is over)",
+        ),
+        PortJson {
+            service: names::ready(id),
+            payload: "event",
+            port: "notifier",
+            buffer_size: None,
+            purpose: format!("notify event id {j} once every port is up, every 0.5 s until START"),
+        },
+    ];
+    for &i in &plan.hears {
+        ports.push(sub(
+            names::broadcast(id, i),
+            "Broadcast",
+            Some(Depth::Step),
+            0,
+            &format!("vehicle {i}'s broadcast"),
+        ));
+    }
+    ports.extend([
+        publ(
+            names::broadcast(id, j),
+            "Broadcast",
+            "this vehicle's broadcast, every tick",
+        ),
+        publ(
+            names::command(id, j),
+            "Command",
+            "this vehicle's command, every tick",
+        ),
+        sub(
+            names::sensor(id, j),
+            "SensorSample",
+            Some(Depth::Step),
+            0,
+            "this vehicle's state",
+        ),
+        sub(
+            names::leader(id),
+            "LeaderSample",
+            Some(Depth::Ahead),
+            0,
+            "the leader (runs up to lookahead_ticks ahead)",
+        ),
+        sub(
+            names::topology(id),
+            "Topology",
+            Some(Depth::Ahead),
+            0,
+            "the links in force (runs up to lookahead_ticks ahead)",
+        ),
+        sub(
+            names::vehicle_lost(id),
+            "RunControl",
+            None,
+            s::MAX_VEHICLES,
+            "VEHICLE_LOST notices: stop waiting for that neighbour",
+        ),
+    ]);
+    Ok(VehicleContract {
+        vehicle: j,
+        vehicles,
+        node_name: format!("agent-{j}"),
+        process_index: j,
+        header_source: j,
+        mode: mode.name(),
+        run_id: run_id.map(str::to_string),
+        scenario: m.origin.clone(),
+        plant_model: m.r.model.name(),
+        state: m.r.model.state_names().to_vec(),
+        input: m.r.model.input_names().to_vec(),
+        command_kind: crate::wire::command_kind(m),
+        dt: m.dt(),
+        ticks: m.ticks(),
+        control_period,
+        agent_rate: rt.agent_rate,
+        plant_rate: rt.plant_rate,
+        realtime_priority: cohort_ipc::sched::priority::AGENT,
+        link_timeout_ticks: Freshness::from_seconds(rt.link_timeout, m.dt()).max_age_ticks,
+        offset: m.r.offsets[j - 1],
+        law: serde_json::to_value(law)?,
+        broadcast: Agent::broadcast_slots(&m.r.law),
+        extras: Agent::extra_columns(&m.r.law).to_vec(),
+        graphs,
+        hears: role.listens_to(),
+        hears_leader: role.listens_to_leader(),
+        seed: m.r.seed,
+        loss,
+        ports,
+        broadcast_wakes: plan.broadcast_wakes(),
+        command_wakes: COMMAND_WAKES.iter().map(|w| w.to_string()).collect(),
+    })
+}
+
+/// The contract as aligned text tables.
+pub fn text(c: &Contract) -> String {
+    let mut out = String::new();
+    let line = |out: &mut String, s: String| {
+        out.push_str(&s);
+        out.push('\n');
+    };
+    let i = &c.iceoryx2;
+    line(
+        &mut out,
+        format!(
+            "cohort wire contract, schema version {} (iceoryx2 {})",
+            c.schema_version, i.version
+        ),
+    );
+    line(&mut out, String::new());
+    for (k, v) in [
+        ("config", i.config.to_string()),
+        ("global.prefix", i.prefix.clone()),
+        ("global.root_path", i.root_path.clone()),
+        ("services under", i.services_root.clone()),
+        (
+            "attribute",
+            format!("{} = \"{}\"", i.attribute_key, i.attribute_value),
+        ),
+        (
+            "payload type names",
+            format!("{}<Type>", i.payload_type_name_prefix),
+        ),
+        ("user header", i.user_header.to_string()),
+        (
+            "publishers",
+            format!(
+                "backpressure {}, max_loaned_samples {}",
+                i.publisher_backpressure, i.publisher_max_loaned_samples
+            ),
+        ),
+    ] {
+        line(&mut out, format!("{k:<20} {v}"));
+    }
+    line(&mut out, String::new());
+    line(&mut out, "Messages (offsets and sizes in bytes)".into());
+    for t in &c.types {
+        line(&mut out, String::new());
+        line(
+            &mut out,
+            format!(
+                "{} ({}): {} bytes, alignment {}",
+                t.name, t.type_name, t.size, t.align
+            ),
+        );
+        for f in &t.fields {
+            line(
+                &mut out,
+                format!(
+                    "  {:>4}  {:<16} {:<12} {:>4}",
+                    f.offset, f.name, f.ty, f.size
+                ),
+            );
+        }
+    }
+    line(&mut out, String::new());
+    line(
+        &mut out,
+        "Publish-subscribe services (m followers; lockstep: no safe overflow, realtime: safe overflow)"
+            .into(),
+    );
+    line(
+        &mut out,
+        format!(
+            "  {:<22} {:<13} {:>6} {:>8} {:>8} {:>7} {:>6}",
+            "service", "type", "pubs", "subs", "nodes", "buffer", "hosts"
+        ),
+    );
+    for p in &c.publish_subscribe {
+        line(
+            &mut out,
+            format!(
+                "  {:<22} {:<13} {:>6} {:>8} {:>8} {:>7} {:>6}",
+                p.name,
+                p.payload,
+                p.max_publishers,
+                p.max_subscribers.text(),
+                p.max_nodes.text(),
+                p.subscriber_max_buffer_size,
+                if p.crosses_hosts { "cross" } else { "local" }
+            ),
+        );
+    }
+    let e = &c.events.settings;
+    line(&mut out, String::new());
+    line(
+        &mut out,
+        format!(
+            "Events ready, wake/<who>: max_notifiers {}, max_listeners {}, max_nodes {}, event_id_max_value {}",
+            e.max_notifiers.text(),
+            e.max_listeners,
+            e.max_nodes.text(),
+            e.event_id_max_value
+        ),
+    );
+    let r = &c.request_response;
+    line(
+        &mut out,
+        format!(
+            "Request-response {}: {} -> {}, max_servers {}, max_clients {}, max_nodes {}",
+            r.name, r.request, r.response, r.max_servers, r.max_clients, r.max_nodes
+        ),
+    );
+    line(&mut out, String::new());
+    line(
+        &mut out,
+        "Broadcast.values and Command.extras by law".into(),
+    );
+    for l in &c.laws {
+        line(
+            &mut out,
+            format!(
+                "  {:<18} [{}]  extras [{}] (adaptive torque: [{}])",
+                l.law,
+                l.broadcast.join(", "),
+                l.extras.join(", "),
+                l.extras_adaptive.join(", ")
+            ),
+        );
+    }
+    if let Some(v) = &c.vehicle {
+        line(&mut out, String::new());
+        line(
+            &mut out,
+            format!(
+                "Vehicle {} of {} ({} run{}): node name {}, process index {}",
+                v.vehicle,
+                v.scenario,
+                v.mode,
+                v.run_id
+                    .as_deref()
+                    .map_or(String::new(), |id| format!(" {id}")),
+                v.node_name,
+                v.process_index
+            ),
+        );
+        line(
+            &mut out,
+            format!(
+                "  plant {} state [{}] input [{}] (command kind {}), dt {} s, ticks 0..={}, control period {} s",
+                v.plant_model,
+                v.state.join(", "),
+                v.input.join(", "),
+                v.command_kind,
+                v.dt,
+                v.ticks,
+                v.control_period
+            ),
+        );
+        line(
+            &mut out,
+            format!(
+                "  law {}, offset {:?}, broadcast [{}], extras [{}]",
+                v.law,
+                v.offset,
+                v.broadcast.join(", "),
+                v.extras.join(", ")
+            ),
+        );
+        for g in &v.graphs {
+            let n: Vec<String> = g
+                .neighbours
+                .iter()
+                .map(|(i, w)| format!("{i} (a = {w})"))
+                .collect();
+            line(
+                &mut out,
+                format!(
+                    "  graph {} {:<8} hears [{}], leader weight b = {}",
+                    g.index,
+                    g.name,
+                    n.join(", "),
+                    g.leader_weight
+                ),
+            );
+        }
+        for l in &v.loss {
+            if l.delay_ticks > 0 || l.drop > 0.0 {
+                line(
+                    &mut out,
+                    format!(
+                        "  link {} <- {}: delay {} ticks, drop {}",
+                        v.vehicle, l.sender, l.delay_ticks, l.drop
+                    ),
+                );
+            }
+        }
+        line(&mut out, "  ports:".into());
+        for p in &v.ports {
+            line(
+                &mut out,
+                format!(
+                    "    {:<10} {:<44} {:<13} {:>5}  {}",
+                    p.port,
+                    p.service,
+                    p.payload,
+                    p.buffer_size.map_or(String::new(), |b| b.to_string()),
+                    p.purpose
+                ),
+            );
+        }
+        line(
+            &mut out,
+            format!(
+                "  wakes after publishing: broadcast -> [{}], command -> [{}]",
+                v.broadcast_wakes.join(", "),
+                v.command_wakes.join(", ")
+            ),
+        );
+    }
+    out
+}
+
+/// The flags of `cohort schema`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct SchemaArgs {
+    /// Print the contract as JSON (what a foreign process or a code generator reads)
+    /// instead of tables.
+    #[arg(long)]
+    pub json: bool,
+    /// A scenario (path or built-in name): with --vehicle, add that vehicle's part: its
+    /// law and gains, neighbours and link weights per graph, loss model, ports [default:
+    /// none, the contract alone].
+    #[arg(long, value_name = "SCENARIO", requires = "vehicle")]
+    pub scenario: Option<String>,
+    /// (--scenario) The vehicle a foreign agent replaces, 1..=m.
+    #[arg(long, value_name = "J", requires = "scenario")]
+    pub vehicle: Option<usize>,
+    /// Give the service names, prefix and root path of this run id instead of
+    /// placeholders [default: `<run-id>`].
+    #[arg(long, value_name = "ID")]
+    pub run_id: Option<String>,
+    /// (--vehicle) The run's mode: lockstep or realtime (settles the buffer sizes and
+    /// the control period).
+    #[arg(long, value_enum, default_value_t = Mode::Lockstep)]
+    pub mode: Mode,
+}
+
+/// `cohort schema`: prints the contract (with `model`, vehicle `args.vehicle`'s part).
+pub fn print(args: &SchemaArgs, model: Option<&Model>) -> anyhow::Result<()> {
+    if let Some(id) = &args.run_id {
+        s::check_run_id(id)?;
+    }
+    let vehicle = model.zip(args.vehicle);
+    let c = contract(vehicle, args.run_id.as_deref(), args.mode)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&c)?);
+    } else {
+        print!("{}", text(&c));
+    }
+    Ok(())
+}

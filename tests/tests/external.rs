@@ -1,0 +1,391 @@
+//! `cohort run --external`: a vehicle left to a process cohort does not start.
+//!
+//! * Python agents (the package in `python/`, over iceoryx2's official Python bindings, in
+//!   the virtual environment `python/setup-venv.sh` makes): the novel law for vehicle 2 of
+//!   `sim2-novel` and the first-order law for vehicle 5 of `ex3.1` reproduce the
+//!   in-process run byte for byte in lockstep; in realtime at 200 Hz the Python agent
+//!   keeps `sim2-novel` within the band every realtime run is held to.
+//! * The launcher's side, with cohort's own agent binary started by hand as the outside
+//!   process (no Python needed): one that attached first is accepted; one killed, one that
+//!   leaves early and one that never comes are named; a live process that is not an
+//!   external role makes the run id "in use".
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use cohort_tests::{
+    COHORT, assert_no_shm, bin, lines, python, read, run_cmd, scratch, signal, skip, text, unique,
+    wait_output,
+};
+
+const TIMEOUT: Duration = Duration::from_secs(240);
+
+/// Waits for `path` to exist (the launcher writes the contract after spawning the roles).
+fn wait_file(path: &Path, launcher: &mut Child) {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !path.is_file() {
+        if Instant::now() > deadline || launcher.try_wait().ok().flatten().is_some() {
+            let _ = launcher.kill();
+            panic!("no {} from the launcher", path.display());
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// `cohort run SCENARIO --external ROLES` in the background.
+fn launch(scenario: &str, out: &Path, id: &str, external: &str, extra: &[&str]) -> Child {
+    run_cmd(
+        scenario,
+        "processes",
+        out,
+        &["--run-id", id, "--external", external],
+    )
+    .args(extra)
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .expect("spawning cohort run")
+}
+
+/// The in-process run of `scenario` (the reference), with `extra` flags.
+fn reference(scenario: &str, extra: &[&str]) -> PathBuf {
+    let out = scratch("ext-ref");
+    let o = run_cmd(scenario, "in-process", &out, extra)
+        .output()
+        .expect("running in-process");
+    assert!(o.status.success(), "{}", text(&o));
+    out
+}
+
+/// A Python example agent, `python -m cohort.examples.<example> <args>`.
+fn python_agent(python: &Path, example: &str, args: &[&str]) -> Child {
+    Command::new(python)
+        .current_dir("/")
+        .args(["-m", &format!("cohort.examples.{example}")])
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawning the Python agent")
+}
+
+/// The venv's interpreter, or `None` after recording why the test cannot run here.
+fn python_or_skip(test: &str) -> Option<PathBuf> {
+    match python() {
+        Ok(p) => Some(p),
+        Err(why) => {
+            skip(test, &why);
+            None
+        }
+    }
+}
+
+/// Waits until a node named `name` is alive in run `id`'s domain.
+fn wait_node(id: &str, name: &str, child: &mut Child) {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let nodes =
+            cohort_ipc::transport::nodes(&cohort_ipc::transport::domain_of(id)).unwrap_or_default();
+        if nodes.iter().any(|n| n.name == name && !n.dead) {
+            return;
+        }
+        if Instant::now() > deadline || child.try_wait().ok().flatten().is_some() {
+            let _ = child.kill();
+            let mut said = String::new();
+            if let Some(e) = child.stderr.as_mut() {
+                let _ = std::io::Read::read_to_string(e, &mut said);
+            }
+            panic!("{name} never attached to {id}: {said}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn assert_same_run(out: &Path, reference: &Path) {
+    for file in ["trajectory.csv", "events.csv"] {
+        let (a, b) = (read(&out.join(file)), read(&reference.join(file)));
+        assert!(
+            a == b,
+            "{file} differs from the in-process run ({} vs {} bytes)",
+            a.len(),
+            b.len()
+        );
+    }
+}
+
+#[test]
+fn a_python_novel_agent_replaces_vehicle_2_of_sim2_bit_for_bit() {
+    let Some(py) = python_or_skip("a_python_novel_agent_replaces_vehicle_2_of_sim2_bit_for_bit")
+    else {
+        return;
+    };
+    let reference = reference("sim2-novel", &[]);
+    let out = scratch("ext-novel");
+    let id = unique("extnovel");
+    let mut launcher = launch("sim2-novel", &out, &id, "agent:2", &[]);
+    let contract = out.join("external/agent-2.json");
+    wait_file(&contract, &mut launcher);
+    let agent = python_agent(
+        &py,
+        "novel",
+        &["--contract", contract.to_str().expect("utf-8")],
+    );
+    let o = wait_output(launcher, TIMEOUT);
+    assert!(o.status.success(), "the run: {}", text(&o));
+    let a = wait_output(agent, Duration::from_secs(30));
+    assert!(a.status.success(), "the Python agent: {}", text(&a));
+    assert!(
+        text(&a).contains("agent-2 done: 20001 ticks"),
+        "{}",
+        text(&a)
+    );
+    assert_same_run(&out, &reference);
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(&reference);
+}
+
+#[test]
+fn a_python_first_order_agent_that_attached_first_replaces_vehicle_5_bit_for_bit() {
+    let Some(py) = python_or_skip(
+        "a_python_first_order_agent_that_attached_first_replaces_vehicle_5_bit_for_bit",
+    ) else {
+        return;
+    };
+    let reference = reference("ex3.1-first-order", &[]);
+    let out = scratch("ext-first");
+    let id = unique("extfirst");
+    // The agent first, from `cohort schema`'s contract, before any launcher exists.
+    let contract = scratch("ext-first-contract");
+    std::fs::create_dir_all(&contract).expect("scratch");
+    let file = contract.join("agent-5.json");
+    let schema = Command::new(&*COHORT)
+        .args([
+            "schema",
+            "--json",
+            "--scenario",
+            "ex3.1-first-order",
+            "--vehicle",
+            "5",
+        ])
+        .args(["--run-id", &id])
+        .output()
+        .expect("cohort schema");
+    assert!(schema.status.success(), "{}", text(&schema));
+    std::fs::write(&file, &schema.stdout).expect("writing the contract");
+    let mut agent = python_agent(
+        &py,
+        "first_order",
+        &["--contract", file.to_str().expect("utf-8")],
+    );
+    wait_node(&id, "agent-5", &mut agent);
+    let launcher = launch("ex3.1-first-order", &out, &id, "agent:5", &[]);
+    let o = wait_output(launcher, TIMEOUT);
+    assert!(o.status.success(), "the run: {}", text(&o));
+    let a = wait_output(agent, Duration::from_secs(30));
+    assert!(a.status.success(), "the Python agent: {}", text(&a));
+    assert_same_run(&out, &reference);
+    // The layouts the package was built from are the binary's.
+    let check = Command::new(&py)
+        .current_dir("/")
+        .args(["-m", "cohort.wire"])
+        .arg(&file)
+        .output()
+        .expect("python -m cohort.wire");
+    assert!(check.status.success(), "{}", text(&check));
+    assert_no_shm(&id);
+    for dir in [&out, &reference, &contract] {
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}
+
+#[test]
+fn a_python_agent_in_realtime_keeps_sim2_in_the_realtime_band() {
+    let Some(py) = python_or_skip("a_python_agent_in_realtime_keeps_sim2_in_the_realtime_band")
+    else {
+        return;
+    };
+    let out = scratch("ext-rt");
+    let id = unique("extrt");
+    let mut launcher = launch(
+        "sim2-novel",
+        &out,
+        &id,
+        "agent:2",
+        &["--mode", "realtime", "--duration", "14"],
+    );
+    let contract = out.join("external/agent-2.json");
+    wait_file(&contract, &mut launcher);
+    let agent = python_agent(
+        &py,
+        "novel",
+        &["--contract", contract.to_str().expect("utf-8")],
+    );
+    let o = wait_output(launcher, TIMEOUT);
+    assert!(o.status.success(), "the run: {}", text(&o));
+    let a = wait_output(agent, Duration::from_secs(30));
+    assert!(a.status.success(), "the Python agent: {}", text(&a));
+    let said = text(&a);
+    eprintln!("{said}");
+    // 200 Hz for 14 s: about 2800 periods (a few lost to start-up and stalls).
+    let ticks: u64 = said
+        .split("agent-2 done: ")
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0);
+    assert!(ticks > 2000, "the Python agent ran {ticks} periods: {said}");
+    cohort_tests::assert_in_realtime_band(&out, 10.0, cohort_runtime::band::RECOVERY_S);
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// cohort's own agent binary, started by hand as the outside process of run `id`.
+fn hand_agent(j: usize, scenario: &Path, id: &str, extra: &[&str]) -> Child {
+    Command::new(bin("cohort-agent"))
+        .args(["--vehicle", &j.to_string(), "--scenario"])
+        .arg(scenario)
+        .args(["--run-id", id])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawning cohort-agent")
+}
+
+#[test]
+fn an_external_agent_killed_mid_run_is_named_and_nothing_is_left_behind() {
+    let out = scratch("ext-kill");
+    let id = unique("extkill");
+    let mut launcher = launch("sim2-novel", &out, &id, "agent:3", &[]);
+    wait_file(&out.join("external/agent-3.json"), &mut launcher);
+    let agent = hand_agent(3, &out.join("scenario.toml"), &id, &[]);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while lines(&out.join("trajectory.csv")) < 6 * 500 && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    signal(agent.id(), libc::SIGKILL);
+    let o = wait_output(launcher, TIMEOUT);
+    let said = text(&o);
+    assert!(!o.status.success(), "the run must fail: {said}");
+    assert!(
+        said.contains("agent-3") && said.contains("node is dead"),
+        "the launcher names the dead outside process: {said}"
+    );
+    let _ = wait_output(agent, Duration::from_secs(10));
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn an_external_agent_that_leaves_early_is_a_death() {
+    let out = scratch("ext-leave");
+    let id = unique("extleave");
+    let mut launcher = launch(
+        "ex3.1-first-order",
+        &out,
+        &id,
+        "agent:5",
+        &["--duration", "2"],
+    );
+    wait_file(&out.join("external/agent-5.json"), &mut launcher);
+    // It believes the run lasts 1 s: it leaves, cleanly, after tick 1000.
+    let agent = hand_agent(5, &out.join("scenario.toml"), &id, &["--duration", "1"]);
+    let o = wait_output(launcher, TIMEOUT);
+    let said = text(&o);
+    assert!(!o.status.success(), "the run must fail: {said}");
+    assert!(
+        said.contains("agent-5") && said.contains("left the run before its end"),
+        "{said}"
+    );
+    let a = wait_output(agent, Duration::from_secs(10));
+    assert!(a.status.success(), "{}", text(&a));
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// `ex3.1` with vehicle 5 external and a 2 s start timeout, which must fail: what it said.
+fn failed_external_run(out: &Path, id: &str) -> String {
+    let o = run_cmd(
+        "ex3.1-first-order",
+        "processes",
+        out,
+        &[
+            "--run-id",
+            id,
+            "--external",
+            "agent:5",
+            "--start-timeout",
+            "2",
+        ],
+    )
+    .output()
+    .expect("cohort run");
+    let said = text(&o);
+    assert!(!o.status.success(), "{said}");
+    said
+}
+
+#[test]
+fn an_external_agent_that_never_comes_is_named_after_the_start_timeout() {
+    let out = scratch("ext-never");
+    let id = unique("extnever");
+    let started = Instant::now();
+    let said = failed_external_run(&out, &id);
+    assert!(
+        said.contains("not ready after 2.0 s")
+            && said.contains("agent-5 (external: no process attached"),
+        "{said}"
+    );
+    assert!(started.elapsed() < Duration::from_secs(60));
+    // What to start was said before the wait.
+    assert!(
+        said.contains(&format!("cohort/{id}/vehicle/5/command")),
+        "{said}"
+    );
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn only_external_roles_may_attach_before_the_launcher() {
+    let out = scratch("ext-inuse");
+    let id = unique("extinuse");
+    let squatter = cohort_ipc::Run::join(&id, "agent-4", 5).expect("joining");
+    let said = failed_external_run(&out, &id);
+    assert!(
+        said.contains("is in use") && said.contains("agent-4 (pid") && said.contains("--external"),
+        "{said}"
+    );
+    drop(squatter);
+    let _ = cohort_ipc::transport::remove_domain_counter(&id);
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn external_refuses_roles_cohort_must_run_itself() {
+    let out = scratch("ext-bad");
+    for (roles, expect) in [
+        ("plant", "only agents and the leader"),
+        ("agent:9", "vehicle 9 does not exist"),
+        ("agent:x", "unknown role"),
+    ] {
+        let o = run_cmd(
+            "ex3.1-first-order",
+            "processes",
+            &out,
+            &["--external", roles],
+        )
+        .output()
+        .expect("cohort run");
+        let said = text(&o);
+        assert!(!o.status.success(), "{roles}: {said}");
+        assert!(
+            said.contains("--external") && said.contains(expect),
+            "{roles}: {said}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
