@@ -8,6 +8,9 @@
 //!
 //! [`lockstep`] (`cohort bench lockstep`) measures the ticks per second of whole lockstep
 //! runs as processes, per fleet size and wait strategy, next to the in-process engine.
+//!
+//! [`sweep`](mod@sweep) (`cohort bench sweep`) measures the runs per second of a small
+//! campaign with one and two worker threads, and the parallel efficiency.
 
 mod affinity;
 pub mod latency;
@@ -16,8 +19,10 @@ pub mod machine;
 pub mod peer;
 mod plot;
 mod sockets;
+pub mod sweep;
 pub mod tunnel;
 pub mod wire;
 
 pub use latency::{LatencyArgs, LatencyReport, latency};
 pub use lockstep::{LockstepArgs, LockstepReport, lockstep};
+pub use sweep::{SweepBenchArgs, SweepReport};

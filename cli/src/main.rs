@@ -53,6 +53,9 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Run a scenario over seeds and a grid of its keys (a campaign): sweep.csv,
+    /// statistics, figures; resumable, shardable (`cohort sweep --help`).
+    Sweep(cohort_sweep::SweepArgs),
     /// Measure what communication costs on this machine (benchmarks, not tests).
     #[command(subcommand)]
     Bench(Bench),
@@ -84,6 +87,9 @@ enum Bench {
     /// Ticks per second of lockstep runs as processes, per fleet size and wait strategy,
     /// next to the in-process engine.
     Lockstep(cohort_bench::LockstepArgs),
+    /// Runs per second of a small campaign (`cohort sweep`) with --jobs 1 and 2, and the
+    /// parallel efficiency of the worker threads.
+    Sweep(cohort_bench::SweepBenchArgs),
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
@@ -178,7 +184,34 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             cohort_bench::lockstep(&args)?;
             Ok(ExitCode::SUCCESS)
         }
+        Command::Bench(Bench::Sweep(args)) => {
+            print!("{}", cohort_bench::sweep::sweep(&args)?.table());
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Tunnel { args } => exec_tunnel(&args),
+        Command::Sweep(args) => sweep(&args),
+    }
+}
+
+/// `cohort sweep`: the library does the work; this hands it the process engine (each run
+/// through the launcher, with a run id of its own) and maps its errors to exit statuses.
+fn sweep(args: &cohort_sweep::SweepArgs) -> anyhow::Result<ExitCode> {
+    let launch = |m: &Model, dir: &Path, index: usize| -> Result<Summary, String> {
+        let process = cohort_runtime::launcher::ProcessArgs {
+            run_id: Some(format!("{}-{index}", cohort_ipc::transport::fresh_run_id())),
+            ..Default::default()
+        };
+        cohort_runtime::launcher::launch(m, dir, &process, true).map_err(|e| format!("{e:#}"))
+    };
+    let engines = cohort_sweep::Engines {
+        processes: Some(&launch),
+    };
+    match cohort_sweep::command(args, &engines) {
+        Ok(()) => Ok(ExitCode::SUCCESS),
+        Err(e) => {
+            eprintln!("error: {e}");
+            Ok(ExitCode::from(e.exit_code()))
+        }
     }
 }
 
@@ -281,6 +314,7 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
                     cohort_ipc::signals::stop_requested()
                         .then(|| format!("signal {}", cohort_ipc::signals::stop_signal()))
                 },
+                trajectory: true,
             };
             let result =
                 cohort_engine::run_in_process_opts(&m, &out, &options, &mut |_, _| {}, &mut |k| {

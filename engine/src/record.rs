@@ -51,7 +51,8 @@ pub struct RunWriter {
     record_every: u64,
     last_tick: u64,
     dt: f64,
-    trajectory: CsvFile,
+    /// `None`: no `trajectory.csv` (a campaign keeps only the summary and the events).
+    trajectory: Option<CsvFile>,
     events: CsvFile,
     durable: bool,
     started: Instant,
@@ -83,6 +84,19 @@ pub struct RunWriter {
 impl RunWriter {
     /// Creates `dir` and writes `scenario.toml` and the CSV headers.
     pub fn create(m: &Model, dir: &Path, engine: &str, mode: &str) -> Result<Self, WriteError> {
+        Self::create_with(m, dir, engine, mode, true)
+    }
+
+    /// [`RunWriter::create`], with or without `trajectory.csv`. Without it the run
+    /// computes the same summary (every statistic is taken from every tick, not from the
+    /// written rows) at a fraction of the cost: what a campaign of many runs wants.
+    pub fn create_with(
+        m: &Model,
+        dir: &Path,
+        engine: &str,
+        mode: &str,
+        trajectory: bool,
+    ) -> Result<Self, WriteError> {
         std::fs::create_dir_all(dir).map_err(|e| WriteError::new(dir, e))?;
         // Atomically: the process roles may be loading the scenario.toml the launcher
         // wrote while the recorder writes it again.
@@ -110,7 +124,14 @@ impl RunWriter {
                 .map(|s| s.to_string())
                 .collect(),
         );
-        let trajectory = CsvFile::create(dir.join(TRAJECTORY), &columns.header_line())?;
+        let trajectory = if trajectory {
+            Some(CsvFile::create(
+                dir.join(TRAJECTORY),
+                &columns.header_line(),
+            )?)
+        } else {
+            None
+        };
         let events = CsvFile::create(dir.join(EVENTS), EVENTS_HEADER)?;
         let r = &m.r;
         let summary = summary_skeleton(m, engine, mode);
@@ -156,7 +177,9 @@ impl RunWriter {
     /// Writes what is buffered to disk now (a recorder that has caught up calls this
     /// instead of flushing after every tick).
     pub fn flush(&mut self) -> Result<(), WriteError> {
-        self.trajectory.flush()?;
+        if let Some(t) = &mut self.trajectory {
+            t.flush()?;
+        }
         self.events.flush()
     }
 
@@ -249,7 +272,8 @@ impl RunWriter {
         alive: u64,
     ) -> Result<f64, WriteError> {
         let t = tick as f64 * self.dt;
-        let write = tick.is_multiple_of(self.record_every) || tick == self.last_tick;
+        let write = self.trajectory.is_some()
+            && (tick.is_multiple_of(self.record_every) || tick == self.last_tick);
         let mut max_pos = 0.0f64;
         let mut max_head = 0.0f64;
         let mut per_vehicle = Vec::new();
@@ -288,10 +312,10 @@ impl RunWriter {
                 );
             }
         }
-        if write {
-            self.trajectory.write(&self.row)?;
+        if write && let Some(trajectory) = &mut self.trajectory {
+            trajectory.write(&self.row)?;
             if self.durable {
-                self.trajectory.flush()?;
+                trajectory.flush()?;
             }
         }
         self.first_t.get_or_insert(t);
@@ -486,7 +510,11 @@ impl RunWriter {
     /// Flushes the CSVs and writes `summary.json`.
     pub fn finish(mut self, outcome: Outcome) -> Result<Summary, WriteError> {
         // A file that failed already is cut at its last row; the summary still says so.
-        let flushed = self.trajectory.flush().and(self.events.flush());
+        let flushed = match &mut self.trajectory {
+            Some(t) => t.flush(),
+            None => Ok(()),
+        }
+        .and(self.events.flush());
         let outcome = match (&flushed, outcome) {
             (Err(e), Outcome::Completed) => Outcome::Failed(format!("{e}: {}", e.source)),
             (_, o) => o,

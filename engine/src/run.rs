@@ -26,6 +26,9 @@ pub struct Options {
     /// Asked after every tick: a reason ends the run there, as `Outcome::Interrupted` (a
     /// Ctrl-C).
     pub stop: fn() -> Option<String>,
+    /// Write `trajectory.csv` (true: the default). Without it the summary and the events
+    /// are the same, and a run costs a fraction (a campaign of many runs, `cohort sweep`).
+    pub trajectory: bool,
 }
 
 impl Default for Options {
@@ -33,6 +36,7 @@ impl Default for Options {
         Options {
             control_every: 1,
             stop: || None,
+            trajectory: true,
         }
     }
 }
@@ -83,7 +87,7 @@ pub fn run_in_process_opts(
     } else {
         "emulated-slow-control"
     };
-    let mut writer = RunWriter::create(m, dir, "in-process", mode)?;
+    let mut writer = RunWriter::create_with(m, dir, "in-process", mode, options.trajectory)?;
 
     let mut broadcasts = vec![[0.0; cohort_agents::BROADCAST_LEN]; n];
     let mut commands = vec![[0.0; 2]; n];

@@ -47,7 +47,7 @@ fn head(out: &mut String, title: &str) {
     );
 }
 
-fn figure_list(out: &mut String, figures: &[Figure]) {
+fn figure_list(out: &mut String, figures: &[Figure], prefix: &str) {
     out.push_str("<h2>Figures</h2>\n<nav>");
     for f in figures {
         let _ = write!(out, "<a href=\"#{0}\">{0}</a>", escape(&f.stem));
@@ -57,10 +57,11 @@ fn figure_list(out: &mut String, figures: &[Figure]) {
         let stem = escape(&f.stem);
         let _ = write!(
             out,
-            "<figure id=\"{stem}\">\n<img src=\"{stem}.svg\" alt=\"{title}\" \
+            "<figure id=\"{stem}\">\n<img src=\"{prefix}{stem}.svg\" alt=\"{title}\" \
              width=\"{w}\" height=\"{h}\">\n<figcaption><b>{title}.</b> {caption} \
-             [<a href=\"{stem}.png\">PNG</a>, <a href=\"{stem}.svg\">SVG</a>]\
+             [<a href=\"{prefix}{stem}.png\">PNG</a>, <a href=\"{prefix}{stem}.svg\">SVG</a>]\
              </figcaption>\n</figure>\n",
+            prefix = escape(prefix),
             title = escape(&f.title),
             caption = escape(&f.caption),
             w = f.size.0,
@@ -88,6 +89,20 @@ fn verdict(run: &Run) -> String {
         ),
         (false, None) => "<p class=\"bad\">Did not converge within the tolerance.</p>\n".into(),
     }
+}
+
+/// A page of other figures (a campaign's): `title`, `body` (HTML, already escaped),
+/// then every figure with its caption; the figures' files are at `prefix` + stem
+/// (relative to the page, e.g. `figures/`).
+pub fn page(title: &str, body: &str, figures: &[Figure], prefix: &str) -> String {
+    let mut out = String::new();
+    head(&mut out, title);
+    out.push_str(body);
+    if !figures.is_empty() {
+        figure_list(&mut out, figures, prefix);
+    }
+    out.push_str("</body>\n</html>\n");
+    out
 }
 
 /// The page of one run.
@@ -177,7 +192,7 @@ pub fn run_page(run: &Run, figures: &[Figure], skipped: &[String]) -> String {
         }
     }
 
-    figure_list(&mut out, figures);
+    figure_list(&mut out, figures, "");
 
     let notes: Vec<&String> = run.notes.iter().chain(skipped).collect();
     if !notes.is_empty() {
@@ -240,7 +255,7 @@ pub fn compare_page(a: &Run, b: &Run, name_a: &str, name_b: &str, figures: &[Fig
         }
         out.push_str("</table>\n");
     }
-    figure_list(&mut out, figures);
+    figure_list(&mut out, figures, "");
     out.push_str("</body>\n</html>\n");
     out
 }

@@ -30,7 +30,21 @@ use anyhow::{Context, Result};
 use cohort_runfolder::FIGURES;
 
 pub use figures::MAX_POINTS;
+pub use html::escape;
 pub use run::Run;
+
+/// Draws one declarative figure (any crate's: `cohort sweep` builds its own) into
+/// `dir` as `STEM.png` and `STEM.svg`, with the report's font and style.
+pub fn draw_figure(fig: &figure::Figure, dir: &Path) -> Result<Vec<PathBuf>> {
+    draw::render(fig, dir)
+}
+
+/// A self-contained HTML page in the report's style: `title`, `body` (HTML, already
+/// escaped with [`escape`]), then every figure with its caption and links to its PNG
+/// and SVG, found at `prefix` + stem relative to the page (e.g. `figures/`).
+pub fn figure_page(title: &str, body: &str, figures: &[figure::Figure], prefix: &str) -> String {
+    html::page(title, body, figures, prefix)
+}
 
 /// What a report wrote.
 #[derive(Debug, Clone, Default)]
