@@ -49,6 +49,11 @@ impl Base {
         Base::new(&loaded.source, &loaded.origin)
     }
 
+    /// Whether the scenario file has the top-level table `name` (e.g. `faults`).
+    pub fn has_table(&self, name: &str) -> bool {
+        self.table.get(name).is_some_and(Value::is_table)
+    }
+
     /// The scenario's own seed (the campaign's seed when `--seeds` is not given).
     pub fn seed(&self) -> u64 {
         self.resolved

@@ -416,10 +416,12 @@ pub fn build(plan: &Plan, rows: &[Row]) -> (Vec<Figure>, Vec<String>) {
     if grid.swept().is_empty() {
         notes.push("no key is swept over more than one value: no figure against a value".into());
     }
-    let faults = plan.point_model(0).r.faults.can_lose_vehicles()
-        || rows
+    // A fault sweep: the scenario has a fault plan, or the grid gives it one.
+    let faults = plan.base.has_table("faults")
+        || grid
+            .axes
             .iter()
-            .any(|r| r.fraction_connected.is_some_and(|f| f < 1.0));
+            .any(|a| a.key.as_str().starts_with("faults."));
     if faults && let Some(f) = connected_figure(grid, rows, tolerance) {
         figures.push(f);
     }

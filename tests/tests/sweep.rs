@@ -148,11 +148,8 @@ fn a_small_grid_in_process_gives_the_expected_rows_and_each_row_repeats_alone() 
         assert!(dir.join("events.csv").is_file() && dir.join("scenario.toml").is_file());
         assert!(!dir.join("trajectory.csv").exists(), "nothing recorded");
     }
-    // Another seed, another run: the random link failures follow the seed.
-    assert_ne!(
-        rows[0][12], rows[1][12],
-        "seeds 0 and 1 give other failures"
-    );
+    // Another seed, another run: the dropped samples follow the seed.
+    assert_ne!(rows[12][9], rows[13][9], "seeds 0 and 1 drop other samples");
     // Drops at 0 and 0.3 differ.
     assert_eq!(rows[0][14], "0");
     assert_ne!(rows[24][14], "0");
