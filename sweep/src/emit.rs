@@ -95,12 +95,13 @@ pub fn slurm(campaign: &Campaign, out: &str, shards: usize, cpus: usize, cohort:
     )
 }
 
-/// A GNU parallel command line: one shard per job slot (`-q`: parallel quotes the
+/// A GNU parallel command line (after a `mkdir` of the folder its job log goes to): one
+/// shard per job slot (`-q`: parallel quotes the
 /// arguments again for the shell it runs them in), then the collect.
 pub fn parallel(campaign: &Campaign, out: &str, shards: usize, cohort: &str) -> String {
     let out_q = shell_quote(out);
     format!(
-        "parallel -q --halt never --joblog {out_q}/parallel.log {cohort} sweep {args} \
+        "mkdir -p {out_q} && parallel -q --halt never --joblog {out_q}/parallel.log {cohort} sweep {args} \
          --jobs 1 --quiet --shard {{}}/{shards} --out {out_q}/shard-{{}} ::: $(seq 1 {shards}) \
          && {cohort} sweep collect {out_q}/shard-* --out {out_q}\n",
         args = join(&campaign_args(campaign)),
@@ -157,7 +158,7 @@ mod tests {
     #[test]
     fn the_parallel_line_runs_every_shard_then_collects() {
         let p = parallel(&campaign(), "camp", 4, "cohort");
-        assert!(p.starts_with("parallel -q "), "{p}");
+        assert!(p.starts_with("mkdir -p camp && parallel -q "), "{p}");
         assert!(
             p.contains("--shard {}/4 --out camp/shard-{} ::: $(seq 1 4)"),
             "{p}"

@@ -516,7 +516,6 @@ fn body(plan: &Plan, rows: &[Row], points: &[PointStats], notes: &[String]) -> S
         "tolerance",
         format!("{} m (settle time {:?} s)", m.r.tolerance, m.r.settle_time),
     );
-    drop(row);
     out.push_str("</table>\n");
     let _ = writeln!(
         out,

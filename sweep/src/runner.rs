@@ -154,68 +154,73 @@ fn run_one(plan: &Plan, dir: &Path, run: &RunSpec, options: &RunOptions) -> Fini
     let _ = std::fs::remove_dir_all(&partial);
     let engine = plan.campaign.engine;
     let keep = plan.campaign.keep;
+    // Checked when the plan was made: only a bug fails here; then the run is a row too.
+    let model = match plan.model(run) {
+        Ok(m) => m,
+        Err(e) => return finish_failed(plan, run, None, engine, &e.to_string(), &partial),
+    };
     // A panic in a run (a bug) is that run's failure, not the campaign's.
-    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        let model = plan.model(run).map_err(|e| (None, e.to_string()))?;
-        let summary = match engine {
-            Engine::InProcess => {
-                let opts = Options {
-                    control_every: 1,
-                    stop: signals::engine_stop,
-                    trajectory: keep == Keep::Runs,
-                };
-                cohort_engine::run_in_process_opts(
-                    &model,
-                    &partial,
-                    &opts,
-                    &mut |_, _| {},
-                    &mut |_| {},
-                )
-                .map_err(|e| (Some(model.clone()), e.to_string()))
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match engine {
+        Engine::InProcess => {
+            let opts = Options {
+                control_every: 1,
+                stop: signals::engine_stop,
+                trajectory: keep == Keep::Runs,
+            };
+            cohort_engine::run_in_process_opts(&model, &partial, &opts, &mut |_, _| {}, &mut |_| {})
+                .map_err(|e| e.to_string())
+        }
+        Engine::Processes => {
+            let launch = options.processes.ok_or("no process engine")?;
+            let s = launch(&model, &partial, run.index);
+            // The launcher installed its own handler for the run and restored the
+            // default after it: take Ctrl-C back, and heed one it caught.
+            signals::install();
+            if s.as_ref()
+                .is_ok_and(|s| s.outcome.starts_with("interrupted"))
+            {
+                signals::request_stop();
             }
-            Engine::Processes => {
-                let launch = options
-                    .processes
-                    .ok_or((None, "no process engine".to_string()))?;
-                let s = launch(&model, &partial, run.index).map_err(|e| (Some(model.clone()), e));
-                // The launcher installed its own handler for the run and restored the
-                // default after it: take Ctrl-C back, and heed one it caught.
-                signals::install();
-                if s.as_ref()
-                    .is_ok_and(|s| s.outcome.starts_with("interrupted"))
-                {
-                    signals::request_stop();
-                }
-                s
-            }
-        }?;
-        Ok::<_, (Option<Model>, String)>(summary)
+            s
+        }
     }));
     let summary = match result {
         Ok(Ok(s)) => s,
-        Ok(Err((model, why))) => match failed_summary(plan, run, model, engine, &why, &partial) {
-            Some(s) => s,
-            None => return Finished::Interrupted,
-        },
+        Ok(Err(why)) => return finish_failed(plan, run, Some(&model), engine, &why, &partial),
         Err(panic) => {
             let why = panic
                 .downcast_ref::<String>()
                 .cloned()
                 .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
                 .unwrap_or_else(|| "a panic".into());
-            match failed_summary(
-                plan,
-                run,
-                None,
-                engine,
-                &format!("panicked: {why}"),
-                &partial,
-            ) {
-                Some(s) => s,
-                None => return Finished::Interrupted,
-            }
+            let why = format!("panicked: {why}");
+            return finish_failed(plan, run, Some(&model), engine, &why, &partial);
         }
     };
+    finish(summary, keep, &partial, &target)
+}
+
+/// A run that could not run is a row: its failed summary, then its folder finished.
+fn finish_failed(
+    plan: &Plan,
+    run: &RunSpec,
+    model: Option<&Model>,
+    engine: Engine,
+    why: &str,
+    partial: &Path,
+) -> Finished {
+    match failed_summary(plan, run, model, engine, why, partial) {
+        Some(s) => finish(s, plan.campaign.keep, partial, &run_dir_of(partial, run)),
+        None => Finished::Interrupted,
+    }
+}
+
+fn run_dir_of(partial: &Path, run: &RunSpec) -> PathBuf {
+    partial.with_file_name(&run.name)
+}
+
+/// Renames a run's `.partial` folder to its final name, keeping what `keep` says.
+fn finish(summary: Summary, keep: Keep, partial: &Path, target: &Path) -> Finished {
     if summary.outcome.starts_with("interrupted") {
         return Finished::Interrupted;
     }
@@ -224,8 +229,8 @@ fn run_one(plan: &Plan, dir: &Path, run: &RunSpec, options: &RunOptions) -> Fini
         let _ = std::fs::remove_file(partial.join(cohort_runfolder::TRAJECTORY));
         let _ = std::fs::remove_dir_all(partial.join(cohort_runfolder::LOGS));
     }
-    let _ = std::fs::remove_dir_all(&target);
-    if std::fs::rename(&partial, &target).is_err() {
+    let _ = std::fs::remove_dir_all(target);
+    if std::fs::rename(partial, target).is_err() {
         return Finished::Interrupted;
     }
     Finished::Done(summary.outcome)
@@ -237,12 +242,15 @@ fn run_one(plan: &Plan, dir: &Path, run: &RunSpec, options: &RunOptions) -> Fini
 fn failed_summary(
     plan: &Plan,
     run: &RunSpec,
-    model: Option<Model>,
+    model: Option<&Model>,
     engine: Engine,
     why: &str,
     partial: &Path,
 ) -> Option<Summary> {
-    let model = model.or_else(|| plan.model(run).ok())?;
+    let model = match model {
+        Some(m) => m.clone(),
+        None => plan.model(run).ok()?,
+    };
     let mut s = cohort_engine::summary_skeleton(&model, engine.name(), "lockstep");
     s.outcome = format!("failed: {why}");
     std::fs::create_dir_all(partial).ok()?;

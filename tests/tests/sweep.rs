@@ -472,7 +472,7 @@ fn emit_writes_a_slurm_script_and_a_parallel_line() {
     ]);
     ok(&o, "--emit parallel");
     let line = String::from_utf8_lossy(&o.stdout);
-    assert!(line.starts_with("parallel -q "), "{line}");
+    assert!(line.contains("parallel -q "), "{line}");
     assert!(
         line.contains("::: $(seq 1 3)") && line.contains("sweep collect"),
         "{line}"
