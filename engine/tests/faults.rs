@@ -653,3 +653,38 @@ fn a_lost_process_marks_its_vehicle_lost_from_the_next_tick() {
         assert_eq!(r[lost], want, "tick {k}, vehicle {}", r[v]);
     }
 }
+
+/// A campaign's run (`Options::trajectory = false`) writes no `trajectory.csv` and has
+/// the summary and the events of the recorded run: every statistic comes from every
+/// tick, not from the written rows.
+#[test]
+fn a_run_without_trajectory_has_the_same_summary_and_events() {
+    let m = load(
+        "faults-random-links",
+        Overrides {
+            duration: Some(3.0),
+            ..Overrides::default()
+        },
+    );
+    let dir = tempfile::tempdir().expect("temp dir");
+    let (with, without) = (dir.path().join("with"), dir.path().join("without"));
+    let a = run(&m, &with);
+    let options = cohort_engine::Options {
+        trajectory: false,
+        ..cohort_engine::Options::default()
+    };
+    let b = cohort_engine::run_in_process_opts(&m, &without, &options, &mut |_, _| {}, &mut |_| {})
+        .expect("run completes");
+    assert!(with.join("trajectory.csv").is_file());
+    assert!(!without.join("trajectory.csv").exists());
+    let same = |mut s: Summary| {
+        s.wall_time_s = 0.0;
+        s.ticks_per_second = 0.0;
+        s
+    };
+    assert_eq!(same(a), same(b));
+    assert_eq!(
+        std::fs::read(with.join("events.csv")).unwrap(),
+        std::fs::read(without.join("events.csv")).unwrap()
+    );
+}

@@ -229,3 +229,41 @@ fn lockstep_flags_have_their_documented_defaults() {
     assert_eq!(a.repeat, 3);
     assert!(LockstepCli::try_parse_from(["bench", "--waits", "block,nope"]).is_err());
 }
+
+#[derive(Parser, Debug)]
+struct SweepCli {
+    #[command(flatten)]
+    args: cohort_bench::SweepBenchArgs,
+}
+
+#[test]
+fn quick_sweep_bench_measures_every_job_count() {
+    let dir = scratch("sweep");
+    let json = dir.join("sweep.json");
+    let cli = SweepCli::try_parse_from([
+        "bench",
+        "--seeds",
+        "0..2",
+        "--set",
+        "timing.duration=0.2",
+        "--repeat",
+        "1",
+        "--dir",
+        dir.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ])
+    .expect("flags parse");
+    let report = cohort_bench::sweep::sweep(&cli.args).expect("the benchmark runs");
+    assert_eq!(report.runs, 2);
+    assert_eq!(
+        report.cells.iter().map(|c| c.jobs).collect::<Vec<_>>(),
+        [1, 2]
+    );
+    assert!(report.cells.iter().all(|c| c.runs_per_s > 0.0));
+    let written: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&json).expect("json written")).expect("valid");
+    assert_eq!(written["schema"], cohort_bench::sweep::JSON_SCHEMA);
+    assert!(report.table().contains("efficiency"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
