@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Regenerates the figures the README shows, from a fresh in-process run of sim2-novel.
+# Regenerates the figures the README shows, from a fresh in-process run of sim2-novel
+# and the two example campaigns of `cohort sweep`.
 # Usage: bash scripts/readme-figures.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -10,3 +11,12 @@ trap 'rm -rf "$out"' EXIT
 cp "$out/run/figures/plane.png" docs/figures/sim2-novel-plane.png
 cp "$out/run/figures/position_error.png" docs/figures/sim2-novel-position-error.png
 echo "updated docs/figures/sim2-novel-plane.png and docs/figures/sim2-novel-position-error.png"
+# The README's two example campaigns (section "Campaigns").
+./target/release/cohort sweep faults-link-outage --set 'faults.events[0].duration=0.5,1,2,3,4,5,6,7,8' \
+    --out "$out/outage" --quiet
+cp "$out/outage/figures/faults.events.0.duration-convergence.png" docs/figures/sweep-outage-convergence.png
+./target/release/cohort sweep faults-random-links --seeds 0..50 \
+    --set faults.loss.drop=0,0.1,0.2,0.3,0.4,0.5 --out "$out/drop" --quiet
+cp "$out/drop/figures/faults.loss.drop-final-error.png" docs/figures/sweep-drop-final-error.png
+cp "$out/drop/figures/error-vs-connected.png" docs/figures/sweep-drop-error-vs-connected.png
+echo "updated docs/figures/sweep-*.png"

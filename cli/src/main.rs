@@ -54,7 +54,17 @@ enum Command {
         out: Option<PathBuf>,
     },
     /// Run a scenario over seeds and a grid of its keys (a campaign): sweep.csv,
-    /// statistics, figures; resumable, shardable (`cohort sweep --help`).
+    /// statistics and figures; resumable, shardable.
+    ///
+    /// Runs SCENARIO once per seed and per point of the grid the --set flags span (their
+    /// cartesian product), in worker threads, and writes DIR/sweep.csv (one row per run,
+    /// no wall time: that is in timing.csv), sweep.json, figures/ and index.html. Each run
+    /// keeps summary.json, events.csv and scenario.toml in DIR/runs/<run>/ (named by its
+    /// index, swept values and seed); `cohort run DIR/runs/<run>/scenario.toml --engine
+    /// in-process` repeats it alone. An interrupted sweep resumes with --resume DIR; --shard I/N runs one slice
+    /// and `cohort sweep collect` merges the slices. Exit status 0 when every run ran (a
+    /// run that diverged or failed is a row), 2 for a bad scenario or flag (before any
+    /// run), 1 otherwise (an interrupted sweep, a folder that cannot be written).
     Sweep(cohort_sweep::SweepArgs),
     /// Measure what communication costs on this machine (benchmarks, not tests).
     #[command(subcommand)]

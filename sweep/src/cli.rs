@@ -12,19 +12,9 @@ use crate::runner::{Executed, ProcessEngine, RunOptions};
 
 /// `cohort sweep`: many runs of one scenario over seeds and a grid of its keys.
 #[derive(clap::Args, Debug, Clone)]
-#[command(
-    args_conflicts_with_subcommands = true,
-    subcommand_negates_reqs = true,
-    about = "Run a scenario over seeds and a grid of its keys: a table, statistics and figures",
-    long_about = "Runs SCENARIO once per seed and per point of the grid the --set flags span \
-        (their cartesian product), in worker threads, and writes DIR/sweep.csv (one row per \
-        run), sweep.json, timing.csv, figures/ and index.html. Each run keeps summary.json, \
-        events.csv and scenario.toml in DIR/runs/<index>-<key=value>...-seed<N>/; `cohort run \
-        DIR/runs/<run>/scenario.toml --engine in-process` repeats one alone. An interrupted \
-        sweep resumes with --resume DIR; --shard I/N runs one slice and `cohort sweep \
-        collect` merges the slices. Exit status 0 when every run ran (a run that diverged or \
-        failed is a row), 2 for a bad scenario or flag (before any run), 1 otherwise."
-)]
+// The command's about and long help are the `cohort sweep` variant's doc comment
+// (cli/src/main.rs), which clap puts first.
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 pub struct SweepArgs {
     #[command(subcommand)]
     pub command: Option<SweepCommand>,
