@@ -57,6 +57,19 @@ enum Command {
     /// the process indices, what each law broadcasts; with --scenario and --vehicle, all
     /// a controller written elsewhere needs to take that vehicle's place.
     Schema(cohort_runtime::schema::SchemaArgs),
+    /// Run a scenario over seeds and a grid of its keys (a campaign): sweep.csv,
+    /// statistics and figures; resumable, shardable.
+    ///
+    /// Runs SCENARIO once per seed and per point of the grid the --set flags span (their
+    /// cartesian product), in worker threads, and writes DIR/sweep.csv (one row per run,
+    /// no wall time: that is in timing.csv), sweep.json, figures/ and index.html. Each run
+    /// keeps summary.json, events.csv and scenario.toml in DIR/runs/<run>/ (named by its
+    /// index, swept values and seed); `cohort run DIR/runs/<run>/scenario.toml --engine
+    /// in-process` repeats it alone. An interrupted sweep resumes with --resume DIR; --shard I/N runs one slice
+    /// and `cohort sweep collect` merges the slices. Exit status 0 when every run ran (a
+    /// run that diverged or failed is a row), 2 for a bad scenario or flag (before any
+    /// run), 1 otherwise (an interrupted sweep, a folder that cannot be written).
+    Sweep(cohort_sweep::SweepArgs),
     /// Measure what communication costs on this machine (benchmarks, not tests).
     #[command(subcommand)]
     Bench(Bench),
@@ -88,6 +101,9 @@ enum Bench {
     /// Ticks per second of lockstep runs as processes, per fleet size and wait strategy,
     /// next to the in-process engine.
     Lockstep(cohort_bench::LockstepArgs),
+    /// Runs per second of a small campaign (`cohort sweep`) with --jobs 1 and 2, and the
+    /// parallel efficiency of the worker threads.
+    Sweep(cohort_bench::SweepBenchArgs),
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
@@ -182,6 +198,10 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             cohort_bench::lockstep(&args)?;
             Ok(ExitCode::SUCCESS)
         }
+        Command::Bench(Bench::Sweep(args)) => {
+            print!("{}", cohort_bench::sweep::sweep(&args)?.table());
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Tunnel { args } => exec_tunnel(&args),
         Command::Schema(args) => {
             let model = match &args.scenario {
@@ -193,6 +213,29 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             };
             cohort_runtime::schema::print(&args, model.as_ref())?;
             Ok(ExitCode::SUCCESS)
+        }
+        Command::Sweep(args) => sweep(&args),
+    }
+}
+
+/// `cohort sweep`: the library does the work; this hands it the process engine (each run
+/// through the launcher, with a run id of its own) and maps its errors to exit statuses.
+fn sweep(args: &cohort_sweep::SweepArgs) -> anyhow::Result<ExitCode> {
+    let launch = |m: &Model, dir: &Path, index: usize| -> Result<Summary, String> {
+        let process = cohort_runtime::launcher::ProcessArgs {
+            run_id: Some(format!("{}-{index}", cohort_ipc::transport::fresh_run_id())),
+            ..Default::default()
+        };
+        cohort_runtime::launcher::launch(m, dir, &process, true).map_err(|e| format!("{e:#}"))
+    };
+    let engines = cohort_sweep::Engines {
+        processes: Some(&launch),
+    };
+    match cohort_sweep::command(args, &engines) {
+        Ok(()) => Ok(ExitCode::SUCCESS),
+        Err(e) => {
+            eprintln!("error: {e}");
+            Ok(ExitCode::from(e.exit_code()))
         }
     }
 }
@@ -296,6 +339,7 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
                     cohort_ipc::signals::stop_requested()
                         .then(|| format!("signal {}", cohort_ipc::signals::stop_signal()))
                 },
+                trajectory: true,
             };
             let result =
                 cohort_engine::run_in_process_opts(&m, &out, &options, &mut |_, _| {}, &mut |k| {
