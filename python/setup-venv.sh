@@ -8,7 +8,7 @@
 # setuptools builds it; nothing but the pinned packages is fetched).
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
-venv=${1:-$here/../target/python-venv}
+venv=$(realpath -m "${1:-$here/../target/python-venv}")
 python=${PYTHON:-python3}
 if [ ! -x "$venv/bin/python" ]; then
     "$python" -m venv "$venv"

@@ -91,6 +91,17 @@ pub struct LockstepArgs {
     /// Write every figure and the machine facts to this JSON file [default: none].
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
+    /// Also run each fleet with this agent (agent:J) left to a process cohort does not
+    /// start, with the first of --waits: a controller of yours next to the all-Rust run
+    /// [default: none].
+    #[arg(long, value_name = "agent:J", requires = "with")]
+    pub external: Option<String>,
+    /// (--external) The command that starts that process, run by `sh -c`; `{contract}`,
+    /// `{scenario}` and `{run_id}` are replaced by its contract file, the resolved
+    /// scenario file and the run id, e.g.
+    /// "target/python-venv/bin/python -m cohort.examples.novel --contract {contract}".
+    #[arg(long = "with", value_name = "COMMAND", requires = "external")]
+    pub with: Option<String>,
 }
 
 /// The settings a benchmark ran with (after `--quick` and the defaults).
@@ -270,6 +281,30 @@ pub fn lockstep(args: &LockstepArgs) -> Result<LockstepReport> {
                 }
                 cells.push(cell);
             }
+            if let (Some(role), Some(command)) = (&args.external, &args.with) {
+                let wait = waits_of(args)
+                    .first()
+                    .copied()
+                    .unwrap_or(WaitStrategy::Adaptive);
+                let mut cell = new_cell(&model, n, duration, Some(wait));
+                cell.label = format!("{} + external {role}", wait.name());
+                for i in 0..settings.repeat {
+                    eprintln!(
+                        "cohort bench lockstep: {} ({n} vehicles) processes --wait {}, {role}                          external, run {}/{}",
+                        model.r.name,
+                        wait.name(),
+                        i + 1,
+                        settings.repeat
+                    );
+                    let out = scratch.join(format!("{n}-external-{i}"));
+                    let start = Instant::now();
+                    external_run(&model, &out, &process_args(wait), role, command)?;
+                    cell.wall_s.push(start.elapsed().as_secs_f64());
+                    cell.ticks_per_s.push(plant_loop_rate(&out)?);
+                    let _ = std::fs::remove_dir_all(&out);
+                }
+                cells.push(cell);
+            }
             finish(&mut cells);
             results.extend(cells);
         }
@@ -353,6 +388,69 @@ fn settings(args: &LockstepArgs) -> Result<Settings> {
         quick: args.quick,
         poll_budget_us: args.poll_budget_us,
     })
+}
+
+/// One run of `model` with `role` (agent:J) left to `command`: its contract written first,
+/// the command started (it attaches before the launcher, which accepts it), the run
+/// launched, the command waited for (and ended, by pid, if it outstays the run).
+fn external_run(
+    model: &Model,
+    out: &Path,
+    process: &ProcessArgs,
+    role: &str,
+    command: &str,
+) -> Result<()> {
+    let placement = cohort_ipc::tunnel::Placement::parse_external(role, model.vehicles())?;
+    let agents: Vec<usize> = placement
+        .indices()
+        .filter(|&i| (1..=model.vehicles()).contains(&i))
+        .collect();
+    let [j] = agents[..] else {
+        bail!("--external {role}: give one agent, agent:J");
+    };
+    let run_id = cohort_ipc::transport::fresh_run_id();
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let contract = out.join(format!("agent-{j}.contract.json"));
+    let c = cohort_runtime::schema::contract(Some((model, j)), Some(&run_id), process.mode)?;
+    std::fs::write(&contract, serde_json::to_string_pretty(&c)?)
+        .with_context(|| format!("writing {}", contract.display()))?;
+    let scenario = out.join(format!("agent-{j}.scenario.toml"));
+    std::fs::write(&scenario, &model.resolved_toml)
+        .with_context(|| format!("writing {}", scenario.display()))?;
+    let line = command
+        .replace("{contract}", &contract.display().to_string())
+        .replace("{scenario}", &scenario.display().to_string())
+        .replace("{run_id}", &run_id);
+    let log = std::fs::File::create(out.join("external.log"))?;
+    let mut child = std::process::Command::new("sh")
+        .args(["-c", &line])
+        .stdout(log.try_clone()?)
+        .stderr(log)
+        .spawn()
+        .with_context(|| format!("starting `{line}`"))?;
+    let process = ProcessArgs {
+        run_id: Some(run_id),
+        external: Some(role.to_string()),
+        start_timeout: Some(60.0),
+        ..process.clone()
+    };
+    let launched = launch(model, out, &process, true);
+    let deadline = Instant::now() + std::time::Duration::from_secs(15);
+    while child.try_wait()?.is_none() && Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    if child.try_wait()?.is_none() {
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+    launched.with_context(|| {
+        let said = std::fs::read_to_string(out.join("external.log")).unwrap_or_default();
+        format!(
+            "running {} with {role} external (`{line}` said: {said})",
+            model.r.name
+        )
+    })?;
+    Ok(())
 }
 
 /// `--waits` in the order given, each once.

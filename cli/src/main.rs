@@ -427,6 +427,15 @@ fn print_summary(s: &Summary, out: &Path) {
         ("run folder", out.display().to_string()),
     ];
     let mut rows = rows.to_vec();
+    if !s.external.is_empty() {
+        rows.insert(
+            3,
+            (
+                "external",
+                format!("{} (not started by cohort)", s.external.join(", ")),
+            ),
+        );
+    }
     if let Some(rt) = &s.realtime {
         let longest = rt
             .host_stalls

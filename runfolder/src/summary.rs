@@ -127,6 +127,10 @@ pub struct Summary {
     pub process_failure: Option<ProcessFailure>,
     /// Realtime runs: the bound's source, the host's stalls, and what the OS granted.
     pub realtime: Option<RealtimeSummary>,
+    /// The roles taken by processes cohort did not start (`cohort run --external`), e.g.
+    /// `agent-2`.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub external: Vec<String>,
 }
 
 /// How many excursions `summary.json` lists at most.

@@ -219,6 +219,42 @@ fn quick_lockstep_writes_every_cell_to_json() {
 }
 
 #[test]
+fn quick_lockstep_measures_a_fleet_with_an_external_agent() {
+    // cohort's own agent binary, started by the benchmark as the outside process.
+    let agent = cohort_tests::bin("cohort-agent");
+    let command = format!(
+        "{} --vehicle 2 --scenario {{scenario}} --run-id {{run_id}}",
+        agent.display()
+    );
+    let cli = LockstepCli::try_parse_from([
+        "bench".to_string(),
+        "--quick".to_string(),
+        "--vehicles".to_string(),
+        "5".to_string(),
+        "--waits".to_string(),
+        "adaptive".to_string(),
+        "--external".to_string(),
+        "agent:2".to_string(),
+        "--with".to_string(),
+        command,
+        "--bin-dir".to_string(),
+        agent.parent().expect("bin folder").display().to_string(),
+    ])
+    .expect("flags parse");
+    let report = lockstep(&cli.args).expect("the benchmark runs");
+    let cell = report
+        .get(5, "adaptive + external agent:2")
+        .expect("the external cell");
+    assert_eq!(cell.ticks_per_s.len(), 1);
+    assert!(cell.median_ticks_per_s > 0.0 && cell.ratio_to_in_process.is_some());
+    assert!(report.table().contains("adaptive + external agent:2"));
+    assert!(
+        LockstepCli::try_parse_from(["bench", "--external", "agent:2"]).is_err(),
+        "--external needs --with"
+    );
+}
+
+#[test]
 fn lockstep_flags_have_their_documented_defaults() {
     let cli = LockstepCli::try_parse_from(["bench"]).expect("no flag is required");
     let a = &cli.args;

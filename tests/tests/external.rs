@@ -255,6 +255,35 @@ fn hand_agent(j: usize, scenario: &Path, id: &str, extra: &[&str]) -> Child {
 }
 
 #[test]
+fn an_external_leader_started_by_hand_gives_the_in_process_run() {
+    let reference = reference("ex3.1-first-order", &["--duration", "3"]);
+    let out = scratch("ext-leader");
+    let id = unique("extleader");
+    let mut launcher = launch("ex3.1-first-order", &out, &id, "leader", &["--duration", "3"]);
+    // The leader has no contract file: the scenario and run id are all it needs.
+    let scenario = out.join("scenario.toml");
+    wait_file(&scenario, &mut launcher);
+    let leader = Command::new(bin("cohort-leader"))
+        .arg("--scenario")
+        .arg(&scenario)
+        .args(["--run-id", &id])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawning cohort-leader");
+    let o = wait_output(launcher, TIMEOUT);
+    assert!(o.status.success(), "the run: {}", text(&o));
+    assert!(text(&o).contains("leader is external"), "{}", text(&o));
+    let l = wait_output(leader, Duration::from_secs(30));
+    assert!(l.status.success(), "the leader: {}", text(&l));
+    assert_same_run(&out, &reference);
+    assert_eq!(cohort_tests::summary(&out)["external"], serde_json::json!(["leader"]));
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(&reference);
+}
+
+#[test]
 fn an_external_agent_killed_mid_run_is_named_and_nothing_is_left_behind() {
     let out = scratch("ext-kill");
     let id = unique("extkill");

@@ -26,6 +26,8 @@ pub struct Verdict<'a> {
     pub tick: u64,
     /// Realtime: the bound, the host's bare loop and the processes' timing reports.
     pub realtime: Option<(Band, Part, &'a [String])>,
+    /// The roles processes cohort did not start took (`--external`).
+    pub external: &'a [String],
 }
 
 impl Verdict<'_> {
@@ -80,6 +82,7 @@ impl Verdict<'_> {
                 }
             }
         }
+        summary.external = self.external.to_vec();
         if let Some((band, host, roles)) = &self.realtime {
             let report = LatencyReport::merge(&self.out.join("latency"), roles, host.clone());
             let latency = self.out.join(cohort_runfolder::LATENCY);

@@ -82,7 +82,8 @@ pub struct ProcessArgs {
     /// of plant, leader, topology, recorder, agents, agent:J, agent:J-K. The host running
     /// the plant (and the recorder) is the primary: it starts and stops the run and writes
     /// the run folder. Every host needs the same scenario and --run-id, and a tunnel
-    /// (--tunnel-listen / --tunnel-connect / --zenoh-config) [default: every role, no
+    /// (--tunnel-listen / --tunnel-connect / --zenoh-config). To leave a role to a
+    /// process of your own on this host, use --external [default: every role, no
     /// tunnel].
     #[arg(long, value_name = "ROLES")]
     pub only: Option<String>,
@@ -469,7 +470,13 @@ fn launch_inner(
         };
     }
     let roles: Vec<String> = procs.iter().map(|p| p.role.clone()).collect();
+    let external: Vec<String> = plan
+        .external
+        .iter()
+        .map(|&i| cohort_ipc::tunnel::role_name(i))
+        .collect();
     let verdict = finish::Verdict {
+        external: &external,
         model: m,
         out: &plan.out,
         failure: failure.as_ref(),

@@ -1,0 +1,227 @@
+//! The wire contract has one source: `cohort schema` (built from the definitions the
+//! processes use). These tests hold `ipc-schema/README.md` (what a person reads) and
+//! `python/cohort/schema.json` (what the Python package builds its ctypes from) to it, so
+//! neither can drift again; and check `cohort schema` itself end to end.
+
+use std::path::Path;
+
+use cohort_ipc::contract::{control_settings, event_settings, pubsub_services};
+use cohort_ipc_schema::layout::layouts;
+use cohort_runtime::Mode;
+use cohort_runtime::schema::contract;
+use cohort_tests::{cohort, text};
+
+fn readme() -> String {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../ipc-schema/README.md");
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn cells(line: &str) -> Vec<String> {
+    line.trim()
+        .trim_matches('|')
+        .split('|')
+        .map(|c| {
+            let c = c.trim();
+            // `code` cells lose their backticks; text with code inside keeps them.
+            match c.strip_prefix('`').and_then(|c| c.strip_suffix('`')) {
+                Some(inner) if !inner.contains('`') => inner.to_string(),
+                _ => c.to_string(),
+            }
+        })
+        .collect()
+}
+
+/// The rows of the table whose header line starts with `header`.
+fn table(text: &str, header: &str) -> Vec<Vec<String>> {
+    let mut lines = text.lines().skip_while(|l| !l.starts_with(header));
+    assert!(lines.next().is_some(), "README has no table {header:?}");
+    lines
+        .skip(1) // |---|
+        .take_while(|l| l.starts_with('|'))
+        .map(cells)
+        .collect()
+}
+
+#[test]
+fn the_readme_documents_every_message_as_the_schema_lays_it_out() {
+    let text = readme();
+    for l in layouts() {
+        let title = format!("### `{}` ({} bytes, `{}`)", l.name, l.size, l.type_name);
+        let at = text
+            .find(&title)
+            .unwrap_or_else(|| panic!("README has no section starting {title:?}"));
+        let rows = table(&text[at..], "| offset | field | type |");
+        let documented: Vec<(usize, String, String)> = rows
+            .iter()
+            .map(|r| {
+                let offset = r[0]
+                    .parse()
+                    .unwrap_or_else(|_| panic!("{}: offset {:?}", l.name, r[0]));
+                (offset, r[1].clone(), r[2].clone())
+            })
+            .collect();
+        let actual: Vec<(usize, String, String)> = l
+            .fields
+            .iter()
+            .map(|f| (f.offset, f.name.to_string(), f.ty.text()))
+            .collect();
+        assert_eq!(documented, actual, "README's {} table", l.name);
+    }
+}
+
+#[test]
+fn the_readme_gives_every_service_with_its_settings() {
+    let text = readme();
+    let rows = table(
+        &text,
+        "| service | type | publisher | subscribers | subscribers (max) | max buffer |",
+    );
+    let actual: Vec<Vec<String>> = pubsub_services()
+        .iter()
+        .map(|s| {
+            vec![
+                s.name.to_string(),
+                s.payload.to_string(),
+                s.publisher.to_string(),
+                s.subscribers.to_string(),
+                s.max_subscribers.text(),
+                s.subscriber_max_buffer_size.to_string(),
+            ]
+        })
+        .collect();
+    assert_eq!(rows, actual, "README's services table");
+    let nodes: Vec<String> = pubsub_services()
+        .iter()
+        .map(|s| s.max_nodes.text())
+        .collect();
+    assert!(nodes.iter().all(|n| *n == nodes[0]));
+    assert!(text.contains(&format!("| `max_nodes` | `{}` |", nodes[0])));
+    let e = event_settings();
+    for setting in [
+        format!("`max_notifiers = {}`", e.max_notifiers.text()),
+        format!("`max_listeners = {}`", e.max_listeners),
+        format!("`max_nodes = {}`", e.max_nodes.text()),
+        format!("`event_id_max_value = {}`", e.event_id_max_value),
+    ] {
+        assert!(
+            text.contains(&setting),
+            "README lacks the event setting {setting}"
+        );
+    }
+    let c = control_settings();
+    for setting in [
+        format!("`max_servers = {}`", c.max_servers),
+        format!("`max_clients = {}`", c.max_clients),
+        format!("`max_nodes = {}`", c.max_nodes),
+        format!(
+            "`max_active_requests_per_client = {}`",
+            c.max_active_requests_per_client
+        ),
+        format!(
+            "`max_response_buffer_size = {}`",
+            c.max_response_buffer_size
+        ),
+    ] {
+        assert!(
+            text.contains(&setting),
+            "README lacks the control setting {setting}"
+        );
+    }
+    assert!(text.contains(&format!(
+        "Schema version: **{}**",
+        cohort_ipc_schema::SCHEMA_VERSION
+    )));
+    assert!(text.contains(&format!(
+        "`cohort.schema_version = \"{}\"`",
+        cohort_ipc_schema::SCHEMA_VERSION
+    )));
+}
+
+#[test]
+fn the_readme_says_what_each_law_broadcasts() {
+    let c = contract(None, None, Mode::Lockstep).expect("the contract");
+    let rows = table(&readme(), "| law | `Broadcast.values` | `Command.extras` |");
+    let actual: Vec<Vec<String>> = c
+        .laws
+        .iter()
+        .map(|l| {
+            vec![
+                l.law.to_string(),
+                format!("[{}]", l.broadcast.join(", ")),
+                format!(
+                    "`[{}]`, adaptive torque: `[{}]`",
+                    l.extras.join(", "),
+                    l.extras_adaptive.join(", ")
+                ),
+            ]
+        })
+        .collect();
+    assert_eq!(rows, actual, "README's law table");
+}
+
+#[test]
+fn the_python_package_is_built_from_the_current_schema() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../python/cohort/schema.json");
+    let shipped: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
+    )
+    .expect("JSON");
+    let current = serde_json::to_value(contract(None, None, Mode::Lockstep).expect("contract"))
+        .expect("serialising");
+    assert!(
+        shipped == current,
+        "{} is out of date: regenerate it with `cohort schema --json > python/cohort/schema.json`",
+        path.display()
+    );
+}
+
+#[test]
+fn cohort_schema_prints_a_vehicles_part_with_its_weights_and_ports() {
+    let o = cohort(&[
+        "schema",
+        "--json",
+        "--scenario",
+        "sim2-novel",
+        "--vehicle",
+        "2",
+        "--run-id",
+        "demo",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let c: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+    let v = &c["vehicle"];
+    assert_eq!(v["node_name"], "agent-2");
+    assert_eq!(v["law"]["kind"], "novel");
+    assert_eq!(v["broadcast"], serde_json::json!(["zeta1", "z2", "0", "0"]));
+    // Sim. II: vehicle 2 hears 1 and 5, with weight 1, and not the leader.
+    assert_eq!(
+        v["graphs"][0]["neighbours"],
+        serde_json::json!([[1, 1.0], [5, 1.0]])
+    );
+    assert_eq!(v["graphs"][0]["leader_weight"], 0.0);
+    let ports: Vec<&str> = v["ports"]
+        .as_array()
+        .expect("ports")
+        .iter()
+        .filter_map(|p| p["service"].as_str())
+        .collect();
+    for service in [
+        "cohort/demo/vehicle/2/sensor",
+        "cohort/demo/vehicle/1/broadcast",
+        "cohort/demo/vehicle/5/broadcast",
+        "cohort/demo/vehicle/2/command",
+        "cohort/demo/topology",
+    ] {
+        assert!(ports.contains(&service), "{service} in {ports:?}");
+    }
+    assert_eq!(c["iceoryx2"]["prefix"], "cohort_demo_");
+    // The tables, and the errors a user meets.
+    let o = cohort(&["schema"]);
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stdout).contains("Command (cohort::Command): 96 bytes"));
+    let o = cohort(&["schema", "--scenario", "sim2-novel", "--vehicle", "9"]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("--vehicle 9"), "{}", text(&o));
+    let o = cohort(&["schema", "--scenario", "no-such-scenario", "--vehicle", "1"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+}
