@@ -259,7 +259,13 @@ fn an_external_leader_started_by_hand_gives_the_in_process_run() {
     let reference = reference("ex3.1-first-order", &["--duration", "3"]);
     let out = scratch("ext-leader");
     let id = unique("extleader");
-    let mut launcher = launch("ex3.1-first-order", &out, &id, "leader", &["--duration", "3"]);
+    let mut launcher = launch(
+        "ex3.1-first-order",
+        &out,
+        &id,
+        "leader",
+        &["--duration", "3"],
+    );
     // The leader has no contract file: the scenario and run id are all it needs.
     let scenario = out.join("scenario.toml");
     wait_file(&scenario, &mut launcher);
@@ -277,7 +283,10 @@ fn an_external_leader_started_by_hand_gives_the_in_process_run() {
     let l = wait_output(leader, Duration::from_secs(30));
     assert!(l.status.success(), "the leader: {}", text(&l));
     assert_same_run(&out, &reference);
-    assert_eq!(cohort_tests::summary(&out)["external"], serde_json::json!(["leader"]));
+    assert_eq!(
+        cohort_tests::summary(&out)["external"],
+        serde_json::json!(["leader"])
+    );
     assert_no_shm(&id);
     let _ = std::fs::remove_dir_all(&out);
     let _ = std::fs::remove_dir_all(&reference);
