@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Creates (or refreshes) a virtual environment holding cohort's Python package and its
-# pinned dependencies (requirements.txt), as a user would install it:
+# pinned dependencies (requirements.txt), as a user would install it, and the pinned
+# packages only the tests use (requirements-test.txt: pyarrow, which reads
+# trajectory.parquet as pandas does):
 #
 #   python/setup-venv.sh [VENV]        # default: target/python-venv
 #
@@ -14,7 +16,7 @@ if [ ! -x "$venv/bin/python" ]; then
     "$python" -m venv "$venv"
 fi
 pip() { "$venv/bin/python" -m pip --disable-pip-version-check --quiet "$@"; }
-pip install -r "$here/requirements.txt"
+pip install -r "$here/requirements.txt" -r "$here/requirements-test.txt"
 # Built in a scratch copy, so the checkout gets no build/ or egg-info.
 scratch=$(mktemp -d)
 trap 'rm -rf "$scratch"' EXIT

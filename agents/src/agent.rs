@@ -69,12 +69,10 @@ impl Agent {
                 ku,
                 rho1,
                 rho2,
+                boundary_layer,
                 ref torque,
             } => Law::Novel(NovelLaw::new(
-                alpha1,
-                ku,
-                rho1,
-                rho2,
+                [alpha1, ku, rho1, rho2, boundary_layer],
                 torque.as_ref(),
                 offset,
             )),
@@ -232,6 +230,7 @@ mod tests {
                 ku: 1.0,
                 rho1: 1.0,
                 rho2: 0.5,
+                boundary_layer: 0.0,
                 torque,
             });
         }
@@ -320,6 +319,7 @@ mod tests {
             ku: 1.0,
             rho1: 1.0,
             rho2: 0.5,
+            boundary_layer: 0.0,
             torque: Some(TorqueSpec {
                 law: TorqueLaw::Adaptive {
                     gamma: [1.0, 1.0],

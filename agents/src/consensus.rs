@@ -72,6 +72,12 @@ impl SlidingEstimator {
         -e - self.p * sign(e)
     }
 
+    /// (3.8) with the sign replaced by [`saturate`]`(e, layer)`: the boundary-layer
+    /// variant (docs/control-laws.md §7.1). `layer = 0` is [`Self::rate`] bit for bit.
+    pub fn rate_layered(&self, e: f64, layer: f64) -> f64 {
+        -e - self.p * saturate(e, layer)
+    }
+
     /// Forward-Euler step of (3.8) with a rate computed by [`Self::rate`].
     pub fn advance(&mut self, rate: f64, dt: f64) {
         self.value += dt * rate;
@@ -140,5 +146,18 @@ mod tests {
         d.advance(r, 0.1);
         assert_eq!(d.value, -0.25);
         assert_eq!(d.rate(0.0), 0.0);
+    }
+
+    #[test]
+    fn layered_rate_is_linear_inside_the_layer_and_sign_outside() {
+        let d = SlidingEstimator::new(2.0);
+        for e in [-3.0, -0.2, 0.0, 1e-9, 0.7] {
+            assert_eq!(d.rate_layered(e, 0.0).to_bits(), d.rate(e).to_bits());
+        }
+        // Inside |e| < 0.5: -e - p e / 0.5 = -5 e.
+        assert_eq!(d.rate_layered(0.25, 0.5), -0.25 - 1.0);
+        assert_eq!(d.rate_layered(-0.1, 0.5), 0.1 + 0.4);
+        // Outside: the pure sign.
+        assert_eq!(d.rate_layered(3.0, 0.5), d.rate(3.0));
     }
 }

@@ -11,6 +11,8 @@
 //!   (Thm 5.2), adaptive (Thm 5.3) torque, with the analytic `eta'` or the
 //!   [`CommandFilter`].
 //!
+//! * Collision avoidance: the decentralised sampled-data barrier filter of [`safety`].
+//!
 //! No IPC, no I/O, no randomness: the engine and the agent processes call the same
 //! functions in the same order, which makes their runs equal bit for bit.
 
@@ -20,6 +22,7 @@ mod consensus;
 mod novel;
 mod rates;
 mod reference;
+pub mod safety;
 mod scalar;
 mod single;
 mod spec;

@@ -1,9 +1,14 @@
 //! The "novel" distributed law (Thm 4.8-4.10, docs/control-laws.md §7) and its
 //! dynamic extension behind the command filter (Thm 5.3).
+//!
+//! `boundary_layer > 0` replaces both sign terms (the `zeta1` estimator's and the `z2`
+//! consensus's) by `sat(s / boundary_layer)`: a continuous law that a steering actuator
+//! can follow, at the price of ultimate boundedness instead of finite-time sliding
+//! (docs/control-laws.md §7.1). `0` is the thesis's pure sign, bit for bit.
 
 use cohort_plant::{Input, State, chained};
 
-use crate::consensus::{SlidingEstimator, sign};
+use crate::consensus::{SlidingEstimator, saturate};
 use crate::reference::LeaderChained;
 use crate::spec::TorqueSpec;
 use crate::torque::TorqueStage;
@@ -26,6 +31,8 @@ pub struct NovelLaw {
     pub zeta1: SlidingEstimator,
     /// Sign gain of the `z2` consensus (4.56).
     pub rho2: f64,
+    /// Width of the boundary layer on both sign terms; 0 = the pure sign.
+    pub boundary_layer: f64,
     /// Formation offset `(px, py)`.
     pub offset: [f64; 2],
     /// `Some` for the dynamic unicycle.
@@ -33,20 +40,15 @@ pub struct NovelLaw {
 }
 
 impl NovelLaw {
-    /// `zeta1` at 0.
-    pub fn new(
-        alpha1: f64,
-        ku: f64,
-        rho1: f64,
-        rho2: f64,
-        torque: Option<&TorqueSpec>,
-        offset: [f64; 2],
-    ) -> Self {
+    /// `zeta1` at 0; `gains` = `[alpha1, ku, rho1, rho2, boundary_layer]`.
+    pub fn new(gains: [f64; 5], torque: Option<&TorqueSpec>, offset: [f64; 2]) -> Self {
+        let [alpha1, ku, rho1, rho2, boundary_layer] = gains;
         Self {
             alpha1,
             ku,
             zeta1: SlidingEstimator::new(rho1),
             rho2,
+            boundary_layer,
             offset,
             torque: torque.map(|t| TorqueStage::new(t, false)),
         }
@@ -81,7 +83,8 @@ impl NovelLaw {
             SLOT_ZETA1,
             lead.map(|c| c.u1 + alpha1 * c.q[0]),
         );
-        let dzeta1 = self.zeta1.rate(e_zeta);
+        let layer = self.boundary_layer;
+        let dzeta1 = self.zeta1.rate_layered(e_zeta, layer);
         // du1 = -alpha1 dz1 + dzeta1 with dz1 = u1 (the own u1, eta1 when dynamic), and
         // dz3 = q2 u1 written in z: these cancel the drift of z2 in (4.56).
         let du1 = -alpha1 * u1 + dzeta1;
@@ -89,7 +92,7 @@ impl NovelLaw {
         // (4.56)-(4.57): z20 = q20 + ku u10 z30; the last term is ku (du1 z3 + u1 dz3)
         // (the OCR lost the dots).
         let e_z2 = inputs.e_j(z2, SLOT_Z2, lead.map(|c| c.q[1] + ku * c.u1 * c.q[2]));
-        let u2 = -e_z2 - self.rho2 * sign(e_z2) - ku * (du1 * z3 + u1 * dz3);
+        let u2 = -e_z2 - self.rho2 * saturate(e_z2, layer) - ku * (du1 * z3 + u1 * dz3);
 
         let command = match self.torque.as_mut() {
             None => chained::from_chained_velocity(u1, u2, z3),

@@ -128,6 +128,7 @@ mod tests {
             ku,
             rho1: 1.0,
             rho2: 2.0,
+            boundary_layer: 0.0,
             torque: None,
         }
     }

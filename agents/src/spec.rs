@@ -22,11 +22,14 @@ pub enum LawSpec {
         torque: Option<TorqueSpec>,
     },
     /// Thm 4.8-4.10 (kinematic), with `torque` Thm 5.3 (dynamic plant).
+    /// `boundary_layer > 0` replaces both sign terms by `clamp(s / boundary_layer, -1, 1)`
+    /// (docs/control-laws.md §7.1); 0 is the thesis's pure sign.
     Novel {
         alpha1: f64,
         ku: f64,
         rho1: f64,
         rho2: f64,
+        boundary_layer: f64,
         torque: Option<TorqueSpec>,
     },
 }
@@ -163,12 +166,14 @@ impl LawSpec {
                 ku,
                 rho1,
                 rho2,
+                boundary_layer,
                 ref torque,
             } => {
                 positive(law, "alpha1", alpha1)?;
                 positive(law, "ku", ku)?;
                 non_negative(law, "rho1", rho1)?;
                 non_negative(law, "rho2", rho2)?;
+                non_negative(law, "boundary_layer", boundary_layer)?;
                 if let Some(t) = torque {
                     if t.eta_derivative == EtaDerivative::Analytic {
                         return Err(SpecError {

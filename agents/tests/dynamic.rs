@@ -42,6 +42,7 @@ fn adaptive(projection: [f64; 2]) -> LawSpec {
         ku: 1.0,
         rho1: 1.0,
         rho2: 0.5,
+        boundary_layer: 0.0,
         torque: Some(TorqueSpec {
             law: TorqueLaw::Adaptive {
                 gamma: [1.0, 1.0],
@@ -166,6 +167,7 @@ fn sim3_adaptive_negative_control_without_adaptation_or_projection() {
             ku,
             rho1,
             rho2,
+            boundary_layer,
             torque: Some(mut t),
         } => {
             t.law = TorqueLaw::Adaptive {
@@ -177,6 +179,7 @@ fn sim3_adaptive_negative_control_without_adaptation_or_projection() {
                 ku,
                 rho1,
                 rho2,
+                boundary_layer,
                 torque: Some(t),
             }
         }

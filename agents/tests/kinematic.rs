@@ -20,13 +20,59 @@ fn cascade() -> LawSpec {
 }
 
 fn novel(rho1: f64) -> LawSpec {
+    novel_layered(rho1, 0.0)
+}
+
+fn novel_layered(rho1: f64, boundary_layer: f64) -> LawSpec {
     LawSpec::Novel {
         alpha1: 2.0,
         ku: 4.0,
         rho1,
         rho2: 2.0,
+        boundary_layer,
         torque: None,
     }
+}
+
+/// Sim. II with the novel law and boundary layer `layer`: the worst position error and
+/// the worst tick-to-tick jump of any follower's `v` on [10, 20] s.
+fn sim2_steady_state(layer: f64) -> (f64, f64) {
+    let mut sim = Sim::vehicles(
+        Model::Unicycle,
+        &novel_layered(2.0, layer),
+        &SIM1_EDGES,
+        polygon(5, 0.5, FRAC_PI_2),
+    );
+    let (mut pos, mut jump) = (0.0f64, 0.0f64);
+    let mut last_v: Vec<f64> = Vec::new();
+    sim.run(20.0, |s| {
+        let v: Vec<f64> = s.last_inputs.iter().map(|u| u[0]).collect();
+        if s.t() >= 10.0 {
+            pos = pos.max(s.position_error());
+            for (a, b) in v.iter().zip(&last_v) {
+                jump = jump.max((a - b).abs());
+            }
+        }
+        last_v = v;
+    });
+    (pos, jump)
+}
+
+#[test]
+fn sim2_novel_boundary_layer_removes_the_chattering() {
+    // The pure sign chatters: v jumps by tens of m/s from one tick to the next.
+    let (pos0, jump0) = sim2_steady_state(0.0);
+    // With a layer, v is continuous (jumps of O(dt)) and the error stays in a band that
+    // shrinks with the layer: ultimate boundedness instead of sliding.
+    let (pos1, jump1) = sim2_steady_state(0.01);
+    let (pos5, jump5) = sim2_steady_state(0.05);
+    eprintln!(
+        "sim2 novel on [10, 20] s: layer 0: pos {pos0:e}, |dv| {jump0}; \
+         layer 0.01: pos {pos1:e}, |dv| {jump1}; layer 0.05: pos {pos5:e}, |dv| {jump5}"
+    );
+    assert!(jump0 > 10.0, "{jump0}");
+    assert!(jump1 < 0.05 && jump5 < 0.05, "{jump1} {jump5}");
+    assert!(pos1 < pos5 && pos5 < 0.15, "{pos1} {pos5}");
 }
 
 #[test]
@@ -187,6 +233,7 @@ fn rate_demands_on_the_leader_crates_figure_eight() {
         ku,
         rho1: 1.0,
         rho2: 1.0,
+        boundary_layer: 0.0,
         torque: None,
     };
     let values = |t: f64| {

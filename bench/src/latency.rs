@@ -71,7 +71,7 @@ const PEER_EXIT: Duration = Duration::from_secs(5);
              and event wake-up) against a Unix domain socket and UDP",
     long_about = "Ping-pong between this process and a peer process (cohort-bench-peer): \
         this side sends a message, the peer sends the same bytes back, this side times the \
-        round trip. One-way latency = RTT/2. For the sensor sample (80 B), the topology \
+        round trip. One-way latency = RTT/2. For the sensor sample (408 B), the topology \
         message (576 B) and a 64 KiB payload, over iceoryx2 with polling and with event \
         wake-up (through cohort's own ports and wait strategies), a Unix domain socket and \
         UDP on 127.0.0.1. Prints a table (percentiles from an HDR histogram), and with \

@@ -11,6 +11,11 @@
 //!
 //! [`sweep`](mod@sweep) (`cohort bench sweep`) measures the runs per second of a small
 //! campaign with one and two worker threads, and the parallel efficiency.
+//!
+//! [`record`](mod@record) (`cohort bench record`) measures the trajectory writer's rows/s
+//! and MB/s per format, next to the CSV writer before its fast formatter.
+//! [`safety`](mod@safety) (`cohort bench safety`) measures the collision-avoidance filter's
+//! cost per agent per tick.
 
 mod affinity;
 pub mod latency;
@@ -18,6 +23,8 @@ pub mod lockstep;
 pub mod machine;
 pub mod peer;
 mod plot;
+pub mod record;
+pub mod safety;
 mod sockets;
 pub mod sweep;
 pub mod tunnel;
@@ -25,4 +32,6 @@ pub mod wire;
 
 pub use latency::{LatencyArgs, LatencyReport, latency};
 pub use lockstep::{LockstepArgs, LockstepReport, lockstep};
+pub use record::{RecordBenchArgs, RecordReport};
+pub use safety::{SafetyBenchArgs, SafetyReport};
 pub use sweep::{SweepBenchArgs, SweepReport};

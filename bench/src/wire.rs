@@ -7,7 +7,7 @@
 //! pays for a sensor sample going from the plant to an agent and back. The socket rows send
 //! the very same bytes (the in-memory image of the same message).
 
-use cohort_ipc_schema::{Header, MAX_VEHICLES, SensorSample, Topology, names, source};
+use cohort_ipc_schema::{Header, MAX_SENSED, MAX_VEHICLES, SensorSample, Topology, names, source};
 use iceoryx2::prelude::ZeroCopySend;
 
 use cohort_ipc::Kind;
@@ -38,7 +38,7 @@ pub const PEER_WAKE: &str = "vehicle/1";
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Payload {
-    /// `SensorSample`, 80 bytes: the plant's measurement of one vehicle.
+    /// `SensorSample`, 408 bytes: the plant's measurement of one vehicle.
     Sensor,
     /// `Topology`, 576 bytes: the link masks in force.
     Topology,
@@ -176,7 +176,7 @@ pub struct Blob {
 
 // `bytes_of` reads every byte of a message: none may be padding.
 const _: () = assert!(size_of::<Blob>() == BLOB_LEN && align_of::<Blob>() == 8);
-const _: () = assert!(size_of::<SensorSample>() == 32 + 4 + 4 + 5 * 8);
+const _: () = assert!(size_of::<SensorSample>() == 32 + 4 + 4 + 5 * 8 + 8 + MAX_SENSED * (4 + 16));
 const _: () = assert!(size_of::<Topology>() == 32 + 4 + 4 + 8 + MAX_VEHICLES * 8 + 8 + 8);
 
 /// A payload type of the benchmark.
@@ -198,6 +198,10 @@ impl Message for SensorSample {
             vehicle: 1,
             alive: 1,
             state: [1.5, -0.25, 0.785, 0.4, 0.01],
+            sensed: 0,
+            reserved: 0,
+            sensed_vehicles: [0; cohort_ipc_schema::MAX_SENSED],
+            sensed_rel: [[0.0; 2]; cohort_ipc_schema::MAX_SENSED],
         }
     }
 
@@ -309,7 +313,7 @@ mod tests {
         let mut s = SensorSample::prototype();
         s.set_seq(42);
         let bytes = bytes_of(&s);
-        assert_eq!(bytes.len(), 80);
+        assert_eq!(bytes.len(), 408);
         assert_eq!(seq_of_bytes(&bytes), 42);
         let mut t = Topology::prototype();
         t.set_seq(7);

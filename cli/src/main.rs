@@ -42,6 +42,23 @@ enum Command {
     },
     /// Run a scenario and write its run folder.
     Run(Box<RunArgs>),
+    /// Run a lockstep run again in this process from its folder alone (its scenario.toml
+    /// and the runtime changes events.csv logged: `cohort link`/`vehicle` commands,
+    /// vehicles whose process died), into a folder equal to it byte for byte except
+    /// summary.json's engine and wall time. Realtime runs are refused (not reproducible).
+    Replay {
+        /// The run folder to replay (written by `cohort run`, lockstep).
+        run_dir: PathBuf,
+        /// The folder to write [default: <RUN_DIR>-replay].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Draw the figures into <OUT>/figures after the replay.
+        #[arg(long)]
+        report: bool,
+        /// Do not show the progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Draw the figures of a run folder into <RUN_DIR>/figures (PNG + SVG + index.html).
     Report {
         /// The run folder written by `cohort run`.
@@ -70,6 +87,9 @@ enum Command {
     /// run that diverged or failed is a row), 2 for a bad scenario or flag (before any
     /// run), 1 otherwise (an interrupted sweep, a folder that cannot be written).
     Sweep(cohort_sweep::SweepArgs),
+    /// Write a run folder in another format: `cohort export mcap RUN_DIR` (Foxglove).
+    #[command(subcommand)]
+    Export(Export),
     /// Measure what communication costs on this machine (benchmarks, not tests).
     #[command(subcommand)]
     Bench(Bench),
@@ -94,6 +114,64 @@ enum Command {
 }
 
 #[derive(Subcommand, Debug)]
+enum Export {
+    /// RUN_DIR/run.mcap for Foxglove: the 2-D scene (vehicles, leader, formation
+    /// references, links in force) and plottable channels of states, inputs, errors,
+    /// topology and events; log time = simulated time (docs/foxglove.md).
+    Mcap(McapArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct McapArgs {
+    /// The run folder (trajectory.csv or trajectory.parquet, events.csv, scenario.toml).
+    run_dir: PathBuf,
+    /// The file to write [default: <RUN_DIR>/run.mcap].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    rates: McapRates,
+}
+
+/// The decimation of `cohort export mcap` and `cohort run --mcap`.
+#[derive(clap::Args, Debug, Clone, Copy)]
+struct McapRates {
+    /// Scene messages per second of simulated time (rounded to whole recorded rows).
+    #[arg(long, value_name = "HZ", default_value_t = 50.0)]
+    scene_hz: f64,
+    /// Messages per second of simulated time on each plot channel (states, inputs,
+    /// errors), rounded to whole recorded rows.
+    #[arg(long, value_name = "HZ", default_value_t = 100.0)]
+    plot_hz: f64,
+}
+
+impl McapRates {
+    fn rates(self) -> cohort_report::mcap::Rates {
+        cohort_report::mcap::Rates {
+            scene_hz: self.scene_hz,
+            plot_hz: self.plot_hz,
+        }
+    }
+}
+
+/// Writes `dir`'s run as MCAP and says where.
+fn export_mcap(dir: &Path, out: Option<PathBuf>, rates: McapRates) -> anyhow::Result<()> {
+    let run = cohort_report::Run::load(dir)?;
+    let path = out.unwrap_or_else(|| dir.join(cohort_report::mcap::MCAP_FILE));
+    let done = cohort_report::mcap::export(&run, &path, rates.rates())
+        .with_context(|| format!("writing {}", path.display()))?;
+    let total: u64 = done.messages.values().sum();
+    let size = std::fs::metadata(&path).map_or(0, |m| m.len());
+    println!(
+        "mcap: {} ({} messages on {} channels, {:.1} MB)",
+        path.display(),
+        total,
+        done.messages.len(),
+        size as f64 / 1e6
+    );
+    Ok(())
+}
+
+#[derive(Subcommand, Debug)]
 enum Bench {
     /// One-hop latency of cohort's messages between two processes: iceoryx2 polled and
     /// event-woken, next to a Unix domain socket and UDP on loopback.
@@ -104,6 +182,12 @@ enum Bench {
     /// Runs per second of a small campaign (`cohort sweep`) with --jobs 1 and 2, and the
     /// parallel efficiency of the worker threads.
     Sweep(cohort_bench::SweepBenchArgs),
+    /// Rows/s and MB/s of the trajectory writer per format (CSV, Parquet), next to the
+    /// CSV writer before its fast formatter, and the file sizes.
+    Record(cohort_bench::RecordBenchArgs),
+    /// The collision-avoidance filter's cost per agent per tick (sensing, the filter when
+    /// it passes and when it projects), next to the control law.
+    Safety(cohort_bench::SafetyBenchArgs),
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
@@ -112,6 +196,13 @@ enum Engine {
     Processes,
     /// Every role in one loop in this process (the reference).
     InProcess,
+}
+
+/// `--format`.
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+enum Format {
+    Csv,
+    Parquet,
 }
 
 #[derive(clap::Args, Debug)]
@@ -144,6 +235,16 @@ struct RunArgs {
     /// Write every N-th tick to trajectory.csv [default: the scenario's record_every].
     #[arg(long, value_name = "N")]
     record_every: Option<u64>,
+    /// The trajectory's format: csv (trajectory.csv) or parquet (trajectory.parquet:
+    /// columnar, zstd, about a tenth of the size; for long or large runs)
+    /// [default: the scenario's [output] format, else csv].
+    #[arg(long, value_enum, value_name = "FORMAT")]
+    format: Option<Format>,
+    /// Also write <OUT>/run.mcap for Foxglove after the run (`cohort export mcap`).
+    #[arg(long)]
+    mcap: bool,
+    #[command(flatten)]
+    mcap_rates: McapRates,
     /// Draw the figures into <OUT>/figures after the run.
     #[arg(long)]
     report: bool,
@@ -178,6 +279,12 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             compare,
             out,
         } => report(run_dir, compare, out),
+        Command::Replay {
+            run_dir,
+            out,
+            report,
+            quiet,
+        } => replay(&run_dir, out, report, quiet),
         Command::Link(args) => {
             cohort_runtime::control::link(&args)?;
             Ok(ExitCode::SUCCESS)
@@ -198,8 +305,20 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             cohort_bench::lockstep(&args)?;
             Ok(ExitCode::SUCCESS)
         }
+        Command::Export(Export::Mcap(args)) => {
+            export_mcap(&args.run_dir, args.out, args.rates)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench(Bench::Record(args)) => {
+            print!("{}", cohort_bench::record::record(&args)?.table());
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Bench(Bench::Sweep(args)) => {
             print!("{}", cohort_bench::sweep::sweep(&args)?.table());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench(Bench::Safety(args)) => {
+            print!("{}", cohort_bench::safety::safety(&args)?.table());
             Ok(ExitCode::SUCCESS)
         }
         Command::Tunnel { args } => exec_tunnel(&args),
@@ -287,6 +406,10 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         duration: args.duration,
         seed: args.seed,
         record_every: args.record_every,
+        format: args.format.map(|f| match f {
+            Format::Csv => cohort_scenario::OutputFormat::Csv,
+            Format::Parquet => cohort_scenario::OutputFormat::Parquet,
+        }),
         ..Overrides::default()
     };
     let m = match load(&args.scenario, &overrides) {
@@ -340,6 +463,7 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
                         .then(|| format!("signal {}", cohort_ipc::signals::stop_signal()))
                 },
                 trajectory: true,
+                ..cohort_engine::Options::default()
             };
             let result =
                 cohort_engine::run_in_process_opts(&m, &out, &options, &mut |_, _| {}, &mut |k| {
@@ -365,9 +489,18 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
             }
         }
     };
-    print_summary(&summary, &out);
-    if args.report {
-        let written = cohort_report::render(&out)?;
+    if args.mcap {
+        export_mcap(&out, None, args.mcap_rates)?;
+    }
+    conclude(&summary, &out, args.report)
+}
+
+/// The end of `cohort run` and `cohort replay`: the result table, the figures if asked
+/// for, and the exit status (0 completed, 3 diverged, 1 otherwise).
+fn conclude(summary: &Summary, out: &Path, report: bool) -> anyhow::Result<ExitCode> {
+    print_summary(summary, out);
+    if report {
+        let written = cohort_report::render(out)?;
         println!(
             "figures: {} ({} files)",
             written.dir.display(),
@@ -383,6 +516,38 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         eprintln!("error: the run {}", summary.outcome);
         ExitCode::FAILURE
     })
+}
+
+fn replay(run: &Path, out: Option<PathBuf>, report: bool, quiet: bool) -> anyhow::Result<ExitCode> {
+    let out = out.unwrap_or_else(|| {
+        let mut name = run.file_name().unwrap_or_default().to_os_string();
+        name.push("-replay");
+        run.with_file_name(name)
+    });
+    let ticks =
+        cohort_runfolder::read_summary(&run.join(cohort_runfolder::SUMMARY)).map_or(0, |s| s.ticks);
+    let bar = cohort_runtime::launcher::progress_bar(ticks, quiet);
+    let every = (ticks / 200).max(1);
+    let result = cohort_engine::replay(run, &out, &mut |k| {
+        if k % every == 0 {
+            bar.set_position(k);
+        }
+    });
+    bar.finish_and_clear();
+    let summary = match result {
+        Ok(r) => {
+            for w in &r.warnings {
+                eprintln!("warning: {w}");
+            }
+            r.summary
+        }
+        Err(e @ cohort_engine::ReplayError::Engine(_)) => return Err(e.into()),
+        Err(e) => {
+            eprintln!("error: {e}");
+            return Ok(ExitCode::from(EXIT_INVALID));
+        }
+    };
+    conclude(&summary, &out, report)
 }
 
 fn default_run_dir(name: &str, engine: &str) -> PathBuf {

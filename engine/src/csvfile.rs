@@ -56,8 +56,13 @@ impl CsvFile {
 
     /// Appends `text`, whole rows ending in a newline (buffered).
     pub fn write(&mut self, text: &str) -> Result<(), WriteError> {
+        self.write_bytes(text.as_bytes())
+    }
+
+    /// [`CsvFile::write`] of bytes.
+    pub fn write_bytes(&mut self, bytes: &[u8]) -> Result<(), WriteError> {
         let result = match &mut self.out {
-            Some(out) => out.write_all(text.as_bytes()),
+            Some(out) => out.write_all(bytes),
             None => return Err(self.again()),
         };
         result.map_err(|e| self.fail(e))

@@ -36,4 +36,7 @@ pub enum EngineError {
     Write(#[from] crate::WriteError),
     #[error("{0}")]
     Diverged(Divergence),
+    /// A runtime change to replay that this model refuses (`cohort replay`).
+    #[error("a logged runtime change does not fit the scenario: {0}")]
+    Script(String),
 }

@@ -13,24 +13,33 @@ mod error;
 mod freshness;
 mod manager;
 mod model;
+pub mod numfmt;
 mod record;
+mod replay;
 mod roles;
 mod run;
+mod script;
+mod trajectory;
 
 pub use csvfile::WriteError;
 pub use error::{Divergence, EngineError};
 pub use freshness::{Freshness, Stamped};
-pub use manager::{CommandError, TopologyCommand, TopologyRole};
+pub use manager::{CommandError, RuntimeChange, TopologyCommand, TopologyRole};
 pub use model::{Model, Overrides};
 pub use record::{Outcome, RunWriter, law_name, summary_skeleton};
 // The summary moved to `cohort-runfolder` (shared with the readers); re-exported so that
 // `cohort_engine::Summary` and friends keep working.
 pub use cohort_runfolder::{FAULT_KINDS, FaultEntry, FinalErrors, Summary, VehicleFinal};
+pub use replay::{ReplayError, Replayed, replay};
 pub use roles::{
-    ActiveTopology, AgentRole, BRAKE_TIME, EXTRA_LEN, Event, LeaderRole, PlantRole, all_alive,
-    disabled_input,
+    ActiveTopology, AgentRole, BRAKE_TIME, EXTRA_LEN, Event, FILTER_ACTIVE, FILTER_IDLE,
+    FILTER_STOPPED, LeaderRole, PlantRole, all_alive, disabled_input, sense_for,
 };
-pub use run::{Options, run_in_process, run_in_process_opts, run_in_process_with};
+pub use run::{
+    Options, run_in_process, run_in_process_opts, run_in_process_script, run_in_process_with,
+};
+pub use script::{SILENT, Script, ScriptError, silent_event};
+pub use trajectory::CsvFormatter;
 
 pub use cohort_agents::Broadcast;
 pub use cohort_leader::LeaderSample;

@@ -44,6 +44,16 @@ pub enum CommandError {
     },
 }
 
+/// A change of a live run's topology, by whatever brought it: a runtime command, or the
+/// death of a vehicle's process. The topology manager process (live) and `cohort replay`
+/// (from `events.csv`) both hand it to [`TopologyRole::apply`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RuntimeChange {
+    Command(TopologyCommand),
+    /// Vehicle `j`'s process died: it counts as disabled (`vehicle-lost`).
+    VehicleLost(usize),
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Pending {
     Command(TopologyCommand),
@@ -246,6 +256,16 @@ impl TopologyRole {
     /// The fault plan laid out in time (random failures drawn from the seed).
     pub fn timeline(&self) -> &FaultTimeline {
         &self.timeline
+    }
+
+    /// The one entry point of runtime control, for the live topology manager and for a
+    /// replay alike: `change` arrives while tick `tick` is in force (the last tick
+    /// already published) and takes effect at `tick + 1`, where it is logged.
+    pub fn apply(&mut self, tick: u64, change: RuntimeChange) -> Result<(), CommandError> {
+        match change {
+            RuntimeChange::Command(c) => self.command(tick, c),
+            RuntimeChange::VehicleLost(j) => self.vehicle_lost(tick, j).map(|_| ()),
+        }
     }
 
     /// A runtime command received while tick `tick` is in force: it takes effect at

@@ -17,6 +17,8 @@ pub struct Overrides {
     /// `[realtime] tolerance` and `heading_tolerance`: the band a realtime run is judged
     /// against, when the launcher computed it.
     pub realtime_tolerance: Option<(f64, Option<f64>)>,
+    /// `[output] format` (the CLI's `--format`).
+    pub format: Option<cohort_scenario::OutputFormat>,
 }
 
 impl Overrides {
@@ -57,6 +59,9 @@ impl Model {
         }
         if let Some(n) = overrides.record_every {
             scenario.set_record_every(n);
+        }
+        if let Some(format) = overrides.format {
+            scenario.set_output_format(format);
         }
         if let Some((position, heading)) = overrides.realtime_tolerance {
             scenario.set_realtime_tolerance(position, heading);

@@ -4,8 +4,10 @@
 //! in-process engine. The layout itself (file names, columns, headers, [`Summary`]) is
 //! `cohort-runfolder`'s, shared with the readers; this module fills it in.
 //!
-//! Floats are written with `{}` (Rust's shortest round-trip form): the CSV holds the
-//! run's numbers exactly, and equal runs give equal files.
+//! Floats are written as `{}` writes them (Rust's shortest round-trip form, through the
+//! faster [`crate::numfmt`]): the CSV holds the run's numbers exactly, and equal runs
+//! give equal files. Each row is first a list of numbers ([`RowLayout`]); the
+//! [`Sink`] of the trajectory's format writes them.
 //!
 //! Faults: a scenario whose fault plan can disable vehicles gets a `lost` column (0/1)
 //! after `heading_error`; lost vehicles are left out of the error statistics, the
@@ -20,12 +22,15 @@ use cohort_agents::{Agent, LawSpec};
 use cohort_leader::LeaderSample;
 use cohort_plant::{Input, Model as PlantModel, State};
 use cohort_runfolder::{
-    Columns, EVENTS, EVENTS_HEADER, Excursion, FAULT_KINDS, FaultEntry, FinalErrors,
-    MAX_EXCURSIONS, ModelKind, SCENARIO, SUMMARY, Summary, TRAJECTORY, VehicleFinal,
+    Closest, Columns, EVENTS, EVENTS_HEADER, Excursion, FAULT_KINDS, FaultEntry, FinalErrors,
+    MAX_EXCURSIONS, ModelKind, SCENARIO, SUMMARY, SafetyActivity, Summary, TRAJECTORY,
+    TRAJECTORY_PARQUET, VehicleFinal,
 };
 
 use crate::csvfile::{CsvFile, WriteError};
+use crate::trajectory::{CsvFormatter, CsvSink, ParquetSink, Sink};
 use crate::{ActiveTopology, EXTRA_LEN, Model};
+use cohort_scenario::OutputFormat;
 
 /// How a run ended.
 #[derive(Debug, Clone, PartialEq)]
@@ -44,15 +49,15 @@ pub enum Outcome {
 /// Writes one run folder. Call [`RunWriter::record`] for every tick, in order.
 pub struct RunWriter {
     dir: PathBuf,
-    /// Which columns the rows hold (`cohort-runfolder` has the one list of them).
-    model: ModelKind,
-    offsets: Vec<[f64; 2]>,
-    extras: usize,
+    /// Which columns the rows hold and how they are filled.
+    layout: RowLayout,
     record_every: u64,
     last_tick: u64,
     dt: f64,
-    /// `None`: no `trajectory.csv` (a campaign keeps only the summary and the events).
-    trajectory: Option<CsvFile>,
+    /// `None`: no trajectory (a campaign keeps only the summary and the events).
+    trajectory: Option<Box<dyn Sink>>,
+    /// The data columns of the row under way.
+    fields: Vec<f64>,
     events: CsvFile,
     durable: bool,
     started: Instant,
@@ -66,9 +71,6 @@ pub struct RunWriter {
     /// Ticks at or after `settle_time` (0: the bound could not be checked).
     settled_ticks: u64,
     first_t: Option<f64>,
-    row: String,
-    /// Whether `trajectory.csv` has the `lost` column.
-    lost_column: bool,
     /// Bit `j-1`: vehicle `j` was not alive at some recorded tick.
     lost: u64,
     /// Connectivity of the recorded topologies: the last masks seen and their verdict,
@@ -79,6 +81,10 @@ pub struct RunWriter {
     topo_ticks: u64,
     disconnected_run: u64,
     longest_disconnected: u64,
+    /// The plant's input limit is a speed limit (see [`RunWriter::set_saturations`]).
+    speed_limited: bool,
+    /// Per vehicle: the tick its safety filter's current active stretch began.
+    safety_since: Vec<Option<u64>>,
 }
 
 impl RunWriter {
@@ -97,6 +103,19 @@ impl RunWriter {
         mode: &str,
         trajectory: bool,
     ) -> Result<Self, WriteError> {
+        Self::create_formatted(m, dir, engine, mode, trajectory, CsvFormatter::Fast)
+    }
+
+    /// [`RunWriter::create_with`] with the CSV formatter to use (`cohort bench record`
+    /// compares them).
+    pub fn create_formatted(
+        m: &Model,
+        dir: &Path,
+        engine: &str,
+        mode: &str,
+        trajectory: bool,
+        formatter: CsvFormatter,
+    ) -> Result<Self, WriteError> {
         std::fs::create_dir_all(dir).map_err(|e| WriteError::new(dir, e))?;
         // Atomically: the process roles may be loading the scenario.toml the launcher
         // wrote while the recorder writes it again.
@@ -112,6 +131,7 @@ impl RunWriter {
             PlantModel::DoubleIntegrator => ModelKind::DoubleIntegrator,
             PlantModel::Unicycle => ModelKind::Unicycle,
             PlantModel::DynamicUnicycle(_) => ModelKind::DynamicUnicycle,
+            PlantModel::CarLike(_) => ModelKind::CarLike,
         };
         let extra_names = Agent::extra_columns(&m.r.law);
         let extras = extra_names.len().min(EXTRA_LEN);
@@ -124,13 +144,17 @@ impl RunWriter {
                 .map(|s| s.to_string())
                 .collect(),
         );
-        let trajectory = if trajectory {
-            Some(CsvFile::create(
+        let trajectory: Option<Box<dyn Sink>> = match (trajectory, m.r.output_format) {
+            (false, _) => None,
+            (true, OutputFormat::Csv) => Some(Box::new(CsvSink::create(
                 dir.join(TRAJECTORY),
                 &columns.header_line(),
-            )?)
-        } else {
-            None
+                formatter,
+            )?)),
+            (true, OutputFormat::Parquet) => Some(Box::new(ParquetSink::create(
+                dir.join(TRAJECTORY_PARQUET),
+                &columns,
+            )?)),
         };
         let events = CsvFile::create(dir.join(EVENTS), EVENTS_HEADER)?;
         let r = &m.r;
@@ -138,13 +162,17 @@ impl RunWriter {
         let warnings = summary.warnings.clone();
         let mut w = RunWriter {
             dir: dir.to_path_buf(),
-            model,
-            offsets: r.offsets.clone(),
-            extras,
+            layout: RowLayout {
+                model,
+                offsets: r.offsets.clone(),
+                extras,
+                lost_column,
+            },
             record_every: r.record_every.max(1),
             last_tick: r.ticks,
             dt: r.dt,
             trajectory,
+            fields: Vec::with_capacity(columns.field_count()),
             events,
             durable: false,
             started: Instant::now(),
@@ -154,14 +182,14 @@ impl RunWriter {
             excursion: None,
             settled_ticks: 0,
             first_t: None,
-            row: String::with_capacity(256),
-            lost_column,
             lost: 0,
             topo_cache: None,
             connected_ticks: 0,
             topo_ticks: 0,
             disconnected_run: 0,
             longest_disconnected: 0,
+            speed_limited: m.r.speed_limit.is_some(),
+            safety_since: vec![None; r.vehicles],
         };
         for text in &warnings {
             w.event(0, "warning", text)?;
@@ -191,8 +219,14 @@ impl RunWriter {
         self.summary.dropped_samples += n;
     }
 
+    /// The plant's count of clipped inputs: speed clips if the scenario has a speed
+    /// limit (a model has either a torque or a speed limit), torque saturations if not.
     pub fn set_saturations(&mut self, n: u64) {
-        self.summary.torque_saturations = n;
+        if self.speed_limited {
+            self.summary.speed_clips = n;
+        } else {
+            self.summary.torque_saturations = n;
+        }
     }
 
     /// Samples dropped by the links' loss model (the agents' [`crate::AgentRole::dropped`]).
@@ -204,6 +238,80 @@ impl RunWriter {
     /// go through [`RunWriter::event`] are added there).
     pub fn add_fault(&mut self, entry: FaultEntry) {
         self.summary.faults.push(entry);
+    }
+
+    /// The safety filter at tick `k` (per vehicle, `AgentRole::filtered`): counted in
+    /// `summary.json`'s `safety`, and each active stretch logged as `safety-on` at its
+    /// first tick and `safety-off` at the first tick after it (not one row per tick).
+    /// Call before [`RunWriter::record_with`] of the same tick; a no-op without
+    /// `[safety]`.
+    pub fn safety(&mut self, tick: u64, filtered: &[u32]) -> Result<(), WriteError> {
+        let Some(mut activity) = self.summary.safety else {
+            return Ok(());
+        };
+        let t = tick as f64 * self.dt;
+        for (j, &f) in filtered.iter().enumerate() {
+            let on = f != crate::FILTER_IDLE;
+            if on {
+                activity.active_ticks += 1;
+                activity.stopped_ticks += u64::from(f == crate::FILTER_STOPPED);
+                activity.first_t.get_or_insert(t);
+                activity.last_t = Some(t);
+            }
+            match (self.safety_since[j], on) {
+                (None, true) => {
+                    activity.intervals += 1;
+                    self.safety_since[j] = Some(tick);
+                    self.event(tick, "safety-on", &format!("vehicle={}", j + 1))?;
+                }
+                (Some(since), false) => {
+                    self.safety_since[j] = None;
+                    self.event(
+                        tick,
+                        "safety-off",
+                        &format!("vehicle={} active_ticks={}", j + 1, tick - since),
+                    )?;
+                }
+                _ => {}
+            }
+        }
+        self.summary.safety = Some(activity);
+        Ok(())
+    }
+
+    /// The closest pair of this tick, and whether it is closer than the body size.
+    fn closest_pair(&mut self, tick: u64, t: f64, states: &[State]) {
+        let planar = matches!(
+            self.layout.model,
+            ModelKind::Unicycle | ModelKind::DynamicUnicycle | ModelKind::CarLike
+        );
+        let mut best: Option<(f64, [usize; 2])> = None;
+        for (i, a) in states.iter().enumerate() {
+            for (j, b) in states.iter().enumerate().skip(i + 1) {
+                let d2 = if planar {
+                    (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)
+                } else {
+                    (a[0] - b[0]).powi(2)
+                };
+                if best.is_none_or(|(bd, _)| d2 < bd) {
+                    best = Some((d2, [i + 1, j + 1]));
+                }
+            }
+        }
+        let Some((d2, pair)) = best else { return };
+        let distance = d2.sqrt();
+        let s = &mut self.summary;
+        if distance < s.body_size {
+            s.ticks_closer_than_body += 1;
+        }
+        if s.closest.is_none_or(|c| distance < c.distance) {
+            s.closest = Some(Closest {
+                distance,
+                pair,
+                tick,
+                t,
+            });
+        }
     }
 
     /// Records tick `k` with every vehicle alive and no connectivity statistics: see
@@ -272,14 +380,15 @@ impl RunWriter {
         alive: u64,
     ) -> Result<f64, WriteError> {
         let t = tick as f64 * self.dt;
+        self.closest_pair(tick, t, states);
         let write = self.trajectory.is_some()
             && (tick.is_multiple_of(self.record_every) || tick == self.last_tick);
         let mut max_pos = 0.0f64;
         let mut max_head = 0.0f64;
         let mut per_vehicle = Vec::new();
-        if write {
-            self.row.clear();
-            self.leader_row(tick, t, leader);
+        if write && let Some(sink) = &mut self.trajectory {
+            self.layout.leader(leader, &mut self.fields);
+            sink.row(tick, t, 0, &self.fields);
         }
         for (j, x) in states.iter().enumerate() {
             let (pos, head) = self.errors(j, x, leader);
@@ -297,10 +406,9 @@ impl RunWriter {
                     heading_error: head,
                 });
             }
-            if write {
-                self.vehicle_row(
-                    tick,
-                    t,
+            if write && let Some(sink) = &mut self.trajectory {
+                let fields = &mut self.fields;
+                self.layout.vehicle(
                     j,
                     x,
                     &commands[j],
@@ -309,14 +417,13 @@ impl RunWriter {
                     pos,
                     head,
                     lost,
+                    fields,
                 );
+                sink.row(tick, t, j as u64 + 1, fields);
             }
         }
-        if write && let Some(trajectory) = &mut self.trajectory {
-            trajectory.write(&self.row)?;
-            if self.durable {
-                trajectory.flush()?;
-            }
+        if write && let Some(sink) = &mut self.trajectory {
+            sink.end_tick(self.durable)?;
         }
         self.first_t.get_or_insert(t);
         if max_pos > self.summary.tolerance {
@@ -380,110 +487,17 @@ impl RunWriter {
     }
 
     fn errors(&self, j: usize, x: &State, leader: &LeaderSample) -> (f64, f64) {
-        match self.model {
+        match self.layout.model {
             ModelKind::SingleIntegrator | ModelKind::DoubleIntegrator => {
                 ((x[0] - leader.pose[0]).abs(), 0.0)
             }
-            ModelKind::Unicycle | ModelKind::DynamicUnicycle => {
-                let [px, py] = self.offsets[j];
+            ModelKind::Unicycle | ModelKind::DynamicUnicycle | ModelKind::CarLike => {
+                let [px, py] = self.layout.offsets[j];
                 let dx = x[0] - (leader.pose[0] + px);
                 let dy = x[1] - (leader.pose[1] + py);
                 (dx.hypot(dy), leader.pose[2] - x[2])
             }
         }
-    }
-
-    fn leader_row(&mut self, tick: u64, t: f64, l: &LeaderSample) {
-        use std::fmt::Write as _;
-        let r = &mut self.row;
-        let [x, y, th] = l.pose;
-        let [v, w] = l.vel;
-        // Writing into a String cannot fail. The fields follow
-        // `ModelKind::base_columns` (tests compare the bytes with the header).
-        let _ = match self.model {
-            ModelKind::SingleIntegrator => write!(r, "{tick},{t},0,{x},{v},{x},0,0"),
-            ModelKind::DoubleIntegrator => {
-                write!(r, "{tick},{t},0,{x},{v},{},{x},{v},0,0", l.acc[0])
-            }
-            ModelKind::Unicycle => {
-                write!(r, "{tick},{t},0,{x},{y},{th},{v},{w},{x},{y},{th},0,0")
-            }
-            ModelKind::DynamicUnicycle => {
-                write!(r, "{tick},{t},0,{x},{y},{th},{v},{w},0,0,{x},{y},{th},0,0")
-            }
-        };
-        if self.lost_column {
-            r.push_str(",0");
-        }
-        for _ in 0..self.extras {
-            r.push_str(",0");
-        }
-        r.push('\n');
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn vehicle_row(
-        &mut self,
-        tick: u64,
-        t: f64,
-        j: usize,
-        x: &State,
-        u: &Input,
-        extras: &[f64; EXTRA_LEN],
-        l: &LeaderSample,
-        pos: f64,
-        head: f64,
-        lost: bool,
-    ) {
-        use std::fmt::Write as _;
-        let r = &mut self.row;
-        let id = j + 1;
-        let [px, py] = self.offsets[j];
-        let _ = match self.model {
-            ModelKind::SingleIntegrator => write!(
-                r,
-                "{tick},{t},{id},{},{},{},{pos},{head}",
-                x[0], u[0], l.pose[0]
-            ),
-            ModelKind::DoubleIntegrator => write!(
-                r,
-                "{tick},{t},{id},{},{},{},{},{},{pos},{head}",
-                x[0], x[1], u[0], l.pose[0], l.vel[0]
-            ),
-            ModelKind::Unicycle => write!(
-                r,
-                "{tick},{t},{id},{},{},{},{},{},{},{},{},{pos},{head}",
-                x[0],
-                x[1],
-                x[2],
-                u[0],
-                u[1],
-                l.pose[0] + px,
-                l.pose[1] + py,
-                l.pose[2]
-            ),
-            ModelKind::DynamicUnicycle => write!(
-                r,
-                "{tick},{t},{id},{},{},{},{},{},{},{},{},{},{},{pos},{head}",
-                x[0],
-                x[1],
-                x[2],
-                x[3],
-                x[4],
-                u[0],
-                u[1],
-                l.pose[0] + px,
-                l.pose[1] + py,
-                l.pose[2]
-            ),
-        };
-        if self.lost_column {
-            r.push_str(if lost { ",1" } else { ",0" });
-        }
-        for e in &extras[..self.extras] {
-            let _ = write!(r, ",{e}");
-        }
-        r.push('\n');
     }
 
     /// Appends a row to `events.csv` (flushed at once: events are rare and precious).
@@ -511,7 +525,7 @@ impl RunWriter {
     pub fn finish(mut self, outcome: Outcome) -> Result<Summary, WriteError> {
         // A file that failed already is cut at its last row; the summary still says so.
         let flushed = match &mut self.trajectory {
-            Some(t) => t.flush(),
+            Some(t) => t.finish(),
             None => Ok(()),
         }
         .and(self.events.flush());
@@ -658,6 +672,8 @@ pub fn summary_skeleton(m: &Model, engine: &str, mode: &str) -> Summary {
         diverged: false,
         outcome: String::new(),
         warnings,
+        body_size: r.safety.body_size,
+        safety: r.safety.filter.map(|_| SafetyActivity::default()),
         ..Summary::default()
     }
 }
@@ -677,5 +693,79 @@ pub fn law_name(law: &LawSpec) -> String {
         Some(TorqueLaw::Exact) => format!("{base}+exact"),
         Some(TorqueLaw::Robust { .. }) => format!("{base}+robust"),
         Some(TorqueLaw::Adaptive { .. }) => format!("{base}+adaptive"),
+    }
+}
+
+/// What the rows of a run hold, in `cohort_runfolder::Columns` order: the model's base
+/// columns, `lost` (0/1) if the run can lose vehicles, the law's extra columns.
+struct RowLayout {
+    model: ModelKind,
+    offsets: Vec<[f64; 2]>,
+    extras: usize,
+    lost_column: bool,
+}
+
+impl RowLayout {
+    /// The leader's row (vehicle 0): its pose where a vehicle has its state and its
+    /// reference, zero errors, inputs, `lost` and extras.
+    fn leader(&self, l: &LeaderSample, out: &mut Vec<f64>) {
+        let [x, y, th] = l.pose;
+        let [v, w] = l.vel;
+        out.clear();
+        // The fields follow `ModelKind::base_columns` (tests compare with the header).
+        match self.model {
+            ModelKind::SingleIntegrator => out.extend_from_slice(&[x, v, x, 0.0, 0.0]),
+            ModelKind::DoubleIntegrator => out.extend_from_slice(&[x, v, l.acc[0], x, v, 0.0, 0.0]),
+            ModelKind::Unicycle => out.extend_from_slice(&[x, y, th, v, w, x, y, th, 0.0, 0.0]),
+            ModelKind::DynamicUnicycle => {
+                out.extend_from_slice(&[x, y, th, v, w, 0.0, 0.0, x, y, th, 0.0, 0.0])
+            }
+            // The leader is a point on its path: steering angle 0 in its row.
+            ModelKind::CarLike => out.extend_from_slice(&[x, y, th, 0.0, v, w, x, y, th, 0.0, 0.0]),
+        }
+        let zeros = usize::from(self.lost_column) + self.extras;
+        out.resize(out.len() + zeros, 0.0);
+    }
+
+    /// Vehicle `j + 1`'s row: state, applied input, reference (the leader's pose plus the
+    /// vehicle's offset), errors, `lost`, extras.
+    #[allow(clippy::too_many_arguments)]
+    fn vehicle(
+        &self,
+        j: usize,
+        x: &State,
+        u: &Input,
+        extras: &[f64; EXTRA_LEN],
+        l: &LeaderSample,
+        pos: f64,
+        head: f64,
+        lost: bool,
+        out: &mut Vec<f64>,
+    ) {
+        let [px, py] = self.offsets[j];
+        out.clear();
+        match self.model {
+            ModelKind::SingleIntegrator => {
+                out.extend_from_slice(&[x[0], u[0], l.pose[0], pos, head])
+            }
+            ModelKind::DoubleIntegrator => {
+                out.extend_from_slice(&[x[0], x[1], u[0], l.pose[0], l.vel[0], pos, head])
+            }
+            // The vehicles: the model's state slots, the command, the reference.
+            ModelKind::Unicycle | ModelKind::CarLike | ModelKind::DynamicUnicycle => {
+                let slots = match self.model {
+                    ModelKind::Unicycle => 3,
+                    ModelKind::CarLike => 4,
+                    _ => 5,
+                };
+                out.extend_from_slice(&x[..slots]);
+                out.extend_from_slice(u);
+                out.extend_from_slice(&[l.pose[0] + px, l.pose[1] + py, l.pose[2], pos, head]);
+            }
+        }
+        if self.lost_column {
+            out.push(if lost { 1.0 } else { 0.0 });
+        }
+        out.extend_from_slice(&extras[..self.extras]);
     }
 }

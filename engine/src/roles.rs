@@ -3,6 +3,7 @@
 //! calls the same functions in the same order, so both engines compute the same bits.
 //! The topology manager's role is in `manager.rs`.
 
+use cohort_agents::safety::{SafetySpec, Sensed};
 use cohort_agents::{Agent, Broadcast, Inputs, LeaderLink, Neighbour};
 use cohort_leader::LeaderSample;
 use cohort_plant::{Input, State};
@@ -82,7 +83,8 @@ pub const BRAKE_TIME: f64 = 0.5;
 ///   (zero if it never sent one);
 /// * `brake`, single integrator: `u = 0` (it stops at once);
 /// * `brake`, double integrator: `u = -d / T`, so `d' = -d / T`;
-/// * `brake`, kinematic unicycle: `(v, w) = (0, 0)` (it stops at once);
+/// * `brake`, kinematic unicycle or car: `(v, w) = (0, 0)` (it stops at once; the car
+///   holds its steering angle);
 /// * `brake`, dynamic unicycle: the wheel torques that give `v' = -v / T` and
 ///   `w' = -w / T` through (5.5), `m v' = tau1/R1 + tau2/R2`,
 ///   `I w' = b (tau1/R1 - tau2/R2)`:
@@ -100,7 +102,7 @@ pub fn disabled_input(
     use cohort_plant::Model as M;
     match (on_disable, model) {
         (OnDisable::Hold, _) => *held,
-        (OnDisable::Brake, M::SingleIntegrator | M::Unicycle) => [0.0, 0.0],
+        (OnDisable::Brake, M::SingleIntegrator | M::Unicycle | M::CarLike(_)) => [0.0, 0.0],
         (OnDisable::Brake, M::DoubleIntegrator) => [-state[1] / BRAKE_TIME, 0.0],
         (OnDisable::Brake, M::DynamicUnicycle(p)) => {
             let f = -p.m * state[3] / BRAKE_TIME;
@@ -115,6 +117,7 @@ pub fn disabled_input(
 pub struct PlantRole {
     model: cohort_plant::Model,
     torque_limit: Option<cohort_plant::TorqueLimit>,
+    speed_limit: Option<cohort_plant::SpeedLimit>,
     on_disable: OnDisable,
     dt: f64,
     tick: u64,
@@ -136,6 +139,7 @@ impl PlantRole {
                 .r
                 .torque_limit
                 .map(|max_abs| cohort_plant::TorqueLimit { max_abs }),
+            speed_limit: m.r.speed_limit,
             on_disable: m.r.faults.on_disable,
             dt: m.r.dt,
             tick: 0,
@@ -156,7 +160,9 @@ impl PlantRole {
         &self.states
     }
 
-    /// How many wheel commands the torque limit clipped so far.
+    /// How many commands the input limit clipped so far: wheel torques by the torque
+    /// limit (dynamic unicycle), `(v, w)` by the speed limit (unicycle, car); a model has
+    /// only one of the two.
     pub fn saturations(&self) -> u64 {
         self.saturations
     }
@@ -212,14 +218,12 @@ impl PlantRole {
 
     fn step(&mut self, inputs: &[Input]) -> Result<(), Divergence> {
         for (j, (x, u)) in self.states.iter().zip(inputs).enumerate() {
-            let u = match &self.torque_limit {
-                Some(limit) => {
-                    let (u, bit) = cohort_plant::saturate(u, limit);
-                    self.saturations += u64::from(bit);
-                    u
-                }
-                None => *u,
+            let (u, bit) = match (&self.torque_limit, &self.speed_limit) {
+                (Some(limit), _) => cohort_plant::saturate(u, limit),
+                (None, Some(limit)) => cohort_plant::clip_speed(u, limit),
+                (None, None) => (*u, false),
             };
+            self.saturations += u64::from(bit);
             let next = cohort_plant::rk4_step(&self.model, x, &u, self.dt);
             if let Some(reason) = runaway(&next) {
                 return Err(Divergence {
@@ -244,6 +248,23 @@ fn runaway(x: &State) -> Option<&'static str> {
         Some("state exceeds 1e6")
     } else {
         None
+    }
+}
+
+/// The safety filter left the command as the law computed it (or is off).
+pub const FILTER_IDLE: u32 = 0;
+/// The safety filter changed the command.
+pub const FILTER_ACTIVE: u32 = 1;
+/// No projection passed the exact check: the filter stopped the vehicle.
+pub const FILTER_STOPPED: u32 = 2;
+
+/// What vehicle `j` senses at this tick under `[safety]` (`agents::safety::sense` on the
+/// plant's states); empty without the filter. The plant publishes it in `j`'s sensor
+/// sample; the in-process engine hands it over directly.
+pub fn sense_for(m: &Model, states: &[State], j: usize, out: &mut Vec<Sensed>) {
+    match &m.r.safety.filter {
+        Some(spec) => cohort_agents::safety::sense(states, j, spec, out),
+        None => out.clear(),
     }
 }
 
@@ -295,6 +316,10 @@ pub struct AgentRole {
     leader_inbox: Option<LossyLink<LeaderSample>>,
     /// Scratch: the neighbours heard this tick.
     heard: Vec<Neighbour>,
+    /// `[safety]`: the collision-avoidance filter, if on.
+    safety: Option<SafetySpec>,
+    /// What the filter did to the last command ([`FILTER_IDLE`], ...).
+    filtered: u32,
 }
 
 impl AgentRole {
@@ -318,6 +343,8 @@ impl AgentRole {
             inbox: Vec::new(),
             leader_inbox: None,
             heard: Vec::with_capacity(MAX_VEHICLES),
+            safety: m.r.safety.filter,
+            filtered: FILTER_IDLE,
         };
         role.inbox = role
             .listens_to()
@@ -408,6 +435,12 @@ impl AgentRole {
         self.stale
     }
 
+    /// What the safety filter did to the last command: [`FILTER_IDLE`] (also without
+    /// `[safety]`), [`FILTER_ACTIVE`] or [`FILTER_STOPPED`].
+    pub fn filtered(&self) -> u32 {
+        self.filtered
+    }
+
     /// Computes the command of tick `k` and advances the law's internal states by one
     /// control period. Returns the command and the law's recorded internal values
     /// as they were at `t_k`.
@@ -421,6 +454,11 @@ impl AgentRole {
     /// tick's sums, as a link not in force. A vehicle that is not alive in `topo` stops
     /// controlling: its law does not advance and the command is zero (the plant ignores
     /// it and applies `faults.on_disable`).
+    ///
+    /// With `[safety]` on, the law's command then goes through the collision-avoidance
+    /// filter with `sensed`, the vehicles the own sensor sees at `k` ([`sense_for`]; the
+    /// plant's to publish), held for one control period.
+    #[allow(clippy::too_many_arguments)]
     pub fn command(
         &mut self,
         k: u64,
@@ -428,12 +466,14 @@ impl AgentRole {
         leader: Option<Stamped<&LeaderSample>>,
         topo: &ActiveTopology,
         neighbour: &dyn Fn(usize) -> Option<Stamped<Broadcast>>,
+        sensed: &[Sensed],
     ) -> (Input, [f64; EXTRA_LEN]) {
         let j = self.vehicle;
         let mut extras = [0.0; EXTRA_LEN];
         for (slot, v) in extras.iter_mut().zip(self.agent.extra_values()) {
             *slot = v;
         }
+        self.filtered = FILTER_IDLE;
         if !topo.is_alive(j) {
             return ([0.0; 2], extras);
         }
@@ -489,6 +529,18 @@ impl AgentRole {
             dt: self.dt,
         });
         self.heard = heard;
+        let input = match &self.safety {
+            Some(spec) => {
+                let f = cohort_agents::safety::filter(spec, own, input, sensed, self.dt);
+                self.filtered = match (f.active, f.stopped) {
+                    (_, true) => FILTER_STOPPED,
+                    (true, false) => FILTER_ACTIVE,
+                    (false, false) => FILTER_IDLE,
+                };
+                f.input
+            }
+            None => input,
+        };
         (input, extras)
     }
 }

@@ -9,9 +9,10 @@
 
 use std::path::Path;
 
+use crate::script::{Script, silent_event};
 use crate::{
-    AgentRole, EXTRA_LEN, EngineError, LeaderRole, Model, Outcome, PlantRole, RunWriter, Stamped,
-    Summary, TopologyRole, WriteError,
+    AgentRole, CsvFormatter, EXTRA_LEN, EngineError, LeaderRole, Model, Outcome, PlantRole,
+    RunWriter, Stamped, Summary, TopologyRole, WriteError,
 };
 
 /// How the in-process engine runs a model.
@@ -29,6 +30,9 @@ pub struct Options {
     /// Write `trajectory.csv` (true: the default). Without it the summary and the events
     /// are the same, and a run costs a fraction (a campaign of many runs, `cohort sweep`).
     pub trajectory: bool,
+    /// How `trajectory.csv` formats its numbers (the same bytes either way; `cohort bench
+    /// record` compares their speed).
+    pub csv_formatter: CsvFormatter,
 }
 
 impl Default for Options {
@@ -37,6 +41,7 @@ impl Default for Options {
             control_every: 1,
             stop: || None,
             trajectory: true,
+            csv_formatter: CsvFormatter::Fast,
         }
     }
 }
@@ -73,6 +78,33 @@ pub fn run_in_process_opts(
     control: &mut dyn FnMut(u64, &mut TopologyRole),
     progress: &mut dyn FnMut(u64),
 ) -> Result<Summary, EngineError> {
+    run_loop(m, dir, options, &Script::none(), control, progress)
+}
+
+/// Runs a model with the runtime changes of a live run (`cohort replay`): the commands
+/// and losses go to the topology manager one tick before they took effect, and a vehicle
+/// whose process died stops at the tick its commands stopped, as in the processes: its
+/// last broadcast and command are held (the plant applies `on_disable`), and the run
+/// folder logs `vehicle-silent` there.
+pub fn run_in_process_script(
+    m: &Model,
+    dir: &Path,
+    options: &Options,
+    script: &Script,
+    progress: &mut dyn FnMut(u64),
+) -> Result<Summary, EngineError> {
+    run_loop(m, dir, options, script, &mut |_, _| {}, progress)
+}
+
+fn run_loop(
+    m: &Model,
+    dir: &Path,
+    options: &Options,
+    script: &Script,
+    control: &mut dyn FnMut(u64, &mut TopologyRole),
+    progress: &mut dyn FnMut(u64),
+) -> Result<Summary, EngineError> {
+    script.check(m).map_err(EngineError::Script)?;
     let n = m.vehicles();
     let every = options.control_every.max(1);
     let mut plant = PlantRole::new(m);
@@ -87,11 +119,23 @@ pub fn run_in_process_opts(
     } else {
         "emulated-slow-control"
     };
-    let mut writer = RunWriter::create_with(m, dir, "in-process", mode, options.trajectory)?;
+    let mut writer = RunWriter::create_formatted(
+        m,
+        dir,
+        "in-process",
+        mode,
+        options.trajectory,
+        options.csv_formatter,
+    )?;
 
     let mut broadcasts = vec![[0.0; cohort_agents::BROADCAST_LEN]; n];
+    // The tick each broadcast was computed at (held for a vehicle that went silent).
+    let mut sent = vec![0u64; n];
+    let mut silent = 0u64;
     let mut commands = vec![[0.0; 2]; n];
     let mut extras = vec![[0.0; EXTRA_LEN]; n];
+    let mut sensed = Vec::new();
+    let mut filtered = vec![crate::FILTER_IDLE; n];
     let mut run = || -> Result<Outcome, WriteError> {
         for k in 0..=m.ticks() {
             // 1-2. topology, leader, and the plant's tick-k states
@@ -99,27 +143,55 @@ pub fn run_in_process_opts(
             for e in &events {
                 writer.event(e.tick, e.kind, &e.detail)?;
             }
+            // Vehicles whose process died: no broadcast, no command from here on.
+            let now_silent = script.silent_at(k);
+            for j in (1..=n).filter(|j| (now_silent & !silent) >> (j - 1) & 1 == 1) {
+                let e = silent_event(k, j);
+                writer.event(e.tick, e.kind, &e.detail)?;
+            }
+            silent = now_silent;
+            let speaks = |j: usize| silent >> j & 1 == 0;
             let sample = leader.sample(k);
             let states = plant.states();
             // 3. every agent broadcasts from its own tick-k state, then computes its command
             // (a slow controller only every `every`-th tick; the plant holds the last one)
             if k % every == 0 {
-                for (b, (agent, x)) in broadcasts.iter_mut().zip(agents.iter().zip(states)) {
-                    *b = agent.broadcast(x);
+                for (j, agent) in agents.iter().enumerate().filter(|(j, _)| speaks(*j)) {
+                    broadcasts[j] = agent.broadcast(&states[j]);
+                    sent[j] = k;
                 }
                 let lead = Stamped::new(k, &sample);
                 for (j, agent) in agents.iter_mut().enumerate() {
-                    let (u, e) = agent.command(k, &states[j], Some(lead), &active, &|i| {
-                        Some(Stamped::new(k, broadcasts[i - 1]))
-                    });
+                    if !speaks(j) {
+                        continue;
+                    }
+                    crate::sense_for(m, states, j + 1, &mut sensed);
+                    let (u, e) = agent.command(
+                        k,
+                        &states[j],
+                        Some(lead),
+                        &active,
+                        &|i| Some(Stamped::new(sent[i - 1], broadcasts[i - 1])),
+                        &sensed,
+                    );
                     commands[j] = u;
                     extras[j] = e;
+                    filtered[j] = agent.filtered();
                 }
             }
             // 5. the recorder, with the inputs the plant applies (hold or brake for a
-            // disabled vehicle)
-            let applied = plant.inputs(&commands, active.alive);
-            let max_pos = writer.record_with(k, &sample, states, &applied, &extras, &active)?;
+            // disabled vehicle, or one whose commands stopped)
+            let mut applies = active;
+            applies.alive &= !silent;
+            let applied = plant.inputs(&commands, applies.alive);
+            writer.safety(k, &filtered)?;
+            let max_pos = writer.record_with(k, &sample, states, &applied, &extras, &applies)?;
+            if let Err(e) = script.apply(k, &mut topology) {
+                // Not reached: `check` made every change once before the run.
+                return Ok(Outcome::Failed(format!(
+                    "a scripted change was refused: {e}"
+                )));
+            }
             control(k, &mut topology);
             progress(k);
             if let Some(why) = (options.stop)() {
@@ -131,7 +203,7 @@ pub fn run_in_process_opts(
             }
             // 4. the plant integrates to k+1 (the last tick is recorded, not advanced)
             if k < m.ticks()
-                && let Err(d) = plant.advance_with(&commands, active.alive)
+                && let Err(d) = plant.advance_with(&commands, applies.alive)
             {
                 writer.event(k, "diverged", &d.to_string())?;
                 return Ok(Outcome::Diverged(d.to_string()));
@@ -141,7 +213,9 @@ pub fn run_in_process_opts(
     };
     let outcome = run();
     writer.set_saturations(plant.saturations());
-    writer.add_link_drops(agents.iter().map(AgentRole::dropped).sum());
+    // As the recorder counts them from the agents' commands: dropped by the loss model,
+    // or left out as older than the link timeout (never in a run without deaths).
+    writer.add_link_drops(agents.iter().map(|a| a.dropped() + a.stale()).sum());
     match outcome {
         Ok(outcome) => Ok(writer.finish(outcome)?),
         // The run folder could not be written: say so in the summary if the disk takes

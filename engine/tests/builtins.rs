@@ -223,3 +223,74 @@ fn sim3_exact_ill_conditioned_negative_control_diverges() {
     let s = run_model(&ok);
     assert!(!s.diverged && s.bound_met, "{}", s.outcome);
 }
+
+#[test]
+fn sim2_novel_under_a_speed_limit_clips_and_counts() {
+    // Lab-robot limits, 1.5 m/s and 3 rad/s: the smooth law (boundary layer 0.003) is
+    // clipped only in the transient and still meets the bound; the count is reported as
+    // speed clips, not torque saturations.
+    let m = variant(
+        "sim2-novel",
+        &[
+            ("rho1 = 2.0", "rho1 = 2.0\nboundary_layer = 0.003"),
+            ("[agents]\n", "[agents]\nv_max = 1.5\nw_max = 3.0\n"),
+        ],
+    );
+    let s = run_model(&m);
+    eprintln!(
+        "sim2-novel, layer 0.003, v_max 1.5, w_max 3: {} clips, after settle pos {} head {}",
+        s.speed_clips, s.max_position_error_after_settle, s.max_heading_error_after_settle
+    );
+    assert!(s.bound_met, "{}", s.max_heading_error_after_settle);
+    assert!(s.speed_clips > 0 && s.torque_saturations == 0);
+    // Without limits nothing is counted.
+    let free = variant(
+        "sim2-novel",
+        &[("rho1 = 2.0", "rho1 = 2.0\nboundary_layer = 0.003")],
+    );
+    assert_eq!(run_model(&free).speed_clips, 0);
+}
+
+#[test]
+fn sim2_car_meets_its_ultimate_bound_with_steering_lag_and_limits() {
+    let s = check("sim2-car");
+    eprintln!(
+        "sim2-car after 10 s: pos {}, head {}, min {}, speed clips {}",
+        s.max_position_error_after_settle,
+        s.max_heading_error_after_settle,
+        s.min_position_error_after_settle,
+        s.speed_clips
+    );
+    assert!(s.speed_clips > 0);
+    assert!(s.warnings.is_empty(), "{:?}", s.warnings);
+}
+
+#[test]
+fn sim2_car_negative_controls() {
+    // phi_max = 0.1 rad: turning radius 2.99 m > the 2 m circle; validate warns.
+    let s = check("sim2-car-tight-steering");
+    assert!(
+        s.min_position_error_after_settle > 2.0,
+        "{}",
+        s.min_position_error_after_settle
+    );
+    assert!(
+        s.warnings
+            .iter()
+            .any(|w| w.starts_with("turn-below-car-radius")),
+        "{:?}",
+        s.warnings
+    );
+    // The thesis's pure sign on the same cars: the chattering v flips phi_des every
+    // tick, the steering cannot follow and the fleet is lost.
+    let m = variant(
+        "sim2-car",
+        &[("boundary_layer = 0.01", "boundary_layer = 0.0")],
+    );
+    let s = run_model(&m);
+    eprintln!(
+        "sim2-car, pure sign: after 10 s min {}",
+        s.min_position_error_after_settle
+    );
+    assert!(!s.bound_met && s.max_position_error_after_settle > 0.8);
+}

@@ -483,7 +483,7 @@ fn a_delayed_link_uses_the_broadcast_of_exactly_d_ticks_ago() {
         for (j, a) in agents.iter_mut().enumerate() {
             let lead = Some(cohort_engine::Stamped::new(k, &sample));
             let heard = |i: usize| Some(cohort_engine::Stamped::new(k, b[i - 1]));
-            commands.push(a.command(k, &states[j], lead, &active, &heard).0);
+            commands.push(a.command(k, &states[j], lead, &active, &heard, &[]).0);
         }
         // 2 hears 1 three ticks late, and nothing before tick 3.
         let want = k.checked_sub(3).map(|s| sent[s as usize][0]);
@@ -531,7 +531,7 @@ fn disabled_run(
         for (j, a) in agents.iter_mut().enumerate() {
             let lead = Some(cohort_engine::Stamped::new(k, &sample));
             let heard = |i: usize| Some(cohort_engine::Stamped::new(k, b[i - 1]));
-            commands.push(a.command(k, &states[j], lead, &active, &heard).0);
+            commands.push(a.command(k, &states[j], lead, &active, &heard, &[]).0);
         }
         let applied = plant.inputs(&commands, active.alive);
         out.push((states[0], applied[0]));

@@ -183,7 +183,11 @@ pub fn layouts() -> Vec<TypeLayout> {
             header,
             vehicle,
             alive,
-            state
+            state,
+            sensed,
+            reserved,
+            sensed_vehicles,
+            sensed_rel
         }),
         layout!(Command {
             header,
@@ -191,7 +195,9 @@ pub fn layouts() -> Vec<TypeLayout> {
             kind,
             input,
             extras,
-            dropped
+            dropped,
+            filter,
+            reserved
         }),
         layout!(LeaderSample {
             header,
@@ -311,7 +317,7 @@ mod tests {
     #[test]
     fn field_types_are_read_off_the_declarations() {
         let c = layout_of("cohort::Command").expect("Command");
-        assert_eq!(c.size, 96);
+        assert_eq!(c.size, 104);
         let dropped = c
             .fields
             .iter()

@@ -15,7 +15,7 @@ pub mod layout;
 /// Version of this wire contract. Bump it whenever a layout, a meaning or a service changes.
 /// Every service is created with it as the attribute [`SCHEMA_ATTRIBUTE`], and a process
 /// speaking another version is refused when it opens the service.
-pub const SCHEMA_VERSION: u32 = 2;
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// Key of the service attribute that carries [`SCHEMA_VERSION`] (decimal text).
 pub const SCHEMA_ATTRIBUTE: &str = "cohort.schema_version";
@@ -25,6 +25,10 @@ pub const MAX_VEHICLES: usize = 64;
 
 /// Number of agent-internal values a [`Command`] carries for the recorder.
 pub const EXTRAS_LEN: usize = 4;
+
+/// Most vehicles a [`SensorSample`] reports as sensed (the nearest ones; the agents
+/// crate's `safety::MAX_SENSED`).
+pub const MAX_SENSED: usize = 16;
 
 /// Number of values in a [`Broadcast`] (the agents crate's `BROADCAST_LEN`).
 pub const BROADCAST_LEN: usize = 4;
@@ -53,7 +57,7 @@ pub mod source {
 
 /// `Command::kind`: how `Command::input` is to be read.
 pub mod command_kind {
-    /// `input = [v, w]` (kinematic unicycle: m/s, rad/s).
+    /// `input = [v, w]` (kinematic unicycle or car-like vehicle: m/s, rad/s).
     pub const VELOCITIES: u32 = 1;
     /// `input = [tau1, tau2]` (dynamic unicycle: N m).
     pub const TORQUES: u32 = 2;
@@ -157,6 +161,14 @@ pub struct SensorSample {
     pub alive: u32,
     /// Plant state at `t_k` (layout by model, see README).
     pub state: [f64; 5],
+    /// How many entries of `sensed_vehicles` / `sensed_rel` hold a vehicle this one's
+    /// range sensor sees at `t_k` (`[safety]` on; 0 otherwise), nearest first.
+    pub sensed: u32,
+    pub reserved: u32,
+    /// The sensed vehicles' ids; unused slots are 0.
+    pub sensed_vehicles: [u32; MAX_SENSED],
+    /// Each sensed vehicle's look-ahead point minus this one's, world frame, m.
+    pub sensed_rel: [[f64; 2]; MAX_SENSED],
 }
 
 /// An agent's control input for tick `k`: `vehicle/<j>/command`.
@@ -175,6 +187,10 @@ pub struct Command {
     pub extras: [f64; EXTRAS_LEN],
     /// Samples the links' loss model dropped at this agent so far (leader included).
     pub dropped: u64,
+    /// What the safety filter did to `input`: 0 nothing (or off), 1 changed it, 2 no
+    /// projection passed and the vehicle was stopped.
+    pub filter: u32,
+    pub reserved: u32,
 }
 
 /// The inputs the plant applies over `[t_k, t_k+1)`, once it has every command of tick
@@ -493,8 +509,8 @@ fn unpack<'a>(field: &'a [u8], len: u32, name: &'static str) -> Result<&'a str, 
 
 // The layout is the contract: a change here must be a deliberate schema change.
 const _: () = assert!(size_of::<Header>() == 32 && align_of::<Header>() == 8);
-const _: () = assert!(size_of::<SensorSample>() == 80 && align_of::<SensorSample>() == 8);
-const _: () = assert!(size_of::<Command>() == 96 && align_of::<Command>() == 8);
+const _: () = assert!(size_of::<SensorSample>() == 408 && align_of::<SensorSample>() == 8);
+const _: () = assert!(size_of::<Command>() == 104 && align_of::<Command>() == 8);
 const _: () = assert!(size_of::<Applied>() == 1072 && align_of::<Applied>() == 8);
 const _: () = assert!(core::mem::offset_of!(Applied, inputs) == 48);
 const _: () = assert!(size_of::<LeaderSample>() == 88 && align_of::<LeaderSample>() == 8);

@@ -1237,7 +1237,7 @@ mod tests {
             .map(|e| e.to_string())
             .unwrap_or_default();
         assert!(
-            err.contains("payload type") && err.contains("88 bytes") && err.contains("96 bytes"),
+            err.contains("payload type") && err.contains("88 bytes") && err.contains("104 bytes"),
             "{err}"
         );
         // The right layout, but a realtime opener of a lockstep service.

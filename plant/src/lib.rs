@@ -10,10 +10,13 @@ mod integrate;
 mod model;
 
 pub use integrate::{rk4_step, rk4_step_with};
-pub use model::{DynamicParams, Model, TorqueLimit, saturate};
+pub use model::{
+    CarParams, DynamicParams, Model, STEER_FADE_SPEED, SpeedLimit, TorqueLimit, clip_speed,
+    saturate, steering_command,
+};
 
 /// Plant state, padded with zeros past [`Model::dim`]:
-/// `[s]`, `[sigma, d]`, `[x, y, th]` or `[x, y, th, v, w]`.
+/// `[s]`, `[sigma, d]`, `[x, y, th]`, `[x, y, th, phi]` (car) or `[x, y, th, v, w]`.
 pub type State = [f64; 5];
 
 /// Plant input, padded with zeros: `[u]`, `[v, w]` or wheel torques `[tau1, tau2]`.
@@ -22,10 +25,11 @@ pub type Input = [f64; 2];
 /// Rejected plant parameters.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlantError {
-    /// A dynamic-unicycle parameter that is not finite and positive.
-    #[error("dynamic parameter `{name}` = {value} must be finite and > 0")]
+    /// A model or speed-limit parameter that is not finite and positive (a speed limit
+    /// may be infinite), or a car's `phi_max` not below `pi/2`.
+    #[error("plant parameter `{name}` = {value} is out of range")]
     InvalidParam {
-        /// Field name (`m`, `inertia`, `r1`, `r2`, `b`).
+        /// Field name (`m`, `inertia`, `r1`, `r2`, `b`, `v_max`, ...).
         name: &'static str,
         /// The offending value.
         value: f64,

@@ -235,6 +235,8 @@ def law_for(law: Dict[str, object], offset: Tuple[float, float]):
     if kind == "novel":
         if law.get("torque") is not None:
             raise ValueError("the reference novel law is the kinematic one (no [law.torque])")
+        if float(law.get("boundary_layer", 0.0)) != 0.0:  # type: ignore[arg-type]
+            raise ValueError("the reference novel law is the pure-sign one (boundary_layer = 0)")
         return NovelLaw(
             float(law["alpha1"]),  # type: ignore[arg-type]
             float(law["ku"]),  # type: ignore[arg-type]

@@ -159,6 +159,39 @@ fn skip(what: &str, why: &str) -> String {
 // ---------------------------------------------------------------------------------
 // Vehicles in the plane (Ch. 4 and 5)
 
+/// Marks the run's closest approach (from `summary.json`): a ring at the two vehicles'
+/// positions at that time, labelled with the distance and the body size.
+fn closest_approach(run: &Run, p: &mut Panel) {
+    let Some((d, pair, t)) = run.summary.closest() else {
+        return;
+    };
+    let Some(snap) = series::snapshot(&run.trajectory, t) else {
+        return;
+    };
+    let at = |j: usize| snap.vehicles.iter().find(|v| v.0 == j).map(|v| v.1);
+    let (Some(a), Some(b)) = (at(pair[0]), at(pair[1])) else {
+        return;
+    };
+    let body = run
+        .summary
+        .body_size()
+        .map(|b| format!(" (D {b})"))
+        .unwrap_or_default();
+    p.markers.push(Marker {
+        at: ((a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0),
+        shape: MarkerShape::Circle,
+        size: 16.0,
+        colour: (220, 30, 30),
+        filled: false,
+        label: Some(format!(
+            "closest {:.3} m{body}: {}-{}, {:.2} s",
+            d, pair[0], pair[1], t
+        )),
+        inner_text: None,
+        side_text: None,
+    });
+}
+
 fn plane(run: &Run) -> Result<Figure, String> {
     let traj = &run.trajectory;
     let mut p = Panel::new("", "x [m]", "y [m]");
@@ -247,12 +280,14 @@ fn plane(run: &Run) -> Result<Figure, String> {
             });
         }
     }
+    closest_approach(run, &mut p);
     Ok(Figure {
         stem: "plane".into(),
         title: title(run, "Paths in the plane"),
         caption: "The leader's path, each vehicle's path, and the formation polygon \
                   (vehicles joined in formation order, triangles pointing along each \
-                  heading) at several instants, light to dark with time."
+                  heading) at several instants, light to dark with time; the red ring \
+                  marks the closest approach of two vehicles (summary.json `closest`)."
             .into(),
         size: (1200, 900),
         columns: 1,

@@ -5,7 +5,8 @@
 //! [`render`] reads `trajectory.csv`, `events.csv`, `summary.json` and `scenario.toml`
 //! of a run and writes `RUN_DIR/figures/`: every figure as PNG and SVG, and an
 //! `index.html` with the summary table and all figures. [`compare`] overlays the error
-//! plots of two runs.
+//! plots of two runs. [`mcap`](mod@mcap) exports a run folder for Foxglove
+//! (`cohort export mcap`).
 //!
 //! The work is cut in four steps that can be tested apart: [`run`] parses the folder,
 //! [`series`] extracts the exact series behind each plot, `figures` turns them into
@@ -13,6 +14,7 @@
 //! with plotters. What the files hold (names, columns, headers, summary) is
 //! `cohort-runfolder`'s, the same definition the engine writes with.
 
+pub mod animation;
 mod draw;
 pub mod figure;
 mod figures;
@@ -20,6 +22,7 @@ mod figures;
 pub mod font;
 mod html;
 pub mod latency;
+pub mod mcap;
 pub mod run;
 pub mod series;
 

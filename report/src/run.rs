@@ -1,8 +1,9 @@
-//! Reading a run folder: `trajectory.csv`, `events.csv`, `summary.json`, `scenario.toml`.
+//! Reading a run folder: `trajectory.csv` (or `trajectory.parquet`), `events.csv`,
+//! `summary.json`, `scenario.toml`.
 //! Their names, the trajectory columns and the events header come from
 //! `cohort-runfolder`, the definition the engine writes with.
 //!
-//! Only `trajectory.csv` is required: a report of a run whose other files are missing
+//! Only the trajectory is required: a report of a run whose other files are missing
 //! still shows the trajectories, and says what it could not draw. A file that exists
 //! but cannot be read is an error that names the file and, for CSV, the line.
 
@@ -12,7 +13,7 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, anyhow, bail};
-use cohort_runfolder::{Columns, EVENTS, SCENARIO, SUMMARY, TRAJECTORY};
+use cohort_runfolder::{Columns, EVENTS, SCENARIO, SUMMARY, TRAJECTORY, TrajectoryFormat};
 
 /// The plant model of a run, told by the columns of `trajectory.csv` (defined with the
 /// column lists in `cohort-runfolder`; re-exported here for the report's users).
@@ -52,7 +53,11 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
+    /// Reads `trajectory.csv`, or a `.parquet` file (told by the extension).
     pub fn load(path: &Path) -> Result<Trajectory> {
+        if path.extension().is_some_and(|e| e == "parquet") {
+            return Trajectory::load_parquet(path);
+        }
         let file =
             fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
         Trajectory::parse(std::io::BufReader::new(file))
@@ -81,7 +86,8 @@ impl Trajectory {
             extras,
         } = Columns::parse(&header)?;
         let columns: Vec<String> = header[cohort_runfolder::KEY_COLUMNS.len()..].to_vec();
-        let mut tracks: BTreeMap<usize, Track> = BTreeMap::new();
+        let mut tracks = Tracks::new(columns.len());
+        let mut values = Vec::with_capacity(columns.len());
         let mut record = csv::StringRecord::new();
         loop {
             match csv.read_record(&mut record) {
@@ -107,30 +113,44 @@ impl Trajectory {
             let vehicle: usize = field(2)
                 .parse()
                 .map_err(|_| anyhow!("line {line}: vehicle {:?} is not an integer", field(2)))?;
-            let track = tracks.entry(vehicle).or_insert_with(|| Track {
-                values: vec![Vec::new(); columns.len()],
-                ..Track::default()
-            });
-            track.tick.push(tick);
-            track.t.push(t);
+            values.clear();
             for (c, column) in columns.iter().enumerate() {
                 let text = field(3 + c);
                 let value: f64 = text
                     .parse()
                     .map_err(|_| anyhow!("line {line}: {column} = {text:?} is not a number"))?;
-                track.values[c].push(value);
+                values.push(value);
             }
+            tracks.push(tick, t, vehicle, &values);
         }
-        if tracks.keys().all(|&v| v == 0) {
-            bail!("no rows of any follower vehicle (vehicle >= 1)");
-        }
-        Ok(Trajectory {
-            model,
+        tracks.into_trajectory(
+            Columns {
+                model,
+                lost,
+                extras,
+            },
             columns,
-            extras,
-            lost,
-            tracks,
-        })
+        )
+    }
+
+    /// Reads `trajectory.parquet` (the same columns as the CSV).
+    pub fn load_parquet(path: &Path) -> Result<Trajectory> {
+        let read = cohort_runfolder::parquet::read_parquet(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let key = cohort_runfolder::KEY_COLUMNS.len();
+        let columns: Vec<String> = read.names[key..].to_vec();
+        let mut tracks = Tracks::new(columns.len());
+        let mut values = Vec::with_capacity(columns.len());
+        let rows = read.values.first().map_or(0, Vec::len);
+        for i in 0..rows {
+            values.clear();
+            values.extend(read.values[key..].iter().map(|c| c[i]));
+            let v = &read.values;
+            tracks.push(v[0][i] as u64, v[1][i], v[2][i] as usize, &values);
+        }
+        tracks
+            .into_trajectory(read.columns, columns)
+            .with_context(|| format!("cannot read {}", path.display()))
     }
 
     pub fn column(&self, name: &str) -> Option<usize> {
@@ -165,6 +185,47 @@ impl Trajectory {
             }
         }
         if lo.is_finite() { (lo, hi) } else { (0.0, 0.0) }
+    }
+}
+
+/// The rows of a trajectory being read, split by vehicle.
+struct Tracks {
+    width: usize,
+    tracks: BTreeMap<usize, Track>,
+}
+
+impl Tracks {
+    fn new(width: usize) -> Tracks {
+        Tracks {
+            width,
+            tracks: BTreeMap::new(),
+        }
+    }
+
+    fn push(&mut self, tick: u64, t: f64, vehicle: usize, values: &[f64]) {
+        let width = self.width;
+        let track = self.tracks.entry(vehicle).or_insert_with(|| Track {
+            values: vec![Vec::new(); width],
+            ..Track::default()
+        });
+        track.tick.push(tick);
+        track.t.push(t);
+        for (column, &v) in track.values.iter_mut().zip(values) {
+            column.push(v);
+        }
+    }
+
+    fn into_trajectory(self, layout: Columns, columns: Vec<String>) -> Result<Trajectory> {
+        if self.tracks.keys().all(|&v| v == 0) {
+            bail!("no rows of any follower vehicle (vehicle >= 1)");
+        }
+        Ok(Trajectory {
+            model: layout.model,
+            columns,
+            extras: layout.extras,
+            lost: layout.lost,
+            tracks: self.tracks,
+        })
     }
 }
 
@@ -295,6 +356,23 @@ impl Summary {
 
     pub fn duration(&self) -> Option<f64> {
         self.number("duration_s")
+    }
+
+    /// `closest`: the closest approach of the run, `(distance m, [i, j], t s)`.
+    pub fn closest(&self) -> Option<(f64, [usize; 2], f64)> {
+        let c = self.json.get("closest")?;
+        let pair = c.get("pair")?.as_array()?;
+        let id = |k: usize| pair.get(k)?.as_u64().map(|v| v as usize);
+        Some((
+            c.get("distance")?.as_f64()?,
+            [id(0)?, id(1)?],
+            c.get("t")?.as_f64()?,
+        ))
+    }
+
+    /// `body_size`, m.
+    pub fn body_size(&self) -> Option<f64> {
+        self.number("body_size")
     }
 
     /// `key -> value` rows for a table, nested objects flattened as `final.max_...`;
@@ -651,7 +729,9 @@ impl Run {
         if !dir.is_dir() {
             bail!("run folder {} does not exist", dir.display());
         }
-        let trajectory = Trajectory::load(&dir.join(TRAJECTORY))?;
+        // Either format; the CSV if a folder has both.
+        let path = TrajectoryFormat::find(dir).map_or_else(|| dir.join(TRAJECTORY), |(_, p)| p);
+        let trajectory = Trajectory::load(&path)?;
         let mut notes = Vec::new();
         let events_path = dir.join(EVENTS);
         let events = if events_path.exists() {

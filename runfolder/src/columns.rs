@@ -51,14 +51,17 @@ pub enum ModelKind {
     DoubleIntegrator,
     Unicycle,
     DynamicUnicycle,
+    /// Car-like (4.2): the pose, the steering angle `phi` and the `(v, w)` command.
+    CarLike,
 }
 
 impl ModelKind {
-    pub const ALL: [ModelKind; 4] = [
+    pub const ALL: [ModelKind; 5] = [
         ModelKind::SingleIntegrator,
         ModelKind::DoubleIntegrator,
         ModelKind::Unicycle,
         ModelKind::DynamicUnicycle,
+        ModelKind::CarLike,
     ];
 
     /// The columns every row of this model has, after `tick, t, vehicle`, in file order.
@@ -82,6 +85,19 @@ impl ModelKind {
                 "x",
                 "y",
                 "theta",
+                "v",
+                "w",
+                "x_ref",
+                "y_ref",
+                "theta_ref",
+                "position_error",
+                "heading_error",
+            ],
+            ModelKind::CarLike => &[
+                "x",
+                "y",
+                "theta",
+                "phi",
                 "v",
                 "w",
                 "x_ref",
@@ -122,6 +138,7 @@ impl ModelKind {
             ModelKind::DoubleIntegrator => "double integrator",
             ModelKind::Unicycle => "unicycle",
             ModelKind::DynamicUnicycle => "dynamic unicycle",
+            ModelKind::CarLike => "car-like vehicle",
         }
     }
 
@@ -134,6 +151,8 @@ impl ModelKind {
         let kind = if has("x") && has("y") && has("theta") {
             if has("tau1") || has("tau2") {
                 ModelKind::DynamicUnicycle
+            } else if has("phi") {
+                ModelKind::CarLike
             } else {
                 ModelKind::Unicycle
             }

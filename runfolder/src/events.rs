@@ -23,9 +23,43 @@ pub fn check_events_header<S: AsRef<str>>(header: &[S]) -> Result<(), HeaderErro
     Ok(())
 }
 
+/// One row of `events.csv` as the writer wrote it: `tick,t,kind,"detail"`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EventRow {
+    pub tick: u64,
+    pub kind: String,
+    /// Unquoted: `key=value` words.
+    pub detail: String,
+}
+
+/// Parses one data line of an `events.csv` written by cohort (the detail in double
+/// quotes, inner quotes doubled); `None` if the line is not such a row.
+pub fn parse_event_line(line: &str) -> Option<EventRow> {
+    let (tick, rest) = line.split_once(',')?;
+    let (_t, rest) = rest.split_once(',')?;
+    let (kind, detail) = rest.split_once(',')?;
+    let detail = detail.trim_end_matches(['\r', '\n']);
+    let inner = detail.strip_prefix('"')?.strip_suffix('"')?;
+    Some(EventRow {
+        tick: tick.trim().parse().ok()?,
+        kind: kind.trim().to_string(),
+        detail: inner.replace("\"\"", "\""),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_event_line_parses_back() {
+        let row = parse_event_line("4180,4.18,command,\"disable link=1<-0 \"\"x\"\"\"").unwrap();
+        assert_eq!(row.tick, 4180);
+        assert_eq!(row.kind, "command");
+        assert_eq!(row.detail, "disable link=1<-0 \"x\"");
+        assert_eq!(parse_event_line("4180,4.18,command,unquoted"), None);
+        assert_eq!(parse_event_line("x,4.18,command,\"a\""), None);
+    }
 
     #[test]
     fn the_header_line_is_the_columns() {

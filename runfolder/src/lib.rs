@@ -9,6 +9,7 @@
 //! |---|---|---|
 //! | [`SCENARIO`] | the engine (and the launcher, before it spawns the roles) | the resolved scenario, overrides applied |
 //! | [`TRAJECTORY`] | the engine's recorder | one row per vehicle (0 = virtual leader) per recorded tick |
+//! | [`TRAJECTORY_PARQUET`] | the engine's recorder, `[output] format = "parquet"` | the same rows and columns, columnar ([`parquet`](mod@parquet)) |
 //! | [`EVENTS`] | the engine's recorder | switches, faults, warnings |
 //! | [`SUMMARY`] | the engine's recorder, amended by the launcher in realtime mode | the command-line contract |
 //! | [`LATENCY`] | the launcher, realtime mode only | latency percentiles per process and link |
@@ -21,21 +22,68 @@
 mod columns;
 mod events;
 mod fs;
+pub mod parquet;
 mod summary;
 
 pub use columns::{Columns, HeaderError, KEY_COLUMNS, LOST, ModelKind};
-pub use events::{EVENT_COLUMNS, EVENTS_HEADER, check_events_header};
+pub use events::{EVENT_COLUMNS, EVENTS_HEADER, EventRow, check_events_header, parse_event_line};
 pub use fs::write_atomic;
 pub use summary::{
-    Excursion, FAULT_KINDS, FaultEntry, FinalErrors, Granted, MAX_EXCURSIONS, ProcessFailure,
-    RealtimeSummary, RunFolderError, Stall, Summary, VehicleFinal, read_summary, read_summary_json,
-    write_summary,
+    Closest, Excursion, FAULT_KINDS, FaultEntry, FinalErrors, Granted, MAX_EXCURSIONS,
+    ProcessFailure, RealtimeSummary, RunFolderError, SafetyActivity, Stall, Summary, VehicleFinal,
+    read_summary, read_summary_json, write_summary,
 };
 
 /// The resolved scenario the run was made from.
 pub const SCENARIO: &str = "scenario.toml";
 /// The recorded rows; columns in [`Columns`].
 pub const TRAJECTORY: &str = "trajectory.csv";
+/// The recorded rows as Parquet (`[output] format = "parquet"`); the same columns.
+pub const TRAJECTORY_PARQUET: &str = "trajectory.parquet";
+
+/// The format of a run's trajectory file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+pub enum TrajectoryFormat {
+    /// [`TRAJECTORY`]: text, every flushed row readable even if the run crashes.
+    #[default]
+    Csv,
+    /// [`TRAJECTORY_PARQUET`]: columnar and compressed, readable once the run ends.
+    Parquet,
+}
+
+impl TrajectoryFormat {
+    pub const ALL: [TrajectoryFormat; 2] = [TrajectoryFormat::Csv, TrajectoryFormat::Parquet];
+
+    /// The name in `[output] format` and `--format`.
+    pub fn name(self) -> &'static str {
+        match self {
+            TrajectoryFormat::Csv => "csv",
+            TrajectoryFormat::Parquet => "parquet",
+        }
+    }
+
+    /// The file it writes in the run folder.
+    pub fn file(self) -> &'static str {
+        match self {
+            TrajectoryFormat::Csv => TRAJECTORY,
+            TrajectoryFormat::Parquet => TRAJECTORY_PARQUET,
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<TrajectoryFormat> {
+        Self::ALL.into_iter().find(|f| f.name() == name)
+    }
+
+    /// The trajectory file of the run folder `dir`: the CSV if there is one, else the
+    /// Parquet file (`None` if neither exists).
+    pub fn find(dir: &std::path::Path) -> Option<(TrajectoryFormat, std::path::PathBuf)> {
+        Self::ALL
+            .into_iter()
+            .map(|f| (f, dir.join(f.file())))
+            .find(|(_, p)| p.is_file())
+    }
+}
+
 /// The events; header [`EVENTS_HEADER`].
 pub const EVENTS: &str = "events.csv";
 /// The run's results: [`Summary`].

@@ -100,7 +100,12 @@ pub struct Summary {
     pub dropped_samples: u64,
     /// Samples the links' loss model (`faults.loss`) dropped at the receivers.
     pub link_drops: u64,
+    /// Wheel-torque commands the plant's torque limit clipped (dynamic unicycle).
     pub torque_saturations: u64,
+    /// `(v, w)` commands the plant's speed limit (`agents.v_max`, `agents.w_max`)
+    /// clipped (unicycle, car).
+    #[serde(default)]
+    pub speed_clips: u64,
     /// Every fault event of the run (runtime commands, link outages, disabled and lost
     /// vehicles), in order.
     pub faults: Vec<FaultEntry>,
@@ -131,6 +136,43 @@ pub struct Summary {
     /// `agent-2`.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub external: Vec<String>,
+    /// The closest any two vehicles came (axle to axle, every tick); `null` with fewer
+    /// than two vehicles.
+    pub closest: Option<Closest>,
+    /// `[safety] distance` (m; 0.2 without the section): the body size close approaches
+    /// are counted against.
+    pub body_size: f64,
+    /// Ticks at which some pair was closer than `body_size`.
+    pub ticks_closer_than_body: u64,
+    /// With `[safety]` on: how often the collision-avoidance filter bit.
+    pub safety: Option<SafetyActivity>,
+}
+
+/// The closest approach of a run: which pair, how close, when.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+pub struct Closest {
+    /// m, axle to axle (`|x_i - x_j|` for the scalar models).
+    #[serde(deserialize_with = "nan_if_null")]
+    pub distance: f64,
+    /// The two vehicles, ascending.
+    pub pair: [usize; 2],
+    pub tick: u64,
+    pub t: f64,
+}
+
+/// The safety filter's activity over a run (`safety-on` / `safety-off` in `events.csv`).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+#[serde(default)]
+pub struct SafetyActivity {
+    /// Agent-ticks at which the filter changed the command (summed over the agents).
+    pub active_ticks: u64,
+    /// Stretches of consecutive active ticks, over every agent.
+    pub intervals: u64,
+    /// Agent-ticks at which no projection passed and the vehicle was stopped instead.
+    pub stopped_ticks: u64,
+    /// First and last tick's time (s) any agent's filter was active; `null` if never.
+    pub first_t: Option<f64>,
+    pub last_t: Option<f64>,
 }
 
 /// How many excursions `summary.json` lists at most.

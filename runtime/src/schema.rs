@@ -386,6 +386,7 @@ fn law_slots() -> Vec<LawSlots> {
         ku: 1.0,
         rho1: 1.0,
         rho2: 1.0,
+        boundary_layer: 0.0,
         torque,
     };
     let rows: [(&str, &str, LawSpec, LawSpec); 5] = [

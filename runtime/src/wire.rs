@@ -1,11 +1,12 @@
 //! The conversions between the engine's values and the wire's messages, each written
 //! once: every task builds and reads its messages through these.
 
+use cohort_agents::safety::Sensed;
 use cohort_engine::{ActiveTopology, Event, Input, Model, State};
 use cohort_ipc::clock::monotonic_ns;
 use cohort_ipc_schema::{
-    Broadcast, Command, EventRecord, EventTextError, Header, SensorSample, Topology, command_kind,
-    source,
+    Broadcast, Command, EventRecord, EventTextError, Header, MAX_SENSED, SensorSample, Topology,
+    command_kind, source,
 };
 
 /// A header for a message of `src` at `tick`, stamped with the run clock now.
@@ -58,14 +59,39 @@ pub fn leader_msg(k: u64, s: &cohort_engine::LeaderSample) -> cohort_ipc_schema:
 }
 
 /// Vehicle `j`'s `SensorSample` of tick `k`.
-pub fn sensor_msg(j: usize, k: u64, t: f64, state: &State) -> SensorSample {
-    SensorSample {
+/// `sensed`: what its range sensor sees (`cohort_engine::sense_for`; empty without
+/// `[safety]`), at most `MAX_SENSED` entries.
+pub fn sensor_msg(j: usize, k: u64, t: f64, state: &State, sensed: &[Sensed]) -> SensorSample {
+    let mut msg = SensorSample {
         header: header(source::PLANT, k, t),
         vehicle: j as u32,
         alive: 1,
         state: *state,
+        sensed: 0,
+        reserved: 0,
+        sensed_vehicles: [0; MAX_SENSED],
+        sensed_rel: [[0.0; 2]; MAX_SENSED],
+    };
+    for (slot, s) in sensed.iter().take(MAX_SENSED).enumerate() {
+        msg.sensed_vehicles[slot] = s.vehicle as u32;
+        msg.sensed_rel[slot] = s.rel;
+        msg.sensed += 1;
     }
+    msg
 }
+
+/// What a `SensorSample` says its vehicle's range sensor sees (into `out`).
+pub fn sensed_of(msg: &SensorSample, out: &mut Vec<Sensed>) {
+    out.clear();
+    let n = (msg.sensed as usize).min(MAX_SENSED);
+    out.extend((0..n).map(|slot| Sensed {
+        vehicle: msg.sensed_vehicles[slot] as usize,
+        rel: msg.sensed_rel[slot],
+    }));
+}
+
+// The wire carries exactly as many sensed vehicles as the filter can be handed.
+const _: () = assert!(MAX_SENSED == cohort_agents::safety::MAX_SENSED);
 
 /// Agent `j`'s `Broadcast` of tick `k`.
 pub fn broadcast_msg(j: usize, k: u64, t: f64, values: cohort_engine::Broadcast) -> Broadcast {
@@ -83,7 +109,7 @@ pub fn command_kind(model: &Model) -> u32 {
         cohort_plant::Model::SingleIntegrator | cohort_plant::Model::DoubleIntegrator => {
             command_kind::SCALAR
         }
-        cohort_plant::Model::Unicycle => command_kind::VELOCITIES,
+        cohort_plant::Model::Unicycle | cohort_plant::Model::CarLike(_) => command_kind::VELOCITIES,
         cohort_plant::Model::DynamicUnicycle(_) => command_kind::TORQUES,
     }
 }
@@ -95,6 +121,8 @@ pub struct CommandOut {
     pub input: Input,
     pub extras: [f64; cohort_engine::EXTRA_LEN],
     pub dropped: u64,
+    /// `AgentRole::filtered`.
+    pub filter: u32,
 }
 
 /// Agent `j`'s `Command` of tick `k`.
@@ -106,6 +134,8 @@ pub fn command_msg(j: usize, k: u64, t: f64, c: &CommandOut) -> Command {
         input: c.input,
         extras: c.extras,
         dropped: c.dropped,
+        filter: c.filter,
+        reserved: 0,
     }
 }
 

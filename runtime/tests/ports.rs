@@ -8,7 +8,7 @@ use cohort_runtime::Mode;
 use cohort_runtime::ports::{Depth, Inbox, Outbox, Ports};
 
 fn sample(tick: u64) -> SensorSample {
-    cohort_runtime::wire::sensor_msg(1, tick, tick as f64 * 0.001, &[tick as f64; 5])
+    cohort_runtime::wire::sensor_msg(1, tick, tick as f64 * 0.001, &[tick as f64; 5], &[])
 }
 
 fn run_id(tag: &str) -> String {

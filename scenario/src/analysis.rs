@@ -381,6 +381,30 @@ pub fn validate(r: &Resolved) -> Analysis {
         );
     }
 
+    // A car cannot turn tighter than l / tan(phi_max).
+    if let cohort_plant::Model::CarLike(car) = &r.model {
+        let (radius, at) = tightest_turn(r);
+        let min = car.min_turning_radius();
+        if radius < min {
+            warn(
+                "turn-below-car-radius",
+                Severity::Warning,
+                format!(
+                    "the leader's path turns with radius {} m (at t = {} s), below the \
+                     cars' smallest turning radius l / tan(phi_max) = {} m (car.wheelbase = \
+                     {}, car.phi_max = {}): the followers' references, the leader's path \
+                     shifted by the formation offsets, have the same radius, so the steering \
+                     limit bites and the formation cannot be tracked; expect a persistent error",
+                    round_sig(radius),
+                    round_sig(at),
+                    round_sig(min),
+                    car.wheelbase,
+                    car.phi_max
+                ),
+            );
+        }
+    }
+
     fault_warnings(r, &used_ids, &mut warn);
 
     // Sign gains against the leader's rates.
@@ -454,8 +478,9 @@ fn size_warnings(r: &Resolved, warn: &mut dyn FnMut(&'static str, Severity, Stri
                 "trajectory.csv would be about {} GB, more than {} GB: {} rows of about \
                  {row} bytes ({} recorded ticks = ticks / record_every + 1 = {} / {} + 1, \
                  times {} vehicles and the leader); record fewer ticks with \
-                 timing.record_every (or --record-every; {} or more stays under {} GB), or \
-                 use a shorter duration",
+                 timing.record_every (or --record-every; {} or more stays under {} GB), \
+                 use a shorter duration, or write [output] format = \"parquet\" (about 4x \
+                 smaller)",
                 approx(bytes / 1e9),
                 LARGE_RECORDING_BYTES / 1_000_000_000,
                 approx(recorded_rows(r.ticks, r.record_every) * per_tick),
@@ -484,6 +509,7 @@ fn row_bytes(r: &Resolved) -> f64 {
         cohort_plant::Model::DoubleIntegrator => 8,
         cohort_plant::Model::Unicycle => 11,
         cohort_plant::Model::DynamicUnicycle(_) => 13,
+        cohort_plant::Model::CarLike(_) => 12,
     } + cohort_agents::Agent::extra_columns(&r.law).len();
     let ints = if r.faults.can_lose_vehicles() { 3 } else { 2 };
     floats as f64 * FLOAT_COLUMN_BYTES + ints as f64 * INT_COLUMN_BYTES
@@ -637,14 +663,42 @@ fn approx(x: f64) -> String {
     }
 }
 
-fn gain_reports(r: &Resolved) -> Vec<GainReport> {
+/// Calls `f` on the leader's sample at every `stride`-th tick of the run and at the last
+/// one, at most about [`MAX_RATE_SAMPLES`] of them.
+fn for_each_leader_sample(r: &Resolved, mut f: impl FnMut(f64, &cohort_leader::LeaderSample)) {
     let stride = r.ticks.div_ceil(MAX_RATE_SAMPLES).max(1);
-    let mut out: Vec<GainReport> = Vec::new();
     let mut k = 0;
     loop {
         let t = k as f64 * r.dt;
-        let sample = r.trajectory.sample(t);
-        for d in rate_demands(&r.law, &sample) {
+        f(t, &r.trajectory.sample(t));
+        if k >= r.ticks {
+            break;
+        }
+        k = (k + stride).min(r.ticks);
+    }
+}
+
+/// The tightest turn of the leader's path over the run, `(radius, t)`: `|v0 / w0|`, 0
+/// where it turns on the spot. A follower's reference is the leader's path shifted by
+/// its constant offset (docs/control-laws.md §1), so it has the same radius.
+fn tightest_turn(r: &Resolved) -> (f64, f64) {
+    let mut tightest = (f64::INFINITY, 0.0);
+    for_each_leader_sample(r, |t, s| {
+        let [v, w] = s.vel;
+        if w.abs() > 1e-12 {
+            let radius = (v / w).abs();
+            if radius < tightest.0 {
+                tightest = (radius, t);
+            }
+        }
+    });
+    tightest
+}
+
+fn gain_reports(r: &Resolved) -> Vec<GainReport> {
+    let mut out: Vec<GainReport> = Vec::new();
+    for_each_leader_sample(r, |t, sample| {
+        for d in rate_demands(&r.law, sample) {
             let key = format!("law.{}", d.gain);
             match out.iter_mut().find(|g| g.key == key) {
                 Some(g) => {
@@ -663,11 +717,7 @@ fn gain_reports(r: &Resolved) -> Vec<GainReport> {
                 }),
             }
         }
-        if k >= r.ticks {
-            break;
-        }
-        k = (k + stride).min(r.ticks);
-    }
+    });
     for g in &mut out {
         // Rates below 1e-12 are rounding noise of a constant leader value: nothing to
         // beat, even for a zero gain.
@@ -770,8 +820,16 @@ fn describe_law(law: &LawSpec) -> String {
             ku,
             rho1,
             rho2,
+            boundary_layer,
             ..
-        } => format!("alpha1 = {alpha1}, ku = {ku}, rho1 = {rho1}, rho2 = {rho2}"),
+        } => {
+            let layer = if *boundary_layer > 0.0 {
+                format!(", boundary layer {boundary_layer}")
+            } else {
+                String::new()
+            };
+            format!("alpha1 = {alpha1}, ku = {ku}, rho1 = {rho1}, rho2 = {rho2}{layer}")
+        }
     };
     let mut out = format!("{} ({gains})", law.name());
     if let Some(t) = law.torque() {
@@ -825,8 +883,21 @@ fn overview(r: &Resolved) -> Vec<(String, String)> {
             p.m, p.inertia, p.r1, p.r2, p.b
         ));
     }
+    if let cohort_plant::Model::CarLike(c) = &r.model {
+        agents.push_str(&format!(
+            " (l = {}, |phi| <= {}, |phi'| <= {}, steering lag {} s)",
+            c.wheelbase, c.phi_max, c.phi_rate_max, c.steer_lag
+        ));
+    }
     if let Some(l) = r.torque_limit {
         agents.push_str(&format!(", |tau| <= {l}"));
+    }
+    if let Some(l) = r.speed_limit {
+        for (what, max) in [("v", l.v_max), ("w", l.w_max)] {
+            if max.is_finite() {
+                agents.push_str(&format!(", |{what}| <= {max}"));
+            }
+        }
     }
     lines.push(("agents".to_owned(), agents));
     lines.push(("law".to_owned(), describe_law(&r.law)));

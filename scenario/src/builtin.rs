@@ -58,6 +58,16 @@ static BUILTINS: &[Builtin] = &[
         "Novel law (Thm 4.8-4.10), 5 unicycles, circle leader, tree with a cycle"
     ),
     builtin!(
+        "sim2-car",
+        "Sim. II (car-like, beyond the thesis)",
+        "Novel law with boundary layer, 5 car-like vehicles with steering lag and limits, circle leader"
+    ),
+    builtin!(
+        "sim2-car-tight-steering",
+        "Sim. II (car-like, beyond the thesis)",
+        "Negative control: sim2-car with phi_max = 0.1 rad, turning radius 2.99 m > the 2 m circle"
+    ),
+    builtin!(
         "sim2-novel-64",
         "Sim. II (scaled to 64 vehicles)",
         "Novel law (Thm 4.8-4.10), 64 unicycles, circle leader, sim2-novel's graph in blocks of 5"
@@ -102,10 +112,25 @@ static BUILTINS: &[Builtin] = &[
         "Sim. I + random link failures",
         "Cascade law, 5 unicycles, seeded random link failures, 5% drops and 2-tick delay"
     ),
+    builtin!(
+        "sim2-novel-safe",
+        "Beyond the thesis: Sim. II with collision avoidance",
+        "Novel law with boundary layer, Sim. II, with the decentralised safety filter (D = 0.2 m)"
+    ),
+    builtin!(
+        "crossing",
+        "Beyond the thesis: collision avoidance",
+        "Novel law, Sim. II formation starting mirrored through its centre, safety filter on"
+    ),
+    builtin!(
+        "crossing-unsafe",
+        "Beyond the thesis: negative control of crossing",
+        "The same formation swap without the safety filter: vehicles collide"
+    ),
 ];
 
 /// Every built-in scenario, in the order of `docs/scenarios.md` (Ch. 3 to Ch. 5), then the
-/// fault-injection scenarios (`faults-*`).
+/// fault-injection scenarios (`faults-*`), then collision avoidance (`crossing*`).
 pub fn builtins() -> &'static [Builtin] {
     BUILTINS
 }

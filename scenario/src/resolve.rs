@@ -8,15 +8,15 @@ use std::ops::Range;
 
 use cohort_agents::{EtaDerivative, LawSpec, TorqueLaw, TorqueSpec};
 use cohort_leader::Trajectory;
-use cohort_plant::{DynamicParams, Model, State};
+use cohort_plant::{CarParams, DynamicParams, Model, SpeedLimit, State};
 use cohort_topology::{Edge, Graph, GraphError, Interval, MAX_VEHICLES, Schedule, ScheduleError};
 use serde_spanned::Spanned;
 
 use crate::error::{ScenarioError, number, suggest};
 use crate::schema::{
     Agents, EtaKind, Expect, Formation, GraphSection, LawKind, Leader, LeaderKind, ModelKind,
-    Nominal, Present, Scenario, ScheduleKind, ScheduleSection, Torque, TorqueKind, keys_for,
-    unplaced,
+    Nominal, OutputFormat, Present, Scenario, ScheduleKind, ScheduleSection, Torque, TorqueKind,
+    keys_for, unplaced,
 };
 
 /// Default projection interval of the adaptive law's estimates (docs/control-laws.md
@@ -56,6 +56,9 @@ pub struct Resolved {
     pub model: Model,
     /// Symmetric wheel-torque limit (N m), dynamic vehicles only.
     pub torque_limit: Option<f64>,
+    /// Plant-side `(v, w)` limit (`agents.v_max`, `agents.w_max`), unicycle and car only;
+    /// a missing component is `INFINITY`.
+    pub speed_limit: Option<SpeedLimit>,
     pub vehicles: usize,
     /// Start states, zero-padded.
     pub initial: Vec<State>,
@@ -75,6 +78,31 @@ pub struct Resolved {
     pub faults: cohort_topology::FaultPlan,
     /// `[realtime]`, defaults filled in (used only by `--mode realtime`).
     pub realtime: Realtime,
+    /// `[output] format`: what the trajectory is written as.
+    pub output_format: OutputFormat,
+    /// `[safety]`, defaults filled in (off without the section).
+    pub safety: Safety,
+}
+
+/// `[safety]`, resolved: the filter (if on) and the body size every run measures close
+/// approaches against.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Safety {
+    /// `Some` iff the filter is on.
+    pub filter: Option<cohort_agents::safety::SafetySpec>,
+    /// `D` (m): pairs closer than this count as too close in `summary.json`.
+    pub body_size: f64,
+}
+
+impl Safety {
+    /// `D` without the section, m: about a small robot's body.
+    pub const DEFAULT_DISTANCE: f64 = 0.2;
+    /// Sensing radius without the key, m.
+    pub const DEFAULT_RADIUS: f64 = 1.0;
+    /// Look-ahead without the key, m.
+    pub const DEFAULT_LOOKAHEAD: f64 = 0.05;
+    /// `gamma dt` without the key: half of the largest safe value, 1.
+    pub const DEFAULT_GAIN_DT: f64 = 0.5;
 }
 
 /// The pacing of `cohort run --mode realtime`, resolved. The plant integrates one
@@ -251,6 +279,75 @@ fn realtime(section: Option<&crate::schema::RealtimeSection>, dt: f64) -> Result
     })
 }
 
+/// `[safety]` with its defaults; the filter needs the kinematic unicycle (it predicts the
+/// held command with that plant's step), `gain * dt <= 1` (else `h(k+1) >= (1 - gamma dt)
+/// h(k)` lets `h` change sign) and a sensing radius beyond `D + 2 l`.
+fn safety(section: Option<&crate::schema::SafetySection>, dt: f64, model: Model) -> Result<Safety> {
+    let Some(s) = section else {
+        return Ok(Safety {
+            filter: None,
+            body_size: Safety::DEFAULT_DISTANCE,
+        });
+    };
+    let opt =
+        |key: &str, v: &Option<Spanned<f64>>| v.as_ref().map(|v| positive(key, v)).transpose();
+    let distance = opt("safety.distance", &s.distance)?.unwrap_or(Safety::DEFAULT_DISTANCE);
+    let enabled = s.enabled.as_ref().is_none_or(|e| *e.get_ref());
+    if !enabled {
+        return Ok(Safety {
+            filter: None,
+            body_size: distance,
+        });
+    }
+    let span = |v: &Option<Spanned<f64>>| v.as_ref().map(|v| v.span());
+    let gain = opt("safety.gain", &s.gain)?.unwrap_or(Safety::DEFAULT_GAIN_DT / dt);
+    if gain * dt > 1.0 {
+        return Err(err(
+            "safety.gain",
+            span(&s.gain),
+            format!(
+                "{gain} 1/s with timing.dt = {dt} s gives gamma dt = {} > 1: the sampled \
+                 barrier h(k+1) >= (1 - gamma dt) h(k) would let h change sign",
+                gain * dt
+            ),
+        ));
+    }
+    let lookahead = opt("safety.lookahead", &s.lookahead)?.unwrap_or(Safety::DEFAULT_LOOKAHEAD);
+    let radius = opt("safety.radius", &s.radius)?.unwrap_or(Safety::DEFAULT_RADIUS);
+    let spec = cohort_agents::safety::SafetySpec {
+        distance,
+        gain,
+        radius,
+        lookahead,
+    };
+    if radius <= spec.lookahead_distance() {
+        return Err(err(
+            "safety.radius",
+            span(&s.radius),
+            format!(
+                "{radius} m does not reach past D + 2 l = {} m: a vehicle would be inside \
+                 the unsafe set before it is sensed",
+                spec.lookahead_distance()
+            ),
+        ));
+    }
+    if model != Model::Unicycle {
+        return Err(err(
+            "safety.enabled",
+            s.enabled.as_ref().map(|v| v.span()),
+            format!(
+                "the filter is for the kinematic unicycle (it predicts the held (v, w) with \
+                 that plant's step), not agents.model = \"{}\"; set enabled = false",
+                model.name()
+            ),
+        ));
+    }
+    Ok(Safety {
+        filter: Some(spec),
+        body_size: distance,
+    })
+}
+
 fn positive(key: &str, v: &Spanned<f64>) -> Result<f64> {
     let x = finite(key, v)?;
     if x > 0.0 {
@@ -407,6 +504,7 @@ impl Scenario {
         // Leader, model, agents.
         let trajectory = self.trajectory()?;
         let (model, torque_limit) = self.model()?;
+        let speed_limit = self.speed_limit(&model)?;
         let kind = *self.agents.model.get_ref();
         if trajectory.is_scalar() == kind.is_vehicle() {
             let lk = self.leader.kind.get_ref().as_str();
@@ -426,6 +524,20 @@ impl Scenario {
         }
         let vehicles = vehicle_count(&self.agents)?;
         let initial = initial_states(&self.agents, vehicles)?;
+        if let Model::CarLike(car) = &model
+            && let Some(j) = initial.iter().position(|x| x[3].abs() > car.phi_max)
+        {
+            return Err(err(
+                "agents.initial",
+                Some(self.agents.initial.span()),
+                format!(
+                    "vehicle {}'s steering angle phi = {} is outside car.phi_max = {}",
+                    j + 1,
+                    initial[j][3],
+                    car.phi_max
+                ),
+            ));
+        }
         let offsets = offsets(&self.agents, vehicles)?;
         let law = self.law_spec()?;
 
@@ -455,6 +567,7 @@ impl Scenario {
             trajectory,
             model,
             torque_limit,
+            speed_limit,
             vehicles,
             initial,
             offsets,
@@ -465,6 +578,12 @@ impl Scenario {
             divergence_bound,
             faults,
             realtime: realtime(self.realtime.as_ref(), dt)?,
+            output_format: self
+                .output
+                .as_ref()
+                .and_then(|o| o.format.as_ref())
+                .map_or(OutputFormat::Csv, |f| *f.get_ref()),
+            safety: safety(self.safety.as_ref(), dt, model)?,
         })
     }
 
@@ -533,6 +652,54 @@ impl Scenario {
 
     fn model(&self) -> Result<(Model, Option<f64>)> {
         let kind = *self.agents.model.get_ref();
+        match (kind, &self.car) {
+            (ModelKind::CarLike, None) => {
+                return Err(err(
+                    "car",
+                    Some(self.agents.model.span()),
+                    "car-like vehicles need a [car] section with wheelbase, phi_max, \
+                     phi_rate_max, steer_lag",
+                ));
+            }
+            (ModelKind::CarLike, Some(c)) => {
+                if self.plant.is_some() {
+                    return Err(err(
+                        "plant",
+                        None,
+                        "car-like vehicles take (v, w) commands; [plant] is for \
+                         dynamic-unicycle vehicles",
+                    ));
+                }
+                let params = CarParams {
+                    wheelbase: positive("car.wheelbase", &c.wheelbase)?,
+                    phi_max: positive("car.phi_max", &c.phi_max)?,
+                    phi_rate_max: positive("car.phi_rate_max", &c.phi_rate_max)?,
+                    steer_lag: positive("car.steer_lag", &c.steer_lag)?,
+                };
+                if params.phi_max >= std::f64::consts::FRAC_PI_2 {
+                    return Err(err(
+                        "car.phi_max",
+                        Some(c.phi_max.span()),
+                        format!(
+                            "{} must be below pi/2: tan(phi) is unbounded there",
+                            params.phi_max
+                        ),
+                    ));
+                }
+                return Ok((Model::CarLike(params), None));
+            }
+            (_, Some(_)) => {
+                return Err(err(
+                    "car",
+                    None,
+                    format!(
+                        "only car-like vehicles take a [car] section (agents.model = \"{}\")",
+                        kind.as_str()
+                    ),
+                ));
+            }
+            (_, None) => {}
+        }
         match (kind, &self.plant) {
             (ModelKind::DynamicUnicycle, None) => Err(err(
                 "plant",
@@ -566,7 +733,42 @@ impl Scenario {
             (ModelKind::SingleIntegrator, None) => Ok((Model::SingleIntegrator, None)),
             (ModelKind::DoubleIntegrator, None) => Ok((Model::DoubleIntegrator, None)),
             (ModelKind::Unicycle, None) => Ok((Model::Unicycle, None)),
+            // Answered with [car] above; kept total rather than panicking.
+            (ModelKind::CarLike, None) => Err(err("car", None, "car-like vehicles need [car]")),
         }
+    }
+
+    /// `agents.v_max`, `agents.w_max`: clipped by the plant, only where the input is
+    /// `(v, w)`; a dynamic unicycle's `v, w` are states, limited through its torques.
+    fn speed_limit(&self, model: &Model) -> Result<Option<SpeedLimit>> {
+        let a = &self.agents;
+        let (v, w) = (a.v_max.as_ref(), a.w_max.as_ref());
+        let Some(first) = v.or(w) else {
+            return Ok(None);
+        };
+        if !model.takes_velocities() {
+            let key = if v.is_some() {
+                "agents.v_max"
+            } else {
+                "agents.w_max"
+            };
+            return Err(err(
+                key,
+                Some(first.span()),
+                format!(
+                    "a speed limit clips the (v, w) command of unicycles and cars; \
+                     {} vehicles take {} (use plant.torque_limit for a dynamic unicycle)",
+                    self.agents.model.get_ref().as_str(),
+                    model.input_names().join(", ")
+                ),
+            ));
+        }
+        let limit =
+            |key, x: Option<&Spanned<f64>>| x.map_or(Ok(f64::INFINITY), |x| positive(key, x));
+        Ok(Some(SpeedLimit {
+            v_max: limit("agents.v_max", v)?,
+            w_max: limit("agents.w_max", w)?,
+        }))
     }
 
     fn law_spec(&self) -> Result<LawSpec> {
@@ -587,6 +789,7 @@ impl Scenario {
                 ModelKind::DoubleIntegrator => "double-integrator",
                 ModelKind::Unicycle => "single-vehicle, cascade or novel",
                 ModelKind::DynamicUnicycle => "cascade or novel (with [law.torque])",
+                ModelKind::CarLike => "cascade or novel",
             };
             let why = match kind {
                 LawKind::FirstOrder => "drives single integrators (Ex. 3.1)",
@@ -616,12 +819,19 @@ impl Scenario {
                      section (kind = \"exact\" | \"robust\" | \"adaptive\")",
                 ));
             }
-            (ModelKind::Unicycle, Some(t)) => {
+            (ModelKind::Unicycle | ModelKind::CarLike, Some(t)) => {
                 return Err(err(
                     "law.torque",
                     Some(t.kind.span()),
-                    "kinematic unicycles take (v, w) directly; a torque section needs \
-                     agents.model = \"dynamic-unicycle\" and a [plant]",
+                    format!(
+                        "{} take (v, w) directly; a torque section needs \
+                         agents.model = \"dynamic-unicycle\" and a [plant]",
+                        if model == ModelKind::CarLike {
+                            "car-like vehicles"
+                        } else {
+                            "kinematic unicycles"
+                        }
+                    ),
                 ));
             }
             _ => {}
@@ -670,6 +880,10 @@ impl Scenario {
                 ku: gain("ku", &l.ku)?,
                 rho1: sign_gain("rho1", &l.rho1)?,
                 rho2: sign_gain("rho2", &l.rho2)?,
+                boundary_layer: l
+                    .boundary_layer
+                    .as_ref()
+                    .map_or(Ok(0.0), |v| non_negative("law.boundary_layer", v))?,
                 torque,
             },
         };
@@ -999,6 +1213,11 @@ impl Scenario {
         self.seed = seed;
     }
 
+    /// Overrides the trajectory's format (the CLI's `--format`).
+    pub fn set_output_format(&mut self, format: OutputFormat) {
+        self.output.get_or_insert_with(Default::default).format = Some(unplaced(format));
+    }
+
     /// Overrides how often ticks are recorded (the CLI's `--record-every`).
     pub fn set_record_every(&mut self, every: u64) {
         self.timing.record_every = unplaced(every);
@@ -1310,13 +1529,95 @@ mod tests {
         assert!(p[0][0].abs() < 1e-15 && (p[0][1] - 0.5).abs() < 1e-15);
     }
 
-    fn with_realtime(section: &str) -> std::result::Result<Resolved, ScenarioError> {
-        let text = crate::builtin("sim2-novel")
+    /// The built-in `base` with `[table]` holding `section` appended, resolved.
+    fn with_table(
+        base: &str,
+        table: &str,
+        section: &str,
+    ) -> std::result::Result<Resolved, ScenarioError> {
+        let text = crate::builtin(base)
             .map(|b| b.toml.to_string())
             .unwrap_or_default();
-        crate::parse(&format!("{text}\n[realtime]\n{section}\n"), "test.toml")?
+        crate::parse(&format!("{text}\n[{table}]\n{section}\n"), "test.toml")?
             .scenario
             .resolve()
+    }
+
+    fn with_safety(base: &str, section: &str) -> std::result::Result<Resolved, ScenarioError> {
+        with_table(base, "safety", section)
+    }
+
+    #[test]
+    fn safety_defaults_off_switch_and_errors_name_the_key() {
+        // Without the section: off, the default body size.
+        let r = crate::builtin("sim2-novel")
+            .map(|b| b.toml.to_string())
+            .unwrap_or_default();
+        let r = crate::parse(&r, "t.toml").and_then(|l| l.scenario.resolve());
+        let safety = r.map(|r| r.safety).ok();
+        assert_eq!(
+            safety,
+            Some(Safety {
+                filter: None,
+                body_size: 0.2
+            })
+        );
+        // The section alone: on with every default (gamma = 0.5 / dt).
+        let spec = with_safety("sim2-novel", "")
+            .ok()
+            .and_then(|r| r.safety.filter);
+        assert_eq!(
+            spec,
+            Some(cohort_agents::safety::SafetySpec {
+                distance: 0.2,
+                gain: 500.0,
+                radius: 1.0,
+                lookahead: 0.05
+            })
+        );
+        // Off, but the body size stays the stated one.
+        let r = with_safety("sim2-novel", "enabled = false\ndistance = 0.3").map(|r| r.safety);
+        assert_eq!(
+            r.ok(),
+            Some(Safety {
+                filter: None,
+                body_size: 0.3
+            })
+        );
+        for (base, section, key, says) in [
+            (
+                "sim2-novel",
+                "gain = 2000.0",
+                "safety.gain",
+                "gamma dt = 2 > 1",
+            ),
+            (
+                "sim2-novel",
+                "distance = 0.0",
+                "safety.distance",
+                "must be > 0",
+            ),
+            (
+                "sim2-novel",
+                "radius = 0.25",
+                "safety.radius",
+                "D + 2 l = 0.3",
+            ),
+            ("sim3-exact", "", "safety.enabled", "kinematic unicycle"),
+        ] {
+            let e = with_safety(base, section).err();
+            assert_eq!(
+                e.as_ref().and_then(|e| e.key()),
+                Some(key),
+                "{section}: {e:?}"
+            );
+            let e = e.map(|e| e.to_string()).unwrap_or_default();
+            assert!(e.contains(says), "{section}: {e}");
+        }
+    }
+
+    fn with_realtime(section: &str) -> std::result::Result<Resolved, ScenarioError> {
+        with_table("sim2-novel", "realtime", section)
     }
 
     #[test]

@@ -42,6 +42,9 @@ pub struct Scenario {
     /// `[plant]`: physical parameters, dynamic vehicles only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub plant: Option<PlantSection>,
+    /// `[car]`: geometry and steering actuator, car-like vehicles only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub car: Option<CarSection>,
     /// `[law]`: the control law and its gains.
     pub law: Law,
     /// `[graph]`: one fixed graph ...
@@ -60,6 +63,13 @@ pub struct Scenario {
     /// by the lockstep mode.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub realtime: Option<RealtimeSection>,
+    /// `[output]`: the format of the run folder's trajectory.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub output: Option<OutputSection>,
+    /// `[safety]`: the collision-avoidance filter and the body size the run measures
+    /// close approaches against.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub safety: Option<SafetySection>,
     /// Where the scenario was read from, for error locations. Never serialised and
     /// ignored by `==`.
     #[serde(skip)]
@@ -84,6 +94,25 @@ impl fmt::Debug for SourceRef {
             None => write!(f, "None"),
         }
     }
+}
+
+/// `[output]`: how the run folder is written.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSection {
+    /// The trajectory's format: `csv` (trajectory.csv, the default) or `parquet`
+    /// (trajectory.parquet: columnar, zstd-compressed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub format: Option<Spanned<OutputFormat>>,
+}
+
+/// `[output] format`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OutputFormat {
+    #[default]
+    Csv,
+    Parquet,
 }
 
 /// `[timing]`.
@@ -134,6 +163,29 @@ pub struct RealtimeSection {
     /// the run].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub heading_tolerance: Option<Spanned<f64>>,
+}
+
+/// `[safety]`: the decentralised collision-avoidance filter (`agents::safety`). Every key
+/// is optional; see [`crate::Safety`] for the defaults.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetySection {
+    /// Whether every agent filters its command [default: true when the section is there].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub enabled: Option<Spanned<bool>>,
+    /// `D` (m): the axle-to-axle distance kept, and the body size close approaches are
+    /// counted against [default: 0.2].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distance: Option<Spanned<f64>>,
+    /// `gamma` (1/s) of `h(k+1) >= (1 - gamma dt) h(k)`; `gamma dt <= 1` [default: 0.5 / dt].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gain: Option<Spanned<f64>>,
+    /// Sensing radius (m) around the look-ahead point [default: 1.0].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radius: Option<Spanned<f64>>,
+    /// Look-ahead distance `l` (m) ahead of the axle [default: 0.05].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lookahead: Option<Spanned<f64>>,
 }
 
 /// `[check]`: the bound of `docs/scenarios.md` the run must meet.
@@ -241,6 +293,8 @@ pub enum ModelKind {
     Unicycle,
     /// Unicycle with torque dynamics, state `[x, y, th, v, w]`; needs `[plant]`.
     DynamicUnicycle,
+    /// Car-like vehicle (4.2), state `[x, y, th, phi]`; needs `[car]`.
+    CarLike,
 }
 
 impl ModelKind {
@@ -251,6 +305,7 @@ impl ModelKind {
             ModelKind::DoubleIntegrator => "double-integrator",
             ModelKind::Unicycle => "unicycle",
             ModelKind::DynamicUnicycle => "dynamic-unicycle",
+            ModelKind::CarLike => "car-like",
         }
     }
 
@@ -261,12 +316,16 @@ impl ModelKind {
             ModelKind::DoubleIntegrator => &["sigma", "d"],
             ModelKind::Unicycle => &["x", "y", "th"],
             ModelKind::DynamicUnicycle => &["x", "y", "th", "v", "w"],
+            ModelKind::CarLike => &["x", "y", "th", "phi"],
         }
     }
 
     /// True for the planar vehicles (which take a formation).
     pub fn is_vehicle(self) -> bool {
-        matches!(self, ModelKind::Unicycle | ModelKind::DynamicUnicycle)
+        matches!(
+            self,
+            ModelKind::Unicycle | ModelKind::DynamicUnicycle | ModelKind::CarLike
+        )
     }
 }
 
@@ -282,6 +341,12 @@ pub struct Agents {
     /// Formation offsets; vehicles only. Absent: every offset is `(0, 0)`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub formation: Option<Formation>,
+    /// Plant-side speed limit `|v| <= v_max` (m/s), unicycle and car only; absent: none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub v_max: Option<Spanned<f64>>,
+    /// Plant-side turn-rate limit `|w| <= w_max` (rad/s), unicycle and car only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub w_max: Option<Spanned<f64>>,
 }
 
 /// `agents.formation`: `{ polygon = { radius, phase } }` or `{ offsets = [[px, py], ...] }`.
@@ -303,6 +368,21 @@ pub struct Polygon {
     /// Angle of vehicle 1 (rad), default `pi/2`.
     #[serde(default = "default_phase")]
     pub phase: Spanned<f64>,
+}
+
+/// `[car]`: every car-like vehicle's geometry and steering actuator
+/// (`cohort_plant::CarParams`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CarSection {
+    /// Wheelbase `l` (m).
+    pub wheelbase: Spanned<f64>,
+    /// Steering limit (rad), `0 < phi_max < pi/2`.
+    pub phi_max: Spanned<f64>,
+    /// Steering rate limit (rad/s).
+    pub phi_rate_max: Spanned<f64>,
+    /// Time constant of the steering lag (s).
+    pub steer_lag: Spanned<f64>,
 }
 
 /// `[plant]`: the true physical parameters of every dynamic vehicle.
@@ -377,6 +457,9 @@ pub struct Law {
     pub rho1: Option<Spanned<f64>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rho2: Option<Spanned<f64>>,
+    /// Novel: boundary layer of both sign terms, default 0 (the thesis's pure sign).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub boundary_layer: Option<Spanned<f64>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub torque: Option<Torque>,
 }
@@ -666,7 +749,7 @@ pub fn keys_for(section: &str, kind: &str) -> Option<(&'static str, &'static [&'
         ("law", "double-integrator") => &["k1", "p"],
         ("law", "single-vehicle") => &["k1", "k2", "k3"],
         ("law", "cascade") => &["k2", "k3", "p1", "p2", "torque"],
-        ("law", "novel") => &["alpha1", "ku", "rho1", "rho2", "torque"],
+        ("law", "novel") => &["alpha1", "ku", "rho1", "rho2", "boundary_layer", "torque"],
         ("law.torque", "exact") => &["k", "nominal", "eta_derivative", "filter_wf"],
         ("law.torque", "robust") => &[
             "k",
@@ -740,6 +823,7 @@ impl Law {
         sp("ku", &self.ku, &mut out);
         sp("rho1", &self.rho1, &mut out);
         sp("rho2", &self.rho2, &mut out);
+        sp("boundary_layer", &self.boundary_layer, &mut out);
         if let Some(t) = &self.torque {
             out.push(("torque", Some(t.kind.span())));
         }

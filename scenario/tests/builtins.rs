@@ -9,7 +9,7 @@ use cohort_topology::Schedule;
 
 #[test]
 fn every_builtin_loads_resolves_and_validates_as_expected() {
-    assert_eq!(builtins().len(), 15);
+    assert_eq!(builtins().len(), 20);
     for b in builtins() {
         let loaded = load(b.name).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(loaded.origin, format!("builtin:{}", b.name));
@@ -18,6 +18,7 @@ fn every_builtin_loads_resolves_and_validates_as_expected() {
         let codes: Vec<&str> = a.warnings.iter().map(|w| w.code).collect();
         match b.name {
             "sim3-switching-g1-only" => assert_eq!(codes, ["no-spanning-tree"], "{a}"),
+            "sim2-car-tight-steering" => assert_eq!(codes, ["turn-below-car-radius"], "{a}"),
             "sim3-switching" => {
                 assert_eq!(codes, ["union-spanning-tree-only"], "{a}");
                 assert_eq!(a.warnings[0].severity, Severity::Note);
@@ -114,6 +115,7 @@ fn resolved_parameters_are_those_of_scenarios_md() {
             ku: 4.0,
             rho1: 2.0,
             rho2: 2.0,
+            boundary_layer: 0.0,
             torque: None
         }
     ));

@@ -919,3 +919,106 @@ fn to_toml_reports_errors_at_the_original_file() {
         "{e}"
     );
 }
+
+#[test]
+fn novel_boundary_layer_and_speed_limits_resolve() {
+    let text = edited(
+        "sim2-novel",
+        "rho1 = 2.0",
+        "rho1 = 2.0\nboundary_layer = 0.01",
+    )
+    .replacen("[agents]\n", "[agents]\nv_max = 1.5\n", 1);
+    let r = parse(&text, "my.toml").unwrap().resolve().unwrap();
+    match &r.law {
+        cohort_agents::LawSpec::Novel { boundary_layer, .. } => assert_eq!(*boundary_layer, 0.01),
+        other => panic!("{other:?}"),
+    }
+    let l = r.speed_limit.expect("speed limit");
+    assert_eq!((l.v_max, l.w_max), (1.5, f64::INFINITY));
+    let shown = validate(&r).to_string();
+    assert!(
+        shown.contains("|v| <= 1.5") && shown.contains("boundary layer 0.01"),
+        "{shown}"
+    );
+    // Absent: no limit, pure sign.
+    let plain = load("sim2-novel").unwrap().resolve().unwrap();
+    assert!(plain.speed_limit.is_none());
+
+    let text = edited(
+        "sim2-novel",
+        "rho1 = 2.0",
+        "rho1 = 2.0\nboundary_layer = -1.25",
+    );
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "law.boundary_layer",
+        Some(position(&text, "-1.25")),
+        "must be >= 0",
+    );
+    let text =
+        builtin("sim3-exact")
+            .unwrap()
+            .toml
+            .replacen("[agents]\n", "[agents]\nw_max = 2.25\n", 1);
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "agents.w_max",
+        Some(position(&text, "2.25")),
+        "plant.torque_limit",
+    );
+}
+
+#[test]
+fn car_sections_are_checked() {
+    let car = builtin("sim2-car").unwrap().toml;
+    let r = parse(car, "my.toml").unwrap().resolve().unwrap();
+    match r.model {
+        cohort_plant::Model::CarLike(c) => {
+            assert_eq!((c.wheelbase, c.phi_max, c.steer_lag), (0.3, 0.6, 0.01));
+        }
+        other => panic!("{other:?}"),
+    }
+    // No [car].
+    let start = car.find("[car]").unwrap();
+    let end = car.find("[law]").unwrap();
+    let text = format!("{}{}", &car[..start], &car[end..]);
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "car",
+        Some(position(&text, "\"car-like\"")),
+        "need a [car] section",
+    );
+    // phi_max at pi/2.
+    let text = edited("sim2-car", "phi_max = 0.6", "phi_max = 1.75");
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "car.phi_max",
+        Some(position(&text, "1.75")),
+        "must be below pi/2",
+    );
+    // A start steering angle beyond the limit.
+    let text = edited("sim2-car", "[1.0, -3.0, 0.0],", "[1.0, -3.0, 0.0, 0.7],");
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "agents.initial",
+        None,
+        "outside car.phi_max",
+    );
+    // [car] on unicycles.
+    let text = format!(
+        "{}\n[car]\nwheelbase = 0.3\nphi_max = 0.6\nphi_rate_max = 1.0\nsteer_lag = 0.1\n",
+        builtin("sim2-novel").unwrap().toml
+    );
+    check(
+        &error(&text),
+        ErrorKind::Invalid,
+        "car",
+        None,
+        "only car-like vehicles",
+    );
+}

@@ -166,6 +166,7 @@ fn run_one(plan: &Plan, dir: &Path, run: &RunSpec, options: &RunOptions) -> Fini
                 control_every: 1,
                 stop: signals::engine_stop,
                 trajectory: keep == Keep::Runs,
+                ..Options::default()
             };
             cohort_engine::run_in_process_opts(&model, &partial, &opts, &mut |_, _| {}, &mut |_| {})
                 .map_err(|e| e.to_string())

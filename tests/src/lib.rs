@@ -533,7 +533,8 @@ fn installed_is_current(python: &Path) -> bool {
         .current_dir("/")
         .args([
             "-c",
-            "import cohort, os; print(os.path.dirname(cohort.__file__))",
+            // pyarrow: requirements-test.txt (a venv made before it is remade).
+            "import cohort, os, pyarrow; print(os.path.dirname(cohort.__file__))",
         ])
         .output();
     let Ok(o) = o else { return false };

@@ -35,7 +35,7 @@ const TRANSPORTS: [&str; 6] = [
     "uds-poll",
     "udp-poll",
 ];
-const PAYLOADS: [(&str, u64); 3] = [("sensor", 80), ("topology", 576), ("64k", 65_536)];
+const PAYLOADS: [(&str, u64); 3] = [("sensor", 408), ("topology", 576), ("64k", 65_536)];
 
 #[test]
 fn quick_latency_writes_every_cell_to_json() {
@@ -301,5 +301,102 @@ fn quick_sweep_bench_measures_every_job_count() {
         serde_json::from_slice(&std::fs::read(&json).expect("json written")).expect("valid");
     assert_eq!(written["schema"], cohort_bench::sweep::JSON_SCHEMA);
     assert!(report.table().contains("efficiency"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[derive(Parser, Debug)]
+struct RecordCli {
+    #[command(flatten)]
+    args: cohort_bench::RecordBenchArgs,
+}
+
+#[test]
+fn quick_record_bench_measures_every_format() {
+    let dir = scratch("record");
+    let json = dir.join("record.json");
+    let cli = RecordCli::try_parse_from([
+        "bench",
+        "--scenario",
+        "sim2-novel",
+        "--duration",
+        "0.5",
+        "--repeat",
+        "1",
+        "--dir",
+        dir.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ])
+    .expect("flags parse");
+    let report = cohort_bench::record::record(&cli.args).expect("the benchmark runs");
+    // 501 ticks x (5 vehicles + the leader).
+    assert_eq!(report.rows, 501 * 6);
+    let formats: Vec<String> = report
+        .cells
+        .iter()
+        .map(|c| {
+            serde_json::to_value(c.format)
+                .unwrap()
+                .as_str()
+                .unwrap()
+                .to_string()
+        })
+        .collect();
+    assert_eq!(formats, ["csv-std", "csv", "parquet"]);
+    assert!(
+        report
+            .cells
+            .iter()
+            .all(|c| c.rows_per_s > 0.0 && c.file_bytes > 0)
+    );
+    // The two CSV writers write the same file; Parquet is smaller.
+    assert_eq!(report.cells[0].file_bytes, report.cells[1].file_bytes);
+    assert!(report.cells[2].file_bytes < report.cells[1].file_bytes);
+    let written: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&json).expect("json written")).expect("valid");
+    assert_eq!(written["schema"], cohort_bench::record::JSON_SCHEMA);
+    assert!(report.table().contains("speed vs csv-std"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[derive(Parser, Debug)]
+struct SafetyCli {
+    #[command(flatten)]
+    args: cohort_bench::SafetyBenchArgs,
+}
+
+#[test]
+fn quick_safety_bench_times_every_call_kind() {
+    let dir = scratch("safety");
+    let json = dir.join("safety.json");
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    let cli = SafetyCli::try_parse_from([
+        "bench",
+        "--duration",
+        "0.6",
+        "--json",
+        json.to_str().unwrap(),
+    ])
+    .expect("flags parse");
+    assert_eq!(cli.args.scenario, "sim2-novel-safe");
+    let report = cohort_bench::safety::safety(&cli.args).expect("the benchmark runs");
+    assert_eq!((report.vehicles, report.ticks), (5, 600));
+    assert_eq!(report.law.calls, 5 * 600);
+    assert_eq!(
+        report.filter_idle.calls + report.filter_active.calls,
+        5 * 600
+    );
+    // sim2-novel-safe's filter bites from t = 0.41 s.
+    assert!(report.filter_active.calls > 0);
+    let written: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&json).expect("json written")).expect("valid");
+    assert_eq!(written["vehicles"], 5);
+    assert!(report.table().contains("filter, projects"));
+    // A scenario without the filter is refused, naming it.
+    let cli = SafetyCli::try_parse_from(["bench", "--scenario", "sim2-novel"]).expect("parse");
+    let e = cohort_bench::safety::safety(&cli.args)
+        .err()
+        .map(|e| e.to_string());
+    assert!(e.is_some_and(|e| e.contains("sim2-novel has no [safety]")));
     let _ = std::fs::remove_dir_all(&dir);
 }

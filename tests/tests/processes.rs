@@ -64,6 +64,11 @@ fn every_builtin_scenario_matches_the_in_process_engine_byte_for_byte() {
         if b.name == "sim2-novel-64" && duration.is_none() {
             extra.extend(["--duration", "1"]);
         }
+        // The car fleets: 2 s covers the steering actuator, the speed clips and the
+        // car's state slot phi in both engines; their bounds are engine/tests/builtins.rs's.
+        if b.name.contains("car") && duration.is_none() {
+            extra.extend(["--duration", "2"]);
+        }
         let reference = base.join(format!("{}-in-process", b.name));
         run_ok(b.name, "in-process", &reference, &extra);
         let id = unique("eq");

@@ -218,7 +218,7 @@ fn cohort_schema_prints_a_vehicles_part_with_its_weights_and_ports() {
     // The tables, and the errors a user meets.
     let o = cohort(&["schema"]);
     assert!(o.status.success());
-    assert!(String::from_utf8_lossy(&o.stdout).contains("Command (cohort::Command): 96 bytes"));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("Command (cohort::Command): 104 bytes"));
     let o = cohort(&["schema", "--scenario", "sim2-novel", "--vehicle", "9"]);
     assert!(!o.status.success());
     assert!(text(&o).contains("--vehicle 9"), "{}", text(&o));

@@ -123,9 +123,12 @@ fn band(out: &Path, secondary: &Path) -> (f64, f64, f64) {
     );
     let mut pos: Vec<f64> = rows.iter().map(|r| r.1).collect();
     let mut head: Vec<f64> = rows.iter().map(|r| r.2).collect();
+    // The last 2 s that were measured: a host stall at the very end can leave the run's
+    // own last 2 s wholly inside a stall window (seen once in CI: no values).
+    let last = rows.iter().map(|r| r.0).fold(f64::MIN, f64::max);
     let mut end: Vec<f64> = rows
         .iter()
-        .filter(|r| r.0 >= DURATION - 2.0)
+        .filter(|r| r.0 >= last - 2.0)
         .map(|r| r.1)
         .collect();
     (

@@ -84,6 +84,8 @@ pub struct AgentTask {
     /// Realtime: the links measured (own sensor, leader).
     sensor_link: Option<LinkId>,
     leader_link: Option<LinkId>,
+    /// Scratch: what the own range sensor sees this tick (from the sensor sample).
+    sensed: Vec<cohort_agents::safety::Sensed>,
 }
 
 impl AgentTask {
@@ -128,6 +130,7 @@ impl AgentTask {
             lost: LostWatch::new(ports.run)?,
             sensor_link: None,
             leader_link: None,
+            sensed: Vec::new(),
             role,
             model: model.clone(),
         })
@@ -261,12 +264,16 @@ impl Task for AgentTask {
                 .and_then(|n| n.inbox.latest())
                 .map(|b| Stamped::new(b.header.tick, b.values))
         };
-        let (input, extras) = self.role.command(k, &own.state, leader, &active, &heard);
+        wire::sensed_of(&own, &mut self.sensed);
+        let (input, extras) =
+            self.role
+                .command(k, &own.state, leader, &active, &heard, &self.sensed);
         let out = CommandOut {
             kind: self.kind,
             input,
             extras,
             dropped: self.role.dropped() + self.role.stale(),
+            filter: self.role.filtered(),
         };
         self.command
             .send_and_wake(wire::command_msg(j, k, t, &out))?;

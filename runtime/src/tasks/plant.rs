@@ -59,6 +59,8 @@ pub struct PlantTask {
     /// Per vehicle: the tick of the last command whose end-to-end time was measured.
     measured: Vec<Option<u64>>,
     links: Vec<LinkId>,
+    /// Scratch: what one vehicle's range sensor sees (`[safety]`).
+    sensed: Vec<cohort_agents::safety::Sensed>,
 }
 
 impl PlantTask {
@@ -95,6 +97,7 @@ impl PlantTask {
             sent: vec![(u64::MAX, 0); SENT_RING],
             measured: vec![None; m],
             links: Vec::new(),
+            sensed: Vec::new(),
             model: model.clone(),
         })
     }
@@ -213,8 +216,10 @@ impl Task for PlantTask {
             self.control(k, control::TICK, 0)?;
         }
         self.sent[k as usize % SENT_RING] = (k, io.now_ns());
-        for (j, (out, x)) in self.sensors.iter().zip(self.role.states()).enumerate() {
-            out.send_and_wake(wire::sensor_msg(j + 1, k, t, x))?;
+        let states = self.role.states();
+        for (j, (out, x)) in self.sensors.iter().zip(states).enumerate() {
+            cohort_engine::sense_for(&self.model, states, j + 1, &mut self.sensed);
+            out.send_and_wake(wire::sensor_msg(j + 1, k, t, x, &self.sensed))?;
         }
         // Every agent computes a command every tick (as in the in-process engine; a
         // disabled one sends zeros), so gather all of them, and the topology in force.

@@ -42,7 +42,12 @@ struct Frame {
     extras: Vec<[f64; EXTRA_LEN]>,
     /// Per vehicle: the last `Command::dropped` (samples dropped at that agent so far).
     dropped: Vec<u64>,
+    /// Per vehicle: the last `Command::filter` (what the safety filter did).
+    filter: Vec<u32>,
     topology: ActiveTopology,
+    /// Bit `j-1`: vehicle `j`'s process is gone and sent no command of this tick (its
+    /// first such tick is logged as `vehicle-silent`, which a replay needs).
+    silent: u64,
     saturations: u64,
     /// Events to write before the tick's row.
     events: Vec<EventRecord>,
@@ -198,14 +203,19 @@ impl Intake for Durable {
                 Some(cmd) if cmd.header.tick == k => {
                     frame.extras[j] = cmd.extras;
                     frame.dropped[j] = cmd.dropped;
+                    frame.filter[j] = cmd.filter;
                 }
                 // Its process is gone (checked above): lost from this tick on.
-                _ => gone |= 1 << j,
+                _ => {
+                    gone |= 1 << j;
+                    frame.filter[j] = cohort_engine::FILTER_IDLE;
+                }
             }
         }
         let mut active = wire::active_topology(&topo);
         active.alive &= !gone;
         frame.topology = active;
+        frame.silent = gone;
         frame.saturations = applied.saturations;
         Ok(Some(Step::Tick(k)))
     }
@@ -242,6 +252,7 @@ struct Newest {
     events: Vec<EventRecord>,
     extras: Vec<[f64; EXTRA_LEN]>,
     dropped: Vec<u64>,
+    filter: Vec<u32>,
     /// The next tick to record.
     next: u64,
     /// Ticks missed (overwritten before they were read).
@@ -270,6 +281,7 @@ impl Newest {
             while let Some(cmd) = receive(sub, name)? {
                 self.extras[j] = cmd.extras;
                 self.dropped[j] = cmd.dropped;
+                self.filter[j] = cmd.filter;
             }
         }
         while let Some(a) = receive(&self.applied.0, &self.applied.1)? {
@@ -336,6 +348,7 @@ impl Intake for Newest {
             }
             frame.extras.copy_from_slice(&self.extras);
             frame.dropped.copy_from_slice(&self.dropped);
+            frame.filter.copy_from_slice(&self.filter);
             frame.saturations = a.saturations;
             return Ok(Some(Step::Tick(k)));
         }
@@ -381,6 +394,8 @@ pub struct RecorderTask {
     frame: Frame,
     outcome: Option<Outcome>,
     recorded: u64,
+    /// The vehicles logged as `vehicle-silent` so far.
+    silent: u64,
 }
 
 impl RecorderTask {
@@ -450,6 +465,7 @@ impl RecorderTask {
                     events: Vec::new(),
                     extras: vec![[0.0; EXTRA_LEN]; m],
                     dropped: vec![0; m],
+                    filter: vec![0; m],
                     next: 0,
                     skipped: 0,
                     ticks: model.ticks(),
@@ -478,6 +494,7 @@ impl RecorderTask {
                 inputs: vec![[0.0; 2]; m],
                 extras: vec![[0.0; EXTRA_LEN]; m],
                 dropped: vec![0; m],
+                filter: vec![0; m],
                 topology: ActiveTopology {
                     graph: 0,
                     epoch: 0,
@@ -485,11 +502,13 @@ impl RecorderTask {
                     leader_links: 0,
                     alive: 0,
                 },
+                silent: 0,
                 saturations: 0,
                 events: Vec::new(),
             },
             outcome: None,
             recorded: 0,
+            silent: 0,
             model: model.clone(),
         })
     }
@@ -537,8 +556,15 @@ impl Task for RecorderTask {
             self.write_events()?;
             match step {
                 Step::Tick(k) => {
+                    let newly = self.frame.silent & !self.silent;
+                    self.silent |= newly;
+                    for j in (1..=self.model.vehicles()).filter(|j| newly >> (j - 1) & 1 == 1) {
+                        let e = cohort_engine::silent_event(k, j);
+                        self.writer()?.event(e.tick, e.kind, &e.detail)?;
+                    }
                     let f = &self.frame;
                     let writer = self.writer.as_mut().context("the run folder is closed")?;
+                    writer.safety(k, &f.filter)?;
                     let max_pos = writer.record_with(
                         k,
                         &f.leader,

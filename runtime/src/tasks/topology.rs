@@ -13,7 +13,9 @@
 //! vehicle lost from `next` on and publishes a `VEHICLE_LOST` notice, which tells the
 //! plant, the agents and the recorder to stop waiting for that vehicle's messages.
 
-use cohort_engine::{ActiveTopology, CommandError, Model, TopologyCommand, TopologyRole};
+use cohort_engine::{
+    ActiveTopology, CommandError, Model, RuntimeChange, TopologyCommand, TopologyRole,
+};
 use cohort_ipc::Kind;
 use cohort_ipc::transport::Svc;
 use cohort_ipc_schema::{
@@ -92,6 +94,29 @@ impl TopologyTask {
         Ok(())
     }
 
+    /// What follows an accepted change: a log line, and for a death the `VEHICLE_LOST`
+    /// notice that tells the plant, the agents and the recorder to stop waiting for that
+    /// vehicle's messages (published even after the last tick: they still wait for it).
+    fn applied(&self, change: RuntimeChange, effective: u64) -> anyhow::Result<()> {
+        match change {
+            RuntimeChange::Command(command) => {
+                tracing::info!(?command, effective, "runtime command");
+            }
+            RuntimeChange::VehicleLost(vehicle) => {
+                let policy = self.role.on_vehicle_loss();
+                tracing::warn!(vehicle, effective, ?policy, "vehicle process lost");
+                let notice = RunControl {
+                    header: wire::header(source::TOPOLOGY, effective, self.model.time(effective)),
+                    command: control::VEHICLE_LOST,
+                    reserved: 0,
+                    arg: vehicle as u64,
+                };
+                self.lost.send_and_wake(notice)?;
+            }
+        }
+        Ok(())
+    }
+
     fn handle(&mut self, req: &ControlRequest) -> anyhow::Result<ControlResponse> {
         let ticks = self.model.ticks();
         // Ticks up to next - 1 are out: the earliest a change can take effect is `next`.
@@ -110,42 +135,33 @@ impl TopologyTask {
             {
                 control_status::RUN_OVER
             }
-            control_op::DISABLE_LINK | control_op::ENABLE_LINK | control_op::DISABLE_VEHICLE => {
-                let command = match req.op {
-                    control_op::DISABLE_LINK => TopologyCommand::DisableLink { receiver, sender },
-                    control_op::ENABLE_LINK => TopologyCommand::EnableLink { receiver, sender },
-                    _ => TopologyCommand::DisableVehicle(vehicle),
+            control_op::DISABLE_LINK
+            | control_op::ENABLE_LINK
+            | control_op::DISABLE_VEHICLE
+            | control_op::VEHICLE_DIED => {
+                let change = match req.op {
+                    control_op::DISABLE_LINK => {
+                        RuntimeChange::Command(TopologyCommand::DisableLink { receiver, sender })
+                    }
+                    control_op::ENABLE_LINK => {
+                        RuntimeChange::Command(TopologyCommand::EnableLink { receiver, sender })
+                    }
+                    control_op::DISABLE_VEHICLE => {
+                        RuntimeChange::Command(TopologyCommand::DisableVehicle(vehicle))
+                    }
+                    _ => RuntimeChange::VehicleLost(vehicle),
                 };
-                match self.role.command(now, command) {
+                // The same call a replay makes for the change logged in events.csv.
+                match self.role.apply(now, change) {
                     Ok(()) => {
                         effective = now + 1;
-                        tracing::info!(?command, effective, "runtime command");
+                        self.applied(change, effective)?;
                         control_status::OK
                     }
                     Err(CommandError::NoSuchLink { .. }) => control_status::NO_SUCH_LINK,
                     Err(CommandError::NoSuchVehicle { .. }) => control_status::NO_SUCH_VEHICLE,
                 }
             }
-            control_op::VEHICLE_DIED => match self.role.vehicle_lost(now, vehicle) {
-                Ok(policy) => {
-                    effective = now + 1;
-                    tracing::warn!(vehicle, effective, ?policy, "vehicle process lost");
-                    // Published even after the last tick: the consumers still wait for it.
-                    let notice = RunControl {
-                        header: wire::header(
-                            source::TOPOLOGY,
-                            effective,
-                            self.model.time(effective),
-                        ),
-                        command: control::VEHICLE_LOST,
-                        reserved: 0,
-                        arg: vehicle as u64,
-                    };
-                    self.lost.send_and_wake(notice)?;
-                    control_status::OK
-                }
-                Err(_) => control_status::NO_SUCH_VEHICLE,
-            },
             _ => control_status::BAD_REQUEST,
         };
         let mut response = ControlResponse {

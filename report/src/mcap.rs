@@ -1,0 +1,543 @@
+//! `cohort export mcap`: a run folder as `run.mcap`, for Foxglove (docs/foxglove.md).
+//!
+//! Written with the `mcap` crate, JSON-encoded messages with JSON Schemas (no
+//! protobuf), zstd-compressed chunks; log time = publish time = simulated time.
+//! Channels:
+//!
+//! | topic | schema | what |
+//! |---|---|---|
+//! | `/scene` | `foxglove.SceneUpdate` | the 2-D scene in frame `world`: every vehicle as an arrow (heading as a quaternion about z), the leader as a larger arrow, each vehicle's formation reference as a sphere, the communication links in force as lines (sender to receiver) |
+//! | `/leader` | `cohort.Leader` | the leader's columns |
+//! | `/vehicle/J/state` | `cohort.State` | vehicle J's state columns (and `lost`, the law's extras) |
+//! | `/vehicle/J/input` | `cohort.Input` | vehicle J's applied inputs |
+//! | `/vehicle/J/error` | `cohort.Error` | vehicle J's position and heading errors |
+//! | `/errors` | `cohort.Errors` | the largest position and heading errors over the vehicles |
+//! | `/topology` | `cohort.Topology` | the graph in force and its links, at the start and at every switch |
+//! | `/events` | `cohort.Event` | every row of `events.csv` |
+//!
+//! Decimation: the scene at [`Rates::scene_hz`] (default 50 Hz) and the plot channels
+//! at [`Rates::plot_hz`] (default 100 Hz) of simulated time, each rounded to a whole
+//! number of recorded rows, the last row always included; `/topology` and `/events` are
+//! every one. A plot channel's message is one recorded row, so its values are the
+//! trajectory's, exactly.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use serde_json::{Value, json};
+
+use crate::run::{Link, Run, Track};
+use crate::series::switch_timeline;
+
+/// The file `cohort export mcap` writes by default.
+pub const MCAP_FILE: &str = "run.mcap";
+
+/// How often the decimated channels are written, per second of simulated time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rates {
+    pub scene_hz: f64,
+    pub plot_hz: f64,
+}
+
+impl Default for Rates {
+    fn default() -> Self {
+        Rates {
+            scene_hz: 50.0,
+            plot_hz: 100.0,
+        }
+    }
+}
+
+/// What [`export`] wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Exported {
+    pub path: PathBuf,
+    /// Messages per topic.
+    pub messages: BTreeMap<String, u64>,
+    /// Recorded rows between two scene messages, and between two plot messages.
+    pub scene_every: usize,
+    pub plot_every: usize,
+}
+
+/// Every `n`-th of `len` rows, and the last.
+pub fn decimated(len: usize, every: usize) -> Vec<usize> {
+    let every = every.max(1);
+    let mut rows: Vec<usize> = (0..len).step_by(every).collect();
+    if len > 0 && rows.last() != Some(&(len - 1)) {
+        rows.push(len - 1);
+    }
+    rows
+}
+
+/// Rows between two messages at `hz`, for rows `row_dt` seconds apart.
+fn every_for(hz: f64, row_dt: f64) -> usize {
+    if hz <= 0.0 || row_dt <= 0.0 {
+        return 1;
+    }
+    ((1.0 / hz) / row_dt).round().max(1.0) as usize
+}
+
+fn nanos(t: f64) -> u64 {
+    (t * 1e9).round().max(0.0) as u64
+}
+
+fn stamp(t: f64) -> Value {
+    let ns = nanos(t);
+    json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
+}
+
+/// The JSON Schema of a flat message of number fields.
+fn numbers_schema(title: &str, fields: &[String]) -> Vec<u8> {
+    let props: serde_json::Map<String, Value> = std::iter::once("t".to_string())
+        .chain(fields.iter().cloned())
+        .map(|f| (f, json!({"type": "number"})))
+        .collect();
+    json!({"title": title, "type": "object", "properties": props})
+        .to_string()
+        .into_bytes()
+}
+
+/// The part of `foxglove.SceneUpdate`'s JSON Schema this file uses (Foxglove knows
+/// the schema by its name; the fields follow foxglove's `SceneUpdate`).
+fn scene_schema() -> Vec<u8> {
+    let vec3 = json!({"type": "object", "properties": {
+        "x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}});
+    let quat = json!({"type": "object", "properties": {
+        "x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"},
+        "w": {"type": "number"}}});
+    let color = json!({"type": "object", "properties": {
+        "r": {"type": "number"}, "g": {"type": "number"}, "b": {"type": "number"},
+        "a": {"type": "number"}}});
+    let pose = json!({"type": "object", "properties": {"position": vec3, "orientation": quat}});
+    let time = json!({"type": "object", "properties": {
+        "sec": {"type": "integer"}, "nsec": {"type": "integer"}}});
+    let array = |items: Value| json!({"type": "array", "items": items});
+    let arrow = json!({"type": "object", "properties": {"pose": pose, "shaft_length":
+        {"type": "number"}, "shaft_diameter": {"type": "number"}, "head_length":
+        {"type": "number"}, "head_diameter": {"type": "number"}, "color": color}});
+    let sphere = json!({"type": "object", "properties": {"pose": pose, "size": vec3,
+        "color": color}});
+    let line = json!({"type": "object", "properties": {"type": {"type": "integer"},
+        "pose": pose, "thickness": {"type": "number"}, "scale_invariant": {"type": "boolean"},
+        "points": array(vec3.clone()), "color": color, "colors": array(color.clone()),
+        "indices": array(json!({"type": "integer"}))}});
+    let text = json!({"type": "object", "properties": {"pose": pose, "billboard":
+        {"type": "boolean"}, "font_size": {"type": "number"}, "scale_invariant":
+        {"type": "boolean"}, "color": color, "text": {"type": "string"}}});
+    let entity = json!({"type": "object", "properties": {
+        "timestamp": time, "frame_id": {"type": "string"}, "id": {"type": "string"},
+        "lifetime": time, "frame_locked": {"type": "boolean"},
+        "metadata": array(json!({"type": "object"})),
+        "arrows": array(arrow), "cubes": array(json!({"type": "object"})),
+        "spheres": array(sphere), "cylinders": array(json!({"type": "object"})),
+        "lines": array(line), "triangles": array(json!({"type": "object"})),
+        "texts": array(text), "models": array(json!({"type": "object"}))}});
+    json!({"title": "foxglove.SceneUpdate", "type": "object", "properties": {
+        "deletions": array(json!({"type": "object"})), "entities": array(entity)}})
+    .to_string()
+    .into_bytes()
+}
+
+/// An entity of the scene with its primitives (the others empty).
+fn entity(t: f64, id: &str, arrows: Vec<Value>, spheres: Vec<Value>, lines: Vec<Value>) -> Value {
+    json!({
+        "timestamp": stamp(t), "frame_id": "world", "id": id,
+        "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": false, "metadata": [],
+        "arrows": arrows, "cubes": [], "spheres": spheres, "cylinders": [],
+        "lines": lines, "triangles": [], "texts": [], "models": [],
+    })
+}
+
+fn pose(x: f64, y: f64, theta: f64) -> Value {
+    // A rotation by theta about z.
+    let (s, c) = (theta / 2.0).sin_cos();
+    json!({"position": {"x": x, "y": y, "z": 0.0},
+           "orientation": {"x": 0.0, "y": 0.0, "z": s, "w": c}})
+}
+
+fn color(r: f64, g: f64, b: f64) -> Value {
+    json!({"r": r, "g": g, "b": b, "a": 1.0})
+}
+
+fn arrow(x: f64, y: f64, theta: f64, size: f64, rgb: Value) -> Value {
+    json!({"pose": pose(x, y, theta), "shaft_length": 0.6 * size, "shaft_diameter":
+        0.15 * size, "head_length": 0.4 * size, "head_diameter": 0.35 * size, "color": rgb})
+}
+
+/// A vehicle's position in the scene: `(x, y, theta)`; scalar agents stand on the
+/// line `y = j` at `x = state`, heading along x.
+struct Columns {
+    x: usize,
+    y: Option<usize>,
+    theta: Option<usize>,
+    x_ref: usize,
+    y_ref: Option<usize>,
+}
+
+impl Columns {
+    fn of(run: &Run) -> Result<Columns> {
+        let traj = &run.trajectory;
+        let col = |n: &str| traj.column(n);
+        if traj.model.is_scalar() {
+            Ok(Columns {
+                x: col("state").context("no state column")?,
+                y: None,
+                theta: None,
+                x_ref: col("reference").context("no reference column")?,
+                y_ref: None,
+            })
+        } else {
+            Ok(Columns {
+                x: col("x").context("no x column")?,
+                y: col("y"),
+                theta: col("theta"),
+                x_ref: col("x_ref").context("no x_ref column")?,
+                y_ref: col("y_ref"),
+            })
+        }
+    }
+
+    fn pose(&self, track: &Track, i: usize, j: usize) -> (f64, f64, f64) {
+        let v = |c: Option<usize>, or: f64| c.map_or(or, |c| track.values[c][i]);
+        (
+            track.values[self.x][i],
+            v(self.y, j as f64),
+            v(self.theta, 0.0),
+        )
+    }
+
+    fn reference(&self, track: &Track, i: usize, j: usize) -> (f64, f64) {
+        let y = self.y_ref.map_or(j as f64, |c| track.values[c][i]);
+        (track.values[self.x_ref][i], y)
+    }
+}
+
+/// Which columns are a state, an input, an error.
+fn split_columns(run: &Run) -> (Vec<usize>, Vec<usize>, Vec<usize>) {
+    let traj = &run.trajectory;
+    let inputs: &[&str] = match traj.model {
+        crate::run::ModelKind::SingleIntegrator | crate::run::ModelKind::DoubleIntegrator => &["u"],
+        crate::run::ModelKind::Unicycle | crate::run::ModelKind::CarLike => &["v", "w"],
+        crate::run::ModelKind::DynamicUnicycle => &["tau1", "tau2"],
+    };
+    let errors = ["position_error", "heading_error"];
+    let mut state = Vec::new();
+    let mut input = Vec::new();
+    let mut error = Vec::new();
+    for (c, name) in traj.columns.iter().enumerate() {
+        if errors.contains(&name.as_str()) {
+            error.push(c);
+        } else if inputs.contains(&name.as_str()) {
+            input.push(c);
+        } else if !name.ends_with("_ref") && name != "reference" && name != "d_ref" {
+            state.push(c);
+        }
+    }
+    (state, input, error)
+}
+
+fn object(t: f64, names: &[String], cols: &[usize], track: &Track, i: usize) -> Value {
+    let mut m = serde_json::Map::new();
+    m.insert("t".into(), json!(t));
+    for &c in cols {
+        m.insert(names[c].clone(), json!(track.values[c][i]));
+    }
+    Value::Object(m)
+}
+
+/// The links of graph `label` in force, as `(sender, receiver)`.
+fn links_of(run: &Run, label: &str) -> Vec<Link> {
+    let graphs = run.scenario.as_ref().map(|s| &s.graphs);
+    graphs
+        .and_then(|g| {
+            g.iter()
+                .find(|(name, _)| name == label)
+                .or_else(|| (g.len() == 1).then(|| &g[0]))
+        })
+        .map(|(_, links)| links.clone())
+        .unwrap_or_default()
+}
+
+struct Out {
+    writer: mcap::Writer<BufWriter<File>>,
+    counts: BTreeMap<String, u64>,
+    topics: BTreeMap<u16, String>,
+}
+
+impl Out {
+    fn channel(&mut self, topic: &str, schema_name: &str, schema: &[u8]) -> Result<u16> {
+        let schema = self.writer.add_schema(schema_name, "jsonschema", schema)?;
+        let id = self
+            .writer
+            .add_channel(schema, topic, "json", &BTreeMap::new())?;
+        self.topics.insert(id, topic.to_string());
+        self.counts.insert(topic.to_string(), 0);
+        Ok(id)
+    }
+
+    fn write(&mut self, channel: u16, t: f64, msg: &Value) -> Result<()> {
+        let topic = &self.topics[&channel];
+        let n = self.counts.get_mut(topic).context("unknown channel")?;
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: *n as u32,
+            log_time: nanos(t),
+            publish_time: nanos(t),
+        };
+        *n += 1;
+        self.writer
+            .write_to_known_channel(&header, msg.to_string().as_bytes())?;
+        Ok(())
+    }
+}
+
+/// Writes `run`'s folder as MCAP to `path`.
+pub fn export(run: &Run, path: &Path, rates: Rates) -> Result<Exported> {
+    let traj = &run.trajectory;
+    let (_, reference) = traj
+        .tracks
+        .iter()
+        .next()
+        .context("the trajectory has no rows")?;
+    let rows = reference.len();
+    let row_dt = if rows > 1 {
+        (reference.t[rows - 1] - reference.t[0]) / (rows - 1) as f64
+    } else {
+        0.0
+    };
+    let scene_every = every_for(rates.scene_hz, row_dt);
+    let plot_every = every_for(rates.plot_hz, row_dt);
+    let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let writer = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .profile("")
+        .create(BufWriter::new(file))?;
+    let mut out = Out {
+        writer,
+        counts: BTreeMap::new(),
+        topics: BTreeMap::new(),
+    };
+    let names = &traj.columns;
+    let (state_cols, input_cols, error_cols) = split_columns(run);
+    let pick = |cols: &[usize]| cols.iter().map(|&c| names[c].clone()).collect::<Vec<_>>();
+    let scene = out.channel("/scene", "foxglove.SceneUpdate", &scene_schema())?;
+    let leader_ch = match traj.leader() {
+        Some(_) => Some(out.channel(
+            "/leader",
+            "cohort.Leader",
+            &numbers_schema("cohort.Leader", &pick(&state_cols)),
+        )?),
+        None => None,
+    };
+    let mut per_vehicle = Vec::new();
+    for (j, _) in traj.followers() {
+        per_vehicle.push((
+            j,
+            out.channel(
+                &format!("/vehicle/{j}/state"),
+                "cohort.State",
+                &numbers_schema("cohort.State", &pick(&state_cols)),
+            )?,
+            out.channel(
+                &format!("/vehicle/{j}/input"),
+                "cohort.Input",
+                &numbers_schema("cohort.Input", &pick(&input_cols)),
+            )?,
+            out.channel(
+                &format!("/vehicle/{j}/error"),
+                "cohort.Error",
+                &numbers_schema("cohort.Error", &pick(&error_cols)),
+            )?,
+        ));
+    }
+    let errors_ch = out.channel(
+        "/errors",
+        "cohort.Errors",
+        &numbers_schema(
+            "cohort.Errors",
+            &["max_position_error".into(), "max_heading_error".into()],
+        ),
+    )?;
+    let topo_ch = out.channel(
+        "/topology",
+        "cohort.Topology",
+        br#"{"title":"cohort.Topology","type":"object","properties":{"t":{"type":"number"},"graph":{"type":"string"},"spanning_tree":{"type":["boolean","null"]},"links":{"type":"array","items":{"type":"string"}}}}"#,
+    )?;
+    let events_ch = out.channel(
+        "/events",
+        "cohort.Event",
+        br#"{"title":"cohort.Event","type":"object","properties":{"t":{"type":"number"},"tick":{"type":"integer"},"kind":{"type":"string"},"detail":{"type":"string"}}}"#,
+    )?;
+
+    // The topology in force: the switch timeline, or the scenario's one graph.
+    let (t0, t1) = traj.time_span();
+    let mut segments = switch_timeline(&run.events, t1);
+    if segments.is_empty() {
+        let label = run
+            .scenario
+            .as_ref()
+            .and_then(|s| s.graphs.first())
+            .map_or_else(|| "G".to_string(), |(n, _)| n.clone());
+        segments.push(crate::series::Segment {
+            from: t0,
+            to: t1,
+            label,
+            spanning_tree: None,
+        });
+    }
+    let seg_links: Vec<Vec<Link>> = segments.iter().map(|s| links_of(run, &s.label)).collect();
+    for (s, links) in segments.iter().zip(&seg_links) {
+        let text: Vec<String> = links
+            .iter()
+            .map(|l| format!("{}<-{}", l.receiver, l.sender))
+            .collect();
+        out.write(
+            topo_ch,
+            s.from.max(t0),
+            &json!({"t": s.from, "graph": s.label, "spanning_tree": s.spanning_tree,
+                    "links": text}),
+        )?;
+    }
+    for e in &run.events {
+        out.write(
+            events_ch,
+            e.t,
+            &json!({"t": e.t, "tick": e.tick, "kind": e.kind, "detail": e.detail}),
+        )?;
+    }
+
+    let cols = Columns::of(run)?;
+    let plot_rows = decimated(rows, plot_every);
+    let scene_rows = decimated(rows, scene_every);
+    let (mut p, mut s) = (0, 0);
+    let pos_col = traj.column("position_error");
+    let head_col = traj.column("heading_error");
+    let lost_col = traj.column(cohort_runfolder::LOST);
+    // Rows in time order: a plot row and a scene row at the same tick both go out.
+    while p < plot_rows.len() || s < scene_rows.len() {
+        let next_p = plot_rows.get(p).copied().unwrap_or(usize::MAX);
+        let next_s = scene_rows.get(s).copied().unwrap_or(usize::MAX);
+        let i = next_p.min(next_s);
+        let t = reference.t[i];
+        if next_p == i {
+            p += 1;
+            if let (Some(ch), Some(leader)) = (leader_ch, traj.leader()) {
+                out.write(ch, t, &object(t, names, &state_cols, leader, i))?;
+            }
+            let (mut max_pos, mut max_head) = (0.0f64, 0.0f64);
+            for &(j, st, inp, err) in &per_vehicle {
+                let track = &traj.tracks[&j];
+                if i >= track.len() {
+                    continue;
+                }
+                out.write(st, t, &object(t, names, &state_cols, track, i))?;
+                out.write(inp, t, &object(t, names, &input_cols, track, i))?;
+                out.write(err, t, &object(t, names, &error_cols, track, i))?;
+                let lost = lost_col.is_some_and(|c| track.values[c][i] != 0.0);
+                if !lost {
+                    max_pos = max_pos.max(pos_col.map_or(0.0, |c| track.values[c][i]));
+                    max_head = max_head.max(head_col.map_or(0.0, |c| track.values[c][i].abs()));
+                }
+            }
+            out.write(
+                errors_ch,
+                t,
+                &json!({"t": t, "max_position_error": max_pos, "max_heading_error": max_head}),
+            )?;
+        }
+        if next_s == i {
+            s += 1;
+            let seg = segments
+                .iter()
+                .rposition(|g| g.from <= t + 1e-12)
+                .unwrap_or(0);
+            let msg = scene_at(run, &cols, &seg_links[seg], i, t);
+            out.write(scene, t, &msg)?;
+        }
+    }
+    out.writer.finish()?;
+    Ok(Exported {
+        path: path.to_path_buf(),
+        messages: out.counts,
+        scene_every,
+        plot_every,
+    })
+}
+
+/// The scene at row `i`: vehicles, leader, references, links.
+fn scene_at(run: &Run, cols: &Columns, links: &[Link], i: usize, t: f64) -> Value {
+    let traj = &run.trajectory;
+    let mut positions: BTreeMap<usize, (f64, f64)> = BTreeMap::new();
+    let mut arrows = Vec::new();
+    let mut refs = Vec::new();
+    let lost_col = traj.column(cohort_runfolder::LOST);
+    for (j, track) in traj.followers() {
+        if i >= track.len() {
+            continue;
+        }
+        let (x, y, th) = cols.pose(track, i, j);
+        positions.insert(j, (x, y));
+        let lost = lost_col.is_some_and(|c| track.values[c][i] != 0.0);
+        let rgb = if lost {
+            color(0.5, 0.5, 0.5)
+        } else {
+            color(0.12, 0.47, 0.71)
+        };
+        arrows.push(arrow(x, y, th, 1.0, rgb));
+        let (rx, ry) = cols.reference(track, i, j);
+        refs.push(
+            json!({"pose": pose(rx, ry, 0.0), "size": {"x": 0.25, "y": 0.25, "z": 0.25},
+                         "color": {"r": 1.0, "g": 0.5, "b": 0.05, "a": 0.6}}),
+        );
+    }
+    let mut leader_arrows = Vec::new();
+    if let Some(l) = traj.leader().filter(|l| i < l.len()) {
+        let (x, y, th) = cols.pose(l, i, 0);
+        positions.insert(0, (x, y));
+        leader_arrows.push(arrow(x, y, th, 1.6, color(0.84, 0.15, 0.16)));
+    }
+    let mut points = Vec::new();
+    for l in links {
+        if let (Some(a), Some(b)) = (positions.get(&l.sender), positions.get(&l.receiver)) {
+            points.push(json!({"x": a.0, "y": a.1, "z": 0.0}));
+            points.push(json!({"x": b.0, "y": b.1, "z": 0.0}));
+        }
+    }
+    // LINE_LIST (2): every two points a segment.
+    let line = json!({"type": 2, "pose": pose(0.0, 0.0, 0.0), "thickness": 0.04,
+        "scale_invariant": false, "points": points, "color": color(0.3, 0.3, 0.3),
+        "colors": [], "indices": []});
+    json!({"deletions": [], "entities": [
+        entity(t, "vehicles", arrows, vec![], vec![]),
+        entity(t, "leader", leader_arrows, vec![], vec![]),
+        entity(t, "references", vec![], refs, vec![]),
+        entity(t, "links", vec![], vec![], vec![line]),
+    ]})
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decimation_keeps_the_first_and_last_rows() {
+        assert_eq!(decimated(10, 4), vec![0, 4, 8, 9]);
+        assert_eq!(decimated(9, 4), vec![0, 4, 8]);
+        assert_eq!(decimated(1, 4), vec![0]);
+        assert!(decimated(0, 4).is_empty());
+        assert_eq!(every_for(50.0, 0.001), 20);
+        assert_eq!(every_for(50.0, 0.1), 1);
+    }
+
+    #[test]
+    fn a_heading_is_a_rotation_about_z() {
+        let p = pose(1.0, 2.0, std::f64::consts::PI);
+        let q = &p["orientation"];
+        assert!((q["z"].as_f64().unwrap() - 1.0).abs() < 1e-12);
+        assert!(q["w"].as_f64().unwrap().abs() < 1e-12);
+        assert_eq!(q["x"], 0.0);
+    }
+}
