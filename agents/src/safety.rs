@@ -29,7 +29,7 @@
 //! while `h >= 0`). With `gamma dt <= 1` and `h(0) >= 0`, `h` stays non-negative at every
 //! tick for every pair that senses each other.
 
-use cohort_plant::{Input, Model, State, rk4_step};
+use cohort_plant::{Input, Model, SpeedLimit, State, clip_speed, rk4_step};
 
 /// How many vehicles a sensor reports at most (the nearest ones).
 pub const MAX_SENSED: usize = 16;
@@ -163,14 +163,22 @@ fn project(u0: [f64; 2], halves: &[Half]) -> Option<[f64; 2]> {
 /// The filter of agent `i` for its kinematic unicycle at state `own`: `nominal` if its
 /// exact one-step prediction keeps every half-condition, else the nearest command (in
 /// look-ahead velocity) that does (see the module doc). `sensed` holds the relative
-/// look-ahead points `p_j - p_i` at this tick; `dt` is the tick the command is held for.
+/// look-ahead points `p_j - p_i` at this tick; `dt` is how long the command is held (the
+/// plant's tick in lockstep, the control period in realtime); `limit` is the plant's
+/// speed limit, which the prediction applies as the plant will.
+///
+/// `gamma dt` is capped at 1: the scenario check keeps `gamma timing.dt <= 1`, but a
+/// realtime agent holds its command for a longer control period, and beyond 1 the
+/// condition `h(k+1) >= (1 - gamma dt) h(k)` would let `h` change sign.
 pub fn filter(
     spec: &SafetySpec,
     own: &State,
     nominal: Input,
     sensed: &[Sensed],
     dt: f64,
+    limit: Option<&SpeedLimit>,
 ) -> Filtered {
+    let gamma_dt = (spec.gain * dt).min(1.0);
     let l = spec.lookahead;
     let ds2 = spec.lookahead_distance().powi(2);
     let p0 = lookahead_point(own, l);
@@ -180,12 +188,13 @@ pub fn filter(
         .map(|s| {
             let delta = [-s.rel[0], -s.rel[1]];
             let h = dot(delta, delta) - ds2;
-            (delta, -spec.gain * dt / 4.0 * h)
+            (delta, -gamma_dt / 4.0 * h)
         })
         .collect();
     // Per pair: how far the exact displacement falls short of its half (<= 0: kept).
     let shortfall = |u: Input| -> Vec<f64> {
-        let next = rk4_step(&Model::Unicycle, own, &u, dt);
+        let applied = limit.map_or(u, |limit| clip_speed(&u, limit).0);
+        let next = rk4_step(&Model::Unicycle, own, &applied, dt);
         let p1 = lookahead_point(&next, l);
         let d = [p1[0] - p0[0], p1[1] - p0[1]];
         pairs
@@ -269,7 +278,7 @@ mod tests {
         let other = [0.8, 0.0, std::f64::consts::PI, 0.0, 0.0];
         let s = sensed_from(&own, &other);
         assert_eq!(s.len(), 1);
-        let f = filter(&SPEC, &own, [1.0, 0.3], &s, DT);
+        let f = filter(&SPEC, &own, [1.0, 0.3], &s, DT, None);
         assert_eq!(
             f,
             Filtered {
@@ -339,8 +348,8 @@ mod tests {
             for _ in 0..2000 {
                 let nominal = [2.0, 0.0];
                 let (ua, ub) = if with_filter {
-                    let fa = filter(&SPEC, &a, nominal, &sensed_from(&a, &b), DT);
-                    let fb = filter(&SPEC, &b, nominal, &sensed_from(&b, &a), DT);
+                    let fa = filter(&SPEC, &a, nominal, &sensed_from(&a, &b), DT, None);
+                    let fb = filter(&SPEC, &b, nominal, &sensed_from(&b, &a), DT, None);
                     active += u32::from(fa.active);
                     (fa.input, fb.input)
                 } else {
@@ -359,6 +368,79 @@ mod tests {
                 assert!(min_h < 0.0, "the negative control did not collide: {min_h}");
             }
         }
+    }
+
+    /// Under a plant-side speed limit the filter predicts the clipped command, as the plant
+    /// applies it. Vehicles placed just outside the unsafe set of a parked one, with
+    /// random headings and nominal commands far beyond the limit: what the plant applies
+    /// never takes `h` below 0. The negative control: the same filter blind to the limit
+    /// passes commands whose clipped version enters the unsafe set.
+    #[test]
+    fn a_speed_limit_is_part_of_the_prediction() {
+        let limit = SpeedLimit {
+            v_max: 1.0,
+            w_max: 1.0,
+        };
+        let b: State = [0.0, 0.0, 0.0, 0.0, 0.0];
+        let ds = SPEC.lookahead_distance();
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut uniform = |lo: f64, hi: f64| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            lo + (hi - lo) * (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut aware, mut blind) = (0, 0);
+        for _ in 0..20_000 {
+            let (bearing, r, th) = (
+                uniform(-3.2, 3.2),
+                ds + uniform(0.0, 0.002),
+                uniform(-3.2, 3.2),
+            );
+            let l = SPEC.lookahead;
+            let a: State = [
+                r * bearing.cos() + l - l * th.cos(),
+                r * bearing.sin() - l * th.sin(),
+                th,
+                0.0,
+                0.0,
+            ];
+            let nominal = [uniform(-20.0, 20.0), uniform(-60.0, 60.0)];
+            let sensed = sensed_from(&a, &b);
+            for (known, count) in [(Some(&limit), &mut aware), (None, &mut blind)] {
+                let f = filter(&SPEC, &a, nominal, &sensed, DT, known);
+                let applied = clip_speed(&f.input, &limit).0;
+                let next = rk4_step(&Model::Unicycle, &a, &applied, DT);
+                *count += usize::from(h(&next, &b) < 0.0);
+            }
+        }
+        assert_eq!(
+            aware, 0,
+            "the limit-aware filter let {aware} cases into the unsafe set"
+        );
+        assert!(
+            blind > 0,
+            "the negative control never entered the unsafe set"
+        );
+    }
+
+    /// A realtime agent holds its command for a control period longer than the plant's
+    /// tick; `gamma dt` is capped at 1 there, so the sampled condition still keeps `h >= 0`.
+    #[test]
+    fn a_long_hold_caps_gamma_dt() {
+        let hold = 0.01;
+        assert!(SPEC.gain * hold > 1.0);
+        let mut a: State = [-1.0, 0.001, 0.0, 0.0, 0.0];
+        let mut b: State = [1.0, -0.001, std::f64::consts::PI, 0.0, 0.0];
+        let mut min_h = f64::INFINITY;
+        for _ in 0..200 {
+            let fa = filter(&SPEC, &a, [2.0, 0.0], &sensed_from(&a, &b), hold, None);
+            let fb = filter(&SPEC, &b, [2.0, 0.0], &sensed_from(&b, &a), hold, None);
+            a = rk4_step(&Model::Unicycle, &a, &fa.input, hold);
+            b = rk4_step(&Model::Unicycle, &b, &fb.input, hold);
+            min_h = min_h.min(h(&a, &b));
+        }
+        assert!(min_h >= 0.0, "h fell to {min_h}");
     }
 
     /// The continuous-time condition on the nominal derivative is not enough with a fast
@@ -403,7 +485,7 @@ mod tests {
         for k in 0..3000 {
             let w = if k % 2 == 0 { 300.0 } else { -300.0 };
             let nominal = [30.0, w];
-            let f = filter(&SPEC, &own, nominal, &sensed_from(&own, &other), DT);
+            let f = filter(&SPEC, &own, nominal, &sensed_from(&own, &other), DT, None);
             own = rk4_step(&Model::Unicycle, &own, &f.input, DT);
             assert!(h(&own, &other) >= 0.0, "tick {k}: h = {}", h(&own, &other));
         }

@@ -155,7 +155,14 @@ pub fn safety(args: &SafetyBenchArgs) -> anyhow::Result<SafetyReport> {
             sense_for(&m, &states, j + 1, &mut sensed);
             sense.push(ns_since(t0));
             let t0 = Instant::now();
-            let f = cohort_agents::safety::filter(&spec, &states[j], u, &sensed, dt);
+            let f = cohort_agents::safety::filter(
+                &spec,
+                &states[j],
+                u,
+                &sensed,
+                dt,
+                m.r.speed_limit.as_ref(),
+            );
             let took = ns_since(t0);
             if f.active { &mut active } else { &mut idle }.push(took);
             commands[j] = f.input;

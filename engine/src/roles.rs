@@ -318,6 +318,8 @@ pub struct AgentRole {
     heard: Vec<Neighbour>,
     /// `[safety]`: the collision-avoidance filter, if on.
     safety: Option<SafetySpec>,
+    /// The plant's speed limit, which the filter's prediction applies.
+    speed_limit: Option<cohort_plant::SpeedLimit>,
     /// What the filter did to the last command ([`FILTER_IDLE`], ...).
     filtered: u32,
 }
@@ -344,6 +346,7 @@ impl AgentRole {
             leader_inbox: None,
             heard: Vec::with_capacity(MAX_VEHICLES),
             safety: m.r.safety.filter,
+            speed_limit: m.r.speed_limit,
             filtered: FILTER_IDLE,
         };
         role.inbox = role
@@ -531,7 +534,14 @@ impl AgentRole {
         self.heard = heard;
         let input = match &self.safety {
             Some(spec) => {
-                let f = cohort_agents::safety::filter(spec, own, input, sensed, self.dt);
+                let f = cohort_agents::safety::filter(
+                    spec,
+                    own,
+                    input,
+                    sensed,
+                    self.dt,
+                    self.speed_limit.as_ref(),
+                );
                 self.filtered = match (f.active, f.stopped) {
                     (_, true) => FILTER_STOPPED,
                     (true, false) => FILTER_ACTIVE,
