@@ -4,6 +4,7 @@
 use cohort_plant::{Input, State};
 
 use crate::cascade::CascadeLaw;
+use crate::lookahead::LookAheadLaw;
 use crate::novel::NovelLaw;
 use crate::scalar::{DoubleIntegratorLaw, FirstOrderLaw};
 use crate::single::SingleVehicleLaw;
@@ -24,6 +25,8 @@ pub enum Law {
     Cascade(CascadeLaw),
     /// Thm 4.8-4.10 (+ Ch. 5).
     Novel(NovelLaw),
+    /// Look-ahead point, beyond the thesis (docs/control-laws.md §14).
+    LookAhead(LookAheadLaw),
 }
 
 /// One follower's controller.
@@ -76,6 +79,11 @@ impl Agent {
                 torque.as_ref(),
                 offset,
             )),
+            LawSpec::LookAhead {
+                distance,
+                gain,
+                turn_radius,
+            } => Law::LookAhead(LookAheadLaw::new(distance, gain, turn_radius, offset)),
         };
         Agent { law }
     }
@@ -85,7 +93,9 @@ impl Agent {
     ///
     /// Slots: FirstOrder `[s, 0, 0, 0]`; DoubleIntegrator `[chi, 0, 0, 0]`;
     /// SingleVehicle `[q1, q2, q3, 0]`; Cascade `[q1, d1, d2, u1]` (`u1` = measured `w`
-    /// on the dynamic plant, 0 on the kinematic one); Novel `[zeta1, z2, 0, 0]`.
+    /// on the dynamic plant, 0 on the kinematic one); Novel `[zeta1, z2, 0, 0]`;
+    /// LookAhead `[xi_x, xi_y, u_x, u_y]` (the point and the velocity it asked for at
+    /// tick `k - 1`).
     pub fn broadcast(&self, own: &State) -> Broadcast {
         match &self.law {
             Law::FirstOrder(l) => l.broadcast(own),
@@ -93,6 +103,7 @@ impl Agent {
             Law::SingleVehicle(l) => l.broadcast(own),
             Law::Cascade(l) => l.broadcast(own),
             Law::Novel(l) => l.broadcast(own),
+            Law::LookAhead(l) => l.broadcast(own),
         }
     }
 
@@ -106,6 +117,7 @@ impl Agent {
             Law::SingleVehicle(l) => l.step(inputs),
             Law::Cascade(l) => l.step(inputs),
             Law::Novel(l) => l.step(inputs),
+            Law::LookAhead(l) => l.step(inputs),
         }
     }
 
@@ -119,6 +131,7 @@ impl Agent {
             LawSpec::SingleVehicle { .. } => ["q1", "q2", "q3", "0"],
             LawSpec::Cascade { .. } => ["q1", "d1", "d2", "u1"],
             LawSpec::Novel { .. } => ["zeta1", "z2", "0", "0"],
+            LawSpec::LookAhead { .. } => ["xi_x", "xi_y", "u_x", "u_y"],
         }
     }
 
@@ -215,6 +228,11 @@ mod tests {
                 k1: 1.0,
                 k2: 3.0,
                 k3: 9.0,
+            },
+            LawSpec::LookAhead {
+                distance: 1.0,
+                gain: 1.0,
+                turn_radius: 0.44,
             },
         ];
         for torque in torques() {
@@ -332,5 +350,18 @@ mod tests {
         };
         let err = bad_box.validate().unwrap_err();
         assert_eq!(err.law, "novel");
+        let look = |distance, gain, turn_radius| LawSpec::LookAhead {
+            distance,
+            gain,
+            turn_radius,
+        };
+        assert!(look(1.0, 1.0, 0.0).validate().is_ok());
+        assert!(look(0.0, 1.0, 0.0).validate().is_err());
+        assert!(look(1.0, 0.0, 0.0).validate().is_err());
+        assert!(look(1.0, 1.0, -0.1).validate().is_err());
+        assert_eq!(
+            look(1.0, 1.0, f64::NAN).validate().unwrap_err().law,
+            "look-ahead"
+        );
     }
 }

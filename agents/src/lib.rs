@@ -11,6 +11,8 @@
 //!   (Thm 5.2), adaptive (Thm 5.3) torque, with the analytic `eta'` or the
 //!   [`CommandFilter`].
 //!
+//! * beyond the thesis: [`LookAheadLaw`], first-order consensus tracking of a point
+//!   ahead of the axle (docs/control-laws.md §14), smooth enough for a car's steering;
 //! * Collision avoidance: the decentralised sampled-data barrier filter of [`safety`].
 //!
 //! No IPC, no I/O, no randomness: the engine and the agent processes call the same
@@ -19,6 +21,7 @@
 mod agent;
 mod cascade;
 mod consensus;
+mod lookahead;
 mod novel;
 mod rates;
 mod reference;
@@ -34,6 +37,7 @@ use cohort_plant::State;
 pub use agent::{Agent, Law};
 pub use cascade::CascadeLaw;
 pub use consensus::{SlidingEstimator, disagreement, saturate, sign};
+pub use lookahead::LookAheadLaw;
 pub use novel::NovelLaw;
 pub use rates::{RateDemand, rate_demands};
 pub use reference::{LeaderChained, LeaderChainedRates};

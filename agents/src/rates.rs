@@ -43,7 +43,7 @@ pub fn rate_demands(spec: &LawSpec, leader: &LeaderSample) -> Vec<RateDemand> {
             demand: (k1 * leader.vel[0] + leader.acc[0]).abs(),
             why: "|dchi0/dt| = |k1 ds0 + dds0| (3.20)",
         }],
-        LawSpec::SingleVehicle { .. } => Vec::new(),
+        LawSpec::SingleVehicle { .. } | LawSpec::LookAhead { .. } => Vec::new(),
         LawSpec::Cascade { k2, k3, p1, p2, .. } => {
             let c = LeaderChained::from_sample(leader);
             let r = c.rates(leader);

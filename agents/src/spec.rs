@@ -32,6 +32,14 @@ pub enum LawSpec {
         boundary_layer: f64,
         torque: Option<TorqueSpec>,
     },
+    /// Beyond the thesis: the look-ahead point `L` ahead of the axle tracks its slot by
+    /// first-order consensus tracking (docs/control-laws.md §14); kinematic vehicles
+    /// (unicycle, car) only. `turn_radius > 0` is the smallest turning radius of a car.
+    LookAhead {
+        distance: f64,
+        gain: f64,
+        turn_radius: f64,
+    },
 }
 
 /// The torque stage of a dynamic vehicle (docs/control-laws.md §8).
@@ -120,6 +128,7 @@ impl LawSpec {
             LawSpec::SingleVehicle { .. } => "single-vehicle",
             LawSpec::Cascade { .. } => "cascade",
             LawSpec::Novel { .. } => "novel",
+            LawSpec::LookAhead { .. } => "look-ahead",
         }
     }
 
@@ -186,6 +195,15 @@ impl LawSpec {
                     t.validate(law)?;
                 }
                 Ok(())
+            }
+            LawSpec::LookAhead {
+                distance,
+                gain,
+                turn_radius,
+            } => {
+                positive(law, "distance", distance)?;
+                positive(law, "gain", gain)?;
+                non_negative(law, "turn_radius", turn_radius)
             }
         }
     }

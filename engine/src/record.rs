@@ -495,7 +495,7 @@ impl RunWriter {
                 let [px, py] = self.layout.offsets[j];
                 let dx = x[0] - (leader.pose[0] + px);
                 let dy = x[1] - (leader.pose[1] + py);
-                (dx.hypot(dy), leader.pose[2] - x[2])
+                (dx.hypot(dy), wrap_heading(leader.pose[2] - x[2]))
             }
         }
     }
@@ -678,6 +678,17 @@ pub fn summary_skeleton(m: &Model, engine: &str, mode: &str) -> Summary {
     }
 }
 
+/// `th0 - th_j` taken to `[-pi, pi]`: a vehicle that has turned a full loop more than the
+/// leader points the same way. Values already in range keep their bits.
+pub fn wrap_heading(d: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    if d.abs() <= PI {
+        d
+    } else {
+        d - TAU * (d / TAU).round()
+    }
+}
+
 /// A short name of the law, e.g. `novel` or `cascade+robust`.
 pub fn law_name(law: &LawSpec) -> String {
     use cohort_agents::TorqueLaw;
@@ -687,6 +698,7 @@ pub fn law_name(law: &LawSpec) -> String {
         LawSpec::SingleVehicle { .. } => ("single-vehicle", None),
         LawSpec::Cascade { torque, .. } => ("cascade", torque.as_ref()),
         LawSpec::Novel { torque, .. } => ("novel", torque.as_ref()),
+        LawSpec::LookAhead { .. } => ("look-ahead", None),
     };
     match torque.map(|t| &t.law) {
         None => base.to_string(),
@@ -767,5 +779,24 @@ impl RowLayout {
             out.push(if lost { 1.0 } else { 0.0 });
         }
         out.extend_from_slice(&extras[..self.extras]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::wrap_heading;
+    use std::f64::consts::{PI, TAU};
+
+    #[test]
+    fn heading_errors_are_taken_to_minus_pi_pi() {
+        // In range: the very bits, so runs that never loop record what they always did.
+        for d in [0.0, -0.0, 1e-17, 0.3, -3.0, PI, -PI] {
+            assert_eq!(wrap_heading(d).to_bits(), d.to_bits());
+        }
+        // A full loop more or less than the leader is no error.
+        assert!((wrap_heading(TAU + 0.25) - 0.25).abs() < 1e-15);
+        assert!((wrap_heading(-2.0 * TAU - 0.25) + 0.25).abs() < 1e-15);
+        assert!((wrap_heading(PI + 0.5) - (0.5 - PI)).abs() < 1e-15);
+        assert!(wrap_heading(1e6).abs() <= PI);
     }
 }

@@ -252,17 +252,33 @@ fn sim2_novel_under_a_speed_limit_clips_and_counts() {
 }
 
 #[test]
-fn sim2_car_meets_its_ultimate_bound_with_steering_lag_and_limits() {
+fn sim2_car_meets_its_bound_with_steering_lag_and_limits() {
+    // The look-ahead law on cars with a 0.05 s steering lag and a 3 rad/s servo.
     let s = check("sim2-car");
     eprintln!(
-        "sim2-car after 10 s: pos {}, head {}, min {}, speed clips {}",
-        s.max_position_error_after_settle,
-        s.max_heading_error_after_settle,
-        s.min_position_error_after_settle,
-        s.speed_clips
+        "sim2-car after 10 s: pos {}, head {}, speed clips {}",
+        s.max_position_error_after_settle, s.max_heading_error_after_settle, s.speed_clips
     );
+    assert!(s.max_position_error_after_settle < 0.005);
+    assert!(s.max_heading_error_after_settle < 0.005);
+    // The transient asks for more than 1.5 m/s: the plant clips and counts it.
     assert!(s.speed_clips > 0);
     assert!(s.warnings.is_empty(), "{:?}", s.warnings);
+}
+
+/// sim2-car's cars under the thesis's novel law instead of the look-ahead law.
+fn sim2_car_with_novel_law(boundary_layer: f64) -> Model {
+    let law = format!(
+        "kind = \"novel\"\nalpha1 = 2.0\nku = 4.0\nrho1 = 2.0\nrho2 = 2.0\n\
+         boundary_layer = {boundary_layer}\n"
+    );
+    let b = cohort_scenario::builtin("sim2-car").expect("built-in exists");
+    let text = b.toml.to_string();
+    let start = text.find("kind = \"look-ahead\"").expect("sim2-car's law");
+    let end = text[start..].find("\n\n").expect("end of [law]") + start + 1;
+    let text = format!("{}{law}{}", &text[..start], &text[end..]);
+    let loaded = cohort_scenario::parse(&text, "sim2-car, novel law").expect("parses");
+    Model::from_loaded(&loaded, &Overrides::default()).expect("resolves")
 }
 
 #[test]
@@ -281,16 +297,15 @@ fn sim2_car_negative_controls() {
         "{:?}",
         s.warnings
     );
-    // The thesis's pure sign on the same cars: the chattering v flips phi_des every
-    // tick, the steering cannot follow and the fleet is lost.
-    let m = variant(
-        "sim2-car",
-        &[("boundary_layer = 0.01", "boundary_layer = 0.0")],
-    );
-    let s = run_model(&m);
-    eprintln!(
-        "sim2-car, pure sign: after 10 s min {}",
-        s.min_position_error_after_settle
-    );
-    assert!(!s.bound_met && s.max_position_error_after_settle > 0.8);
+    // The thesis's law on the same cars, pure sign and with a boundary layer: the
+    // chattering v flips phi_des = atan(w l / v), the 0.05 s lag averages it out and the
+    // fleet does not track.
+    for layer in [0.0, 0.01] {
+        let s = run_model(&sim2_car_with_novel_law(layer));
+        eprintln!(
+            "sim2-car, novel law, boundary layer {layer}: after 10 s min {} max {}",
+            s.min_position_error_after_settle, s.max_position_error_after_settle
+        );
+        assert!(!s.bound_met && s.min_position_error_after_settle > 0.1);
+    }
 }

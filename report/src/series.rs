@@ -37,8 +37,8 @@ pub fn leader_column(traj: &Trajectory, column: &str) -> Option<Series> {
 }
 
 /// `th0 - th_j` for every follower. This is the `heading_error` column by definition
-/// (`theta_ref - theta`, signed and unwrapped); it is computed from `theta_ref - theta`
-/// only when that column is absent.
+/// (`theta_ref - theta`, signed, taken to `[-pi, pi]` by the recorder); it is computed
+/// from `theta_ref - theta`, unwrapped, only when that column is absent.
 pub fn heading_differences(traj: &Trajectory) -> Vec<(usize, Series)> {
     if traj.column("heading_error").is_some() {
         return per_follower(traj, "heading_error");

@@ -389,7 +389,12 @@ fn law_slots() -> Vec<LawSlots> {
         boundary_layer: 0.0,
         torque,
     };
-    let rows: [(&str, &str, LawSpec, LawSpec); 5] = [
+    let look_ahead = LawSpec::LookAhead {
+        distance: 1.0,
+        gain: 1.0,
+        turn_radius: 0.0,
+    };
+    let rows: [(&str, &str, LawSpec, LawSpec); 6] = [
         (
             "first-order",
             "Ex 3.1, (3.8)",
@@ -427,6 +432,12 @@ fn law_slots() -> Vec<LawSlots> {
             "Thm 4.8-4.10 (+ Thm 5.1-5.3)",
             novel(None),
             novel(adaptive()),
+        ),
+        (
+            "look-ahead",
+            "beyond the thesis (docs/control-laws.md §14)",
+            look_ahead.clone(),
+            look_ahead,
         ),
     ];
     rows.into_iter()

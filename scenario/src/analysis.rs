@@ -830,6 +830,18 @@ fn describe_law(law: &LawSpec) -> String {
             };
             format!("alpha1 = {alpha1}, ku = {ku}, rho1 = {rho1}, rho2 = {rho2}{layer}")
         }
+        LawSpec::LookAhead {
+            distance,
+            gain,
+            turn_radius,
+        } => {
+            let floor = if *turn_radius > 0.0 {
+                format!(", turning radius {turn_radius:.3} m")
+            } else {
+                String::new()
+            };
+            format!("L = {distance} m, gamma = {gain}{floor}")
+        }
     };
     let mut out = format!("{} ({gains})", law.name());
     if let Some(t) = law.torque() {

@@ -60,7 +60,7 @@ static BUILTINS: &[Builtin] = &[
     builtin!(
         "sim2-car",
         "Sim. II (car-like, beyond the thesis)",
-        "Novel law with boundary layer, 5 car-like vehicles with steering lag and limits, circle leader"
+        "Look-ahead law, 5 car-like vehicles with steering lag and limits, circle leader"
     ),
     builtin!(
         "sim2-car-tight-steering",

@@ -782,14 +782,15 @@ impl Scenario {
             LawKind::DoubleIntegrator => model == ModelKind::DoubleIntegrator,
             LawKind::SingleVehicle => model == ModelKind::Unicycle,
             LawKind::Cascade | LawKind::Novel => model.is_vehicle(),
+            LawKind::LookAhead => matches!(model, ModelKind::Unicycle | ModelKind::CarLike),
         };
         if !fits {
             let right = match model {
                 ModelKind::SingleIntegrator => "first-order",
                 ModelKind::DoubleIntegrator => "double-integrator",
-                ModelKind::Unicycle => "single-vehicle, cascade or novel",
+                ModelKind::Unicycle => "single-vehicle, cascade, novel or look-ahead",
                 ModelKind::DynamicUnicycle => "cascade or novel (with [law.torque])",
-                ModelKind::CarLike => "cascade or novel",
+                ModelKind::CarLike => "cascade, novel or look-ahead",
             };
             let why = match kind {
                 LawKind::FirstOrder => "drives single integrators (Ex. 3.1)",
@@ -800,6 +801,7 @@ impl Scenario {
                 LawKind::Cascade | LawKind::Novel => {
                     "steers planar vehicles in chained form (Ch. 4)"
                 }
+                LawKind::LookAhead => "commands (v, w) of kinematic vehicles, not wheel torques",
             };
             return Err(err(
                 "law.kind",
@@ -885,6 +887,16 @@ impl Scenario {
                     .as_ref()
                     .map_or(Ok(0.0), |v| non_negative("law.boundary_layer", v))?,
                 torque,
+            },
+            // A car cannot turn tighter than l / tan(phi_max): the law keeps its speed
+            // up to what the asked-for turn needs (docs/control-laws.md §14).
+            LawKind::LookAhead => LawSpec::LookAhead {
+                distance: gain("distance", &l.distance)?,
+                gain: gain("gain", &l.gain)?,
+                turn_radius: match self.model()?.0 {
+                    Model::CarLike(c) => c.wheelbase / c.phi_max.tan(),
+                    _ => 0.0,
+                },
             },
         };
         // The agents crate has the last word on its own domains; the checks above

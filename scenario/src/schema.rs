@@ -417,6 +417,8 @@ pub enum LawKind {
     Cascade,
     /// Thm 4.8-4.10 (+ Ch. 5 torque stage).
     Novel,
+    /// Beyond the thesis: consensus tracking of a look-ahead point (kinematic vehicles).
+    LookAhead,
 }
 
 impl LawKind {
@@ -428,6 +430,7 @@ impl LawKind {
             LawKind::SingleVehicle => "single-vehicle",
             LawKind::Cascade => "cascade",
             LawKind::Novel => "novel",
+            LawKind::LookAhead => "look-ahead",
         }
     }
 }
@@ -460,6 +463,12 @@ pub struct Law {
     /// Novel: boundary layer of both sign terms, default 0 (the thesis's pure sign).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub boundary_layer: Option<Spanned<f64>>,
+    /// Look-ahead: the distance `L` of the steered point ahead of the axle (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distance: Option<Spanned<f64>>,
+    /// Look-ahead: the consensus gain `gamma` (1/s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gain: Option<Spanned<f64>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub torque: Option<Torque>,
 }
@@ -750,6 +759,7 @@ pub fn keys_for(section: &str, kind: &str) -> Option<(&'static str, &'static [&'
         ("law", "single-vehicle") => &["k1", "k2", "k3"],
         ("law", "cascade") => &["k2", "k3", "p1", "p2", "torque"],
         ("law", "novel") => &["alpha1", "ku", "rho1", "rho2", "boundary_layer", "torque"],
+        ("law", "look-ahead") => &["distance", "gain"],
         ("law.torque", "exact") => &["k", "nominal", "eta_derivative", "filter_wf"],
         ("law.torque", "robust") => &[
             "k",
@@ -824,6 +834,8 @@ impl Law {
         sp("rho1", &self.rho1, &mut out);
         sp("rho2", &self.rho2, &mut out);
         sp("boundary_layer", &self.boundary_layer, &mut out);
+        sp("distance", &self.distance, &mut out);
+        sp("gain", &self.gain, &mut out);
         if let Some(t) = &self.torque {
             out.push(("torque", Some(t.kind.span())));
         }

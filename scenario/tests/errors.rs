@@ -976,8 +976,20 @@ fn car_sections_are_checked() {
     let r = parse(car, "my.toml").unwrap().resolve().unwrap();
     match r.model {
         cohort_plant::Model::CarLike(c) => {
-            assert_eq!((c.wheelbase, c.phi_max, c.steer_lag), (0.3, 0.6, 0.01));
+            assert_eq!((c.wheelbase, c.phi_max, c.steer_lag), (0.3, 0.6, 0.05));
         }
+        other => panic!("{other:?}"),
+    }
+    // The look-ahead law takes the car's smallest turning radius from [car].
+    match r.law {
+        cohort_agents::LawSpec::LookAhead {
+            distance,
+            gain,
+            turn_radius,
+        } => assert_eq!(
+            (distance, gain, turn_radius),
+            (0.3, 2.0, 0.3 / 0.6f64.tan())
+        ),
         other => panic!("{other:?}"),
     }
     // No [car].
@@ -1021,4 +1033,51 @@ fn car_sections_are_checked() {
         None,
         "only car-like vehicles",
     );
+}
+
+#[test]
+fn look_ahead_law_keys_and_models_are_checked() {
+    // A unicycle fleet takes it, with turning radius 0.
+    let text = edited(
+        "sim2-novel",
+        "kind = \"novel\"",
+        "kind = \"look-ahead\"\ndistance = 0.3\ngain = 2.0\n[dummy]",
+    );
+    let text = text.replacen("[dummy]", "", 1);
+    let cut = |t: &str| {
+        // Drop the novel gains that follow (alpha1 .. rho2).
+        t.lines()
+            .filter(|l| {
+                !["alpha1", "ku ", "rho1", "rho2"]
+                    .iter()
+                    .any(|k| l.starts_with(k))
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    let text = cut(&text);
+    let r = parse(&text, "my.toml").unwrap().resolve().unwrap();
+    assert!(matches!(
+        r.law,
+        cohort_agents::LawSpec::LookAhead { turn_radius, .. } if turn_radius == 0.0
+    ));
+    // A missing gain is named; a novel key is refused for it.
+    let no_gain = text.replacen("gain = 2.0", "", 1);
+    check(
+        &error(&no_gain),
+        ErrorKind::Invalid,
+        "law.gain",
+        None,
+        "gain",
+    );
+    let e = error(&text.replacen("gain = 2.0", "gain = 2.0\nku = 1.0", 1));
+    assert_eq!(e.key(), Some("law.ku"), "{e}");
+    // Not for wheel torques.
+    let text = cut(&edited(
+        "sim3-adaptive",
+        "kind = \"novel\"",
+        "kind = \"look-ahead\"\ndistance = 0.3\ngain = 2.0",
+    ));
+    let e = error(&text);
+    assert!(e.to_string().contains("look-ahead"), "{e}");
 }
