@@ -19,7 +19,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use cohort_engine::{CsvFormatter, Model, Options, Overrides};
-use cohort_scenario::OutputFormat;
+use cohort_scenario::{OutputFormat, OutputPrecision};
 
 use crate::sweep::median;
 
@@ -32,32 +32,40 @@ pub const JSON_SCHEMA: &str = "cohort.bench.record/1";
 pub enum BenchFormat {
     /// trajectory.csv through `std::fmt` (the writer before the fast formatter).
     CsvStd,
-    /// trajectory.csv, the fast formatter (the default writer).
+    /// trajectory.csv, ryu's digits laid out as `{}` (the fast writer before zmij).
+    CsvRyu,
+    /// trajectory.csv, the fast formatter (the default writer: zmij's digits).
     Csv,
-    /// trajectory.parquet (zstd).
+    /// trajectory.parquet (zstd), exact doubles.
     Parquet,
+    /// trajectory.parquet with `[output] precision = "float32"` (lossy).
+    ParquetF32,
 }
 
 impl BenchFormat {
     fn name(self) -> &'static str {
         match self {
             BenchFormat::CsvStd => "csv-std",
+            BenchFormat::CsvRyu => "csv-ryu",
             BenchFormat::Csv => "csv",
             BenchFormat::Parquet => "parquet",
+            BenchFormat::ParquetF32 => "parquet-f32",
         }
     }
 
     fn file(self) -> &'static str {
         match self {
-            BenchFormat::CsvStd | BenchFormat::Csv => cohort_runfolder::TRAJECTORY,
-            BenchFormat::Parquet => cohort_runfolder::TRAJECTORY_PARQUET,
+            BenchFormat::CsvStd | BenchFormat::CsvRyu | BenchFormat::Csv => {
+                cohort_runfolder::TRAJECTORY
+            }
+            BenchFormat::Parquet | BenchFormat::ParquetF32 => cohort_runfolder::TRAJECTORY_PARQUET,
         }
     }
 
     fn output(self) -> OutputFormat {
         match self {
-            BenchFormat::CsvStd | BenchFormat::Csv => OutputFormat::Csv,
-            BenchFormat::Parquet => OutputFormat::Parquet,
+            BenchFormat::CsvStd | BenchFormat::CsvRyu | BenchFormat::Csv => OutputFormat::Csv,
+            BenchFormat::Parquet | BenchFormat::ParquetF32 => OutputFormat::Parquet,
         }
     }
 
@@ -65,8 +73,13 @@ impl BenchFormat {
         Options {
             csv_formatter: match self {
                 BenchFormat::CsvStd => CsvFormatter::Std,
-                BenchFormat::Csv | BenchFormat::Parquet => CsvFormatter::Fast,
+                BenchFormat::CsvRyu => CsvFormatter::Ryu,
+                BenchFormat::Csv | BenchFormat::Parquet | BenchFormat::ParquetF32 => {
+                    CsvFormatter::Fast
+                }
             },
+            // The writers of before wrote on the simulation's thread.
+            pipelined_writer: !matches!(self, BenchFormat::CsvStd | BenchFormat::CsvRyu),
             ..Options::default()
         }
     }
@@ -79,9 +92,12 @@ impl BenchFormat {
              before the fast formatter, and the file sizes",
     long_about = "Runs the scenario in process with every tick recorded, once per format and \
         once without a trajectory (the baseline) per --repeat round, each into a fresh folder. \
-        A format's writer time is its run's wall time minus the baseline's; the table shows \
-        rows/s, MB/s, the file size and the ratios to csv-std (the CSV writer as it was, \
-        std::fmt per number) and to csv (the size)."
+        A format's writer time is its run's CPU time (all threads) minus the baseline's, its \
+        added wall time its run's wall time minus the baseline's; the table shows rows/s, \
+        MB/s, the file size and the ratios to csv-std (the CSV writer as it was: std::fmt per \
+        number, on the simulation's thread) and to csv (the size). csv-ryu is the writer \
+        before zmij and the writer thread; csv (the default) formats with zmij on a thread \
+        of its own, as parquet does; parquet-f32 stores the data columns as float32."
 )]
 pub struct RecordBenchArgs {
     /// The scenario (a built-in name or a file).
@@ -91,7 +107,7 @@ pub struct RecordBenchArgs {
     #[arg(long, value_name = "S")]
     pub duration: Option<f64>,
     /// Formats to compare, comma separated (csv-std is the baseline of the speed ratio).
-    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [BenchFormat::CsvStd, BenchFormat::Csv, BenchFormat::Parquet])]
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [BenchFormat::CsvStd, BenchFormat::CsvRyu, BenchFormat::Csv, BenchFormat::Parquet, BenchFormat::ParquetF32])]
     pub formats: Vec<BenchFormat>,
     /// Rounds; the table shows the medians.
     #[arg(long, default_value_t = 3)]
@@ -120,6 +136,12 @@ pub struct RecordCell {
     pub file_bytes: u64,
     /// csv-std's writer time over this one's (1 if csv-std was not measured).
     pub speedup_vs_csv_std: f64,
+    /// Median wall time of the run, s.
+    pub median_wall_s: f64,
+    /// Median wall time minus the baseline's: what recording adds to the run, s.
+    pub wall_over_baseline_s: f64,
+    /// csv-std's added wall time over this one's (1 if csv-std was not measured).
+    pub wall_speedup_vs_csv_std: f64,
     /// csv's file size over this one's (1 if csv was not measured).
     pub smaller_than_csv: f64,
 }
@@ -136,6 +158,7 @@ pub struct RecordReport {
     pub baseline_cpu_s: Vec<f64>,
     pub baseline_wall_s: Vec<f64>,
     pub median_baseline_s: f64,
+    pub median_baseline_wall_s: f64,
     pub cells: Vec<RecordCell>,
 }
 
@@ -143,23 +166,32 @@ impl RecordReport {
     pub fn table(&self) -> String {
         let mut out = format!(
             "{}: {} vehicles, {} ticks, {} rows per run (in process, every tick); baseline \
-             without a trajectory {:.3} s (CPU time)\n",
-            self.scenario, self.vehicles, self.ticks, self.rows, self.median_baseline_s
+             without a trajectory {:.3} s CPU, {:.3} s wall\n",
+            self.scenario,
+            self.vehicles,
+            self.ticks,
+            self.rows,
+            self.median_baseline_s,
+            self.median_baseline_wall_s
         );
         out.push_str(
-            "format   cpu [s]  writer [s]     rows/s    MB/s   file [MB]  speed vs csv-std  \
-             size vs csv\n",
+            "format       cpu [s]  writer cpu [s]     rows/s    MB/s  wall [s]  added wall [s]  \
+             file [MB]  cpu vs csv-std  wall vs csv-std  size vs csv\n",
         );
         for c in &self.cells {
             out.push_str(&format!(
-                "{:<7} {:>8.3}  {:>10.3}  {:>9.0}  {:>6.1}  {:>10.1}  {:>15.2}x  {:>10.2}x\n",
+                "{:<11} {:>8.3}  {:>14.3}  {:>9.0}  {:>6.1}  {:>8.3}  {:>14.3}  {:>9.1}  \
+                 {:>13.2}x  {:>14.2}x  {:>10.2}x\n",
                 c.format.name(),
                 c.median_cpu_s,
                 c.writer_s,
                 c.rows_per_s,
                 c.mb_per_s,
+                c.median_wall_s,
+                c.wall_over_baseline_s,
                 c.file_bytes as f64 / 1e6,
                 c.speedup_vs_csv_std,
+                c.wall_speedup_vs_csv_std,
                 c.smaller_than_csv
             ));
         }
@@ -215,6 +247,7 @@ pub fn record(args: &RecordBenchArgs) -> Result<RecordReport> {
         .map(|f| {
             m.with_overrides(&Overrides {
                 format: Some(f.output()),
+                precision: (*f == BenchFormat::ParquetF32).then_some(OutputPrecision::Float32),
                 ..Overrides::default()
             })
         })
@@ -250,6 +283,11 @@ pub fn record(args: &RecordBenchArgs) -> Result<RecordReport> {
     let rows = (m.ticks() / m.r.record_every.max(1) + 1) * (m.vehicles() as u64 + 1);
     // A writer time below a millisecond is noise: the ratios would be meaningless.
     let writer: Vec<f64> = cpus.iter().map(|w| (median(w) - base).max(1e-3)).collect();
+    let base_wall = median(&baseline_wall);
+    let added: Vec<f64> = walls
+        .iter()
+        .map(|w| (median(w) - base_wall).max(1e-3))
+        .collect();
     let of = |f: BenchFormat| args.formats.iter().position(|&g| g == f);
     let cells = args
         .formats
@@ -265,6 +303,9 @@ pub fn record(args: &RecordBenchArgs) -> Result<RecordReport> {
             mb_per_s: bytes[k] as f64 / 1e6 / writer[k],
             file_bytes: bytes[k],
             speedup_vs_csv_std: of(BenchFormat::CsvStd).map_or(1.0, |i| writer[i] / writer[k]),
+            median_wall_s: median(&walls[k]),
+            wall_over_baseline_s: added[k],
+            wall_speedup_vs_csv_std: of(BenchFormat::CsvStd).map_or(1.0, |i| added[i] / added[k]),
             smaller_than_csv: of(BenchFormat::Csv)
                 .map_or(1.0, |i| bytes[i] as f64 / bytes[k].max(1) as f64),
         })
@@ -278,6 +319,7 @@ pub fn record(args: &RecordBenchArgs) -> Result<RecordReport> {
         baseline_cpu_s: baseline,
         baseline_wall_s: baseline_wall,
         median_baseline_s: base,
+        median_baseline_wall_s: base_wall,
         cells,
     };
     if let Some(path) = &args.json {

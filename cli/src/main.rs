@@ -205,6 +205,13 @@ enum Format {
     Parquet,
 }
 
+/// `--precision`.
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+enum Precision {
+    Float64,
+    Float32,
+}
+
 #[derive(clap::Args, Debug)]
 struct RunArgs {
     /// A path to a TOML file or the name of a built-in scenario (see `cohort scenarios`).
@@ -236,10 +243,15 @@ struct RunArgs {
     #[arg(long, value_name = "N")]
     record_every: Option<u64>,
     /// The trajectory's format: csv (trajectory.csv) or parquet (trajectory.parquet:
-    /// columnar, zstd, about a tenth of the size; for long or large runs)
+    /// columnar, zstd, about 4x smaller; for long or large runs)
     /// [default: the scenario's [output] format, else csv].
     #[arg(long, value_enum, value_name = "FORMAT")]
     format: Option<Format>,
+    /// (parquet) How the data columns are stored: float64 (exact) or float32 (lossy:
+    /// each value rounded to the nearest f32, ~7 significant digits; about 12x smaller
+    /// than the CSV) [default: the scenario's [output] precision, else float64].
+    #[arg(long, value_enum, value_name = "PRECISION")]
+    precision: Option<Precision>,
     /// Also write <OUT>/run.mcap for Foxglove after the run (`cohort export mcap`).
     #[arg(long)]
     mcap: bool,
@@ -409,6 +421,10 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         format: args.format.map(|f| match f {
             Format::Csv => cohort_scenario::OutputFormat::Csv,
             Format::Parquet => cohort_scenario::OutputFormat::Parquet,
+        }),
+        precision: args.precision.map(|p| match p {
+            Precision::Float64 => cohort_scenario::OutputPrecision::Float64,
+            Precision::Float32 => cohort_scenario::OutputPrecision::Float32,
         }),
         ..Overrides::default()
     };

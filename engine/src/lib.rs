@@ -39,7 +39,7 @@ pub use run::{
     Options, run_in_process, run_in_process_opts, run_in_process_script, run_in_process_with,
 };
 pub use script::{SILENT, Script, ScriptError, silent_event};
-pub use trajectory::CsvFormatter;
+pub use trajectory::{CsvFormatter, WriterTuning};
 
 pub use cohort_agents::Broadcast;
 pub use cohort_leader::LeaderSample;

@@ -19,6 +19,8 @@ pub struct Overrides {
     pub realtime_tolerance: Option<(f64, Option<f64>)>,
     /// `[output] format` (the CLI's `--format`).
     pub format: Option<cohort_scenario::OutputFormat>,
+    /// `[output] precision` (the CLI's `--precision`).
+    pub precision: Option<cohort_scenario::OutputPrecision>,
 }
 
 impl Overrides {
@@ -62,6 +64,9 @@ impl Model {
         }
         if let Some(format) = overrides.format {
             scenario.set_output_format(format);
+        }
+        if let Some(precision) = overrides.precision {
+            scenario.set_output_precision(precision);
         }
         if let Some((position, heading)) = overrides.realtime_tolerance {
             scenario.set_realtime_tolerance(position, heading);

@@ -4,10 +4,12 @@
 //! `{}` prints the shortest decimal that reads back as the same `f64` (so the file holds
 //! the run's numbers exactly), never in exponent form, and without a fraction when the
 //! value is whole: `1`, `-0`, `0.0000001`, `100000000000000000000`, `NaN`, `inf`.
-//! [`ryu`] computes the same shortest digits several times faster but lays them out
-//! differently (`1.0`, `-0.0`, `1e-7`, `1e20`); [`push_f64`] takes ryu's digits and lays
-//! them out as `{}` does. The tests compare both on millions of random bit patterns and
-//! on the edge cases.
+//! [`zmij`] (Schubfach, the formatter serde_json uses) computes the same shortest digits
+//! several times faster, and faster again than [`ryu`], but both lay them out differently
+//! (`1.0`, `-0.0`, `1e-7`, `1e20`, zmij `1e+20`); [`push_f64`] takes zmij's digits and
+//! lays them out as `{}` does ([`push_f64_ryu`] ryu's, for `cohort bench record` to
+//! compare). The tests compare all three on millions of random bit patterns and on the
+//! edge cases.
 //!
 //! Where the two may choose different digits, `std::fmt` writes the number: when the
 //! value lies exactly halfway between two shortest candidates, ryu rounds half to even
@@ -17,9 +19,28 @@
 //! 18 significant digits; [`ryu_agrees`] rules that out from the bits, so the fallback is
 //! taken only for values above about 10^15 and a few short dyadic fractions.
 
-/// Appends `x` as `format!("{x}")` would.
+/// Appends `x` as `format!("{x}")` would (zmij's digits).
 #[inline]
 pub fn push_f64(out: &mut Vec<u8>, x: f64) {
+    if special(out, x) {
+        return;
+    }
+    layout(out, x, zmij::Buffer::new().format_finite(x).as_bytes());
+}
+
+/// [`push_f64`] with ryu's digits instead of zmij's (`cohort bench record` compares them).
+#[inline]
+pub fn push_f64_ryu(out: &mut Vec<u8>, x: f64) {
+    if special(out, x) {
+        return;
+    }
+    layout(out, x, ryu::Buffer::new().format_finite(x).as_bytes());
+}
+
+/// Writes `x` if it is not finite or not certainly formatted alike by a shortest-digits
+/// formatter and `{}` (see [`ryu_agrees`]); whether it did.
+#[inline(always)]
+fn special(out: &mut Vec<u8>, x: f64) -> bool {
     if !x.is_finite() {
         out.extend_from_slice(if x.is_nan() {
             b"NaN"
@@ -28,18 +49,31 @@ pub fn push_f64(out: &mut Vec<u8>, x: f64) {
         } else {
             b"-inf"
         });
-        return;
+        return true;
     }
     if !ryu_agrees(x) {
         use std::io::Write as _;
         // Writing into a Vec cannot fail.
         let _ = write!(out, "{x}");
-        return;
+        return true;
     }
-    let mut buf = ryu::Buffer::new();
-    let s = buf.format_finite(x).as_bytes();
-    match s.iter().position(|&b| b == b'e') {
-        // ryu's plain form ("123.45", "0.00012", "7.0"): `{}` drops a ".0".
+    false
+}
+
+/// Lays out a formatter's plain (`123.45`, `7.0`) or exponent form (`1.5e-7`, `1e20`,
+/// `1.5e+22`) as `{}` does.
+#[inline(always)]
+fn layout(out: &mut Vec<u8>, x: f64, s: &[u8]) {
+    // Both write the plain form when the first significant digit's decimal exponent is in
+    // -5..=15 (zmij's FIXED_DEC_EXP; ryu's range is wider): certainly so inside
+    // [2e-5, 1e15), where a run's numbers are, and that spares the scan for an `e`.
+    let plain = (2e-5..1e15).contains(&x.abs());
+    match if plain {
+        None
+    } else {
+        s.iter().position(|&b| b == b'e')
+    } {
+        // The plain form ("123.45", "0.00012", "7.0"): `{}` drops a ".0".
         None => out.extend_from_slice(s.strip_suffix(b".0").unwrap_or(s)),
         Some(e) => exponent_form(out, &s[..e], &s[e + 1..]),
     }
@@ -78,13 +112,15 @@ fn ryu_agrees(x: f64) -> bool {
     // x = odd / 2^k = odd * 5^k / 10^k: digits(odd * 5^k) lies in
     // [d + floor(k log10 5), d + floor(k log10 5) + 1].
     let d = i64::from(odd.ilog10()) + 1;
-    let f = (k as f64 * std::f64::consts::LOG10_2.mul_add(-1.0, 1.0)).floor() as i64;
+    // floor(k log10 5) in integers (ryu's log10Pow5, exact for 0 <= k <= 2620; here
+    // k <= 1126): a float floor would be a libm call per number.
+    let f = (k * 732_923) >> 20;
     // A tie needs an expansion of 17 or 18 digits (one more than a shortest candidate of
     // 16 or 17 digits, ending in 5); 15 digits or fewer, or 19 or more, cannot tie.
     d + f >= 19 || d + f < 16
 }
 
-/// Lays out ryu's `[-]D[.DDD]e[-]N` without the exponent.
+/// Lays out `[-]D[.DDD]e[+-]N` (ryu writes no `+`, zmij does) without the exponent.
 #[cold]
 fn exponent_form(out: &mut Vec<u8>, mantissa: &[u8], exponent: &[u8]) {
     let (negative, mantissa) = match mantissa.split_first() {
@@ -93,6 +129,7 @@ fn exponent_form(out: &mut Vec<u8>, mantissa: &[u8], exponent: &[u8]) {
     };
     let (exp_negative, exp_digits) = match exponent.split_first() {
         Some((b'-', rest)) => (true, rest),
+        Some((b'+', rest)) => (false, rest),
         _ => (false, exponent),
     };
     let magnitude = exp_digits
@@ -140,6 +177,9 @@ mod tests {
     fn fast(x: f64) -> String {
         let mut v = Vec::new();
         push_f64(&mut v, x);
+        let mut r = Vec::new();
+        push_f64_ryu(&mut r, x);
+        assert_eq!(v, r, "zmij and ryu differ on {:#x}", x.to_bits());
         String::from_utf8(v).expect("ascii")
     }
 

@@ -28,9 +28,10 @@ use cohort_runfolder::{
 };
 
 use crate::csvfile::{CsvFile, WriteError};
-use crate::trajectory::{CsvFormatter, CsvSink, ParquetSink, Sink};
+use crate::trajectory::{CsvSink, ParquetSink, PipelinedSink, Sink, WriterTuning};
 use crate::{ActiveTopology, EXTRA_LEN, Model};
-use cohort_scenario::OutputFormat;
+use cohort_runfolder::parquet::Precision;
+use cohort_scenario::{OutputFormat, OutputPrecision};
 
 /// How a run ended.
 #[derive(Debug, Clone, PartialEq)]
@@ -103,18 +104,24 @@ impl RunWriter {
         mode: &str,
         trajectory: bool,
     ) -> Result<Self, WriteError> {
-        Self::create_formatted(m, dir, engine, mode, trajectory, CsvFormatter::Fast)
+        // The lockstep recorder makes every tick durable before it acknowledges it: a
+        // writer thread would only add two thread wake-ups per tick to the lockstep.
+        let tuning = WriterTuning {
+            pipelined: mode != "lockstep",
+            ..WriterTuning::default()
+        };
+        Self::create_formatted(m, dir, engine, mode, trajectory, tuning)
     }
 
-    /// [`RunWriter::create_with`] with the CSV formatter to use (`cohort bench record`
-    /// compares them).
+    /// [`RunWriter::create_with`] with the CSV formatter to use and whether the trajectory
+    /// is written on a thread of its own (`cohort bench record` compares them).
     pub fn create_formatted(
         m: &Model,
         dir: &Path,
         engine: &str,
         mode: &str,
         trajectory: bool,
-        formatter: CsvFormatter,
+        tuning: WriterTuning,
     ) -> Result<Self, WriteError> {
         std::fs::create_dir_all(dir).map_err(|e| WriteError::new(dir, e))?;
         // Atomically: the process roles may be loading the scenario.toml the launcher
@@ -149,12 +156,26 @@ impl RunWriter {
             (true, OutputFormat::Csv) => Some(Box::new(CsvSink::create(
                 dir.join(TRAJECTORY),
                 &columns.header_line(),
-                formatter,
+                tuning.formatter,
             )?)),
             (true, OutputFormat::Parquet) => Some(Box::new(ParquetSink::create(
                 dir.join(TRAJECTORY_PARQUET),
                 &columns,
+                match m.r.output_precision {
+                    OutputPrecision::Float64 => Precision::Float64,
+                    OutputPrecision::Float32 => Precision::Float32,
+                },
             )?)),
+        };
+        let trajectory = match trajectory {
+            Some(sink) if tuning.pipelined => {
+                let file = match m.r.output_format {
+                    OutputFormat::Csv => TRAJECTORY,
+                    OutputFormat::Parquet => TRAJECTORY_PARQUET,
+                };
+                Some(Box::new(PipelinedSink::spawn(sink, dir.join(file))?) as Box<dyn Sink>)
+            }
+            other => other,
         };
         let events = CsvFile::create(dir.join(EVENTS), EVENTS_HEADER)?;
         let r = &m.r;

@@ -12,7 +12,7 @@ use std::path::Path;
 use crate::script::{Script, silent_event};
 use crate::{
     AgentRole, CsvFormatter, EXTRA_LEN, EngineError, LeaderRole, Model, Outcome, PlantRole,
-    RunWriter, Stamped, Summary, TopologyRole, WriteError,
+    RunWriter, Stamped, Summary, TopologyRole, WriteError, WriterTuning,
 };
 
 /// How the in-process engine runs a model.
@@ -33,6 +33,9 @@ pub struct Options {
     /// How `trajectory.csv` formats its numbers (the same bytes either way; `cohort bench
     /// record` compares their speed).
     pub csv_formatter: CsvFormatter,
+    /// Format and write the trajectory on a thread of its own (true: the default; the
+    /// same bytes either way).
+    pub pipelined_writer: bool,
 }
 
 impl Default for Options {
@@ -42,6 +45,7 @@ impl Default for Options {
             stop: || None,
             trajectory: true,
             csv_formatter: CsvFormatter::Fast,
+            pipelined_writer: true,
         }
     }
 }
@@ -125,7 +129,10 @@ fn run_loop(
         "in-process",
         mode,
         options.trajectory,
-        options.csv_formatter,
+        WriterTuning {
+            formatter: options.csv_formatter,
+            pipelined: options.pipelined_writer,
+        },
     )?;
 
     let mut broadcasts = vec![[0.0; cohort_agents::BROADCAST_LEN]; n];

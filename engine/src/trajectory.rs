@@ -8,10 +8,10 @@
 use std::path::{Path, PathBuf};
 
 use cohort_runfolder::Columns;
-use cohort_runfolder::parquet::{ParquetError, ParquetTrajectory};
+use cohort_runfolder::parquet::{ParquetError, ParquetTrajectory, Precision};
 
 use crate::csvfile::{CsvFile, WriteError};
-use crate::numfmt::{push_f64, push_u64};
+use crate::numfmt::{push_f64, push_f64_ryu, push_u64};
 
 /// A trajectory file being written, row by row.
 pub(crate) trait Sink: Send {
@@ -30,11 +30,31 @@ pub(crate) trait Sink: Send {
 /// `cohort bench record` to compare against in the same process.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum CsvFormatter {
-    /// ryu's shortest digits, laid out as `{}` lays them out ([`crate::numfmt`]).
+    /// zmij's shortest digits, laid out as `{}` lays them out ([`crate::numfmt`]).
     #[default]
     Fast,
+    /// ryu's shortest digits, laid out alike (the fast writer before zmij).
+    Ryu,
     /// `std::fmt`'s `{}` through `write!`.
     Std,
+}
+
+/// How the trajectory is written: the same bytes whichever is chosen (`cohort bench
+/// record` compares them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WriterTuning {
+    pub formatter: CsvFormatter,
+    /// Format and write on a thread of its own ([`PipelinedSink`]; the default).
+    pub pipelined: bool,
+}
+
+impl Default for WriterTuning {
+    fn default() -> Self {
+        WriterTuning {
+            formatter: CsvFormatter::Fast,
+            pipelined: true,
+        }
+    }
 }
 
 /// `trajectory.csv`.
@@ -64,36 +84,56 @@ impl CsvSink {
     }
 }
 
+impl CsvSink {
+    /// A row through a fast formatter: `tick,t,` formatted once per tick, the digits
+    /// appended to the tick's buffer, room for the whole row reserved once.
+    #[inline(always)]
+    fn fast_row(
+        &mut self,
+        tick: u64,
+        t: f64,
+        vehicle: u64,
+        fields: &[f64],
+        push: fn(&mut Vec<u8>, f64),
+    ) {
+        if self.prefix_of != Some((tick, t.to_bits())) {
+            self.prefix.clear();
+            push_u64(&mut self.prefix, tick);
+            self.prefix.push(b',');
+            push(&mut self.prefix, t);
+            self.prefix.push(b',');
+            self.prefix_of = Some((tick, t.to_bits()));
+        }
+        let b = &mut self.buf;
+        // Room for typical numbers (17 digits, a sign, a point, a few zeros); a longer
+        // row grows the buffer as it goes.
+        b.reserve(self.prefix.len() + 21 + 25 * fields.len());
+        b.extend_from_slice(&self.prefix);
+        push_u64(b, vehicle);
+        for &x in fields {
+            b.push(b',');
+            push(b, x);
+        }
+        b.push(b'\n');
+    }
+}
+
 impl Sink for CsvSink {
     fn row(&mut self, tick: u64, t: f64, vehicle: u64, fields: &[f64]) {
-        let b = &mut self.buf;
         match self.formatter {
-            CsvFormatter::Fast => {
-                if self.prefix_of != Some((tick, t.to_bits())) {
-                    self.prefix.clear();
-                    push_u64(&mut self.prefix, tick);
-                    self.prefix.push(b',');
-                    push_f64(&mut self.prefix, t);
-                    self.prefix.push(b',');
-                    self.prefix_of = Some((tick, t.to_bits()));
-                }
-                b.extend_from_slice(&self.prefix);
-                push_u64(b, vehicle);
-                for &x in fields {
-                    b.push(b',');
-                    push_f64(b, x);
-                }
-            }
+            CsvFormatter::Fast => self.fast_row(tick, t, vehicle, fields, push_f64),
+            CsvFormatter::Ryu => self.fast_row(tick, t, vehicle, fields, push_f64_ryu),
             CsvFormatter::Std => {
                 use std::io::Write as _;
+                let b = &mut self.buf;
                 // Writing into a Vec cannot fail.
                 let _ = write!(b, "{tick},{t},{vehicle}");
                 for x in fields {
                     let _ = write!(b, ",{x}");
                 }
+                b.push(b'\n');
             }
         }
-        b.push(b'\n');
     }
 
     fn end_tick(&mut self, durable: bool) -> Result<(), WriteError> {
@@ -122,8 +162,13 @@ pub(crate) struct ParquetSink {
 }
 
 impl ParquetSink {
-    pub(crate) fn create(path: PathBuf, columns: &Columns) -> Result<ParquetSink, WriteError> {
-        let file = ParquetTrajectory::create(&path, columns).map_err(|e| failed(&path, e))?;
+    pub(crate) fn create(
+        path: PathBuf,
+        columns: &Columns,
+        precision: Precision,
+    ) -> Result<ParquetSink, WriteError> {
+        let file =
+            ParquetTrajectory::create(&path, columns, precision).map_err(|e| failed(&path, e))?;
         Ok(ParquetSink { path, file })
     }
 }
@@ -157,5 +202,203 @@ impl Sink for ParquetSink {
 
     fn finish(&mut self) -> Result<(), WriteError> {
         self.file.finish().map_err(|e| failed(&self.path, e))
+    }
+}
+
+/// How many ticks of rows may wait for the writer thread before the simulation waits.
+const PIPELINE_TICKS: usize = 64;
+
+/// What the simulation hands the writer thread.
+enum Batch {
+    /// One tick's rows, each `width` numbers: `tick, t, vehicle`, then the fields.
+    Tick {
+        rows: Vec<f64>,
+        width: usize,
+        durable: bool,
+    },
+    Flush,
+    Finish,
+}
+
+/// A [`Sink`] that formats and writes on a thread of its own: the simulation copies each
+/// row's numbers into the tick's buffer and hands the tick over a bounded channel, so on
+/// two cores formatting overlaps the simulation. The same bytes as the sink it wraps, in
+/// the same order. Durability is kept: `end_tick(durable = true)` (the lockstep recorder),
+/// [`Sink::flush`] and [`Sink::finish`] return only once the writer has written (and
+/// flushed) everything handed over before, and report its error. A write error of a
+/// non-durable tick is reported by the next call after it happened, naming the file;
+/// from then on every call reports it and nothing more is written.
+pub(crate) struct PipelinedSink {
+    to_writer: Option<std::sync::mpsc::SyncSender<Batch>>,
+    /// The writer's answers: one per durable tick, flush and finish, and any error.
+    replies: std::sync::mpsc::Receiver<Result<(), WriteError>>,
+    /// Emptied tick buffers coming back for reuse (no allocation per tick).
+    spare: std::sync::mpsc::Receiver<Vec<f64>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    rows: Vec<f64>,
+    width: usize,
+    path: PathBuf,
+}
+
+/// A copy of `e` (an I/O error cannot be cloned): the same file, kind and message.
+fn copy_error(e: &WriteError) -> WriteError {
+    WriteError::new(
+        &e.path,
+        std::io::Error::new(e.source.kind(), e.source.to_string()),
+    )
+}
+
+impl PipelinedSink {
+    /// Moves `inner` (writing `path`) onto a writer thread.
+    pub(crate) fn spawn(
+        mut inner: Box<dyn Sink>,
+        path: PathBuf,
+    ) -> Result<PipelinedSink, WriteError> {
+        use std::sync::mpsc;
+        let (to_writer, batches) = mpsc::sync_channel::<Batch>(PIPELINE_TICKS);
+        let (reply, replies) = mpsc::channel();
+        let (give_back, spare) = mpsc::channel();
+        let thread = std::thread::Builder::new()
+            .name("trajectory-writer".into())
+            .spawn(move || {
+                let mut failed: Option<WriteError> = None;
+                let answer = |r: Result<(), WriteError>| {
+                    let _ = reply.send(r);
+                };
+                for batch in batches {
+                    let result = match batch {
+                        Batch::Tick {
+                            rows,
+                            width,
+                            durable,
+                        } => {
+                            let mut rows = rows;
+                            let r = match &failed {
+                                Some(e) => Err(copy_error(e)),
+                                None => {
+                                    for row in rows.chunks_exact(width) {
+                                        inner.row(row[0] as u64, row[1], row[2] as u64, &row[3..]);
+                                    }
+                                    inner.end_tick(durable)
+                                }
+                            };
+                            rows.clear();
+                            let _ = give_back.send(rows);
+                            match r {
+                                // Non-durable ticks are not answered (the simulation does
+                                // not wait), except with their first error.
+                                Ok(()) if !durable => continue,
+                                Err(_) if !durable && failed.is_some() => continue,
+                                r => r,
+                            }
+                        }
+                        Batch::Flush => match &failed {
+                            Some(e) => Err(copy_error(e)),
+                            None => inner.flush(),
+                        },
+                        Batch::Finish => {
+                            let r = match &failed {
+                                Some(e) => Err(copy_error(e)),
+                                None => inner.finish(),
+                            };
+                            answer(r);
+                            return;
+                        }
+                    };
+                    if let Err(e) = &result
+                        && failed.is_none()
+                    {
+                        failed = Some(copy_error(e));
+                    }
+                    answer(result);
+                }
+            })
+            .map_err(|e| WriteError::new(&path, e))?;
+        Ok(PipelinedSink {
+            to_writer: Some(to_writer),
+            replies,
+            spare,
+            thread: Some(thread),
+            rows: Vec::new(),
+            width: 0,
+            path,
+        })
+    }
+
+    /// Hands `batch` over; `wait`: returns the writer's answer to it.
+    fn send(&mut self, batch: Batch, wait: bool) -> Result<(), WriteError> {
+        let sent = self
+            .to_writer
+            .as_ref()
+            .is_some_and(|tx| tx.send(batch).is_ok());
+        if !sent {
+            return Err(self.stopped());
+        }
+        if wait {
+            return self.replies.recv().unwrap_or_else(|_| Err(self.stopped()));
+        }
+        // An error of an earlier tick.
+        match self.replies.try_recv() {
+            Ok(r) => r,
+            Err(_) => Ok(()),
+        }
+    }
+
+    /// The writer thread is gone (it panicked, or finished already).
+    fn stopped(&self) -> WriteError {
+        WriteError::new(
+            &self.path,
+            std::io::Error::other("the trajectory writer thread stopped"),
+        )
+    }
+}
+
+impl Sink for PipelinedSink {
+    #[inline]
+    fn row(&mut self, tick: u64, t: f64, vehicle: u64, fields: &[f64]) {
+        self.width = 3 + fields.len();
+        self.rows
+            .extend_from_slice(&[tick as f64, t, vehicle as f64]);
+        self.rows.extend_from_slice(fields);
+    }
+
+    fn end_tick(&mut self, durable: bool) -> Result<(), WriteError> {
+        let next = self
+            .spare
+            .try_recv()
+            .unwrap_or_else(|_| Vec::with_capacity(self.rows.capacity()));
+        let rows = std::mem::replace(&mut self.rows, next);
+        let width = self.width.max(1);
+        self.send(
+            Batch::Tick {
+                rows,
+                width,
+                durable,
+            },
+            durable,
+        )
+    }
+
+    fn flush(&mut self) -> Result<(), WriteError> {
+        self.send(Batch::Flush, true)
+    }
+
+    fn finish(&mut self) -> Result<(), WriteError> {
+        let r = self.send(Batch::Finish, true);
+        self.to_writer = None;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+        r
+    }
+}
+
+impl Drop for PipelinedSink {
+    fn drop(&mut self) {
+        // Unfinished (an aborted run): the writer writes what it has, then ends.
+        self.to_writer = None;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
     }
 }

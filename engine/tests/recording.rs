@@ -43,13 +43,16 @@ fn the_fast_csv_formatter_writes_the_bytes_of_std_fmt() {
     let dir = tempfile::tempdir().expect("temp dir");
     for (name, duration) in SCENARIOS {
         let m = model(name, duration, OutputFormat::Csv);
-        let (fast, std) = (dir.path().join("fast"), dir.path().join("std"));
-        run(&m, &fast, CsvFormatter::Fast);
+        let std = dir.path().join("std");
         run(&m, &std, CsvFormatter::Std);
-        let a = std::fs::read(fast.join("trajectory.csv")).expect("csv");
         let b = std::fs::read(std.join("trajectory.csv")).expect("csv");
-        assert!(a.len() > 1000, "{name}: a real trajectory");
-        assert!(a == b, "{name}: the formatters differ");
+        for formatter in [CsvFormatter::Fast, CsvFormatter::Ryu] {
+            let fast = dir.path().join("fast");
+            run(&m, &fast, formatter);
+            let a = std::fs::read(fast.join("trajectory.csv")).expect("csv");
+            assert!(a.len() > 1000, "{name}: a real trajectory");
+            assert!(a == b, "{name}: {formatter:?} differs from std::fmt");
+        }
     }
 }
 

@@ -1,15 +1,27 @@
 //! `trajectory.parquet`: the columns of `trajectory.csv` ([`Columns`]) in a columnar,
 //! zstd-compressed file that pandas, polars and DuckDB read as it is. `tick`,
-//! `vehicle` and `lost` are INT64, every other column DOUBLE, all REQUIRED; the rows are
-//! in the CSV's order (tick, then vehicle 0..=m).
+//! `vehicle` and `lost` are INT64, every other column DOUBLE (or, with
+//! [`Precision::Float32`], `t` DOUBLE and the data columns FLOAT), all REQUIRED.
+//!
+//! Row order: within each row group the rows are **vehicle-major**: every tick of the
+//! group for vehicle 0 (the leader), then every tick for vehicle 1, and so on; the row
+//! groups follow each other in time (each holds whole ticks). So each column chunk is a
+//! few smooth time series, which BYTE_STREAM_SPLIT + zstd compresses far better than the
+//! CSV's interleaving of 65 vehicles (sim2-novel-64: about 1.3x smaller, losslessly). A
+//! reader that wants the CSV's order sorts by `tick, vehicle` ([`read_parquet`] does).
 //!
 //! Written with the `parquet` crate's low-level column writers (no Arrow: a fraction of
 //! the build). Rows are buffered per column and written as a row group every
 //! [`ROW_GROUP_ROWS`] rows (at a tick's end) and at [`ParquetTrajectory::finish`]; the
 //! file is readable only once its footer is written, so a crashed run loses its
 //! trajectory (CSV keeps every flushed row: the lockstep default for that reason).
-//! DOUBLE columns use BYTE_STREAM_SPLIT (their bytes grouped by significance, which zstd
-//! compresses far better than plain doubles); the integers are delta-encoded.
+//! DOUBLE and FLOAT columns use BYTE_STREAM_SPLIT (their bytes grouped by significance,
+//! which zstd compresses far better than plain doubles); the integers are delta-encoded.
+//!
+//! [`Precision::Float32`] (`[output] precision = "float32"`) is lossy: each data value is
+//! rounded to the nearest `f32` (about 7 significant digits, a relative error of at most
+//! 2^-24 = 6e-8), which halves what the low mantissa bits of doubles cost. `tick`, `t`,
+//! `vehicle` and `lost` stay exact.
 
 use std::fs::File;
 use std::path::Path;
@@ -17,7 +29,7 @@ use std::sync::Arc;
 
 use parquet::basic::{Compression, Encoding, Type as Physical, ZstdLevel};
 use parquet::column::reader::get_typed_column_reader;
-use parquet::data_type::{DoubleType, Int64Type};
+use parquet::data_type::{DoubleType, FloatType, Int64Type};
 use parquet::file::properties::WriterProperties;
 use parquet::file::reader::{FileReader, SerializedFileReader};
 use parquet::file::writer::SerializedFileWriter;
@@ -39,6 +51,27 @@ fn is_integer(name: &str) -> bool {
     name == "tick" || name == "vehicle" || name == LOST
 }
 
+/// How the data columns' values are stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Precision {
+    /// DOUBLE: the run's numbers exactly (the default).
+    #[default]
+    Float64,
+    /// FLOAT: each value rounded to the nearest `f32` (lossy; `t` stays DOUBLE).
+    Float32,
+}
+
+/// The physical type of column `name`.
+fn physical(name: &str, precision: Precision) -> Physical {
+    if is_integer(name) {
+        Physical::INT64
+    } else if name == "t" || precision == Precision::Float64 {
+        Physical::DOUBLE
+    } else {
+        Physical::FLOAT
+    }
+}
+
 /// `trajectory.parquet` being written.
 pub struct ParquetTrajectory {
     writer: Option<SerializedFileWriter<File>>,
@@ -47,21 +80,23 @@ pub struct ParquetTrajectory {
     /// ticks stay below 2^53).
     buffers: Vec<Vec<f64>>,
     rows: usize,
+    precision: Precision,
+    /// The group's rows in file order (vehicle-major), reused.
+    order: Vec<u32>,
 }
 
 impl ParquetTrajectory {
     /// Creates (truncates) `path` for the rows of `columns`.
-    pub fn create(path: &Path, columns: &Columns) -> Result<ParquetTrajectory, ParquetError> {
+    pub fn create(
+        path: &Path,
+        columns: &Columns,
+        precision: Precision,
+    ) -> Result<ParquetTrajectory, ParquetError> {
         let names: Vec<String> = columns.names().map(str::to_string).collect();
         let fields = names
             .iter()
             .map(|n| {
-                let physical = if is_integer(n) {
-                    Physical::INT64
-                } else {
-                    Physical::DOUBLE
-                };
-                Type::primitive_type_builder(n, physical)
+                Type::primitive_type_builder(n, physical(n, precision))
                     .with_repetition(parquet::basic::Repetition::REQUIRED)
                     .build()
                     .map(Arc::new)
@@ -90,6 +125,8 @@ impl ParquetTrajectory {
             buffers: vec![Vec::with_capacity(ROW_GROUP_ROWS); names.len()],
             names,
             rows: 0,
+            precision,
+            order: Vec::with_capacity(ROW_GROUP_ROWS),
         })
     }
 
@@ -119,17 +156,40 @@ impl ParquetTrajectory {
             .as_mut()
             .ok_or_else(|| ParquetError::General("the file is closed".into()))?;
         let mut group = writer.next_row_group()?;
-        let mut ints: Vec<i64> = Vec::new();
+        // Vehicle-major: a stable sort by vehicle keeps each vehicle's ticks in order.
+        let vehicles = &self.buffers[2]; // KEY_COLUMNS: tick, t, vehicle
+        self.order.clear();
+        self.order.extend(0..self.rows as u32);
+        self.order.sort_by_key(|&i| vehicles[i as usize] as u64);
+        let order = &self.order;
+        let mut ints: Vec<i64> = Vec::with_capacity(self.rows);
+        let mut doubles: Vec<f64> = Vec::with_capacity(self.rows);
+        let mut floats: Vec<f32> = Vec::new();
         for (name, buf) in self.names.iter().zip(&mut self.buffers) {
             let mut column = group
                 .next_column()?
                 .ok_or_else(|| ParquetError::General(format!("no column {name}")))?;
-            if is_integer(name) {
-                ints.clear();
-                ints.extend(buf.iter().map(|&x| x as i64));
-                column.typed::<Int64Type>().write_batch(&ints, None, None)?;
-            } else {
-                column.typed::<DoubleType>().write_batch(buf, None, None)?;
+            let values = order.iter().map(|&i| buf[i as usize]);
+            match physical(name, self.precision) {
+                Physical::INT64 => {
+                    ints.clear();
+                    ints.extend(values.map(|x| x as i64));
+                    column.typed::<Int64Type>().write_batch(&ints, None, None)?;
+                }
+                Physical::FLOAT => {
+                    floats.clear();
+                    floats.extend(values.map(|x| x as f32));
+                    column
+                        .typed::<FloatType>()
+                        .write_batch(&floats, None, None)?;
+                }
+                _ => {
+                    doubles.clear();
+                    doubles.extend(values);
+                    column
+                        .typed::<DoubleType>()
+                        .write_batch(&doubles, None, None)?;
+                }
             }
             column.close()?;
             buf.clear();
@@ -149,8 +209,9 @@ impl ParquetTrajectory {
     }
 }
 
-/// A `trajectory.parquet` read back: its [`Columns`] and every column's values, in file
-/// order (`values[0]` is `tick`, `values[1]` `t`, `values[2]` `vehicle`).
+/// A `trajectory.parquet` read back: its [`Columns`] and every column's values (FLOAT
+/// columns widened to `f64`), the rows in the CSV's order (by `tick`, then `vehicle`),
+/// `values[0]` is `tick`, `values[1]` `t`, `values[2]` `vehicle`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ParquetColumns {
     pub columns: Columns,
@@ -184,6 +245,13 @@ pub fn read_parquet(path: &Path) -> Result<ParquetColumns, ParquetError> {
                     ensure_complete(&names[c], v.len(), n)?;
                     out.extend_from_slice(&v);
                 }
+                Physical::FLOAT => {
+                    let mut r = get_typed_column_reader::<FloatType>(reader);
+                    let mut v = Vec::with_capacity(n);
+                    r.read_records(n, Some(&mut defs), None, &mut v)?;
+                    ensure_complete(&names[c], v.len(), n)?;
+                    out.extend(v.iter().map(|&x| f64::from(x)));
+                }
                 Physical::INT64 => {
                     let mut r = get_typed_column_reader::<Int64Type>(reader);
                     let mut v = Vec::with_capacity(n);
@@ -193,7 +261,7 @@ pub fn read_parquet(path: &Path) -> Result<ParquetColumns, ParquetError> {
                 }
                 other => {
                     return Err(ParquetError::General(format!(
-                        "column {} is {other}, not INT64 or DOUBLE",
+                        "column {} is {other}, not INT64, DOUBLE or FLOAT",
                         names[c]
                     )));
                 }
@@ -204,11 +272,35 @@ pub fn read_parquet(path: &Path) -> Result<ParquetColumns, ParquetError> {
         names.len(),
         KEY_COLUMNS.len() + columns.data_columns().count()
     );
+    tick_order(&names, &mut values);
     Ok(ParquetColumns {
         columns,
         names,
         values,
     })
+}
+
+/// Puts the rows in the CSV's order, by `tick` then `vehicle` (a trajectory.parquet's row
+/// groups are vehicle-major); stable, and nothing to do for a file already in that order.
+fn tick_order(names: &[String], values: &mut [Vec<f64>]) {
+    let column = |name: &str| names.iter().position(|n| n == name);
+    let (Some(tick), Some(vehicle)) = (column("tick"), column("vehicle")) else {
+        return;
+    };
+    let key = |i: usize| (values[tick][i], values[vehicle][i]);
+    let rows = values[tick].len();
+    if (1..rows).all(|i| key(i - 1) <= key(i)) {
+        return;
+    }
+    let mut order: Vec<usize> = (0..rows).collect();
+    order.sort_by(|&a, &b| {
+        key(a)
+            .partial_cmp(&key(b))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    for column in values.iter_mut() {
+        *column = order.iter().map(|&i| column[i]).collect();
+    }
 }
 
 /// A column with nulls (fewer values than rows) is not a trajectory's.

@@ -221,6 +221,14 @@ pub fn ask_with(
             return check(&run_id, &req, *response.payload());
         }
         if !pending.is_connected() {
+            // The manager answers and then drops the request: between the receive above
+            // and this check it may have done both, so look once more before concluding.
+            if let Some(response) = pending
+                .receive()
+                .map_err(|e| iox("receiving the answer", &e))?
+            {
+                return check(&run_id, &req, *response.payload());
+            }
             return Err(ControlError::Gone { run_id });
         }
         if Instant::now() > deadline {

@@ -41,9 +41,9 @@ pub use resolve::{DEFAULT_PROJECTION, Realtime, Resolved, Safety, polygon};
 pub use schema::{
     Agents, Check, EtaKind, Expect, FaultEvent, Faults, Formation, GraphSection, IntervalSection,
     Law, LawKind, Leader, LeaderKind, LinkLossSection, LossSection, ModelKind, NamedGraphs,
-    Nominal, OnDisableKind, OnVehicleLossKind, OutputFormat, OutputSection, PlantSection, Polygon,
-    RandomSection, RealtimeSection, SafetySection, Scenario, ScheduleKind, ScheduleSection, Timing,
-    Torque, TorqueKind, keys_for,
+    Nominal, OnDisableKind, OnVehicleLossKind, OutputFormat, OutputPrecision, OutputSection,
+    PlantSection, Polygon, RandomSection, RealtimeSection, SafetySection, Scenario, ScheduleKind,
+    ScheduleSection, Timing, Torque, TorqueKind, keys_for,
 };
 /// Re-exported so that callers can build or inspect spanned fields.
 pub use serde_spanned::Spanned;

@@ -15,8 +15,8 @@ use serde_spanned::Spanned;
 use crate::error::{ScenarioError, number, suggest};
 use crate::schema::{
     Agents, EtaKind, Expect, Formation, GraphSection, LawKind, Leader, LeaderKind, ModelKind,
-    Nominal, OutputFormat, Present, Scenario, ScheduleKind, ScheduleSection, Torque, TorqueKind,
-    keys_for, unplaced,
+    Nominal, OutputFormat, OutputPrecision, Present, Scenario, ScheduleKind, ScheduleSection,
+    Torque, TorqueKind, keys_for, unplaced,
 };
 
 /// Default projection interval of the adaptive law's estimates (docs/control-laws.md
@@ -80,6 +80,8 @@ pub struct Resolved {
     pub realtime: Realtime,
     /// `[output] format`: what the trajectory is written as.
     pub output_format: OutputFormat,
+    /// `[output] precision`: how a Parquet trajectory stores its data columns.
+    pub output_precision: OutputPrecision,
     /// `[safety]`, defaults filled in (off without the section).
     pub safety: Safety,
 }
@@ -578,13 +580,34 @@ impl Scenario {
             divergence_bound,
             faults,
             realtime: realtime(self.realtime.as_ref(), dt)?,
-            output_format: self
-                .output
-                .as_ref()
-                .and_then(|o| o.format.as_ref())
-                .map_or(OutputFormat::Csv, |f| *f.get_ref()),
+            output_format: self.output_format(),
+            output_precision: self.output_precision()?,
             safety: safety(self.safety.as_ref(), dt, model)?,
         })
+    }
+
+    fn output_format(&self) -> OutputFormat {
+        self.output
+            .as_ref()
+            .and_then(|o| o.format.as_ref())
+            .map_or(OutputFormat::Csv, |f| *f.get_ref())
+    }
+
+    /// `[output] precision`; `float32` needs `format = "parquet"` (the CSV is exact).
+    fn output_precision(&self) -> Result<OutputPrecision> {
+        let Some(p) = self.output.as_ref().and_then(|o| o.precision.as_ref()) else {
+            return Ok(OutputPrecision::Float64);
+        };
+        if *p.get_ref() == OutputPrecision::Float32 && self.output_format() != OutputFormat::Parquet
+        {
+            return Err(err(
+                "output.precision",
+                Some(p.span()),
+                "\"float32\" applies to a Parquet trajectory only: add format = \"parquet\" \
+                 (or --format parquet); trajectory.csv always holds the exact doubles",
+            ));
+        }
+        Ok(*p.get_ref())
     }
 
     fn trajectory(&self) -> Result<Trajectory> {
@@ -1228,6 +1251,11 @@ impl Scenario {
     /// Overrides the trajectory's format (the CLI's `--format`).
     pub fn set_output_format(&mut self, format: OutputFormat) {
         self.output.get_or_insert_with(Default::default).format = Some(unplaced(format));
+    }
+
+    /// Overrides how a Parquet trajectory stores its data columns (the CLI's `--precision`).
+    pub fn set_output_precision(&mut self, precision: OutputPrecision) {
+        self.output.get_or_insert_with(Default::default).precision = Some(unplaced(precision));
     }
 
     /// Overrides how often ticks are recorded (the CLI's `--record-every`).

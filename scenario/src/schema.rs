@@ -104,6 +104,20 @@ pub struct OutputSection {
     /// (trajectory.parquet: columnar, zstd-compressed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub format: Option<Spanned<OutputFormat>>,
+    /// How trajectory.parquet stores the data columns: `float64` (exact, the default) or
+    /// `float32` (each value rounded to the nearest f32: ~7 significant digits, about
+    /// half the file). Parquet only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub precision: Option<Spanned<OutputPrecision>>,
+}
+
+/// `[output] precision`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OutputPrecision {
+    #[default]
+    Float64,
+    Float32,
 }
 
 /// `[output] format`.

@@ -342,20 +342,26 @@ fn quick_record_bench_measures_every_format() {
                 .to_string()
         })
         .collect();
-    assert_eq!(formats, ["csv-std", "csv", "parquet"]);
+    assert_eq!(
+        formats,
+        ["csv-std", "csv-ryu", "csv", "parquet", "parquet-f32"]
+    );
     assert!(
         report
             .cells
             .iter()
-            .all(|c| c.rows_per_s > 0.0 && c.file_bytes > 0)
+            .all(|c| c.rows_per_s > 0.0 && c.file_bytes > 0 && c.median_wall_s > 0.0)
     );
-    // The two CSV writers write the same file; Parquet is smaller.
-    assert_eq!(report.cells[0].file_bytes, report.cells[1].file_bytes);
-    assert!(report.cells[2].file_bytes < report.cells[1].file_bytes);
+    // The three CSV writers write the same file; Parquet is smaller, float32 more so.
+    let size = |k: usize| report.cells[k].file_bytes;
+    assert_eq!(size(0), size(2));
+    assert_eq!(size(1), size(2));
+    assert!(size(3) < size(2));
+    assert!(size(4) < size(3));
     let written: serde_json::Value =
         serde_json::from_slice(&std::fs::read(&json).expect("json written")).expect("valid");
     assert_eq!(written["schema"], cohort_bench::record::JSON_SCHEMA);
-    assert!(report.table().contains("speed vs csv-std"));
+    assert!(report.table().contains("wall vs csv-std"));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -30,12 +30,13 @@ fn csv_rows(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
     (header, rows)
 }
 
-/// pyarrow reads `parquet` and compares it with `csv` value for value; prints the row
-/// count.
+/// pyarrow reads `parquet` and compares it with `csv` value for value, after sorting by
+/// `tick, vehicle` (a row group's rows are vehicle-major); prints the row count.
 const PYARROW_CHECK: &str = r#"
 import csv, sys
 import pyarrow.parquet as pq
 table = pq.read_table(sys.argv[1])
+table = table.sort_by([("tick", "ascending"), ("vehicle", "ascending")])
 with open(sys.argv[2], newline="") as f:
     rows = list(csv.reader(f))
 header, rows = rows[0], rows[1:]
