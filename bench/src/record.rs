@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use cohort_engine::{CsvFormatter, Model, Options, Overrides};
+use cohort_engine::{CsvFormatter, Model, Options, Overrides, WriterTuning};
 use cohort_scenario::{OutputFormat, OutputPrecision};
 
 use crate::sweep::median;
@@ -71,15 +71,17 @@ impl BenchFormat {
 
     fn options(self) -> Options {
         Options {
-            csv_formatter: match self {
-                BenchFormat::CsvStd => CsvFormatter::Std,
-                BenchFormat::CsvRyu => CsvFormatter::Ryu,
-                BenchFormat::Csv | BenchFormat::Parquet | BenchFormat::ParquetF32 => {
-                    CsvFormatter::Fast
-                }
+            writer: WriterTuning {
+                formatter: match self {
+                    BenchFormat::CsvStd => CsvFormatter::Std,
+                    BenchFormat::CsvRyu => CsvFormatter::Ryu,
+                    BenchFormat::Csv | BenchFormat::Parquet | BenchFormat::ParquetF32 => {
+                        CsvFormatter::Fast
+                    }
+                },
+                // The writers of before wrote on the simulation's thread.
+                pipelined: !matches!(self, BenchFormat::CsvStd | BenchFormat::CsvRyu),
             },
-            // The writers of before wrote on the simulation's thread.
-            pipelined_writer: !matches!(self, BenchFormat::CsvStd | BenchFormat::CsvRyu),
             ..Options::default()
         }
     }

@@ -11,8 +11,8 @@ use std::path::Path;
 
 use crate::script::{Script, silent_event};
 use crate::{
-    AgentRole, CsvFormatter, EXTRA_LEN, EngineError, LeaderRole, Model, Outcome, PlantRole,
-    RunWriter, Stamped, Summary, TopologyRole, WriteError, WriterTuning,
+    AgentRole, EXTRA_LEN, EngineError, LeaderRole, Model, Outcome, PlantRole, RunWriter, Stamped,
+    Summary, TopologyRole, WriteError, WriterTuning,
 };
 
 /// How the in-process engine runs a model.
@@ -30,12 +30,9 @@ pub struct Options {
     /// Write `trajectory.csv` (true: the default). Without it the summary and the events
     /// are the same, and a run costs a fraction (a campaign of many runs, `cohort sweep`).
     pub trajectory: bool,
-    /// How `trajectory.csv` formats its numbers (the same bytes either way; `cohort bench
-    /// record` compares their speed).
-    pub csv_formatter: CsvFormatter,
-    /// Format and write the trajectory on a thread of its own (true: the default; the
-    /// same bytes either way).
-    pub pipelined_writer: bool,
+    /// How the trajectory is formatted and on which thread it is written (the same bytes
+    /// either way; `cohort bench record` compares their speed).
+    pub writer: WriterTuning,
 }
 
 impl Default for Options {
@@ -44,8 +41,7 @@ impl Default for Options {
             control_every: 1,
             stop: || None,
             trajectory: true,
-            csv_formatter: CsvFormatter::Fast,
-            pipelined_writer: true,
+            writer: WriterTuning::default(),
         }
     }
 }
@@ -129,10 +125,7 @@ fn run_loop(
         "in-process",
         mode,
         options.trajectory,
-        WriterTuning {
-            formatter: options.csv_formatter,
-            pipelined: options.pipelined_writer,
-        },
+        options.writer,
     )?;
 
     let mut broadcasts = vec![[0.0; cohort_agents::BROADCAST_LEN]; n];

@@ -273,12 +273,12 @@ fn sim2_car_with_novel_law(boundary_layer: f64) -> Model {
          boundary_layer = {boundary_layer}\n"
     );
     let b = cohort_scenario::builtin("sim2-car").expect("built-in exists");
-    let text = b.toml.to_string();
-    let start = text.find("kind = \"look-ahead\"").expect("sim2-car's law");
-    let end = text[start..].find("\n\n").expect("end of [law]") + start + 1;
-    let text = format!("{}{law}{}", &text[..start], &text[end..]);
-    let loaded = cohort_scenario::parse(&text, "sim2-car, novel law").expect("parses");
-    Model::from_loaded(&loaded, &Overrides::default()).expect("resolves")
+    let start = b
+        .toml
+        .find("kind = \"look-ahead\"")
+        .expect("sim2-car's law");
+    let end = b.toml[start..].find("\n\n").expect("end of [law]") + start + 1;
+    variant("sim2-car", &[(&b.toml[start..end], &law)])
 }
 
 #[test]

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use cohort_engine::{CsvFormatter, Model, Options, Overrides, run_in_process_opts};
+use cohort_engine::{CsvFormatter, Model, Options, Overrides, WriterTuning, run_in_process_opts};
 use cohort_scenario::OutputFormat;
 
 fn model(name: &str, duration: f64, format: OutputFormat) -> Model {
@@ -22,7 +22,10 @@ fn model(name: &str, duration: f64, format: OutputFormat) -> Model {
 
 fn run(m: &Model, dir: &Path, formatter: CsvFormatter) {
     let options = Options {
-        csv_formatter: formatter,
+        writer: WriterTuning {
+            formatter,
+            ..WriterTuning::default()
+        },
         ..Options::default()
     };
     let s = run_in_process_opts(m, dir, &options, &mut |_, _| {}, &mut |_| {}).expect("runs");
