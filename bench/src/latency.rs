@@ -38,11 +38,12 @@ use super::wire::{
     Blob, Message, PEER_WAKE, Payload, PollMode, READY, SELF_WAKE, STOP, Transport, bytes_of,
     echo_service, ping_service, seq_of_bytes, set_seq_bytes,
 };
-use cohort_ipc::transport::{
-    LOCKSTEP_BUFFER, cleanup_dead_nodes, remove_domain_counter, run_config,
-};
-use cohort_ipc::{IpcError, Run, WaitStrategy, Waiter, signals};
-use cohort_runtime::launcher::describe_status;
+use cohort_ipc::domain::run_config;
+use cohort_ipc::housekeeping::{cleanup_dead_nodes, remove_domain_counter};
+use cohort_ipc::{IpcError, Run, WaitStrategy, Waiter};
+use cohort_ipc_schema::graph::STEP_BUFFER;
+use cohort_launcher::launch::describe_status;
+use cohort_os::signals;
 
 /// Default round trips per cell for the sensor sample and the topology message.
 pub const DEFAULT_SAMPLES: u64 = 20_000;
@@ -375,7 +376,7 @@ fn run_benchmark(args: &LatencyArgs) -> Result<LatencyReport> {
         tunnel: None,
     };
     if args.tunnel {
-        let bin_dir = cohort_runtime::launcher::find_bin_dir(None)?;
+        let bin_dir = cohort_launcher::launch::find_bin_dir(None)?;
         let id = format!("{}-tun", report.settings.run_id);
         report.tunnel = Some(super::tunnel::measure(
             &bin_dir,
@@ -697,9 +698,9 @@ impl Cell<'_> {
         };
         // Ports before the peer: its publisher then connects to our subscriber at once.
         let run = Run::join(run_id, "bench", 1)?;
-        let ping = run.publisher::<T>(&ping_name, T::KIND)?;
-        let echo = run.subscriber::<T>(&echo_name, T::KIND, LOCKSTEP_BUFFER)?;
-        let wake = run.wake_of(PEER_WAKE)?;
+        let ping = run.publisher_named::<T>(&ping_name, run.limits(T::LIKE))?;
+        let echo = run.subscriber_named::<T>(&echo_name, run.limits(T::LIKE), STEP_BUFFER)?;
+        let wake = run.wake_of(&PEER_WAKE.wake())?;
         let mut waiter = Waiter::new(&run, SELF_WAKE, self.strategy())?.with_patience(PATIENCE);
         let mut peer = self.spawn_peer(&["--run-id".into(), run_id.into()])?;
 

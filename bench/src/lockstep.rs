@@ -24,8 +24,8 @@ use cohort_engine::{Model, Overrides};
 
 use super::machine::Machine;
 use cohort_ipc::WaitStrategy;
-use cohort_runtime::SharedArgs;
-use cohort_runtime::launcher::{ProcessArgs, launch};
+use cohort_launcher::SharedArgs;
+use cohort_launcher::launch::{ProcessArgs, launch};
 
 /// Version of the JSON layout.
 pub const JSON_SCHEMA: &str = "cohort.bench.lockstep/1";
@@ -236,7 +236,7 @@ pub fn lockstep(args: &LockstepArgs) -> Result<LockstepReport> {
         ..ProcessArgs::default()
     };
     // Fail before the first run if the binaries are missing, not after the in-process one.
-    cohort_runtime::launcher::find_bin_dir(args.bin_dir.as_deref())?;
+    cohort_launcher::launch::find_bin_dir(args.bin_dir.as_deref())?;
     let scratch = scratch_dir();
     let mut results = Vec::new();
     let measured = (|| -> Result<()> {
@@ -253,7 +253,7 @@ pub fn lockstep(args: &LockstepArgs) -> Result<LockstepReport> {
                 );
                 let out = scratch.join(format!("{n}-in-process-{i}"));
                 let start = Instant::now();
-                let s = cohort_engine::run_in_process(&model, &out, &mut |_| {})
+                let s = cohort_runtime::run_in_process(&model, &out, &mut |_| {})
                     .with_context(|| format!("running {} in-process", model.r.name))?;
                 cell.wall_s.push(start.elapsed().as_secs_f64());
                 cell.ticks_per_s.push(s.ticks_per_second);
@@ -408,10 +408,10 @@ fn external_run(
     let [j] = agents[..] else {
         bail!("--external {role}: give one agent, agent:J");
     };
-    let run_id = cohort_ipc::transport::fresh_run_id();
+    let run_id = cohort_ipc::housekeeping::fresh_run_id();
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let contract = out.join(format!("agent-{j}.contract.json"));
-    let c = cohort_runtime::schema::contract(Some((model, j)), Some(&run_id), process.mode)?;
+    let c = cohort_launcher::schema::contract(Some((model, j)), Some(&run_id), process.mode)?;
     std::fs::write(&contract, serde_json::to_string_pretty(&c)?)
         .with_context(|| format!("writing {}", contract.display()))?;
     let scenario = out.join(format!("agent-{j}.scenario.toml"));

@@ -20,8 +20,10 @@ use super::wire::{
     Blob, Message, PEER_WAKE, Payload, PollMode, READY, SELF_WAKE, STOP, Transport, bytes_of,
     echo_service, ping_service,
 };
-use cohort_ipc::transport::LOCKSTEP_BUFFER;
-use cohort_ipc::{IpcError, Run, WaitError, WaitStrategy, Waiter, signals};
+use cohort_ipc::wait::WaitError;
+use cohort_ipc::{IpcError, Run, WaitStrategy, Waiter};
+use cohort_ipc_schema::graph::STEP_BUFFER;
+use cohort_os::signals;
 
 /// How often a blocking peer looks at its stop flag while no message comes.
 const SLICE: Duration = Duration::from_millis(200);
@@ -95,9 +97,9 @@ fn echo_iceoryx<T: Message>(args: &PeerArgs) -> Result<()> {
     let run = Run::join(run_id, "bench-peer", 1)?;
     let ping_name = ping_service(run_id, args.payload);
     let echo_name = echo_service(run_id);
-    let ping = run.subscriber::<T>(&ping_name, T::KIND, LOCKSTEP_BUFFER)?;
-    let echo = run.publisher::<T>(&echo_name, T::KIND)?;
-    let wake = run.wake_of(SELF_WAKE)?;
+    let ping = run.subscriber_named::<T>(&ping_name, run.limits(T::LIKE), STEP_BUFFER)?;
+    let echo = run.publisher_named::<T>(&echo_name, run.limits(T::LIKE))?;
+    let wake = run.wake_of(&SELF_WAKE.wake())?;
     let mut waiter = Waiter::new(&run, PEER_WAKE, strategy(args))?;
 
     // Every port is up: tell the measuring process, which waits for nothing else.

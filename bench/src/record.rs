@@ -18,7 +18,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use cohort_engine::{CsvFormatter, Model, Options, Overrides, WriterTuning};
+use cohort_engine::{CsvFormatter, Model, Overrides, WriterTuning};
+use cohort_runtime::Options;
 use cohort_scenario::{OutputFormat, OutputPrecision};
 
 use crate::sweep::median;
@@ -222,7 +223,7 @@ struct Timed {
 fn timed_run(m: &Model, dir: &Path, options: &Options, file: Option<&str>) -> Result<Timed> {
     let _ = std::fs::remove_dir_all(dir);
     let (start, cpu) = (Instant::now(), cpu_time());
-    let s = cohort_engine::run_in_process_opts(m, dir, options, &mut |_, _| {}, &mut |_| {})?;
+    let s = cohort_runtime::run_in_process_opts(m, dir, options, &mut |_, _| {}, &mut |_| {})?;
     let (wall, cpu) = (start.elapsed().as_secs_f64(), cpu_time() - cpu);
     anyhow::ensure!(s.outcome == "completed", "the run {}", s.outcome);
     let bytes = match file {

@@ -5,7 +5,7 @@
 //! the agents' own filter off so that each tick's nominal commands can be filtered here,
 //! one timed call per agent: the sensing (`sense_for`, the plant's side) and the filter
 //! (`agents::safety::filter`, the agent's side) separately, next to the control law itself
-//! (`AgentRole::command` without the filter). The filtered commands drive the plant, so
+//! (`AgentStep::command` without the filter). The filtered commands drive the plant, so
 //! the run is the scenario's own. Per-call times include one `Instant::now` pair (about
 //! 20-40 ns on Linux).
 
@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use cohort_engine::{
-    AgentRole, LeaderRole, Model, Overrides, PlantRole, Stamped, TopologyRole, sense_for,
+    AgentStep, LeaderStep, Model, Overrides, PlantStep, Stamped, TopologyStep, sense_for,
 };
 
 #[derive(clap::Args, Debug, Clone)]
@@ -122,10 +122,10 @@ pub fn safety(args: &SafetyBenchArgs) -> anyhow::Result<SafetyReport> {
     let mut nominal = m.clone();
     nominal.r.safety.filter = None;
     let n = m.vehicles();
-    let mut plant = PlantRole::new(&m);
-    let leader = LeaderRole::new(&m);
-    let mut topology = TopologyRole::new(&m);
-    let mut agents: Vec<AgentRole> = (1..=n).map(|j| AgentRole::new(&nominal, j)).collect();
+    let mut plant = PlantStep::new(&m);
+    let leader = LeaderStep::new(&m);
+    let mut topology = TopologyStep::new(&m);
+    let mut agents: Vec<AgentStep> = (1..=n).map(|j| AgentStep::new(&nominal, j)).collect();
     let (mut law, mut sense, mut idle, mut active) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut broadcasts = vec![[0.0; cohort_agents::BROADCAST_LEN]; n];

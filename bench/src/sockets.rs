@@ -10,7 +10,7 @@ use std::net::UdpSocket;
 use std::time::{Duration, Instant};
 
 use super::wire::{PollMode, UDP_CHUNK};
-use cohort_ipc::signals;
+use cohort_os::signals;
 
 /// How a side waits when its socket has nothing (yet).
 #[derive(Debug, Clone, Copy)]

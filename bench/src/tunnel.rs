@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 
-use cohort_ipc::transport;
+use cohort_ipc::housekeeping;
 use cohort_ipc::tunnel::{RoundTrips, TunnelStatus};
 
 /// What `--tunnel` measured.
@@ -28,7 +28,7 @@ pub struct TunnelHop {
 
 /// Runs the two tunnels for `seconds` and returns the round trips host b measured.
 pub fn measure(bin_dir: &Path, run_id: &str, period_us: u64, seconds: f64) -> Result<TunnelHop> {
-    let binary = bin_dir.join(cohort_runtime::launcher::TUNNEL_BINARY);
+    let binary = bin_dir.join(cohort_launcher::launch::TUNNEL_BINARY);
     if !binary.is_file() {
         bail!(
             "--tunnel: {} is not built (`cd tunnel && cargo build --release`)",
@@ -91,8 +91,8 @@ pub fn measure(bin_dir: &Path, run_id: &str, period_us: u64, seconds: f64) -> Re
     }
     for host in ["a", "b"] {
         let domain = cohort_ipc_schema::domain_key(run_id, Some(host));
-        let _ = transport::cleanup_dead_nodes(&domain);
-        let _ = transport::remove_domain_counter(&domain);
+        let _ = housekeeping::cleanup_dead_nodes(&domain);
+        let _ = housekeeping::remove_domain_counter(&domain);
     }
     let _ = std::fs::remove_dir_all(&scratch);
     Ok(TunnelHop {

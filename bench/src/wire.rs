@@ -7,10 +7,10 @@
 //! pays for a sensor sample going from the plant to an agent and back. The socket rows send
 //! the very same bytes (the in-memory image of the same message).
 
-use cohort_ipc_schema::{Header, MAX_SENSED, MAX_VEHICLES, SensorSample, Topology, names, source};
+use cohort_ipc_schema::{
+    Header, MAX_SENSED, MAX_VEHICLES, Role, SensorSample, Service, Topology, names, source,
+};
 use iceoryx2::prelude::ZeroCopySend;
-
-use cohort_ipc::Kind;
 
 /// Sequence number of the peer's "my ports are up" message (iceoryx2 rows).
 pub const READY: u64 = u64::MAX - 1;
@@ -29,10 +29,10 @@ pub const UDP_CHUNK: usize = 32 * 1024;
 /// Bytes of the large payload.
 pub const BLOB_LEN: usize = 64 * 1024;
 
-/// Wake event of the measuring process (it plays the plant).
-pub const SELF_WAKE: &str = "plant";
-/// Wake event of the peer (it plays agent 1).
-pub const PEER_WAKE: &str = "vehicle/1";
+/// The role whose wake event the measuring process waits on (it plays the plant).
+pub const SELF_WAKE: Role = Role::Plant;
+/// The role whose wake event the peer waits on (it plays agent 1).
+pub const PEER_WAKE: Role = Role::Agent(1);
 
 /// The payloads measured.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize)]
@@ -181,8 +181,8 @@ const _: () = assert!(size_of::<Topology>() == 32 + 4 + 4 + 8 + MAX_VEHICLES * 8
 
 /// A payload type of the benchmark.
 pub trait Message: std::fmt::Debug + Copy + ZeroCopySend + 'static {
-    /// The cohort service kind whose limits its ports get.
-    const KIND: Kind;
+    /// The run-graph service whose limits its ports get.
+    const LIKE: Service;
     /// A typical message.
     fn prototype() -> Self;
     fn seq(&self) -> u64;
@@ -190,7 +190,7 @@ pub trait Message: std::fmt::Debug + Copy + ZeroCopySend + 'static {
 }
 
 impl Message for SensorSample {
-    const KIND: Kind = Kind::Sensor;
+    const LIKE: Service = Service::Sensor(1);
 
     fn prototype() -> Self {
         SensorSample {
@@ -215,7 +215,7 @@ impl Message for SensorSample {
 }
 
 impl Message for Topology {
-    const KIND: Kind = Kind::Topology;
+    const LIKE: Service = Service::Topology;
 
     fn prototype() -> Self {
         // Five vehicles in a chain, the first hearing the leader: a typical scenario graph.
@@ -244,9 +244,9 @@ impl Message for Topology {
 }
 
 impl Message for Blob {
-    // The lockstep buffer (4 samples) keeps its shared-memory segment near 1 MB; the sensor
-    // kind's recorder-sized buffer would map 64 MB for it.
-    const KIND: Kind = Kind::Broadcast;
+    // A broadcast's buffer (4 samples) keeps its shared-memory segment near 1 MB; the
+    // sensor's recorder-sized buffer would map 64 MB for it.
+    const LIKE: Service = Service::Broadcast(1);
 
     fn prototype() -> Self {
         let mut bytes = [0u8; BLOB_LEN - size_of::<Header>()];

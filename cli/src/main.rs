@@ -8,7 +8,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use cohort_engine::{Model, Overrides, Summary};
-use cohort_runtime::Mode;
+use cohort_launcher::Mode;
 
 /// Exit status for a scenario that cannot be loaded or is invalid.
 const EXIT_INVALID: u8 = 2;
@@ -73,7 +73,7 @@ enum Command {
     /// Print the wire contract: every message's layout, every service with its settings,
     /// the process indices, what each law broadcasts; with --scenario and --vehicle, all
     /// a controller written elsewhere needs to take that vehicle's place.
-    Schema(cohort_runtime::schema::SchemaArgs),
+    Schema(cohort_launcher::schema::SchemaArgs),
     /// Run a scenario over seeds and a grid of its keys (a campaign): sweep.csv,
     /// statistics and figures; resumable, shardable.
     ///
@@ -95,12 +95,12 @@ enum Command {
     Bench(Bench),
     /// Disable or enable a link of a live run (processes engine, either mode), from its
     /// next tick on.
-    Link(cohort_runtime::control::LinkArgs),
+    Link(cohort_launcher::control::LinkArgs),
     /// Disable a vehicle of a live run (processes engine, either mode), from its next
     /// tick on.
-    Vehicle(cohort_runtime::control::VehicleArgs),
+    Vehicle(cohort_launcher::control::VehicleArgs),
     /// Show a live run's tick, graph in force, spanning tree and vehicles alive.
-    Status(cohort_runtime::control::StatusArgs),
+    Status(cohort_launcher::control::StatusArgs),
     /// Run iceoryx2's Zenoh tunnel for one run on this host (normally started by
     /// `cohort run --only ...`): execs `cohort-tunnel`, built from the separate `tunnel/`
     /// workspace. `cohort tunnel --help` shows its flags.
@@ -264,7 +264,7 @@ struct RunArgs {
     #[arg(long)]
     quiet: bool,
     #[command(flatten)]
-    process: cohort_runtime::launcher::ProcessArgs,
+    process: cohort_launcher::launch::ProcessArgs,
 }
 
 fn main() -> ExitCode {
@@ -298,15 +298,15 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             quiet,
         } => replay(&run_dir, out, report, quiet),
         Command::Link(args) => {
-            cohort_runtime::control::link(&args)?;
+            cohort_launcher::control::link(&args)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Vehicle(args) => {
-            cohort_runtime::control::vehicle(&args)?;
+            cohort_launcher::control::vehicle(&args)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Status(args) => {
-            cohort_runtime::control::status(&args)?;
+            cohort_launcher::control::status(&args)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench(Bench::Latency(args)) => {
@@ -342,7 +342,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 },
                 None => None,
             };
-            cohort_runtime::schema::print(&args, model.as_ref())?;
+            cohort_launcher::schema::print(&args, model.as_ref())?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Sweep(args) => sweep(&args),
@@ -353,11 +353,14 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
 /// through the launcher, with a run id of its own) and maps its errors to exit statuses.
 fn sweep(args: &cohort_sweep::SweepArgs) -> anyhow::Result<ExitCode> {
     let launch = |m: &Model, dir: &Path, index: usize| -> Result<Summary, String> {
-        let process = cohort_runtime::launcher::ProcessArgs {
-            run_id: Some(format!("{}-{index}", cohort_ipc::transport::fresh_run_id())),
+        let process = cohort_launcher::launch::ProcessArgs {
+            run_id: Some(format!(
+                "{}-{index}",
+                cohort_ipc::housekeeping::fresh_run_id()
+            )),
             ..Default::default()
         };
-        cohort_runtime::launcher::launch(m, dir, &process, true).map_err(|e| format!("{e:#}"))
+        cohort_launcher::launch::launch(m, dir, &process, true).map_err(|e| format!("{e:#}"))
     };
     let engines = cohort_sweep::Engines {
         processes: Some(&launch),
@@ -375,8 +378,8 @@ fn sweep(args: &cohort_sweep::SweepArgs) -> anyhow::Result<ExitCode> {
 /// the role binaries.
 fn exec_tunnel(args: &[String]) -> anyhow::Result<ExitCode> {
     use std::os::unix::process::CommandExt;
-    let dir = cohort_runtime::launcher::find_bin_dir(None)?;
-    let binary = dir.join(cohort_runtime::launcher::TUNNEL_BINARY);
+    let dir = cohort_launcher::launch::find_bin_dir(None)?;
+    let binary = dir.join(cohort_launcher::launch::TUNNEL_BINARY);
     if !binary.is_file() {
         anyhow::bail!(
             "{} is not built: the Zenoh tunnel is a separate workspace that default builds \
@@ -468,31 +471,31 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         .unwrap_or_else(|| default_run_dir(&m.r.name, engine_name));
     let summary = match args.engine {
         Engine::InProcess => {
-            let bar = cohort_runtime::launcher::progress_bar(m.ticks(), args.quiet);
+            let bar = cohort_launcher::launch::progress_bar(m.ticks(), args.quiet);
             let every = (m.ticks() / 200).max(1);
             // Ctrl-C ends the run through its normal exit, with a summary that says so.
-            cohort_ipc::signals::install();
-            let options = cohort_engine::Options {
+            cohort_os::signals::install();
+            let options = cohort_runtime::Options {
                 control_every: args.control_every,
                 stop: || {
-                    cohort_ipc::signals::stop_requested()
-                        .then(|| format!("signal {}", cohort_ipc::signals::stop_signal()))
+                    cohort_os::signals::stop_requested()
+                        .then(|| format!("signal {}", cohort_os::signals::stop_signal()))
                 },
                 trajectory: true,
-                ..cohort_engine::Options::default()
+                ..cohort_runtime::Options::default()
             };
             let result =
-                cohort_engine::run_in_process_opts(&m, &out, &options, &mut |_, _| {}, &mut |k| {
+                cohort_runtime::run_in_process_opts(&m, &out, &options, &mut |_, _| {}, &mut |k| {
                     if k % every == 0 {
                         bar.set_position(k);
                     }
                 });
-            cohort_ipc::signals::restore_default();
+            cohort_os::signals::restore_default();
             bar.finish_and_clear();
             result.with_context(|| format!("running {}", m.r.name))?
         }
         Engine::Processes => {
-            match cohort_runtime::launcher::launch_host(&m, &out, &args.process, args.quiet)? {
+            match cohort_launcher::launch::launch_host(&m, &out, &args.process, args.quiet)? {
                 Some(summary) => summary,
                 None => {
                     println!(
@@ -542,9 +545,9 @@ fn replay(run: &Path, out: Option<PathBuf>, report: bool, quiet: bool) -> anyhow
     });
     let ticks =
         cohort_runfolder::read_summary(&run.join(cohort_runfolder::SUMMARY)).map_or(0, |s| s.ticks);
-    let bar = cohort_runtime::launcher::progress_bar(ticks, quiet);
+    let bar = cohort_launcher::launch::progress_bar(ticks, quiet);
     let every = (ticks / 200).max(1);
-    let result = cohort_engine::replay(run, &out, &mut |k| {
+    let result = cohort_runtime::replay::replay(run, &out, &mut |k| {
         if k % every == 0 {
             bar.set_position(k);
         }
@@ -557,7 +560,7 @@ fn replay(run: &Path, out: Option<PathBuf>, report: bool, quiet: bool) -> anyhow
             }
             r.summary
         }
-        Err(e @ cohort_engine::ReplayError::Engine(_)) => return Err(e.into()),
+        Err(e @ cohort_runtime::replay::ReplayError::Engine(_)) => return Err(e.into()),
         Err(e) => {
             eprintln!("error: {e}");
             return Ok(ExitCode::from(EXIT_INVALID));

@@ -1,5 +1,5 @@
 //! The topology manager's role: the single authority over which links exist and which
-//! vehicles are alive at each tick (docs/design.md, section "Links and faults"). It follows
+//! vehicles are alive at each tick (docs/runtime-control.md, "Injecting faults"). It follows
 //! the scenario's switching schedule (thesis section 5.5) and fault plan, applies
 //! runtime commands one tick after they arrive, and monitors whether the graph in
 //! force, and its union over a sliding window, has a spanning tree rooted at the
@@ -46,7 +46,7 @@ pub enum CommandError {
 
 /// A change of a live run's topology, by whatever brought it: a runtime command, or the
 /// death of a vehicle's process. The topology manager process (live) and `cohort replay`
-/// (from `events.csv`) both hand it to [`TopologyRole::apply`].
+/// (from `events.csv`) both hand it to [`TopologyStep::apply`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RuntimeChange {
     Command(TopologyCommand),
@@ -191,7 +191,7 @@ impl ConnectivityMonitor {
 
 /// The topology manager: the single authority over which links exist at each tick.
 #[derive(Debug, Clone)]
-pub struct TopologyRole {
+pub struct TopologyStep {
     schedule: cohort_topology::Schedule,
     /// Per graph: its full link mask and leader mask.
     masks: Vec<Masks>,
@@ -217,11 +217,11 @@ pub struct TopologyRole {
     current: Option<ActiveTopology>,
 }
 
-impl TopologyRole {
+impl TopologyStep {
     pub fn new(m: &Model) -> Self {
         let r = &m.r;
         let links = r.links();
-        TopologyRole {
+        TopologyStep {
             schedule: r.schedule.clone(),
             masks: r.graphs.iter().map(|(_, g)| graph_masks(g)).collect(),
             spanning: r

@@ -250,7 +250,7 @@ impl RunWriter {
         }
     }
 
-    /// Samples dropped by the links' loss model (the agents' [`crate::AgentRole::dropped`]).
+    /// Samples dropped by the links' loss model (the agents' [`crate::AgentStep::dropped`]).
     pub fn add_link_drops(&mut self, n: u64) {
         self.summary.link_drops += n;
     }
@@ -261,7 +261,7 @@ impl RunWriter {
         self.summary.faults.push(entry);
     }
 
-    /// The safety filter at tick `k` (per vehicle, `AgentRole::filtered`): counted in
+    /// The safety filter at tick `k` (per vehicle, `AgentStep::filtered`): counted in
     /// `summary.json`'s `safety`, and each active stretch logged as `safety-on` at its
     /// first tick and `safety-off` at the first tick after it (not one row per tick).
     /// Call before [`RunWriter::record_with`] of the same tick; a no-op without
@@ -353,7 +353,7 @@ impl RunWriter {
     /// last tick. Returns the largest position error of this tick over the vehicles
     /// alive in `topo`.
     ///
-    /// `commands` are the inputs the plant applies ([`crate::PlantRole::inputs`]: for a
+    /// `commands` are the inputs the plant applies ([`crate::PlantStep::inputs`]: for a
     /// disabled vehicle, its hold or brake input). `topo` is the topology in force at
     /// `k`: vehicles not alive in it are marked lost and left out of the errors, and
     /// its spanning tree feeds `fraction_connected` and `longest_disconnected_s`.

@@ -3,7 +3,7 @@
 //! (`run_in_process_script`) to replay a run of the processes engine exactly:
 //!
 //! * `command` (`cohort link` / `cohort vehicle`) and `vehicle-lost` (the launcher saw a
-//!   vehicle's process die) are handed to [`TopologyRole::apply`] one tick before they
+//!   vehicle's process die) are handed to [`TopologyStep::apply`] one tick before they
 //!   took effect, the very call the live topology manager made;
 //! * `vehicle-silent` (the recorder's event: the first tick without a command from a
 //!   vehicle whose process died) marks the vehicle as gone for the plant and the recorder
@@ -11,7 +11,7 @@
 //!   and broadcast are held, the plant applies `on_disable`), possibly some ticks before
 //!   the topology manager heard of the death.
 
-use crate::{Event, Model, RuntimeChange, TopologyCommand, TopologyRole};
+use crate::{Event, Model, RuntimeChange, TopologyCommand, TopologyStep};
 
 /// The `events.csv` kind of a vehicle whose commands stopped (its process died).
 pub const SILENT: &str = "vehicle-silent";
@@ -130,10 +130,19 @@ impl Script {
         Ok(())
     }
 
+    /// The changes that take effect at `tick + 1`: the topology manager received them
+    /// while `tick` was in force.
+    pub fn due(&self, tick: u64) -> impl Iterator<Item = RuntimeChange> + '_ {
+        self.changes
+            .iter()
+            .filter(move |(at, _)| *at == tick + 1)
+            .map(|&(_, change)| change)
+    }
+
     /// Hands the changes that take effect at `tick + 1` to the topology manager, as the
     /// live one received them while `tick` was in force.
-    pub fn apply(&self, tick: u64, topology: &mut TopologyRole) -> Result<(), crate::CommandError> {
-        for &(_, change) in self.changes.iter().filter(|(at, _)| *at == tick + 1) {
+    pub fn apply(&self, tick: u64, topology: &mut TopologyStep) -> Result<(), crate::CommandError> {
+        for change in self.due(tick) {
             topology.apply(tick, change)?;
         }
         Ok(())
@@ -157,7 +166,7 @@ impl Script {
         let Some(last) = self.silent.iter().map(|&(t, _)| t).max() else {
             return out;
         };
-        let mut topology = TopologyRole::new(m);
+        let mut topology = TopologyStep::new(m);
         for k in 0..=last.min(m.ticks()) {
             let (active, _) = topology.at(k);
             for &(_, j) in self.silent.iter().filter(|(t, _)| *t == k) {
@@ -177,7 +186,7 @@ impl Script {
     /// Whether every change fits the model: each one made once on a fresh topology
     /// manager, every silent vehicle a follower.
     pub fn check(&self, m: &Model) -> Result<(), String> {
-        let mut topology = TopologyRole::new(m);
+        let mut topology = TopologyStep::new(m);
         for &(at, change) in &self.changes {
             topology
                 .apply(at.saturating_sub(1), change)

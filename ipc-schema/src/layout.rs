@@ -3,8 +3,6 @@
 //! `cohort schema` prints, what `README.md` documents and what a foreign process maps can
 //! be checked against one source and never drift.
 
-use iceoryx2::prelude::ZeroCopySend;
-
 use crate::{
     Applied, Broadcast, Command, ControlRequest, ControlResponse, EventRecord, Header,
     LeaderSample, ProcessExit, RunControl, SensorSample, Topology, TunnelBeacon,
@@ -148,16 +146,11 @@ fn type_of<S, F: Wire>(_project: fn(&S) -> &F) -> FieldType {
     F::field_type()
 }
 
-fn iceoryx2_name<T: ZeroCopySend>() -> &'static str {
-    // SAFETY: `type_name` only returns the name given by `#[type_name]`; it reads nothing.
-    unsafe { T::type_name() }
-}
-
 macro_rules! layout {
     ($t:ident { $($field:ident),* $(,)? }) => {
         TypeLayout {
             name: stringify!($t),
-            type_name: iceoryx2_name::<$t>(),
+            type_name: concat!("cohort::", stringify!($t)),
             size: size_of::<$t>(),
             align: align_of::<$t>(),
             fields: vec![$(FieldLayout {

@@ -6,11 +6,77 @@
 //! read and write it through iceoryx2 with a plain struct. The byte layout of each type is
 //! pinned by compile-time asserts below and documented field by field in `README.md`.
 //!
-//! This crate depends on iceoryx2 only for the `ZeroCopySend` derive; it opens nothing.
+//! With its `iceoryx2` feature (which the iceoryx2 transport turns on), the messages
+//! derive iceoryx2's `ZeroCopySend`; without it the crate depends on nothing, so the pure
+//! crates (the tasks, the in-process engine) speak the same messages without iceoryx2.
+//! [`graph`] is the run's wiring: its roles and services.
 
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 
+pub mod graph;
 pub mod layout;
+
+pub use graph::{Party, Priority, Role, Service};
+
+/// What a message must be to travel on a service: with the `iceoryx2` feature, iceoryx2's
+/// `ZeroCopySend` (so the transport can put it in shared memory); without it, nothing.
+#[cfg(feature = "iceoryx2")]
+pub trait Transferable: ZeroCopySend {}
+#[cfg(feature = "iceoryx2")]
+impl<T: ZeroCopySend> Transferable for T {}
+/// What a message must be to travel on a service: with the `iceoryx2` feature, iceoryx2's
+/// `ZeroCopySend` (so the transport can put it in shared memory); without it, nothing.
+#[cfg(not(feature = "iceoryx2"))]
+pub trait Transferable {}
+#[cfg(not(feature = "iceoryx2"))]
+impl<T> Transferable for T {}
+
+/// A message with a [`Header`]: what every publish-subscribe service of a run carries.
+pub trait Message: std::fmt::Debug + Copy + Transferable + 'static {
+    /// The payload's documentation name (`SensorSample`); its iceoryx2 type name is
+    /// `cohort::` followed by it.
+    const NAME: &'static str;
+
+    fn header(&self) -> &Header;
+
+    fn header_mut(&mut self) -> &mut Header;
+
+    /// The tick it belongs to.
+    fn tick(&self) -> u64 {
+        self.header().tick
+    }
+}
+
+macro_rules! message {
+    ($($t:ident),*) => {$(
+        impl Message for $t {
+            const NAME: &'static str = stringify!($t);
+
+            fn header(&self) -> &Header {
+                &self.header
+            }
+
+            fn header_mut(&mut self) -> &mut Header {
+                &mut self.header
+            }
+        }
+    )*};
+}
+
+message!(
+    SensorSample,
+    Command,
+    Applied,
+    LeaderSample,
+    Broadcast,
+    Topology,
+    RunControl,
+    EventRecord,
+    ProcessExit,
+    ControlRequest,
+    ControlResponse
+);
 
 /// Version of this wire contract. Bump it whenever a layout, a meaning or a service changes.
 /// Every service is created with it as the attribute [`SCHEMA_ATTRIBUTE`], and a process
@@ -74,14 +140,61 @@ pub mod control {
     /// The plant has the states of tick `header.tick` ready (clock service); `arg` = 0.
     pub const TICK: u32 = 3;
     /// The plant's integration diverged while advancing tick `header.tick`; no further
-    /// tick follows. `arg` = vehicle whose state went non-finite (0 = unknown).
+    /// tick follows. `arg` = the torque saturation count so far.
     pub const DIVERGED: u32 = 4;
     /// The plant has finished the last tick `header.tick`; no further tick follows.
+    /// `arg` = the torque saturation count of the run.
     pub const DONE: u32 = 5;
     /// (`vehicle-lost` service, topology manager) The process of vehicle `arg` is gone: do
     /// not wait for its messages any more; from tick `header.tick` on the topology marks it
     /// not alive.
     pub const VEHICLE_LOST: u32 = 6;
+}
+
+/// A [`RunControl`] message decoded: every reader of `control`, `clock` and `vehicle-lost`
+/// decodes through [`RunCommand::of`] instead of comparing [`control`] codes itself.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunCommand {
+    /// The launcher starts the run.
+    Start,
+    /// The launcher stops every process.
+    Stop,
+    /// The plant has the states of this tick ready.
+    Tick(u64),
+    /// The plant's integration diverged at this tick, after `saturations` torque
+    /// saturations.
+    Diverged { tick: u64, saturations: u64 },
+    /// The plant has finished its last tick, with `saturations` torque saturations.
+    Done { tick: u64, saturations: u64 },
+    /// Vehicle `vehicle`'s process is gone; from `tick` on it is not alive.
+    VehicleLost { tick: u64, vehicle: usize },
+}
+
+impl RunCommand {
+    /// The command `msg` carries; `None` for an unknown code or a vehicle out of range.
+    pub fn of(msg: &RunControl) -> Option<RunCommand> {
+        let tick = msg.header.tick;
+        Some(match msg.command {
+            control::START => RunCommand::Start,
+            control::STOP => RunCommand::Stop,
+            control::TICK => RunCommand::Tick(tick),
+            control::DIVERGED => RunCommand::Diverged {
+                tick,
+                saturations: msg.arg,
+            },
+            control::DONE => RunCommand::Done {
+                tick,
+                saturations: msg.arg,
+            },
+            control::VEHICLE_LOST if (1..=MAX_VEHICLES as u64).contains(&msg.arg) => {
+                RunCommand::VehicleLost {
+                    tick,
+                    vehicle: msg.arg as usize,
+                }
+            }
+            _ => return None,
+        })
+    }
 }
 
 /// [`ControlRequest::op`] values: what a `cohort link` / `cohort vehicle` / `cohort status`
@@ -120,8 +233,12 @@ pub mod topology_flags {
 }
 
 /// Common header of every message.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("cohort::Header")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("cohort::Header")
+)]
 #[repr(C)]
 pub struct Header {
     /// [`SCHEMA_VERSION`] of the sender.
@@ -150,8 +267,12 @@ impl Header {
 }
 
 /// The plant's measurement of one vehicle at tick `k`: `vehicle/<j>/sensor`.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("cohort::SensorSample")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("cohort::SensorSample")
+)]
 #[repr(C)]
 pub struct SensorSample {
     pub header: Header,
@@ -172,8 +293,12 @@ pub struct SensorSample {
 }
 
 /// An agent's control input for tick `k`: `vehicle/<j>/command`.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("cohort::Command")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("cohort::Command")
+)]
 #[repr(C)]
 pub struct Command {
     pub header: Header,
@@ -196,8 +321,12 @@ pub struct Command {
 /// The inputs the plant applies over `[t_k, t_k+1)`, once it has every command of tick
 /// `k`: `plant/applied`. A disabled vehicle's entry is its hold or brake input, not its
 /// controller's command.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("cohort::Applied")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("cohort::Applied")
+)]
 #[repr(C)]
 pub struct Applied {
     pub header: Header,
@@ -212,8 +341,12 @@ pub struct Applied {
 }
 
 /// The virtual leader's reference at tick `k`: `leader`.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("cohort::LeaderSample")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("cohort::LeaderSample")
+)]
 #[repr(C)]
 pub struct LeaderSample {
     /// `header.sim_time` is the sample's `t`.
@@ -227,8 +360,12 @@ pub struct LeaderSample {
 }
 
 /// What an agent shares with its neighbours at tick `k`: `vehicle/<j>/broadcast`.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("cohort::Broadcast")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("cohort::Broadcast")
+)]
 #[repr(C)]
 pub struct Broadcast {
     pub header: Header,
@@ -241,8 +378,12 @@ pub struct Broadcast {
 }
 
 /// The topology in force at tick `k`: `topology`.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("cohort::Topology")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("cohort::Topology")
+)]
 #[repr(C)]
 pub struct Topology {
     pub header: Header,
@@ -262,8 +403,12 @@ pub struct Topology {
 }
 
 /// A run-control message: `control` (launcher to all) and `clock` (plant to all).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("cohort::RunControl")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("cohort::RunControl")
+)]
 #[repr(C)]
 pub struct RunControl {
     pub header: Header,
@@ -279,8 +424,12 @@ pub struct RunControl {
 /// other host's tunnel: who it is, which roles its host runs, and an echo of the last
 /// beacon it heard, from which the other side estimates the clock offset between the hosts
 /// (NTP's four time stamps) and learns that the link carries samples both ways.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("cohort::TunnelBeacon")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("cohort::TunnelBeacon")
+)]
 #[repr(C)]
 pub struct TunnelBeacon {
     /// [`SCHEMA_VERSION`] of the sender.
@@ -319,8 +468,12 @@ pub mod beacon {
 /// A process of the run that ended without being asked to, seen by the launcher of its
 /// host (as its child, or as a dead iceoryx2 node): `exits`, to the primary host's
 /// launcher, which handles a death on another host as one on its own.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("cohort::ProcessExit")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("cohort::ProcessExit")
+)]
 #[repr(C)]
 pub struct ProcessExit {
     /// `header.tick`: the last tick of the plant's clock the sender had seen.
@@ -338,8 +491,12 @@ pub struct ProcessExit {
 }
 
 /// One row for `events.csv` (topology switches, faults, warnings): `events`.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("cohort::EventRecord")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("cohort::EventRecord")
+)]
 #[repr(C)]
 pub struct EventRecord {
     pub header: Header,
@@ -354,8 +511,12 @@ pub struct EventRecord {
 }
 
 /// A runtime request to the topology manager: `control/topology` (request-response).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("cohort::ControlRequest")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("cohort::ControlRequest")
+)]
 #[repr(C)]
 pub struct ControlRequest {
     /// `header.tick` is 0 (the sender does not know the run's tick).
@@ -372,8 +533,12 @@ pub struct ControlRequest {
 
 /// The topology manager's answer to a [`ControlRequest`]: the outcome and the state of the
 /// run as the manager sees it.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("cohort::ControlResponse")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("cohort::ControlResponse")
+)]
 #[repr(C)]
 pub struct ControlResponse {
     /// `header.tick`: the last tick the manager has published (it runs ahead of the plant).

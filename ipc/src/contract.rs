@@ -1,12 +1,40 @@
-//! Every service of a run with the settings its opener must request, as one table: the
-//! transport builds its services from it, `cohort schema` prints it, and a test checks
-//! `ipc-schema/README.md` against it. A foreign process that requests exactly these settings
-//! opens the services cohort creates (and creates them so that cohort can open them).
+//! Every service of a run with the settings its opener must request, derived from the run
+//! graph (`cohort_ipc_schema::graph`): the transport builds its services from it, `cohort
+//! schema` prints it, and a test checks `ipc-schema/README.md` against it. A foreign
+//! process that requests exactly these settings opens the services cohort creates (and
+//! creates them so that cohort can open them).
 
 use serde::Serialize;
 
-use crate::transport::{CONTROL_CLIENTS, Kind, SPARE};
-use cohort_ipc_schema::process_index;
+use crate::transport::CONTROL_CLIENTS;
+use cohort_ipc_schema::{Service, graph::max_nodes, process_index};
+
+/// Nodes kept free on every service for a tool (`cohort status`) or the Zenoh tunnel.
+/// Ports are not: every subscriber slot belongs to a role.
+pub const SPARE: usize = 2;
+
+/// Limits of one service, identical for every process of a run because all of them derive
+/// them from the same vehicle count (iceoryx2 refuses to open a service with larger limits
+/// than it was created with).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Limits {
+    pub subscribers: usize,
+    pub nodes: usize,
+    pub buffer: usize,
+}
+
+/// The limits of `service` in a run of `m` followers: a subscriber slot for every party
+/// the run graph subscribes (no spare one: in lockstep a subscriber that never read would
+/// hold its publisher by back-pressure, so a stray one, a tool, a bug, a rogue process of
+/// the same user, is refused when it tries to attach); nodes for every process of the run
+/// and a tool.
+pub fn limits(service: Service, m: usize) -> Limits {
+    Limits {
+        subscribers: service.subscribers(m).len(),
+        nodes: max_nodes(m, SPARE),
+        buffer: service.max_buffer(),
+    }
+}
 
 /// A count that grows with the number of followers `m`: `per_vehicle * m + plus`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -54,8 +82,9 @@ pub struct PubSubService {
     pub payload: &'static str,
     pub publisher: &'static str,
     pub subscribers: &'static str,
+    /// The service, vehicle 1 for a per-vehicle one.
     #[serde(skip)]
-    pub kind: Kind,
+    pub service: Service,
     pub max_publishers: usize,
     pub max_subscribers: Count,
     pub max_nodes: Count,
@@ -76,123 +105,28 @@ pub const HISTORY: usize = 0;
 
 /// Every publish-subscribe service of a run, in the README's order.
 pub fn pubsub_services() -> Vec<PubSubService> {
-    use Kind::*;
-    let row = |name, payload, publisher, subscribers, kind: Kind, crosses_hosts| {
-        let limits = |m| kind.limits(m);
-        PubSubService {
-            name,
-            payload,
-            publisher,
-            subscribers,
-            kind,
-            max_publishers: 1,
-            max_subscribers: Count::of(|m| limits(m).subscribers),
-            max_nodes: Count::of(|m| limits(m).nodes),
-            subscriber_max_buffer_size: limits(1).buffer,
-            subscriber_max_borrowed_samples: BORROWED_SAMPLES,
-            history_size: HISTORY,
-            safe_overflow_lockstep: false,
-            crosses_hosts,
-        }
-    };
-    vec![
-        row(
-            "vehicle/<j>/sensor",
-            "SensorSample",
-            "plant",
-            "agent `j`, recorder",
-            Sensor,
-            true,
-        ),
-        row(
-            "vehicle/<j>/command",
-            "Command",
-            "agent `j`",
-            "plant, recorder",
-            Command,
-            true,
-        ),
-        row(
-            "vehicle/<j>/broadcast",
-            "Broadcast",
-            "agent `j`",
-            "every agent that may hear `j`",
-            Broadcast,
-            true,
-        ),
-        row(
-            "leader",
-            "LeaderSample",
-            "leader",
-            "every agent, recorder",
-            Leader,
-            true,
-        ),
-        row(
-            "topology",
-            "Topology",
-            "topology manager",
-            "every agent, the plant, recorder",
-            Topology,
-            true,
-        ),
-        row(
-            "plant/applied",
-            "Applied",
-            "plant",
-            "recorder",
-            Applied,
-            false,
-        ),
-        row(
-            "events/topology",
-            "EventRecord",
-            "topology manager",
-            "recorder",
-            Events,
-            false,
-        ),
-        row(
-            "events/plant",
-            "EventRecord",
-            "plant",
-            "recorder",
-            Events,
-            false,
-        ),
-        row(
-            "clock",
-            "RunControl",
-            "plant",
-            "leader, topology manager, recorder, launcher",
-            Clock,
-            true,
-        ),
-        row(
-            "control",
-            "RunControl",
-            "launcher",
-            "every process, and a secondary host's launcher",
-            Control,
-            true,
-        ),
-        row(
-            "exits",
-            "ProcessExit",
-            "a secondary host's launcher",
-            "the primary host's launcher",
-            Exits,
-            true,
-        ),
-        row(
-            "vehicle-lost",
-            "RunControl",
-            "topology manager",
-            "plant, every agent, recorder",
-            Lost,
-            true,
-        ),
-    ]
+    Service::patterns()
+        .into_iter()
+        .map(|service| {
+            let doc = service.doc();
+            let at = |m| limits(service, m);
+            PubSubService {
+                name: doc.pattern,
+                payload: doc.payload,
+                publisher: doc.publisher,
+                subscribers: doc.subscribers,
+                service,
+                max_publishers: 1,
+                max_subscribers: Count::of(|m| at(m).subscribers),
+                max_nodes: Count::of(|m| at(m).nodes),
+                subscriber_max_buffer_size: at(1).buffer,
+                subscriber_max_borrowed_samples: BORROWED_SAMPLES,
+                history_size: HISTORY,
+                safe_overflow_lockstep: false,
+                crosses_hosts: service.crosses_hosts(),
+            }
+        })
+        .collect()
 }
 
 /// One event service.
@@ -306,8 +240,8 @@ mod tests {
     fn counts_are_affine_and_read_as_the_readme_writes_them() {
         for s in pubsub_services() {
             for m in [1, 5, 64] {
-                assert_eq!(s.max_subscribers.at(m), s.kind.limits(m).subscribers);
-                assert_eq!(s.max_nodes.at(m), s.kind.limits(m).nodes);
+                assert_eq!(s.max_subscribers.at(m), limits(s.service, m).subscribers);
+                assert_eq!(s.max_nodes.at(m), limits(s.service, m).nodes);
             }
         }
         let broadcast = service_of("vehicle/3/broadcast").expect("known");
@@ -328,9 +262,9 @@ mod tests {
 
     #[test]
     fn the_crossing_services_are_the_tunnels() {
-        let crossing: Vec<String> = crate::tunnel::tunneled_services("r", 1)
+        let crossing: Vec<String> = crate::tunnel::tunneled_services(1)
             .into_iter()
-            .map(|(n, _)| n["cohort/r/".len()..].to_string())
+            .map(|s| s.name("r")["cohort/r/".len()..].to_string())
             .collect();
         for s in pubsub_services() {
             let concrete = s.name.replace("<j>", "1");

@@ -9,7 +9,9 @@
 
 use std::io::Write as _;
 
-use crate::{signals, transport};
+use cohort_os::signals;
+
+use crate::{domain, error};
 
 /// Why a supervised process could not be set up.
 #[derive(Debug, thiserror::Error)]
@@ -17,7 +19,7 @@ pub enum SetupError {
     #[error("the launcher (pid {0}) is already gone")]
     LauncherGone(u32),
     #[error(transparent)]
-    Ipc(#[from] transport::IpcError),
+    Ipc(#[from] error::IpcError),
 }
 
 /// Sets up a process the launcher supervises: stop signals, exit on the launcher's death
@@ -30,7 +32,7 @@ pub fn init_supervised(parent_pid: Option<u32>, host: Option<&str>) -> Result<()
     {
         return Err(SetupError::LauncherGone(pid));
     }
-    transport::set_host(host)?;
+    domain::set_host(host)?;
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
     let _ = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)

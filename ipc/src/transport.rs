@@ -9,25 +9,25 @@
 //! never overwritten: a full subscriber makes the publisher wait), and the schema version as a
 //! service attribute, so a process built from another schema is refused with a clear message.
 
-use std::time::Duration;
-
 use cohort_ipc_schema::{
-    SCHEMA_ATTRIBUTE, SCHEMA_VERSION, check_domain_key, check_host_tag, check_run_id, domain_key,
-    domain_prefix, names,
+    Message, Role, SCHEMA_ATTRIBUTE, SCHEMA_VERSION, Service, check_host_tag, check_run_id,
+    domain_key, names,
 };
 
+use crate::contract::{Limits, limits};
+use crate::domain::{domain_of, host, run_config};
+use crate::error::{IpcError, iox};
+use crate::housekeeping::nodes;
 use crate::wake_flags::{PeerFlag, WakeFlags};
-use iceoryx2::config::Config;
-use iceoryx2::node::{Node, NodeBuilder, NodeState};
+use iceoryx2::node::{Node, NodeBuilder};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::{BackpressureAction, BackpressureInfo};
 use iceoryx2::prelude::{
-    AttributeVerifier, BackpressureStrategy, CallbackProgression, EventId, FileName,
-    MessagingPattern, NodeName, Path as IoxPath, SemanticString, ServiceName, SignalHandlingMode,
-    ZeroCopySend,
+    AttributeVerifier, BackpressureStrategy, CallbackProgression, EventId, MessagingPattern,
+    NodeName, ServiceName, SignalHandlingMode, ZeroCopySend,
 };
 use iceoryx2::service::Service as _;
 use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
@@ -57,25 +57,6 @@ pub type Pub<T> = Publisher<Svc, T, ()>;
 /// A cohort subscriber of `T`.
 pub type Sub<T> = Subscriber<Svc, T, ()>;
 
-/// Ticks the leader and the topology manager may run ahead of the plant. They are pure
-/// functions of time in lockstep, so running ahead takes them off the critical path.
-pub const LOOKAHEAD: u64 = 32;
-/// The plant announces its tick on the clock service every `CLOCK_BATCH` ticks (and
-/// notifies whoever sleeps on it), so the leader and topology manager wake once per batch.
-pub const CLOCK_BATCH: u64 = 16;
-/// Buffer of the recorder's subscribers: how far the recorder may lag before back-pressure
-/// holds the producers.
-pub const RECORDER_BUFFER: usize = 256;
-/// Buffer of a lockstep consumer that is never more than a tick or two behind.
-pub const LOCKSTEP_BUFFER: usize = 4;
-/// Buffer of an agent's leader and topology subscribers: the lookahead plus slack.
-pub const AHEAD_BUFFER: usize = LOOKAHEAD as usize + 8;
-// A consumer of a run-ahead producer must hold the whole lookahead, and the recorder at
-// least as much as anyone.
-const _: () = assert!(AHEAD_BUFFER as u64 >= LOOKAHEAD && RECORDER_BUFFER >= AHEAD_BUFFER);
-/// Nodes kept free on every service for a tool (`cohort status`) or the Zenoh tunnel.
-/// Ports are not: every subscriber slot belongs to a role (see [`Kind::limits`]).
-pub(crate) const SPARE: usize = 2;
 /// Publishers of a service that crosses hosts: its one cohort producer (on whichever host)
 /// and, in every domain, the tunnel relaying the other hosts' samples into it.
 pub const TUNNELED_PUBLISHERS: usize = 2;
@@ -83,175 +64,6 @@ pub const TUNNELED_PUBLISHERS: usize = 2;
 /// The words before a subscriber's port id in a back-pressure report (see
 /// [`Run::subscriber_of_port`]).
 pub const BLOCKED_BY: &str = "subscriber port";
-
-/// Errors of the transport layer.
-#[derive(Debug, thiserror::Error)]
-pub enum IpcError {
-    #[error(transparent)]
-    RunId(#[from] cohort_ipc_schema::BadRunId),
-    #[error(
-        "service {service} speaks cohort schema version {theirs}, this process speaks \
-         version {ours}: every process of a run must be built from the same cohort schema"
-    )]
-    SchemaMismatch {
-        service: String,
-        theirs: String,
-        ours: u32,
-    },
-    #[error(
-        "service {service} exists with other settings than this process asks for: {}; \
-         every process of a run must open it as `cohort schema` says",
-        differences.join("; ")
-    )]
-    SettingsMismatch {
-        service: String,
-        differences: Vec<String>,
-    },
-    #[error(
-        "service {service} already has its publisher: only one process may publish on it \
-         (is another process of this run, or an impostor, already running?)"
-    )]
-    PublisherTaken { service: String },
-    #[error("{what} {service}: {detail}")]
-    Iceoryx {
-        what: &'static str,
-        service: String,
-        detail: String,
-    },
-    #[error(
-        "protocol violation on {service}: expected tick {expected}, received tick {got} \
-         (a process of this run is out of step)"
-    )]
-    OutOfStep {
-        service: String,
-        expected: u64,
-        got: u64,
-    },
-}
-
-fn iox(what: &'static str, service: &str, detail: impl std::fmt::Debug) -> IpcError {
-    IpcError::Iceoryx {
-        what,
-        service: service.to_string(),
-        detail: format!("{detail:?}"),
-    }
-}
-
-/// The kinds of publish-subscribe service; each has its own limits.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Kind {
-    /// `vehicle/<j>/sensor`: agent `j` and the recorder.
-    Sensor,
-    /// `vehicle/<j>/command`: the plant and the recorder.
-    Command,
-    /// `vehicle/<j>/broadcast`: the agents that may hear `j`.
-    Broadcast,
-    /// `leader`: every agent and the recorder.
-    Leader,
-    /// `topology`: every agent, the plant and the recorder.
-    Topology,
-    /// `events/<who>`: the recorder.
-    Events,
-    /// `plant/applied`: the recorder.
-    Applied,
-    /// `control`: every process.
-    Control,
-    /// `clock`: leader, topology manager, recorder.
-    Clock,
-    /// `vehicle-lost`: plant, agents, recorder.
-    Lost,
-    /// `tunnel/beacon`: every host's `cohort-tunnel`.
-    Beacon,
-    /// `exits`: every host's launcher to the primary's, one notice per process that died.
-    Exits,
-}
-
-/// Limits of one service, identical for every process of a run because all of them derive
-/// them from the same vehicle count (iceoryx2 refuses to open a service with larger limits
-/// than it was created with).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Limits {
-    pub subscribers: usize,
-    pub nodes: usize,
-    pub buffer: usize,
-}
-
-impl Kind {
-    /// The limits of this kind of service in a run of `vehicles` followers.
-    pub fn limits(self, vehicles: usize) -> Limits {
-        let m = vehicles;
-        // Every subscriber a role opens, counted.
-        let (subscribers, buffer) = match self {
-            // Agent j and the recorder.
-            Kind::Sensor => (2, RECORDER_BUFFER),
-            // The plant and the recorder.
-            Kind::Command => (2, RECORDER_BUFFER),
-            // The recorder.
-            Kind::Events | Kind::Applied => (1, RECORDER_BUFFER),
-            // The agents that may hear j: at most m - 1.
-            Kind::Broadcast => (m, LOCKSTEP_BUFFER),
-            // Every agent and the recorder.
-            Kind::Leader => (m + 1, RECORDER_BUFFER),
-            // Every agent, the plant and the recorder.
-            Kind::Topology => (m + 2, RECORDER_BUFFER),
-            // Every role, and a secondary host's launcher.
-            Kind::Control => (m + 5, LOCKSTEP_BUFFER),
-            // The leader, the topology manager, the recorder and the launcher.
-            Kind::Clock => (4, RECORDER_BUFFER),
-            // The plant, the agents and the recorder. At most one notice per vehicle in
-            // a run: a buffer of MAX_VEHICLES never fills.
-            Kind::Lost => (m + 2, cohort_ipc_schema::MAX_VEHICLES),
-            // The primary host's launcher; a notice per process of the run at most.
-            Kind::Exits => (1, cohort_ipc_schema::process_index::MAX + 1),
-            // The tunnel.
-            Kind::Beacon => (1, 16),
-        };
-        // No spare subscriber slot: in lockstep a subscriber that never reads holds its
-        // publisher by back-pressure, so a stray one (a tool, a bug, a rogue process of
-        // the same user) could freeze the run. With every slot taken by the roles that
-        // need it, such a subscriber is refused when it tries to attach. An observer
-        // reads the recorder's run folder instead.
-        Limits {
-            subscribers,
-            // Every process of the run may open any service (a tool, a monitor): nodes are
-            // cheap, ports are what costs memory.
-            nodes: m + 6 + SPARE,
-            buffer,
-        }
-    }
-}
-
-/// This process's host tag (`--host`), set once at start-up; `None`: untagged.
-static HOST: std::sync::OnceLock<Option<String>> = std::sync::OnceLock::new();
-
-/// Sets this process's host tag: the iceoryx2 domain of every run it joins becomes
-/// `<run-id>.<host>` (see [`cohort_ipc_schema::domain_key`]). Call once, before joining a
-/// run; a second call with another tag is refused.
-pub fn set_host(host: Option<&str>) -> Result<(), IpcError> {
-    if let Some(h) = host {
-        check_host_tag(h).map_err(|e| iox("host tag", h, e.to_string()))?;
-    }
-    let wanted = host.map(str::to_string);
-    let set = HOST.get_or_init(|| wanted.clone());
-    if *set != wanted {
-        return Err(iox(
-            "host tag",
-            host.unwrap_or(""),
-            "already set to another tag",
-        ));
-    }
-    Ok(())
-}
-
-/// This process's host tag, if any.
-pub fn host() -> Option<&'static str> {
-    HOST.get().and_then(|h| h.as_deref())
-}
-
-/// The domain key of run `run_id` on this process's host.
-pub fn domain_of(run_id: &str) -> String {
-    domain_key(run_id, host())
-}
 
 /// One process's attachment to one run: its iceoryx2 node in the run's domain.
 pub struct Run {
@@ -275,181 +87,6 @@ impl std::fmt::Debug for Run {
             .field("vehicles", &self.vehicles)
             .finish()
     }
-}
-
-/// The iceoryx2 configuration of a domain (a run id, or `<run-id>.<host>`, see
-/// [`domain_of`]): the global one with the domain's file prefix.
-pub fn run_config(domain: &str) -> Result<Config, IpcError> {
-    check_domain_key(domain)?;
-    // iceoryx2's defaults, not a user's iceoryx2.toml: every process of a run must agree
-    // on the settings, and cohort sets every limit it needs per service anyway.
-    let mut config = Config::default();
-    let prefix = domain_prefix(domain);
-    config.global.prefix =
-        FileName::new(prefix.as_bytes()).map_err(|e| iox("file prefix", &prefix, e))?;
-    let root = iceoryx2_root()?;
-    let path = IoxPath::new(root.as_bytes()).map_err(|e| iox("iceoryx2 root", &root, e))?;
-    config.global.set_root_path(&path);
-    Ok(config)
-}
-
-/// Environment variable naming the folder iceoryx2 keeps cohort's node and service
-/// records in, instead of [`iceoryx2_root`]'s per-user default.
-pub const ROOT_ENV: &str = "COHORT_IOX2_ROOT";
-
-/// The folder iceoryx2 keeps the node and service records of cohort's runs in:
-/// `$COHORT_IOX2_ROOT`, else `/tmp/cohort-<uid>/iceoryx2/`. One per Unix user, so that
-/// users of a shared machine never meet in each other's records (iceoryx2's own default,
-/// `/tmp/iceoryx2/`, is created by the first user with group read access only, which
-/// locks every other user out). Every process of a run, a controller written elsewhere
-/// included, must use the same folder. Shared memory stays in `/dev/shm`, named by the
-/// run's domain prefix.
-pub fn iceoryx2_root() -> Result<String, IpcError> {
-    static ROOT: std::sync::OnceLock<Result<String, String>> = std::sync::OnceLock::new();
-    ROOT.get_or_init(|| {
-        if let Some(dir) = std::env::var_os(ROOT_ENV) {
-            let mut dir = dir.to_string_lossy().into_owned();
-            if !dir.ends_with('/') {
-                dir.push('/');
-            }
-            return Ok(dir);
-        }
-        // SAFETY: getuid has no preconditions.
-        let uid = unsafe { libc::getuid() };
-        let base = std::path::PathBuf::from(format!("/tmp/cohort-{uid}"));
-        private_dir(&base, uid)?;
-        Ok(format!("{}/iceoryx2/", base.display()))
-    })
-    .clone()
-    .map_err(|detail| IpcError::Iceoryx {
-        what: "iceoryx2 root folder",
-        service: "/tmp".into(),
-        detail,
-    })
-}
-
-/// Creates `dir` readable by its owner only, or checks that an existing one is ours and
-/// private (a folder of that name made by another user must not receive our records).
-fn private_dir(dir: &std::path::Path, uid: u32) -> Result<(), String> {
-    use std::os::unix::fs::{DirBuilderExt, MetadataExt};
-    match std::fs::DirBuilder::new().mode(0o700).create(dir) {
-        Ok(()) => Ok(()),
-        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-            let meta =
-                std::fs::symlink_metadata(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-            if !meta.is_dir() || meta.uid() != uid {
-                Err(format!(
-                    "{} exists but is not a folder of user {uid}: remove it, or set {ROOT_ENV} \
-                     to a folder of your own",
-                    dir.display()
-                ))
-            } else if meta.mode() & 0o077 != 0 {
-                Err(format!(
-                    "{} is open to other users (mode {:o}): chmod 700 it",
-                    dir.display(),
-                    meta.mode() & 0o777
-                ))
-            } else {
-                Ok(())
-            }
-        }
-        Err(e) => Err(format!("creating {}: {e}", dir.display())),
-    }
-}
-
-/// Removes what dead processes of the domain (a run id, see [`domain_of`]) left behind
-/// (shared memory, node and port records), e.g. after a `kill -9`. Returns (cleaned,
-/// failed).
-pub fn cleanup_dead_nodes(domain: &str) -> Result<(u64, u64), IpcError> {
-    let config = run_config(domain)?;
-    let state = Node::<Svc>::try_cleanup_dead_nodes(&config);
-    Ok((state.cleanups, state.failed_cleanups))
-}
-
-/// One node of a domain as [`nodes`] lists it: its name (the role, e.g. `agent-3`), the
-/// process that made it, and whether that process is gone.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct NodeEntry {
-    pub name: String,
-    pub pid: u32,
-    pub dead: bool,
-    /// iceoryx2's id of the node.
-    pub id: u128,
-}
-
-/// Every node of the domain (a run id, see [`domain_of`]) this user may see, alive or
-/// dead: how a process of a run that is not one's child (a split run's, a controller
-/// started by hand) is seen to die.
-pub fn nodes(domain: &str) -> Result<Vec<NodeEntry>, IpcError> {
-    use iceoryx2::node::NodeView;
-    let config = run_config(domain)?;
-    let mut out = Vec::new();
-    Node::<Svc>::list(&config, |state| {
-        let (view_name, id, dead) = match &state {
-            NodeState::Alive(v) => (
-                v.details().as_ref().map(|d| d.name().to_string()),
-                *v.id(),
-                false,
-            ),
-            NodeState::Dead(v) => (
-                v.details().as_ref().map(|d| d.name().to_string()),
-                *v.id(),
-                true,
-            ),
-            NodeState::Inaccessible(_) | NodeState::Undefined(_) => {
-                return CallbackProgression::Continue;
-            }
-        };
-        out.push(NodeEntry {
-            name: view_name.unwrap_or_default(),
-            pid: u32::try_from(id.pid().value()).unwrap_or(0),
-            dead,
-            id: id.value(),
-        });
-        CallbackProgression::Continue
-    })
-    .map_err(|e| iox("listing nodes of domain", domain, e))?;
-    Ok(out)
-}
-
-/// Removes what the dead node `id` of the domain left behind (its ports' shared memory and
-/// records), so that the processes that fed it are no longer held by its full queues.
-/// Whether it was there to remove.
-pub fn remove_dead_node(domain: &str, id: u128) -> Result<bool, IpcError> {
-    use iceoryx2::node::NodeView;
-    let config = run_config(domain)?;
-    let mut found = None;
-    Node::<Svc>::list(&config, |state| {
-        if let NodeState::Dead(view) = state
-            && view.id().value() == id
-        {
-            found = Some(view);
-            return CallbackProgression::Stop;
-        }
-        CallbackProgression::Continue
-    })
-    .map_err(|e| iox("listing nodes of domain", domain, e))?;
-    match found {
-        Some(view) => view
-            .try_remove_stale_resources()
-            .map(|()| true)
-            .map_err(|e| iox("removing a dead node of domain", domain, e)),
-        None => Ok(false),
-    }
-}
-
-/// Number of live nodes of the domain (any process still attached to it).
-pub fn live_nodes(domain: &str) -> Result<usize, IpcError> {
-    let config = run_config(domain)?;
-    let mut alive = 0;
-    Node::<Svc>::list(&config, |state| {
-        if let NodeState::Alive(_) = state {
-            alive += 1;
-        }
-        CallbackProgression::Continue
-    })
-    .map_err(|e| iox("listing nodes of domain", domain, e))?;
-    Ok(alive)
 }
 
 impl Run {
@@ -577,26 +214,36 @@ impl Run {
         ServiceName::new(service).map_err(|e| iox("service name", service, e))
     }
 
-    fn pubsub<T: std::fmt::Debug + ZeroCopySend>(
-        &self,
-        service: &str,
-        kind: Kind,
-    ) -> Result<PubSubFactory<T>, IpcError> {
-        self.pubsub_with::<T>(service, kind, 1)
+    /// The limits of `service` in this run.
+    pub fn limits(&self, service: Service) -> Limits {
+        limits(service, self.vehicles)
     }
 
     /// Creates (or opens) `service` with room for `publishers` publishers: the Zenoh tunnel
     /// pre-creates every service that crosses hosts with [`TUNNELED_PUBLISHERS`], before any
     /// role starts (a role's opener asks for one publisher, which iceoryx2 takes as a lower
     /// bound). Keep the factory alive for as long as the service must exist.
-    pub fn pubsub_with<T: std::fmt::Debug + ZeroCopySend>(
+    pub fn pubsub<T: Message>(
+        &self,
+        service: Service,
+        publishers: usize,
+    ) -> Result<PubSubFactory<T>, IpcError> {
+        self.pubsub_named(
+            &service.name(&self.run_id),
+            self.limits(service),
+            publishers,
+        )
+    }
+
+    /// [`Run::pubsub`] of a service by its name and limits (the tunnel's beacon, which is
+    /// not a role's).
+    pub(crate) fn pubsub_named<T: std::fmt::Debug + ZeroCopySend>(
         &self,
         service: &str,
-        kind: Kind,
+        limits: Limits,
         publishers: usize,
     ) -> Result<PubSubFactory<T>, IpcError> {
         let name = Self::service_name(service)?;
-        let limits = kind.limits(self.vehicles);
         // A relayed service (the tunnel pre-creates it) has the tunnel's subscriber too.
         let relay = usize::from(publishers > 1);
         let result = self
@@ -722,14 +369,20 @@ impl Run {
     }
 
     /// The one publisher of `service`. A second one is refused ([`IpcError::PublisherTaken`]).
-    pub fn publisher<T: std::fmt::Debug + ZeroCopySend>(
+    pub fn publisher<T: Message>(&self, service: Service) -> Result<Pub<T>, IpcError> {
+        self.publisher_named(&service.name(&self.run_id), self.limits(service))
+    }
+
+    /// [`Run::publisher`] of a service by its name and limits (the tunnel's beacon, a
+    /// benchmark's services: not a role's).
+    pub fn publisher_named<T: std::fmt::Debug + ZeroCopySend>(
         &self,
         service: &str,
-        kind: Kind,
+        limits: Limits,
     ) -> Result<Pub<T>, IpcError> {
         let reported = std::sync::atomic::AtomicBool::new(false);
         let service_name = service.to_string();
-        self.pubsub::<T>(service, kind)?
+        self.pubsub_named::<T>(service, limits, 1)?
             .publisher_builder()
             .max_loaned_samples(1)
             // Back-pressure: wait for a full subscriber instead of dropping (the recorder must
@@ -740,7 +393,7 @@ impl Run {
             // consumer that does not read for the watchdog time is named (by its port: the
             // launcher finds its process), as a waiting process is.
             .set_backpressure_handler(move |info: &BackpressureInfo| {
-                if crate::signals::stop_requested() {
+                if cohort_os::signals::stop_requested() {
                     return BackpressureAction::DiscardDataAndFail;
                 }
                 match crate::wait::watchdog() {
@@ -767,14 +420,23 @@ impl Run {
     }
 
     /// A subscriber of `service` holding up to `buffer` samples.
-    pub fn subscriber<T: std::fmt::Debug + ZeroCopySend>(
+    pub fn subscriber<T: Message>(
         &self,
-        service: &str,
-        kind: Kind,
+        service: Service,
         buffer: usize,
     ) -> Result<Sub<T>, IpcError> {
-        let buffer = buffer.min(kind.limits(self.vehicles).buffer);
-        self.pubsub::<T>(service, kind)?
+        self.subscriber_named(&service.name(&self.run_id), self.limits(service), buffer)
+    }
+
+    /// [`Run::subscriber`] of a service by its name and limits (not a role's).
+    pub fn subscriber_named<T: std::fmt::Debug + ZeroCopySend>(
+        &self,
+        service: &str,
+        limits: Limits,
+        buffer: usize,
+    ) -> Result<Sub<T>, IpcError> {
+        let buffer = buffer.min(limits.buffer);
+        self.pubsub_named::<T>(service, limits, 1)?
             .subscriber_builder()
             .buffer_size(buffer)
             .create()
@@ -840,7 +502,9 @@ impl Run {
     /// Notifier of the wake event of `who` (`plant`, `vehicle/<j>`, ...); it notifies only
     /// while `who` has announced that it sleeps.
     pub fn wake_of(&self, who: &str) -> Result<Wake, IpcError> {
-        let index = wake_index(who).ok_or_else(|| iox("wake event", who, "unknown process"))?;
+        let index = Role::from_wake(who)
+            .map(Role::index)
+            .ok_or_else(|| iox("wake event", who, "unknown process"))?;
         let mut wake = self.notifier(&names::wake(&self.run_id, who))?;
         wake.peer = Some(PeerFlag::new(self.flags.clone(), index));
         Ok(wake)
@@ -855,8 +519,8 @@ impl Run {
         use iceoryx2::prelude::PortFactory as _;
         let mut owner = None;
         macro_rules! find {
-            ($t:ty, $kind:expr) => {{
-                let factory = self.pubsub::<$t>(service, $kind).ok()?;
+            ($t:ty, $service:expr) => {{
+                let factory = self.pubsub::<$t>($service, 1).ok()?;
                 factory.dynamic_config().list_subscribers(|d| {
                     if d.subscriber_id.value() == port {
                         owner = Some(d.node_id);
@@ -866,20 +530,17 @@ impl Run {
                 });
             }};
         }
-        let last = service.rsplit('/').next().unwrap_or("");
-        match last {
-            "sensor" => find!(s::SensorSample, Kind::Sensor),
-            "command" => find!(s::Command, Kind::Command),
-            "broadcast" => find!(s::Broadcast, Kind::Broadcast),
-            "leader" => find!(s::LeaderSample, Kind::Leader),
-            "topology" if !service.contains("/events/") => find!(s::Topology, Kind::Topology),
-            "applied" => find!(s::Applied, Kind::Applied),
-            "control" => find!(s::RunControl, Kind::Control),
-            "clock" => find!(s::RunControl, Kind::Clock),
-            "vehicle-lost" => find!(s::RunControl, Kind::Lost),
-            "exits" => find!(s::ProcessExit, Kind::Exits),
-            _ if service.contains("/events/") => find!(s::EventRecord, Kind::Events),
-            _ => return None,
+        let tail = service.strip_prefix(&format!("{}/", names::root(&self.run_id)))?;
+        match Service::from_tail(tail)? {
+            x @ Service::Sensor(_) => find!(s::SensorSample, x),
+            x @ Service::Command(_) => find!(s::Command, x),
+            x @ Service::Broadcast(_) => find!(s::Broadcast, x),
+            x @ Service::Leader => find!(s::LeaderSample, x),
+            x @ Service::Topology => find!(s::Topology, x),
+            x @ Service::Applied => find!(s::Applied, x),
+            x @ (Service::Control | Service::Clock | Service::Lost) => find!(s::RunControl, x),
+            x @ Service::Exits => find!(s::ProcessExit, x),
+            x @ (Service::TopologyEvents | Service::PlantEvents) => find!(s::EventRecord, x),
         }
         let owner = owner?;
         let pid = u32::try_from(owner.pid().value()).unwrap_or(0);
@@ -889,22 +550,6 @@ impl Run {
             .find(|n| n.id == owner.value())
             .map_or_else(|| "?".to_string(), |n| n.name);
         Some((name, pid))
-    }
-}
-
-/// The process index behind a wake name: `leader`, `plant`, `topology`, `recorder`,
-/// `vehicle/<j>`.
-pub fn wake_index(who: &str) -> Option<usize> {
-    use cohort_ipc_schema::process_index as p;
-    match who {
-        "leader" => Some(p::LEADER),
-        "plant" => Some(p::PLANT),
-        "topology" => Some(p::TOPOLOGY),
-        "recorder" => Some(p::RECORDER),
-        _ => who
-            .strip_prefix("vehicle/")
-            .and_then(|j| j.parse::<usize>().ok())
-            .filter(|j| (1..=cohort_ipc_schema::MAX_VEHICLES).contains(j)),
     }
 }
 
@@ -1044,173 +689,22 @@ pub fn topology_control_exists(run_id: &str) -> Result<bool, IpcError> {
         .map_err(|e| iox("looking up service", &service, e))
 }
 
-/// A short, unique-enough run id: time and pid in base 36.
-pub fn fresh_run_id() -> String {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap_or(Duration::ZERO)
-        .as_nanos() as u64;
-    format!(
-        "r{}-{}",
-        base36(nanos / 1000 % 36u64.pow(8)),
-        base36(u64::from(std::process::id()))
-    )
-}
-
-fn base36(mut v: u64) -> String {
-    const DIGITS: &[u8] = b"0123456789abcdefghijklmnopqrstuvwxyz";
-    let mut out = Vec::new();
-    loop {
-        out.push(DIGITS[(v % 36) as usize]);
-        v /= 36;
-        if v == 0 {
-            break;
-        }
-    }
-    out.reverse();
-    String::from_utf8(out).unwrap_or_default()
-}
-
-/// Names of the files the domain (a run id, see [`domain_of`]) has in `/dev/shm`, for
-/// leak checks.
-pub fn shm_files(domain: &str) -> Vec<String> {
-    let prefix = domain_prefix(domain);
-    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
-        return Vec::new();
-    };
-    dir.filter_map(|e| e.ok())
-        .filter_map(|e| e.file_name().into_string().ok())
-        .filter(|n| n.starts_with(&prefix))
-        .collect()
-}
-
-/// Removes the run domain's node counter (`<prefix>..._node.<version>.global_mgmt` in
-/// `/dev/shm`), which iceoryx2 keeps for ever by design (it numbers the nodes of a domain).
-/// Done only once no node of the run is alive, dead or alive: with one domain per run,
-/// nothing else will ever use it. Returns the files still left.
-pub fn remove_domain_counter(domain: &str) -> Result<Vec<String>, IpcError> {
-    let config = run_config(domain)?;
-    let mut nodes = 0;
-    Node::<Svc>::list(&config, |_| {
-        nodes += 1;
-        CallbackProgression::Continue
-    })
-    .map_err(|e| iox("listing nodes of domain", domain, e))?;
-    if nodes == 0 {
-        WakeFlags::unlink(domain);
-        for name in shm_files(domain) {
-            if name.ends_with(".global_mgmt") {
-                let _ = std::fs::remove_file(std::path::Path::new("/dev/shm").join(&name));
-            }
-        }
-    }
-    Ok(shm_files(domain))
-}
-
-/// Cleans up earlier runs whose processes are all gone but left files behind (their
-/// launcher was killed, say): every `cohort_<id>_*` file in `/dev/shm` whose run has no
-/// live node and that is older than `min_age` (so a run that is just starting is never
-/// touched). Returns the run ids swept.
-pub fn sweep_dead_runs(min_age: Duration) -> Vec<String> {
-    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
-        return Vec::new();
-    };
-    let mut ids = std::collections::BTreeSet::new();
-    for entry in dir.flatten() {
-        let name = entry.file_name();
-        let Some(id) = name.to_str().and_then(cohort_ipc_schema::domain_of_file) else {
-            continue;
-        };
-        let old = entry
-            .metadata()
-            .and_then(|m| m.modified())
-            .ok()
-            .and_then(|t| t.elapsed().ok())
-            .is_some_and(|age| age >= min_age);
-        if old {
-            ids.insert(id.to_string());
-        }
-    }
-    let mut swept = Vec::new();
-    for id in ids {
-        if live_nodes(&id).unwrap_or(1) == 0 {
-            let _ = cleanup_dead_nodes(&id);
-            let _ = remove_domain_counter(&id);
-            swept.push(id);
-        }
-    }
-    swept
-}
-
-/// A message that belongs to one lockstep tick.
-pub trait Ticked: std::fmt::Debug + Copy + ZeroCopySend + 'static {
-    fn tick(&self) -> u64;
-}
-
-macro_rules! ticked {
-    ($($t:ty),*) => {$(
-        impl Ticked for $t {
-            fn tick(&self) -> u64 {
-                self.header.tick
-            }
-        }
-    )*};
-}
-
-ticked!(
-    cohort_ipc_schema::SensorSample,
-    cohort_ipc_schema::Command,
-    cohort_ipc_schema::Applied,
-    cohort_ipc_schema::LeaderSample,
-    cohort_ipc_schema::Broadcast,
-    cohort_ipc_schema::Topology,
-    cohort_ipc_schema::RunControl,
-    cohort_ipc_schema::EventRecord
-);
-
-/// The next sample of `subscriber` if there is one; it must belong to tick `k`, since every
-/// lockstep service carries every tick once, in order.
-pub fn next_at<T: Ticked>(
-    subscriber: &Sub<T>,
-    service: &str,
-    k: u64,
-) -> Result<Option<T>, IpcError> {
-    match receive(subscriber, service)? {
-        None => Ok(None),
-        Some(v) if v.tick() == k => Ok(Some(v)),
-        Some(v) => Err(IpcError::OutOfStep {
-            service: service.to_string(),
-            expected: k,
-            got: v.tick(),
-        }),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn wake_names_map_to_process_indices() {
-        use cohort_ipc_schema::process_index as p;
-        assert_eq!(wake_index("plant"), Some(p::PLANT));
-        assert_eq!(wake_index("leader"), Some(p::LEADER));
-        assert_eq!(wake_index("vehicle/64"), Some(64));
-        assert_eq!(wake_index("vehicle/0"), None);
-        assert_eq!(wake_index("vehicle/65"), None);
-        assert_eq!(wake_index("nobody"), None);
-    }
+    use crate::contract::limits;
+    use crate::housekeeping::{fresh_run_id, remove_domain_counter};
 
     #[test]
     fn limits_grow_with_the_vehicle_count() {
-        let small = Kind::Leader.limits(5);
-        let big = Kind::Leader.limits(64);
+        let small = limits(Service::Leader, 5);
+        let big = limits(Service::Leader, 64);
         assert!(small.subscribers > 5 && big.subscribers > 64);
         assert!(
             big.nodes > 64 + 4,
             "every process of a run may open a service"
         );
-        assert!(Kind::Broadcast.limits(64).subscribers >= 63);
+        assert!(limits(Service::Broadcast(1), 64).subscribers >= 63);
     }
 
     /// A foreign build's `Command` of the old documented size (88 bytes, no `dropped`).
@@ -1225,14 +719,14 @@ mod tests {
     #[test]
     fn a_service_of_another_layout_or_mode_is_refused_naming_what_differs() {
         let id = format!("mismatch-{}", std::process::id());
-        let name = names::command(&id, 1);
         let foreign = Run::join(&id, "foreign", 5).expect("joining");
+        let command = Service::Command(1);
         let _old = foreign
-            .subscriber::<OldCommand>(&name, Kind::Command, 2)
+            .subscriber_named::<OldCommand>(&command.name(&id), foreign.limits(command), 2)
             .expect("the foreign build creates it first");
         let ours = Run::join(&id, "ours", 5).expect("joining");
         let err = ours
-            .subscriber::<cohort_ipc_schema::Command>(&name, Kind::Command, 2)
+            .subscriber::<cohort_ipc_schema::Command>(command, 2)
             .err()
             .map(|e| e.to_string())
             .unwrap_or_default();
@@ -1241,13 +735,13 @@ mod tests {
             "{err}"
         );
         // The right layout, but a realtime opener of a lockstep service.
-        let sensor = names::sensor(&id, 1);
+        let sensor = Service::Sensor(1);
         let _lockstep = foreign
-            .subscriber::<cohort_ipc_schema::SensorSample>(&sensor, Kind::Sensor, 2)
+            .subscriber::<cohort_ipc_schema::SensorSample>(sensor, 2)
             .expect("creating");
         let realtime = Run::join_mode(&id, "realtime", 5, true).expect("joining");
         let err = realtime
-            .subscriber::<cohort_ipc_schema::SensorSample>(&sensor, Kind::Sensor, 2)
+            .subscriber::<cohort_ipc_schema::SensorSample>(sensor, 2)
             .err()
             .map(|e| e.to_string())
             .unwrap_or_default();
@@ -1256,13 +750,12 @@ mod tests {
             "{err}"
         );
         // And a run of more vehicles needs more subscriber slots than five vehicles give.
-        let leader = names::leader(&id);
         let _small = foreign
-            .subscriber::<cohort_ipc_schema::LeaderSample>(&leader, Kind::Leader, 2)
+            .subscriber::<cohort_ipc_schema::LeaderSample>(Service::Leader, 2)
             .expect("creating");
         let big = Run::join(&id, "big", 64).expect("joining");
         let err = big
-            .subscriber::<cohort_ipc_schema::LeaderSample>(&leader, Kind::Leader, 2)
+            .subscriber::<cohort_ipc_schema::LeaderSample>(Service::Leader, 2)
             .err()
             .map(|e| e.to_string())
             .unwrap_or_default();

@@ -16,12 +16,14 @@
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
 use cohort_ipc_schema::{
-    Broadcast, Command, LeaderSample, ProcessExit, RunControl, SCHEMA_VERSION, SensorSample,
-    Topology, TunnelBeacon, beacon, names, process_index,
+    Applied, Broadcast, Command, EventRecord, LeaderSample, ProcessExit, Role, RunControl,
+    SCHEMA_VERSION, SensorSample, Service, Topology, TunnelBeacon, beacon, names, process_index,
 };
 use serde::{Deserialize, Serialize};
 
-use crate::transport::{IpcError, Kind, Pub, Run, Sub, TUNNELED_PUBLISHERS};
+use crate::contract::Limits;
+use crate::error::IpcError;
+use crate::transport::{Pub, Run, Sub, TUNNELED_PUBLISHERS};
 
 /// Why a `--only` placement (or an `--external` list) is unusable.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -216,34 +218,18 @@ pub fn mask_indices(mask: [u64; 2]) -> Vec<usize> {
 
 /// The role of process index `index`: `plant`, `agent-3`, ...
 pub fn role_name(index: usize) -> String {
-    match index {
-        process_index::LEADER => "leader".into(),
-        process_index::PLANT => "plant".into(),
-        process_index::TOPOLOGY => "topology".into(),
-        process_index::RECORDER => "recorder".into(),
-        j => format!("agent-{j}"),
-    }
+    Role::from_index(index).map_or_else(|| format!("process {index}"), Role::node)
 }
 
-/// The publish-subscribe services that cross hosts, with their kinds: every one a role on
-/// one host may produce and a role on another consume. `events/*` and `plant/applied` are
-/// absent (only the recorder reads them, and it stays with the plant, whose host also runs
-/// the topology manager's events' only reader), as are the wake events (a wake flag is
-/// host-local: a remote consumer polls, as the realtime loops do).
-pub fn tunneled_services(run_id: &str, vehicles: usize) -> Vec<(String, Kind)> {
-    let mut out = Vec::with_capacity(3 * vehicles + 6);
-    for j in 1..=vehicles {
-        out.push((names::sensor(run_id, j), Kind::Sensor));
-        out.push((names::command(run_id, j), Kind::Command));
-        out.push((names::broadcast(run_id, j), Kind::Broadcast));
-    }
-    out.push((names::leader(run_id), Kind::Leader));
-    out.push((names::topology(run_id), Kind::Topology));
-    out.push((names::control(run_id), Kind::Control));
-    out.push((names::clock(run_id), Kind::Clock));
-    out.push((names::vehicle_lost(run_id), Kind::Lost));
-    out.push((names::exits(run_id), Kind::Exits));
-    out
+/// The publish-subscribe services that cross hosts: every one a role on one host may
+/// produce and a role on another consume (the run graph's `crosses_hosts`). `events/*`
+/// and `plant/applied` stay on the primary host with their only reader, the recorder; the
+/// wake events are host-local (a remote consumer polls, as the realtime loops do).
+pub fn tunneled_services(vehicles: usize) -> Vec<Service> {
+    Service::all(vehicles)
+        .into_iter()
+        .filter(|s| s.crosses_hosts())
+        .collect()
 }
 
 /// Every crossing service of a run, created in this host's domain and kept alive.
@@ -268,18 +254,24 @@ pub fn precreate(run: &Run) -> Result<Precreated, IpcError> {
     let mut keep: Vec<Box<dyn std::any::Any>> = Vec::new();
     let mut names_out = Vec::new();
     let p = TUNNELED_PUBLISHERS;
-    for (name, kind) in tunneled_services(run.run_id(), run.vehicles()) {
-        let factory: Box<dyn std::any::Any> = match kind {
-            Kind::Sensor => Box::new(run.pubsub_with::<SensorSample>(&name, kind, p)?),
-            Kind::Command => Box::new(run.pubsub_with::<Command>(&name, kind, p)?),
-            Kind::Broadcast => Box::new(run.pubsub_with::<Broadcast>(&name, kind, p)?),
-            Kind::Leader => Box::new(run.pubsub_with::<LeaderSample>(&name, kind, p)?),
-            Kind::Topology => Box::new(run.pubsub_with::<Topology>(&name, kind, p)?),
-            Kind::Exits => Box::new(run.pubsub_with::<ProcessExit>(&name, kind, p)?),
-            _ => Box::new(run.pubsub_with::<RunControl>(&name, kind, p)?),
+    for service in tunneled_services(run.vehicles()) {
+        let factory: Box<dyn std::any::Any> = match service {
+            Service::Sensor(_) => Box::new(run.pubsub::<SensorSample>(service, p)?),
+            Service::Command(_) => Box::new(run.pubsub::<Command>(service, p)?),
+            Service::Broadcast(_) => Box::new(run.pubsub::<Broadcast>(service, p)?),
+            Service::Leader => Box::new(run.pubsub::<LeaderSample>(service, p)?),
+            Service::Topology => Box::new(run.pubsub::<Topology>(service, p)?),
+            Service::Exits => Box::new(run.pubsub::<ProcessExit>(service, p)?),
+            Service::Applied => Box::new(run.pubsub::<Applied>(service, p)?),
+            Service::TopologyEvents | Service::PlantEvents => {
+                Box::new(run.pubsub::<EventRecord>(service, p)?)
+            }
+            Service::Control | Service::Clock | Service::Lost => {
+                Box::new(run.pubsub::<RunControl>(service, p)?)
+            }
         };
         keep.push(factory);
-        names_out.push(name);
+        names_out.push(service.name(run.run_id()));
     }
     let ready = names::ready(run.run_id());
     keep.push(Box::new(run.event(&ready)?));
@@ -294,10 +286,16 @@ pub fn precreate(run: &Run) -> Result<Precreated, IpcError> {
 /// that its relay is the last one declared (see [`Beacons`]).
 pub fn beacon_ports(run: &Run) -> Result<(Pub<TunnelBeacon>, Sub<TunnelBeacon>), IpcError> {
     let name = names::tunnel_beacon(run.run_id());
+    // Every host's tunnel, one subscriber each; at most a few beacons queued.
+    let limits = Limits {
+        subscribers: 1,
+        nodes: run.limits(Service::Clock).nodes,
+        buffer: 16,
+    };
     // The factory's settings are those the subscriber and publisher below open with.
-    let _factory = run.pubsub_with::<TunnelBeacon>(&name, Kind::Beacon, TUNNELED_PUBLISHERS)?;
-    let publisher = run.publisher::<TunnelBeacon>(&name, Kind::Beacon)?;
-    let subscriber = run.subscriber::<TunnelBeacon>(&name, Kind::Beacon, 16)?;
+    let _factory = run.pubsub_named::<TunnelBeacon>(&name, limits, TUNNELED_PUBLISHERS)?;
+    let publisher = run.publisher_named::<TunnelBeacon>(&name, limits)?;
+    let subscriber = run.subscriber_named::<TunnelBeacon>(&name, limits, 16)?;
     Ok((publisher, subscriber))
 }
 
@@ -645,12 +643,14 @@ mod tests {
 
     #[test]
     fn the_crossing_services_are_few() {
-        let s = tunneled_services("r1", 64);
+        let s = tunneled_services(64);
         assert_eq!(s.len(), 3 * 64 + 6);
-        assert!(s.iter().all(|(n, _)| n.starts_with("cohort/r1/")));
+        let names: Vec<String> = s.iter().map(|s| s.name("r1")).collect();
+        assert!(names.iter().all(|n| n.starts_with("cohort/r1/")));
         assert!(
-            !s.iter()
-                .any(|(n, _)| n.contains("/wake/") || n.contains("/events/"))
+            !names
+                .iter()
+                .any(|n| n.contains("/wake/") || n.contains("/events/") || n.ends_with("applied"))
         );
     }
 

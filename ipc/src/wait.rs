@@ -20,8 +20,11 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::Listener;
 
-use crate::signals;
-use crate::transport::{IpcError, Run, Svc, wake_index};
+use cohort_ipc_schema::Role;
+use cohort_os::signals;
+
+use crate::error::IpcError;
+use crate::transport::{Run, Svc};
 use crate::wake_flags::SleepFlag;
 
 /// The `--wait` strategies.
@@ -102,15 +105,15 @@ pub fn report_wait(text: &str) {
     crate::process::say(&format!("{WAIT_REPORT} {who}: {text}"));
 }
 
-/// Why a wait ended without its samples.
+/// Why a wait ended without its samples; `E` is the poll's own error.
 #[derive(Debug, thiserror::Error)]
-pub enum WaitError {
+pub enum WaitError<E: std::error::Error + 'static = IpcError> {
     #[error("stopped by a signal or a stop request")]
     Stopped,
     #[error("timed out after {0:?} waiting for {1}")]
     TimedOut(Duration, String),
     #[error(transparent)]
-    Ipc(#[from] IpcError),
+    Poll(E),
 }
 
 /// One process's waiting machinery.
@@ -138,18 +141,12 @@ pub struct WaitStats {
 }
 
 impl Waiter {
-    /// A waiter sleeping on the wake event of `who` (`plant`, `vehicle/<j>`, ...) when the
-    /// strategy sleeps.
-    pub fn new(run: &Run, who: &str, strategy: WaitStrategy) -> Result<Waiter, IpcError> {
+    /// A waiter sleeping on the wake event of `role` when the strategy sleeps.
+    pub fn new(run: &Run, role: Role, strategy: WaitStrategy) -> Result<Waiter, IpcError> {
         let listener = if strategy.sleeps() {
-            let index = wake_index(who).ok_or_else(|| IpcError::Iceoryx {
-                what: "wake event",
-                service: who.to_string(),
-                detail: "unknown process".into(),
-            })?;
             Some((
-                run.listener(&cohort_ipc_schema::names::wake(run.run_id(), who))?,
-                SleepFlag::new(run.flags().clone(), index),
+                run.listener(&cohort_ipc_schema::names::wake(run.run_id(), &role.wake()))?,
+                SleepFlag::new(run.flags().clone(), role.index()),
             ))
         } else {
             None
@@ -185,16 +182,16 @@ impl Waiter {
 
     /// Calls `poll` until it yields a value, waiting between calls by the strategy.
     /// `what` names the awaited samples for a timeout message.
-    pub fn wait<T>(
+    pub fn wait<T, E: std::error::Error + 'static>(
         &mut self,
         what: &dyn Fn() -> String,
-        mut poll: impl FnMut() -> Result<Option<T>, IpcError>,
-    ) -> Result<T, WaitError> {
+        mut poll: impl FnMut() -> Result<Option<T>, E>,
+    ) -> Result<T, WaitError<E>> {
         let mut started: Option<Instant> = None;
         let mut reported = false;
         let mut polls = 0u32;
         loop {
-            if let Some(value) = poll()? {
+            if let Some(value) = poll().map_err(WaitError::Poll)? {
                 self.done(started, reported, what);
                 return Ok(value);
             }
@@ -228,7 +225,7 @@ impl Waiter {
                 return Err(WaitError::TimedOut(patience, what()));
             }
             if sleeps {
-                if let Some(value) = self.sleep(&mut poll)? {
+                if let Some(value) = self.sleep(&mut poll).map_err(WaitError::Poll)? {
                     self.done(started, reported, what);
                     return Ok(value);
                 }
@@ -258,10 +255,10 @@ impl Waiter {
 
     /// Announces the sleep, polls once more (a producer that published before seeing the
     /// announcement did not notify), then sleeps until notified or a time slice passed.
-    fn sleep<T>(
+    fn sleep<T, E>(
         &mut self,
-        poll: &mut impl FnMut() -> Result<Option<T>, IpcError>,
-    ) -> Result<Option<T>, IpcError> {
+        poll: &mut impl FnMut() -> Result<Option<T>, E>,
+    ) -> Result<Option<T>, E> {
         let Some((listener, flag)) = &self.listener else {
             std::thread::yield_now();
             return Ok(None);

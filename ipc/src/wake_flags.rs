@@ -22,7 +22,7 @@ use std::sync::atomic::{AtomicU32, Ordering, fence};
 
 use cohort_ipc_schema::{domain_prefix, process_index};
 
-use crate::transport::IpcError;
+use crate::error::IpcError;
 
 /// Bytes per flag: one cache line, so processes never contend on a shared line.
 pub const SLOT: usize = 64;

@@ -761,7 +761,7 @@ fn real_engine_runs_render() {
             ..Default::default()
         };
         let m = cohort_engine::Model::load_with(name, &overrides).expect("load scenario");
-        cohort_engine::run_in_process(&m, &dir, &mut |_| {}).expect("run");
+        cohort_runtime::run_in_process(&m, &dir, &mut |_| {}).expect("run");
         let out = report::render(&dir).unwrap_or_else(|e| panic!("{name}: {e:#}"));
         assert_figures(&out, stems);
         let run = Run::load(&dir).unwrap();

@@ -1,28 +1,32 @@
-//! cohort's process engine: every role a process over iceoryx2, written once.
+//! cohort's runtime: every role of a run as a task of tick phases, written once, and the
+//! drivers that run the tasks, with no transport of its own (no iceoryx2 in its
+//! dependency tree).
 //!
-//! * [`task`]: a role as a [`task::Task`] with a lifecycle; [`tasks`]: the five roles.
-//! * [`drive`]: the lockstep and the realtime driver that schedule a task, and
-//!   [`drive::run_role`], the whole life of a role process.
-//! * [`ports`]: a task's inboxes and outboxes, whose reading policy is the one thing the
-//!   modes differ in; [`wire`]: the conversions between the engine's values and the
-//!   wire's messages.
-//! * [`timing`]: realtime loops on absolute deadlines and what they measure.
-//! * [`launcher`]: `cohort run --engine processes` as plan, spawn, ready, supervise.
-//! * [`control`]: the client of a live run's topology manager (`cohort link`, `cohort
-//!   vehicle`, `cohort status`).
-//! * [`args`]: the flags of a run's processes, declared once.
-//! * [`schema`]: `cohort schema`, the wire contract as one document.
+//! * [`task`]: a role as a [`task::Task`] of phases; [`tasks`]: the five roles.
+//! * [`port`]: a task's inboxes and outboxes, whose reading policy is the one thing the
+//!   drivers differ in; [`ports`]: the transport trait, the run's wiring and the opener
+//!   that follows the run graph; [`mem`]: the in-memory transport.
+//! * [`drive`]: the lockstep and realtime drivers of one task in a process, and the
+//!   in-process driver of every task in one loop; [`run`]: the in-process engine's entry
+//!   points; [`replay`]: `cohort replay`.
+//! * [`wire`]: the conversions between the engine's values and the wire's messages.
+//! * [`timing`]: realtime loops on absolute deadlines and what a driver measures (the
+//!   run clock, stop signals and scheduling are `cohort-os`'s).
+//! * [`testing`]: a task driven alone from scripted inputs, for unit tests.
 
-pub mod args;
-pub mod band;
-pub mod control;
 pub mod drive;
-pub mod launcher;
+pub mod mem;
+pub mod port;
 pub mod ports;
-pub mod schema;
+pub mod replay;
+pub mod run;
 pub mod task;
 pub mod tasks;
+pub mod testing;
 pub mod timing;
 pub mod wire;
 
-pub use args::{Mode, RoleArgs, SharedArgs};
+pub use drive::in_process::{Options, RunError};
+pub use ports::{Policies, Ports, Transport, Wiring};
+pub use run::{run_in_process, run_in_process_opts, run_in_process_script, run_in_process_with};
+pub use task::{Ctx, End, Flow, Phase, Ready, Schedule, Task};

@@ -1,189 +1,233 @@
-//! A task's ports: [`Inbox`] (a subscriber and the sample it holds) and [`Outbox`] (the
-//! one publisher of a service and the consumers it wakes), opened through [`Ports`],
-//! which picks buffer sizes and the reading [`Policy`] from the run's mode.
-//!
-//! The policy is the one thing in which reading differs between the modes: in lockstep an
-//! inbox delivers every tick's sample in order and a task waits for the one of tick `k`;
-//! in realtime it holds the newest sample, whatever its tick, and a task takes what is
-//! there.
+//! Opening a task's ports: the [`Transport`] a driver runs over (iceoryx2 in the process
+//! engine, [`crate::mem`] in process), the run's [`Wiring`] (who may hear whom, from the
+//! scenario's graphs), the reading [`Policies`] of the driver, and [`Ports`], which opens
+//! an inbox or outbox for one role as the run graph (`cohort_ipc_schema::graph`) wires it
+//! and refuses one it does not.
 
-use cohort_engine::Stamped;
-use cohort_ipc::transport::{
-    AHEAD_BUFFER, LOCKSTEP_BUFFER, RECORDER_BUFFER, Ticked, receive, send,
-};
-use cohort_ipc::{IpcError, Kind, Pub, Run, Sub, Wake};
+use std::cell::RefCell;
+use std::rc::Rc;
 
-use crate::args::Mode;
+use cohort_engine::{AgentStep, Freshness, Model};
+use cohort_ipc_schema::{ControlRequest, ControlResponse, Message, Party, Role, Service};
 
-/// Subscriber buffer of a realtime consumer that only wants the newest sample.
-pub const NEWEST: usize = 4;
+use crate::port::{Inbox, Outbox, Policy, PortError, Publish, Receive};
+use crate::timing::{Meter, Probe};
 
-/// How an [`Inbox`] delivers samples.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Policy {
-    /// Lockstep: every sample in tick order. [`Inbox::poll`] receives up to tick `k` and
-    /// says whether tick `k`'s is in; a sample past `k` is a protocol error.
-    Exact,
-    /// Realtime: the newest sample, whatever its tick.
-    Newest,
+/// What carries a run's samples. Its ports need only what the run graph says of a
+/// service: a subscriber asks for a buffer, a publisher names whom it wakes.
+pub trait Transport {
+    /// A subscription to `service` holding up to `buffer` samples.
+    fn receiver<T: Message>(
+        &self,
+        service: Service,
+        buffer: usize,
+    ) -> Result<Box<dyn Receive<T>>, PortError>;
+
+    /// The publisher of `service`, waking `wakes` (if they sleep) after each sample.
+    fn publisher<T: Message>(
+        &self,
+        service: Service,
+        wakes: &[Role],
+    ) -> Result<Box<dyn Publish<T>>, PortError>;
+
+    /// The topology manager's end of the runtime-control requests (`cohort link`,
+    /// `cohort vehicle`, `cohort status`, the launcher's death notices).
+    fn control_server(&self) -> Result<Box<dyn ControlServer>, PortError>;
 }
 
-/// How far a consumer may lag behind its producer (lockstep), which sizes its buffer.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Depth {
-    /// A tick or two: the lockstep step of a role that waits for its producer.
-    Step,
-    /// The producer runs up to `LOOKAHEAD` ticks ahead (the leader, the topology).
-    Ahead,
-    /// The recorder, which may lag by a buffer's worth before it holds anyone back.
-    Record,
+/// The serving end of runtime-control requests: each request is answered before the next
+/// is taken.
+pub trait ControlServer {
+    /// The next pending request.
+    fn next(&mut self) -> Result<Option<ControlRequest>, PortError>;
+    /// Answers the request [`ControlServer::next`] returned last.
+    fn answer(&mut self, response: ControlResponse) -> Result<(), PortError>;
 }
 
-/// The subscriber buffer and reading policy of an inbox of `depth` in `mode` (also what
-/// `cohort schema` tells a foreign process to ask for).
-pub fn inbox_setup(mode: Mode, depth: Depth) -> (usize, Policy) {
-    match (mode, depth) {
-        (Mode::Lockstep, Depth::Step) => (LOCKSTEP_BUFFER, Policy::Exact),
-        (Mode::Lockstep, Depth::Ahead) => (AHEAD_BUFFER, Policy::Exact),
-        (Mode::Lockstep, Depth::Record) => (RECORDER_BUFFER, Policy::Exact),
-        (Mode::Realtime, Depth::Record) => (RECORDER_BUFFER, Policy::Newest),
-        (Mode::Realtime, _) => (NEWEST, Policy::Newest),
-    }
+/// Who may hear whom in a run: every sender each agent may hear in any of the scenario's
+/// graphs. The one description of an agent's ports that its task opens and `cohort
+/// schema` hands a foreign agent.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Wiring {
+    /// Entry `j-1`: the senders agent `j` may hear, ascending.
+    hears: Vec<Vec<usize>>,
+    /// Entry `j-1`: whether the leader link may ever be in force for `j`.
+    hears_leader: Vec<bool>,
 }
 
-/// One subscriber and the newest sample it received.
-pub struct Inbox<T: Ticked> {
-    sub: Sub<T>,
-    name: String,
-    policy: Policy,
-    latest: Option<T>,
-}
-
-impl<T: Ticked> Inbox<T> {
-    /// Receives what the policy asks for at tick `k`; whether the inbox now holds what
-    /// tick `k` needs: in lockstep the sample of tick `k`, in realtime any sample.
-    pub fn poll(&mut self, k: u64) -> Result<bool, IpcError> {
-        match self.policy {
-            Policy::Exact => loop {
-                if let Some(v) = &self.latest
-                    && v.tick() >= k
-                {
-                    return if v.tick() == k {
-                        Ok(true)
-                    } else {
-                        Err(IpcError::OutOfStep {
-                            service: self.name.clone(),
-                            expected: k,
-                            got: v.tick(),
-                        })
-                    };
-                }
-                match receive(&self.sub, &self.name)? {
-                    Some(v) => self.latest = Some(v),
-                    None => return Ok(false),
-                }
-            },
-            Policy::Newest => {
-                while let Some(v) = receive(&self.sub, &self.name)? {
-                    self.latest = Some(v);
-                }
-                Ok(self.latest.is_some())
-            }
+impl Wiring {
+    /// The wiring of `model`'s graphs.
+    pub fn of(model: &Model) -> Wiring {
+        let agents: Vec<AgentStep> = (1..=model.vehicles())
+            .map(|j| AgentStep::new(model, j))
+            .collect();
+        Wiring {
+            hears: agents.iter().map(AgentStep::listens_to).collect(),
+            hears_leader: agents.iter().map(AgentStep::listens_to_leader).collect(),
         }
     }
 
-    /// The sample held (in lockstep, after a successful [`Inbox::poll`] of `k`: tick
-    /// `k`'s).
-    pub fn latest(&self) -> Option<&T> {
-        self.latest.as_ref()
+    pub fn vehicles(&self) -> usize {
+        self.hears.len()
     }
 
-    /// The sample held with its tick.
-    pub fn stamped(&self) -> Option<Stamped<T>> {
-        self.latest.map(|v| Stamped::new(v.tick(), v))
+    /// The senders agent `j` may hear, ascending.
+    pub fn hears(&self, j: usize) -> &[usize] {
+        &self.hears[j - 1]
     }
 
-    /// Gives the held sample away (the recorder, which takes each tick's once).
-    pub fn take(&mut self) -> Option<T> {
-        self.latest.take()
+    /// Whether the leader link may ever be in force for `j`.
+    pub fn hears_leader(&self, j: usize) -> bool {
+        self.hears_leader[j - 1]
     }
 
-    pub fn name(&self) -> &str {
-        &self.name
-    }
-}
-
-/// The one publisher of a service, and the consumers it wakes.
-pub struct Outbox<T: Ticked> {
-    publisher: Pub<T>,
-    name: String,
-    wakes: Vec<Wake>,
-}
-
-impl<T: Ticked> Outbox<T> {
-    /// Publishes `value` (without waking anyone: see [`Outbox::wake`]).
-    pub fn send(&self, value: T) -> Result<(), IpcError> {
-        send(&self.publisher, value, &self.name)
+    /// Every agent that may hear `j`, ascending.
+    pub fn heard_by(&self, j: usize) -> Vec<usize> {
+        (1..=self.vehicles())
+            .filter(|&i| i != j && self.hears(i).contains(&j))
+            .collect()
     }
 
-    /// Publishes `value` and wakes its consumers.
-    pub fn send_and_wake(&self, value: T) -> Result<(), IpcError> {
-        self.send(value)?;
-        self.wake();
-        Ok(())
-    }
-
-    /// Wakes the consumers that sleep (a no-op for those that poll).
-    pub fn wake(&self) {
-        self.wakes.iter().for_each(Wake::notify);
-    }
-
-    /// Also wakes `who` after each send (see [`Run::wake_of`]).
-    pub fn waking(mut self, wakes: Vec<Wake>) -> Self {
-        self.wakes.extend(wakes);
-        self
+    /// Whom a sample on `service` wakes.
+    pub fn wakes(&self, service: Service) -> Vec<Role> {
+        service.wakes(self.vehicles(), &|j| self.heard_by(j))
     }
 }
 
-/// Opens a task's ports with the buffer sizes and reading policy of the run's mode.
-pub struct Ports<'a> {
-    pub run: &'a Run,
-    pub mode: Mode,
+/// How a driver reads each inbox ([`Policy`]) and how much it buffers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Policies {
+    /// Every tick in order, waiting for it (the lockstep processes and the in-process
+    /// engine).
+    Lockstep,
+    /// The in-process engine's slow controller (`--control-every`): as lockstep, but the
+    /// plant and the recorder hold each vehicle's newest command.
+    HeldCommands,
+    /// The newest sample (realtime), the recorder reassembling ticks.
+    Realtime,
 }
 
-impl Ports<'_> {
-    /// An inbox on `service`.
-    pub fn inbox<T: Ticked>(
-        &self,
-        service: String,
-        kind: Kind,
-        depth: Depth,
-    ) -> Result<Inbox<T>, IpcError> {
-        let (buffer, policy) = inbox_setup(self.mode, depth);
-        Ok(Inbox {
-            sub: self.run.subscriber(&service, kind, buffer)?,
-            name: service,
-            policy,
-            latest: None,
+impl Policies {
+    /// The policy of `role`'s inbox on `service`.
+    pub fn policy(self, role: Role, service: Service) -> Policy {
+        // The events, the clock and the loss notices are read as queues in every mode:
+        // each of their messages counts.
+        if matches!(
+            service,
+            Service::TopologyEvents | Service::PlantEvents | Service::Clock | Service::Lost
+        ) {
+            return Policy::Queue;
+        }
+        match (self, role, service) {
+            (Policies::Lockstep, _, _) => Policy::Exact,
+            (Policies::HeldCommands, Role::Plant | Role::Recorder, Service::Command(_)) => {
+                Policy::Newest
+            }
+            (Policies::HeldCommands, _, _) => Policy::Exact,
+            (Policies::Realtime, Role::Recorder, Service::Command(_)) => Policy::Newest,
+            (Policies::Realtime, Role::Recorder, _) => Policy::Queue,
+            (Policies::Realtime, _, _) => Policy::Newest,
+        }
+    }
+
+    pub fn is_realtime(self) -> bool {
+        self == Policies::Realtime
+    }
+}
+
+/// Opens one role's ports over a transport, as the run graph wires them, with the
+/// driver's policies and, when it measures, its meter's probes.
+pub struct Ports<'a, X: Transport> {
+    pub transport: &'a X,
+    pub role: Role,
+    pub run_id: &'a str,
+    pub wiring: &'a Wiring,
+    pub policies: Policies,
+    /// The driver's meter (realtime), and the link timeout it counts samples lost by.
+    pub meter: Option<(Rc<RefCell<Meter>>, Freshness)>,
+}
+
+impl<X: Transport> Ports<'_, X> {
+    fn not_wired(&self, service: Service) -> PortError {
+        PortError::NotWired {
+            role: self.role.node(),
+            service: service.name(self.run_id),
+        }
+    }
+
+    /// This role's inbox on `service`.
+    pub fn inbox<T: Message>(&self, service: Service) -> Result<Inbox<T>, PortError> {
+        let me = Party::Role(self.role);
+        if !service.is_subscriber(me, self.wiring.vehicles()) || service.doc().payload != T::NAME {
+            return Err(self.not_wired(service));
+        }
+        let realtime = self.policies.is_realtime();
+        let rx = self
+            .transport
+            .receiver::<T>(service, service.buffer_for(me, realtime))?;
+        let name = service.name(self.run_id);
+        let inbox = Inbox::new(rx, service, name, self.policies.policy(self.role, service));
+        Ok(match &self.meter {
+            Some((meter, timeout)) if measured(self.role, service) => {
+                let from = match service.publisher() {
+                    Party::Role(r) => r.wake(),
+                    Party::Launcher | Party::Tunnel => "launcher".into(),
+                };
+                let answers = service.answers().and_then(Service::vehicle);
+                // A command is used only when fresh (the plant applies its own timeout).
+                let timeout = (answers.is_none()).then_some(*timeout);
+                let probe = Probe::link(
+                    meter,
+                    format!("{from} -> {}", self.role.wake()),
+                    timeout,
+                    answers,
+                );
+                inbox.with_probe(probe)
+            }
+            _ => inbox,
         })
     }
 
-    /// A plain subscriber of `service` with the recorder's buffer.
-    pub fn recording<T: Ticked>(&self, service: &str, kind: Kind) -> Result<Sub<T>, IpcError> {
-        self.run.subscriber(service, kind, RECORDER_BUFFER)
-    }
-
-    /// The publisher of `service`.
-    pub fn outbox<T: Ticked>(&self, service: String, kind: Kind) -> Result<Outbox<T>, IpcError> {
-        Ok(Outbox {
-            publisher: self.run.publisher(&service, kind)?,
-            name: service,
-            wakes: Vec::new(),
+    /// This role's outbox on `service`.
+    pub fn outbox<T: Message>(&self, service: Service) -> Result<Outbox<T>, PortError> {
+        if service.publisher() != Party::Role(self.role) || service.doc().payload != T::NAME {
+            return Err(self.not_wired(service));
+        }
+        let tx = self
+            .transport
+            .publisher::<T>(service, &self.wiring.wakes(service))?;
+        let outbox = Outbox::new(tx, service);
+        // A sample others answer (a sensor sample): remember when each tick's went out.
+        let asked = Service::all(self.wiring.vehicles())
+            .into_iter()
+            .any(|s| s.answers() == Some(service));
+        Ok(match (&self.meter, service.vehicle()) {
+            (Some((meter, _)), Some(j)) if asked => outbox.with_probe(Probe::question(meter, j)),
+            _ => outbox,
         })
     }
 
-    /// The wake notifiers of `who` (`plant`, `vehicle/<j>`, ...).
-    pub fn wakes<'w>(&self, who: impl IntoIterator<Item = &'w str>) -> Result<Vec<Wake>, IpcError> {
-        who.into_iter().map(|w| self.run.wake_of(w)).collect()
+    /// The topology manager's end of the runtime-control requests.
+    pub fn control_server(&self) -> Result<Box<dyn ControlServer>, PortError> {
+        if self.role != Role::Topology {
+            return Err(PortError::NotWired {
+                role: self.role.node(),
+                service: cohort_ipc_schema::names::topology_control(self.run_id),
+            });
+        }
+        self.transport.control_server()
     }
+}
+
+/// Whether the meter measures the samples `role` takes from `service`: those a control
+/// loop acts on (an agent's sensor sample, leader sample and neighbours' broadcasts, the
+/// plant's commands); the recorder's are not a loop's.
+fn measured(role: Role, service: Service) -> bool {
+    matches!(
+        (role, service),
+        (
+            Role::Agent(_),
+            Service::Sensor(_) | Service::Leader | Service::Broadcast(_)
+        ) | (Role::Plant, Service::Command(_))
+    )
 }

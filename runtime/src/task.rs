@@ -1,39 +1,88 @@
-//! A role as a task with a lifecycle, written once for both modes (as copper-rs's
-//! `CuTask`: the runtime owns the loop, the task owns the logic).
+//! A role as a task of tick phases, written once for every engine (as copper-rs's
+//! `CuTask`: the runtime owns the loop and hands the inputs in; the task owns the logic).
 //!
-//! A task is constructed from the model and its ports, then a driver calls
-//! [`Task::process`] for the ticks its [`Schedule`] says, [`Task::idle`] between them and
-//! [`Task::finish`] at the end. The lockstep driver ([`crate::drive::lockstep`]) calls
-//! `process(k)` for every tick in order and each task waits inside it for its tick-`k`
-//! inputs; the realtime driver ([`crate::drive::realtime`]) calls it on the role's
-//! absolute-deadline timer, and the task takes the newest sample it has. What differs
-//! between the two is in [`Io`] (waiting or not, measuring or not) and the inboxes'
-//! [`crate::ports::Policy`], never in a task.
+//! One lockstep tick `k` has five steps, each a [`Phase`] of one task: the plant senses
+//! (publishes every vehicle's state of tick `k`), each agent broadcasts from its own state,
+//! each agent commands (from the leader's sample, the topology in force and its
+//! neighbours' broadcasts), the plant actuates (applies the commands and integrates to
+//! `k+1`), the recorder records. The leader and the topology manager publish each tick's
+//! sample ahead of the plant ([`Phase::Publish`]): they are pure functions of the tick.
+//!
+//! A driver ([`crate::drive`]) calls a phase in three steps: [`Task::ready`] polls the
+//! inboxes the phase reads (by the driver's policy: exact tick, newest, reassembled) and
+//! says whether they hold what it needs; the driver waits (lockstep), goes on with what
+//! there is (realtime) or checks (in process); then [`Task::process`] computes and
+//! publishes. A task never waits, never sees the mode and never measures time.
 
-use std::time::Duration;
+use std::cell::RefCell;
+use std::rc::Rc;
 
-use cohort_ipc::clock::monotonic_ns;
-use cohort_ipc::{IpcError, WaitError, Waiter};
+use crate::port::PortError;
+use crate::timing::Meter;
 
-use crate::args::Mode;
-use crate::timing::{Meter, sleep_until};
+/// A step of one tick (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Phase {
+    /// The plant publishes every vehicle's state of tick `k`.
+    Sense,
+    /// An agent publishes its broadcast of tick `k`, from its own state.
+    Broadcast,
+    /// An agent computes and publishes its command of tick `k`.
+    Command,
+    /// The plant applies the commands of tick `k` and integrates to `k+1`.
+    Actuate,
+    /// The recorder writes tick `k`.
+    Record,
+    /// The leader or the topology manager publishes tick `k` (ahead of the plant).
+    Publish,
+}
 
-/// Which ticks a driver hands a task.
+/// Whether a phase's inputs are there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ready {
+    Yes,
+    /// Not yet: a lockstep driver waits.
+    NotYet,
+    /// Never: an input of this tick was lost (a realtime overflow); the tick is skipped.
+    Never,
+}
+
+impl Ready {
+    /// `Yes` if `all`, else `NotYet`.
+    pub fn when(all: bool) -> Ready {
+        if all { Ready::Yes } else { Ready::NotYet }
+    }
+}
+
+/// Which ticks a driver hands a task, and at what rate in realtime.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Schedule {
-    /// Lockstep: ticks `0..=N` in order. Realtime: one tick per period of `rate_hz`, the
-    /// wall clock's (with `catch_up`, every tick in turn, back to back after a stall: the
-    /// plant, which must integrate each one). `phase` is the offset of the realtime
-    /// deadlines from the run's time origin, in plant periods.
-    Stepped {
-        rate_hz: f64,
-        catch_up: bool,
-        phase: f64,
-    },
+    /// Every tick in turn. Realtime: one per period of `rate_hz`, back to back after a
+    /// stall (the plant, which must integrate each one). `phase`: the offset of the
+    /// realtime deadlines from the run's time origin, in plant periods.
+    EveryTick { rate_hz: f64, phase: f64 },
+    /// Realtime: at each period of `rate_hz`, the tick the wall clock is at (a controller,
+    /// which wants the newest state). Lockstep: every tick.
+    NewestTick { rate_hz: f64, phase: f64 },
+    /// Realtime: at each period of `rate_hz`, every tick that has come in completely (the
+    /// recorder). Lockstep: every tick.
+    Drain { rate_hz: f64, phase: f64 },
     /// A pure function of the tick (the leader, the topology manager). Lockstep: runs up
     /// to `LOOKAHEAD` ticks ahead of the plant's clock. Realtime: each period of
     /// `rate_hz`, every tick up to the wall clock's.
     Ahead { rate_hz: f64 },
+}
+
+impl Schedule {
+    /// The realtime rate, Hz.
+    pub fn rate_hz(&self) -> f64 {
+        match *self {
+            Schedule::EveryTick { rate_hz, .. }
+            | Schedule::NewestTick { rate_hz, .. }
+            | Schedule::Drain { rate_hz, .. }
+            | Schedule::Ahead { rate_hz } => rate_hz,
+        }
+    }
 }
 
 /// Whether a driver goes on after a call of [`Task::process`].
@@ -48,30 +97,91 @@ pub enum Flow {
 pub enum End {
     /// The last tick is done.
     Done,
-    /// The plant's integration diverged at this tick.
+    /// The plant's integration (or the recorder's divergence check) stopped the run at
+    /// this tick.
     Diverged(u64),
     /// A signal or the launcher's STOP.
     Stopped,
 }
 
+/// What a driver hands a task besides its inboxes.
+pub struct Ctx {
+    /// Bit `j-1`: vehicle `j`'s process is gone: its messages will not come, do not wait
+    /// for them (the process engine's `vehicle-lost` notices; a replay's silent vehicles).
+    pub lost: u64,
+    /// The last tick the plant's clock announced (what a run-ahead task has seen).
+    pub plant_tick: u64,
+    meter: Rc<RefCell<Meter>>,
+}
+
+impl Ctx {
+    /// A context whose meter is `meter` (shared with the probes of the task's ports).
+    pub fn new(meter: Rc<RefCell<Meter>>) -> Ctx {
+        Ctx {
+            lost: 0,
+            plant_tick: 0,
+            meter,
+        }
+    }
+
+    /// A context that measures nothing.
+    pub fn unmetered() -> Ctx {
+        Ctx::new(Meter::shared(false))
+    }
+
+    /// Whether vehicle `j` is lost.
+    pub fn is_lost(&self, j: usize) -> bool {
+        self.lost >> (j - 1) & 1 == 1
+    }
+
+    /// Adds `n` to the counter `name` of the task's timing report (realtime).
+    pub fn count(&self, name: &str, n: u64) {
+        self.meter.borrow_mut().count(name, n);
+    }
+
+    /// The meter.
+    pub fn meter(&self) -> &Rc<RefCell<Meter>> {
+        &self.meter
+    }
+}
+
 /// One role's logic.
 pub trait Task {
-    /// The name of the process (`plant`, `agent-3`, ...) for its reports.
-    fn name(&self) -> String;
+    /// Its role in the run graph.
+    fn role(&self) -> cohort_ipc_schema::Role;
 
     /// Which ticks it processes.
     fn schedule(&self) -> Schedule;
 
-    /// Processes tick `k`.
-    fn process(&mut self, k: u64, io: &mut Io) -> anyhow::Result<Flow>;
+    /// Its phases, in the order of a tick.
+    fn phases(&self) -> &'static [Phase];
 
-    /// After a batch of ticks of an [`Schedule::Ahead`] task: wakes its consumers.
-    fn flush(&mut self) {}
+    /// Polls the inboxes `phase` of tick `k` reads; whether they hold what it needs.
+    /// Called again and again while a lockstep driver waits: it only receives and looks.
+    fn ready(&mut self, phase: Phase, k: u64, ctx: &Ctx) -> Result<Ready, PortError>;
 
-    /// Between ticks, while the driver waits (serves requests). `plant_tick` is the last
-    /// tick the plant's clock announced.
-    fn idle(&mut self, _plant_tick: u64) -> anyhow::Result<()> {
+    /// What `phase` of tick `k` waits for, in words (the watchdog's report).
+    fn awaits(&self, phase: Phase, k: u64) -> String;
+
+    /// Computes `phase` of tick `k` from what its inboxes hold, and publishes.
+    fn process(&mut self, phase: Phase, k: u64, ctx: &mut Ctx) -> anyhow::Result<Flow>;
+
+    /// Between ticks, while the driver waits or sleeps (the topology manager answers
+    /// runtime-control requests).
+    fn serve(&mut self, _ctx: &Ctx) -> anyhow::Result<()> {
         Ok(())
+    }
+
+    /// Realtime: whether the run is over for it without a tick to wait for (the recorder,
+    /// once the plant is done and everything it sent is recorded).
+    fn over(&self) -> bool {
+        false
+    }
+
+    /// After its last tick: whether what it needs to finish is there (the recorder waits
+    /// for the plant's end of run, which carries the saturation count).
+    fn ready_to_finish(&mut self, _ctx: &Ctx) -> Result<Ready, PortError> {
+        Ok(Ready::Yes)
     }
 
     /// Whether, in realtime, its ports must stay up after its end until the launcher's
@@ -82,98 +192,7 @@ pub trait Task {
     }
 
     /// The run ended: anything left to write or say.
-    fn finish(&mut self, _io: &mut Io, _end: End) -> anyhow::Result<()> {
+    fn finish(&mut self, _ctx: &mut Ctx, _end: End) -> anyhow::Result<()> {
         Ok(())
-    }
-}
-
-/// What a driver gives a task: how to wait for inputs, the realtime clock, and the
-/// meter. Built by [`crate::drive::run_role`].
-pub struct Io {
-    pub mode: Mode,
-    waiter: Waiter,
-    pub meter: Meter,
-    /// Realtime: the run's time origin `t = 0`, ns of the run clock.
-    origin_ns: u64,
-    /// Realtime: the plant's period, ns.
-    tick_ns: f64,
-    /// Realtime: the deadline of the period being processed, ns of the run clock.
-    deadline_ns: u64,
-    /// Realtime: how long after its deadline a task gathers what others published.
-    gather_ns: u64,
-}
-
-impl Io {
-    pub(crate) fn new(mode: Mode, waiter: Waiter) -> Io {
-        Io {
-            mode,
-            waiter,
-            meter: Meter::new(mode.is_realtime()),
-            origin_ns: 0,
-            tick_ns: 1e6,
-            deadline_ns: 0,
-            gather_ns: 0,
-        }
-    }
-
-    pub(crate) fn set_clock(&mut self, origin_ns: u64, plant_rate: f64) {
-        self.origin_ns = origin_ns;
-        self.tick_ns = 1e9 / plant_rate;
-    }
-
-    pub(crate) fn set_period(&mut self, deadline_ns: u64, period_ns: u64) {
-        self.deadline_ns = deadline_ns;
-        // A fifth of a period: long enough for every agent to have broadcast.
-        self.gather_ns = period_ns / 5;
-    }
-
-    pub(crate) fn waiter(&mut self) -> &mut Waiter {
-        &mut self.waiter
-    }
-
-    /// Gets what `poll` reports ready (`true`): in lockstep, waits until it is (by the
-    /// `--wait` strategy; `what` names it for the watchdog and errors); in realtime, polls
-    /// once and goes on with whatever there is.
-    pub fn gather(
-        &mut self,
-        what: &dyn Fn() -> String,
-        mut poll: impl FnMut() -> Result<bool, IpcError>,
-    ) -> Result<(), WaitError> {
-        match self.mode {
-            Mode::Lockstep => self.waiter.wait(what, || Ok(poll()?.then_some(()))),
-            Mode::Realtime => poll().map(|_| ()).map_err(WaitError::from),
-        }
-    }
-
-    /// Realtime: sleeps until a fifth of the period after its deadline, by when every
-    /// agent of the period has broadcast (measured on sim2-novel: reading the
-    /// neighbours in the same instant as broadcasting left them a whole period old and
-    /// tripled the error band). Lockstep: nothing (the gather after it waits). `None` on
-    /// a stop request.
-    pub fn settle(&mut self) -> Option<()> {
-        match self.mode {
-            Mode::Lockstep => Some(()),
-            Mode::Realtime => sleep_until(self.deadline_ns + self.gather_ns),
-        }
-    }
-
-    /// Realtime: the plant tick of the wall clock now (the last one begun).
-    pub fn now_tick(&self) -> u64 {
-        (monotonic_ns().saturating_sub(self.origin_ns) as f64 / self.tick_ns) as u64
-    }
-
-    /// The run clock now, ns (realtime sample ages).
-    pub fn now_ns(&self) -> u64 {
-        monotonic_ns()
-    }
-
-    /// The time origin of a realtime run, ns of the run clock.
-    pub fn origin_ns(&self) -> u64 {
-        self.origin_ns
-    }
-
-    /// How long a wait of the lockstep driver may last before the watchdog speaks.
-    pub fn patience(&self) -> Option<Duration> {
-        cohort_ipc::wait::watchdog()
     }
 }

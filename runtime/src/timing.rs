@@ -5,8 +5,9 @@
 //!   wake-up past its deadline (the jitter), the period between wake-ups, deadline misses,
 //!   the longest stall, and every stall longer than [`STALL_NS`] with its time.
 //! * [`Dist`]: an `hdrhistogram` distribution in microseconds and its JSON figures.
-//! * [`Meter`]: what a task measures on top of its loop (sample age per link, end to end,
-//!   counters), with the links registered once so that recording allocates nothing.
+//! * [`Meter`]: what a driver measures on top of its loop (sample age per link, end to
+//!   end, counters), with the links registered once so that recording allocates nothing;
+//!   [`Probe`]: the meter's hook at one port, where a task's phase uses a sample.
 //! * [`Part`]: what one process writes at exit (`--latency-out`); the launcher merges the
 //!   parts and its own bare timer loop (the host's share of the jitter) into
 //!   `latency.json` ([`LatencyReport`]).
@@ -17,9 +18,14 @@ use std::path::Path;
 use hdrhistogram::Histogram;
 use serde::{Deserialize, Serialize};
 
-use cohort_ipc::clock::monotonic_ns;
-use cohort_ipc::sched::Sched;
-use cohort_ipc::signals;
+use std::cell::RefCell;
+use std::rc::Rc;
+
+use cohort_engine::Freshness;
+
+use cohort_os::clock::monotonic_ns;
+use cohort_os::sched::Sched;
+use cohort_os::signals;
 
 /// Delay between the launcher's `START` and the common time origin `t = 0` of a
 /// realtime run, so that every process has seen `START` before its first deadline.
@@ -222,11 +228,11 @@ impl Pacer {
     }
 }
 
-/// Sleeps until `deadline_ns` of the run clock (see [`cohort_ipc::clock`]). `None` if a
+/// Sleeps until `deadline_ns` of the run clock (see `cohort_os::clock`). `None` if a
 /// stop was requested.
 pub fn sleep_until(deadline_ns: u64) -> Option<()> {
     // The deadline is on the run clock; the kernel sleeps on this host's.
-    let deadline_ns = cohort_ipc::clock::to_raw_monotonic(deadline_ns);
+    let deadline_ns = cohort_os::clock::to_raw_monotonic(deadline_ns);
     let ts = libc::timespec {
         tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
         tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
@@ -298,16 +304,28 @@ impl Part {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct LinkId(usize);
 
-/// What a task measures besides its loop: the age of each sample it uses, per link
-/// (`sender -> receiver`), the samples it left out as too old, the plant's end-to-end
-/// figure, and counters. Off in lockstep, where ages mean nothing: every call returns at
-/// once.
+/// What a driver measures besides its loop: the age of each sample a phase used, per link
+/// (`sender -> receiver`), the samples left out as too old, the end-to-end time of the
+/// answers to a published sample, and counters. Off in lockstep, where ages mean nothing:
+/// every call returns at once.
 #[derive(Debug, Default)]
 pub struct Meter {
     on: bool,
     links: Vec<(String, Dist, u64)>,
     end_to_end: Option<Dist>,
+    /// Per question key (a vehicle): when each recent tick's question was published, and
+    /// the last tick whose answer was timed.
+    questions: BTreeMap<usize, Question>,
     pub notes: BTreeMap<String, u64>,
+}
+
+/// How many ticks back a meter remembers when each question was published.
+const QUESTION_RING: usize = 4096;
+
+#[derive(Debug)]
+struct Question {
+    sent: Vec<(u64, u64)>,
+    answered: Option<u64>,
 }
 
 impl Meter {
@@ -317,6 +335,11 @@ impl Meter {
             on,
             ..Meter::default()
         }
+    }
+
+    /// A meter shared by a driver and the probes of its ports.
+    pub fn shared(on: bool) -> Rc<RefCell<Meter>> {
+        Rc::new(RefCell::new(Meter::new(on)))
     }
 
     pub fn is_on(&self) -> bool {
@@ -355,6 +378,31 @@ impl Meter {
         }
     }
 
+    /// The question `key` of `tick` (a vehicle's sensor sample) was published at `ns`.
+    pub fn asked(&mut self, key: usize, tick: u64, ns: u64) {
+        if !self.on {
+            return;
+        }
+        let q = self.questions.entry(key).or_insert_with(|| Question {
+            sent: vec![(u64::MAX, 0); QUESTION_RING],
+            answered: None,
+        });
+        q.sent[tick as usize % QUESTION_RING] = (tick, ns);
+    }
+
+    /// The answer to question `key` of `tick` was used at `ns`: its end-to-end time, the
+    /// first time only.
+    pub fn answered(&mut self, key: usize, tick: u64, ns: u64) {
+        let Some(q) = self.questions.get_mut(&key) else {
+            return;
+        };
+        let (sent_tick, sent_ns) = q.sent[tick as usize % QUESTION_RING];
+        if q.answered != Some(tick) && sent_tick == tick {
+            q.answered = Some(tick);
+            self.end_to_end(ns.saturating_sub(sent_ns));
+        }
+    }
+
     /// Adds `n` to the counter `name`.
     pub fn count(&mut self, name: &str, n: u64) {
         if self.on {
@@ -379,6 +427,89 @@ impl Meter {
             .collect();
         part.end_to_end = self.end_to_end.as_ref().map(Dist::figures);
         part.notes.extend(self.notes.clone());
+    }
+}
+
+/// A meter's hook at one port, installed by the driver that measures (realtime).
+#[derive(Clone)]
+pub struct Probe {
+    meter: Rc<RefCell<Meter>>,
+    kind: ProbeKind,
+}
+
+#[derive(Clone, Copy)]
+enum ProbeKind {
+    /// An inbox: the age of every sample a phase uses; one older than the link timeout
+    /// (or none at all) counts as lost; an answer to question `answers` is timed end to
+    /// end.
+    Link {
+        link: LinkId,
+        timeout: Option<Freshness>,
+        answers: Option<usize>,
+    },
+    /// An outbox whose samples are question `key`.
+    Question(usize),
+}
+
+impl Probe {
+    /// The probe of an inbox measured as link `name`; `timeout`: the link timeout past
+    /// which a sample counts as lost; `answers`: the question its samples answer.
+    pub fn link(
+        meter: &Rc<RefCell<Meter>>,
+        name: String,
+        timeout: Option<Freshness>,
+        answers: Option<usize>,
+    ) -> Probe {
+        let link = meter.borrow_mut().link(name);
+        Probe {
+            meter: meter.clone(),
+            kind: ProbeKind::Link {
+                link,
+                timeout,
+                answers,
+            },
+        }
+    }
+
+    /// The probe of an outbox whose samples are question `key`.
+    pub fn question(meter: &Rc<RefCell<Meter>>, key: usize) -> Probe {
+        Probe {
+            meter: meter.clone(),
+            kind: ProbeKind::Question(key),
+        }
+    }
+
+    /// A phase of tick `k` used `sample` (`(tick, send time)`; `None`: there was none).
+    pub fn used(&self, k: u64, sample: Option<(u64, u64)>) {
+        let ProbeKind::Link {
+            link,
+            timeout,
+            answers,
+        } = self.kind
+        else {
+            return;
+        };
+        let mut meter = self.meter.borrow_mut();
+        let now = monotonic_ns();
+        match sample {
+            Some((tick, sent_ns)) => {
+                meter.age(link, now.saturating_sub(sent_ns));
+                if timeout.is_some_and(|t| !t.fresh(tick, k)) {
+                    meter.lost(link);
+                }
+                if let Some(key) = answers {
+                    meter.answered(key, tick, now);
+                }
+            }
+            None => meter.lost(link),
+        }
+    }
+
+    /// A sample of `tick` was published now.
+    pub fn sent(&self, tick: u64) {
+        if let ProbeKind::Question(key) = self.kind {
+            self.meter.borrow_mut().asked(key, tick, monotonic_ns());
+        }
     }
 }
 

@@ -3,15 +3,15 @@
 
 use cohort_agents::safety::Sensed;
 use cohort_engine::{ActiveTopology, Event, Input, Model, State};
-use cohort_ipc::clock::monotonic_ns;
 use cohort_ipc_schema::{
     Broadcast, Command, EventRecord, EventTextError, Header, MAX_SENSED, SensorSample, Topology,
     command_kind, source,
 };
 
-/// A header for a message of `src` at `tick`, stamped with the run clock now.
+/// A header for a message of `src` at `tick`. Its send time is the transport's to stamp,
+/// when it publishes.
 pub fn header(src: u32, tick: u64, sim_time: f64) -> Header {
-    Header::new(src, tick, sim_time, monotonic_ns())
+    Header::new(src, tick, sim_time, 0)
 }
 
 /// The topology a `Topology` message carries.
@@ -121,7 +121,7 @@ pub struct CommandOut {
     pub input: Input,
     pub extras: [f64; cohort_engine::EXTRA_LEN],
     pub dropped: u64,
-    /// `AgentRole::filtered`.
+    /// `AgentStep::filtered`.
     pub filter: u32,
 }
 

@@ -10,7 +10,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc;
 use std::time::Instant;
 
-use cohort_engine::{Model, Options, Summary};
+use cohort_engine::{Model, Summary};
+use cohort_runtime::Options;
 
 use crate::campaign::{Engine, Keep, Plan, RUNS};
 use crate::error::{Result, SweepError};
@@ -18,7 +19,7 @@ use crate::grid::RunSpec;
 use crate::signals;
 
 /// Runs one model as processes into a folder, for `--engine processes` (the CLI passes
-/// `cohort_runtime::launcher::launch`; this crate stays free of iceoryx2). The third
+/// `cohort_launcher::launch::launch`; this crate stays free of iceoryx2). The third
 /// argument is the run's index, for a unique run id.
 pub type ProcessEngine =
     dyn Fn(&Model, &Path, usize) -> std::result::Result<Summary, String> + Sync;
@@ -168,8 +169,14 @@ fn run_one(plan: &Plan, dir: &Path, run: &RunSpec, options: &RunOptions) -> Fini
                 trajectory: keep == Keep::Runs,
                 ..Options::default()
             };
-            cohort_engine::run_in_process_opts(&model, &partial, &opts, &mut |_, _| {}, &mut |_| {})
-                .map_err(|e| e.to_string())
+            cohort_runtime::run_in_process_opts(
+                &model,
+                &partial,
+                &opts,
+                &mut |_, _| {},
+                &mut |_| {},
+            )
+            .map_err(|e| e.to_string())
         }
         Engine::Processes => {
             let launch = options.processes.ok_or("no process engine")?;

@@ -39,7 +39,7 @@ pub fn request_stop() {
     STOP.store(true, Ordering::SeqCst);
 }
 
-/// For `cohort_engine::Options::stop`.
+/// For `cohort_runtime::Options::stop`.
 pub(crate) fn engine_stop() -> Option<String> {
     stop_requested().then(|| "the sweep was interrupted".to_string())
 }

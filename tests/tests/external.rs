@@ -86,7 +86,7 @@ fn wait_node(id: &str, name: &str, child: &mut Child) {
     let deadline = Instant::now() + Duration::from_secs(60);
     loop {
         let nodes =
-            cohort_ipc::transport::nodes(&cohort_ipc::transport::domain_of(id)).unwrap_or_default();
+            cohort_ipc::housekeeping::nodes(&cohort_ipc::domain::domain_of(id)).unwrap_or_default();
         if nodes.iter().any(|n| n.name == name && !n.dead) {
             return;
         }
@@ -236,7 +236,7 @@ fn a_python_agent_in_realtime_keeps_sim2_in_the_realtime_band() {
         .and_then(|n| n.parse().ok())
         .unwrap_or(0);
     assert!(ticks > 2000, "the Python agent ran {ticks} periods: {said}");
-    cohort_tests::assert_in_realtime_band(&out, 10.0, cohort_runtime::band::RECOVERY_S);
+    cohort_tests::assert_in_realtime_band(&out, 10.0, cohort_launcher::band::RECOVERY_S);
     assert_no_shm(&id);
     let _ = std::fs::remove_dir_all(&out);
 }
@@ -397,7 +397,7 @@ fn only_external_roles_may_attach_before_the_launcher() {
         "{said}"
     );
     drop(squatter);
-    let _ = cohort_ipc::transport::remove_domain_counter(&id);
+    let _ = cohort_ipc::housekeeping::remove_domain_counter(&id);
     assert_no_shm(&id);
     let _ = std::fs::remove_dir_all(&out);
 }

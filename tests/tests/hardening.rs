@@ -6,7 +6,6 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use cohort_ipc::transport::Kind;
 use cohort_ipc::{IpcError, Run};
 use cohort_tests::{
     COHORT, assert_no_shm, cohort, find_child, run_cmd, scratch, signal, start_run, summary, text,
@@ -222,11 +221,8 @@ fn a_stray_subscriber_cannot_attach_to_a_lockstep_run() {
     let id = unique("stray");
     let child = start_run("sim2-novel", &out, &id, &["--duration", "6"], 5, 200);
     let run = Run::join(&id, "stray", 5).expect("joining the run");
-    let got = run.subscriber::<cohort_ipc_schema::Command>(
-        &cohort_ipc_schema::names::command(&id, 3),
-        Kind::Command,
-        4,
-    );
+    let got =
+        run.subscriber::<cohort_ipc_schema::Command>(cohort_ipc_schema::Service::Command(3), 4);
     assert!(
         matches!(&got, Err(IpcError::Iceoryx { detail, .. }) if detail.contains("ExceedsMaxSupportedSubscribers")),
         "every subscriber slot of a command service is a role's: {:?}",

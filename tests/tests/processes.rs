@@ -9,8 +9,9 @@ use std::path::Path;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-use cohort_ipc::transport::{self, Kind};
+use cohort_ipc::housekeeping;
 use cohort_ipc::{IpcError, Run};
+use cohort_ipc_schema::Service;
 use cohort_ipc_schema::{Command as CommandMsg, SensorSample, names};
 
 use cohort_tests::{
@@ -230,7 +231,7 @@ fn sigterm_to_the_launcher_stops_the_run_in_order() {
 /// Waits until the process with `index` has notified the run's ready event.
 fn await_ready(
     run: &Run,
-    listener: &iceoryx2::port::listener::Listener<transport::Svc>,
+    listener: &iceoryx2::port::listener::Listener<cohort_ipc::transport::Svc>,
     index: usize,
 ) {
     let _ = run;
@@ -254,8 +255,8 @@ fn agent_cmd(id: &str, vehicle: usize) -> Command {
 
 fn end_run(run: Run, id: &str) {
     drop(run);
-    transport::cleanup_dead_nodes(id).expect("cleanup");
-    transport::remove_domain_counter(id).expect("cleanup");
+    housekeeping::cleanup_dead_nodes(id).expect("cleanup");
+    housekeeping::remove_domain_counter(id).expect("cleanup");
     assert_no_shm(id);
 }
 
@@ -272,7 +273,7 @@ fn a_second_publisher_on_a_command_service_is_refused() {
     await_ready(&run, &ready, 2);
 
     // In this process: the command service of vehicle 2 already has its publisher.
-    let refused = run.publisher::<CommandMsg>(&names::command(&id, 2), Kind::Command);
+    let refused = run.publisher::<CommandMsg>(Service::Command(2));
     assert!(
         matches!(refused, Err(IpcError::PublisherTaken { .. })),
         "expected PublisherTaken, got {:?}",
@@ -302,7 +303,7 @@ fn a_process_of_another_schema_version_is_refused() {
         .expect("joining the run")
         .speaking_schema(999);
     let _sensor = run
-        .subscriber::<SensorSample>(&names::sensor(&id, 1), Kind::Sensor, 2)
+        .subscriber::<SensorSample>(Service::Sensor(1), 2)
         .expect("creating the service as version 999");
     let o = output_timeout(agent_cmd(&id, 1), Duration::from_secs(60));
     assert!(!o.status.success(), "the agent must refuse the service");
@@ -315,7 +316,7 @@ fn a_process_of_another_schema_version_is_refused() {
     // And the other way round, in process.
     let current = Run::join(&id, "new-build", 5).expect("joining the run");
     let err = current
-        .subscriber::<SensorSample>(&names::sensor(&id, 1), Kind::Sensor, 2)
+        .subscriber::<SensorSample>(Service::Sensor(1), 2)
         .err();
     assert!(
         matches!(err, Some(IpcError::SchemaMismatch { .. })),
@@ -356,7 +357,7 @@ fn kill_9_of_the_launcher_stops_its_children_and_the_next_start_sweeps_the_rest(
     // What is left is the launcher's own bookkeeping; the next launcher sweeps it (runs
     // older than 10 s; here 1 s, so that a run another test is just starting is safe).
     std::thread::sleep(Duration::from_millis(1500));
-    let swept = transport::sweep_dead_runs(Duration::from_secs(1));
+    let swept = housekeeping::sweep_dead_runs(Duration::from_secs(1));
     assert!(swept.contains(&id), "run {id} not swept: {swept:?}");
     assert_no_shm(&id);
     let _ = std::fs::remove_dir_all(&out);

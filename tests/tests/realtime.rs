@@ -63,7 +63,7 @@ fn sim2_novel_converges_in_realtime_and_reports_its_latency() {
     assert_eq!(summary["outcome"], "completed");
     assert!(summary["realtime"]["granted"]["plant"]["sched_fifo"].is_boolean());
 
-    cohort_tests::assert_in_realtime_band(&out, 10.0, cohort_runtime::band::RECOVERY_S);
+    cohort_tests::assert_in_realtime_band(&out, 10.0, cohort_launcher::band::RECOVERY_S);
 
     // latency.json: every process, the host loop, the links and the end-to-end figures.
     let lat = json(&out.join("latency.json"));

@@ -7,8 +7,8 @@ use std::path::Path;
 
 use cohort_ipc::contract::{control_settings, event_settings, pubsub_services};
 use cohort_ipc_schema::layout::layouts;
-use cohort_runtime::Mode;
-use cohort_runtime::schema::contract;
+use cohort_launcher::Mode;
+use cohort_launcher::schema::contract;
 use cohort_tests::{cohort, text};
 
 fn readme() -> String {

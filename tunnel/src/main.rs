@@ -19,13 +19,13 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow, bail};
 use clap::Parser;
-use cohort_ipc::clock::host_ns;
 use cohort_ipc::process::{exit_code, init_supervised};
-use cohort_ipc::sched::{Sched, priority};
-use cohort_ipc::signals;
 use cohort_ipc::transport::{Run, receive, send};
 use cohort_ipc::tunnel::{Beacons, Placement, TunnelStatus, beacon_ports, precreate};
 use cohort_ipc_schema::names;
+use cohort_os::clock::host_ns;
+use cohort_os::sched::{Sched, priority};
+use cohort_os::signals;
 use iceoryx2_integrations_zenoh_tunnel_backend::ZenohBackend;
 use iceoryx2_services_tunnel::{Config as TunnelConfig, Tunnel};
 
@@ -39,8 +39,7 @@ type Svc = iceoryx2::service::ipc::Service;
     long_about = "Relays one cohort run's services between this host's iceoryx2 domain and \
         the other hosts' over Zenoh, with iceoryx2's tunnel (iceoryx2-services-tunnel and its \
         Zenoh backend, 0.9.3). One instance per host and run, started before the host's roles. \
-        Normally started by `cohort run --only ...`; see the README, \"Running across \
-        machines\"."
+        Normally started by `cohort run --only ...`; see docs/multi-host.md."
 )]
 struct Args {
     /// The run to relay: every host of the run uses the same id.

@@ -111,7 +111,7 @@ fn json(path: &Path) -> serde_json::Value {
 /// the 90th percentile sees; and the formation must have recovered by the end: the
 /// median of the last 2 s is within the bound.
 fn band(out: &Path, secondary: &Path) -> (f64, f64, f64) {
-    let recovery = cohort_runtime::band::RECOVERY_S;
+    let recovery = cohort_launcher::band::RECOVERY_S;
     let mut windows = cohort_tests::stall_windows(out, recovery);
     windows.extend(cohort_tests::loop_stall_windows(secondary, recovery));
     let (rows, left_out) = cohort_tests::errors_after(out, 10.0, &windows);

@@ -2,8 +2,9 @@
 //! `cohort_runtime::tasks::AgentTask`.
 
 use clap::Parser;
-use cohort_runtime::RoleArgs;
-use cohort_runtime::drive::{Identity, run_role};
+use cohort_ipc_schema::Role;
+use cohort_launcher::RoleArgs;
+use cohort_launcher::host::run_role;
 use cohort_runtime::tasks::AgentTask;
 
 #[derive(Parser, Debug)]
@@ -25,8 +26,8 @@ struct Args {
 fn main() -> std::process::ExitCode {
     let args = Args::parse();
     let j = args.vehicle;
-    let result = run_role(&args.role, Identity::agent(j), |m, ports| {
-        AgentTask::open(m, ports, j)
+    let result = run_role(&args.role, Role::Agent(j), |o| {
+        Ok(AgentTask::open(o.model, o.ports, j, o.control_period())?)
     });
     cohort_ipc::process::exit_code(&format!("cohort-agent {j}"), result)
 }

@@ -2,8 +2,9 @@
 //! `cohort_runtime::tasks::LeaderTask`.
 
 use clap::Parser;
-use cohort_runtime::RoleArgs;
-use cohort_runtime::drive::{Identity, run_role};
+use cohort_ipc_schema::Role;
+use cohort_launcher::RoleArgs;
+use cohort_launcher::host::run_role;
 use cohort_runtime::tasks::LeaderTask;
 
 #[derive(Parser, Debug)]
@@ -21,6 +22,8 @@ struct Args {
 
 fn main() -> std::process::ExitCode {
     let args = Args::parse();
-    let result = run_role(&args.role, Identity::leader(), LeaderTask::open);
+    let result = run_role(&args.role, Role::Leader, |o| {
+        Ok(LeaderTask::open(o.model, o.ports)?)
+    });
     cohort_ipc::process::exit_code("cohort-leader", result)
 }

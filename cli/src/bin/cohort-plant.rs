@@ -2,8 +2,9 @@
 //! the task is `cohort_runtime::tasks::PlantTask`.
 
 use clap::Parser;
-use cohort_runtime::RoleArgs;
-use cohort_runtime::drive::{Identity, run_role};
+use cohort_ipc_schema::Role;
+use cohort_launcher::RoleArgs;
+use cohort_launcher::host::run_role;
 use cohort_runtime::tasks::PlantTask;
 
 #[derive(Parser, Debug)]
@@ -21,6 +22,9 @@ struct Args {
 
 fn main() -> std::process::ExitCode {
     let args = Args::parse();
-    let result = run_role(&args.role, Identity::plant(), PlantTask::open);
+    let result = run_role(&args.role, Role::Plant, |o| {
+        // Realtime: a command older than the link timeout is not applied.
+        Ok(PlantTask::open(o.model, o.ports, o.mode.is_realtime())?)
+    });
     cohort_ipc::process::exit_code("cohort-plant", result)
 }

@@ -4,9 +4,12 @@
 use std::path::PathBuf;
 
 use clap::Parser;
-use cohort_runtime::RoleArgs;
-use cohort_runtime::drive::{Identity, run_role};
-use cohort_runtime::tasks::RecorderTask;
+use cohort_engine::WriterTuning;
+use cohort_ipc_schema::Role;
+use cohort_launcher::Mode;
+use cohort_launcher::RoleArgs;
+use cohort_launcher::host::run_role;
+use cohort_runtime::tasks::{RecorderSetup, RecorderTask};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -28,8 +31,18 @@ struct Args {
 fn main() -> std::process::ExitCode {
     let args = Args::parse();
     let out = args.out.clone();
-    let result = run_role(&args.role, Identity::recorder(), |m, ports| {
-        RecorderTask::open(m, ports, &out)
+    let result = run_role(&args.role, Role::Recorder, |o| {
+        let setup = RecorderSetup {
+            engine: "processes",
+            mode: o.mode.name(),
+            trajectory: true,
+            writer: WriterTuning::default(),
+            // Lockstep: flushed after every tick, so a crash elsewhere loses no recorded
+            // row; realtime: a flush per row at 1 kHz would cost the host more than it
+            // saves.
+            durable: o.mode == Mode::Lockstep,
+        };
+        RecorderTask::open(o.model, o.ports, &out, setup)
     });
     cohort_ipc::process::exit_code("cohort-recorder", result)
 }

@@ -3,8 +3,9 @@
 //! `cohort_runtime::tasks::TopologyTask`.
 
 use clap::Parser;
-use cohort_runtime::RoleArgs;
-use cohort_runtime::drive::{Identity, run_role};
+use cohort_ipc_schema::Role;
+use cohort_launcher::RoleArgs;
+use cohort_launcher::host::run_role;
 use cohort_runtime::tasks::TopologyTask;
 
 #[derive(Parser, Debug)]
@@ -24,6 +25,8 @@ struct Args {
 
 fn main() -> std::process::ExitCode {
     let args = Args::parse();
-    let result = run_role(&args.role, Identity::topology(), TopologyTask::open);
+    let result = run_role(&args.role, Role::Topology, |o| {
+        Ok(TopologyTask::open(o.model, o.ports)?)
+    });
     cohort_ipc::process::exit_code("cohort-topology", result)
 }

@@ -1,78 +1,36 @@
-//! The agent task: one follower's controller, one process per vehicle. It sees only what a
-//! distributed agent may see: its own sensor sample, the leader's sample when it has
-//! that link, and the broadcasts of the neighbours the topology lets it hear.
+//! The agent task: one follower's controller. It sees only what a distributed agent may
+//! see: its own sensor sample, the leader's sample when it has that link, and the
+//! broadcasts of the neighbours the topology lets it hear.
 //!
-//! Each tick: take its own `SensorSample` (its tick `k` is the tick of that state),
-//! publish `Broadcast{k}` (a function of the tick-`k` state only), take the leader's
-//! sample and the topology in force, gather the broadcasts of the neighbours that topology
-//! lets it hear, compute the command with `AgentRole::command` (which applies the link
-//! timeout and the loss model) and publish `Command{k}`. In lockstep every gather waits
-//! for tick `k`; broadcasts of neighbours it cannot hear this tick are still drained, so
-//! their publishers are never held by back-pressure. In realtime it runs at
-//! `agent_rate`, broadcasts at its deadline and gathers a fifth of a period later
-//! ([`Io::settle`]), with the newest samples.
+//! * [`Phase::Broadcast`]: from its own `SensorSample` (whose tick `k` is the tick of that
+//!   state), publish `Broadcast{k}`, a function of the tick-`k` state only.
+//! * [`Phase::Command`]: with the leader's sample, the topology in force and the
+//!   broadcasts of the neighbours that topology lets it hear, compute the command with
+//!   `AgentStep::command` (which applies the link timeout and the loss model) and publish
+//!   `Command{k}`.
+//!
+//! Broadcasts of neighbours it cannot hear this tick are still received, so their
+//! publishers are never held by back-pressure; one whose process is gone is not waited
+//! for (its last broadcast ages out by the link timeout).
 
-use anyhow::Context;
-use cohort_engine::{AgentRole, Model, Stamped};
-use cohort_ipc::Kind;
-use cohort_ipc_schema::{Broadcast, Command, LeaderSample, SensorSample, Topology, names};
+use cohort_engine::{AgentStep, Model, Stamped};
+use cohort_ipc_schema::{Broadcast, Command, LeaderSample, Role, SensorSample, Service, Topology};
 
-use crate::control::LostWatch;
-use crate::ports::{Depth, Inbox, Outbox, Ports};
-use crate::task::{End, Flow, Io, Schedule, Task};
-use crate::timing::LinkId;
+use crate::port::{Inbox, Outbox, PortError};
+use crate::ports::{Ports, Transport};
+use crate::task::{Ctx, Flow, Phase, Ready, Schedule, Task};
 use crate::wire::{self, CommandOut};
-
-/// Whom agent `j` hears and who hears it: the one description of its ports that the agent
-/// task opens and `cohort schema` hands a foreign agent.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct AgentPorts {
-    pub j: usize,
-    /// Every sender `j` may hear in any of the scenario's graphs, ascending: one
-    /// `broadcast` subscriber each.
-    pub hears: Vec<usize>,
-    /// Whether the leader link may ever be in force for `j`.
-    pub hears_leader: bool,
-    /// Every agent that may hear `j`, ascending: the wake events its broadcast notifies.
-    pub heard_by: Vec<usize>,
-}
-
-/// Whom an agent's command wakes.
-pub const COMMAND_WAKES: [&str; 1] = ["plant"];
-
-impl AgentPorts {
-    pub fn new(model: &Model, j: usize) -> AgentPorts {
-        let role = AgentRole::new(model, j);
-        AgentPorts {
-            j,
-            hears: role.listens_to(),
-            hears_leader: role.listens_to_leader(),
-            heard_by: (1..=model.vehicles())
-                .filter(|&i| i != j && AgentRole::new(model, i).listens_to().contains(&j))
-                .collect(),
-        }
-    }
-
-    /// The wake names its broadcast notifies (`vehicle/<i>`).
-    pub fn broadcast_wakes(&self) -> Vec<String> {
-        self.heard_by
-            .iter()
-            .map(|i| format!("vehicle/{i}"))
-            .collect()
-    }
-}
 
 /// One neighbour this agent may hear.
 struct Neighbour {
     id: usize,
     inbox: Inbox<Broadcast>,
-    link: Option<LinkId>,
 }
 
 pub struct AgentTask {
     j: usize,
     model: Model,
-    role: AgentRole,
+    step: AgentStep,
     kind: u32,
     sensor: Inbox<SensorSample>,
     leader: Inbox<LeaderSample>,
@@ -80,210 +38,168 @@ pub struct AgentTask {
     neighbours: Vec<Neighbour>,
     broadcast: Outbox<Broadcast>,
     command: Outbox<Command>,
-    lost: LostWatch,
-    /// Realtime: the links measured (own sensor, leader).
-    sensor_link: Option<LinkId>,
-    leader_link: Option<LinkId>,
+    /// The own sample the tick's broadcast was computed from.
+    own: Option<SensorSample>,
     /// Scratch: what the own range sensor sees this tick (from the sensor sample).
     sensed: Vec<cohort_agents::safety::Sensed>,
 }
 
 impl AgentTask {
-    pub fn open(model: &Model, ports: &Ports, j: usize) -> anyhow::Result<AgentTask> {
-        let m = model.vehicles();
-        anyhow::ensure!(
-            (1..=m).contains(&j),
-            "--vehicle {j} is not a follower of this scenario (1..={m})"
-        );
-        let run_id = ports.run.run_id();
-        let role = AgentRole::new(model, j).with_control_period(match ports.mode {
-            crate::args::Mode::Lockstep => model.dt(),
-            // The thesis's discrete law has a fixed step: the nominal control period,
-            // not the measured one, which would only add noise.
-            crate::args::Mode::Realtime => model.r.realtime.control_period(),
-        });
-        let plan = AgentPorts::new(model, j);
+    /// Vehicle `j`'s controller, whose law steps by `control_period` (the scenario's `dt`
+    /// when it runs every tick; the driver's period when it runs slower than the plant).
+    pub fn open<X: Transport>(
+        model: &Model,
+        ports: &Ports<X>,
+        j: usize,
+        control_period: f64,
+    ) -> Result<AgentTask, PortError> {
+        let step = AgentStep::new(model, j).with_control_period(control_period);
         let mut neighbours = Vec::new();
-        for &i in &plan.hears {
+        for &i in ports.wiring.hears(j) {
             neighbours.push(Neighbour {
                 id: i,
-                inbox: ports.inbox(names::broadcast(run_id, i), Kind::Broadcast, Depth::Step)?,
-                link: None,
+                inbox: ports.inbox(Service::Broadcast(i))?,
             });
         }
-        let listeners = plan.broadcast_wakes();
-        let broadcast = ports
-            .outbox(names::broadcast(run_id, j), Kind::Broadcast)?
-            .waking(ports.wakes(listeners.iter().map(String::as_str))?);
-        let command = ports
-            .outbox(names::command(run_id, j), Kind::Command)?
-            .waking(ports.wakes(COMMAND_WAKES)?);
         Ok(AgentTask {
             j,
             kind: wire::command_kind(model),
-            sensor: ports.inbox(names::sensor(run_id, j), Kind::Sensor, Depth::Step)?,
-            leader: ports.inbox(names::leader(run_id), Kind::Leader, Depth::Ahead)?,
-            topology: ports.inbox(names::topology(run_id), Kind::Topology, Depth::Ahead)?,
+            sensor: ports.inbox(Service::Sensor(j))?,
+            leader: ports.inbox(Service::Leader)?,
+            topology: ports.inbox(Service::Topology)?,
             neighbours,
-            broadcast,
-            command,
-            lost: LostWatch::new(ports.run)?,
-            sensor_link: None,
-            leader_link: None,
+            broadcast: ports.outbox(Service::Broadcast(j))?,
+            command: ports.outbox(Service::Command(j))?,
+            own: None,
             sensed: Vec::new(),
-            role,
+            step,
             model: model.clone(),
         })
     }
 
-    /// Realtime: the age of every sample used, and the links left out as too old.
-    fn measure(&mut self, k: u64, own: &SensorSample, io: &mut Io, heard: &[usize], leader: bool) {
-        let j = self.j;
-        if self.sensor_link.is_none() {
-            self.sensor_link = Some(io.meter.link(format!("plant -> vehicle/{j}")));
-            self.leader_link = Some(io.meter.link(format!("leader -> vehicle/{j}")));
-            for n in &mut self.neighbours {
-                n.link = Some(io.meter.link(format!("vehicle/{} -> vehicle/{j}", n.id)));
-            }
-        }
-        let now = io.now_ns();
-        let freshness = cohort_engine::Freshness::from_seconds(
-            self.model.r.realtime.link_timeout,
-            self.model.dt(),
-        );
-        let mut use_sample = |link: Option<LinkId>, sample: Option<(u64, u64)>| {
-            let Some(link) = link else { return };
-            match sample {
-                Some((tick, sent_ns)) => {
-                    io.meter.age(link, now.saturating_sub(sent_ns));
-                    if !freshness.fresh(tick, k) {
-                        io.meter.lost(link);
-                    }
-                }
-                None => io.meter.lost(link),
-            }
-        };
-        use_sample(self.sensor_link, Some((k, own.header.send_time_ns)));
-        if leader {
-            let l = self
-                .leader
-                .latest()
-                .map(|l| (l.header.tick, l.header.send_time_ns));
-            use_sample(self.leader_link, l);
-        }
-        for n in self.neighbours.iter().filter(|n| heard.contains(&n.id)) {
-            let b = n
-                .inbox
-                .latest()
-                .map(|b| (b.header.tick, b.header.send_time_ns));
-            use_sample(n.link, b);
-        }
-    }
-}
-
-impl Task for AgentTask {
-    fn name(&self) -> String {
-        format!("agent-{}", self.j)
+    /// The vehicle it controls.
+    pub fn vehicle(&self) -> usize {
+        self.j
     }
 
-    fn schedule(&self) -> Schedule {
-        let rt = self.model.r.realtime;
-        Schedule::Stepped {
-            rate_hz: rt.agent_rate,
-            catch_up: false,
-            // A little after the plant's tick, so that the sensor sample is fresh.
-            phase: 0.25,
-        }
-    }
-
-    fn process(&mut self, k: u64, io: &mut Io) -> anyhow::Result<Flow> {
-        let j = self.j;
-        let sensor = &mut self.sensor;
-        io.gather(&|| format!("sensor sample {k}"), || sensor.poll(k))
-            .with_context(|| format!("agent {j} at tick {k}"))?;
-        // Realtime: nothing to control before the plant's first state.
+    fn broadcast(&mut self) -> anyhow::Result<Flow> {
+        // Nothing to control before the plant's first state (realtime).
         let Some(own) = self.sensor.latest().copied() else {
+            self.own = None;
             return Ok(Flow::Next);
         };
         let k = own.header.tick;
-        let t = own.header.sim_time;
-        let values = self.role.broadcast(&own.state);
+        self.sensor.used(k);
+        let values = self.step.broadcast(&own.state);
         self.broadcast
-            .send_and_wake(wire::broadcast_msg(j, k, t, values))?;
-        if io.settle().is_none() {
-            return Ok(Flow::End(End::Stopped));
-        }
-        let (leader, topology) = (&mut self.leader, &mut self.topology);
-        io.gather(
-            &|| format!("the leader's sample and the topology of tick {k}"),
-            || Ok(leader.poll(k)? & topology.poll(k)?),
-        )
-        .with_context(|| format!("agent {j} at tick {k}"))?;
-        // Realtime: nothing to control before the first topology.
+            .send(wire::broadcast_msg(self.j, k, own.header.sim_time, values))?;
+        self.own = Some(own);
+        Ok(Flow::Next)
+    }
+
+    fn command(&mut self, ctx: &Ctx) -> anyhow::Result<Flow> {
+        let Some(own) = self.own else {
+            return Ok(Flow::Next);
+        };
+        // Nothing to control before the first topology (realtime).
         let Some(active) = self.topology.latest().map(wire::active_topology) else {
             return Ok(Flow::Next);
         };
-        let hears = self.role.hears(&active);
-        let (neighbours, lost) = (&mut self.neighbours, &mut self.lost);
-        io.gather(
-            &|| format!("the broadcasts of {hears:?} at tick {k}"),
-            || {
-                let mut all = true;
-                let mut dead = None;
-                for n in neighbours.iter_mut() {
-                    if !n.inbox.poll(k)? && hears.contains(&n.id) {
-                        // Only while waiting; a dead neighbour's last broadcast is used
-                        // from then on.
-                        let dead = match dead {
-                            Some(d) => d,
-                            None => *dead.insert(lost.poll()?),
-                        };
-                        if dead >> (n.id - 1) & 1 == 0 {
-                            all = false;
-                        }
-                    }
-                }
-                Ok(all)
-            },
-        )
-        .with_context(|| format!("agent {j} at tick {k}"))?;
-        if io.meter.is_on() {
-            let leader = active.link(j, 0);
-            self.measure(k, &own, io, &hears, leader);
-        }
-        let lead = self
-            .leader
-            .latest()
-            .map(|l| (l.header.tick, wire::leader_sample(l)));
+        let (j, k) = (self.j, own.header.tick);
+        let leader = if active.link(j, 0) {
+            self.leader.used(k)
+        } else {
+            self.leader.latest()
+        };
+        let lead = leader.map(|l| (l.header.tick, wire::leader_sample(l)));
         let leader = lead.as_ref().map(|(tick, s)| Stamped::new(*tick, s));
         let neighbours = &self.neighbours;
+        // Asked only for the links in force.
         let heard = |i: usize| {
             neighbours
                 .iter()
                 .find(|n| n.id == i)
-                .and_then(|n| n.inbox.latest())
+                .and_then(|n| n.inbox.used(k))
                 .map(|b| Stamped::new(b.header.tick, b.values))
         };
         wire::sensed_of(&own, &mut self.sensed);
         let (input, extras) =
-            self.role
+            self.step
                 .command(k, &own.state, leader, &active, &heard, &self.sensed);
         let out = CommandOut {
             kind: self.kind,
             input,
             extras,
-            dropped: self.role.dropped() + self.role.stale(),
-            filter: self.role.filtered(),
+            dropped: self.step.dropped() + self.step.stale(),
+            filter: self.step.filtered(),
         };
         self.command
-            .send_and_wake(wire::command_msg(j, k, t, &out))?;
-        io.meter.count("commands", 1);
+            .send(wire::command_msg(j, k, own.header.sim_time, &out))?;
+        ctx.count("commands", 1);
         Ok(Flow::Next)
     }
+}
 
-    fn finish(&mut self, io: &mut Io, _end: End) -> anyhow::Result<()> {
-        io.meter.count("stale_samples", self.role.stale());
-        io.meter.count("dropped_samples", self.role.dropped());
+impl Task for AgentTask {
+    fn role(&self) -> Role {
+        Role::Agent(self.j)
+    }
+
+    fn schedule(&self) -> Schedule {
+        Schedule::NewestTick {
+            rate_hz: self.model.r.realtime.agent_rate,
+            // A little after the plant's tick, so that the sensor sample is fresh.
+            phase: 0.25,
+        }
+    }
+
+    fn phases(&self) -> &'static [Phase] {
+        &[Phase::Broadcast, Phase::Command]
+    }
+
+    fn ready(&mut self, phase: Phase, k: u64, ctx: &Ctx) -> Result<Ready, PortError> {
+        match phase {
+            Phase::Broadcast => self.sensor.poll(k).map(Ready::when),
+            Phase::Command => {
+                // Both, so that neither subscriber falls behind.
+                let (leader, topology) = (self.leader.poll(k)?, self.topology.poll(k)?);
+                if !(leader && topology) {
+                    return Ok(Ready::NotYet);
+                }
+                let hears = match self.topology.latest() {
+                    Some(t) => self.step.hears(&wire::active_topology(t)),
+                    None => Vec::new(),
+                };
+                let mut all = true;
+                for n in &mut self.neighbours {
+                    if !n.inbox.poll(k)? && hears.contains(&n.id) && !ctx.is_lost(n.id) {
+                        all = false;
+                    }
+                }
+                Ok(Ready::when(all))
+            }
+            _ => Ok(Ready::Yes),
+        }
+    }
+
+    fn awaits(&self, phase: Phase, k: u64) -> String {
+        match phase {
+            Phase::Broadcast => format!("sensor sample {k}"),
+            _ => format!("the leader's sample, the topology and the broadcasts of tick {k}"),
+        }
+    }
+
+    fn process(&mut self, phase: Phase, _k: u64, ctx: &mut Ctx) -> anyhow::Result<Flow> {
+        match phase {
+            Phase::Broadcast => self.broadcast(),
+            Phase::Command => self.command(ctx),
+            _ => Ok(Flow::Next),
+        }
+    }
+
+    fn finish(&mut self, ctx: &mut Ctx, _end: crate::task::End) -> anyhow::Result<()> {
+        ctx.count("stale_samples", self.step.stale());
+        ctx.count("dropped_samples", self.step.dropped());
         Ok(())
     }
 }

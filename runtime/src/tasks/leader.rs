@@ -1,42 +1,35 @@
 //! The leader task: the virtual leader's reference, a pure function of time
-//! (`LeaderRole::sample`). In lockstep it runs up to `LOOKAHEAD` ticks ahead of the
-//! plant's clock and is never on the critical path; in realtime it publishes, at
-//! `leader_rate`, every tick the wall clock has passed.
+//! (`LeaderStep::sample`), published for each tick in [`Phase::Publish`]. It needs no
+//! input, so a driver may run it ahead of the plant (lockstep: up to `LOOKAHEAD` ticks)
+//! or publish, at `leader_rate`, every tick the wall clock has passed (realtime).
 
-use cohort_engine::{LeaderRole, Model};
-use cohort_ipc::Kind;
-use cohort_ipc_schema::{LeaderSample, names};
+use cohort_engine::{LeaderStep, Model};
+use cohort_ipc_schema::{LeaderSample, Role, Service};
 
-use crate::ports::{Outbox, Ports};
-use crate::task::{Flow, Io, Schedule, Task};
+use crate::port::{Outbox, PortError};
+use crate::ports::{Ports, Transport};
+use crate::task::{Ctx, Flow, Phase, Ready, Schedule, Task};
 use crate::wire;
 
 pub struct LeaderTask {
-    role: LeaderRole,
+    step: LeaderStep,
     rate_hz: f64,
     out: Outbox<LeaderSample>,
 }
 
 impl LeaderTask {
-    pub fn open(model: &Model, ports: &Ports) -> anyhow::Result<LeaderTask> {
-        let mut consumers: Vec<String> = (1..=model.vehicles())
-            .map(|j| format!("vehicle/{j}"))
-            .collect();
-        consumers.push("recorder".into());
-        let out = ports
-            .outbox(names::leader(ports.run.run_id()), Kind::Leader)?
-            .waking(ports.wakes(consumers.iter().map(String::as_str))?);
+    pub fn open<X: Transport>(model: &Model, ports: &Ports<X>) -> Result<LeaderTask, PortError> {
         Ok(LeaderTask {
-            role: LeaderRole::new(model),
+            step: LeaderStep::new(model),
             rate_hz: model.r.realtime.leader_rate,
-            out,
+            out: ports.outbox(Service::Leader)?,
         })
     }
 }
 
 impl Task for LeaderTask {
-    fn name(&self) -> String {
-        "leader".into()
+    fn role(&self) -> Role {
+        Role::Leader
     }
 
     fn schedule(&self) -> Schedule {
@@ -45,12 +38,20 @@ impl Task for LeaderTask {
         }
     }
 
-    fn process(&mut self, k: u64, _io: &mut Io) -> anyhow::Result<Flow> {
-        self.out.send(wire::leader_msg(k, &self.role.sample(k)))?;
-        Ok(Flow::Next)
+    fn phases(&self) -> &'static [Phase] {
+        &[Phase::Publish]
     }
 
-    fn flush(&mut self) {
-        self.out.wake();
+    fn ready(&mut self, _phase: Phase, _k: u64, _ctx: &Ctx) -> Result<Ready, PortError> {
+        Ok(Ready::Yes)
+    }
+
+    fn awaits(&self, _phase: Phase, k: u64) -> String {
+        format!("nothing at tick {k}")
+    }
+
+    fn process(&mut self, _phase: Phase, k: u64, _ctx: &mut Ctx) -> anyhow::Result<Flow> {
+        self.out.send(wire::leader_msg(k, &self.step.sample(k)))?;
+        Ok(Flow::Next)
     }
 }

@@ -1,109 +1,89 @@
 //! The topology manager task, the single authority over which links are in force at each
-//! tick (`TopologyRole::at`: the switching schedule, the fault plan, runtime commands and
-//! vehicles lost). For each tick it first publishes that tick's events (switches, faults)
-//! on `events/topology`, then the `Topology{k}` message that says how many events
-//! preceded it. In lockstep it runs up to `LOOKAHEAD` ticks ahead of the plant's clock; in
-//! realtime it steps, at `agent_rate`, through every tick the wall clock has passed.
+//! tick (`TopologyStep::at`: the switching schedule, the fault plan, runtime commands and
+//! vehicles lost). For each tick ([`Phase::Publish`]) it first publishes that tick's events
+//! (switches, faults) on `events/topology`, then the `Topology{k}` message that says how
+//! many events preceded it. It needs no input, so a driver may run it ahead of the plant.
 //!
-//! Runtime control, in both modes: the manager is the server of `control/topology`
-//! (request-response) and answers between its ticks. Since ticks up to `next - 1` are
-//! already published, a command takes effect at `next` (`TopologyRole::command(next - 1,
-//! ..)`) and the answer says so: within the lookahead in lockstep, within one period in
-//! realtime. A `VEHICLE_DIED` request (the launcher, when an agent process dies) marks the
-//! vehicle lost from `next` on and publishes a `VEHICLE_LOST` notice, which tells the
-//! plant, the agents and the recorder to stop waiting for that vehicle's messages.
+//! Runtime control, in every engine: between ticks ([`Task::serve`]) the manager answers
+//! the pending requests of its control server. Ticks up to `next - 1` are already
+//! published, so a change takes effect at `next` (`TopologyStep::apply(next - 1, ..)`) and
+//! the answer says so. A `VEHICLE_DIED` request (the launcher, when an agent process dies)
+//! marks the vehicle lost from `next` on and publishes a `VEHICLE_LOST` notice, which tells
+//! the drivers of the plant, the agents and the recorder to stop waiting for that
+//! vehicle's messages. A replay hands its logged changes to [`TopologyTask::change`], the
+//! same path.
 
 use cohort_engine::{
-    ActiveTopology, CommandError, Model, RuntimeChange, TopologyCommand, TopologyRole,
+    ActiveTopology, CommandError, Model, RuntimeChange, TopologyCommand, TopologyStep,
 };
-use cohort_ipc::Kind;
-use cohort_ipc::transport::Svc;
 use cohort_ipc_schema::{
-    ControlRequest, ControlResponse, EventRecord, GRAPH_NAME_LEN, MAX_VEHICLES, RunControl,
-    Topology, control, control_op, control_status, names, source, topology_flags,
+    ControlRequest, ControlResponse, EventRecord, GRAPH_NAME_LEN, MAX_VEHICLES, Role, RunControl,
+    Service, Topology, control, control_op, control_status, source, topology_flags,
 };
-use iceoryx2::port::server::Server;
 
-use crate::ports::{Outbox, Ports};
-use crate::task::{Flow, Io, Schedule, Task};
+use crate::port::{Outbox, PortError};
+use crate::ports::{ControlServer, Ports, Transport};
+use crate::task::{Ctx, Flow, Phase, Ready, Schedule, Task};
 use crate::wire;
-
-type ControlServer = Server<Svc, ControlRequest, (), ControlResponse, ()>;
 
 pub struct TopologyTask {
     model: Model,
-    role: TopologyRole,
+    step: TopologyStep,
     /// The first tick not published yet.
     next: u64,
     /// The topology of tick `next - 1`.
     last: Option<ActiveTopology>,
-    /// The last tick the plant announced.
-    plant_tick: u64,
     publisher: Outbox<Topology>,
     events: Outbox<EventRecord>,
     lost: Outbox<RunControl>,
-    server: ControlServer,
-    /// Keeps the control service alive.
-    _service: cohort_ipc::transport::ControlFactory,
+    server: Box<dyn ControlServer>,
 }
 
 impl TopologyTask {
-    pub fn open(model: &Model, ports: &Ports) -> anyhow::Result<TopologyTask> {
-        let run_id = ports.run.run_id();
-        let mut consumers: Vec<String> = (1..=model.vehicles())
-            .map(|j| format!("vehicle/{j}"))
-            .collect();
-        consumers.extend(["plant".into(), "recorder".into()]);
-        let wakes = || ports.wakes(consumers.iter().map(String::as_str));
-        let service = ports.run.create_topology_control()?;
-        let server = service
-            .server_builder()
-            .create()
-            .map_err(|e| anyhow::anyhow!("creating the control server: {e:?}"))?;
+    pub fn open<X: Transport>(model: &Model, ports: &Ports<X>) -> Result<TopologyTask, PortError> {
         Ok(TopologyTask {
-            role: TopologyRole::new(model),
+            step: TopologyStep::new(model),
             next: 0,
             last: None,
-            plant_tick: 0,
-            publisher: ports
-                .outbox(names::topology(run_id), Kind::Topology)?
-                .waking(wakes()?),
-            events: ports.outbox(names::events(run_id, "topology"), Kind::Events)?,
-            lost: ports
-                .outbox(names::vehicle_lost(run_id), Kind::Lost)?
-                .waking(wakes()?),
-            server,
-            _service: service,
+            publisher: ports.outbox(Service::Topology)?,
+            events: ports.outbox(Service::TopologyEvents)?,
+            lost: ports.outbox(Service::Lost)?,
+            server: ports.control_server()?,
             model: model.clone(),
         })
     }
 
-    /// Answers every pending request.
-    fn serve(&mut self) -> anyhow::Result<()> {
-        while let Some(request) = self
-            .server
-            .receive()
-            .map_err(|e| anyhow::anyhow!("receiving a control request: {e:?}"))?
-        {
-            let response = self.handle(request.payload())?;
-            // A client that gave up before the answer is no error of the run.
-            if let Err(e) = request.send_copy(response) {
-                tracing::warn!("could not answer a control request: {e:?}");
+    /// The manager's step function (the in-process engine's control hook acts on it
+    /// between ticks).
+    pub fn step_mut(&mut self) -> &mut TopologyStep {
+        &mut self.step
+    }
+
+    /// Applies `change` from the first tick not published yet, as a served request does
+    /// (the log line, and for a death the `VEHICLE_LOST` notice). Returns the tick it
+    /// takes effect at.
+    pub fn change(&mut self, change: RuntimeChange) -> anyhow::Result<Result<u64, CommandError>> {
+        // Ticks up to next - 1 are out: the earliest a change can take effect is `next`.
+        let now = self.next.saturating_sub(1);
+        match self.step.apply(now, change) {
+            Ok(()) => {
+                let effective = now + 1;
+                self.applied(change, effective)?;
+                Ok(Ok(effective))
             }
+            Err(e) => Ok(Err(e)),
         }
-        Ok(())
     }
 
     /// What follows an accepted change: a log line, and for a death the `VEHICLE_LOST`
-    /// notice that tells the plant, the agents and the recorder to stop waiting for that
-    /// vehicle's messages (published even after the last tick: they still wait for it).
-    fn applied(&self, change: RuntimeChange, effective: u64) -> anyhow::Result<()> {
+    /// notice (published even after the last tick: the others still wait for it).
+    fn applied(&mut self, change: RuntimeChange, effective: u64) -> anyhow::Result<()> {
         match change {
             RuntimeChange::Command(command) => {
                 tracing::info!(?command, effective, "runtime command");
             }
             RuntimeChange::VehicleLost(vehicle) => {
-                let policy = self.role.on_vehicle_loss();
+                let policy = self.step.on_vehicle_loss();
                 tracing::warn!(vehicle, effective, ?policy, "vehicle process lost");
                 let notice = RunControl {
                     header: wire::header(source::TOPOLOGY, effective, self.model.time(effective)),
@@ -111,15 +91,14 @@ impl TopologyTask {
                     reserved: 0,
                     arg: vehicle as u64,
                 };
-                self.lost.send_and_wake(notice)?;
+                self.lost.send(notice)?;
             }
         }
         Ok(())
     }
 
-    fn handle(&mut self, req: &ControlRequest) -> anyhow::Result<ControlResponse> {
+    fn handle(&mut self, req: &ControlRequest, plant_tick: u64) -> anyhow::Result<ControlResponse> {
         let ticks = self.model.ticks();
-        // Ticks up to next - 1 are out: the earliest a change can take effect is `next`.
         let now = self.next.saturating_sub(1);
         let over = self.next > ticks;
         let (receiver, sender, vehicle) = (
@@ -152,10 +131,9 @@ impl TopologyTask {
                     _ => RuntimeChange::VehicleLost(vehicle),
                 };
                 // The same call a replay makes for the change logged in events.csv.
-                match self.role.apply(now, change) {
-                    Ok(()) => {
-                        effective = now + 1;
-                        self.applied(change, effective)?;
+                match self.change(change)? {
+                    Ok(tick) => {
+                        effective = tick;
                         control_status::OK
                     }
                     Err(CommandError::NoSuchLink { .. }) => control_status::NO_SUCH_LINK,
@@ -170,7 +148,7 @@ impl TopologyTask {
             vehicles: self.model.vehicles() as u32,
             effective_tick: effective,
             ticks,
-            plant_tick: self.plant_tick,
+            plant_tick,
             graph: 0,
             flags: 0,
             epoch: 0,
@@ -201,8 +179,8 @@ impl TopologyTask {
 }
 
 impl Task for TopologyTask {
-    fn name(&self) -> String {
-        "topology".into()
+    fn role(&self) -> Role {
+        Role::Topology
     }
 
     fn schedule(&self) -> Schedule {
@@ -211,9 +189,21 @@ impl Task for TopologyTask {
         }
     }
 
-    fn process(&mut self, k: u64, _io: &mut Io) -> anyhow::Result<Flow> {
+    fn phases(&self) -> &'static [Phase] {
+        &[Phase::Publish]
+    }
+
+    fn ready(&mut self, _phase: Phase, _k: u64, _ctx: &Ctx) -> Result<Ready, PortError> {
+        Ok(Ready::Yes)
+    }
+
+    fn awaits(&self, _phase: Phase, k: u64) -> String {
+        format!("nothing at tick {k}")
+    }
+
+    fn process(&mut self, _phase: Phase, k: u64, _ctx: &mut Ctx) -> anyhow::Result<Flow> {
         let t = self.model.time(k);
-        let (active, happened) = self.role.at(k);
+        let (active, happened) = self.step.at(k);
         for e in &happened {
             self.events.send(wire::event_msg(source::TOPOLOGY, e, t)?)?;
         }
@@ -224,12 +214,15 @@ impl Task for TopologyTask {
         Ok(Flow::Next)
     }
 
-    fn flush(&mut self) {
-        self.publisher.wake();
-    }
-
-    fn idle(&mut self, plant_tick: u64) -> anyhow::Result<()> {
-        self.plant_tick = plant_tick;
-        self.serve()
+    /// Answers every pending request.
+    fn serve(&mut self, ctx: &Ctx) -> anyhow::Result<()> {
+        while let Some(request) = self.server.next()? {
+            let response = self.handle(&request, ctx.plant_tick)?;
+            // A client that gave up before the answer is no error of the run.
+            if let Err(e) = self.server.answer(response) {
+                tracing::warn!("could not answer a control request: {e}");
+            }
+        }
+        Ok(())
     }
 }

@@ -2,7 +2,8 @@
 //! in-process engine: the deep chain of blocks converges, and stays within the bound
 //! from `settle_time` on.
 
-use cohort_engine::{Model, Overrides, run_in_process};
+use cohort_engine::{Model, Overrides};
+use cohort_runtime::run_in_process;
 
 #[test]
 fn sim2_novel_64_meets_its_check_in_process() {

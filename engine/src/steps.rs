@@ -114,7 +114,7 @@ pub fn disabled_input(
 
 /// The physics plant: every vehicle's state, advanced by RK4 with the commands held.
 #[derive(Debug, Clone)]
-pub struct PlantRole {
+pub struct PlantStep {
     model: cohort_plant::Model,
     torque_limit: Option<cohort_plant::TorqueLimit>,
     speed_limit: Option<cohort_plant::SpeedLimit>,
@@ -131,9 +131,9 @@ pub struct PlantRole {
     saturations: u64,
 }
 
-impl PlantRole {
+impl PlantStep {
     pub fn new(m: &Model) -> Self {
-        PlantRole {
+        PlantStep {
             model: m.r.model,
             torque_limit: m
                 .r
@@ -170,7 +170,7 @@ impl PlantRole {
     /// Advances every vehicle from `t_k` to `t_{k+1}` (docs/control-laws.md §10: RK4,
     /// input held). A non-finite or runaway state is quarantined: the step is refused and
     /// the states stay at `t_k`. Every vehicle is taken as alive: see
-    /// [`PlantRole::advance_with`].
+    /// [`PlantStep::advance_with`].
     pub fn advance(&mut self, commands: &[Input]) -> Result<(), Divergence> {
         self.advance_with(commands, u64::MAX)
     }
@@ -196,9 +196,9 @@ impl PlantRole {
         }
     }
 
-    /// [`PlantRole::advance`] with the alive mask of the topology in force (bit `j-1`:
+    /// [`PlantStep::advance`] with the alive mask of the topology in force (bit `j-1`:
     /// vehicle `j` is alive): disabled vehicles get [`disabled_input`] instead of their
-    /// command (see [`PlantRole::inputs`]).
+    /// command (see [`PlantStep::inputs`]).
     pub fn advance_with(&mut self, commands: &[Input], alive: u64) -> Result<(), Divergence> {
         let mut applied = std::mem::take(&mut self.applied);
         self.fill_inputs(commands, alive, &mut applied);
@@ -270,14 +270,14 @@ pub fn sense_for(m: &Model, states: &[State], j: usize, out: &mut Vec<Sensed>) {
 
 /// The virtual leader: evaluated analytically at `t_k`, never integrated.
 #[derive(Debug, Clone)]
-pub struct LeaderRole {
+pub struct LeaderStep {
     trajectory: cohort_leader::Trajectory,
     dt: f64,
 }
 
-impl LeaderRole {
+impl LeaderStep {
     pub fn new(m: &Model) -> Self {
-        LeaderRole {
+        LeaderStep {
             trajectory: m.r.trajectory.clone(),
             dt: m.r.dt,
         }
@@ -299,7 +299,7 @@ impl LeaderRole {
 /// each link's loss model (`faults.loss`: drops and delay, applied here, at the
 /// receiver; see [`cohort_topology::LossyLink`]).
 #[derive(Debug, Clone)]
-pub struct AgentRole {
+pub struct AgentStep {
     vehicle: usize,
     agent: Agent,
     dt: f64,
@@ -324,7 +324,7 @@ pub struct AgentRole {
     filtered: u32,
 }
 
-impl AgentRole {
+impl AgentStep {
     pub fn new(m: &Model, vehicle: usize) -> Self {
         let offset = m.r.offsets[vehicle - 1];
         let neighbourhoods: Vec<(Vec<(usize, f64)>, f64)> =
@@ -334,7 +334,7 @@ impl AgentRole {
                 .collect();
         let loss = &m.r.faults.loss;
         let link = |i| Link::new(vehicle, i);
-        let mut role = AgentRole {
+        let mut role = AgentStep {
             vehicle,
             agent: Agent::new(&m.r.law, offset),
             dt: m.r.dt,
@@ -418,7 +418,7 @@ impl AgentRole {
 
     /// The broadcast of `sender` this agent used at the last tick (`None`: the link was
     /// absent, or no sample had arrived on it yet). Sender 0 is not a broadcast: see
-    /// [`AgentRole::leader_sample_used`].
+    /// [`AgentStep::leader_sample_used`].
     pub fn sample_used(&self, sender: usize) -> Option<Broadcast> {
         self.inbox
             .iter()
@@ -452,7 +452,7 @@ impl AgentRole {
     /// acts on when it runs slower than the plant): the loss model's drop decisions and
     /// delay lines are indexed by them. `neighbour(i)` gives `i`'s newest broadcast and
     /// the tick of the state it was computed from, and is asked only for the links in
-    /// force ([`AgentRole::hears`]); `leader` is the leader's newest sample. A sample older
+    /// force ([`AgentStep::hears`]); `leader` is the leader's newest sample. A sample older
     /// than the link timeout ([`Freshness`]), or none at all, leaves its link out of this
     /// tick's sums, as a link not in force. A vehicle that is not alive in `topo` stops
     /// controlling: its law does not advance and the command is zero (the plant ignores

@@ -13,7 +13,7 @@ use cohort_runfolder::{Granted, ProcessFailure, RealtimeSummary, Summary};
 
 use super::supervise::{Failure, text};
 use crate::band::{Band, attribute_stalls};
-use crate::timing::{LatencyReport, Part};
+use cohort_runtime::timing::{LatencyReport, Part};
 
 /// What the run's `summary.json` says, patched with what only the launcher knows.
 pub struct Verdict<'a> {

@@ -30,10 +30,12 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow, bail};
 use cohort_engine::{Model, Overrides, Summary};
-use cohort_ipc::transport::{self, LOCKSTEP_BUFFER, RECORDER_BUFFER};
+use cohort_ipc::Run;
+use cohort_ipc::transport;
 use cohort_ipc::tunnel::{Placement, TunnelStatus, role_name};
-use cohort_ipc::{Kind, Run, signals};
+use cohort_ipc_schema::{Party, Service};
 use cohort_ipc_schema::{ProcessExit, RunControl, control, names, source};
+use cohort_os::signals;
 
 use crate::args::{Mode, SharedArgs};
 use crate::band::{Band, realtime_band};
@@ -186,17 +188,21 @@ struct Ports {
 impl Ports {
     fn open(plan: &Plan, vehicles: usize) -> anyhow::Result<Ports> {
         let run = Run::join_mode(&plan.run_id, "launcher", vehicles, plan.mode.is_realtime())?;
-        let control = names::control(&plan.run_id);
+        let realtime = plan.mode.is_realtime();
+        let control_buffer = Service::Control.buffer_for(Party::Launcher, realtime);
         Ok(Ports {
             control_pub: plan
                 .primary
-                .then(|| run.publisher::<RunControl>(&control, Kind::Control))
+                .then(|| run.publisher::<RunControl>(Service::Control))
                 .transpose()?,
             control_sub: (!plan.primary)
-                .then(|| run.subscriber::<RunControl>(&control, Kind::Control, LOCKSTEP_BUFFER))
+                .then(|| run.subscriber::<RunControl>(Service::Control, control_buffer))
                 .transpose()?,
             ready: run.listener(&names::ready(&plan.run_id))?,
-            clock: run.subscriber(&names::clock(&plan.run_id), Kind::Clock, RECORDER_BUFFER)?,
+            clock: run.subscriber(
+                Service::Clock,
+                Service::Clock.buffer_for(Party::Launcher, realtime),
+            )?,
             run,
         })
     }
@@ -205,7 +211,13 @@ impl Ports {
     fn send(&self, command: u32) -> anyhow::Result<()> {
         if let Some(publisher) = &self.control_pub {
             let msg = RunControl {
-                header: crate::wire::header(source::LAUNCHER, 0, 0.0),
+                // Its send time is the realtime run's common time origin (plus a lead).
+                header: cohort_ipc_schema::Header::new(
+                    source::LAUNCHER,
+                    0,
+                    0.0,
+                    cohort_os::clock::monotonic_ns(),
+                ),
                 command,
                 reserved: 0,
                 arg: 0,
@@ -276,7 +288,7 @@ fn launch_inner(
     };
     // A secondary host's processes keep the primary's clock.
     let offset = split.as_ref().and_then(|s| s.status.offset_ns).unwrap_or(0);
-    cohort_ipc::clock::set_offset_ns(offset);
+    cohort_os::clock::set_offset_ns(offset);
     let ports = match Ports::open(&plan, vehicles) {
         Ok(ports) => ports,
         Err(e) => {
@@ -383,34 +395,29 @@ fn launch_inner(
         let exits = names::exits(&plan.run_id);
         if plan.primary {
             sup.exits_in = Some((
-                ports.run.subscriber::<ProcessExit>(
-                    &exits,
-                    Kind::Exits,
-                    cohort_ipc_schema::process_index::MAX + 1,
-                )?,
+                ports
+                    .run
+                    .subscriber::<ProcessExit>(Service::Exits, Service::Exits.max_buffer())?,
                 exits,
             ));
             if plan.mode.is_realtime() {
                 let stop = host_stop.clone();
                 let rate = m.r.realtime.plant_rate;
-                let origin = cohort_ipc::clock::monotonic_ns() + crate::drive::START_LEAD_NS;
+                let origin = cohort_os::clock::monotonic_ns() + crate::host::START_LEAD_NS;
                 host_thread = Some(std::thread::spawn(move || {
                     // The plant's scheduling, so the comparison is like for like.
-                    let sched = cohort_ipc::sched::Sched::apply(
-                        Some(cohort_ipc::sched::priority::PLANT),
+                    let sched = cohort_os::sched::Sched::apply(
+                        Some(cohort_os::sched::priority::PLANT),
                         None,
                     );
-                    let mut part = crate::timing::host_loop(rate, origin, &stop);
+                    let mut part = cohort_runtime::timing::host_loop(rate, origin, &stop);
                     part.sched = sched;
                     part
                 }));
             }
             ports.send(control::START)?;
         } else if plan.split {
-            sup.exits_out = Some((
-                ports.run.publisher::<ProcessExit>(&exits, Kind::Exits)?,
-                exits,
-            ));
+            sup.exits_out = Some((ports.run.publisher::<ProcessExit>(Service::Exits)?, exits));
         }
         failure = supervise_run(&plan, &ports, &mut sup, &mut procs, split.as_mut(), &bar);
     }
@@ -492,7 +499,7 @@ fn launch_inner(
     if plan.mode.is_realtime()
         && !quiet
         && let Ok(text) = std::fs::read_to_string(plan.out.join(cohort_runfolder::LATENCY))
-        && let Ok(report) = serde_json::from_str::<crate::timing::LatencyReport>(&text)
+        && let Ok(report) = serde_json::from_str::<cohort_runtime::timing::LatencyReport>(&text)
     {
         eprint!("{}", report.table());
     }
@@ -532,16 +539,16 @@ fn prepare(m: &Model, plan: &Plan) -> anyhow::Result<(Model, Option<Band>)> {
         );
     }
     // Runs whose launcher died (kill -9) left their bookkeeping files: sweep them.
-    for id in transport::sweep_dead_runs(Duration::from_secs(10)) {
+    for id in cohort_ipc::housekeeping::sweep_dead_runs(Duration::from_secs(10)) {
         tracing::info!("removed the leftovers of the dead run {id}");
     }
     // A run id reused after a crash: clear what the dead processes left.
-    let (cleaned, _) = transport::cleanup_dead_nodes(&plan.domain)?;
+    let (cleaned, _) = cohort_ipc::housekeeping::cleanup_dead_nodes(&plan.domain)?;
     if cleaned > 0 {
         tracing::info!("removed {cleaned} dead node(s) of run {}", plan.run_id);
     }
     // A process of an --external role may attach before the launcher: it is expected.
-    let (early, others): (Vec<_>, Vec<_>) = transport::nodes(&plan.domain)?
+    let (early, others): (Vec<_>, Vec<_>) = cohort_ipc::housekeeping::nodes(&plan.domain)?
         .into_iter()
         .filter(|n| !n.dead)
         .partition(|n| {
@@ -745,8 +752,9 @@ pub fn progress_bar(ticks: u64, quiet: bool) -> indicatif::ProgressBar {
 /// run's shared-memory files that remain (should be none).
 fn finish_ipc(run: Run, domain: &str) -> Vec<String> {
     drop(run);
-    let _ = transport::cleanup_dead_nodes(domain);
-    transport::remove_domain_counter(domain).unwrap_or_else(|_| transport::shm_files(domain))
+    let _ = cohort_ipc::housekeeping::cleanup_dead_nodes(domain);
+    cohort_ipc::housekeeping::remove_domain_counter(domain)
+        .unwrap_or_else(|_| cohort_ipc::housekeeping::shm_files(domain))
 }
 
 /// Reads `summary.json` back into a [`Summary`].

@@ -17,8 +17,9 @@
 
 use std::path::Path;
 
-use cohort_engine::{Model, Options, Overrides};
+use cohort_engine::{Model, Overrides};
 use cohort_runfolder::{Stall, Summary};
+use cohort_runtime::Options;
 
 /// How many times the emulated band the default realtime tolerance allows: the delay of
 /// a realtime loop (a sample is up to a period old, a command waits for the next plant
@@ -61,7 +62,7 @@ pub fn emulated_band(m: &Model, dir: &Path) -> anyhow::Result<(f64, f64)> {
         ..Options::default()
     };
     let s =
-        cohort_engine::run_in_process_opts(&sparse, dir, &options, &mut |_, _| {}, &mut |_| {})?;
+        cohort_runtime::run_in_process_opts(&sparse, dir, &options, &mut |_, _| {}, &mut |_| {})?;
     Ok((
         s.max_position_error_after_settle,
         s.max_heading_error_after_settle,

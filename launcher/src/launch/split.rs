@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::bail;
-use cohort_ipc::signals;
 use cohort_ipc::tunnel::{Placement, TunnelStatus};
+use cohort_os::signals;
 
 use super::ProcessArgs;
 use super::plan::TUNNEL_BINARY;

@@ -2,7 +2,8 @@
 //! states (docs/scenarios.md), and each negative control fails the way docs/scenarios.md
 //! says.
 
-use cohort_engine::{Model, Overrides, Summary, run_in_process};
+use cohort_engine::{Model, Overrides, Summary};
+use cohort_runtime::run_in_process;
 
 fn run(name: &str, overrides: Overrides) -> Summary {
     let m = Model::load_with(name, &overrides).expect("built-in scenario loads");

@@ -4,7 +4,8 @@
 
 use std::path::Path;
 
-use cohort_engine::{CsvFormatter, Model, Options, Overrides, WriterTuning, run_in_process_opts};
+use cohort_engine::{CsvFormatter, Model, Overrides, WriterTuning};
+use cohort_runtime::{Options, run_in_process_opts};
 use cohort_scenario::OutputFormat;
 
 fn model(name: &str, duration: f64, format: OutputFormat) -> Model {

@@ -20,8 +20,9 @@ use std::time::{Duration, Instant};
 
 use cohort_ipc::transport::{self, BLOCKED_BY, receive};
 use cohort_ipc::tunnel::{host_bytes, host_text, role_name};
-use cohort_ipc::{Pub, Run, Sub, signals};
+use cohort_ipc::{Pub, Run, Sub};
 use cohort_ipc_schema::{ProcessExit, RunControl, control, process_index};
+use cohort_os::signals;
 use cohort_runfolder::ProcessFailure;
 
 use super::procs::{Proc, describe_status, signal_name};
@@ -143,7 +144,7 @@ impl<'a> Supervisor<'a> {
                 let death = ProcessFailure {
                     role: p.role.clone(),
                     pid: p.pid(),
-                    host: transport::host().map(str::to_string),
+                    host: cohort_ipc::domain::host().map(str::to_string),
                     status: describe_status(status),
                     tick: self.tick,
                     survived: false,
@@ -192,7 +193,7 @@ impl<'a> Supervisor<'a> {
     /// handled as dead.
     fn check_nodes(&mut self, procs: &[Proc]) -> Option<Failure> {
         let domain = self.run.domain().to_string();
-        let nodes = transport::nodes(&domain).ok()?;
+        let nodes = cohort_ipc::housekeeping::nodes(&domain).ok()?;
         if let Some(f) = self.check_external(&nodes) {
             return Some(f);
         }
@@ -200,7 +201,7 @@ impl<'a> Supervisor<'a> {
             if !self.dead_nodes.insert(n.id) {
                 continue;
             }
-            let _ = transport::remove_dead_node(&domain, n.id);
+            let _ = cohort_ipc::housekeeping::remove_dead_node(&domain, n.id);
             let Some(index) = index_of(&n.name) else {
                 continue;
             };
@@ -210,7 +211,7 @@ impl<'a> Supervisor<'a> {
             let death = ProcessFailure {
                 role: n.name.clone(),
                 pid: n.pid,
-                host: transport::host().map(str::to_string),
+                host: cohort_ipc::domain::host().map(str::to_string),
                 status: "died (its iceoryx2 node is dead)".into(),
                 tick: self.tick,
                 survived: false,
@@ -225,7 +226,7 @@ impl<'a> Supervisor<'a> {
     /// Watches the external roles `indices` (all ready: attached): from now on, a node of
     /// theirs that is gone before the run is over is a death.
     pub fn watch_external(&mut self, indices: &[usize]) {
-        let nodes = transport::nodes(self.run.domain()).unwrap_or_default();
+        let nodes = cohort_ipc::housekeeping::nodes(self.run.domain()).unwrap_or_default();
         for &index in indices {
             let name = role_name(index);
             let pid = nodes.iter().find(|n| n.name == name).map_or(0, |n| n.pid);
@@ -236,7 +237,7 @@ impl<'a> Supervisor<'a> {
 
     /// External roles that left cleanly (their node is gone, not dead) before the run was
     /// over: a death like any other. A dead node is the caller's to handle.
-    fn check_external(&mut self, nodes: &[transport::NodeEntry]) -> Option<Failure> {
+    fn check_external(&mut self, nodes: &[cohort_ipc::housekeeping::NodeEntry]) -> Option<Failure> {
         let now = Instant::now();
         for &index in &self.external {
             let name = role_name(index);
@@ -268,7 +269,7 @@ impl<'a> Supervisor<'a> {
             let death = ProcessFailure {
                 role: role_name(index),
                 pid,
-                host: transport::host().map(str::to_string),
+                host: cohort_ipc::domain::host().map(str::to_string),
                 status: "left the run before its end (its iceoryx2 node is gone)".into(),
                 tick: self.tick,
                 survived: false,
@@ -286,7 +287,7 @@ impl<'a> Supervisor<'a> {
         if !self.dead.insert(index) {
             return None;
         }
-        let _ = transport::cleanup_dead_nodes(self.run.domain());
+        let _ = cohort_ipc::housekeeping::cleanup_dead_nodes(self.run.domain());
         if !self.primary {
             // The primary decides; it stops the run (STOP) if it cannot go on.
             self.report(index, &death);
@@ -321,7 +322,12 @@ impl<'a> Supervisor<'a> {
         };
         let (code, signal) = parse_status(&death.status);
         let notice = ProcessExit {
-            header: crate::wire::header(cohort_ipc_schema::source::LAUNCHER, self.tick, 0.0),
+            header: cohort_ipc_schema::Header::new(
+                cohort_ipc_schema::source::LAUNCHER,
+                self.tick,
+                0.0,
+                cohort_os::clock::monotonic_ns(),
+            ),
             index: index as u32,
             pid: death.pid,
             code,

@@ -8,7 +8,6 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use cohort_engine::Model;
-use cohort_ipc::transport;
 use cohort_ipc::tunnel::role_name;
 use cohort_ipc_schema::{names, process_index};
 
@@ -29,7 +28,7 @@ pub fn announce(m: &Model, plan: &Plan) -> anyhow::Result<()> {
     }
     let dir = plan.out.join(CONTRACTS);
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let root = transport::iceoryx2_root()?;
+    let root = cohort_ipc::domain::iceoryx2_root()?;
     let id = &plan.run_id;
     for &i in &plan.external {
         let role = role_name(i);
@@ -79,7 +78,7 @@ pub fn announce(m: &Model, plan: &Plan) -> anyhow::Result<()> {
 /// Why external role `index` is not ready, for the launcher's timeout message.
 pub fn whereabouts(plan: &Plan, index: usize) -> String {
     let role = role_name(index);
-    let node = transport::nodes(&plan.domain)
+    let node = cohort_ipc::housekeeping::nodes(&plan.domain)
         .ok()
         .and_then(|nodes| nodes.into_iter().find(|n| n.name == role));
     match node {
@@ -105,7 +104,7 @@ pub fn await_departure(plan: &Plan) {
     let names: Vec<String> = plan.external.iter().map(|&i| role_name(i)).collect();
     let deadline = Instant::now() + DEPARTURE;
     loop {
-        let staying: Vec<String> = transport::nodes(&plan.domain)
+        let staying: Vec<String> = cohort_ipc::housekeeping::nodes(&plan.domain)
             .map(|nodes| {
                 nodes
                     .into_iter()

@@ -15,7 +15,9 @@ use std::path::{Path, PathBuf};
 
 use cohort_runfolder::{EVENTS, EVENTS_HEADER, RunFolderError, SCENARIO, SUMMARY};
 
-use crate::{EngineError, Model, Options, Script, ScriptError, Summary, run_in_process_script};
+use cohort_engine::{EngineError, Model, Script, ScriptError, Summary};
+
+use crate::{Options, RunError, run_in_process_script};
 
 /// Why a run folder cannot be replayed.
 #[derive(Debug, thiserror::Error)]
@@ -48,6 +50,8 @@ pub enum ReplayError {
     SameFolder(PathBuf),
     #[error(transparent)]
     Engine(#[from] EngineError),
+    #[error(transparent)]
+    Run(#[from] RunError),
 }
 
 /// What `summary.json` says of a replay's engine.
@@ -144,7 +148,7 @@ pub fn replay(
     let copy = cohort_scenario::load(&scenario.to_string_lossy()).map_err(EngineError::from)?;
     let loaded =
         cohort_scenario::parse(&copy.source, &original.origin).map_err(EngineError::from)?;
-    let m = Model::from_loaded(&loaded, &crate::Overrides::default())?;
+    let m = Model::from_loaded(&loaded, &cohort_engine::Overrides::default())?;
     let script = read_script(&run.join(EVENTS))?;
     let mut summary = run_in_process_script(&m, out, &Options::default(), &script, progress)?;
     summary.engine = REPLAY_ENGINE.to_string();
@@ -174,11 +178,12 @@ pub fn replay(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{RuntimeChange, TopologyCommand, run_in_process_with};
+    use crate::run_in_process_with;
+    use cohort_engine::{RuntimeChange, TopologyCommand};
 
     fn model() -> Model {
         let m = Model::load("faults-vehicle-loss").unwrap();
-        m.with_overrides(&crate::Overrides {
+        m.with_overrides(&cohort_engine::Overrides {
             duration: Some(1.0),
             ..Default::default()
         })

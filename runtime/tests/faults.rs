@@ -5,9 +5,10 @@
 use std::path::Path;
 
 use cohort_engine::{
-    ActiveTopology, AgentRole, BRAKE_TIME, CommandError, LeaderRole, Model, Overrides, PlantRole,
-    Summary, TopologyCommand, TopologyRole, run_in_process, run_in_process_with,
+    ActiveTopology, AgentStep, BRAKE_TIME, CommandError, LeaderStep, Model, Overrides, PlantStep,
+    Summary, TopologyCommand, TopologyStep,
 };
+use cohort_runtime::{run_in_process, run_in_process_with};
 use cohort_topology::OnVehicleLoss;
 
 fn load(name: &str, overrides: Overrides) -> Model {
@@ -403,7 +404,7 @@ fn runtime_commands_are_checked_and_vehicle_loss_is_reported() {
             ..Overrides::default()
         },
     );
-    let mut topo = TopologyRole::new(&m);
+    let mut topo = TopologyStep::new(&m);
     let (t0, _) = topo.at(0);
     assert_eq!(t0.alive, 0b11111);
     assert_eq!(
@@ -464,10 +465,10 @@ fn a_delayed_link_uses_the_broadcast_of_exactly_d_ticks_ago() {
             "[faults.loss]\ndelay = 0\nlinks = [{ link = \"2<-1\", delay = 3 }, { link = \"1<-0\", delay = 5 }]\n\n[graph]",
         )],
     );
-    let mut plant = PlantRole::new(&m);
-    let leader = LeaderRole::new(&m);
-    let mut topology = TopologyRole::new(&m);
-    let mut agents: Vec<AgentRole> = (1..=m.vehicles()).map(|j| AgentRole::new(&m, j)).collect();
+    let mut plant = PlantStep::new(&m);
+    let leader = LeaderStep::new(&m);
+    let mut topology = TopologyStep::new(&m);
+    let mut agents: Vec<AgentStep> = (1..=m.vehicles()).map(|j| AgentStep::new(&m, j)).collect();
     let mut sent: Vec<Vec<cohort_engine::Broadcast>> = Vec::new();
     for k in 0..40u64 {
         let (active, _) = topology.at(k);
@@ -508,10 +509,10 @@ fn disabled_run(
     from: u64,
     ticks: u64,
 ) -> Vec<(cohort_engine::State, cohort_engine::Input)> {
-    let mut plant = PlantRole::new(m);
-    let leader = LeaderRole::new(m);
-    let mut topology = TopologyRole::new(m);
-    let mut agents: Vec<AgentRole> = (1..=m.vehicles()).map(|j| AgentRole::new(m, j)).collect();
+    let mut plant = PlantStep::new(m);
+    let leader = LeaderStep::new(m);
+    let mut topology = TopologyStep::new(m);
+    let mut agents: Vec<AgentStep> = (1..=m.vehicles()).map(|j| AgentStep::new(m, j)).collect();
     let mut out = Vec::new();
     for k in 0..ticks {
         if k == from {
@@ -669,12 +670,13 @@ fn a_run_without_trajectory_has_the_same_summary_and_events() {
     let dir = tempfile::tempdir().expect("temp dir");
     let (with, without) = (dir.path().join("with"), dir.path().join("without"));
     let a = run(&m, &with);
-    let options = cohort_engine::Options {
+    let options = cohort_runtime::Options {
         trajectory: false,
-        ..cohort_engine::Options::default()
+        ..cohort_runtime::Options::default()
     };
-    let b = cohort_engine::run_in_process_opts(&m, &without, &options, &mut |_, _| {}, &mut |_| {})
-        .expect("run completes");
+    let b =
+        cohort_runtime::run_in_process_opts(&m, &without, &options, &mut |_, _| {}, &mut |_| {})
+            .expect("run completes");
     assert!(with.join("trajectory.csv").is_file());
     assert!(!without.join("trajectory.csv").exists());
     let same = |mut s: Summary| {

@@ -8,7 +8,6 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, anyhow, bail};
 use cohort_engine::Model;
 use cohort_ipc::WaitStrategy;
-use cohort_ipc::transport;
 use cohort_ipc::tunnel::Placement;
 use cohort_ipc_schema::process_index;
 
@@ -89,7 +88,7 @@ impl Plan {
         let split = p.only.is_some();
         let run_id = match (&p.run_id, split) {
             (Some(id), _) => id.clone(),
-            (None, false) => transport::fresh_run_id(),
+            (None, false) => cohort_ipc::housekeeping::fresh_run_id(),
             (None, true) => {
                 bail!("--only needs --run-id: every host of a run must be given the same run id")
             }
@@ -112,9 +111,9 @@ impl Plan {
             bail!("--tunnel-listen, --tunnel-connect and --zenoh-config need --only");
         }
         if let Some(cpus) = &p.shared.cpus {
-            cohort_ipc::sched::parse_cpus(cpus)?;
+            cohort_os::sched::parse_cpus(cpus)?;
         }
-        transport::set_host(p.shared.host.as_deref())?;
+        cohort_ipc::domain::set_host(p.shared.host.as_deref())?;
         let bin_dir = find_bin_dir(p.bin_dir.as_deref())?;
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
         let out =
@@ -142,7 +141,7 @@ impl Plan {
         }
         roles.retain(|r| placement.contains(r.index) && !external.contains(&r.index));
         Ok(Plan {
-            domain: transport::domain_of(&run_id),
+            domain: cohort_ipc::domain::domain_of(&run_id),
             primary: placement.is_primary(),
             scenario_file: out.join(cohort_runfolder::SCENARIO),
             run_id,

@@ -10,8 +10,9 @@ use cohort_ipc_schema::{
     ControlRequest, ControlResponse, Header, control_op, control_status, source, topology_flags,
 };
 
-use cohort_ipc::clock::monotonic_ns;
-use cohort_ipc::transport::{self, IpcError, Run};
+use cohort_ipc::IpcError;
+use cohort_ipc::transport::{self, Run};
+use cohort_os::clock::monotonic_ns;
 
 /// How long a client waits for the manager's answer by default.
 pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(5);
@@ -273,7 +274,7 @@ fn check(
 /// `cohort link`: disables or enables a link of a live run; prints the tick it takes
 /// effect at.
 pub fn link(args: &LinkArgs) -> Result<ControlResponse, ControlError> {
-    transport::set_host(args.host.as_deref())?;
+    cohort_ipc::domain::set_host(args.host.as_deref())?;
     let op = match args.action {
         LinkAction::Disable => control_op::DISABLE_LINK,
         LinkAction::Enable => control_op::ENABLE_LINK,
@@ -297,7 +298,7 @@ pub fn link(args: &LinkArgs) -> Result<ControlResponse, ControlError> {
 
 /// `cohort vehicle`: disables a vehicle of a live run; prints the tick it takes effect at.
 pub fn vehicle(args: &VehicleArgs) -> Result<ControlResponse, ControlError> {
-    transport::set_host(args.host.as_deref())?;
+    cohort_ipc::domain::set_host(args.host.as_deref())?;
     let req = match args.action {
         VehicleAction::Disable => request(control_op::DISABLE_VEHICLE, 0, 0, args.vehicle),
     };
@@ -325,7 +326,7 @@ fn effective_time(r: &ControlResponse) -> f64 {
 /// `cohort status`: the tick, the graph in force, its spanning tree and the vehicles alive
 /// of a live run, as an aligned table.
 pub fn status(args: &StatusArgs) -> Result<ControlResponse, ControlError> {
-    transport::set_host(args.host.as_deref())?;
+    cohort_ipc::domain::set_host(args.host.as_deref())?;
     let req = request(control_op::STATUS, 0, 0, 0);
     let r = ask(&args.run_id, req, timeout_of(args.timeout)?)?;
     print!("{}", status_table(&args.run_id, &r));
@@ -400,38 +401,4 @@ pub fn vehicle_died(run: &Run, j: usize, timeout: Duration) -> Result<u64, Contr
     let vehicle = u32::try_from(j).map_err(|_| ControlError::OutOfRange(format!("vehicle {j}")))?;
     let req = request(control_op::VEHICLE_DIED, 0, 0, vehicle);
     Ok(ask_with(run, req, timeout)?.effective_tick)
-}
-
-/// A process's view of the `vehicle-lost` notices: which vehicles' processes are gone, so
-/// that it stops waiting for their messages (their last ones may never have been sent).
-pub struct LostWatch {
-    sub: transport::Sub<cohort_ipc_schema::RunControl>,
-    name: String,
-    dead: u64,
-}
-
-impl LostWatch {
-    /// Subscribes to the run's `vehicle-lost` service (create it with the other ports).
-    pub fn new(run: &Run) -> Result<LostWatch, IpcError> {
-        let name = cohort_ipc_schema::names::vehicle_lost(run.run_id());
-        let sub = run.subscriber(
-            &name,
-            transport::Kind::Lost,
-            cohort_ipc_schema::MAX_VEHICLES,
-        )?;
-        Ok(LostWatch { sub, name, dead: 0 })
-    }
-
-    /// Takes the notices that arrived; returns the vehicles gone so far (bit `j-1`).
-    /// One receive on an empty queue when nothing happened: call it only while waiting.
-    pub fn poll(&mut self) -> Result<u64, IpcError> {
-        while let Some(msg) = transport::receive(&self.sub, &self.name)? {
-            if msg.command == cohort_ipc_schema::control::VEHICLE_LOST
-                && (1..=64).contains(&msg.arg)
-            {
-                self.dead |= 1 << (msg.arg - 1);
-            }
-        }
-        Ok(self.dead)
-    }
 }

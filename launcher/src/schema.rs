@@ -1,23 +1,23 @@
 //! `cohort schema`: the whole wire contract as one document, built from the definitions
 //! the processes themselves use (message layouts from `cohort-ipc-schema`, service
 //! settings from `cohort_ipc::contract`, slot meanings from `cohort-agents`, an agent's
-//! ports from [`crate::tasks::agent::AgentPorts`]), so that what a foreign process is told
+//! ports from the run graph and `cohort_runtime::Wiring`), so that what a foreign process is told
 //! is what cohort does. With a scenario and a vehicle it adds everything a foreign agent
 //! needs to replace that vehicle and match cohort's own agent bit for bit.
 
 use cohort_agents::{Agent, LawSpec};
-use cohort_engine::{AgentRole, Freshness, Model};
+use cohort_engine::{Freshness, Model};
 use cohort_ipc::contract::{self, ControlSettings, EventService, EventSettings, PubSubService};
-use cohort_ipc::transport::{self, CLOCK_BATCH, LOOKAHEAD};
+use cohort_ipc_schema::graph::{CLOCK_BATCH, LOOKAHEAD};
 use cohort_ipc_schema::layout::{FieldType, TypeLayout, layouts};
 use cohort_ipc_schema::{self as s, names, process_index};
+use cohort_ipc_schema::{Party, Role, Service};
+use cohort_runtime::Wiring;
 use cohort_topology::Link;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
 use crate::args::Mode;
-use crate::ports::{Depth, inbox_setup};
-use crate::tasks::agent::{AgentPorts, COMMAND_WAKES};
 
 /// The version of iceoryx2 cohort speaks (the workspace pins it with `=`).
 pub const ICEORYX2_VERSION: &str = "0.9.3";
@@ -255,8 +255,11 @@ pub fn contract(
 ) -> anyhow::Result<Contract> {
     let id = run_id.unwrap_or("<run-id>");
     let root_path = match run_id {
-        Some(_) => transport::iceoryx2_root()?,
-        None => format!("/tmp/cohort-<uid>/iceoryx2/ (or ${})", transport::ROOT_ENV),
+        Some(_) => cohort_ipc::domain::iceoryx2_root()?,
+        None => format!(
+            "/tmp/cohort-<uid>/iceoryx2/ (or ${})",
+            cohort_ipc::domain::ROOT_ENV
+        ),
     };
     let vehicle = vehicle
         .map(|(m, j)| vehicle_contract(m, j, run_id, mode))
@@ -270,7 +273,7 @@ pub fn contract(
             prefix: s::domain_prefix(id),
             prefix_on_tagged_host: "cohort_<run-id>.<host>_",
             root_path,
-            root_path_env: transport::ROOT_ENV,
+            root_path_env: cohort_ipc::domain::ROOT_ENV,
             services_root: format!("{}/", names::root(id)),
             attribute_key: s::SCHEMA_ATTRIBUTE,
             attribute_value: s::SCHEMA_VERSION.to_string(),
@@ -464,8 +467,13 @@ fn vehicle_contract(
         m.r.name
     );
     let id = run_id.unwrap_or("<run-id>");
-    let plan = AgentPorts::new(m, j);
-    let role = AgentRole::new(m, j);
+    let wiring = Wiring::of(m);
+    let me = Role::Agent(j);
+    let realtime = mode == Mode::Realtime;
+    let buffer = |service: Service| service.buffer_for(Party::Role(me), realtime);
+    let wakes = |service: Service| -> Vec<String> {
+        wiring.wakes(service).into_iter().map(Role::wake).collect()
+    };
     let rt = &m.r.realtime;
     let control_period = match mode {
         Mode::Lockstep => m.dt(),
@@ -475,8 +483,8 @@ fn vehicle_contract(
         .remove("law")
         .unwrap_or(toml::Value::Table(toml::Table::new()));
     let loss = std::iter::once(0)
-        .filter(|_| plan.hears_leader)
-        .chain(plan.hears.iter().copied())
+        .filter(|_| wiring.hears_leader(j))
+        .chain(wiring.hears(j).iter().copied())
         .map(|i| {
             let l = m.r.faults.loss.for_link(Link::new(j, i));
             LossJson {
@@ -497,29 +505,22 @@ fn vehicle_contract(
                 leader_weight: g.leader_weight(j),
             })
             .collect();
-    let sub =
-        |service: String, payload, depth: Option<Depth>, buffer: usize, purpose: &str| PortJson {
-            service,
-            payload,
-            port: "subscriber",
-            buffer_size: Some(depth.map_or(buffer, |d| inbox_setup(mode, d).0)),
-            purpose: purpose.to_string(),
-        };
-    let publ = |service: String, payload, purpose: &str| PortJson {
-        service,
-        payload,
+    let sub = |service: Service, purpose: &str| PortJson {
+        service: service.name(id),
+        payload: service.doc().payload,
+        port: "subscriber",
+        buffer_size: Some(buffer(service)),
+        purpose: purpose.to_string(),
+    };
+    let publ = |service: Service, purpose: &str| PortJson {
+        service: service.name(id),
+        payload: service.doc().payload,
         port: "publisher",
         buffer_size: None,
         purpose: purpose.to_string(),
     };
     let mut ports = vec![
-        sub(
-            names::control(id),
-            "RunControl",
-            None,
-            transport::LOCKSTEP_BUFFER,
-            "START (begin), STOP (the run is over)",
-        ),
+        sub(Service::Control, "START (begin), STOP (the run is over)"),
         PortJson {
             service: names::ready(id),
             payload: "event",
@@ -528,59 +529,36 @@ fn vehicle_contract(
             purpose: format!("notify event id {j} once every port is up, every 0.5 s until START"),
         },
     ];
-    for &i in &plan.hears {
+    for &i in wiring.hears(j) {
         ports.push(sub(
-            names::broadcast(id, i),
-            "Broadcast",
-            Some(Depth::Step),
-            0,
+            Service::Broadcast(i),
             &format!("vehicle {i}'s broadcast"),
         ));
     }
     ports.extend([
         publ(
-            names::broadcast(id, j),
-            "Broadcast",
+            Service::Broadcast(j),
             "this vehicle's broadcast, every tick",
         ),
-        publ(
-            names::command(id, j),
-            "Command",
-            "this vehicle's command, every tick",
-        ),
+        publ(Service::Command(j), "this vehicle's command, every tick"),
+        sub(Service::Sensor(j), "this vehicle's state"),
         sub(
-            names::sensor(id, j),
-            "SensorSample",
-            Some(Depth::Step),
-            0,
-            "this vehicle's state",
-        ),
-        sub(
-            names::leader(id),
-            "LeaderSample",
-            Some(Depth::Ahead),
-            0,
+            Service::Leader,
             "the leader (runs up to lookahead_ticks ahead)",
         ),
         sub(
-            names::topology(id),
-            "Topology",
-            Some(Depth::Ahead),
-            0,
+            Service::Topology,
             "the links in force (runs up to lookahead_ticks ahead)",
         ),
         sub(
-            names::vehicle_lost(id),
-            "RunControl",
-            None,
-            s::MAX_VEHICLES,
+            Service::Lost,
             "VEHICLE_LOST notices: stop waiting for that neighbour",
         ),
     ]);
     Ok(VehicleContract {
         vehicle: j,
         vehicles,
-        node_name: format!("agent-{j}"),
+        node_name: me.node(),
         process_index: j,
         header_source: j,
         mode: mode.name(),
@@ -589,26 +567,26 @@ fn vehicle_contract(
         plant_model: m.r.model.name(),
         state: m.r.model.state_names().to_vec(),
         input: m.r.model.input_names().to_vec(),
-        command_kind: crate::wire::command_kind(m),
+        command_kind: cohort_runtime::wire::command_kind(m),
         dt: m.dt(),
         ticks: m.ticks(),
         control_period,
         agent_rate: rt.agent_rate,
         plant_rate: rt.plant_rate,
-        realtime_priority: cohort_ipc::sched::priority::AGENT,
+        realtime_priority: cohort_os::sched::priority::AGENT,
         link_timeout_ticks: Freshness::from_seconds(rt.link_timeout, m.dt()).max_age_ticks,
         offset: m.r.offsets[j - 1],
         law: serde_json::to_value(law)?,
         broadcast: Agent::broadcast_slots(&m.r.law),
         extras: Agent::extra_columns(&m.r.law).to_vec(),
         graphs,
-        hears: role.listens_to(),
-        hears_leader: role.listens_to_leader(),
+        hears: wiring.hears(j).to_vec(),
+        hears_leader: wiring.hears_leader(j),
         seed: m.r.seed,
         loss,
         ports,
-        broadcast_wakes: plan.broadcast_wakes(),
-        command_wakes: COMMAND_WAKES.iter().map(|w| w.to_string()).collect(),
+        broadcast_wakes: wakes(Service::Broadcast(j)),
+        command_wakes: wakes(Service::Command(j)),
     })
 }
 

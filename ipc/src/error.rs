@@ -1,0 +1,54 @@
+//! The errors of cohort's iceoryx2 transport, each naming the service it concerns.
+
+/// Errors of the transport layer.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    #[error(transparent)]
+    RunId(#[from] cohort_ipc_schema::BadRunId),
+    #[error(
+        "service {service} speaks cohort schema version {theirs}, this process speaks \
+         version {ours}: every process of a run must be built from the same cohort schema"
+    )]
+    SchemaMismatch {
+        service: String,
+        theirs: String,
+        ours: u32,
+    },
+    #[error(
+        "service {service} exists with other settings than this process asks for: {}; \
+         every process of a run must open it as `cohort schema` says",
+        differences.join("; ")
+    )]
+    SettingsMismatch {
+        service: String,
+        differences: Vec<String>,
+    },
+    #[error(
+        "service {service} already has its publisher: only one process may publish on it \
+         (is another process of this run, or an impostor, already running?)"
+    )]
+    PublisherTaken { service: String },
+    #[error("{what} {service}: {detail}")]
+    Iceoryx {
+        what: &'static str,
+        service: String,
+        detail: String,
+    },
+    #[error(
+        "protocol violation on {service}: expected tick {expected}, received tick {got} \
+         (a process of this run is out of step)"
+    )]
+    OutOfStep {
+        service: String,
+        expected: u64,
+        got: u64,
+    },
+}
+
+pub(crate) fn iox(what: &'static str, service: &str, detail: impl std::fmt::Debug) -> IpcError {
+    IpcError::Iceoryx {
+        what,
+        service: service.to_string(),
+        detail: format!("{detail:?}"),
+    }
+}

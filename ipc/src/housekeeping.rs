@@ -1,0 +1,207 @@
+//! Housekeeping of a run's domain: the nodes of its processes, alive or dead, what a dead
+//! one left behind, the files the domain keeps in `/dev/shm`, the sweep of dead runs'
+//! leftovers, and fresh run ids.
+
+use std::time::Duration;
+
+use cohort_ipc_schema::domain_prefix;
+use iceoryx2::node::{Node, NodeState};
+use iceoryx2::prelude::CallbackProgression;
+
+use crate::domain::run_config;
+use crate::error::{IpcError, iox};
+use crate::transport::Svc;
+use crate::wake_flags::WakeFlags;
+
+/// Removes what dead processes of the domain (a run id, see [`domain_of`]) left behind
+/// (shared memory, node and port records), e.g. after a `kill -9`. Returns (cleaned,
+/// failed).
+pub fn cleanup_dead_nodes(domain: &str) -> Result<(u64, u64), IpcError> {
+    let config = run_config(domain)?;
+    let state = Node::<Svc>::try_cleanup_dead_nodes(&config);
+    Ok((state.cleanups, state.failed_cleanups))
+}
+
+/// One node of a domain as [`nodes`] lists it: its name (the role, e.g. `agent-3`), the
+/// process that made it, and whether that process is gone.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NodeEntry {
+    pub name: String,
+    pub pid: u32,
+    pub dead: bool,
+    /// iceoryx2's id of the node.
+    pub id: u128,
+}
+
+/// Every node of the domain (a run id, see [`domain_of`]) this user may see, alive or
+/// dead: how a process of a run that is not one's child (a split run's, a controller
+/// started by hand) is seen to die.
+pub fn nodes(domain: &str) -> Result<Vec<NodeEntry>, IpcError> {
+    use iceoryx2::node::NodeView;
+    let config = run_config(domain)?;
+    let mut out = Vec::new();
+    Node::<Svc>::list(&config, |state| {
+        let (view_name, id, dead) = match &state {
+            NodeState::Alive(v) => (
+                v.details().as_ref().map(|d| d.name().to_string()),
+                *v.id(),
+                false,
+            ),
+            NodeState::Dead(v) => (
+                v.details().as_ref().map(|d| d.name().to_string()),
+                *v.id(),
+                true,
+            ),
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => {
+                return CallbackProgression::Continue;
+            }
+        };
+        out.push(NodeEntry {
+            name: view_name.unwrap_or_default(),
+            pid: u32::try_from(id.pid().value()).unwrap_or(0),
+            dead,
+            id: id.value(),
+        });
+        CallbackProgression::Continue
+    })
+    .map_err(|e| iox("listing nodes of domain", domain, e))?;
+    Ok(out)
+}
+
+/// Removes what the dead node `id` of the domain left behind (its ports' shared memory and
+/// records), so that the processes that fed it are no longer held by its full queues.
+/// Whether it was there to remove.
+pub fn remove_dead_node(domain: &str, id: u128) -> Result<bool, IpcError> {
+    use iceoryx2::node::NodeView;
+    let config = run_config(domain)?;
+    let mut found = None;
+    Node::<Svc>::list(&config, |state| {
+        if let NodeState::Dead(view) = state
+            && view.id().value() == id
+        {
+            found = Some(view);
+            return CallbackProgression::Stop;
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| iox("listing nodes of domain", domain, e))?;
+    match found {
+        Some(view) => view
+            .try_remove_stale_resources()
+            .map(|()| true)
+            .map_err(|e| iox("removing a dead node of domain", domain, e)),
+        None => Ok(false),
+    }
+}
+
+/// Number of live nodes of the domain (any process still attached to it).
+pub fn live_nodes(domain: &str) -> Result<usize, IpcError> {
+    let config = run_config(domain)?;
+    let mut alive = 0;
+    Node::<Svc>::list(&config, |state| {
+        if let NodeState::Alive(_) = state {
+            alive += 1;
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| iox("listing nodes of domain", domain, e))?;
+    Ok(alive)
+}
+
+/// A short, unique-enough run id: time and pid in base 36.
+pub fn fresh_run_id() -> String {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or(Duration::ZERO)
+        .as_nanos() as u64;
+    format!(
+        "r{}-{}",
+        base36(nanos / 1000 % 36u64.pow(8)),
+        base36(u64::from(std::process::id()))
+    )
+}
+
+fn base36(mut v: u64) -> String {
+    const DIGITS: &[u8] = b"0123456789abcdefghijklmnopqrstuvwxyz";
+    let mut out = Vec::new();
+    loop {
+        out.push(DIGITS[(v % 36) as usize]);
+        v /= 36;
+        if v == 0 {
+            break;
+        }
+    }
+    out.reverse();
+    String::from_utf8(out).unwrap_or_default()
+}
+
+/// Names of the files the domain (a run id, see [`domain_of`]) has in `/dev/shm`, for
+/// leak checks.
+pub fn shm_files(domain: &str) -> Vec<String> {
+    let prefix = domain_prefix(domain);
+    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+        return Vec::new();
+    };
+    dir.filter_map(|e| e.ok())
+        .filter_map(|e| e.file_name().into_string().ok())
+        .filter(|n| n.starts_with(&prefix))
+        .collect()
+}
+
+/// Removes the run domain's node counter (`<prefix>..._node.<version>.global_mgmt` in
+/// `/dev/shm`), which iceoryx2 keeps for ever by design (it numbers the nodes of a domain).
+/// Done only once no node of the run is alive, dead or alive: with one domain per run,
+/// nothing else will ever use it. Returns the files still left.
+pub fn remove_domain_counter(domain: &str) -> Result<Vec<String>, IpcError> {
+    let config = run_config(domain)?;
+    let mut nodes = 0;
+    Node::<Svc>::list(&config, |_| {
+        nodes += 1;
+        CallbackProgression::Continue
+    })
+    .map_err(|e| iox("listing nodes of domain", domain, e))?;
+    if nodes == 0 {
+        WakeFlags::unlink(domain);
+        for name in shm_files(domain) {
+            if name.ends_with(".global_mgmt") {
+                let _ = std::fs::remove_file(std::path::Path::new("/dev/shm").join(&name));
+            }
+        }
+    }
+    Ok(shm_files(domain))
+}
+
+/// Cleans up earlier runs whose processes are all gone but left files behind (their
+/// launcher was killed, say): every `cohort_<id>_*` file in `/dev/shm` whose run has no
+/// live node and that is older than `min_age` (so a run that is just starting is never
+/// touched). Returns the run ids swept.
+pub fn sweep_dead_runs(min_age: Duration) -> Vec<String> {
+    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+        return Vec::new();
+    };
+    let mut ids = std::collections::BTreeSet::new();
+    for entry in dir.flatten() {
+        let name = entry.file_name();
+        let Some(id) = name.to_str().and_then(cohort_ipc_schema::domain_of_file) else {
+            continue;
+        };
+        let old = entry
+            .metadata()
+            .and_then(|m| m.modified())
+            .ok()
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age >= min_age);
+        if old {
+            ids.insert(id.to_string());
+        }
+    }
+    let mut swept = Vec::new();
+    for id in ids {
+        if live_nodes(&id).unwrap_or(1) == 0 {
+            let _ = cleanup_dead_nodes(&id);
+            let _ = remove_domain_counter(&id);
+            swept.push(id);
+        }
+    }
+    swept
+}

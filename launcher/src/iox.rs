@@ -1,0 +1,151 @@
+//! The iceoryx2 backend of the runtime's ports: [`IoxTransport`] opens a task's
+//! subscribers, publishers and control server on one run's node, and [`IoxWait`] waits
+//! for a phase's inputs by the process's `--wait` strategy. Everything a task does with
+//! them is `cohort-runtime`'s; this is only the carrying.
+
+use cohort_ipc::transport::{ControlFactory, Svc, receive, send};
+use cohort_ipc::wait::WaitError as IpcWaitError;
+use cohort_ipc::{IpcError, Pub, Run, Sub, Waiter, Wake};
+use cohort_ipc_schema::{ControlRequest, ControlResponse, Message, Role, Service};
+use cohort_runtime::drive::{Wait, WaitError};
+use cohort_runtime::port::{PortError, Publish, Receive};
+use cohort_runtime::ports::{ControlServer, Transport};
+use iceoryx2::active_request::ActiveRequest;
+use iceoryx2::port::server::Server;
+
+/// A task's ports on the iceoryx2 node of `run`.
+pub struct IoxTransport<'a> {
+    pub run: &'a Run,
+}
+
+/// A transport error as a port error.
+pub fn port_error(e: IpcError) -> PortError {
+    PortError::transport(e)
+}
+
+struct IoxRx<T: Message> {
+    sub: Sub<T>,
+    name: String,
+}
+
+impl<T: Message> Receive<T> for IoxRx<T> {
+    fn receive(&mut self) -> Result<Option<T>, PortError> {
+        receive(&self.sub, &self.name).map_err(port_error)
+    }
+}
+
+struct IoxTx<T: Message> {
+    publisher: Pub<T>,
+    name: String,
+    wakes: Vec<Wake>,
+}
+
+impl<T: Message> Publish<T> for IoxTx<T> {
+    fn publish(&mut self, mut value: T) -> Result<(), PortError> {
+        // The send time is the transport's: the age a consumer measures starts here.
+        value.header_mut().send_time_ns = cohort_os::clock::monotonic_ns();
+        send(&self.publisher, value, &self.name).map_err(port_error)?;
+        self.wakes.iter().for_each(Wake::notify);
+        Ok(())
+    }
+}
+
+type Request = ActiveRequest<Svc, ControlRequest, (), ControlResponse, ()>;
+
+struct IoxServer {
+    server: Server<Svc, ControlRequest, (), ControlResponse, ()>,
+    /// The request `next` returned, until it is answered.
+    pending: Option<Request>,
+    /// Keeps the control service alive.
+    _service: ControlFactory,
+}
+
+/// A control-server failure, by iceoryx2's words.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct ServerError(String);
+
+impl ControlServer for IoxServer {
+    fn next(&mut self) -> Result<Option<ControlRequest>, PortError> {
+        let request = self.server.receive().map_err(|e| {
+            PortError::transport(ServerError(format!("receiving a control request: {e:?}")))
+        })?;
+        let payload = request.as_ref().map(|r| *r.payload());
+        self.pending = request;
+        Ok(payload)
+    }
+
+    fn answer(&mut self, response: ControlResponse) -> Result<(), PortError> {
+        if let Some(request) = self.pending.take()
+            && let Err(e) = request.send_copy(response)
+        {
+            // A client that gave up before the answer is no error of the run.
+            tracing::warn!("could not answer a control request: {e:?}");
+        }
+        Ok(())
+    }
+}
+
+impl Transport for IoxTransport<'_> {
+    fn receiver<T: Message>(
+        &self,
+        service: Service,
+        buffer: usize,
+    ) -> Result<Box<dyn Receive<T>>, PortError> {
+        Ok(Box::new(IoxRx {
+            sub: self
+                .run
+                .subscriber::<T>(service, buffer)
+                .map_err(port_error)?,
+            name: service.name(self.run.run_id()),
+        }))
+    }
+
+    fn publisher<T: Message>(
+        &self,
+        service: Service,
+        wakes: &[Role],
+    ) -> Result<Box<dyn Publish<T>>, PortError> {
+        let wakes = wakes
+            .iter()
+            .map(|r| self.run.wake_of(&r.wake()))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(port_error)?;
+        Ok(Box::new(IoxTx {
+            publisher: self.run.publisher::<T>(service).map_err(port_error)?,
+            name: service.name(self.run.run_id()),
+            wakes,
+        }))
+    }
+
+    fn control_server(&self) -> Result<Box<dyn ControlServer>, PortError> {
+        let service = self.run.create_topology_control().map_err(port_error)?;
+        let server = service.server_builder().create().map_err(|e| {
+            PortError::transport(ServerError(format!("creating the control server: {e:?}")))
+        })?;
+        Ok(Box::new(IoxServer {
+            server,
+            pending: None,
+            _service: service,
+        }))
+    }
+}
+
+/// The runtime's [`Wait`] by a process's [`Waiter`].
+pub struct IoxWait(pub Waiter);
+
+impl Wait for IoxWait {
+    fn wait(
+        &mut self,
+        what: &dyn Fn() -> String,
+        poll: &mut dyn FnMut() -> Result<bool, PortError>,
+    ) -> Result<(), WaitError> {
+        self.0
+            .wait(what, || poll().map(|ready| ready.then_some(())))
+            .map_err(|e| match e {
+                IpcWaitError::Stopped => WaitError::Stopped,
+                IpcWaitError::TimedOut(after, what) => WaitError::TimedOut(after, what),
+                IpcWaitError::Poll(e) => WaitError::Port(e),
+            })
+    }
+}

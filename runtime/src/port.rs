@@ -1,0 +1,254 @@
+//! A task's ports, whatever carries their samples: an [`Inbox`] (one subscription and what
+//! it holds, by the [`Policy`] its driver chose) and an [`Outbox`] (the publisher of a
+//! service). The carrying is a transport's ([`crate::ports::Transport`]): iceoryx2 shared
+//! memory in the process engine, in-memory mailboxes in the in-process engine and in a
+//! task's unit tests.
+//!
+//! The policy is the one thing in which reading differs between the drivers: in lockstep
+//! an inbox delivers every tick's sample in order and a phase is ready once the sample of
+//! its tick is in; in realtime it holds the newest sample, whatever its tick; the realtime
+//! recorder reassembles ticks from a queue. A task asks the same questions of every inbox
+//! ("is tick `k` in?", "what do you hold?") and never learns which policy answers.
+
+use std::collections::VecDeque;
+
+use cohort_ipc_schema::{Message, Service};
+
+use crate::timing::Probe;
+
+/// Why a port could not be opened, read or written.
+#[derive(Debug, thiserror::Error)]
+pub enum PortError {
+    #[error(
+        "protocol violation on {service}: expected tick {expected}, received tick {got} \
+         (a process of this run is out of step)"
+    )]
+    OutOfStep {
+        service: String,
+        expected: u64,
+        got: u64,
+    },
+    #[error("{role} has no port on {service}: the run graph does not wire it so")]
+    NotWired { role: String, service: String },
+    /// The transport's own error, with the service it concerns.
+    #[error(transparent)]
+    Transport(Box<dyn std::error::Error + Send + Sync>),
+}
+
+impl PortError {
+    /// A transport error.
+    pub fn transport(e: impl std::error::Error + Send + Sync + 'static) -> PortError {
+        PortError::Transport(Box::new(e))
+    }
+}
+
+/// The receiving end of one subscription, as a transport provides it.
+pub trait Receive<T> {
+    /// The next sample, if one came.
+    fn receive(&mut self) -> Result<Option<T>, PortError>;
+}
+
+/// The sending end of a service, as a transport provides it: it stamps the send time and
+/// wakes the consumers the run graph names.
+pub trait Publish<T> {
+    fn publish(&mut self, value: T) -> Result<(), PortError>;
+}
+
+/// How an [`Inbox`] delivers samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Policy {
+    /// Every sample in tick order: tick `k` is in once the sample of tick `k` is; a sample
+    /// past the tick asked for is a protocol error (lockstep).
+    Exact,
+    /// The newest sample, whatever its tick, and never waited for: always "in", the
+    /// task uses what there is, if anything (realtime).
+    Newest,
+    /// A queue in tick order: tick `k` is in while a sample of tick `k` is queued, and
+    /// missed once the queue has passed it (the realtime recorder, which reassembles
+    /// ticks).
+    Queue,
+}
+
+/// One subscription and the samples it holds.
+pub struct Inbox<T: Message> {
+    rx: Box<dyn Receive<T>>,
+    service: Service,
+    name: String,
+    policy: Policy,
+    /// Exact and Newest: the sample held.
+    held: Option<T>,
+    /// Queue: every sample not yet taken, in arrival (= tick) order.
+    queue: VecDeque<T>,
+    probe: Option<Probe>,
+}
+
+impl<T: Message> Inbox<T> {
+    pub fn new(rx: Box<dyn Receive<T>>, service: Service, name: String, policy: Policy) -> Self {
+        Inbox {
+            rx,
+            service,
+            name,
+            policy,
+            held: None,
+            queue: VecDeque::new(),
+            probe: None,
+        }
+    }
+
+    /// Measures the samples [`Inbox::used`] hands out (the realtime driver's meter).
+    pub fn with_probe(mut self, probe: Probe) -> Self {
+        self.probe = Some(probe);
+        self
+    }
+
+    pub fn service(&self) -> Service {
+        self.service
+    }
+
+    /// The service's full name, for messages.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    pub fn policy(&self) -> Policy {
+        self.policy
+    }
+
+    /// Receives what the policy asks for at tick `k`; whether the inbox now holds what
+    /// tick `k` needs: with [`Policy::Exact`] and [`Policy::Queue`] the sample of tick
+    /// `k`; with [`Policy::Newest`] always (whatever it holds, if anything).
+    pub fn poll(&mut self, k: u64) -> Result<bool, PortError> {
+        match self.policy {
+            Policy::Exact => loop {
+                if let Some(v) = &self.held
+                    && v.tick() >= k
+                {
+                    return if v.tick() == k {
+                        Ok(true)
+                    } else {
+                        Err(PortError::OutOfStep {
+                            service: self.name.clone(),
+                            expected: k,
+                            got: v.tick(),
+                        })
+                    };
+                }
+                match self.rx.receive()? {
+                    Some(v) => self.held = Some(v),
+                    None => return Ok(false),
+                }
+            },
+            Policy::Newest => {
+                self.drain()?;
+                Ok(true)
+            }
+            Policy::Queue => {
+                self.drain()?;
+                while self.queue.front().is_some_and(|v| v.tick() < k) {
+                    self.queue.pop_front();
+                }
+                Ok(self.queue.front().is_some_and(|v| v.tick() == k))
+            }
+        }
+    }
+
+    /// Receives everything that came, keeping it by the policy (with [`Policy::Exact`]:
+    /// as [`Policy::Newest`], the last one; only for an inbox read without a tick in
+    /// mind).
+    pub fn drain(&mut self) -> Result<(), PortError> {
+        while let Some(v) = self.rx.receive()? {
+            match self.policy {
+                Policy::Queue => self.queue.push_back(v),
+                Policy::Exact | Policy::Newest => self.held = Some(v),
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether tick `k` can no longer come in ([`Policy::Queue`]: the queue has passed it,
+    /// an overflow dropped it).
+    pub fn missed(&self, k: u64) -> bool {
+        self.policy == Policy::Queue && self.queue.front().is_some_and(|v| v.tick() > k)
+    }
+
+    /// The sample held: after a successful [`Inbox::poll`] of `k`, with [`Policy::Exact`]
+    /// and [`Policy::Queue`] tick `k`'s.
+    pub fn latest(&self) -> Option<&T> {
+        match self.policy {
+            Policy::Queue => self.queue.front(),
+            Policy::Exact | Policy::Newest => self.held.as_ref(),
+        }
+    }
+
+    /// The sample held, if it is of tick `k`.
+    pub fn at(&self, k: u64) -> Option<&T> {
+        self.latest().filter(|v| v.tick() == k)
+    }
+
+    /// The sample a phase of tick `k` uses (see [`Inbox::latest`]): the driver's meter, if
+    /// it has one here, takes its age.
+    pub fn used(&self, k: u64) -> Option<&T> {
+        let sample = self.latest();
+        if let Some(probe) = &self.probe {
+            probe.used(k, sample.map(|s| (s.tick(), s.header().send_time_ns)));
+        }
+        sample
+    }
+
+    /// Takes the sample held away (the next [`Inbox::poll`] receives again).
+    pub fn take(&mut self) -> Option<T> {
+        match self.policy {
+            Policy::Queue => self.queue.pop_front(),
+            Policy::Exact | Policy::Newest => self.held.take(),
+        }
+    }
+
+    /// How many samples a [`Policy::Queue`] inbox holds.
+    pub fn queued(&self) -> usize {
+        self.queue.len()
+    }
+
+    /// The samples a [`Policy::Queue`] inbox holds, oldest first.
+    pub fn queue(&self) -> impl Iterator<Item = &T> {
+        self.queue.iter()
+    }
+}
+
+/// The one publisher of a service.
+pub struct Outbox<T: Message> {
+    tx: Box<dyn Publish<T>>,
+    service: Service,
+    probe: Option<Probe>,
+}
+
+impl<T: Message> Outbox<T> {
+    pub fn new(tx: Box<dyn Publish<T>>, service: Service) -> Self {
+        Outbox {
+            tx,
+            service,
+            probe: None,
+        }
+    }
+
+    /// Remembers when each tick's sample was published (the realtime driver's end-to-end
+    /// measurement of the answers to it).
+    pub fn with_probe(mut self, probe: Probe) -> Self {
+        self.probe = Some(probe);
+        self
+    }
+
+    pub fn service(&self) -> Service {
+        self.service
+    }
+
+    /// Publishes `value` (the transport stamps its send time and wakes whoever sleeps on
+    /// it).
+    pub fn send(&mut self, value: T) -> Result<(), PortError> {
+        let tick = value.tick();
+        self.tx.publish(value)?;
+        if let Some(probe) = &self.probe {
+            probe.sent(tick);
+        }
+        Ok(())
+    }
+}
