@@ -17,7 +17,6 @@
 mod analysis;
 mod builtin;
 mod error;
-mod faults;
 mod fleet;
 mod limits;
 mod locate;

@@ -1,4 +1,4 @@
-//! Collision avoidance end to end (issue 16): the safety filter in both engines, bit for
+//! Collision avoidance end to end: the safety filter in both engines, bit for
 //! bit, with the sensed vehicles going over the wire in the sensor samples; the crossing
 //! scenario keeps `D` with the filter and collides without it (the negative control); the
 //! closest approach, the body-size count and the filter's activity land in
@@ -112,7 +112,8 @@ fn sim2_novel_safe_keeps_the_distance_through_the_transient() {
     assert_eq!(n, 0);
     let s = summary(&out);
     assert!(s["safety"]["active_ticks"].as_u64().unwrap_or(0) > 0, "{s}");
-    // The thesis scenario, unchanged, has the close pass the issue reports.
+    // The thesis scenario, unchanged (no [safety]), has the close pass that
+    // sim2-novel-safe.toml describes: vehicles 3 and 4 within 8 mm at t = 1.9 s.
     let thesis = base.join("thesis");
     run_ok(
         "sim2-novel",

@@ -9,21 +9,11 @@ use cohort_topology::{
 };
 use serde_spanned::Spanned;
 
-use crate::error::ScenarioError;
+use super::check::{Result, err};
 use crate::schema::{Faults, OnDisableKind, OnVehicleLossKind, unplaced};
 
-type Result<T> = std::result::Result<T, ScenarioError>;
-
-fn err(
-    key: impl Into<String>,
-    span: Option<std::ops::Range<usize>>,
-    m: impl Into<String>,
-) -> ScenarioError {
-    ScenarioError::invalid(key, span, m)
-}
-
 /// Every link of the scenario's graphs, sorted by receiver then sender.
-pub(crate) fn graph_links(graphs: &[(String, Graph)]) -> Vec<Link> {
+pub(super) fn graph_links(graphs: &[(String, Graph)]) -> Vec<Link> {
     let mut links: Vec<Link> = graphs
         .iter()
         .flat_map(|(_, g)| g.edges())
@@ -36,12 +26,12 @@ pub(crate) fn graph_links(graphs: &[(String, Graph)]) -> Vec<Link> {
 
 /// The window the connectivity monitor uses when `faults.window` is absent: the
 /// schedule's period (Thm 5.4's window for a periodic schedule), else 1 s.
-pub(crate) fn default_window(schedule: &Schedule) -> f64 {
+pub(super) fn default_window(schedule: &Schedule) -> f64 {
     schedule.period().unwrap_or(1.0)
 }
 
 /// The context the checks need.
-pub(crate) struct Context<'a> {
+pub(super) struct Context<'a> {
     pub vehicles: usize,
     pub graphs: &'a [(String, Graph)],
     pub dt: f64,
@@ -126,7 +116,7 @@ fn delay(key: &str, v: &Spanned<u64>) -> Result<u64> {
 }
 
 /// Resolves `[faults]`; `None` gives the empty plan.
-pub(crate) fn fault_plan(f: Option<&Faults>, cx: &Context) -> Result<FaultPlan> {
+pub(super) fn fault_plan(f: Option<&Faults>, cx: &Context) -> Result<FaultPlan> {
     let Some(f) = f else {
         return Ok(FaultPlan::default());
     };
@@ -298,7 +288,7 @@ pub(crate) fn fault_plan(f: Option<&Faults>, cx: &Context) -> Result<FaultPlan> 
 /// `[faults]` with its defaults written out, for the run folder's `scenario.toml`.
 /// The window is left as written: its default is a rule (the schedule's period), and
 /// writing the value out would freeze it against an edit of the schedule.
-pub(crate) fn normalized(f: &Faults) -> Faults {
+pub(super) fn normalized(f: &Faults) -> Faults {
     let mut f = f.clone();
     f.on_disable = f.on_disable.take().or(Some(unplaced(OnDisableKind::Brake)));
     f.on_vehicle_loss = f
