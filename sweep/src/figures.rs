@@ -18,7 +18,7 @@ use cohort_report::figure::{
 use crate::campaign::{FIGURES, INDEX, Plan, SWEEP_CSV, SWEEP_JSON, TIMING_CSV};
 use crate::error::{Result, SweepError};
 use crate::grid::{Grid, number};
-use crate::results::{PointStats, Row};
+use crate::rows::{PointStats, Row};
 use crate::stats::{Spread, Z95, wilson};
 
 /// At most this many series per figure; more combinations of the other keys are pooled.

@@ -24,6 +24,7 @@ mod error;
 pub mod figures;
 pub mod grid;
 pub mod results;
+mod rows;
 pub mod runner;
 pub mod signals;
 pub mod stats;
