@@ -49,9 +49,13 @@ enum Command {
     Replay {
         /// The run folder to replay (written by `cohort run`, lockstep).
         run_dir: PathBuf,
-        /// The folder to write [default: <RUN_DIR>-replay].
+        /// The folder to write: new, empty, or (with --force) a run folder to replace
+        /// [default: <RUN_DIR>-replay, or <RUN_DIR>-replay-2, ... if that exists].
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Replace the run a --out folder holds. See `cohort run --force`.
+        #[arg(long, requires = "out")]
+        force: bool,
         /// Draw the figures into <OUT>/figures after the replay.
         #[arg(long)]
         report: bool,
@@ -216,9 +220,20 @@ enum Precision {
 struct RunArgs {
     /// A path to a TOML file or the name of a built-in scenario (see `cohort scenarios`).
     scenario: String,
-    /// The run folder to write [default: runs/<scenario>-<engine>-<time>].
+    /// The run folder to write: a new or empty folder, or (with --force) a run folder
+    /// to replace; never a system folder or a file. A folder is one run's while it runs
+    /// (its .lock): a second run on it is refused
+    /// [default: runs/<scenario>-<engine>-<UTC yyyymmdd-hhmmss>-<pid>, with -2, -3, ...
+    /// should that exist].
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Replace the run (finished, or the remains of one) that the --out folder holds: its
+    /// files are deleted before this run starts, so the two never mix. Without it, such
+    /// a folder is refused (exit 2). A flag rather than `cohort sweep --resume`'s
+    /// behaviour: a single run cannot be resumed, only run again, and replacing a run's
+    /// results should be asked for, not implied by the folder's name.
+    #[arg(long, requires = "out")]
+    force: bool,
     /// Where the roles run.
     #[arg(long, value_enum, default_value_t = Engine::Processes)]
     engine: Engine,
@@ -294,9 +309,10 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Replay {
             run_dir,
             out,
+            force,
             report,
             quiet,
-        } => replay(&run_dir, out, report, quiet),
+        } => replay(&run_dir, out, force, report, quiet),
         Command::Link(args) => {
             cohort_runtime::control::link(&args)?;
             Ok(ExitCode::SUCCESS)
@@ -462,10 +478,63 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         Engine::Processes => "processes",
         Engine::InProcess => "in-process",
     };
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| default_run_dir(&m.r.name, engine_name));
+    // Held until this function returns: the run, its MCAP export and its figures.
+    let claimed = match claim_out(args.out.as_deref(), args.force, "cohort run", || {
+        (
+            PathBuf::from(RUNS),
+            cohort_runfolder::claim::default_name(&m.r.name, &[engine_name]),
+        )
+    }) {
+        Ok(c) => c,
+        Err(code) => return Ok(code),
+    };
+    let out = claimed.path().to_path_buf();
+    let summary = match run_engine(&m, &args, &out) {
+        Ok(Some(summary)) => summary,
+        Ok(None) => return Ok(ExitCode::SUCCESS),
+        Err(e) => {
+            claimed.discard();
+            return Err(e);
+        }
+    };
+    if args.mcap {
+        export_mcap(&out, None, args.mcap_rates)?;
+    }
+    conclude(&summary, &out, args.report)
+}
+
+/// The folder of default run folders.
+const RUNS: &str = "runs";
+
+/// Claims the folder `cohort run` or `cohort replay` writes (`given`, else a fresh one
+/// named by `default`: parent folder and name) for `by`; a refusal is printed and is
+/// exit status 2.
+fn claim_out(
+    given: Option<&Path>,
+    force: bool,
+    by: &str,
+    default: impl FnOnce() -> (PathBuf, String),
+) -> Result<cohort_runfolder::Claimed, ExitCode> {
+    let claimed = match given {
+        Some(path) => cohort_runfolder::claim::given(path, by, force),
+        None => {
+            let (parent, name) = default();
+            cohort_runfolder::claim::fresh(&parent, &name, by)
+        }
+    };
+    claimed.map_err(|e| {
+        eprintln!("error: {e}");
+        if e.is_refusal() {
+            ExitCode::from(EXIT_INVALID)
+        } else {
+            ExitCode::FAILURE
+        }
+    })
+}
+
+/// Runs `m` with the engine `args` names into the claimed folder `out`; `None`: a
+/// secondary host of a run across hosts, whose roles have ended.
+fn run_engine(m: &Model, args: &RunArgs, out: &Path) -> anyhow::Result<Option<Summary>> {
     let summary = match args.engine {
         Engine::InProcess => {
             let bar = cohort_runtime::launcher::progress_bar(m.ticks(), args.quiet);
@@ -482,7 +551,7 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
                 ..cohort_engine::Options::default()
             };
             let result =
-                cohort_engine::run_in_process_opts(&m, &out, &options, &mut |_, _| {}, &mut |k| {
+                cohort_engine::run_in_process_opts(m, out, &options, &mut |_, _| {}, &mut |k| {
                     if k % every == 0 {
                         bar.set_position(k);
                     }
@@ -492,7 +561,7 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
             result.with_context(|| format!("running {}", m.r.name))?
         }
         Engine::Processes => {
-            match cohort_runtime::launcher::launch_host(&m, &out, &args.process, args.quiet)? {
+            match cohort_runtime::launcher::launch_host(m, out, &args.process, args.quiet)? {
                 Some(summary) => summary,
                 None => {
                     println!(
@@ -500,15 +569,12 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
                          written on the primary host, the one running the plant. Logs: {}",
                         out.join(cohort_runfolder::LOGS).display()
                     );
-                    return Ok(ExitCode::SUCCESS);
+                    return Ok(None);
                 }
             }
         }
     };
-    if args.mcap {
-        export_mcap(&out, None, args.mcap_rates)?;
-    }
-    conclude(&summary, &out, args.report)
+    Ok(Some(summary))
 }
 
 /// The end of `cohort run` and `cohort replay`: the result table, the figures if asked
@@ -534,12 +600,39 @@ fn conclude(summary: &Summary, out: &Path, report: bool) -> anyhow::Result<ExitC
     })
 }
 
-fn replay(run: &Path, out: Option<PathBuf>, report: bool, quiet: bool) -> anyhow::Result<ExitCode> {
-    let out = out.unwrap_or_else(|| {
+fn replay(
+    run: &Path,
+    out: Option<PathBuf>,
+    force: bool,
+    report: bool,
+    quiet: bool,
+) -> anyhow::Result<ExitCode> {
+    // Before the claim: with --force it would empty the very folder to be replayed.
+    if let Some(out) = &out
+        && let (Ok(a), Ok(b)) = (run.canonicalize(), out.canonicalize())
+        && a == b
+    {
+        eprintln!(
+            "error: {}",
+            cohort_engine::ReplayError::SameFolder(out.clone())
+        );
+        return Ok(ExitCode::from(EXIT_INVALID));
+    }
+    let claimed = match claim_out(out.as_deref(), force, "cohort replay", || {
+        // `.` or `..` name no folder: their real path does.
+        let run = match run.file_name() {
+            Some(_) => run.to_path_buf(),
+            None => run.canonicalize().unwrap_or_else(|_| run.to_path_buf()),
+        };
         let mut name = run.file_name().unwrap_or_default().to_os_string();
         name.push("-replay");
-        run.with_file_name(name)
-    });
+        let parent = run.parent().unwrap_or(Path::new("")).to_path_buf();
+        (parent, name.to_string_lossy().into_owned())
+    }) {
+        Ok(c) => c,
+        Err(code) => return Ok(code),
+    };
+    let out = claimed.path().to_path_buf();
     let ticks =
         cohort_runfolder::read_summary(&run.join(cohort_runfolder::SUMMARY)).map_or(0, |s| s.ticks);
     let bar = cohort_runtime::launcher::progress_bar(ticks, quiet);
@@ -557,21 +650,16 @@ fn replay(run: &Path, out: Option<PathBuf>, report: bool, quiet: bool) -> anyhow
             }
             r.summary
         }
-        Err(e @ cohort_engine::ReplayError::Engine(_)) => return Err(e.into()),
         Err(e) => {
+            claimed.discard();
+            if let cohort_engine::ReplayError::Engine(_) = e {
+                return Err(e.into());
+            }
             eprintln!("error: {e}");
             return Ok(ExitCode::from(EXIT_INVALID));
         }
     };
     conclude(&summary, &out, report)
-}
-
-fn default_run_dir(name: &str, engine: &str) -> PathBuf {
-    let stamp = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
-    PathBuf::from("runs").join(format!("{name}-{engine}-{stamp}"))
 }
 
 fn print_summary(s: &Summary, out: &Path) {

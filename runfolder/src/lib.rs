@@ -15,19 +15,26 @@
 //! | [`LATENCY`] | the launcher, realtime mode only | latency percentiles per process and link |
 //! | [`LOGS`]`/` | the launcher | one log per role process |
 //! | [`FIGURES`]`/` | `cohort report` | PNG, SVG and `index.html` |
+//! | [`LOCK`] | `cohort run` / `replay` (`sweep`: its campaign folder) | the advisory lock that makes the folder one run's ([`lock`]) |
+//!
+//! Which folder a command writes, and that it is that command's alone, is [`claim`]'s.
 //!
 //! This crate depends on no other cohort crate, so that a reader needs neither the
 //! engine nor the laws to understand a run folder.
 
+pub mod claim;
 mod columns;
 mod events;
 mod fs;
+pub mod lock;
 pub mod parquet;
 mod summary;
 
+pub use claim::{ClaimError, Claimed};
 pub use columns::{Columns, HeaderError, KEY_COLUMNS, LOST, ModelKind};
 pub use events::{EVENT_COLUMNS, EVENTS_HEADER, EventRow, check_events_header, parse_event_line};
 pub use fs::write_atomic;
+pub use lock::{LOCK, LockError, RunLock};
 pub use summary::{
     Closest, Excursion, FAULT_KINDS, FaultEntry, FinalErrors, Granted, MAX_EXCURSIONS,
     ProcessFailure, RealtimeSummary, RunFolderError, SafetyActivity, Stall, Summary, VehicleFinal,

@@ -4,6 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
+use cohort_runfolder::RunLock;
+
 use crate::campaign::{Campaign, Engine, Keep, Plan, SCHEMA, SetSpec};
 use crate::error::{Result, SweepError};
 use crate::grid::{Seeds, SetArg, Shard};
@@ -38,8 +40,10 @@ pub struct SweepArgs {
     /// as one OS process per role, like `cohort run`).
     #[arg(long, value_enum, default_value_t = Engine::InProcess)]
     pub engine: Engine,
-    /// The campaign folder [default: sweeps/<scenario>-<unix time>]. A folder holding
-    /// the same campaign is resumed.
+    /// The campaign folder: new, empty, or holding this same campaign, which is then
+    /// resumed; one sweep's at a time (its .lock: a second sweep on it is refused)
+    /// [default: sweeps/<scenario>-<UTC yyyymmdd-hhmmss>-<pid>, with -2, ... should that
+    /// exist].
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// What each run folder keeps: summaries (summary.json, events.csv, scenario.toml;
@@ -117,18 +121,12 @@ pub fn command(args: &SweepArgs, engines: &Engines) -> Result<()> {
         return Ok(());
     }
     let (plan, dir) = match &args.resume {
-        Some(dir) => (Plan::new(Campaign::load(dir)?)?, dir.clone()),
-        None => {
-            let campaign = define(args)?;
-            let plan = Plan::new(campaign)?;
-            let dir = args
-                .out
-                .clone()
-                .unwrap_or_else(|| default_dir(&plan.point_model(0).r.name));
-            (plan, dir)
-        }
+        Some(dir) => (Plan::new(Campaign::load(dir)?)?, Some(dir.clone())),
+        None => (Plan::new(define(args)?)?, args.out.clone()),
     };
+    let default_name = || cohort_runfolder::claim::default_name(&plan.point_model(0).r.name, &[]);
     if let Some(kind) = args.emit {
+        let dir = dir.unwrap_or_else(|| Path::new(SWEEPS).join(default_name()));
         let out = std::path::absolute(&dir).unwrap_or(dir.clone());
         let out = out.display().to_string();
         let cohort = std::env::current_exe()
@@ -148,7 +146,16 @@ pub fn command(args: &SweepArgs, engines: &Engines) -> Result<()> {
         print!("{text}");
         return Ok(());
     }
-    prepare(&plan.campaign, &dir, args.resume.is_some())?;
+    // Held until the results are written.
+    let lock = match dir {
+        Some(dir) => prepare(&plan.campaign, &dir, args.resume.is_some())?,
+        None => {
+            let claimed = cohort_runfolder::claim::fresh(Path::new(SWEEPS), &default_name(), BY)?;
+            plan.campaign.save(claimed.path())?;
+            claimed.into_lock()
+        }
+    };
+    let dir = lock.dir().to_path_buf();
     let jobs = args.jobs.unwrap_or(match plan.campaign.engine {
         Engine::InProcess => std::thread::available_parallelism().map_or(1, |n| n.get()),
         Engine::Processes => 1,
@@ -215,8 +222,32 @@ pub fn define(args: &SweepArgs) -> Result<Campaign> {
     })
 }
 
-/// Creates the campaign folder, or checks that an existing one holds this campaign.
-fn prepare(campaign: &Campaign, dir: &Path, resuming: bool) -> Result<()> {
+/// The folder of default campaign folders.
+const SWEEPS: &str = "sweeps";
+/// The command named in a campaign folder's lock.
+const BY: &str = "cohort sweep";
+
+/// Takes the lock of the campaign folder `dir` the user gave (creating it if missing),
+/// then checks that it holds this campaign (resumed) or nothing yet (the campaign is
+/// saved). The checks are made under the lock: two sweeps started at once on one folder
+/// cannot both find it new, and the second is refused, naming the first.
+fn prepare(campaign: &Campaign, dir: &Path, resuming: bool) -> Result<RunLock> {
+    cohort_runfolder::claim::refuse_system_folder(dir)?;
+    if resuming && !dir.join(crate::campaign::CAMPAIGN).exists() {
+        return Err(SweepError::Campaign(format!(
+            "{} is not a campaign folder",
+            dir.display()
+        )));
+    }
+    // Before the lock file is made: a folder of something else stays untouched.
+    if !dir.join(crate::campaign::CAMPAIGN).exists() && !empty(dir)? {
+        return Err(SweepError::Campaign(format!(
+            "{} exists and is not a campaign folder: give another --out",
+            dir.display()
+        )));
+    }
+    std::fs::create_dir_all(dir).map_err(|e| SweepError::io(dir, e))?;
+    let lock = RunLock::acquire(dir, BY).map_err(cohort_runfolder::ClaimError::from)?;
     if dir.join(crate::campaign::CAMPAIGN).exists() {
         let there = Campaign::load(dir)?;
         if &there != campaign {
@@ -227,35 +258,21 @@ fn prepare(campaign: &Campaign, dir: &Path, resuming: bool) -> Result<()> {
                 dir.display()
             )));
         }
-        return Ok(());
+    } else {
+        campaign.save(dir)?;
     }
-    if resuming {
-        return Err(SweepError::Campaign(format!(
-            "{} is not a campaign folder",
-            dir.display()
-        )));
-    }
-    if dir.exists()
-        && std::fs::read_dir(dir)
-            .map_err(|e| SweepError::io(dir, e))?
-            .next()
-            .is_some()
-    {
-        return Err(SweepError::Campaign(format!(
-            "{} exists and is not a campaign folder: give another --out",
-            dir.display()
-        )));
-    }
-    std::fs::create_dir_all(dir).map_err(|e| SweepError::io(dir, e))?;
-    campaign.save(dir)
+    Ok(lock)
 }
 
-fn default_dir(name: &str) -> PathBuf {
-    let stamp = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
-    PathBuf::from("sweeps").join(format!("{name}-{stamp}"))
+/// Whether `dir` is missing or holds nothing but a lock file (one a dead sweep left).
+fn empty(dir: &Path) -> Result<bool> {
+    match std::fs::read_dir(dir) {
+        Ok(entries) => Ok(entries
+            .flatten()
+            .all(|e| e.file_name() == cohort_runfolder::LOCK)),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(true),
+        Err(e) => Err(SweepError::io(dir, e)),
+    }
 }
 
 /// The per-point table: the key values, then what their seeds gave.
@@ -351,5 +368,81 @@ fn print_files(dir: &Path, r: &Results) {
     );
     for n in &r.notes {
         println!("note: {n}");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cohort_runfolder::{ClaimError, LOCK, LockError};
+
+    fn campaign(seed: u64) -> Campaign {
+        let loaded = cohort_scenario::load("sim2-novel").expect("builtin");
+        Campaign {
+            schema: SCHEMA.into(),
+            scenario: "sim2-novel".into(),
+            origin: loaded.origin.clone(),
+            source: loaded.source.clone(),
+            seeds: vec![seed],
+            seeds_text: None,
+            set: Vec::new(),
+            engine: Engine::InProcess,
+            keep: Keep::Summaries,
+            shard: None,
+        }
+    }
+
+    #[test]
+    fn a_campaign_folder_is_one_sweeps_at_a_time() {
+        let base = tempfile::tempdir().unwrap();
+        let dir = base.path().join("c");
+        let first = prepare(&campaign(1), &dir, false).expect("a new folder");
+        assert!(dir.join(LOCK).is_file() && dir.join(crate::campaign::CAMPAIGN).is_file());
+        // The same campaign, while the first sweep holds it: refused, exit 2.
+        let err = prepare(&campaign(1), &dir, true).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                SweepError::Folder(ClaimError::Lock(LockError::Held { .. }))
+            ),
+            "{err}"
+        );
+        assert_eq!(err.exit_code(), 2);
+        assert!(err.to_string().contains("in use by process"), "{err}");
+        // Once it is dropped, the same campaign is resumed.
+        drop(first);
+        let again = prepare(&campaign(1), &dir, true).expect("resumed");
+        drop(again);
+    }
+
+    #[test]
+    fn another_campaign_or_other_files_are_never_overwritten() {
+        let base = tempfile::tempdir().unwrap();
+        let dir = base.path().join("c");
+        drop(prepare(&campaign(1), &dir, false).unwrap());
+        let saved = std::fs::read_to_string(dir.join(crate::campaign::CAMPAIGN)).unwrap();
+        let err = prepare(&campaign(2), &dir, false).unwrap_err();
+        assert!(err.to_string().contains("holds another campaign"), "{err}");
+        let now = std::fs::read_to_string(dir.join(crate::campaign::CAMPAIGN)).unwrap();
+        assert_eq!(saved, now, "the first campaign is kept");
+        // A folder of something else: refused, and given no lock file.
+        let other = base.path().join("other");
+        std::fs::create_dir(&other).unwrap();
+        std::fs::write(other.join("notes.txt"), "mine").unwrap();
+        let err = prepare(&campaign(1), &other, false).unwrap_err();
+        assert!(
+            err.to_string().contains("is not a campaign folder"),
+            "{err}"
+        );
+        assert!(!other.join(LOCK).exists());
+        // Resuming a folder that holds no campaign is refused.
+        let empty = base.path().join("empty");
+        assert!(prepare(&campaign(1), &empty, true).is_err());
+        // A system folder is refused before anything is made.
+        let err = prepare(&campaign(1), Path::new("/usr"), false).unwrap_err();
+        assert!(
+            matches!(err, SweepError::Folder(ClaimError::SystemFolder { .. })),
+            "{err}"
+        );
     }
 }

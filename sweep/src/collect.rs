@@ -68,6 +68,10 @@ pub fn collect(dirs: &[PathBuf], out: &Path) -> Result<(Plan, Results)> {
     }
     let runs = out.join(RUNS);
     std::fs::create_dir_all(&runs).map_err(|e| SweepError::io(&runs, e))?;
+    // Held until the results are written: a sweep or another collect on `out` meanwhile
+    // is refused rather than mixing its runs with these.
+    let _lock = cohort_runfolder::RunLock::acquire(out, "cohort sweep collect")
+        .map_err(cohort_runfolder::ClaimError::from)?;
     campaign.save(out)?;
     for (from, run) in &sources {
         let target = run_dir(out, run);

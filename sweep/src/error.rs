@@ -28,6 +28,10 @@ pub enum SweepError {
         #[source]
         source: std::io::Error,
     },
+    /// The campaign folder cannot be claimed: another sweep holds it (its lock), it is a
+    /// system folder, or the file system refused.
+    #[error(transparent)]
+    Folder(#[from] cohort_runfolder::ClaimError),
     /// Stopped by Ctrl-C / SIGTERM before every run was done.
     #[error("interrupted: {done} of {total} runs done; resume with `cohort sweep --resume {}`", .dir.display())]
     Interrupted {
@@ -38,10 +42,12 @@ pub enum SweepError {
 }
 
 impl SweepError {
-    /// 2 for a bad scenario or flag (nothing ran), 1 for anything else.
+    /// 2 for a bad scenario or flag, or a folder another sweep holds (nothing ran), 1
+    /// for anything else.
     pub fn exit_code(&self) -> u8 {
         match self {
             SweepError::Scenario(_) | SweepError::Set { .. } | SweepError::Usage(_) => 2,
+            SweepError::Folder(e) if e.is_refusal() => 2,
             _ => 1,
         }
     }

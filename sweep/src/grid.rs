@@ -40,7 +40,7 @@ impl KeyPath {
         self.segments
             .iter()
             .map(|s| match s {
-                Segment::Key(k) => sanitize(k),
+                Segment::Key(k) => cohort_runfolder::claim::file_safe(k),
                 Segment::Index(i) => i.to_string(),
             })
             .collect::<Vec<_>>()
@@ -393,7 +393,7 @@ impl Grid {
             name.push('-');
             name.push_str(&axis.key.file_safe());
             name.push('=');
-            name.push_str(&sanitize(&axis.text(c)));
+            name.push_str(&cohort_runfolder::claim::file_safe(&axis.text(c)));
         }
         // Long arrays would make unwieldy names: the index keeps them unique anyway.
         if name.len() > 150 {
@@ -425,19 +425,6 @@ impl Grid {
             .map(|i| self.run(i))
             .collect()
     }
-}
-
-/// Keeps letters, digits and `.`, `-`, `_`, `+`; anything else becomes `_`.
-fn sanitize(text: &str) -> String {
-    text.chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '_' | '+') {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect()
 }
 
 #[cfg(test)]
