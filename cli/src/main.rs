@@ -8,6 +8,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use cohort_engine::{Model, Overrides, Summary};
+use cohort_report::run::InvalidRun;
 use cohort_runtime::Mode;
 
 /// Exit status for a scenario that cannot be loaded or is invalid.
@@ -153,9 +154,15 @@ impl McapRates {
     }
 }
 
-/// Writes `dir`'s run as MCAP and says where.
+/// Writes `dir`'s run as MCAP and says where. A folder that cannot be read or that
+/// contradicts itself is an [`InvalidRun`] error (exit status 2), unlike a failure to
+/// write the file.
 fn export_mcap(dir: &Path, out: Option<PathBuf>, rates: McapRates) -> anyhow::Result<()> {
-    let run = cohort_report::Run::load(dir)?;
+    let run = cohort_report::Run::load(dir).map_err(|e| InvalidRun(format!("{e:#}")))?;
+    cohort_report::mcap::check(&run)?;
+    if let Some(why) = &run.trajectory.incomplete {
+        eprintln!("warning: the trajectory is incomplete: {why}");
+    }
     let path = out.unwrap_or_else(|| dir.join(cohort_report::mcap::MCAP_FILE));
     let done = cohort_report::mcap::export(&run, &path, rates.rates())
         .with_context(|| format!("writing {}", path.display()))?;
@@ -318,8 +325,14 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Export(Export::Mcap(args)) => {
-            export_mcap(&args.run_dir, args.out, args.rates)?;
-            Ok(ExitCode::SUCCESS)
+            match export_mcap(&args.run_dir, args.out, args.rates) {
+                Ok(()) => Ok(ExitCode::SUCCESS),
+                Err(e) if e.is::<InvalidRun>() => {
+                    eprintln!("error: {e:#}");
+                    Ok(ExitCode::from(EXIT_INVALID))
+                }
+                Err(e) => Err(e),
+            }
         }
         Command::Bench(Bench::Record(args)) => {
             print!("{}", cohort_bench::record::record(&args)?.table());
@@ -557,7 +570,9 @@ fn replay(run: &Path, out: Option<PathBuf>, report: bool, quiet: bool) -> anyhow
             }
             r.summary
         }
-        Err(e @ cohort_engine::ReplayError::Engine(_)) => return Err(e.into()),
+        // Writing the new folder failed: exit status 1.
+        Err(e) if !e.is_bad_input() => return Err(e.into()),
+        // A bad run folder (or --out): exit status 2.
         Err(e) => {
             eprintln!("error: {e}");
             return Ok(ExitCode::from(EXIT_INVALID));

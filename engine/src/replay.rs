@@ -10,11 +10,19 @@
 //! reproducible), runs of the in-process engine's slow-control emulation (its rate is
 //! not in the folder), runs that ended early (an interruption or a death that aborted
 //! the run is not a logged change), and folders without the files replay reads.
+//!
+//! A tampered `events.csv` is refused before anything runs, naming the line: it is read
+//! line by line in bounded memory (at most [`MAX_EVENT_LINE_BYTES`] a line, at most
+//! [`max_event_lines`] lines), binary data and text that is not UTF-8 are named as such,
+//! every row's tick is one of the run's, and every runtime change fits the scenario
+//! (a vehicle and link it has; [`ScriptCheck`]). Messages cut what they echo of the file.
 
+use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
 
 use cohort_runfolder::{EVENTS, EVENTS_HEADER, RunFolderError, SCENARIO, SUMMARY};
 
+use crate::script::{ScriptCheck, quoted};
 use crate::{EngineError, Model, Options, Script, ScriptError, Summary, run_in_process_script};
 
 /// Why a run folder cannot be replayed.
@@ -50,35 +58,168 @@ pub enum ReplayError {
     Engine(#[from] EngineError),
 }
 
+impl ReplayError {
+    /// Whether the run folder (or the command line) is at fault, rather than writing the
+    /// new folder: `cohort replay` exits with status 2 for these, 1 for the others.
+    pub fn is_bad_input(&self) -> bool {
+        !matches!(
+            self,
+            ReplayError::Engine(
+                EngineError::Io { .. } | EngineError::Write(_) | EngineError::Diverged(_)
+            )
+        )
+    }
+}
+
 /// What `summary.json` says of a replay's engine.
 pub const REPLAY_ENGINE: &str = "replay";
 
-/// Reads a run folder's runtime changes from its `events.csv`.
-fn read_script(path: &Path) -> Result<Script, ReplayError> {
-    let text = std::fs::read_to_string(path).map_err(|source| RunFolderError::Read {
+/// The longest line of `events.csv` replay reads, in bytes, without its line end. cohort
+/// writes a few hundred at most (an event's detail is a few `key=value` words, a
+/// warning a sentence or two).
+pub const MAX_EVENT_LINE_BYTES: usize = 64 * 1024;
+
+/// Per-tick events beyond the links, vehicles and safety filters: a graph switch, the
+/// connectivity verdict, a divergence, commands that change nothing, warnings at tick 0.
+const OTHER_EVENTS_PER_TICK: u64 = 8;
+
+/// The most data lines of `events.csv` a run of `ticks` ticks and `m` vehicles can log:
+/// at every one of its `ticks + 1` ticks, each of its `m * m` links going down or up,
+/// each vehicle disabled or lost and each safety filter switching (`2 * m`), and
+/// [`OTHER_EVENTS_PER_TICK`] more. Far more than any run logs (a change is rare), but
+/// what a folder must not pass: replay keeps every runtime change in memory.
+pub fn max_event_lines(ticks: u64, m: usize) -> u64 {
+    let m = m as u64;
+    ticks
+        .saturating_add(1)
+        .saturating_mul(m * m + 2 * m + OTHER_EVENTS_PER_TICK)
+}
+
+/// One line of `events.csv` as text, without its line end; `None` at the end of the
+/// file. Reads at most [`MAX_EVENT_LINE_BYTES`] (and the line end) into `buf`.
+fn next_line<'b>(
+    reader: &mut impl BufRead,
+    buf: &'b mut Vec<u8>,
+) -> Result<Option<&'b str>, String> {
+    buf.clear();
+    // The longest line and its "\r\n".
+    let cap = MAX_EVENT_LINE_BYTES as u64 + 2;
+    let n = reader
+        .by_ref()
+        .take(cap)
+        .read_until(b'\n', buf)
+        .map_err(|e| format!("cannot read: {e}"))?;
+    if n == 0 {
+        return Ok(None);
+    }
+    if buf.last() == Some(&b'\n') {
+        buf.pop();
+        if buf.last() == Some(&b'\r') {
+            buf.pop();
+        }
+    }
+    if buf.len() > MAX_EVENT_LINE_BYTES {
+        return Err(format!(
+            "the line is longer than {MAX_EVENT_LINE_BYTES} bytes (the limit; cohort writes \
+             lines of a few hundred)"
+        ));
+    }
+    let text = std::str::from_utf8(buf).map_err(|e| {
+        let valid = &buf[..e.valid_up_to()];
+        let column = String::from_utf8_lossy(valid).chars().count() + 1;
+        format!(
+            "not UTF-8 text (binary data?): byte 0x{:02x} at column {column} is not UTF-8",
+            buf[e.valid_up_to()]
+        )
+    })?;
+    if let Some((i, c)) = text
+        .char_indices()
+        .find(|&(_, c)| c.is_control() && c != '\t')
+    {
+        return Err(format!(
+            "binary data, not text: the control character U+{:04X} at column {}",
+            u32::from(c),
+            text[..i].chars().count() + 1
+        ));
+    }
+    Ok(Some(text))
+}
+
+/// Reads a run folder's runtime changes from its `events.csv`, line by line, checking
+/// each against the run of `m` (see the module doc).
+fn read_script(path: &Path, m: &Model) -> Result<Script, ReplayError> {
+    let file = std::fs::File::open(path).map_err(|source| RunFolderError::Read {
         path: path.to_path_buf(),
         source,
     })?;
-    let events = |line, why: &str| ReplayError::Events {
+    let events = |line, why: String| ReplayError::Events {
         path: path.to_path_buf(),
         line,
-        why: why.to_string(),
+        why,
     };
-    let mut lines = text.lines();
-    if lines.next() != Some(EVENTS_HEADER) {
-        return Err(events(1, &format!("the header is not {EVENTS_HEADER}")));
+    let (ticks, vehicles) = (m.ticks(), m.vehicles());
+    let max_lines = max_event_lines(ticks, vehicles);
+    let mut reader = BufReader::new(file);
+    let mut buf = Vec::new();
+    match next_line(&mut reader, &mut buf).map_err(|why| events(1, why))? {
+        Some(EVENTS_HEADER) => {}
+        Some(other) => {
+            return Err(events(
+                1,
+                format!("the header is {}, not {EVENTS_HEADER}", quoted(other)),
+            ));
+        }
+        None => return Err(events(1, format!("empty: no header {EVENTS_HEADER}"))),
     }
+    let mut check = ScriptCheck::new(m);
     let mut script = Script::none();
-    for (i, line) in lines.enumerate() {
-        let row = cohort_runfolder::parse_event_line(line)
-            .ok_or_else(|| events(i + 2, "not a row tick,t,kind,\"detail\""))?;
-        script
-            .add_event(row.tick, &row.kind, &row.detail)
-            .map_err(|source| ReplayError::Script {
+    for line in 2usize.. {
+        let Some(text) = next_line(&mut reader, &mut buf).map_err(|why| events(line, why))? else {
+            break;
+        };
+        if line as u64 - 1 > max_lines {
+            return Err(events(
+                line,
+                format!(
+                    "more than {max_lines} events: a run of {ticks} ticks and {vehicles} \
+                     vehicles logs at most (ticks + 1) * (m^2 + 2 m + \
+                     {OTHER_EVENTS_PER_TICK}) = {max_lines} (every link, vehicle and \
+                     safety filter changing at every tick)"
+                ),
+            ));
+        }
+        let row = cohort_runfolder::parse_event_line(text).ok_or_else(|| {
+            events(
+                line,
+                format!("not a row tick,t,kind,\"detail\": {}", quoted(text)),
+            )
+        })?;
+        if row.tick > ticks {
+            return Err(events(
+                line,
+                format!(
+                    "tick {} is past the run's last tick, {ticks} (the scenario's \
+                     duration / dt)",
+                    row.tick
+                ),
+            ));
+        }
+        let logged = Script::read_event(row.tick, &row.kind, &row.detail).map_err(|source| {
+            ReplayError::Script {
                 path: path.to_path_buf(),
-                line: i + 2,
+                line,
                 source,
+            }
+        })?;
+        if let Some(logged) = logged {
+            check.check(logged).map_err(|why| {
+                events(
+                    line,
+                    format!("a logged runtime change does not fit the scenario: {why}"),
+                )
             })?;
+            script.add(logged);
+        }
     }
     Ok(script)
 }
@@ -145,7 +286,7 @@ pub fn replay(
     let loaded =
         cohort_scenario::parse(&copy.source, &original.origin).map_err(EngineError::from)?;
     let m = Model::from_loaded(&loaded, &crate::Overrides::default())?;
-    let script = read_script(&run.join(EVENTS))?;
+    let script = read_script(&run.join(EVENTS), &m)?;
     let mut summary = run_in_process_script(&m, out, &Options::default(), &script, progress)?;
     summary.engine = REPLAY_ENGINE.to_string();
     summary.process_failure = original.process_failure;

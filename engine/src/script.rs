@@ -26,14 +26,83 @@ pub fn silent_event(tick: u64, j: usize) -> Event {
     }
 }
 
-/// A line of `events.csv` a script cannot take.
+/// A line of `events.csv` a script cannot take. The Display cuts the kind and detail
+/// to a readable length ([`cohort_scenario::shorten`]).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("event {kind:?} at tick {tick}: cannot read {detail:?} ({why})")]
+#[error("event {} at tick {tick}: cannot read {} ({why})", quoted(.kind), quoted(.detail))]
 pub struct ScriptError {
     pub tick: u64,
     pub kind: String,
     pub detail: String,
     pub why: &'static str,
+}
+
+/// `text` in double quotes, cut to a readable length: what a message echoes of a file.
+pub(crate) fn quoted(text: &str) -> String {
+    format!("\"{}\"", cohort_scenario::shorten(text))
+}
+
+/// One runtime event of `events.csv`, as [`Script::add_event`] reads it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Logged {
+    /// A change handed to the topology manager, by the tick it took effect.
+    Change(u64, RuntimeChange),
+    /// `(first tick without a command, vehicle)`.
+    Silent(u64, usize),
+}
+
+/// Checks runtime changes against a model one at a time, in the order they were logged:
+/// each change made once on a fresh topology manager (which refuses a vehicle or link
+/// the scenario does not have), within the run's ticks, every silent vehicle a follower.
+/// [`Script::check`] checks a whole script so; `cohort replay` checks each line of
+/// `events.csv` as it reads it, to name the line.
+pub(crate) struct ScriptCheck {
+    topology: TopologyRole,
+    ticks: u64,
+    vehicles: usize,
+}
+
+impl ScriptCheck {
+    pub(crate) fn new(m: &Model) -> ScriptCheck {
+        ScriptCheck {
+            topology: TopologyRole::new(m),
+            ticks: m.ticks(),
+            vehicles: m.vehicles(),
+        }
+    }
+
+    /// Whether `logged` fits the model, given the changes checked before it.
+    pub(crate) fn check(&mut self, logged: Logged) -> Result<(), String> {
+        let ticks = self.ticks;
+        match logged {
+            Logged::Change(at, change) => {
+                if !(1..=ticks).contains(&at) {
+                    return Err(format!(
+                        "at tick {at}: the run has ticks 0..={ticks}, and a change takes \
+                         effect at one of ticks 1..={ticks}"
+                    ));
+                }
+                self.topology
+                    .apply(at - 1, change)
+                    .map_err(|e| format!("at tick {at}: {e}"))
+            }
+            Logged::Silent(at, j) => {
+                if at > ticks {
+                    Err(format!(
+                        "at tick {at}: the run has ticks 0..={ticks}, and a vehicle falls \
+                         silent at one of them"
+                    ))
+                } else if j == 0 || j > self.vehicles {
+                    Err(format!(
+                        "at tick {at}: vehicle {j} does not exist; followers are 1..={}",
+                        self.vehicles
+                    ))
+                } else {
+                    Ok(())
+                }
+            }
+        }
+    }
 }
 
 /// Runtime changes by the tick they took effect.
@@ -85,13 +154,32 @@ impl Script {
     /// `vehicle-silent`), in file order; every other kind is the run's own doing and is
     /// computed again.
     pub fn add_event(&mut self, tick: u64, kind: &str, detail: &str) -> Result<(), ScriptError> {
+        if let Some(logged) = Script::read_event(tick, kind, detail)? {
+            self.add(logged);
+        }
+        Ok(())
+    }
+
+    pub(crate) fn add(&mut self, logged: Logged) {
+        match logged {
+            Logged::Change(at, change) => self.push(at, change),
+            Logged::Silent(at, j) => self.push_silent(at, j),
+        }
+    }
+
+    /// What [`Script::add_event`] takes of one event, if anything.
+    pub(crate) fn read_event(
+        tick: u64,
+        kind: &str,
+        detail: &str,
+    ) -> Result<Option<Logged>, ScriptError> {
         let fail = |why| ScriptError {
             tick,
             kind: kind.to_string(),
             detail: detail.to_string(),
             why,
         };
-        match kind {
+        let logged = match kind {
             "command" => {
                 let command = match detail.split_whitespace().next() {
                     Some("disable") if detail.contains("vehicle=") => {
@@ -112,22 +200,19 @@ impl Script {
                 if tick == 0 {
                     return Err(fail("a command takes effect at tick 1 at the earliest"));
                 }
-                self.push(tick, RuntimeChange::Command(command));
+                Logged::Change(tick, RuntimeChange::Command(command))
             }
             "vehicle-lost" => {
                 let j = number(detail, "vehicle").ok_or(fail("no vehicle=J"))?;
                 if tick == 0 {
                     return Err(fail("a loss takes effect at tick 1 at the earliest"));
                 }
-                self.push(tick, RuntimeChange::VehicleLost(j));
+                Logged::Change(tick, RuntimeChange::VehicleLost(j))
             }
-            SILENT => {
-                let j = number(detail, "vehicle").ok_or(fail("no vehicle=J"))?;
-                self.push_silent(tick, j);
-            }
-            _ => {}
-        }
-        Ok(())
+            SILENT => Logged::Silent(tick, number(detail, "vehicle").ok_or(fail("no vehicle=J"))?),
+            _ => return Ok(None),
+        };
+        Ok(Some(logged))
     }
 
     /// Hands the changes that take effect at `tick + 1` to the topology manager, as the
@@ -174,26 +259,12 @@ impl Script {
         out
     }
 
-    /// Whether every change fits the model: each one made once on a fresh topology
-    /// manager, every silent vehicle a follower.
+    /// Whether every change fits the model ([`ScriptCheck`]).
     pub fn check(&self, m: &Model) -> Result<(), String> {
-        let mut topology = TopologyRole::new(m);
-        for &(at, change) in &self.changes {
-            topology
-                .apply(at.saturating_sub(1), change)
-                .map_err(|e| format!("at tick {at}: {e}"))?;
-        }
-        match self
-            .silent
-            .iter()
-            .find(|(_, j)| *j == 0 || *j > m.vehicles())
-        {
-            Some((at, j)) => Err(format!(
-                "at tick {at}: vehicle {j} does not exist; followers are 1..={}",
-                m.vehicles()
-            )),
-            None => Ok(()),
-        }
+        let mut check = ScriptCheck::new(m);
+        let changes = self.changes.iter().map(|&(at, c)| Logged::Change(at, c));
+        let silent = self.silent.iter().map(|&(at, j)| Logged::Silent(at, j));
+        changes.chain(silent).try_for_each(|l| check.check(l))
     }
 }
 

@@ -617,6 +617,19 @@ pub mod process_index {
     pub const MAX: usize = 67;
 }
 
+/// How many characters of a refused run id or host tag an error shows: a run id is at
+/// most 40, so anything cut is far past the limit.
+const SHOWN_ID_CHARS: usize = 64;
+
+/// `id` quoted for an error, cut to [`SHOWN_ID_CHARS`] characters and followed by
+/// `…(N more bytes)` if longer (a 10 000-character id would otherwise fill the screen).
+fn shown_id(id: &str) -> String {
+    match id.char_indices().nth(SHOWN_ID_CHARS) {
+        None => format!("{id:?}"),
+        Some((cut, _)) => format!("{:?}…({} more bytes)", &id[..cut], id.len() - cut),
+    }
+}
+
 /// Why a run id is unusable.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct BadRunId(pub String);
@@ -625,8 +638,8 @@ impl std::fmt::Display for BadRunId {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "run id {:?} is not 1 to 40 characters of [A-Za-z0-9-]",
-            self.0
+            "run id {} is not 1 to 40 characters of [A-Za-z0-9-]",
+            shown_id(&self.0)
         )
     }
 }
@@ -663,8 +676,8 @@ impl std::fmt::Display for BadHostTag {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "host tag {:?} is not 1 to 16 characters of [a-z0-9-]",
-            self.0
+            "host tag {} is not 1 to 16 characters of [a-z0-9-]",
+            shown_id(&self.0)
         )
     }
 }
@@ -752,6 +765,33 @@ mod tests {
         assert!(check_run_id("").is_err());
         assert!(check_run_id("a/b").is_err());
         assert!(check_run_id(&"a".repeat(41)).is_err());
+    }
+
+    #[test]
+    fn a_long_run_id_is_cut_in_its_error() {
+        let long = "x".repeat(10_000);
+        let e = check_run_id(&long).unwrap_err().to_string();
+        let shown = format!("\"{}\"…(9936 more bytes)", "x".repeat(SHOWN_ID_CHARS));
+        assert_eq!(
+            e,
+            format!("run id {shown} is not 1 to 40 characters of [A-Za-z0-9-]")
+        );
+        assert!(e.len() < 200, "{e}");
+        let e = check_host_tag(&long).unwrap_err().to_string();
+        assert!(e.starts_with(&format!("host tag {shown} ")), "{e}");
+        // Multi-byte characters are cut at a character boundary.
+        let e = check_run_id(&"é".repeat(100)).unwrap_err().to_string();
+        assert!(e.contains("…(72 more bytes)"), "{e}");
+        // An id within the shown length is quoted whole (the negative control).
+        let id = "y".repeat(SHOWN_ID_CHARS);
+        assert_eq!(
+            check_run_id(&id).unwrap_err().to_string(),
+            format!("run id \"{id}\" is not 1 to 40 characters of [A-Za-z0-9-]")
+        );
+        assert_eq!(
+            check_run_id("a_b").unwrap_err().to_string(),
+            "run id \"a_b\" is not 1 to 40 characters of [A-Za-z0-9-]"
+        );
     }
 
     #[test]

@@ -1,4 +1,5 @@
-//! Drawing a [`Figure`] with plotters, once as PNG and once as SVG.
+//! Drawing a [`Figure`] with plotters, once as PNG and once as SVG, each written whole
+//! or not at all.
 //!
 //! The drawing code is generic over the plotters backend, so the two files show the
 //! same thing. Markers and arrows are drawn in pixel space (their size must not depend
@@ -7,6 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Result, anyhow};
+use image::ImageEncoder;
 use plotters::coord::Shift;
 use plotters::coord::ranged1d::{Ranged, ValueFormatter};
 use plotters::coord::types::RangedCoordf64;
@@ -46,27 +48,41 @@ fn text_style(size: f64, s: f64) -> TextStyle<'static> {
 /// PNG pixels per SVG pixel.
 pub const PNG_SCALE: u32 = 2;
 
-/// Writes `DIR/STEM.png` and `DIR/STEM.svg`.
+/// Writes `DIR/STEM.png` and `DIR/STEM.svg`. Each is drawn in memory and written with
+/// [`cohort_runfolder::write_atomic`] (a temporary file in `DIR`, renamed over the
+/// figure once whole), so a full disk never leaves a truncated figure behind.
 pub fn render(fig: &Figure, dir: &Path) -> Result<Vec<PathBuf>> {
     font::ensure()?;
     let png = dir.join(format!("{}.png", fig.stem));
     let svg = dir.join(format!("{}.svg", fig.stem));
+    // Twice the pixels: plotters' bitmap lines are not anti-aliased, and a figure for a
+    // paper wants the resolution (fonts and strokes scale with the width).
+    let (w, h) = (fig.size.0 * PNG_SCALE, fig.size.1 * PNG_SCALE);
+    let mut rgb = vec![0u8; w as usize * h as usize * 3];
     {
-        // Twice the pixels: plotters' bitmap lines are not anti-aliased, and a figure
-        // for a paper wants the resolution (fonts and strokes scale with the width).
-        let size = (fig.size.0 * PNG_SCALE, fig.size.1 * PNG_SCALE);
-        let root = BitMapBackend::new(&png, size).into_drawing_area();
+        let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
         draw(fig, &root, Joins::Apart)?;
-        root.present()
-            .map_err(|e| anyhow!("cannot write {}: {e}", png.display()))?;
+        root.present().plot()?;
     }
+    let mut encoded = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut encoded)
+        .write_image(&rgb, w, h, image::ColorType::Rgb8)
+        .map_err(|e| anyhow!("cannot encode {}: {e}", png.display()))?;
+    save(&png, &encoded)?;
+    let mut text = String::new();
     {
-        let root = SVGBackend::new(&svg, fig.size).into_drawing_area();
+        let root = SVGBackend::with_string(&mut text, fig.size).into_drawing_area();
         draw(fig, &root, Joins::Polyline)?;
-        root.present()
-            .map_err(|e| anyhow!("cannot write {}: {e}", svg.display()))?;
+        root.present().plot()?;
     }
+    save(&svg, text.as_bytes())?;
     Ok(vec![png, svg])
+}
+
+/// Writes a report file whole or not at all ([`cohort_runfolder::write_atomic`]).
+pub(crate) fn save(path: &Path, bytes: &[u8]) -> Result<()> {
+    cohort_runfolder::write_atomic(path, bytes)
+        .map_err(|e| anyhow!("cannot write {}: {e}", path.display()))
 }
 
 /// How a polyline of data is stroked.

@@ -84,8 +84,10 @@ pub fn render_to(run_dir: &Path, out: &Path) -> Result<ReportOutput> {
     let mut skipped = run.notes.clone();
     skipped.extend(built.skipped.iter().cloned());
     let index = out.join("index.html");
-    fs::write(&index, html::run_page(&run, &built.figures, &built.skipped))
-        .with_context(|| format!("cannot write {}", index.display()))?;
+    draw::save(
+        &index,
+        html::run_page(&run, &built.figures, &built.skipped).as_bytes(),
+    )?;
     files.push(index);
     Ok(ReportOutput {
         dir: out.to_path_buf(),
@@ -117,11 +119,10 @@ pub fn compare(a: &Path, b: &Path, out: &Path) -> Result<ReportOutput> {
         files.extend(draw::render(fig, out).with_context(|| format!("figure {}", fig.stem))?);
     }
     let index = out.join("index.html");
-    fs::write(
+    draw::save(
         &index,
-        html::compare_page(&run_a, &run_b, &name_a, &name_b, &figs),
-    )
-    .with_context(|| format!("cannot write {}", index.display()))?;
+        html::compare_page(&run_a, &run_b, &name_a, &name_b, &figs).as_bytes(),
+    )?;
     files.push(index);
     let skipped = if figs.is_empty() {
         vec!["the runs have no error columns in common".to_string()]

@@ -20,6 +20,10 @@
 //! number of recorded rows, the last row always included; `/topology` and `/events` are
 //! every one. A plot channel's message is one recorded row, so its values are the
 //! trajectory's, exactly.
+//!
+//! Refused ([`InvalidRun`], naming the file and line): a vehicle outside the scenario's
+//! `0..=m`, and a state or reference that is not a finite number (the plant never
+//! records one: JSON has no NaN, and Foxglove would draw nothing there).
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -29,7 +33,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use serde_json::{Value, json};
 
-use crate::run::{Link, Run, Track};
+use crate::run::{InvalidRun, Link, Run, Track, input_columns, trajectory_path};
 use crate::series::switch_timeline;
 
 /// The file `cohort export mcap` writes by default.
@@ -218,11 +222,7 @@ impl Columns {
 /// Which columns are a state, an input, an error.
 fn split_columns(run: &Run) -> (Vec<usize>, Vec<usize>, Vec<usize>) {
     let traj = &run.trajectory;
-    let inputs: &[&str] = match traj.model {
-        crate::run::ModelKind::SingleIntegrator | crate::run::ModelKind::DoubleIntegrator => &["u"],
-        crate::run::ModelKind::Unicycle | crate::run::ModelKind::CarLike => &["v", "w"],
-        crate::run::ModelKind::DynamicUnicycle => &["tau1", "tau2"],
-    };
+    let inputs = input_columns(traj.model);
     let errors = ["position_error", "heading_error"];
     let mut state = Vec::new();
     let mut input = Vec::new();
@@ -294,8 +294,57 @@ impl Out {
     }
 }
 
-/// Writes `run`'s folder as MCAP to `path`.
+/// Refuses what a run of cohort never records (see the module doc), naming the
+/// trajectory file and the line (or, for Parquet, the tick) of the first such row.
+pub fn check(run: &Run) -> Result<(), InvalidRun> {
+    let traj = &run.trajectory;
+    let file = trajectory_path(&run.dir);
+    let file = file.display();
+    let m = run
+        .scenario
+        .as_ref()
+        .and_then(|s| s.vehicles)
+        .or_else(|| run.summary.number("vehicles").map(|n| n as usize));
+    if let Some(m) = m
+        && let Some((&j, _)) = traj.tracks.range(m + 1..).next()
+    {
+        return Err(InvalidRun(format!(
+            "{file}: {}: vehicle {j} is not one of the scenario's (followers 1..={m}, 0 the \
+             leader)",
+            traj.row_name(j, 0)
+        )));
+    }
+    // The plant's states and the references: finite in every row the engine writes.
+    let inputs = input_columns(traj.model);
+    let finite: Vec<(usize, &String)> = traj
+        .columns
+        .iter()
+        .enumerate()
+        .filter(|(_, name)| {
+            traj.model.base_columns().contains(&name.as_str())
+                && !inputs.contains(&name.as_str())
+                && !name.ends_with("_error")
+        })
+        .collect();
+    for (&j, track) in &traj.tracks {
+        for &(c, name) in &finite {
+            if let Some(i) = track.values[c].iter().position(|x| !x.is_finite()) {
+                return Err(InvalidRun(format!(
+                    "{file}: {}: {name} = {} for vehicle {j} at tick {}: a state or \
+                     reference is a finite number in every row cohort records",
+                    traj.row_name(j, i),
+                    track.values[c][i],
+                    track.tick[i]
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Writes `run`'s folder as MCAP to `path`, once [`check`] passes.
 pub fn export(run: &Run, path: &Path, rates: Rates) -> Result<Exported> {
+    check(run)?;
     let traj = &run.trajectory;
     let (_, reference) = traj
         .tracks

@@ -26,6 +26,9 @@ pub struct Track {
     pub t: Vec<f64>,
     /// `values[c][i]`: column `c` (an index into [`Trajectory::columns`]) at row `i`.
     pub values: Vec<Vec<f64>>,
+    /// The line of `trajectory.csv` each row was read from (empty for Parquet, whose
+    /// rows have no line): what an error about a row names.
+    pub line: Vec<usize>,
 }
 
 impl Track {
@@ -36,6 +39,36 @@ impl Track {
     pub fn is_empty(&self) -> bool {
         self.t.is_empty()
     }
+}
+
+/// The columns of `model` that are the vehicles' inputs (the rest of its base columns
+/// are states, references and errors).
+pub fn input_columns(model: ModelKind) -> &'static [&'static str] {
+    match model {
+        ModelKind::SingleIntegrator | ModelKind::DoubleIntegrator => &["u"],
+        ModelKind::Unicycle | ModelKind::CarLike => &["v", "w"],
+        ModelKind::DynamicUnicycle => &["tau1", "tau2"],
+    }
+}
+
+/// A run folder whose files contradict each other or what cohort writes (a vehicle the
+/// scenario does not have, a state that is not a number): bad input, where a failure to
+/// write is not (`cohort export mcap` exits 2 for it).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct InvalidRun(pub String);
+
+impl std::fmt::Display for InvalidRun {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for InvalidRun {}
+
+/// The trajectory file of run folder `dir`: the CSV if there is one, else the Parquet
+/// file (the CSV's name if neither exists, for the error).
+pub fn trajectory_path(dir: &Path) -> PathBuf {
+    TrajectoryFormat::find(dir).map_or_else(|| dir.join(TRAJECTORY), |(_, p)| p)
 }
 
 /// `trajectory.csv`, split by vehicle.
@@ -50,6 +83,9 @@ pub struct Trajectory {
     pub lost: bool,
     /// Vehicle id -> its rows, in file order. Vehicle 0 is the virtual leader.
     pub tracks: BTreeMap<usize, Track>,
+    /// Why the file ends early, if its writer closed it without a clean finish (a
+    /// `trajectory.parquet` after a failed write).
+    pub incomplete: Option<String>,
 }
 
 impl Trajectory {
@@ -121,7 +157,7 @@ impl Trajectory {
                     .map_err(|_| anyhow!("line {line}: {column} = {text:?} is not a number"))?;
                 values.push(value);
             }
-            tracks.push(tick, t, vehicle, &values);
+            tracks.push(tick, t, vehicle, &values, Some(line as usize));
         }
         tracks.into_trajectory(
             Columns {
@@ -146,15 +182,29 @@ impl Trajectory {
             values.clear();
             values.extend(read.values[key..].iter().map(|c| c[i]));
             let v = &read.values;
-            tracks.push(v[0][i] as u64, v[1][i], v[2][i] as usize, &values);
+            tracks.push(v[0][i] as u64, v[1][i], v[2][i] as usize, &values, None);
         }
-        tracks
+        let mut trajectory = tracks
             .into_trajectory(read.columns, columns)
-            .with_context(|| format!("cannot read {}", path.display()))
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        trajectory.incomplete = read.incomplete;
+        Ok(trajectory)
     }
 
     pub fn column(&self, name: &str) -> Option<usize> {
         self.columns.iter().position(|c| c == name)
+    }
+
+    /// Row `i` of vehicle `j` as an error names it: its CSV line, or (Parquet) its tick.
+    pub fn row_name(&self, j: usize, i: usize) -> String {
+        let Some(track) = self.tracks.get(&j) else {
+            return format!("vehicle {j}");
+        };
+        match (track.line.get(i), track.tick.get(i)) {
+            (Some(line), _) => format!("line {line}"),
+            (None, Some(tick)) => format!("the row of tick {tick}, vehicle {j}"),
+            (None, None) => format!("vehicle {j}"),
+        }
     }
 
     /// The virtual leader's rows, if the run recorded them.
@@ -202,7 +252,7 @@ impl Tracks {
         }
     }
 
-    fn push(&mut self, tick: u64, t: f64, vehicle: usize, values: &[f64]) {
+    fn push(&mut self, tick: u64, t: f64, vehicle: usize, values: &[f64], line: Option<usize>) {
         let width = self.width;
         let track = self.tracks.entry(vehicle).or_insert_with(|| Track {
             values: vec![Vec::new(); width],
@@ -210,6 +260,7 @@ impl Tracks {
         });
         track.tick.push(tick);
         track.t.push(t);
+        track.line.extend(line);
         for (column, &v) in track.values.iter_mut().zip(values) {
             column.push(v);
         }
@@ -225,6 +276,7 @@ impl Tracks {
             extras: layout.extras,
             lost: layout.lost,
             tracks: self.tracks,
+            incomplete: None,
         })
     }
 }
@@ -521,6 +573,8 @@ pub struct ScenarioInfo {
     pub description: Option<String>,
     pub thesis: Option<String>,
     pub law_kind: Option<String>,
+    /// The number of followers `m` (`agents.count`), if the file says.
+    pub vehicles: Option<usize>,
     /// Formation offsets `(px_j, py_j)` of followers `1..=m`, if the scenario has them.
     pub offsets: Option<Vec<[f64; 2]>>,
     /// Named graphs, in file order; a single `[graph]` is named `G`.
@@ -546,6 +600,7 @@ impl ScenarioInfo {
         let mut info = ScenarioInfo::parse(text)?;
         match cohort_scenario::parse(text, origin).and_then(|l| l.resolve()) {
             Ok(r) => {
+                info.vehicles = Some(r.vehicles);
                 if !r.offsets.is_empty() {
                     info.offsets = Some(r.offsets.clone());
                 }
@@ -594,6 +649,7 @@ impl ScenarioInfo {
             description: string(doc.get("description")),
             thesis: string(doc.get("thesis")),
             law_kind,
+            vehicles: count,
             offsets,
             graphs: graphs(&doc),
             truth: plant_truth(&doc),
@@ -730,9 +786,12 @@ impl Run {
             bail!("run folder {} does not exist", dir.display());
         }
         // Either format; the CSV if a folder has both.
-        let path = TrajectoryFormat::find(dir).map_or_else(|| dir.join(TRAJECTORY), |(_, p)| p);
+        let path = trajectory_path(dir);
         let trajectory = Trajectory::load(&path)?;
         let mut notes = Vec::new();
+        if let Some(why) = &trajectory.incomplete {
+            notes.push(format!("{} is incomplete: {why}", path.display()));
+        }
         let events_path = dir.join(EVENTS);
         let events = if events_path.exists() {
             load_events(&events_path)?

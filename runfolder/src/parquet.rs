@@ -13,8 +13,17 @@
 //! Written with the `parquet` crate's low-level column writers (no Arrow: a fraction of
 //! the build). Rows are buffered per column and written as a row group every
 //! [`ROW_GROUP_ROWS`] rows (at a tick's end) and at [`ParquetTrajectory::finish`]; the
-//! file is readable only once its footer is written, so a crashed run loses its
+//! file is readable only once its footer is written, so a run killed outright loses its
 //! trajectory (CSV keeps every flushed row: the lockstep default for that reason).
+//!
+//! A file that cannot be finished is closed over what it has. When a write fails (a
+//! full disk), the file is cut back to the row groups written whole and a footer over
+//! them is written (the cut frees the room a footer needs); dropped without
+//! [`ParquetTrajectory::finish`], it is finished with every whole tick buffered. Either
+//! way the footer says why in its key-value metadata ([`INCOMPLETE_KEY`]), and
+//! [`read_parquet`] hands that on ([`ParquetColumns::incomplete`]). Where not even that
+//! can be written, a text file beside it ([`incomplete_marker`]) says why, and
+//! [`read_parquet`] refuses the file with that text.
 //! DOUBLE and FLOAT columns use BYTE_STREAM_SPLIT (their bytes grouped by significance,
 //! which zstd compresses far better than plain doubles); the integers are delta-encoded.
 //!
@@ -24,16 +33,20 @@
 //! `vehicle` and `lost` stay exact.
 
 use std::fs::File;
-use std::path::Path;
+use std::io::{self, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use parquet::basic::{Compression, Encoding, Type as Physical, ZstdLevel};
 use parquet::column::reader::get_typed_column_reader;
 use parquet::data_type::{DoubleType, FloatType, Int64Type};
+use parquet::file::metadata::{
+    FileMetaData, KeyValue, ParquetMetaData, ParquetMetaDataWriter, RowGroupMetaData,
+};
 use parquet::file::properties::WriterProperties;
 use parquet::file::reader::{FileReader, SerializedFileReader};
 use parquet::file::writer::SerializedFileWriter;
-use parquet::schema::types::{ColumnPath, Type};
+use parquet::schema::types::{ColumnPath, SchemaDescriptor, Type};
 
 use crate::columns::{Columns, KEY_COLUMNS, LOST};
 
@@ -72,26 +85,118 @@ fn physical(name: &str, precision: Precision) -> Physical {
     }
 }
 
-/// `trajectory.parquet` being written.
-pub struct ParquetTrajectory {
-    writer: Option<SerializedFileWriter<File>>,
+/// The footer's key-value metadata of a file closed without a clean finish: why, and
+/// the last tick it holds.
+pub const INCOMPLETE_KEY: &str = "cohort.incomplete";
+
+/// The text file that says why `path` could not be closed into a readable file:
+/// `trajectory.parquet.incomplete` beside `trajectory.parquet`.
+pub fn incomplete_marker(path: &Path) -> PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".incomplete");
+    path.with_file_name(name)
+}
+
+/// What a trajectory is written to: a file, or (in tests) anything that can be cut
+/// back after a failed write.
+pub trait Target: Write + Send {
+    /// Keeps the first `len` bytes written and writes on from there.
+    fn truncate(&mut self, len: u64) -> io::Result<()>;
+}
+
+impl Target for File {
+    fn truncate(&mut self, len: u64) -> io::Result<()> {
+        self.set_len(len)?;
+        self.seek(SeekFrom::Start(len)).map(|_| ())
+    }
+}
+
+/// The target behind the `parquet` crate's writer: once the file is closed by hand
+/// ([`ParquetTrajectory`]'s salvage), whatever that writer still holds buffered is
+/// dropped rather than written after the footer.
+struct Guarded<W> {
+    target: W,
+    closed: bool,
+}
+
+impl<W: Write> Write for Guarded<W> {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        if self.closed {
+            return Ok(buf.len());
+        }
+        self.target.write(buf)
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        if self.closed {
+            return Ok(());
+        }
+        self.target.flush()
+    }
+}
+
+impl<W: Target> Guarded<W> {
+    /// Cuts the file back to `len` bytes, writes `footer` there, and closes it.
+    fn close_at(&mut self, len: u64, footer: &[u8]) -> io::Result<()> {
+        self.closed = true;
+        self.target.truncate(len)?;
+        self.target.write_all(footer)?;
+        self.target.flush()
+    }
+}
+
+/// `trajectory.parquet` being written (to a [`File`], or any [`Target`]).
+pub struct ParquetTrajectory<W: Target = File> {
+    writer: Option<SerializedFileWriter<Guarded<W>>>,
+    schema: Arc<SchemaDescriptor>,
     names: Vec<String>,
     /// One buffer per column, in file order; integers kept as f64 until written (exact:
     /// ticks stay below 2^53).
     buffers: Vec<Vec<f64>>,
     rows: usize,
+    /// The buffered rows of whole ticks (those before the last [`Self::end_tick`]).
+    whole_rows: usize,
     precision: Precision,
     /// The group's rows in file order (vehicle-major), reused.
     order: Vec<u32>,
+    /// The row groups in the target whole (written and flushed), where they end, and
+    /// the last tick they hold: what a salvage keeps.
+    written: Vec<RowGroupMetaData>,
+    written_bytes: u64,
+    last_tick: Option<u64>,
+    /// Where to say why, if the file cannot be closed at all.
+    marker: Option<PathBuf>,
+    /// Why the file was closed early (a failed write): [`Self::finish`] reports it.
+    failed: Option<String>,
 }
 
-impl ParquetTrajectory {
-    /// Creates (truncates) `path` for the rows of `columns`.
+impl ParquetTrajectory<File> {
+    /// Creates (truncates) `path` for the rows of `columns`, and removes a stale
+    /// [`incomplete_marker`] of it.
     pub fn create(
         path: &Path,
         columns: &Columns,
         precision: Precision,
-    ) -> Result<ParquetTrajectory, ParquetError> {
+    ) -> Result<ParquetTrajectory<File>, ParquetError> {
+        let marker = incomplete_marker(path);
+        match std::fs::remove_file(&marker) {
+            Err(e) if e.kind() != io::ErrorKind::NotFound => return Err(e.into()),
+            _ => {}
+        }
+        let file = File::create(path)?;
+        ParquetTrajectory::to_target(file, Some(marker), columns, precision)
+    }
+}
+
+impl<W: Target> ParquetTrajectory<W> {
+    /// Writes the rows of `columns` to `target`; `marker` is the file to write why it
+    /// could not be closed, if it comes to that.
+    pub fn to_target(
+        target: W,
+        marker: Option<PathBuf>,
+        columns: &Columns,
+        precision: Precision,
+    ) -> Result<ParquetTrajectory<W>, ParquetError> {
         let names: Vec<String> = columns.names().map(str::to_string).collect();
         let fields = names
             .iter()
@@ -102,9 +207,11 @@ impl ParquetTrajectory {
                     .map(Arc::new)
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let schema = Type::group_type_builder("trajectory")
-            .with_fields(fields)
-            .build()?;
+        let schema = Arc::new(
+            Type::group_type_builder("trajectory")
+                .with_fields(fields)
+                .build()?,
+        );
         let mut props = WriterProperties::builder()
             .set_compression(Compression::ZSTD(ZstdLevel::try_new(ZSTD_LEVEL)?))
             .set_dictionary_enabled(false)
@@ -118,20 +225,38 @@ impl ParquetTrajectory {
             };
             props = props.set_column_encoding(ColumnPath::from(n.as_str()), encoding);
         }
-        let file = File::create(path)?;
-        let writer = SerializedFileWriter::new(file, Arc::new(schema), Arc::new(props.build()))?;
+        let target = Guarded {
+            target,
+            closed: false,
+        };
+        let mut writer =
+            SerializedFileWriter::new(target, schema.clone(), Arc::new(props.build()))?;
+        // The leading magic in the target: a salvage keeps it.
+        writer.flush()?;
+        let written_bytes = writer.bytes_written() as u64;
         Ok(ParquetTrajectory {
             writer: Some(writer),
+            schema: Arc::new(SchemaDescriptor::new(schema)),
             buffers: vec![Vec::with_capacity(ROW_GROUP_ROWS); names.len()],
             names,
             rows: 0,
+            whole_rows: 0,
             precision,
             order: Vec::with_capacity(ROW_GROUP_ROWS),
+            written: Vec::new(),
+            written_bytes,
+            last_tick: None,
+            marker,
+            failed: None,
         })
     }
 
-    /// Adds a row: the key, then the data columns in [`Columns`] order.
+    /// Adds a row: the key, then the data columns in [`Columns`] order. Dropped once
+    /// the file is closed (after a failed write).
     pub fn row(&mut self, tick: u64, t: f64, vehicle: u64, fields: &[f64]) {
+        if self.writer.is_none() {
+            return;
+        }
         let key = [tick as f64, t, vehicle as f64];
         for (buf, &x) in self.buffers.iter_mut().zip(key.iter().chain(fields)) {
             buf.push(x);
@@ -144,10 +269,22 @@ impl ParquetTrajectory {
         if self.rows >= ROW_GROUP_ROWS {
             self.write_group()?;
         }
+        self.whole_rows = self.rows;
         Ok(())
     }
 
+    /// The bytes of the row groups written whole so far.
+    pub fn bytes_written(&self) -> u64 {
+        self.written_bytes
+    }
+
+    /// Writes the buffered rows as a row group; on failure, closes the file over the
+    /// groups before it ([`Self::salvage`]).
     fn write_group(&mut self) -> Result<(), ParquetError> {
+        self.try_write_group().inspect_err(|e| self.salvage(e))
+    }
+
+    fn try_write_group(&mut self) -> Result<(), ParquetError> {
         if self.rows == 0 {
             return Ok(());
         }
@@ -158,6 +295,7 @@ impl ParquetTrajectory {
         let mut group = writer.next_row_group()?;
         // Vehicle-major: a stable sort by vehicle keeps each vehicle's ticks in order.
         let vehicles = &self.buffers[2]; // KEY_COLUMNS: tick, t, vehicle
+        let last_tick = self.buffers[0].last().map(|&t| t as u64);
         self.order.clear();
         self.order.extend(0..self.rows as u32);
         self.order.sort_by_key(|&i| vehicles[i as usize] as u64);
@@ -196,16 +334,123 @@ impl ParquetTrajectory {
         }
         group.close()?;
         self.rows = 0;
+        // In the target, not only in the writer's buffer, before it counts as written.
+        writer.flush()?;
+        let group = writer.flushed_row_groups().last().cloned();
+        self.written.extend(group);
+        self.written_bytes = writer.bytes_written() as u64;
+        self.last_tick = last_tick.or(self.last_tick);
         Ok(())
     }
 
-    /// Writes the last row group and the footer.
+    /// Writes the last row group and the footer; an error if a failed write closed the
+    /// file early.
     pub fn finish(&mut self) -> Result<(), ParquetError> {
+        if let Some(why) = &self.failed {
+            return Err(ParquetError::General(format!(
+                "the file was closed early: {why}"
+            )));
+        }
         self.write_group()?;
-        if let Some(writer) = self.writer.take() {
-            writer.close()?;
+        if let Some(writer) = self.writer.as_mut() {
+            if let Err(e) = writer.finish() {
+                self.salvage(&e);
+                return Err(e);
+            }
+            self.writer = None;
         }
         Ok(())
+    }
+
+    /// What the footer of a file closed without a clean finish says, holding the ticks
+    /// up to `last`.
+    fn incomplete_note(why: &str, last: Option<u64>) -> String {
+        let upto = last.map_or_else(|| "no rows".to_string(), |k| format!("the ticks up to {k}"));
+        format!("{why}; the file holds {upto}")
+    }
+
+    /// After a failed write: cuts the file back to the row groups written whole and
+    /// writes a footer over them; if even that fails, writes the [`incomplete_marker`].
+    fn salvage(&mut self, error: &ParquetError) {
+        let Some(mut writer) = self.writer.take() else {
+            return;
+        };
+        self.failed = Some(error.to_string());
+        // Rows that can never be written: later ticks find nothing to write.
+        for buf in &mut self.buffers {
+            buf.clear();
+        }
+        self.rows = 0;
+        self.whole_rows = 0;
+        let note = Self::incomplete_note(&format!("writing it failed ({error})"), self.last_tick);
+        let footer = self.footer(writer.properties(), &note);
+        let closed = footer.and_then(|bytes| {
+            writer
+                .inner_mut()
+                .close_at(self.written_bytes, &bytes)
+                .map_err(ParquetError::from)
+        });
+        // Whatever the writer still buffers goes nowhere now (the target is closed).
+        drop(writer);
+        if let Err(e) = closed {
+            self.mark_incomplete(&format!(
+                "{note}, but it could not be closed ({e}): it has no footer, and no \
+                 Parquet reader can read it"
+            ));
+        }
+    }
+
+    /// A footer over the row groups written whole, noting `note` (no page index: a
+    /// reader does not need one).
+    fn footer(&self, props: &WriterProperties, note: &str) -> Result<Vec<u8>, ParquetError> {
+        let rows = self.written.iter().map(RowGroupMetaData::num_rows).sum();
+        let file = FileMetaData::new(
+            props.writer_version().as_num(),
+            rows,
+            Some(props.created_by().to_string()),
+            Some(vec![KeyValue::new(
+                INCOMPLETE_KEY.to_string(),
+                note.to_string(),
+            )]),
+            self.schema.clone(),
+            None,
+        );
+        let meta = ParquetMetaData::new(file, self.written.clone());
+        let mut bytes = Vec::new();
+        ParquetMetaDataWriter::new(&mut bytes, &meta)
+            .with_preserve_page_index_locations(false)
+            .finish()?;
+        Ok(bytes)
+    }
+
+    /// Best effort: the marker says why; an empty one at least says that (creating a
+    /// file takes no data blocks on a full disk).
+    fn mark_incomplete(&self, why: &str) {
+        if let Some(marker) = &self.marker
+            && std::fs::write(marker, format!("{why}\n")).is_err()
+        {
+            let _ = File::create(marker);
+        }
+    }
+}
+
+impl<W: Target> Drop for ParquetTrajectory<W> {
+    /// Unfinished (a run that stopped without [`ParquetTrajectory::finish`]): finishes
+    /// the file with every whole tick buffered, noting so in the footer.
+    fn drop(&mut self) {
+        let Some(writer) = self.writer.as_mut() else {
+            return;
+        };
+        let last = (self.whole_rows.checked_sub(1))
+            .map(|i| self.buffers[0][i] as u64)
+            .or(self.last_tick);
+        let note = Self::incomplete_note("closed without a clean finish", last);
+        writer.append_key_value_metadata(KeyValue::new(INCOMPLETE_KEY.to_string(), note));
+        for buf in &mut self.buffers {
+            buf.truncate(self.whole_rows);
+        }
+        self.rows = self.whole_rows;
+        let _ = self.finish();
     }
 }
 
@@ -218,13 +463,41 @@ pub struct ParquetColumns {
     /// Every column name, `tick` first.
     pub names: Vec<String>,
     pub values: Vec<Vec<f64>>,
+    /// Why the file ends early, if it was closed without a clean finish
+    /// ([`INCOMPLETE_KEY`]).
+    pub incomplete: Option<String>,
 }
 
 /// Reads a whole `trajectory.parquet` (or any Parquet file with a trajectory's columns
-/// as flat INT64 / DOUBLE columns, such as one written by pandas or polars).
+/// as flat INT64 / DOUBLE columns, such as one written by pandas or polars). A file
+/// with an [`incomplete_marker`] is refused with the marker's text.
 pub fn read_parquet(path: &Path) -> Result<ParquetColumns, ParquetError> {
+    let marker = incomplete_marker(path);
+    if marker.exists() {
+        // The marker is a line or two; a few KB of it at most.
+        let mut why = String::new();
+        if let Ok(file) = File::open(&marker) {
+            let _ = std::io::Read::read_to_string(&mut std::io::Read::take(file, 4096), &mut why);
+        }
+        let why = why.trim();
+        let why = if why.is_empty() {
+            "no reason given"
+        } else {
+            why
+        };
+        return Err(ParquetError::General(format!(
+            "{} is incomplete ({}): {why}",
+            path.display(),
+            marker.display()
+        )));
+    }
     let reader = SerializedFileReader::try_from(path)?;
     let meta = reader.metadata();
+    let incomplete = meta
+        .file_metadata()
+        .key_value_metadata()
+        .and_then(|kv| kv.iter().find(|kv| kv.key == INCOMPLETE_KEY))
+        .map(|kv| kv.value.clone().unwrap_or_default());
     let schema = meta.file_metadata().schema_descr();
     let names: Vec<String> = schema.columns().iter().map(|c| c.path().string()).collect();
     let columns = Columns::parse(&names).map_err(|e| ParquetError::General(e.to_string()))?;
@@ -277,6 +550,7 @@ pub fn read_parquet(path: &Path) -> Result<ParquetColumns, ParquetError> {
         columns,
         names,
         values,
+        incomplete,
     })
 }
 

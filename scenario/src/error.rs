@@ -4,7 +4,11 @@
 //! Display format: `origin:line:col: key: message`, parts omitted when unknown, e.g.
 //! ``scenarios/my.toml:14:1: law.alpah1: unknown field `alpah1` for a `novel` law,
 //! expected one of `kind`, `alpha1`, ... (did you mean `alpha1`?)``.
+//!
+//! What the file says is echoed cut to [`SHOWN_CHARS`] characters ([`shorten`]): the key,
+//! and the names and values a message quotes, so a 200 KB key makes a readable line.
 
+use std::borrow::Cow;
 use std::fmt;
 use std::ops::Range;
 
@@ -18,8 +22,9 @@ pub enum ErrorKind {
     NotFound,
     /// The file exists but could not be read (permissions, not UTF-8, ...).
     Io,
-    /// Larger, or nested deeper, than cohort reads ([`crate::MAX_SCENARIO_BYTES`],
-    /// [`crate::MAX_NESTING_DEPTH`]); checked before the TOML parser runs.
+    /// Larger, nested deeper, or with longer keys than cohort reads
+    /// ([`crate::MAX_SCENARIO_BYTES`], [`crate::MAX_NESTING_DEPTH`],
+    /// [`crate::MAX_KEY_SEGMENTS`]); checked before the TOML parser runs.
     Limit,
     /// Not valid TOML.
     Syntax,
@@ -60,7 +65,8 @@ impl ScenarioError {
         self.0.origin.as_deref()
     }
 
-    /// Dotted key path, e.g. `law.alpha1` or `agents.initial[2]`.
+    /// Dotted key path, e.g. `law.alpha1` or `agents.initial[2]`, whole (the Display
+    /// cuts a long one).
     pub fn key(&self) -> Option<&str> {
         self.0.key.as_deref()
     }
@@ -92,7 +98,8 @@ impl ScenarioError {
             origin,
             key,
             location: None,
-            message,
+            // Every message, once: they quote names and values from the file.
+            message: shorten_quoted(&message),
             span,
             lookup: true,
         }))
@@ -112,7 +119,7 @@ impl fmt::Display for ScenarioError {
             write!(f, "{line}:{col}: ")?;
         }
         if let Some(key) = &d.key {
-            write!(f, "{key}: ")?;
+            write!(f, "{}: ", shorten(key))?;
         }
         write!(f, "{}", d.message)
     }
@@ -231,6 +238,59 @@ impl ScenarioError {
     }
 }
 
+/// How many characters of a key or value a message shows.
+pub const SHOWN_CHARS: usize = 80;
+
+/// `text` cut to [`SHOWN_CHARS`] characters, followed by `…(N more bytes)` if it was
+/// longer: what a message echoes of a key or value from the file.
+pub fn shorten(text: &str) -> Cow<'_, str> {
+    shorten_to(text, SHOWN_CHARS)
+}
+
+fn shorten_to(text: &str, chars: usize) -> Cow<'_, str> {
+    match text.char_indices().nth(chars) {
+        None => Cow::Borrowed(text),
+        Some((cut, _)) => Cow::Owned(format!(
+            "{}…({} more bytes)",
+            &text[..cut],
+            text.len() - cut
+        )),
+    }
+}
+
+/// `message` with every name or value it quotes cut by [`shorten`]: cohort's messages,
+/// the toml parser's and serde's quote keys in backquotes (``duplicate key `a.b` ``) and
+/// strings in double quotes, with backslash escapes in serde's (`invalid type: string
+/// "…"`). Whatever is left is cut at 50 times [`SHOWN_CHARS`] (a list of expected
+/// fields or of the built-in scenarios is a few hundred).
+fn shorten_quoted(message: &str) -> String {
+    let mut out = String::new();
+    let mut rest = message;
+    while let Some(open) = rest.find(['`', '"']) {
+        let quote = rest.as_bytes()[open];
+        out.push_str(&rest[..=open]);
+        let inner = &rest[open + 1..];
+        let mut escaped = false;
+        let close = inner
+            .char_indices()
+            .find(|&(_, c)| {
+                let end = c == quote as char && !escaped;
+                escaped = quote == b'"' && c == '\\' && !escaped;
+                end
+            })
+            .map_or(inner.len(), |(i, _)| i);
+        out.push_str(&shorten(&inner[..close]));
+        // The closing quote, if any, and what follows it.
+        rest = &inner[close..];
+        if let Some(after) = rest.strip_prefix(quote as char) {
+            out.push(quote as char);
+            rest = after;
+        }
+    }
+    out.push_str(rest);
+    shorten_to(&out, 50 * SHOWN_CHARS).into_owned()
+}
+
 fn between<'a>(text: &'a str, open: &str, close: &str) -> Option<&'a str> {
     let start = text.find(open)? + open.len();
     let len = text[start..].find(close)?;
@@ -294,8 +354,12 @@ pub(crate) fn number(x: f64) -> String {
     }
 }
 
-/// The closest candidate within a small edit distance, if any.
+/// The closest candidate within a small edit distance, if any (none for a word far
+/// longer than any key or name, whose distance would cost its length times theirs).
 pub(crate) fn suggest<'a>(word: &str, candidates: &[&'a str]) -> Option<&'a str> {
+    if word.len() > 4 * SHOWN_CHARS {
+        return None;
+    }
     let limit = (word.chars().count() / 3).max(1);
     candidates
         .iter()

@@ -31,12 +31,12 @@ pub use analysis::{
     Severity, Warning, validate,
 };
 pub use builtin::{Builtin, builtin, builtins};
-pub use error::{ErrorKind, ScenarioError};
+pub use error::{ErrorKind, SHOWN_CHARS, ScenarioError, shorten};
 pub use fleet::{
     BLOCK, novel_fleet_check, novel_fleet_edges, novel_fleet_initial, novel_fleet_radius,
     novel_fleet_toml,
 };
-pub use limits::{MAX_NESTING_DEPTH, MAX_SCENARIO_BYTES, check_limits};
+pub use limits::{MAX_KEY_SEGMENTS, MAX_NESTING_DEPTH, MAX_SCENARIO_BYTES, check_limits};
 pub use resolve::{DEFAULT_PROJECTION, Realtime, Resolved, Safety, polygon};
 pub use schema::{
     Agents, Check, EtaKind, Expect, FaultEvent, Faults, Formation, GraphSection, IntervalSection,
@@ -93,9 +93,10 @@ pub fn load(spec: &str) -> Result<Loaded, ScenarioError> {
 }
 
 /// Parses scenario text; `origin` names it in error messages (a path, `builtin:x`, or
-/// anything else that helps the user find it). Text larger than [`MAX_SCENARIO_BYTES`]
-/// or nested deeper than [`MAX_NESTING_DEPTH`] is refused before the TOML parser sees
-/// it ([`check_limits`]).
+/// anything else that helps the user find it). Text larger than [`MAX_SCENARIO_BYTES`],
+/// nested deeper than [`MAX_NESTING_DEPTH`] or with a key or table header of more than
+/// [`MAX_KEY_SEGMENTS`] segments is refused before the TOML parser sees it
+/// ([`check_limits`]).
 pub fn parse(source: &str, origin: &str) -> Result<Loaded, ScenarioError> {
     check_limits(source, origin)?;
     // Two passes: a generic parse tells syntax errors from schema errors and gives the

@@ -1,12 +1,13 @@
-//! Bounded input and enormous runs: oversized or deeply nested text is refused before
-//! the TOML parser sees it, and `validate` warns about runs too long or too large to
-//! record.
+//! Bounded input and enormous runs: oversized or deeply nested text, and keys of too
+//! many segments, are refused before the TOML parser sees it, messages cut what they
+//! echo of the file, and `validate` warns about runs too long or too large to record.
 
 use std::time::{Duration, Instant};
 
 use cohort_scenario::{
-    ErrorKind, LONG_RUN_TICKS, MAX_NESTING_DEPTH, MAX_SCENARIO_BYTES, ScenarioError, builtin,
-    builtins, check_limits, load, novel_fleet_toml, parse, validate,
+    ErrorKind, LONG_RUN_TICKS, MAX_KEY_SEGMENTS, MAX_NESTING_DEPTH, MAX_SCENARIO_BYTES,
+    SHOWN_CHARS, ScenarioError, builtin, builtins, check_limits, load, novel_fleet_toml, parse,
+    validate,
 };
 
 /// Generous: the scanner takes microseconds; the parser it guards took seconds and GBs.
@@ -147,6 +148,148 @@ fn brackets_in_strings_and_comments_do_not_count() {
         let text = format!("name = \"a\"\nx = {value}\n");
         assert_eq!(check_limits(&text, "strings.toml"), Ok(()), "{value}");
     }
+}
+
+/// `a.a.a...` of `segments` segments.
+fn dotted(segments: usize) -> String {
+    vec!["a"; segments].join(".")
+}
+
+/// The longest line of an error's Display: what the user reads.
+fn longest_line(e: &ScenarioError) -> usize {
+    e.to_string().lines().map(str::len).max().unwrap_or(0)
+}
+
+#[test]
+fn a_deep_dotted_key_is_refused_at_once() {
+    // 200 KB: the probe's 200 KB file passed 6 GB in the TOML parser.
+    let key = dotted(100_000);
+    let text = format!("name = \"a\"\n{key} = 1\n");
+    assert!(text.len() > 200_000);
+    let (e, took) = refused(&text);
+    assert!(took < QUICK, "took {took:?}");
+    assert_eq!(e.kind(), ErrorKind::Limit, "{e}");
+    assert_eq!(e.origin(), Some("deep.toml"), "{e}");
+    assert_eq!(e.key(), Some(key.as_str()), "the key as written");
+    // The first segment past the limit: `a.` is two columns.
+    let column = 2 * MAX_KEY_SEGMENTS + 1;
+    assert_eq!(e.location(), Some((2, column)), "{e}");
+    let shown = format!(
+        "deep.toml:2:{column}: {}…({} more bytes): a dotted key of more than \
+         {MAX_KEY_SEGMENTS} segments (the limit; this one has 100000)",
+        &key[..SHOWN_CHARS],
+        key.len() - SHOWN_CHARS
+    );
+    assert!(e.to_string().starts_with(&shown), "{e}");
+    assert!(longest_line(&e) < 400, "{e}");
+
+    // Through `load` too, from a file.
+    let file = TempFile::new("deep-key", text.as_bytes());
+    let start = Instant::now();
+    let e = load(&file.spec()).expect_err("refused");
+    assert!(start.elapsed() < QUICK);
+    assert_eq!(e.kind(), ErrorKind::Limit, "{e}");
+    assert_eq!(e.origin(), Some(file.spec().as_str()), "{e}");
+}
+
+#[test]
+fn a_deep_table_header_is_refused_at_once() {
+    for (open, close) in [("[", "]"), ("[[", "]]")] {
+        let key = dotted(100_000);
+        let text = format!("name = \"a\"\n\n{open}{key}{close}\nx = 1\n");
+        let (e, took) = refused(&text);
+        assert!(took < QUICK, "took {took:?}");
+        assert_eq!(e.kind(), ErrorKind::Limit, "{e}");
+        assert_eq!(e.key(), Some(key.as_str()));
+        let column = open.len() + 2 * MAX_KEY_SEGMENTS + 1;
+        assert_eq!(e.location(), Some((3, column)), "{e}");
+        assert!(
+            e.message()
+                .starts_with(&format!("a table header of more than {MAX_KEY_SEGMENTS}")),
+            "{e}"
+        );
+        assert!(longest_line(&e) < 400, "{e}");
+    }
+    // Inside an inline table, the key of a pair.
+    let text = format!("name = \"a\"\nx = {{ {} = 1 }}\n", dotted(100_000));
+    let (e, _) = refused(&text);
+    assert_eq!(e.kind(), ErrorKind::Limit, "{e}");
+    assert_eq!(e.location(), Some((2, 6 + 2 * MAX_KEY_SEGMENTS + 1)), "{e}");
+}
+
+#[test]
+fn keys_at_the_limit_reach_the_parser() {
+    let key = dotted(MAX_KEY_SEGMENTS);
+    for text in [
+        format!("name = \"a\"\n{key} = 1\n"),
+        format!("name = \"a\"\n[{key}]\nx = 1\n"),
+        format!("name = \"a\"\n[[{key}]]\nx = 1\n"),
+        // Quoted segments with dots in them count once each.
+        format!(
+            "name = \"a\"\n{}.\"b.c.d\" = 1\n",
+            dotted(MAX_KEY_SEGMENTS - 1)
+        ),
+    ] {
+        assert_eq!(check_limits(&text, "ok.toml"), Ok(()), "{text}");
+        // Valid TOML, not a scenario: the error is the schema's, not the limit's.
+        let e = parse(&text, "ok.toml").expect_err("not a scenario");
+        assert_eq!(e.kind(), ErrorKind::Schema, "{text}: {e}");
+    }
+    // One segment more is the limit's.
+    let text = format!("name = \"a\"\n{} = 1\n", dotted(MAX_KEY_SEGMENTS + 1));
+    let e = parse(&text, "ok.toml").expect_err("refused");
+    assert_eq!(e.kind(), ErrorKind::Limit, "{e}");
+    assert!(e.message().contains("this one has 33"), "{e}");
+}
+
+#[test]
+fn long_keys_and_values_are_cut_in_every_message() {
+    let long = "k".repeat(20_000);
+    let base = builtin("sim2-novel").expect("builtin").toml;
+    let cases = [
+        // The toml parser's error about a key, and the key path of the error.
+        (format!("{long} = 1\n{long} = 2\n"), ErrorKind::Syntax),
+        // An unknown field of a section.
+        (
+            base.replacen("[timing]", &format!("[timing]\n{long} = 1"), 1),
+            ErrorKind::Schema,
+        ),
+        // A string where a number belongs: serde quotes the value.
+        (
+            base.replacen("dt = 0.001", &format!("dt = \"{long}\""), 1),
+            ErrorKind::Schema,
+        ),
+        // A bad edge: cohort's own message quotes it, twice.
+        (
+            base.replacen("\"2<-1\"", &format!("\"2<-{long}\""), 1),
+            ErrorKind::Invalid,
+        ),
+        // An unknown kind: serde lists the variants after it.
+        (
+            base.replacen("kind = \"circle\"", &format!("kind = \"{long}\""), 1),
+            ErrorKind::Schema,
+        ),
+    ];
+    for (text, kind) in cases {
+        let e = parse(&text, "long.toml")
+            .and_then(|l| l.resolve())
+            .expect_err("refused");
+        assert_eq!(e.kind(), kind, "{e}");
+        assert!(
+            longest_line(&e) < 600,
+            "{kind:?}: {} bytes: {e}",
+            e.to_string().len()
+        );
+        assert!(e.to_string().contains("more bytes)"), "{kind:?}: {e}");
+    }
+    // A short key is shown whole (the negative control).
+    let e = parse(
+        &format!("{0} = 1\n{0} = 2\n", "k".repeat(SHOWN_CHARS)),
+        "x.toml",
+    )
+    .expect_err("duplicate");
+    assert!(!e.to_string().contains("more bytes"), "{e}");
+    assert!(e.to_string().contains(&"k".repeat(SHOWN_CHARS)), "{e}");
 }
 
 #[test]
