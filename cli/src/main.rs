@@ -9,6 +9,7 @@ use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use cohort_engine::{Model, Overrides, Summary};
 use cohort_launcher::Mode;
+use cohort_report::run::InvalidRun;
 
 /// Exit status for a scenario that cannot be loaded or is invalid.
 const EXIT_INVALID: u8 = 2;
@@ -157,9 +158,15 @@ impl McapRates {
     }
 }
 
-/// Writes `dir`'s run as MCAP and says where.
+/// Writes `dir`'s run as MCAP and says where. A folder that cannot be read or that
+/// contradicts itself is an [`InvalidRun`] error (exit status 2), unlike a failure to
+/// write the file.
 fn export_mcap(dir: &Path, out: Option<PathBuf>, rates: McapRates) -> anyhow::Result<()> {
-    let run = cohort_report::Run::load(dir)?;
+    let run = cohort_report::Run::load(dir).map_err(|e| InvalidRun(format!("{e:#}")))?;
+    cohort_report::mcap::check(&run)?;
+    if let Some(why) = &run.trajectory.incomplete {
+        eprintln!("warning: the trajectory is incomplete: {why}");
+    }
     let path = out.unwrap_or_else(|| dir.join(cohort_report::mcap::MCAP_FILE));
     let done = cohort_report::mcap::export(&run, &path, rates.rates())
         .with_context(|| format!("writing {}", path.display()))?;
@@ -334,8 +341,14 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Export(Export::Mcap(args)) => {
-            export_mcap(&args.run_dir, args.out, args.rates)?;
-            Ok(ExitCode::SUCCESS)
+            match export_mcap(&args.run_dir, args.out, args.rates) {
+                Ok(()) => Ok(ExitCode::SUCCESS),
+                Err(e) if e.is::<InvalidRun>() => {
+                    eprintln!("error: {e:#}");
+                    Ok(ExitCode::from(EXIT_INVALID))
+                }
+                Err(e) => Err(e),
+            }
         }
         Command::Bench(Bench::Record(args)) => {
             print!("{}", cohort_bench::record::record(&args)?.table());
@@ -655,7 +668,8 @@ fn replay(
         }
         Err(e) => {
             claimed.discard();
-            if let cohort_runtime::replay::ReplayError::Engine(_) = e {
+            // Writing the new folder failed: exit status 1; a bad run folder (or --out): 2.
+            if !e.is_bad_input() {
                 return Err(e.into());
             }
             eprintln!("error: {e}");

@@ -27,7 +27,7 @@ pub use record::{Outcome, RunWriter, law_name, summary_skeleton};
 // The summary moved to `cohort-runfolder` (shared with the readers); re-exported so that
 // `cohort_engine::Summary` and friends keep working.
 pub use cohort_runfolder::{FAULT_KINDS, FaultEntry, FinalErrors, Summary, VehicleFinal};
-pub use script::{SILENT, Script, ScriptError, silent_event};
+pub use script::{Logged, SILENT, Script, ScriptCheck, ScriptError, quoted, silent_event};
 pub use steps::{
     ActiveTopology, AgentStep, BRAKE_TIME, EXTRA_LEN, Event, FILTER_ACTIVE, FILTER_IDLE,
     FILTER_STOPPED, LeaderStep, PlantStep, all_alive, disabled_input, sense_for,
