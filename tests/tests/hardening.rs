@@ -333,31 +333,48 @@ fn a_second_unix_user_runs_beside_the_first() {
     let theirs = scratch("user-nobody");
     std::fs::create_dir_all(&theirs).expect("scratch");
     std::fs::set_permissions(&theirs, std::fs::Permissions::from_mode(0o777)).expect("chmod");
-    let id = unique("nobody");
-    let mut cmd = run_cmd(
-        "sim2-novel",
-        "processes",
-        &theirs.join("run"),
-        &["--duration", "0.2", "--run-id", &id],
-    );
-    cmd.uid(65534)
-        .gid(65534)
-        .env("HOME", &theirs)
-        .env_remove("COHORT_IOX2_ROOT");
-    // The binaries must be readable and executable by `nobody` (a checkout under a
-    // private home folder is not).
-    let probe = Command::new(&*COHORT)
+    // The binaries must be readable and executable by `nobody`, which a checkout under a
+    // private folder (a home folder, `mktemp -d`) is not: copies in a folder it may read.
+    let bin = theirs.join("bin");
+    std::fs::create_dir_all(&bin).expect("scratch");
+    std::fs::set_permissions(&bin, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+    let mut binaries: Vec<&str> = cohort_ipc_schema::Role::all(1)
+        .map(|r| r.binary())
+        .collect();
+    binaries.push("cohort");
+    for name in binaries {
+        let from = COHORT.with_file_name(name);
+        std::fs::copy(&from, bin.join(name))
+            .unwrap_or_else(|e| panic!("copying {}: {e}", from.display()));
+        std::fs::set_permissions(bin.join(name), std::fs::Permissions::from_mode(0o755))
+            .expect("chmod");
+    }
+    let probe = Command::new(bin.join("cohort"))
         .arg("--version")
         .uid(65534)
         .gid(65534)
         .output();
-    if !probe.as_ref().is_ok_and(|o| o.status.success()) {
-        cohort_tests::skip(
-            "a_second_unix_user",
-            &format!("user nobody cannot run {}: {probe:?}", COHORT.display()),
-        );
-        return;
-    }
+    assert!(
+        probe.as_ref().is_ok_and(|o| o.status.success()),
+        "user nobody can run the copies in {}: {probe:?}",
+        bin.display()
+    );
+    let id = unique("nobody");
+    let mut cmd = Command::new(bin.join("cohort"));
+    cmd.args([
+        "run",
+        "sim2-novel",
+        "--engine",
+        "processes",
+        "--quiet",
+        "--out",
+    ])
+    .arg(theirs.join("run"))
+    .args(["--duration", "0.2", "--run-id", &id]);
+    cmd.uid(65534)
+        .gid(65534)
+        .env("HOME", &theirs)
+        .env_remove("COHORT_IOX2_ROOT");
     let o = cohort_tests::output_timeout(cmd, TIMEOUT);
     let said = text(&o);
     assert!(o.status.success(), "a second user's run: {said}");
