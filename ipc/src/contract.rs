@@ -6,12 +6,15 @@
 
 use serde::Serialize;
 
-use crate::transport::CONTROL_CLIENTS;
 use cohort_ipc_schema::{Service, graph::max_nodes, process_index};
 
 /// Nodes kept free on every service for a tool (`cohort status`) or the Zenoh tunnel.
 /// Ports are not: every subscriber slot belongs to a role.
 pub const SPARE: usize = 2;
+
+/// How many clients may talk to a run's topology manager at once (the launcher and a few
+/// `cohort link` / `cohort status`).
+pub const CONTROL_CLIENTS: usize = 8;
 
 /// Limits of one service, identical for every process of a run because all of them derive
 /// them from the same vehicle count (iceoryx2 refuses to open a service with larger limits

@@ -8,6 +8,9 @@ use iceoryx2::prelude::{FileName, Path as IoxPath, SemanticString};
 
 use crate::error::{IpcError, iox};
 
+/// The iceoryx2 service variant of every cohort port: inter-process, single-threaded ports.
+pub type Svc = iceoryx2::service::ipc::Service;
+
 /// This process's host tag (`--host`), set once at start-up; `None`: untagged.
 static HOST: std::sync::OnceLock<Option<String>> = std::sync::OnceLock::new();
 

@@ -8,9 +8,8 @@ use cohort_ipc_schema::domain_prefix;
 use iceoryx2::node::{Node, NodeState};
 use iceoryx2::prelude::CallbackProgression;
 
-use crate::domain::run_config;
+use crate::domain::{Svc, run_config};
 use crate::error::{IpcError, iox};
-use crate::transport::Svc;
 use crate::wake_flags::WakeFlags;
 
 /// Removes what dead processes of the domain (a run id, see [`domain_of`]) left behind

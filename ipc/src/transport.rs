@@ -47,8 +47,7 @@ struct Requested {
     safe_overflow: bool,
 }
 
-/// The iceoryx2 service variant of every cohort port: inter-process, single-threaded ports.
-pub type Svc = iceoryx2::service::ipc::Service;
+pub use crate::domain::Svc;
 /// A cohort publish-subscribe service of `T` (keeps the service alive while held).
 pub type PubSubFactory<T> =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>;
@@ -396,10 +395,10 @@ impl Run {
                 if cohort_os::signals::stop_requested() {
                     return BackpressureAction::DiscardDataAndFail;
                 }
-                match crate::wait::watchdog() {
+                match crate::watchdog::watchdog() {
                     Some(after) if info.elapsed_time >= after => {
                         if !reported.swap(true, std::sync::atomic::Ordering::Relaxed) {
-                            crate::wait::report_wait(&format!(
+                            crate::watchdog::report_wait(&format!(
                                 "blocked {:.1} s delivering on {service_name}: {BLOCKED_BY} {:032x} does not read",
                                 info.elapsed_time.as_secs_f64(),
                                 info.receiver_port_id
@@ -619,9 +618,7 @@ pub type ControlFactory = iceoryx2::service::port_factory::request_response::Por
     (),
 >;
 
-/// How many clients may talk to a run's topology manager at once (the launcher and a few
-/// `cohort link` / `cohort status`).
-pub const CONTROL_CLIENTS: usize = 8;
+pub use crate::contract::CONTROL_CLIENTS;
 
 impl Run {
     fn control_builder(

@@ -14,8 +14,6 @@
 //! no listener, so its notifications cost the producer nothing and never pile up in a socket
 //! buffer nobody reads (the pitfall BENCHMARKS.md measured at 60x).
 
-use std::sync::OnceLock;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::Listener;
@@ -26,6 +24,7 @@ use cohort_os::signals;
 use crate::error::IpcError;
 use crate::transport::{Run, Svc};
 use crate::wake_flags::SleepFlag;
+use crate::watchdog::{report_wait, watchdog};
 
 /// The `--wait` strategies.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -70,40 +69,6 @@ pub fn auto_budget(processes: usize) -> Duration {
 /// Longest single sleep: how often a sleeping process rechecks the stop flag even if no
 /// notification comes.
 const SLEEP_SLICE: Duration = Duration::from_millis(20);
-
-/// Lines a process writes to its stderr when it has waited past the watchdog time
-/// ([`set_watchdog`]) start with this, so that the launcher (which reads every child's
-/// stderr) can tell the user which process waits for what.
-pub const WAIT_REPORT: &str = "cohort-wait:";
-
-/// The watchdog time in ns (0: never report) and the name reports give this process.
-static WATCHDOG_NS: AtomicU64 = AtomicU64::new(0);
-static WHO: OnceLock<String> = OnceLock::new();
-
-/// Makes every wait of this process that lasts `after` or more say so on stderr
-/// ([`WAIT_REPORT`]), with `who` (e.g. `plant`) as the process's name: a lockstep run
-/// that stops making progress then says who waits for what, instead of hanging silently.
-pub fn set_watchdog(who: &str, after: Duration) {
-    let _ = WHO.set(who.to_string());
-    WATCHDOG_NS.store(
-        after.as_nanos().min(u64::MAX as u128) as u64,
-        Ordering::Relaxed,
-    );
-}
-
-/// The watchdog time, if one is set.
-pub fn watchdog() -> Option<Duration> {
-    match WATCHDOG_NS.load(Ordering::Relaxed) {
-        0 => None,
-        ns => Some(Duration::from_nanos(ns)),
-    }
-}
-
-/// Writes a [`WAIT_REPORT`] line: `cohort-wait: <who>: <text>`.
-pub fn report_wait(text: &str) {
-    let who = WHO.get().map_or("process", String::as_str);
-    crate::process::say(&format!("{WAIT_REPORT} {who}: {text}"));
-}
 
 /// Why a wait ended without its samples; `E` is the poll's own error.
 #[derive(Debug, thiserror::Error)]

@@ -135,7 +135,7 @@ pub fn run_role<T: Task>(
     let node = role.node();
     cohort_ipc::process::init_supervised(args.parent_pid, args.shared.host.as_deref())?;
     cohort_os::clock::set_offset_ns(args.clock_offset_ns);
-    cohort_ipc::wait::set_watchdog(&node, args.shared.watchdog());
+    cohort_ipc::watchdog::set_watchdog(&node, args.shared.watchdog());
     let model = args.load_model()?;
     let mode = args.mode;
     let m = model.vehicles();

@@ -29,6 +29,7 @@ mod fs;
 pub mod lock;
 pub mod parquet;
 mod summary;
+pub mod utc;
 
 pub use claim::{ClaimError, Claimed};
 pub use columns::{Columns, HeaderError, KEY_COLUMNS, LOST, ModelKind};

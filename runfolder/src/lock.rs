@@ -36,7 +36,7 @@ use std::path::{Path, PathBuf};
 
 use thiserror::Error;
 
-use crate::claim::utc_iso;
+use crate::utc::utc_iso;
 
 /// The lock file of a run or campaign folder.
 pub const LOCK: &str = ".lock";

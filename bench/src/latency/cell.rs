@@ -14,7 +14,6 @@ use cohort_ipc_schema::{SensorSample, Topology, domain_prefix};
 use cohort_launcher::launch::describe_status;
 use hdrhistogram::Histogram;
 
-use super::hops::{IoxHop, UdpHop, UdsHop};
 use super::report::cdf;
 use super::{CellResult, PATIENCE, PEER_EXIT, Stats, files_with_prefix};
 use crate::sockets::Pace;
@@ -54,24 +53,8 @@ pub(super) trait Hop {
 }
 
 impl Cell<'_> {
-    pub(super) fn run(&self) -> Result<Measured> {
-        match (self.transport, self.payload) {
-            (Transport::IoxPoll | Transport::IoxEvent, Payload::Sensor) => {
-                self.measure(IoxHop::<SensorSample>::connect(self)?)
-            }
-            (Transport::IoxPoll | Transport::IoxEvent, Payload::Topology) => {
-                self.measure(IoxHop::<Topology>::connect(self)?)
-            }
-            (Transport::IoxPoll | Transport::IoxEvent, Payload::Blob64k) => {
-                self.measure(IoxHop::<Blob>::connect(self)?)
-            }
-            (Transport::Uds | Transport::UdsPoll, _) => self.measure(UdsHop::connect(self)?),
-            (Transport::Udp | Transport::UdpPoll, _) => self.measure(UdpHop::connect(self)?),
-        }
-    }
-
     /// Times the round trips of a connected hop, then stops the peer and joins it.
-    fn measure(&self, connected: (impl Hop, PeerProcess)) -> Result<Measured> {
+    pub(super) fn measure(&self, connected: (impl Hop, PeerProcess)) -> Result<Measured> {
         // The peer is declared last, so on an error it is killed before the hop closes.
         let (mut hop, mut peer) = connected;
         let rtt = self.ping_pong(|seq| hop.round_trip(seq))?;

@@ -30,13 +30,15 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 
 pub use args::{LatencyArgs, Settings};
-use cell::Cell;
+use cell::{Cell, Measured};
 use cohort_ipc::housekeeping::{cleanup_dead_nodes, remove_domain_counter};
+use cohort_ipc_schema::{SensorSample, Topology};
 use cohort_os::signals;
+use hops::{IoxHop, UdpHop, UdsHop};
 pub use report::{CellResult, LatencyReport, Stats};
 
 use super::machine::Machine;
-use super::wire::{Payload, Transport};
+use super::wire::{Blob, Payload, Transport};
 
 /// Default round trips per cell for the sensor sample and the topology message.
 pub const DEFAULT_SAMPLES: u64 = 20_000;
@@ -184,7 +186,7 @@ fn measure_all(
                 settings.warmup
             );
             let start = Instant::now();
-            let measured = cell.run();
+            let measured = run(&cell);
             if transport.is_iceoryx() {
                 leftovers.extend(cell.cleanup());
             }
@@ -259,5 +261,22 @@ fn files_with_prefix(dir: &Path, prefix: &str, depth: usize, out: &mut Vec<Strin
         } else if depth > 1 && path.is_dir() {
             files_with_prefix(&path, prefix, depth - 1, out);
         }
+    }
+}
+
+/// Measures one cell over the hop of its transport and payload.
+fn run(cell: &Cell) -> Result<Measured> {
+    match (cell.transport, cell.payload) {
+        (Transport::IoxPoll | Transport::IoxEvent, Payload::Sensor) => {
+            cell.measure(IoxHop::<SensorSample>::connect(cell)?)
+        }
+        (Transport::IoxPoll | Transport::IoxEvent, Payload::Topology) => {
+            cell.measure(IoxHop::<Topology>::connect(cell)?)
+        }
+        (Transport::IoxPoll | Transport::IoxEvent, Payload::Blob64k) => {
+            cell.measure(IoxHop::<Blob>::connect(cell)?)
+        }
+        (Transport::Uds | Transport::UdsPoll, _) => cell.measure(UdsHop::connect(cell)?),
+        (Transport::Udp | Transport::UdpPoll, _) => cell.measure(UdpHop::connect(cell)?),
     }
 }

@@ -17,7 +17,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use cohort_ipc::wait::WAIT_REPORT;
+use cohort_ipc::watchdog::WAIT_REPORT;
 
 /// How many lines of a child's output the launcher keeps in memory.
 const TAIL_LINES: usize = 40;
