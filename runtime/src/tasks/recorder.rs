@@ -366,6 +366,13 @@ impl Task for RecorderTask {
         self.record(k)
     }
 
+    fn serve(&mut self, _ctx: &Ctx) -> anyhow::Result<()> {
+        // The plant's DONE may come after the last tick is recorded (realtime), when no
+        // phase reads the clock any more: read it between ticks too.
+        self.read_clock()?;
+        Ok(())
+    }
+
     fn over(&self) -> bool {
         // The plant's DONE (it carries the saturation count) follows its last tick: over
         // once nothing it sent is left to record.
