@@ -69,6 +69,12 @@ impl Role {
         }
     }
 
+    /// The node name of process index `index` (`plant`, `agent-3`, ...), or `process N`
+    /// for an index no role has.
+    pub fn node_of(index: usize) -> String {
+        Role::from_index(index).map_or_else(|| format!("process {index}"), Role::node)
+    }
+
     /// Its iceoryx2 node name and its name in every report: `plant`, `agent-3`, ...
     pub fn node(self) -> String {
         match self {

@@ -143,7 +143,7 @@ impl Placement {
     pub fn spec(&self) -> String {
         self.roles
             .iter()
-            .map(|&i| role_name(i).replace("agent-", "agent:"))
+            .map(|&i| Role::node_of(i).replace("agent-", "agent:"))
             .collect::<Vec<_>>()
             .join(",")
     }
@@ -214,11 +214,6 @@ pub fn mask_indices(mask: [u64; 2]) -> Vec<usize> {
     (0..128)
         .filter(|i| mask[i / 64] >> (i % 64) & 1 == 1)
         .collect()
-}
-
-/// The role of process index `index`: `plant`, `agent-3`, ...
-pub fn role_name(index: usize) -> String {
-    Role::from_index(index).map_or_else(|| format!("process {index}"), Role::node)
 }
 
 /// The publish-subscribe services that cross hosts: every one a role on one host may
@@ -638,7 +633,7 @@ mod tests {
             mask_indices(p.mask()),
             vec![3, process_index::PLANT, process_index::RECORDER]
         );
-        assert_eq!(role_name(3), "agent-3");
+        assert_eq!(Role::node_of(3), "agent-3");
     }
 
     #[test]

@@ -33,7 +33,10 @@ pub mod utc;
 
 pub use claim::{ClaimError, Claimed};
 pub use columns::{Columns, HeaderError, KEY_COLUMNS, LOST, ModelKind};
-pub use events::{EVENT_COLUMNS, EVENTS_HEADER, EventRow, check_events_header, parse_event_line};
+pub use events::{
+    EVENT_COLUMNS, EVENTS_HEADER, EventRow, Timeouts, check_events_header, command_timeouts,
+    command_timeouts_line, parse_event_line,
+};
 pub use fs::write_atomic;
 pub use lock::{LOCK, LockError, RunLock};
 pub use summary::{

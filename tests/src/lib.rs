@@ -94,8 +94,15 @@ pub fn scratch(tag: &str) -> PathBuf {
 
 /// `cohort run <scenario> --engine <engine> --quiet --out <out> <extra...>`.
 pub fn run_cmd(scenario: &str, engine: &str, out: &Path, extra: &[&str]) -> Command {
+    let mut cmd = loud_run_cmd(scenario, engine, out, extra);
+    cmd.arg("--quiet");
+    cmd
+}
+
+/// [`run_cmd`] without `--quiet`: the run prints its end-of-run tables.
+pub fn loud_run_cmd(scenario: &str, engine: &str, out: &Path, extra: &[&str]) -> Command {
     let mut cmd = Command::new(&*COHORT);
-    cmd.args(["run", scenario, "--engine", engine, "--quiet", "--out"])
+    cmd.args(["run", scenario, "--engine", engine, "--out"])
         .arg(out)
         .args(extra);
     cmd
@@ -190,8 +197,14 @@ pub fn start_run(
     m: usize,
     ticks: usize,
 ) -> Child {
-    let mut child = run_cmd(scenario, "processes", out, &["--run-id", id])
-        .args(extra)
+    let mut cmd = run_cmd(scenario, "processes", out, &["--run-id", id]);
+    cmd.args(extra);
+    start(cmd, out, id, m, ticks)
+}
+
+/// [`start_run`] of the command `cmd` (`cohort run ...`, see [`run_cmd`]).
+pub fn start(mut cmd: Command, out: &Path, id: &str, m: usize, ticks: usize) -> Child {
+    let mut child = cmd
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()

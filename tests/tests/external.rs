@@ -7,7 +7,8 @@
 //!   keeps `sim2-novel` within the band every realtime run is held to.
 //! * The launcher's side, with cohort's own agent binary started by hand as the outside
 //!   process (no Python needed): one that attached first is accepted; one killed, one that
-//!   leaves early and one that never comes are named; a live process that is not an
+//!   leaves early and one that never comes are named; one that attached and failed to
+//!   open its ports (a Python process) is named as that at once; a live process that is not an
 //!   external role makes the run id "in use".
 
 use std::path::{Path, PathBuf};
@@ -381,6 +382,73 @@ fn an_external_agent_that_never_comes_is_named_after_the_start_timeout() {
     assert!(
         said.contains(&format!("cohort/{id}/vehicle/5/command")),
         "{said}"
+    );
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// A Python process that joins as vehicle 5 with a realtime contract's settings in a
+/// lockstep run: its first open fails; it says so and holds on for a second, as a slow
+/// interpreter does, before it leaves.
+const MISMATCHED_AGENT: &str = "
+import sys, time
+from cohort.agent import Agent
+from cohort.contract import Contract
+agent = Agent(Contract.load(sys.argv[1]), law=None, realtime=True)
+try:
+    agent.open()
+except Exception as e:
+    print(f'open failed: {e}', file=sys.stderr, flush=True)
+    time.sleep(1.0)
+    sys.exit(1)
+sys.exit(3)
+";
+
+#[test]
+fn an_external_agent_that_fails_to_open_its_ports_is_named_at_once() {
+    let Some(py) =
+        python_or_skip("an_external_agent_that_fails_to_open_its_ports_is_named_at_once")
+    else {
+        return;
+    };
+    let out = scratch("ext-mismatch");
+    let id = unique("extmism");
+    let started = Instant::now();
+    let mut launcher = launch(
+        "ex3.1-first-order",
+        &out,
+        &id,
+        "agent:5",
+        &["--duration", "2", "--start-timeout", "120"],
+    );
+    let contract = out.join("external/agent-5.json");
+    wait_file(&contract, &mut launcher);
+    let agent = Command::new(&py)
+        .current_dir("/")
+        .args(["-c", MISMATCHED_AGENT])
+        .arg(&contract)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawning the Python process");
+    let a = wait_output(agent, Duration::from_secs(60));
+    assert_eq!(a.status.code(), Some(1), "its open must fail: {}", text(&a));
+    let o = wait_output(launcher, TIMEOUT);
+    let said = text(&o);
+    assert!(!o.status.success(), "{said}");
+    assert!(
+        said.contains("agent-5 (external: attached as pid")
+            && said.contains("before it notified ready")
+            && said.contains("agent-5.json"),
+        "{said}"
+    );
+    // Negative control: not the words of a process that never came, and well before the
+    // 120 s start timeout.
+    assert!(!said.contains("no process attached"), "{said}");
+    assert!(
+        started.elapsed() < Duration::from_secs(60),
+        "named after {:?}",
+        started.elapsed()
     );
     assert_no_shm(&id);
     let _ = std::fs::remove_dir_all(&out);

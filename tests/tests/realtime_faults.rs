@@ -10,8 +10,8 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use cohort_tests::{
-    assert_no_shm, cohort, find_child, lines, scratch, signal, start_run, summary, text, unique,
-    wait_output,
+    assert_no_shm, cohort, find_child, lines, loud_run_cmd, scratch, signal, start, start_run,
+    summary, text, unique, wait_output,
 };
 
 const TIMEOUT: Duration = Duration::from_secs(120);
@@ -136,14 +136,14 @@ fn runtime_control_reaches_a_realtime_run() {
 fn a_stalled_controller_meets_the_plants_command_timeout() {
     let out = scratch("rt-stop");
     let id = unique("rtstop");
-    let child = start_run(
+    // Not quiet: the end-of-run table is part of what is checked.
+    let cmd = loud_run_cmd(
         "sim2-novel",
+        "processes",
         &out,
-        &id,
-        &["--mode", "realtime", "--duration", "6"],
-        5,
-        1500,
+        &["--run-id", &id, "--mode", "realtime", "--duration", "6"],
     );
+    let child = start(cmd, &out, &id, 5, 1500);
     let agent = find_child(child.id(), &["cohort-agent", "--vehicle", "3"])
         .expect("agent 3 is a child of the launcher");
     signal(agent, libc::SIGSTOP);
@@ -159,6 +159,14 @@ fn a_stalled_controller_meets_the_plants_command_timeout() {
 
     let s = summary(&out);
     assert!(s["command_timeouts"].as_u64().unwrap_or(0) >= 1, "{s}");
+    // The end-of-run table names them, and whose they were.
+    let said = String::from_utf8_lossy(&o.stderr);
+    let line = said
+        .lines()
+        .find(|l| l.starts_with("command timeouts: "))
+        .unwrap_or_else(|| panic!("a command timeouts line:\n{said}"));
+    assert!(line.contains("vehicle 3: "), "{line}");
+    assert!(!line.contains("none"), "{line}");
     let events = std::fs::read_to_string(out.join("events.csv")).expect("events.csv");
     let timeout = events
         .lines()

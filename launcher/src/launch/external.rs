@@ -4,11 +4,12 @@
 //! accepts it if it attached first, waits for its `ready` like for its own children's, and
 //! after `STOP` gives it a moment to leave before the run's shared memory is removed.
 
+use std::collections::{BTreeMap, BTreeSet};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use cohort_engine::Model;
-use cohort_ipc::tunnel::role_name;
+use cohort_ipc_schema::Role;
 use cohort_ipc_schema::{names, process_index};
 
 use super::plan::Plan;
@@ -31,7 +32,7 @@ pub fn announce(m: &Model, plan: &Plan) -> anyhow::Result<()> {
     let root = cohort_ipc::domain::iceoryx2_root()?;
     let id = &plan.run_id;
     for &i in &plan.external {
-        let role = role_name(i);
+        let role = Role::node_of(i);
         let mut text = format!(
             "run {id}: {role} is external: start it as iceoryx2 node \"{role}\" with \
              config.global.prefix \"{}\" and root_path \"{root}\"; it opens\n",
@@ -77,7 +78,7 @@ pub fn announce(m: &Model, plan: &Plan) -> anyhow::Result<()> {
 
 /// Why external role `index` is not ready, for the launcher's timeout message.
 pub fn whereabouts(plan: &Plan, index: usize) -> String {
-    let role = role_name(index);
+    let role = Role::node_of(index);
     let node = cohort_ipc::housekeeping::nodes(&plan.domain)
         .ok()
         .and_then(|nodes| nodes.into_iter().find(|n| n.name == role));
@@ -95,13 +96,48 @@ pub fn whereabouts(plan: &Plan, index: usize) -> String {
     }
 }
 
+/// Before the start: the first external role whose node was seen alive and is now gone
+/// or dead without having notified ready (`up`), in words. A foreign process leaves like
+/// this when it could not open one of its services: its own output names the service and
+/// what differs. `seen` keeps, across calls, the pid each external node had.
+pub fn left_before_ready(
+    plan: &Plan,
+    up: &BTreeSet<usize>,
+    seen: &mut BTreeMap<usize, u32>,
+) -> Option<String> {
+    let nodes = cohort_ipc::housekeeping::nodes(&plan.domain).ok()?;
+    for &i in plan.external.iter().filter(|i| !up.contains(i)) {
+        let role = Role::node_of(i);
+        match nodes.iter().find(|n| n.name == role) {
+            Some(n) if !n.dead => {
+                seen.insert(i, n.pid);
+            }
+            found => {
+                if let Some(pid) = seen.get(&i) {
+                    let how = if found.is_some() { "died" } else { "left" };
+                    let contract = plan.out.join(CONTRACTS).join(format!("{role}.json"));
+                    return Some(format!(
+                        "{role} (external: attached as pid {pid}, and {how} before it notified \
+                         ready on {}; a process that cannot open one of its services leaves \
+                         like this, and its own output names the service and what differs \
+                         from its contract {})",
+                        names::ready(&plan.run_id),
+                        contract.display()
+                    ));
+                }
+            }
+        }
+    }
+    None
+}
+
 /// After `STOP`: waits up to [`DEPARTURE`] for the outside processes to leave the run (the
 /// launcher removes the run's shared memory next).
 pub fn await_departure(plan: &Plan) {
     if plan.external.is_empty() {
         return;
     }
-    let names: Vec<String> = plan.external.iter().map(|&i| role_name(i)).collect();
+    let names: Vec<String> = plan.external.iter().map(|&i| Role::node_of(i)).collect();
     let deadline = Instant::now() + DEPARTURE;
     loop {
         let staying: Vec<String> = cohort_ipc::housekeeping::nodes(&plan.domain)

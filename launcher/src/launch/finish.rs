@@ -50,37 +50,25 @@ impl Verdict<'_> {
                 s
             }
         };
-        match self.failure {
-            Some(Failure::Died(death)) => {
-                summary.outcome = format!("aborted: {}", text(death));
-                summary.process_failure = Some(death.clone());
-                summary.bound_met = false;
-                summary.convergence_time_s = None;
-            }
-            Some(Failure::Interrupted(signal)) => {
-                summary.outcome = format!(
+        if let Some(failure) = self.failure {
+            summary.outcome = match failure {
+                Failure::Died(death) => {
+                    summary.process_failure = Some(death.clone());
+                    format!("aborted: {}", text(death))
+                }
+                Failure::Interrupted(signal) => format!(
                     "interrupted: signal {signal} ({}) at tick {}",
                     super::procs::signal_name(*signal),
                     self.tick
-                );
-                summary.bound_met = false;
-                summary.convergence_time_s = None;
-            }
-            Some(Failure::Stalled(why)) => {
-                summary.outcome = format!("aborted: stalled: {why}");
-                summary.bound_met = false;
-                summary.convergence_time_s = None;
-            }
-            Some(Failure::Other(why)) => {
-                summary.outcome = format!("aborted: {why}");
-                summary.bound_met = false;
-                summary.convergence_time_s = None;
-            }
-            None => {
-                if summary.process_failure.is_none() {
-                    summary.process_failure = self.survived.first().cloned();
-                }
-            }
+                ),
+                Failure::Stalled(why) => format!("aborted: stalled: {why}"),
+                Failure::Other(why) => format!("aborted: {why}"),
+            };
+            // A run that did not end is not judged on the ticks it got to.
+            summary.bound_met = false;
+            summary.convergence_time_s = None;
+        } else if summary.process_failure.is_none() {
+            summary.process_failure = self.survived.first().cloned();
         }
         summary.external = self.external.to_vec();
         if let Some((band, host, roles)) = &self.realtime {

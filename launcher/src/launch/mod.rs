@@ -32,14 +32,14 @@ use anyhow::{Context, anyhow, bail};
 use cohort_engine::{Model, Overrides, Summary};
 use cohort_ipc::Run;
 use cohort_ipc::transport;
-use cohort_ipc::tunnel::{Placement, TunnelStatus, role_name};
-use cohort_ipc_schema::{Party, Service};
+use cohort_ipc::tunnel::{Placement, TunnelStatus};
+use cohort_ipc_schema::{Party, Role, Service};
 use cohort_ipc_schema::{ProcessExit, RunControl, control, names, source};
 use cohort_os::signals;
 
 use crate::args::{Mode, SharedArgs};
 use crate::band::{Band, realtime_band};
-pub use plan::{Plan, ROLE_BINARIES, TUNNEL_BINARY, find_bin_dir};
+pub use plan::{Plan, TUNNEL_BINARY, find_bin_dir, role_binaries};
 pub use procs::describe_status;
 use procs::{Proc, shutdown};
 use split::{Split, start_tunnel, stop_tunnel, tunnel_failure, wait_tunnel_up};
@@ -251,10 +251,17 @@ fn launch_inner(
     let (m, band) = prepare(m, &plan)?;
     let m = &m;
     let vehicles = m.vehicles();
+    // From here on every way out, an error's `?` included, tears down in order.
+    let mut live = Live {
+        procs: Vec::new(),
+        split: None,
+        ports: None,
+        domain: plan.domain.clone(),
+    };
 
     // The tunnel first: it pre-creates the services that cross hosts, which must exist
     // (with room for its relay publisher) before anyone else opens them.
-    let mut split = if plan.split {
+    if plan.split {
         let tunnel = if plan.wants_tunnel {
             Some(start_tunnel(
                 &plan.bin_dir,
@@ -270,34 +277,24 @@ fn launch_inner(
             );
             None
         };
-        let mut split = Split {
+        let split = live.split.insert(Split {
             placement: plan.placement.clone(),
             tunnel,
             status_path: plan.out.join("tunnel.json"),
             status: TunnelStatus::default(),
-        };
-        if split.tunnel.is_some()
-            && let Err(e) = wait_tunnel_up(&mut split, p.start_timeout(), quiet)
-        {
-            stop_tunnel(&mut split);
-            return Err(e);
+        });
+        if split.tunnel.is_some() {
+            wait_tunnel_up(split, p.start_timeout(), quiet)?;
         }
-        Some(split)
-    } else {
-        None
-    };
+    }
     // A secondary host's processes keep the primary's clock.
-    let offset = split.as_ref().and_then(|s| s.status.offset_ns).unwrap_or(0);
+    let offset = live
+        .split
+        .as_ref()
+        .and_then(|s| s.status.offset_ns)
+        .unwrap_or(0);
     cohort_os::clock::set_offset_ns(offset);
-    let ports = match Ports::open(&plan, vehicles) {
-        Ok(ports) => ports,
-        Err(e) => {
-            if let Some(s) = split.as_mut() {
-                stop_tunnel(s);
-            }
-            return Err(e);
-        }
-    };
+    let ports: &Ports = live.ports.insert(Ports::open(&plan, vehicles)?);
     let latency_dir = plan.out.join("latency");
     if plan.mode.is_realtime() {
         std::fs::create_dir_all(&latency_dir)
@@ -306,37 +303,25 @@ fn launch_inner(
 
     // Spawn.
     let base = plan.role_args(m, p, offset);
-    let mut procs: Vec<Proc> = Vec::with_capacity(plan.roles.len());
     for role in &plan.roles {
         let log = plan.logs().join(format!("{}.log", role.name));
         let argv = plan.argv(role, &base, &latency_dir);
-        match Proc::spawn(
+        let proc = Proc::spawn(
             &role.name,
             role.index,
             &plan.bin_dir.join(role.binary),
             &argv,
             log,
-        ) {
-            Ok(proc) => procs.push(proc),
-            Err(e) => {
-                shutdown(&mut procs);
-                finish_ipc(ports.run, &plan.domain);
-                if let Some(s) = split.as_mut() {
-                    stop_tunnel(s);
-                }
-                return Err(e.context(format!("starting {}", role.name)));
-            }
-        }
+        )
+        .with_context(|| format!("starting {}", role.name))?;
+        live.procs.push(proc);
     }
+    let procs = &mut live.procs;
     if !quiet {
         let external = if plan.external.is_empty() {
             String::new()
         } else {
-            let names: Vec<String> = plan
-                .external
-                .iter()
-                .map(|&i| cohort_ipc::tunnel::role_name(i))
-                .collect();
+            let names: Vec<String> = plan.external.iter().map(|&i| Role::node_of(i)).collect();
             format!(", external: {}", names.join(", "))
         };
         eprintln!(
@@ -361,17 +346,13 @@ fn launch_inner(
         );
     }
 
-    if let Err(e) = external::announce(m, &plan) {
-        shutdown(&mut procs);
-        finish_ipc(ports.run, &plan.domain);
-        return Err(e);
-    }
+    external::announce(m, &plan)?;
     let mut failure = await_ready(
         &plan,
         vehicles,
-        &ports,
-        &mut procs,
-        split.as_mut(),
+        ports,
+        procs,
+        live.split.as_mut(),
         p.start_timeout(),
     );
     let started = Instant::now();
@@ -419,17 +400,17 @@ fn launch_inner(
         } else if plan.split {
             sup.exits_out = Some((ports.run.publisher::<ProcessExit>(Service::Exits)?, exits));
         }
-        failure = supervise_run(&plan, &ports, &mut sup, &mut procs, split.as_mut(), &bar);
+        failure = supervise_run(&plan, ports, &mut sup, procs, live.split.as_mut(), &bar);
     }
     bar.finish_and_clear();
     host_stop.store(true, std::sync::atomic::Ordering::Relaxed);
 
     // Finish.
-    shutdown(&mut procs);
+    shutdown(procs);
     let host_part = host_thread.and_then(|t| t.join().ok());
     let _ = ports.send(control::STOP);
     external::await_departure(&plan);
-    if let Some(s) = split.as_mut() {
+    if let Some(s) = live.split.as_mut() {
         // Let STOP cross, and the other hosts' roles end, before the tunnel closes.
         let deadline = Instant::now() + Duration::from_secs(if plan.primary { 3 } else { 0 });
         while s.tunnel.is_some() && Instant::now() < deadline {
@@ -443,19 +424,8 @@ fn launch_inner(
     let tick = sup.tick;
     let survived = std::mem::take(&mut sup.survived);
     drop(sup);
-    // Every port before the node it belongs to, or iceoryx2 cannot remove the node.
-    let Ports {
-        run,
-        control_pub,
-        control_sub,
-        ready,
-        clock,
-    } = ports;
-    drop((control_pub, control_sub, ready, clock));
-    if let Some(s) = split.as_mut() {
-        stop_tunnel(s);
-    }
-    let leftovers = finish_ipc(run, &plan.domain);
+    let leftovers = live.tear_down();
+    let procs = &mut live.procs;
     if !quiet {
         eprintln!(
             "run {}: processes ended after {:.3} s",
@@ -472,16 +442,12 @@ fn launch_inner(
     }
     if !plan.primary {
         return match failure {
-            Some(f) => Err(anyhow!(failure_message(&plan, &f, &mut procs))),
+            Some(f) => Err(anyhow!(failure_message(&plan, &f, procs))),
             None => Ok(None),
         };
     }
     let roles: Vec<String> = procs.iter().map(|p| p.role.clone()).collect();
-    let external: Vec<String> = plan
-        .external
-        .iter()
-        .map(|&i| cohort_ipc::tunnel::role_name(i))
-        .collect();
+    let external: Vec<String> = plan.external.iter().map(|&i| Role::node_of(i)).collect();
     let verdict = finish::Verdict {
         external: &external,
         model: m,
@@ -493,7 +459,7 @@ fn launch_inner(
     };
     let summary = verdict.write();
     if let Some(f) = &failure {
-        bail!(failure_message(&plan, f, &mut procs));
+        bail!(failure_message(&plan, f, procs));
     }
     let summary = summary?;
     if plan.mode.is_realtime()
@@ -502,6 +468,10 @@ fn launch_inner(
         && let Ok(report) = serde_json::from_str::<cohort_runtime::timing::LatencyReport>(&text)
     {
         eprint!("{}", report.table());
+        if let Ok(events) = std::fs::File::open(plan.out.join(cohort_runfolder::EVENTS)) {
+            let per_vehicle = cohort_runfolder::command_timeouts(std::io::BufReader::new(events));
+            eprintln!("{}", cohort_runfolder::command_timeouts_line(&per_vehicle));
+        }
     }
     Ok(Some(summary))
 }
@@ -551,11 +521,7 @@ fn prepare(m: &Model, plan: &Plan) -> anyhow::Result<(Model, Option<Band>)> {
     let (early, others): (Vec<_>, Vec<_>) = cohort_ipc::housekeeping::nodes(&plan.domain)?
         .into_iter()
         .filter(|n| !n.dead)
-        .partition(|n| {
-            plan.external
-                .iter()
-                .any(|&i| n.name == cohort_ipc::tunnel::role_name(i))
-        });
+        .partition(|n| plan.external.iter().any(|&i| n.name == Role::node_of(i)));
     if !others.is_empty() {
         let who: Vec<String> = others
             .iter()
@@ -598,6 +564,7 @@ fn await_ready(
         procs.iter().map(|p| p.index).collect()
     };
     let mut up: BTreeSet<usize> = BTreeSet::new();
+    let mut external_seen = std::collections::BTreeMap::new();
     let deadline = Instant::now() + Duration::from_secs_f64(timeout.max(0.1));
     // A subset, not equality: through the tunnel a host also hears the others' roles.
     while !expected.is_subset(&up) {
@@ -620,6 +587,11 @@ fn await_ready(
         if signals::stop_requested() {
             return Some(Failure::Interrupted(signals::stop_signal()));
         }
+        if !plan.external.is_empty()
+            && let Some(why) = external::left_before_ready(plan, &up, &mut external_seen)
+        {
+            return Some(Failure::Other(format!("{why} before the run started")));
+        }
         if let Some(s) = split.as_deref_mut()
             && let Some(f) = tunnel_failure(s)
         {
@@ -637,7 +609,7 @@ fn await_ready(
                     None if plan.external.contains(&i) => external::whereabouts(plan, i),
                     None => format!(
                         "{} ({})",
-                        role_name(i),
+                        Role::node_of(i),
                         split
                             .as_deref()
                             .map_or_else(|| "not started".to_string(), |s| s.whereabouts(i))
@@ -748,13 +720,52 @@ pub fn progress_bar(ticks: u64, quiet: bool) -> indicatif::ProgressBar {
     bar
 }
 
-/// Drops the launcher's node, removes what killed children left, and returns the
-/// run's shared-memory files that remain (should be none).
-fn finish_ipc(run: Run, domain: &str) -> Vec<String> {
-    drop(run);
-    let _ = cohort_ipc::housekeeping::cleanup_dead_nodes(domain);
-    cohort_ipc::housekeeping::remove_domain_counter(domain)
-        .unwrap_or_else(|_| cohort_ipc::housekeeping::shm_files(domain))
+/// What a launch holds that must be let go of in order, however the launch ends: the
+/// children (producers first, the recorder last), the tunnel (after the children, so STOP
+/// and their last samples cross), then the launcher's ports and node and what killed
+/// children left in shared memory. Dropping it tears down; [`Live::tear_down`] does it
+/// earlier and says what shared memory remained.
+struct Live {
+    procs: Vec<Proc>,
+    split: Option<Split>,
+    ports: Option<Ports>,
+    domain: String,
+}
+
+impl Live {
+    /// Stops what still runs and removes the run's shared memory; returns the run's
+    /// shared-memory files that remain (should be none). Doing it twice does nothing more.
+    fn tear_down(&mut self) -> Vec<String> {
+        shutdown(&mut self.procs);
+        if let Some(s) = self.split.as_mut() {
+            stop_tunnel(s);
+        }
+        let Some(ports) = self.ports.take() else {
+            return Vec::new();
+        };
+        // Every port before the node it belongs to, or iceoryx2 cannot remove the node.
+        let Ports {
+            run,
+            control_pub,
+            control_sub,
+            ready,
+            clock,
+        } = ports;
+        drop((control_pub, control_sub, ready, clock));
+        drop(run);
+        let _ = cohort_ipc::housekeeping::cleanup_dead_nodes(&self.domain);
+        cohort_ipc::housekeeping::remove_domain_counter(&self.domain)
+            .unwrap_or_else(|_| cohort_ipc::housekeeping::shm_files(&self.domain))
+    }
+}
+
+impl Drop for Live {
+    fn drop(&mut self) {
+        let leftovers = self.tear_down();
+        if !leftovers.is_empty() {
+            tracing::warn!("shared memory left behind: {}", leftovers.join(", "));
+        }
+    }
 }
 
 /// Reads `summary.json` back into a [`Summary`].

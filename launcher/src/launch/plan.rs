@@ -9,22 +9,13 @@ use anyhow::{Context, anyhow, bail};
 use cohort_engine::Model;
 use cohort_ipc::WaitStrategy;
 use cohort_ipc::tunnel::Placement;
-use cohort_ipc_schema::process_index;
+use cohort_ipc_schema::Role;
 
 use super::ProcessArgs;
 use crate::args::{Mode, RoleArgs};
 
 /// The binary of the Zenoh tunnel (built from the separate `tunnel/` workspace).
 pub const TUNNEL_BINARY: &str = "cohort-tunnel";
-
-/// The binaries of the roles.
-pub const ROLE_BINARIES: [&str; 5] = [
-    "cohort-plant",
-    "cohort-leader",
-    "cohort-topology",
-    "cohort-recorder",
-    "cohort-agent",
-];
 
 /// One role process to start on this host.
 #[derive(Debug, Clone, PartialEq)]
@@ -120,25 +111,12 @@ impl Plan {
             std::fs::canonicalize(out).with_context(|| format!("resolving {}", out.display()))?;
         out.to_str()
             .ok_or_else(|| anyhow!("the run folder path {} is not UTF-8", out.display()))?;
-        let mut roles = vec![
-            RolePlan {
-                name: "recorder".into(),
-                index: process_index::RECORDER,
-                binary: "cohort-recorder",
-                extra: vec!["--out".into(), out.display().to_string()],
-            },
-            role("plant", process_index::PLANT, "cohort-plant"),
-            role("leader", process_index::LEADER, "cohort-leader"),
-            role("topology", process_index::TOPOLOGY, "cohort-topology"),
-        ];
-        for j in 1..=vehicles {
-            roles.push(RolePlan {
-                name: format!("agent-{j}"),
-                index: j,
-                binary: "cohort-agent",
-                extra: vec!["--vehicle".into(), j.to_string()],
-            });
-        }
+        // The recorder first, so it is up before anything it records.
+        let mut roles: Vec<RolePlan> = [Role::Recorder, Role::Plant, Role::Leader, Role::Topology]
+            .into_iter()
+            .chain((1..=vehicles).map(Role::Agent))
+            .map(|r| RolePlan::of(r, &out))
+            .collect();
         roles.retain(|r| placement.contains(r.index) && !external.contains(&r.index));
         Ok(Plan {
             domain: cohort_ipc::domain::domain_of(&run_id),
@@ -196,19 +174,34 @@ impl Plan {
     }
 }
 
-fn role(name: &str, index: usize, binary: &'static str) -> RolePlan {
-    RolePlan {
-        name: name.into(),
-        index,
-        binary,
-        extra: Vec::new(),
+impl RolePlan {
+    /// `role`'s process, with the flags only it takes (the recorder its run folder `out`,
+    /// an agent its vehicle).
+    fn of(role: Role, out: &Path) -> RolePlan {
+        let extra = match role {
+            Role::Recorder => vec!["--out".into(), out.display().to_string()],
+            Role::Agent(j) => vec!["--vehicle".into(), j.to_string()],
+            Role::Plant | Role::Leader | Role::Topology => Vec::new(),
+        };
+        RolePlan {
+            name: role.node(),
+            index: role.index(),
+            binary: role.binary(),
+            extra,
+        }
     }
+}
+
+/// The binaries of the roles, one per kind.
+pub fn role_binaries() -> Vec<&'static str> {
+    Role::all(1).map(Role::binary).collect()
 }
 
 /// Finds the folder holding the role binaries: `--bin-dir`, else the running executable's
 /// folder, else its parent (a test binary runs from `target/<profile>/deps`).
 pub fn find_bin_dir(explicit: Option<&Path>) -> anyhow::Result<PathBuf> {
-    let has_all = |dir: &Path| ROLE_BINARIES.iter().all(|b| dir.join(b).is_file());
+    let binaries = role_binaries();
+    let has_all = |dir: &Path| binaries.iter().all(|b| dir.join(b).is_file());
     if let Some(dir) = explicit {
         if has_all(dir) {
             return Ok(dir.to_path_buf());
@@ -216,7 +209,7 @@ pub fn find_bin_dir(explicit: Option<&Path>) -> anyhow::Result<PathBuf> {
         bail!(
             "--bin-dir {} does not hold all of {}",
             dir.display(),
-            ROLE_BINARIES.join(", ")
+            binaries.join(", ")
         );
     }
     let exe = std::env::current_exe().context("locating the running executable")?;
@@ -235,7 +228,7 @@ pub fn find_bin_dir(explicit: Option<&Path>) -> anyhow::Result<PathBuf> {
     bail!(
         "cannot find the process binaries ({}) next to {}; build them (`cargo build -p \
          cohort`) or pass --bin-dir",
-        ROLE_BINARIES.join(", "),
+        binaries.join(", "),
         exe.display()
     )
 }

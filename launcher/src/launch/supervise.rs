@@ -19,8 +19,9 @@ use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
 
 use cohort_ipc::transport::{self, BLOCKED_BY, receive};
-use cohort_ipc::tunnel::{host_bytes, host_text, role_name};
+use cohort_ipc::tunnel::{host_bytes, host_text};
 use cohort_ipc::{Pub, Run, Sub};
+use cohort_ipc_schema::Role;
 use cohort_ipc_schema::{ProcessExit, RunControl, control, process_index};
 use cohort_os::signals;
 use cohort_runfolder::ProcessFailure;
@@ -163,7 +164,7 @@ impl<'a> Supervisor<'a> {
             }
             for n in notices {
                 let death = ProcessFailure {
-                    role: role_name(n.index as usize),
+                    role: Role::node_of(n.index as usize),
                     pid: n.pid,
                     host: Some(host_text(&n.host)),
                     status: exit_text(&n),
@@ -228,7 +229,7 @@ impl<'a> Supervisor<'a> {
     pub fn watch_external(&mut self, indices: &[usize]) {
         let nodes = cohort_ipc::housekeeping::nodes(self.run.domain()).unwrap_or_default();
         for &index in indices {
-            let name = role_name(index);
+            let name = Role::node_of(index);
             let pid = nodes.iter().find(|n| n.name == name).map_or(0, |n| n.pid);
             self.external.insert(index);
             self.external_seen.insert(index, (pid, None));
@@ -240,7 +241,7 @@ impl<'a> Supervisor<'a> {
     fn check_external(&mut self, nodes: &[cohort_ipc::housekeeping::NodeEntry]) -> Option<Failure> {
         let now = Instant::now();
         for &index in &self.external {
-            let name = role_name(index);
+            let name = Role::node_of(index);
             match nodes.iter().find(|n| n.name == name) {
                 Some(n) => {
                     if let Some(seen) = self.external_seen.get_mut(&index) {
@@ -267,7 +268,7 @@ impl<'a> Supervisor<'a> {
             .collect();
         for (index, pid) in left {
             let death = ProcessFailure {
-                role: role_name(index),
+                role: Role::node_of(index),
                 pid,
                 host: cohort_ipc::domain::host().map(str::to_string),
                 status: "left the run before its end (its iceoryx2 node is gone)".into(),
