@@ -45,6 +45,18 @@ impl Model {
         Self::load_with(spec, &Overrides::default())
     }
 
+    /// Loads a file that already is a resolved scenario (a run folder's `scenario.toml`,
+    /// as [`Model::from_loaded`] wrote it): parsed and resolved once, its text kept as
+    /// written, and `origin` (where the run's scenario first came from) as the run's.
+    pub fn load_resolved(path: &str, origin: &str) -> Result<Model, EngineError> {
+        let loaded = cohort_scenario::load(path)?;
+        Ok(Model {
+            r: loaded.resolve()?,
+            origin: origin.to_string(),
+            resolved_toml: loaded.source,
+        })
+    }
+
     /// Loads a scenario and applies command-line overrides.
     pub fn load_with(spec: &str, overrides: &Overrides) -> Result<Model, EngineError> {
         let loaded = cohort_scenario::load(spec)?;

@@ -34,15 +34,6 @@ pub enum IpcError {
         service: String,
         detail: String,
     },
-    #[error(
-        "protocol violation on {service}: expected tick {expected}, received tick {got} \
-         (a process of this run is out of step)"
-    )]
-    OutOfStep {
-        service: String,
-        expected: u64,
-        got: u64,
-    },
 }
 
 pub(crate) fn iox(what: &'static str, service: &str, detail: impl std::fmt::Debug) -> IpcError {

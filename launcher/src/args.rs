@@ -217,16 +217,14 @@ impl RoleArgs {
             record_every: self.record_every,
             ..Overrides::default()
         };
-        let mut model = Model::load_with(&self.scenario, &overrides)
-            .with_context(|| format!("loading scenario {}", self.scenario))?;
-        if let Some(origin) = &self.origin {
-            // The file is the launcher's resolved scenario: keep its text as is, rather
-            // than this process's re-rendering of it (which would name the file as the
-            // source), so the run folder's scenario.toml equals the in-process engine's.
-            model.origin.clone_from(origin);
-            model.resolved_toml = std::fs::read_to_string(&self.scenario)
-                .with_context(|| format!("reading {}", self.scenario))?;
+        let model = match &self.origin {
+            // The launcher's resolved scenario, overrides applied: resolved as it is, its
+            // text kept, so the run folder's scenario.toml equals the in-process engine's.
+            Some(origin) if overrides.is_empty() => Model::load_resolved(&self.scenario, origin),
+            Some(_) => bail!("--origin (the launcher's resolved scenario) takes no overrides"),
+            None => Model::load_with(&self.scenario, &overrides),
         }
+        .with_context(|| format!("loading scenario {}", self.scenario))?;
         if model.vehicles() > cohort_ipc_schema::MAX_VEHICLES {
             bail!(
                 "the scenario has {} vehicles; the wire format carries at most {}",

@@ -160,7 +160,10 @@ pub fn command(args: &SweepArgs, engines: &Engines) -> Result<()> {
         Engine::InProcess => std::thread::available_parallelism().map_or(1, |n| n.get()),
         Engine::Processes => 1,
     });
-    crate::signals::install();
+    // Ctrl-C / SIGTERM as a flag: the workers take no new run, the runs under way end as
+    // interrupted (their folders stay `.partial`, so a resume runs them again), and the
+    // results of the runs done are written before the command exits.
+    cohort_os::signals::install();
     let executed = crate::runner::execute(
         &plan,
         &dir,

@@ -26,7 +26,6 @@ pub mod grid;
 pub mod results;
 mod rows;
 pub mod runner;
-pub mod signals;
 pub mod stats;
 
 pub use campaign::{Campaign, Engine, Keep, Plan};

@@ -16,7 +16,7 @@ use cohort_runtime::Options;
 use crate::campaign::{Engine, Keep, Plan, RUNS};
 use crate::error::{Result, SweepError};
 use crate::grid::RunSpec;
-use crate::signals;
+use cohort_os::signals;
 
 /// Runs one model as processes into a folder, for `--engine processes` (the CLI passes
 /// `cohort_launcher::launch::launch`; this crate stays free of iceoryx2). The third
@@ -165,7 +165,7 @@ fn run_one(plan: &Plan, dir: &Path, run: &RunSpec, options: &RunOptions) -> Fini
         Engine::InProcess => {
             let opts = Options {
                 control_every: 1,
-                stop: signals::engine_stop,
+                stop: engine_stop,
                 trajectory: keep == Keep::Runs,
                 ..Options::default()
             };
@@ -181,14 +181,9 @@ fn run_one(plan: &Plan, dir: &Path, run: &RunSpec, options: &RunOptions) -> Fini
         Engine::Processes => {
             let launch = options.processes.ok_or("no process engine")?;
             let s = launch(&model, &partial, run.index);
-            // The launcher installed its own handler for the run and restored the
-            // default after it: take Ctrl-C back, and heed one it caught.
+            // The launcher installed the handler for the run and restored the default
+            // after it: take Ctrl-C back (one it caught is in the same flag).
             signals::install();
-            if s.as_ref()
-                .is_ok_and(|s| s.outcome.starts_with("interrupted"))
-            {
-                signals::request_stop();
-            }
             s
         }
     }));
@@ -287,4 +282,10 @@ fn progress_bar(len: u64, quiet: bool, skipped: usize) -> indicatif::ProgressBar
         bar.set_style(style);
     }
     bar
+}
+
+/// For `cohort_runtime::Options::stop`: an in-process run ends as interrupted once the
+/// sweep is asked to stop.
+fn engine_stop() -> Option<String> {
+    signals::stop_requested().then(|| "the sweep was interrupted".to_string())
 }

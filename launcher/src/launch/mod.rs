@@ -496,18 +496,10 @@ fn prepare(m: &Model, plan: &Plan) -> anyhow::Result<(Model, Option<Band>)> {
     std::fs::create_dir_all(plan.logs())
         .with_context(|| format!("creating {}", plan.logs().display()))?;
     // Every role loads this file; written whole (rename) before any of them starts, and
-    // never again (the recorder leaves an equal file alone).
+    // never again (the recorder leaves an equal file alone). `m` is by construction what
+    // this text resolves to (`Model::from_loaded` resolves the text it renders).
     cohort_runfolder::write_atomic(&plan.scenario_file, m.resolved_toml.as_bytes())
         .with_context(|| format!("writing {}", plan.scenario_file.display()))?;
-    // Every child loads the resolved scenario (overrides applied): check it resolves to
-    // the very same model, or the runs could not be equal.
-    let again = Model::load(&plan.scenario_file.display().to_string())
-        .context("re-loading the resolved scenario")?;
-    if format!("{:?}", again.r) != format!("{:?}", m.r) {
-        bail!(
-            "the resolved scenario does not load back to the same model; cannot run it as processes"
-        );
-    }
     // Runs whose launcher died (kill -9) left their bookkeeping files: sweep them.
     for id in cohort_ipc::housekeeping::sweep_dead_runs(Duration::from_secs(10)) {
         tracing::info!("removed the leftovers of the dead run {id}");
