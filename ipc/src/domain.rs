@@ -1,6 +1,7 @@
 //! Where a run's iceoryx2 resources live: its domain (the run id, or `<run-id>.<host>` for
 //! one of several hosts on a machine), this process's host tag, the iceoryx2
-//! configuration of a domain and the per-user root folder of node and service records.
+//! configuration of a domain, the per-user root folder of node and service records, and
+//! the check that a domain's shared memory is this user's.
 
 use cohort_ipc_schema::{check_domain_key, check_host_tag, domain_key, domain_prefix};
 use iceoryx2::config::Config;
@@ -44,9 +45,11 @@ pub fn domain_of(run_id: &str) -> String {
 }
 
 /// The iceoryx2 configuration of a domain (a run id, or `<run-id>.<host>`, see
-/// [`domain_of`]): the global one with the domain's file prefix.
+/// [`domain_of`]): the global one with the domain's file prefix. Refused if a file of the
+/// domain in `/dev/shm` belongs to another user (see [`check_shm_owner`]).
 pub fn run_config(domain: &str) -> Result<Config, IpcError> {
     check_domain_key(domain)?;
+    check_shm_owner(domain)?;
     // iceoryx2's defaults, not a user's iceoryx2.toml: every process of a run must agree
     // on the settings, and cohort sets every limit it needs per service anyway.
     let mut config = Config::default();
@@ -120,5 +123,81 @@ fn private_dir(dir: &std::path::Path, uid: u32) -> Result<(), String> {
             }
         }
         Err(e) => Err(format!("creating {}: {e}", dir.display())),
+    }
+}
+
+/// The folder of POSIX shared memory: iceoryx2 keeps a domain's segments there, named
+/// by the domain's prefix alone.
+pub const SHM_DIR: &str = "/dev/shm";
+
+/// The files in [`SHM_DIR`] whose name starts with `prefix`, each with its owner's uid.
+pub(crate) fn shm_files_with_owner(prefix: &str) -> Vec<(String, u32)> {
+    use std::os::unix::fs::MetadataExt;
+    let Ok(dir) = std::fs::read_dir(SHM_DIR) else {
+        return Vec::new();
+    };
+    dir.flatten()
+        .filter_map(|e| {
+            let name = e.file_name().into_string().ok()?;
+            if !name.starts_with(prefix) {
+                return None;
+            }
+            // Gone since the listing: not in anyone's way.
+            let owner = e.metadata().ok()?.uid();
+            Some((name, owner))
+        })
+        .collect()
+}
+
+/// The first of `files` (name, owner) that is not `uid`'s.
+fn foreign(files: &[(String, u32)], uid: u32) -> Option<&(String, u32)> {
+    files.iter().find(|(_, owner)| *owner != uid)
+}
+
+/// Refuses a domain whose shared memory belongs to another Unix user. iceoryx2 names a
+/// domain's files in `/dev/shm` by its prefix only, which is the same for every user of
+/// a run id: the node records are per user (see [`iceoryx2_root`]), the segments are not.
+/// Another user's files are closed to us (mode 0600), so joining would fail deep inside
+/// iceoryx2 with an `InternalError`; and root, which may open them, would join and
+/// disturb that user's run instead of starting its own.
+pub fn check_shm_owner(domain: &str) -> Result<(), IpcError> {
+    // SAFETY: geteuid has no preconditions.
+    let me = unsafe { libc::geteuid() };
+    let prefix = domain_prefix(domain);
+    match foreign(&shm_files_with_owner(&prefix), me) {
+        None => Ok(()),
+        Some((name, owner)) => Err(IpcError::OtherUsersDomain {
+            domain: domain.to_string(),
+            path: format!("{SHM_DIR}/{name}"),
+            owner: *owner,
+            me,
+            pattern: format!("{SHM_DIR}/{prefix}*"),
+        }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_file_of_another_user_is_found_and_ours_are_not() {
+        let ours = vec![
+            ("cohort_r1_a".to_string(), 7),
+            ("cohort_r1_b".to_string(), 7),
+        ];
+        assert_eq!(foreign(&ours, 7), None);
+        let mixed = vec![
+            ("cohort_r1_a".to_string(), 7),
+            ("cohort_r1_b".to_string(), 0),
+        ];
+        assert_eq!(foreign(&mixed, 7), Some(&("cohort_r1_b".to_string(), 0)));
+        assert_eq!(foreign(&[], 7), None);
+    }
+
+    #[test]
+    fn a_domain_with_no_files_is_ours() {
+        // A run id no test uses: no file of it exists.
+        assert!(check_shm_owner("never-used-by-any-run-x9").is_ok());
     }
 }

@@ -28,6 +28,20 @@ pub enum IpcError {
          (is another process of this run, or an impostor, already running?)"
     )]
     PublisherTaken { service: String },
+    #[error(
+        "run {domain} is in use by another Unix user: {path} belongs to uid {owner} (this \
+         is uid {me}). iceoryx2 names a run's shared memory by its run id alone, so two \
+         users cannot share a run id while one of them has files of it: choose another run \
+         id, or wait until that user's run ends (if it has ended, that user or root may \
+         remove {pattern})"
+    )]
+    OtherUsersDomain {
+        domain: String,
+        path: String,
+        owner: u32,
+        me: u32,
+        pattern: String,
+    },
     #[error("{what} {service}: {detail}")]
     Iceoryx {
         what: &'static str,

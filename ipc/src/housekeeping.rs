@@ -8,7 +8,7 @@ use cohort_ipc_schema::domain_prefix;
 use iceoryx2::node::{Node, NodeState};
 use iceoryx2::prelude::CallbackProgression;
 
-use crate::domain::{Svc, run_config};
+use crate::domain::{SHM_DIR, Svc, run_config, shm_files_with_owner};
 use crate::error::{IpcError, iox};
 use crate::wake_flags::WakeFlags;
 
@@ -137,13 +137,9 @@ fn base36(mut v: u64) -> String {
 /// Names of the files the domain (a run id, see [`domain_of`]) has in `/dev/shm`, for
 /// leak checks.
 pub fn shm_files(domain: &str) -> Vec<String> {
-    let prefix = domain_prefix(domain);
-    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
-        return Vec::new();
-    };
-    dir.filter_map(|e| e.ok())
-        .filter_map(|e| e.file_name().into_string().ok())
-        .filter(|n| n.starts_with(&prefix))
+    shm_files_with_owner(&domain_prefix(domain))
+        .into_iter()
+        .map(|(name, _)| name)
         .collect()
 }
 
@@ -163,7 +159,7 @@ pub fn remove_domain_counter(domain: &str) -> Result<Vec<String>, IpcError> {
         WakeFlags::unlink(domain);
         for name in shm_files(domain) {
             if name.ends_with(".global_mgmt") {
-                let _ = std::fs::remove_file(std::path::Path::new("/dev/shm").join(&name));
+                let _ = std::fs::remove_file(std::path::Path::new(SHM_DIR).join(&name));
             }
         }
     }
@@ -173,29 +169,37 @@ pub fn remove_domain_counter(domain: &str) -> Result<Vec<String>, IpcError> {
 /// Cleans up earlier runs whose processes are all gone but left files behind (their
 /// launcher was killed, say): every `cohort_<id>_*` file in `/dev/shm` whose run has no
 /// live node and that is older than `min_age` (so a run that is just starting is never
-/// touched). Returns the run ids swept.
+/// touched). Only this user's runs: another user's live nodes are out of our sight (their
+/// records are under their own root folder), so their run would look dead, and root could
+/// remove its files. Returns the run ids swept.
 pub fn sweep_dead_runs(min_age: Duration) -> Vec<String> {
-    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+    use std::os::unix::fs::MetadataExt;
+    let Ok(dir) = std::fs::read_dir(SHM_DIR) else {
         return Vec::new();
     };
+    // SAFETY: geteuid has no preconditions.
+    let me = unsafe { libc::geteuid() };
     let mut ids = std::collections::BTreeSet::new();
     for entry in dir.flatten() {
         let name = entry.file_name();
         let Some(id) = name.to_str().and_then(cohort_ipc_schema::domain_of_file) else {
             continue;
         };
-        let old = entry
-            .metadata()
-            .and_then(|m| m.modified())
+        let Ok(meta) = entry.metadata() else {
+            continue;
+        };
+        let old = meta
+            .modified()
             .ok()
             .and_then(|t| t.elapsed().ok())
             .is_some_and(|age| age >= min_age);
-        if old {
+        if old && meta.uid() == me {
             ids.insert(id.to_string());
         }
     }
     let mut swept = Vec::new();
     for id in ids {
+        // Refused (so kept) too if another user has files of this domain as well.
         if live_nodes(&id).unwrap_or(1) == 0 {
             let _ = cleanup_dead_nodes(&id);
             let _ = remove_domain_counter(&id);

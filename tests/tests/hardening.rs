@@ -312,15 +312,93 @@ fn a_full_disk_ends_the_run_naming_the_file_and_tears_no_row() {
     unmount(&disk);
 }
 
+/// User `nobody`, with copies of cohort's binaries it may run and a folder of its own.
+struct Nobody {
+    home: std::path::PathBuf,
+    bin: std::path::PathBuf,
+}
+
+/// `nobody`'s uid and gid.
+const NOBODY: u32 = 65534;
+
+impl Nobody {
+    /// Sets `nobody` up, or `None` (the test skipped) if this process may not switch user.
+    fn new(test: &str) -> Option<Nobody> {
+        use std::os::unix::fs::PermissionsExt;
+        // SAFETY: geteuid has no preconditions.
+        if unsafe { libc::geteuid() } != 0 {
+            cohort_tests::skip(test, "switching user needs root");
+            return None;
+        }
+        let home = scratch("user-nobody");
+        std::fs::create_dir_all(&home).expect("scratch");
+        std::fs::set_permissions(&home, std::fs::Permissions::from_mode(0o777)).expect("chmod");
+        // The binaries must be readable and executable by `nobody`, which a checkout under
+        // a private folder (a home folder, `mktemp -d`) is not: copies in a folder it may
+        // read.
+        let bin = home.join("bin");
+        std::fs::create_dir_all(&bin).expect("scratch");
+        std::fs::set_permissions(&bin, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+        let mut binaries: Vec<&str> = cohort_ipc_schema::Role::all(1)
+            .map(|r| r.binary())
+            .collect();
+        binaries.push("cohort");
+        for name in binaries {
+            let from = COHORT.with_file_name(name);
+            std::fs::copy(&from, bin.join(name))
+                .unwrap_or_else(|e| panic!("copying {}: {e}", from.display()));
+            std::fs::set_permissions(bin.join(name), std::fs::Permissions::from_mode(0o755))
+                .expect("chmod");
+        }
+        let nobody = Nobody { home, bin };
+        let probe = nobody.command().arg("--version").output();
+        assert!(
+            probe.as_ref().is_ok_and(|o| o.status.success()),
+            "user nobody can run the copies in {}: {probe:?}",
+            nobody.bin.display()
+        );
+        Some(nobody)
+    }
+
+    /// `cohort`, run as `nobody`, with its own iceoryx2 root.
+    fn command(&self) -> Command {
+        use std::os::unix::process::CommandExt;
+        let mut cmd = Command::new(self.bin.join("cohort"));
+        cmd.uid(NOBODY)
+            .gid(NOBODY)
+            .env("HOME", &self.home)
+            .env_remove("COHORT_IOX2_ROOT");
+        cmd
+    }
+
+    /// `cohort run sim2-novel` as `nobody`, into its run folder `out`.
+    fn run(&self, out: &str, id: &str, duration: &str) -> Command {
+        let mut cmd = self.command();
+        cmd.args([
+            "run",
+            "sim2-novel",
+            "--engine",
+            "processes",
+            "--quiet",
+            "--out",
+        ])
+        .arg(self.home.join(out))
+        .args(["--duration", duration, "--run-id", id]);
+        cmd
+    }
+}
+
+impl Drop for Nobody {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.home);
+    }
+}
+
 #[test]
 fn a_second_unix_user_runs_beside_the_first() {
-    // SAFETY: geteuid has no preconditions.
-    if unsafe { libc::geteuid() } != 0 {
-        cohort_tests::skip("a_second_unix_user", "switching user needs root");
+    let Some(nobody) = Nobody::new("a_second_unix_user") else {
         return;
-    }
-    use std::os::unix::fs::PermissionsExt;
-    use std::os::unix::process::CommandExt;
+    };
     // This user first (its records under its own root folder), then `nobody`.
     let mine = scratch("user-root");
     cohort_tests::run_ok(
@@ -330,52 +408,8 @@ fn a_second_unix_user_runs_beside_the_first() {
         &["--duration", "0.2"],
         TIMEOUT,
     );
-    let theirs = scratch("user-nobody");
-    std::fs::create_dir_all(&theirs).expect("scratch");
-    std::fs::set_permissions(&theirs, std::fs::Permissions::from_mode(0o777)).expect("chmod");
-    // The binaries must be readable and executable by `nobody`, which a checkout under a
-    // private folder (a home folder, `mktemp -d`) is not: copies in a folder it may read.
-    let bin = theirs.join("bin");
-    std::fs::create_dir_all(&bin).expect("scratch");
-    std::fs::set_permissions(&bin, std::fs::Permissions::from_mode(0o755)).expect("chmod");
-    let mut binaries: Vec<&str> = cohort_ipc_schema::Role::all(1)
-        .map(|r| r.binary())
-        .collect();
-    binaries.push("cohort");
-    for name in binaries {
-        let from = COHORT.with_file_name(name);
-        std::fs::copy(&from, bin.join(name))
-            .unwrap_or_else(|e| panic!("copying {}: {e}", from.display()));
-        std::fs::set_permissions(bin.join(name), std::fs::Permissions::from_mode(0o755))
-            .expect("chmod");
-    }
-    let probe = Command::new(bin.join("cohort"))
-        .arg("--version")
-        .uid(65534)
-        .gid(65534)
-        .output();
-    assert!(
-        probe.as_ref().is_ok_and(|o| o.status.success()),
-        "user nobody can run the copies in {}: {probe:?}",
-        bin.display()
-    );
     let id = unique("nobody");
-    let mut cmd = Command::new(bin.join("cohort"));
-    cmd.args([
-        "run",
-        "sim2-novel",
-        "--engine",
-        "processes",
-        "--quiet",
-        "--out",
-    ])
-    .arg(theirs.join("run"))
-    .args(["--duration", "0.2", "--run-id", &id]);
-    cmd.uid(65534)
-        .gid(65534)
-        .env("HOME", &theirs)
-        .env_remove("COHORT_IOX2_ROOT");
-    let o = cohort_tests::output_timeout(cmd, TIMEOUT);
+    let o = cohort_tests::output_timeout(nobody.run("run", &id, "0.2"), TIMEOUT);
     let said = text(&o);
     assert!(o.status.success(), "a second user's run: {said}");
     assert!(!said.contains("InsufficientPermissions"), "{said}");
@@ -385,5 +419,137 @@ fn a_second_unix_user_runs_beside_the_first() {
     );
     assert_no_shm(&id);
     let _ = std::fs::remove_dir_all(&mine);
-    let _ = std::fs::remove_dir_all(&theirs);
+}
+
+/// Whether `/dev/shm` holds a file of run `id` owned by `uid`.
+fn has_shm_of(id: &str, uid: u32) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    let prefix = cohort_ipc_schema::domain_prefix(id);
+    std::fs::read_dir("/dev/shm")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .any(|e| {
+            e.file_name().to_string_lossy().starts_with(&prefix)
+                && e.metadata().is_ok_and(|m| m.uid() == uid)
+        })
+}
+
+/// Asserts that `o` is the refusal of a run id another user's run holds.
+fn assert_refused(o: &std::process::Output, id: &str, owner: u32, who: &str) {
+    let said = text(o);
+    assert_eq!(o.status.code(), Some(1), "{who}: {said}");
+    assert!(
+        said.contains("is in use by another Unix user")
+            && said.contains(&format!("/dev/shm/cohort_{id}_"))
+            && said.contains(&format!("belongs to uid {owner}")),
+        "{who}: the refusal says why and which file is in the way: {said}"
+    );
+    assert!(!said.contains("InternalError"), "{who}: {said}");
+}
+
+#[test]
+fn two_unix_users_share_a_run_id_in_turn_and_are_refused_at_the_same_time() {
+    let Some(nobody) = Nobody::new("two_unix_users_share_a_run_id") else {
+        return;
+    };
+    // In turn: root's run leaves nothing behind, so `nobody` may use the id after it.
+    let id = unique("users-turn");
+    let mine = scratch("users-turn");
+    cohort_tests::run_ok(
+        "sim2-novel",
+        "processes",
+        &mine,
+        &["--duration", "0.2", "--run-id", &id],
+        TIMEOUT,
+    );
+    assert_no_shm(&id);
+    let o = cohort_tests::output_timeout(nobody.run("turn", &id, "0.2"), TIMEOUT);
+    assert!(o.status.success(), "nobody after root: {}", text(&o));
+    assert_no_shm(&id);
+
+    // At the same time: root's run holds the id, `nobody` is refused (iceoryx2's files are
+    // named by the run id only, and root's are closed to it) and root's run goes on.
+    let id = unique("users-live");
+    let mine = scratch("users-live");
+    let child = start_run("sim2-novel", &mine, &id, &["--duration", "6"], 5, 200);
+    let o = cohort_tests::output_timeout(nobody.run("live", &id, "0.2"), TIMEOUT);
+    assert_refused(&o, &id, 0, "nobody beside root");
+    let o = wait_output(child, TIMEOUT);
+    assert!(o.status.success(), "root's run goes on: {}", text(&o));
+    assert_no_shm(&id);
+    // Control: the same command of nobody's runs once root's run is over.
+    let o = cohort_tests::output_timeout(nobody.run("after", &id, "0.2"), TIMEOUT);
+    assert!(o.status.success(), "nobody after root's run: {}", text(&o));
+    assert_no_shm(&id);
+
+    // The other way round: root, which could open nobody's files, must not join its run.
+    let id = unique("users-root-second");
+    let child = nobody
+        .run("first", &id, "6")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawning nobody's run");
+    let started = Instant::now();
+    while !has_shm_of(&id, NOBODY) {
+        assert!(started.elapsed() < TIMEOUT, "nobody's run did not start");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let root = scratch("users-root-second");
+    let o = cohort_tests::output_timeout(
+        run_cmd(
+            "sim2-novel",
+            "processes",
+            &root,
+            &["--duration", "0.2", "--run-id", &id],
+        ),
+        TIMEOUT,
+    );
+    assert_refused(&o, &id, NOBODY, "root beside nobody");
+    assert!(!has_shm_of(&id, 0), "root left no file of its own");
+    let o = wait_output(child, TIMEOUT);
+    assert!(o.status.success(), "nobody's run goes on: {}", text(&o));
+    assert_no_shm(&id);
+    for dir in [mine, root] {
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}
+
+#[test]
+fn the_sweep_of_dead_runs_leaves_another_users_files_alone() {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        cohort_tests::skip("the_sweep_of_dead_runs", "giving a file away needs root");
+        return;
+    }
+    // A dead run's node counter, an hour old: one of ours, one of nobody's (whose live
+    // nodes we cannot see, so its run looks dead to us).
+    let counter = |id: &str, uid: u32| {
+        let path = Path::new("/dev/shm").join(format!(
+            "{}9204dd_node.0_9_3.global_mgmt",
+            cohort_ipc_schema::domain_prefix(id)
+        ));
+        let f = std::fs::File::create(&path).expect("creating the file");
+        f.set_modified(std::time::SystemTime::now() - Duration::from_secs(3600))
+            .expect("ageing the file");
+        std::os::unix::fs::chown(&path, Some(uid), Some(uid)).expect("chown");
+        path
+    };
+    let (mine, theirs) = (unique("sweep-mine"), unique("sweep-theirs"));
+    let (my_file, their_file) = (counter(&mine, 0), counter(&theirs, NOBODY));
+    let swept = cohort_ipc::housekeeping::sweep_dead_runs(Duration::from_secs(1800));
+    // Control: a dead run of ours is swept, so the sweep did look at these files.
+    assert!(swept.contains(&mine), "{swept:?}");
+    assert!(!my_file.exists(), "our dead run's counter is removed");
+    assert!(!swept.contains(&theirs), "{swept:?}");
+    assert!(their_file.exists(), "nobody's file is left alone");
+    // And a run of ours with that id is refused, naming the file.
+    let err = cohort_ipc::domain::run_config(&theirs).expect_err("another user's domain");
+    assert!(
+        err.to_string().contains(&their_file.display().to_string()),
+        "{err}"
+    );
+    let _ = std::fs::remove_file(&their_file);
+    assert!(cohort_ipc::domain::run_config(&theirs).is_ok());
 }
