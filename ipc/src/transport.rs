@@ -129,11 +129,18 @@ impl Run {
         let node = NodeBuilder::new()
             .name(&name)
             .config(&config)
-            // cohort installs its own SIGINT/SIGTERM handler (ipc::signals) so that every
+            // cohort installs its own SIGINT/SIGTERM handler (cohort_os::signals) so that every
             // wait loop can see a stop request.
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
-            .map_err(|e| iox("creating node", role, e))?;
+            .map_err(|e| {
+                // Another user's run of this id that started in the same instant: name it
+                // rather than iceoryx2's InternalError.
+                match crate::domain::check_shm_owner(&domain) {
+                    Err(theirs) => theirs,
+                    Ok(()) => iox("creating node", role, e),
+                }
+            })?;
         Ok(Run {
             run_id: run_id.to_string(),
             flags: WakeFlags::open(&domain)?,

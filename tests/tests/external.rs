@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use cohort_ipc_schema::Service;
 use cohort_tests::{
     COHORT, assert_no_shm, bin, lines, python, read, run_cmd, scratch, signal, skip, text, unique,
     wait_output,
@@ -450,6 +451,39 @@ fn an_external_agent_that_fails_to_open_its_ports_is_named_at_once() {
         "named after {:?}",
         started.elapsed()
     );
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_service_a_foreign_process_made_with_another_layout_is_named_with_what_differs() {
+    let out = scratch("ext-layout");
+    let id = unique("extlayout");
+    // Vehicle 5's process attached first and made its command service with the
+    // broadcast's layout: the first of cohort's processes to open that service (the
+    // recorder or the plant) must say what differs.
+    let foreign = cohort_ipc::Run::join(&id, "agent-5", 5).expect("joining");
+    let service = Service::Command(5);
+    let _wrong = foreign
+        .publisher_named::<cohort_ipc_schema::Broadcast>(
+            &service.name(&id),
+            foreign.limits(service),
+        )
+        .expect("a publisher of the wrong type");
+    let said = failed_external_run(&out, &id);
+    assert!(
+        said.contains(&service.name(&id)) && said.contains("exists with other settings"),
+        "{said}"
+    );
+    // What differs, in words: the type and its size.
+    for word in ["Broadcast", "Command", "bytes"] {
+        assert!(said.contains(word), "names {word}: {said}");
+    }
+    // Negative control: not the words of a process that never came.
+    assert!(!said.contains("no process attached"), "{said}");
+    drop(_wrong);
+    drop(foreign);
+    let _ = cohort_ipc::housekeeping::remove_domain_counter(&id);
     assert_no_shm(&id);
     let _ = std::fs::remove_dir_all(&out);
 }
