@@ -112,6 +112,15 @@ def memory_kb(pid: int) -> dict[str, int] | None:
     return out
 
 
+def cpu_seconds(pid: int) -> float | None:
+    """User + system CPU time of a process so far."""
+    text = read_text(f"/proc/{pid}/stat")
+    if not text:
+        return None
+    fields = text[text.rindex(")") + 2:].split()
+    return round((int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK"), 2)
+
+
 def iox_root() -> Path:
     """The iceoryx2 root cohort uses (ipc/src/domain.rs `iceoryx2_root`)."""
     env = os.environ.get("COHORT_IOX2_ROOT")
@@ -165,7 +174,7 @@ class Sampler:
 
     FIELDS = [
         "utc", "t_s", "part", "run", "pid", "kind", "role", "rss_kb", "hwm_kb",
-        "anon_kb", "file_kb", "shmem_kb", "threads", "fds",
+        "anon_kb", "file_kb", "shmem_kb", "threads", "fds", "cpu_s",
     ]
 
     def __init__(self, path: Path, t0: float):
@@ -189,7 +198,7 @@ class Sampler:
                 "pid": pid, "kind": kind, "role": role, "rss_kb": mem["VmRSS"],
                 "hwm_kb": mem["VmHWM"], "anon_kb": mem["RssAnon"],
                 "file_kb": mem["RssFile"], "shmem_kb": mem["RssShmem"],
-                "threads": mem["Threads"], "fds": count_fds(pid),
+                "threads": mem["Threads"], "fds": count_fds(pid), "cpu_s": cpu_seconds(pid),
             })
         return rows
 
@@ -209,19 +218,35 @@ def nice_prefix(level: int) -> list[str]:
     return ["nice", "-n", str(level)] if level else []
 
 
-def run_realtime(args, out: Path, sampler: Sampler, stamp: str, result: dict) -> None:
+def run_realtime(args, out: Path, sampler: Sampler, stamp: str, result: dict,
+                 stop_at: float) -> None:
+    """The realtime part; if its scenario never starts, the fallback fills the time left."""
+    realtime_once(args, out, sampler, stamp, result, args.realtime_scenario,
+                  int(args.minutes * 60), "run")
+    left = int(stop_at - time.monotonic())
+    if (result.get("ticks_run") or 0) == 0 and args.realtime_fallback and left > 60:
+        failed = dict(result)
+        result.clear()
+        result["failed_start"] = failed
+        realtime_once(args, out, sampler, stamp + "f", result, args.realtime_fallback, left,
+                      "fallback")
+
+
+def realtime_once(args, out: Path, sampler: Sampler, stamp: str, result: dict,
+                  scenario: str, seconds: int, name: str) -> None:
     run_id = f"soakrt{stamp}"
-    folder = out / "realtime" / "run"
+    folder = out / "realtime" / name
     folder.parent.mkdir(parents=True, exist_ok=True)
-    seconds = int(args.minutes * 60)
     cmd = nice_prefix(args.realtime_nice) + [
-        str(args.bin_dir / "cohort"), "run", args.realtime_scenario, "--mode", "realtime",
+        str(args.bin_dir / "cohort"), "run", scenario, "--mode", "realtime",
         "--duration", str(seconds), "--out", str(folder), "--run-id", run_id,
-        "--record-every", str(args.record_every), "--quiet",
+        "--record-every", str(args.record_every), "--start-timeout", str(args.start_timeout),
+        "--quiet",
     ]
     result["command"] = " ".join(cmd)
     result["run_id"] = run_id
-    log = open(out / "realtime" / "launcher.log", "w")
+    result["scenario"] = scenario
+    log = open(out / "realtime" / f"{name}.log", "w")
     start = time.monotonic()
     proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     result["launcher_pid"] = proc.pid
@@ -263,9 +288,12 @@ def first_minute_vs_end(samples: list[tuple[float, list[dict]]]) -> dict:
     """Per process kind: RSS at the first sample after 60 s and at the last sample."""
     if not samples:
         return {}
-    first = next((rows for t, rows in samples if t >= 60), samples[0][1])
-    first_t = next((t for t, rows in samples if t >= 60), samples[0][0])
-    last_t, last = samples[-1]
+    # Compare samples holding every process of the run: before the start and during the
+    # teardown some are missing.
+    most = max(len(rows) for _, rows in samples)
+    full = [(t, rows) for t, rows in samples if len(rows) == most]
+    first_t, first = next(((t, rows) for t, rows in full if t >= 60), full[0])
+    last_t, last = full[-1]
     by_role_first = {r["role"]: r for r in first}
     by_role_last = {r["role"]: r for r in last}
     kinds: dict[str, dict] = {}
@@ -486,6 +514,12 @@ def report(summary: dict) -> tuple[str, list[list]]:
     out = []
     csv_rows: list[list] = []
     rt = summary.get("realtime")
+    if rt and rt.get("failed_start"):
+        f = rt["failed_start"]
+        out.append(f"== realtime: NEVER STARTED: {f.get('command')}: exit {f.get('exit_code')}, "
+                   f"{f.get('outcome')}, after {f.get('wall_s')} s; ran the fallback instead")
+        csv_rows.append(["realtime_failed_start", f.get("scenario"), f.get("exit_code"),
+                         f.get("wall_s"), f.get("outcome")])
     if rt:
         out.append(f"== realtime: {rt.get('command')}")
         out.append(f"exit {rt.get('exit_code')}, outcome {rt.get('outcome')}, bound met "
@@ -574,10 +608,16 @@ def main() -> int:
                    help="which parts, run at the same time [realtime,lockstep]")
     p.add_argument("--interval", type=float, default=10, help="seconds between samples [10]")
     p.add_argument("--realtime-scenario", default="sim2-novel-64")
+    p.add_argument("--realtime-fallback", default="sim2-novel",
+                   help="(realtime) scenario run for the time left if the first never starts "
+                        "('' for none) [sim2-novel]")
     p.add_argument("--lockstep-scenario", default="sim2-novel")
     p.add_argument("--record-every", type=int, default=100,
                    help="(realtime) record every N-th tick: an hour of 64 vehicles at every "
                         "tick is ~50 GB of CSV [100]")
+    p.add_argument("--start-timeout", type=float, default=120,
+                   help="(realtime) seconds for the 66 processes of sim2-novel-64 to be ready: "
+                        "on a loaded 2-core machine 30 is not enough [120]")
     p.add_argument("--realtime-nice", type=int, default=0,
                    help="nice level of the realtime run (its loops are SCHED_FIFO anyway) [0]")
     p.add_argument("--lockstep-nice", type=int, default=19,
@@ -610,7 +650,8 @@ def main() -> int:
     if "realtime" in parts:
         summary["realtime"] = {}
         threads.append(threading.Thread(
-            target=run_realtime, args=(args, out, sampler, stamp, summary["realtime"])))
+            target=run_realtime,
+            args=(args, out, sampler, stamp, summary["realtime"], stop_at)))
     if "lockstep" in parts:
         summary["lockstep"] = {}
         threads.append(threading.Thread(
@@ -624,6 +665,7 @@ def main() -> int:
     ids = []
     if "realtime" in parts:
         ids.append(summary["realtime"].get("run_id", ""))
+        ids.append((summary["realtime"].get("failed_start") or {}).get("run_id", ""))
     if "lockstep" in parts:
         ids.append(f"soakls{stamp}n")
     summary["shm_after"] = shm_counts([i for i in ids if i])
