@@ -251,8 +251,13 @@ def realtime_once(args, out: Path, sampler: Sampler, stamp: str, result: dict,
     proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     result["launcher_pid"] = proc.pid
     samples: list[tuple[float, list[dict]]] = []
+    # Seconds from the launcher's start to the run's: before it the launcher computes the
+    # emulated band (an in-process run of the whole duration) and the processes start.
+    started = None
     while not exited(proc.pid):
         rows = sampler.snapshot(proc.pid)
+        if started is None and run_started(folder):
+            started = time.monotonic() - start
         if rows:
             samples.append((time.monotonic() - start, rows))
             sampler.write("realtime", 0, rows)
@@ -265,13 +270,15 @@ def realtime_once(args, out: Path, sampler: Sampler, stamp: str, result: dict,
     result["exit_code"] = code
     result["wall_s"] = round(time.monotonic() - start, 1)
     result["tree_max_rss_kb"] = maxrss
-    result["rss"] = first_minute_vs_end(samples)
+    result["started_after_s"] = round(started, 1) if started is not None else None
+    result["rss"] = first_minute_vs_end(samples, started or 0.0)
     launcher_fds = [
         (t, r["fds"]) for t, rows in samples for r in rows if r["role"] == "launcher"
     ]
     result["launcher_fds"] = {
         "first": launcher_fds[0][1] if launcher_fds else None,
-        "after_first_minute": next((f for t, f in launcher_fds if t >= 60), None),
+        "after_first_minute": next(
+            (f for t, f in launcher_fds if t >= (started or 0.0) + 60), None),
         "end": launcher_fds[-1][1] if launcher_fds else None,
     }
     result["shm_of_run_after"] = shm_counts([run_id])["dev_shm_files_of_these_runs"]
@@ -284,15 +291,20 @@ def realtime_once(args, out: Path, sampler: Sampler, stamp: str, result: dict,
     result["ticks_run"] = summary.get("ticks_run")
 
 
-def first_minute_vs_end(samples: list[tuple[float, list[dict]]]) -> dict:
-    """Per process kind: RSS at the first sample after 60 s and at the last sample."""
+def run_started(folder: Path) -> bool:
+    """Has the realtime run begun its first tick (the plant logs that it started)?"""
+    return "started role=plant" in (read_text(str(folder / "logs" / "plant.log")) or "")
+
+
+def first_minute_vs_end(samples: list[tuple[float, list[dict]]], started: float) -> dict:
+    """Per process kind: RSS a minute into the run and at the last sample."""
     if not samples:
         return {}
     # Compare samples holding every process of the run: before the start and during the
     # teardown some are missing.
     most = max(len(rows) for _, rows in samples)
     full = [(t, rows) for t, rows in samples if len(rows) == most]
-    first_t, first = next(((t, rows) for t, rows in full if t >= 60), full[0])
+    first_t, first = next(((t, rows) for t, rows in full if t >= started + 60), full[0])
     last_t, last = full[-1]
     by_role_first = {r["role"]: r for r in first}
     by_role_last = {r["role"]: r for r in last}
@@ -309,7 +321,8 @@ def first_minute_vs_end(samples: list[tuple[float, list[dict]]]) -> dict:
         k["growth_kb"].append(b["rss_kb"] - a["rss_kb"])
         k["anon_growth_kb"].append(b["anon_kb"] - a["anon_kb"])
         k["fds_growth"].append((b["fds"] or 0) - (a["fds"] or 0))
-    out = {"first_t_s": round(first_t, 1), "end_t_s": round(last_t, 1), "kinds": {}}
+    out = {"started_t_s": round(started, 1), "first_t_s": round(first_t, 1),
+           "end_t_s": round(last_t, 1), "kinds": {}}
     for kind, k in sorted(kinds.items()):
         out["kinds"][kind] = {
             "n": k["n"],
@@ -534,7 +547,8 @@ def report(summary: dict) -> tuple[str, list[list]]:
                          "yes" if k["flat"] else "NO"])
             csv_rows.append(["realtime_rss", kind, k["n"], k["first_mb_max"], k["end_mb_max"],
                              k["growth_mb_min"], k["growth_mb_max"], k["flat"]])
-        out.append(f"RSS at {rss.get('first_t_s')} s vs at {rss.get('end_t_s')} s "
+        out.append(f"run started {rss.get('started_t_s')} s after the launcher; RSS at "
+                   f"{rss.get('first_t_s')} s vs at {rss.get('end_t_s')} s "
                    "(max over the processes of a kind):")
         out.append(table(rows, ["process", "n", "1 min MB", "end MB", "growth MB",
                                 "anon growth MB", "fds growth", "flat"]))
