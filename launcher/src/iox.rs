@@ -8,7 +8,7 @@ use cohort_ipc::wait::WaitError as IpcWaitError;
 use cohort_ipc::{IpcError, Pub, Run, Sub, Waiter, Wake};
 use cohort_ipc_schema::{ControlRequest, ControlResponse, Message, Role, Service};
 use cohort_runtime::drive::{Wait, WaitError};
-use cohort_runtime::port::{PortError, Publish, Receive};
+use cohort_runtime::port::{PortError, Publish, Receive, Sample};
 use cohort_runtime::ports::{ControlServer, Transport};
 use iceoryx2::active_request::ActiveRequest;
 use iceoryx2::port::server::Server;
@@ -29,8 +29,10 @@ struct IoxRx<T: Message> {
 }
 
 impl<T: Message> Receive<T> for IoxRx<T> {
-    fn receive(&mut self) -> Result<Option<T>, PortError> {
-        receive(&self.sub, &self.name).map_err(port_error)
+    fn receive(&mut self) -> Result<Option<Sample<T>>, PortError> {
+        Ok(receive(&self.sub, &self.name)
+            .map_err(port_error)?
+            .map(Sample::Owned))
     }
 }
 

@@ -11,6 +11,8 @@
 //! ("is tick `k` in?", "what do you hold?") and never learns which policy answers.
 
 use std::collections::VecDeque;
+use std::ops::Deref;
+use std::rc::Rc;
 
 use cohort_ipc_schema::{Message, Service};
 
@@ -42,10 +44,54 @@ impl PortError {
     }
 }
 
+/// A received sample: the subscriber's own copy (iceoryx2's are copied out of shared
+/// memory, which the publisher reuses), or one that every in-memory subscriber of its
+/// service shares. Samples are hundreds of bytes and the in-process engine moves hundreds
+/// of them a tick: sharing them saves a copy per subscriber, twice.
+#[derive(Debug, Clone)]
+pub enum Sample<T> {
+    Owned(T),
+    Shared(Rc<T>),
+}
+
+impl<T: Copy> Sample<T> {
+    /// The value.
+    pub fn into_inner(self) -> T {
+        match self {
+            Sample::Owned(v) => v,
+            Sample::Shared(v) => *v,
+        }
+    }
+}
+
+impl<T> Deref for Sample<T> {
+    type Target = T;
+
+    fn deref(&self) -> &T {
+        match self {
+            Sample::Owned(v) => v,
+            Sample::Shared(v) => v,
+        }
+    }
+}
+
 /// The receiving end of one subscription, as a transport provides it.
 pub trait Receive<T> {
     /// The next sample, if one came.
-    fn receive(&mut self) -> Result<Option<T>, PortError>;
+    fn receive(&mut self) -> Result<Option<Sample<T>>, PortError>;
+
+    /// The next sample, if one came, into `slot` (which keeps what it held otherwise);
+    /// whether one came. A transport whose samples are shared overrides it, so that a
+    /// sample is not moved whole on its way in.
+    fn receive_into(&mut self, slot: &mut Option<Sample<T>>) -> Result<bool, PortError> {
+        Ok(match self.receive()? {
+            Some(v) => {
+                *slot = Some(v);
+                true
+            }
+            None => false,
+        })
+    }
 }
 
 /// The sending end of a service, as a transport provides it: it stamps the send time and
@@ -76,9 +122,11 @@ pub struct Inbox<T: Message> {
     name: String,
     policy: Policy,
     /// Exact and Newest: the sample held.
-    held: Option<T>,
+    held: Option<Sample<T>>,
     /// Queue: every sample not yet taken, in arrival (= tick) order.
-    queue: VecDeque<T>,
+    queue: VecDeque<Sample<T>>,
+    /// Queue: at most this many are kept, the oldest dropped first.
+    bound: usize,
     probe: Option<Probe>,
 }
 
@@ -91,8 +139,18 @@ impl<T: Message> Inbox<T> {
             policy,
             held: None,
             queue: VecDeque::new(),
+            bound: usize::MAX,
             probe: None,
         }
+    }
+
+    /// Keeps at most `n` samples queued ([`Policy::Queue`]), dropping the oldest, as a
+    /// subscriber buffer that overwrites its oldest sample does: a realtime recorder that
+    /// waits for a late tick holds no more than its transport would, however long it
+    /// waits. (Lockstep queues are not bounded: there nothing may be lost.)
+    pub fn with_bound(mut self, n: usize) -> Self {
+        self.bound = n.max(1);
+        self
     }
 
     /// Measures the samples [`Inbox::used`] hands out (the realtime driver's meter).
@@ -133,9 +191,8 @@ impl<T: Message> Inbox<T> {
                         })
                     };
                 }
-                match self.rx.receive()? {
-                    Some(v) => self.held = Some(v),
-                    None => return Ok(false),
+                if !self.rx.receive_into(&mut self.held)? {
+                    return Ok(false);
                 }
             },
             Policy::Newest => {
@@ -156,11 +213,16 @@ impl<T: Message> Inbox<T> {
     /// as [`Policy::Newest`], the last one; only for an inbox read without a tick in
     /// mind).
     pub fn drain(&mut self) -> Result<(), PortError> {
-        while let Some(v) = self.rx.receive()? {
-            match self.policy {
-                Policy::Queue => self.queue.push_back(v),
-                Policy::Exact | Policy::Newest => self.held = Some(v),
+        match self.policy {
+            Policy::Queue => {
+                while let Some(v) = self.rx.receive()? {
+                    if self.queue.len() >= self.bound {
+                        self.queue.pop_front();
+                    }
+                    self.queue.push_back(v);
+                }
             }
+            Policy::Exact | Policy::Newest => while self.rx.receive_into(&mut self.held)? {},
         }
         Ok(())
     }
@@ -175,8 +237,8 @@ impl<T: Message> Inbox<T> {
     /// and [`Policy::Queue`] tick `k`'s.
     pub fn latest(&self) -> Option<&T> {
         match self.policy {
-            Policy::Queue => self.queue.front(),
-            Policy::Exact | Policy::Newest => self.held.as_ref(),
+            Policy::Queue => self.queue.front().map(Deref::deref),
+            Policy::Exact | Policy::Newest => self.held.as_deref(),
         }
     }
 
@@ -195,12 +257,24 @@ impl<T: Message> Inbox<T> {
         sample
     }
 
+    /// Reads the sample held with `f` and lets it go, as [`Inbox::take`] without moving the
+    /// whole sample (a phase that needs a part of it).
+    pub fn take_with<R>(&mut self, f: impl FnOnce(&T) -> R) -> Option<R> {
+        let r = self.latest().map(f);
+        match self.policy {
+            Policy::Queue => drop(self.queue.pop_front()),
+            Policy::Exact | Policy::Newest => self.held = None,
+        }
+        r
+    }
+
     /// Takes the sample held away (the next [`Inbox::poll`] receives again).
     pub fn take(&mut self) -> Option<T> {
         match self.policy {
             Policy::Queue => self.queue.pop_front(),
             Policy::Exact | Policy::Newest => self.held.take(),
         }
+        .map(Sample::into_inner)
     }
 
     /// How many samples a [`Policy::Queue`] inbox holds.
@@ -210,7 +284,7 @@ impl<T: Message> Inbox<T> {
 
     /// The samples a [`Policy::Queue`] inbox holds, oldest first.
     pub fn queue(&self) -> impl Iterator<Item = &T> {
-        self.queue.iter()
+        self.queue.iter().map(Deref::deref)
     }
 }
 

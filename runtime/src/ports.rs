@@ -162,11 +162,14 @@ impl<X: Transport> Ports<'_, X> {
             return Err(self.not_wired(service));
         }
         let realtime = self.policies.is_realtime();
-        let rx = self
-            .transport
-            .receiver::<T>(service, service.buffer_for(me, realtime))?;
+        let buffer = service.buffer_for(me, realtime);
+        let rx = self.transport.receiver::<T>(service, buffer)?;
         let name = service.name(self.run_id);
-        let inbox = Inbox::new(rx, service, name, self.policies.policy(self.role, service));
+        let mut inbox = Inbox::new(rx, service, name, self.policies.policy(self.role, service));
+        if realtime {
+            // Realtime services overwrite their oldest sample: so does what drains them.
+            inbox = inbox.with_bound(buffer);
+        }
         Ok(match &self.meter {
             Some((meter, timeout)) if measured(self.role, service) => {
                 let from = match service.publisher() {

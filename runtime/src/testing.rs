@@ -45,7 +45,7 @@ impl<T: Message> Capture<T> {
     pub fn take(&mut self) -> Vec<T> {
         let mut out = Vec::new();
         while let Ok(Some(v)) = self.rx.receive() {
-            out.push(v);
+            out.push(v.into_inner());
         }
         out
     }

@@ -577,6 +577,44 @@ fn the_realtime_recorder_skips_a_tick_an_overflow_broke() {
     assert_ne!(got, want);
 }
 
+#[test]
+fn a_realtime_recorder_waiting_for_a_late_stream_holds_no_more_than_its_buffers() {
+    let buffer = cohort_ipc_schema::graph::RECORDER_BUFFER as u64;
+    let m = short_model("sim1-cascade", 2 * buffer);
+    let n = m.vehicles();
+    let last = m.ticks();
+    let samples = run_samples(&m);
+    let dir = tempfile::tempdir().expect("temp dir");
+    let h = Harness::new(&m);
+    let mut feeds = RecorderFeeds::new(&h, n);
+    let mut task = recorder(&m, &h, Policies::Realtime, dir.path());
+    let mut ctx = Ctx::unmetered();
+    let late = RecorderFeeds::sensor_stream(2);
+    // Every stream but vehicle 2's sensor, tick by tick, while the recorder drains: it
+    // can record nothing, since tick 0 is not complete.
+    let mut next = 0;
+    for s in &samples {
+        for stream in (0..RecorderFeeds::streams(n)).filter(|&x| x != late) {
+            feeds.send(s, stream);
+        }
+        assert!(drain(&mut task, &mut next, last, &mut ctx).is_empty());
+    }
+    // Then vehicle 2's whole stream at once.
+    for s in &samples {
+        feeds.send(s, late);
+    }
+    let recorded = drain(&mut task, &mut next, last, &mut ctx);
+    // What it kept is the newest buffer's worth of every stream, as the transport's own
+    // buffers would have: the ticks before are skipped, those after recorded in order.
+    // (Unbounded queues would have recorded every tick: the ticks were all sent.)
+    let first = last + 1 - buffer;
+    assert_eq!(recorded, (first..=last).collect::<Vec<_>>());
+    feeds.done(&m, last);
+    task.finish(&mut ctx, End::Done).expect("closing");
+    let rows = trajectory(dir.path()).len() - 1;
+    assert_eq!(rows, buffer as usize * (n + 1));
+}
+
 /// A runtime-control request, as `cohort link` / `cohort vehicle` or the launcher send it.
 fn request(op: u32, receiver: u32, sender: u32, vehicle: u32) -> ControlRequest {
     ControlRequest {

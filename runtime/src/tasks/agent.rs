@@ -13,7 +13,7 @@
 //! publishers are never held by back-pressure; one whose process is gone is not waited
 //! for (its last broadcast ages out by the link timeout).
 
-use cohort_engine::{AgentStep, Model, Stamped};
+use cohort_engine::{ActiveTopology, AgentStep, Model, Stamped};
 use cohort_ipc_schema::{Broadcast, Command, LeaderSample, Role, SensorSample, Service, Topology};
 
 use crate::port::{Inbox, Outbox, PortError};
@@ -38,10 +38,14 @@ pub struct AgentTask {
     neighbours: Vec<Neighbour>,
     broadcast: Outbox<Broadcast>,
     command: Outbox<Command>,
-    /// The own sample the tick's broadcast was computed from.
-    own: Option<SensorSample>,
+    /// Whether this tick's broadcast went out: the command is computed from the same own
+    /// sample (the sensor inbox is read only before the broadcast).
+    spoke: bool,
     /// Scratch: what the own range sensor sees this tick (from the sensor sample).
     sensed: Vec<cohort_agents::safety::Sensed>,
+    /// The topology of the last `Topology` sample read, and the senders it lets this agent
+    /// hear: converted again only when the topology changes, which is rarely.
+    active: Option<(ActiveTopology, Vec<usize>)>,
 }
 
 impl AgentTask {
@@ -70,8 +74,9 @@ impl AgentTask {
             neighbours,
             broadcast: ports.outbox(Service::Broadcast(j))?,
             command: ports.outbox(Service::Command(j))?,
-            own: None,
+            spoke: false,
             sensed: Vec::new(),
+            active: None,
             step,
             model: model.clone(),
         })
@@ -82,27 +87,46 @@ impl AgentTask {
         self.j
     }
 
+    /// Converts the topology the topology inbox holds (if it changed), and whom it lets
+    /// this agent hear.
+    fn topology_in_force(&mut self) {
+        let Some(t) = self.topology.latest() else {
+            return;
+        };
+        // The epoch changes with every change of graph or links.
+        let same = self.active.as_ref().is_some_and(|(a, _)| {
+            (a.graph, a.epoch, a.leader_links, a.alive)
+                == (t.graph, t.epoch, t.leader_links, t.alive)
+        });
+        if !same {
+            let active = wire::active_topology(t);
+            let hears = self.step.hears(&active);
+            self.active = Some((active, hears));
+        }
+    }
+
     fn broadcast(&mut self) -> anyhow::Result<Flow> {
         // Nothing to control before the plant's first state (realtime).
-        let Some(own) = self.sensor.latest().copied() else {
-            self.own = None;
+        self.spoke = false;
+        let Some(own) = self.sensor.latest() else {
             return Ok(Flow::Next);
         };
         let k = own.header.tick;
-        self.sensor.used(k);
         let values = self.step.broadcast(&own.state);
-        self.broadcast
-            .send(wire::broadcast_msg(self.j, k, own.header.sim_time, values))?;
-        self.own = Some(own);
+        let msg = wire::broadcast_msg(self.j, k, own.header.sim_time, values);
+        self.sensor.used(k);
+        self.broadcast.send(msg)?;
+        self.spoke = true;
         Ok(Flow::Next)
     }
 
     fn command(&mut self, ctx: &Ctx) -> anyhow::Result<Flow> {
-        let Some(own) = self.own else {
-            return Ok(Flow::Next);
+        let own = match self.sensor.latest() {
+            Some(own) if self.spoke => own,
+            _ => return Ok(Flow::Next),
         };
-        // Nothing to control before the first topology (realtime).
-        let Some(active) = self.topology.latest().map(wire::active_topology) else {
+        // Nothing to control before the first topology (realtime); `ready` converted it.
+        let Some((active, _)) = &self.active else {
             return Ok(Flow::Next);
         };
         let (j, k) = (self.j, own.header.tick);
@@ -122,10 +146,10 @@ impl AgentTask {
                 .and_then(|n| n.inbox.used(k))
                 .map(|b| Stamped::new(b.header.tick, b.values))
         };
-        wire::sensed_of(&own, &mut self.sensed);
+        wire::sensed_of(own, &mut self.sensed);
         let (input, extras) =
             self.step
-                .command(k, &own.state, leader, &active, &heard, &self.sensed);
+                .command(k, &own.state, leader, active, &heard, &self.sensed);
         let out = CommandOut {
             kind: self.kind,
             input,
@@ -166,10 +190,8 @@ impl Task for AgentTask {
                 if !(leader && topology) {
                     return Ok(Ready::NotYet);
                 }
-                let hears = match self.topology.latest() {
-                    Some(t) => self.step.hears(&wire::active_topology(t)),
-                    None => Vec::new(),
-                };
+                self.topology_in_force();
+                let hears = self.active.as_ref().map_or(&[][..], |(_, h)| h);
                 let mut all = true;
                 for n in &mut self.neighbours {
                     if !n.inbox.poll(k)? && hears.contains(&n.id) && !ctx.is_lost(n.id) {

@@ -20,9 +20,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, anyhow};
-use cohort_engine::{
-    ActiveTopology, EXTRA_LEN, Input, Model, Outcome, RunWriter, State, Summary, WriterTuning,
-};
+use cohort_engine::{EXTRA_LEN, Input, Model, Outcome, RunWriter, State, Summary, WriterTuning};
 use cohort_ipc_schema::{
     Applied, Command, EventRecord, LeaderSample, Role, RunCommand, RunControl, SensorSample,
     Service, Topology,
@@ -221,15 +219,27 @@ impl RecorderTask {
             let e = cohort_engine::silent_event(k, j);
             self.writer()?.event(e.tick, e.kind, &e.detail)?;
         }
-        let topology = self.topology.take().context("the topology vanished")?;
-        let leader = wire::leader_sample(&self.leader.take().context("the leader vanished")?);
-        let applied = self.applied.take().context("the applied inputs vanished")?;
+        let mut active = self
+            .topology
+            .take_with(wire::active_topology)
+            .context("the topology vanished")?;
+        let leader = self
+            .leader
+            .take_with(wire::leader_sample)
+            .context("the leader vanished")?;
+        let inputs = &mut self.inputs;
+        let saturations = self
+            .applied
+            .take_with(|a| {
+                let n = inputs.len();
+                inputs.copy_from_slice(&a.inputs[..n]);
+                a.saturations
+            })
+            .context("the applied inputs vanished")?;
         for j in 0..self.states.len() {
             self.states[j] = self.sensors[j]
-                .take()
-                .context("a sensor sample vanished")?
-                .state;
-            self.inputs[j] = applied.inputs[j];
+                .take_with(|s| s.state)
+                .context("a sensor sample vanished")?;
             match self.commands[j].latest() {
                 Some(cmd) if self.gone >> j & 1 == 0 => {
                     self.extras[j] = cmd.extras;
@@ -240,7 +250,6 @@ impl RecorderTask {
                 _ => self.filter[j] = cohort_engine::FILTER_IDLE,
             }
         }
-        let mut active: ActiveTopology = wire::active_topology(&topology);
         active.alive &= !self.gone;
         let writer = self.writer.as_mut().context("the run folder is closed")?;
         writer.safety(k, &self.filter)?;
@@ -252,7 +261,7 @@ impl RecorderTask {
             &self.extras,
             &active,
         )?;
-        writer.set_saturations(applied.saturations);
+        writer.set_saturations(saturations);
         // The scenario's divergence bound, checked where the errors are known: the run
         // ends here, before the plant would advance.
         if let Some(why) = self.model.divergence(k, max_pos) {
