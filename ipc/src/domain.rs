@@ -45,11 +45,21 @@ pub fn domain_of(run_id: &str) -> String {
 }
 
 /// The iceoryx2 configuration of a domain (a run id, or `<run-id>.<host>`, see
-/// [`domain_of`]): the global one with the domain's file prefix. Refused if a file of the
-/// domain in `/dev/shm` belongs to another user (see [`check_shm_owner`]).
+/// [`domain_of`]) for joining it: [`domain_config`], refused if a file of the domain in
+/// `/dev/shm` belongs to another user (see [`check_shm_owner`]). Called once per process
+/// and run (joining, preparing, a one-shot look-up), not by the supervisor's periodic
+/// look-ups, which use [`domain_config`] on a domain already checked.
 pub fn run_config(domain: &str) -> Result<Config, IpcError> {
     check_domain_key(domain)?;
     check_shm_owner(domain)?;
+    domain_config(domain)
+}
+
+/// The iceoryx2 configuration of a domain: the global one with the domain's file prefix,
+/// without [`check_shm_owner`]'s scan of `/dev/shm` (for a domain this process has already
+/// checked, by joining it or preparing it).
+pub fn domain_config(domain: &str) -> Result<Config, IpcError> {
+    check_domain_key(domain)?;
     // iceoryx2's defaults, not a user's iceoryx2.toml: every process of a run must agree
     // on the settings, and cohort sets every limit it needs per service anyway.
     let mut config = Config::default();

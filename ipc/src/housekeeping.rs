@@ -8,15 +8,14 @@ use cohort_ipc_schema::domain_prefix;
 use iceoryx2::node::{Node, NodeState};
 use iceoryx2::prelude::CallbackProgression;
 
-use crate::domain::{SHM_DIR, Svc, run_config, shm_files_with_owner};
+use crate::domain::{SHM_DIR, Svc, check_shm_owner, domain_config, shm_files_with_owner};
 use crate::error::{IpcError, iox};
-use crate::wake_flags::WakeFlags;
 
 /// Removes what dead processes of the domain (a run id, see [`domain_of`]) left behind
 /// (shared memory, node and port records), e.g. after a `kill -9`. Returns (cleaned,
 /// failed).
 pub fn cleanup_dead_nodes(domain: &str) -> Result<(u64, u64), IpcError> {
-    let config = run_config(domain)?;
+    let config = domain_config(domain)?;
     let state = Node::<Svc>::try_cleanup_dead_nodes(&config);
     Ok((state.cleanups, state.failed_cleanups))
 }
@@ -37,7 +36,7 @@ pub struct NodeEntry {
 /// started by hand) is seen to die.
 pub fn nodes(domain: &str) -> Result<Vec<NodeEntry>, IpcError> {
     use iceoryx2::node::NodeView;
-    let config = run_config(domain)?;
+    let config = domain_config(domain)?;
     let mut out = Vec::new();
     Node::<Svc>::list(&config, |state| {
         let (view_name, id, dead) = match &state {
@@ -72,7 +71,7 @@ pub fn nodes(domain: &str) -> Result<Vec<NodeEntry>, IpcError> {
 /// Whether it was there to remove.
 pub fn remove_dead_node(domain: &str, id: u128) -> Result<bool, IpcError> {
     use iceoryx2::node::NodeView;
-    let config = run_config(domain)?;
+    let config = domain_config(domain)?;
     let mut found = None;
     Node::<Svc>::list(&config, |state| {
         if let NodeState::Dead(view) = state
@@ -95,7 +94,7 @@ pub fn remove_dead_node(domain: &str, id: u128) -> Result<bool, IpcError> {
 
 /// Number of live nodes of the domain (any process still attached to it).
 pub fn live_nodes(domain: &str) -> Result<usize, IpcError> {
-    let config = run_config(domain)?;
+    let config = domain_config(domain)?;
     let mut alive = 0;
     Node::<Svc>::list(&config, |state| {
         if let NodeState::Alive(_) = state {
@@ -143,27 +142,79 @@ pub fn shm_files(domain: &str) -> Vec<String> {
         .collect()
 }
 
-/// Removes the run domain's node counter (`<prefix>..._node.<version>.global_mgmt` in
-/// `/dev/shm`), which iceoryx2 keeps for ever by design (it numbers the nodes of a domain).
-/// Done only once no node of the run is alive, dead or alive: with one domain per run,
-/// nothing else will ever use it. Returns the files still left.
+/// Removes what is left of a run's domain once none of its processes is alive: the
+/// records of its dead nodes, its wake flags and its node counter
+/// (`<prefix>..._node.<version>.global_mgmt` in `/dev/shm`, which iceoryx2 keeps for ever
+/// by design: it numbers the nodes of a domain). With one domain per run, nothing else
+/// will ever use them. A node that is alive, or whose state this user may not read, keeps
+/// them all. Returns the domain's files still left in `/dev/shm`.
+///
+/// A dead node whose details file is gone (its process was stopped while it tore its node
+/// down) is not iceoryx2's to clean: without the details iceoryx2 looks for its records
+/// under its global configuration (`/tmp/iceoryx2/`, the default prefix), not the run's,
+/// so [`cleanup_dead_nodes`] never removes it and it would keep the counter and the wake
+/// flags for ever. Its records are removed here, from the run's own root folder.
 pub fn remove_domain_counter(domain: &str) -> Result<Vec<String>, IpcError> {
-    let config = run_config(domain)?;
-    let mut nodes = 0;
-    Node::<Svc>::list(&config, |_| {
-        nodes += 1;
+    use iceoryx2::node::NodeView;
+    let config = domain_config(domain)?;
+    let mut blocking = 0;
+    let mut orphans = Vec::new();
+    Node::<Svc>::list(&config, |state| {
+        match state {
+            NodeState::Alive(_) | NodeState::Inaccessible(_) => blocking += 1,
+            NodeState::Dead(view) if view.details().is_some() => {
+                if view.try_remove_stale_resources().is_err() {
+                    blocking += 1;
+                }
+            }
+            NodeState::Dead(view) => orphans.push(view.id().value()),
+            NodeState::Undefined(id) => orphans.push(id.value()),
+        }
         CallbackProgression::Continue
     })
     .map_err(|e| iox("listing nodes of domain", domain, e))?;
-    if nodes == 0 {
-        WakeFlags::unlink(domain);
-        for name in shm_files(domain) {
-            if name.ends_with(".global_mgmt") {
+    if blocking == 0 {
+        let node_dir = config.global.node_dir().to_string();
+        for id in orphans {
+            remove_node_records(&node_dir, &domain_prefix(domain), id);
+        }
+        // Only our own: another user's run of the id (its nodes out of our sight) may
+        // have begun since, and root could remove its files.
+        // SAFETY: geteuid has no preconditions.
+        let me = unsafe { libc::geteuid() };
+        let flags = crate::wake_flags::segment_name(domain);
+        for (name, owner) in shm_files_with_owner(&domain_prefix(domain)) {
+            if owner == me && (name.ends_with(".global_mgmt") || name == flags) {
                 let _ = std::fs::remove_file(std::path::Path::new(SHM_DIR).join(&name));
             }
         }
     }
     Ok(shm_files(domain))
+}
+
+/// Removes the records of node `id` of the domain with file prefix `prefix` from
+/// iceoryx2's node folder `node_dir`: its monitor files (`<prefix><id>.node_monitor...`)
+/// and its folder `<id>/` of detail and port files, each named with the prefix (a file of
+/// another name is left, and with it the folder).
+fn remove_node_records(node_dir: &str, prefix: &str, id: u128) {
+    let node_dir = std::path::Path::new(node_dir);
+    let monitor = format!("{prefix}{id}.");
+    if let Ok(dir) = std::fs::read_dir(node_dir) {
+        for e in dir.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&monitor) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+    let own = node_dir.join(id.to_string());
+    if let Ok(dir) = std::fs::read_dir(&own) {
+        for e in dir.flatten() {
+            if e.file_name().to_string_lossy().starts_with(prefix) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+    let _ = std::fs::remove_dir(&own);
 }
 
 /// Cleans up earlier runs whose processes are all gone but left files behind (their
@@ -199,8 +250,9 @@ pub fn sweep_dead_runs(min_age: Duration) -> Vec<String> {
     }
     let mut swept = Vec::new();
     for id in ids {
-        // Refused (so kept) too if another user has files of this domain as well.
-        if live_nodes(&id).unwrap_or(1) == 0 {
+        // Kept if another user has files of this domain as well: their live nodes are out
+        // of our sight.
+        if check_shm_owner(&id).is_ok() && live_nodes(&id).unwrap_or(1) == 0 {
             let _ = cleanup_dead_nodes(&id);
             let _ = remove_domain_counter(&id);
             swept.push(id);

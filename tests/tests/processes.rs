@@ -362,3 +362,62 @@ fn kill_9_of_the_launcher_stops_its_children_and_the_next_start_sweeps_the_rest(
     assert_no_shm(&id);
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// A folder of the real role binaries (symbolic links) in which `cohort-recorder` is a
+/// script that never joins the run: a start that never completes, whatever the machine's
+/// speed.
+fn bin_dir_without_a_recorder(tag: &str) -> std::path::PathBuf {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = scratch(tag);
+    std::fs::create_dir_all(&dir).expect("creating the folder");
+    for b in cohort_tests::BINARIES {
+        if b != "cohort-recorder" {
+            std::os::unix::fs::symlink(cohort_tests::bin(b), dir.join(b)).expect("linking");
+        }
+    }
+    let stub = dir.join("cohort-recorder");
+    std::fs::write(&stub, "#!/bin/sh\nexec sleep 600\n").expect("writing the stub");
+    std::fs::set_permissions(&stub, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+    dir
+}
+
+#[test]
+fn a_start_that_times_out_says_who_is_missing_and_leaves_no_shared_memory() {
+    // Control: the leak check does see a file of a run id.
+    let id = unique("abort-control");
+    let probe = Path::new("/dev/shm").join(format!(
+        "{}probe",
+        cohort_ipc_schema::domain_prefix(&id)
+    ));
+    std::fs::write(&probe, b"").expect("writing a probe file");
+    let seen = std::panic::catch_unwind(|| assert_no_shm(&id)).is_err();
+    std::fs::remove_file(&probe).expect("removing the probe file");
+    assert!(seen, "assert_no_shm misses a file of the run");
+
+    // 64 vehicles: when the start times out, the roles are caught at every stage of their
+    // start-up (joining, opening ports, waiting for START), each a way for shared memory to
+    // stay behind.
+    let bins = bin_dir_without_a_recorder("abort-bins");
+    for timeout in ["1", "3"] {
+        let id = unique("abort");
+        let out = scratch("abort");
+        let mut cmd = run_cmd(
+            "sim2-novel-64",
+            "processes",
+            &out,
+            &["--duration", "1", "--run-id", &id, "--start-timeout", timeout],
+        );
+        cmd.arg("--bin-dir").arg(&bins);
+        let o = output_timeout(cmd, RUN_TIMEOUT);
+        let said = cohort_tests::text(&o);
+        assert_eq!(o.status.code(), Some(1), "--start-timeout {timeout}: {said}");
+        assert!(
+            said.contains(&format!("run {id}: not ready after {timeout}.0 s: "))
+                && said.contains("recorder (pid "),
+            "--start-timeout {timeout}: the error names the role that never came: {said}"
+        );
+        assert_no_shm(&id);
+        let _ = std::fs::remove_dir_all(&out);
+    }
+    let _ = std::fs::remove_dir_all(&bins);
+}

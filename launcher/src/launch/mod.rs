@@ -257,6 +257,7 @@ fn launch_inner(
         split: None,
         ports: None,
         domain: plan.domain.clone(),
+        torn_down: false,
     };
 
     // The tunnel first: it pre-creates the services that cross hosts, which must exist
@@ -500,6 +501,9 @@ fn prepare(m: &Model, plan: &Plan) -> anyhow::Result<(Model, Option<Band>)> {
     // this text resolves to (`Model::from_loaded` resolves the text it renders).
     cohort_runfolder::write_atomic(&plan.scenario_file, m.resolved_toml.as_bytes())
         .with_context(|| format!("writing {}", plan.scenario_file.display()))?;
+    // Another Unix user's run of this id: refused before anything of ours touches its
+    // files (once here and at the launcher's join, not on every look-up of the run).
+    cohort_ipc::domain::check_shm_owner(&plan.domain)?;
     // Runs whose launcher died (kill -9) left their bookkeeping files: sweep them.
     for id in cohort_ipc::housekeeping::sweep_dead_runs(Duration::from_secs(10)) {
         tracing::info!("removed the leftovers of the dead run {id}");
@@ -722,6 +726,8 @@ struct Live {
     split: Option<Split>,
     ports: Option<Ports>,
     domain: String,
+    /// [`Live::tear_down`] has run.
+    torn_down: bool,
 }
 
 impl Live {
@@ -732,19 +738,23 @@ impl Live {
         if let Some(s) = self.split.as_mut() {
             stop_tunnel(s);
         }
-        let Some(ports) = self.ports.take() else {
+        if std::mem::replace(&mut self.torn_down, true) {
             return Vec::new();
-        };
+        }
         // Every port before the node it belongs to, or iceoryx2 cannot remove the node.
-        let Ports {
+        if let Some(Ports {
             run,
             control_pub,
             control_sub,
             ready,
             clock,
-        } = ports;
-        drop((control_pub, control_sub, ready, clock));
-        drop(run);
+        }) = self.ports.take()
+        {
+            drop((control_pub, control_sub, ready, clock));
+            drop(run);
+        }
+        // Also when the launcher's own ports never opened: the children (and the tunnel)
+        // may have joined the run before the start failed.
         let _ = cohort_ipc::housekeeping::cleanup_dead_nodes(&self.domain);
         cohort_ipc::housekeeping::remove_domain_counter(&self.domain)
             .unwrap_or_else(|_| cohort_ipc::housekeeping::shm_files(&self.domain))
