@@ -142,79 +142,82 @@ pub fn shm_files(domain: &str) -> Vec<String> {
         .collect()
 }
 
-/// Removes what is left of a run's domain once none of its processes is alive: the
-/// records of its dead nodes, its wake flags and its node counter
-/// (`<prefix>..._node.<version>.global_mgmt` in `/dev/shm`, which iceoryx2 keeps for ever
-/// by design: it numbers the nodes of a domain). With one domain per run, nothing else
-/// will ever use them. A node that is alive, or whose state this user may not read, keeps
-/// them all. Returns the domain's files still left in `/dev/shm`.
+/// Removes what is left of a run's domain once none of its processes is alive: every
+/// file of the domain in `/dev/shm` that is this user's (its node counter
+/// `<prefix>..._node.<version>.global_mgmt`, which iceoryx2 keeps for ever by design, its
+/// wake flags, and any segment a process stopped half-way left) and the domain's records
+/// in iceoryx2's root folder. With one domain per run, nothing else will ever use them. A
+/// node that is alive, or whose state this user may not read, keeps them all. Returns the
+/// domain's files still left in `/dev/shm`.
 ///
-/// A dead node whose details file is gone (its process was stopped while it tore its node
-/// down) is not iceoryx2's to clean: without the details iceoryx2 looks for its records
-/// under its global configuration (`/tmp/iceoryx2/`, the default prefix), not the run's,
-/// so [`cleanup_dead_nodes`] never removes it and it would keep the counter and the wake
-/// flags for ever. Its records are removed here, from the run's own root folder.
+/// Call it once [`cleanup_dead_nodes`] has removed what it can. A process stopped while it
+/// created or tore down its node or a port (a start that timed out stops the roles at
+/// every stage of their start-up) leaves what iceoryx2 does not clean: a dead node whose
+/// details file is gone (without it iceoryx2 looks for the node's records under its
+/// global configuration, `/tmp/iceoryx2/` and the default prefix, not the run's),
+/// half-made monitor files no node listing shows, a service segment without its service.
+/// They kept the node counter and the wake flags for ever.
 pub fn remove_domain_counter(domain: &str) -> Result<Vec<String>, IpcError> {
-    use iceoryx2::node::NodeView;
     let config = domain_config(domain)?;
     let mut blocking = 0;
-    let mut orphans = Vec::new();
     Node::<Svc>::list(&config, |state| {
         match state {
             NodeState::Alive(_) | NodeState::Inaccessible(_) => blocking += 1,
-            NodeState::Dead(view) if view.details().is_some() => {
-                if view.try_remove_stale_resources().is_err() {
-                    blocking += 1;
-                }
+            NodeState::Dead(view) => {
+                // What iceoryx2 can clean is cleaned its way; the rest goes below.
+                let _ = view.try_remove_stale_resources();
             }
-            NodeState::Dead(view) => orphans.push(view.id().value()),
-            NodeState::Undefined(id) => orphans.push(id.value()),
+            NodeState::Undefined(_) => {}
         }
         CallbackProgression::Continue
     })
     .map_err(|e| iox("listing nodes of domain", domain, e))?;
     if blocking == 0 {
-        let node_dir = config.global.node_dir().to_string();
-        for id in orphans {
-            remove_node_records(&node_dir, &domain_prefix(domain), id);
-        }
-        // Only our own: another user's run of the id (its nodes out of our sight) may
-        // have begun since, and root could remove its files.
+        let prefix = domain_prefix(domain);
         // SAFETY: geteuid has no preconditions.
         let me = unsafe { libc::geteuid() };
-        let flags = crate::wake_flags::segment_name(domain);
-        for (name, owner) in shm_files_with_owner(&domain_prefix(domain)) {
-            if owner == me && (name.ends_with(".global_mgmt") || name == flags) {
+        // Only our own: another user's run of the id (its nodes out of our sight) may have
+        // begun since, and root could remove its files.
+        for (name, owner) in shm_files_with_owner(&prefix) {
+            if owner == me {
                 let _ = std::fs::remove_file(std::path::Path::new(SHM_DIR).join(&name));
             }
         }
+        // The records are under our own root folder: all ours.
+        remove_records(&config.global.node_dir().to_string(), &prefix);
+        remove_records(&config.global.service_dir().to_string(), &prefix);
     }
     Ok(shm_files(domain))
 }
 
-/// Removes the records of node `id` of the domain with file prefix `prefix` from
-/// iceoryx2's node folder `node_dir`: its monitor files (`<prefix><id>.node_monitor...`)
-/// and its folder `<id>/` of detail and port files, each named with the prefix (a file of
-/// another name is left, and with it the folder).
-fn remove_node_records(node_dir: &str, prefix: &str, id: u128) {
-    let node_dir = std::path::Path::new(node_dir);
-    let monitor = format!("{prefix}{id}.");
-    if let Ok(dir) = std::fs::read_dir(node_dir) {
-        for e in dir.flatten() {
-            if e.file_name().to_string_lossy().starts_with(&monitor) {
-                let _ = std::fs::remove_file(e.path());
+/// Removes the records of the domain with file prefix `prefix` from iceoryx2's folder
+/// `dir` (of nodes or services): its files, named with the prefix, and each sub-folder
+/// (a node's) that held only such files.
+fn remove_records(dir: &str, prefix: &str) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let path = e.path();
+        if e.file_name().to_string_lossy().starts_with(prefix) {
+            let _ = std::fs::remove_file(&path);
+        } else if e.file_type().is_ok_and(|t| t.is_dir())
+            && let Ok(inner) = std::fs::read_dir(&path)
+        {
+            let mut any = false;
+            for f in inner.flatten() {
+                if f.file_name().to_string_lossy().starts_with(prefix) {
+                    any = true;
+                    let _ = std::fs::remove_file(f.path());
+                }
+            }
+            // Only a folder that held the domain's files, and now none (a folder of another
+            // domain's node is never empty while its node lives).
+            if any {
+                let _ = std::fs::remove_dir(&path);
             }
         }
     }
-    let own = node_dir.join(id.to_string());
-    if let Ok(dir) = std::fs::read_dir(&own) {
-        for e in dir.flatten() {
-            if e.file_name().to_string_lossy().starts_with(prefix) {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
-    }
-    let _ = std::fs::remove_dir(&own);
 }
 
 /// Cleans up earlier runs whose processes are all gone but left files behind (their
