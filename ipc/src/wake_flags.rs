@@ -16,6 +16,11 @@
 //! notification however many producers publish for it (others find it awake, polling,
 //! which sees their samples); and a consumer that polls (yield, spin, the fast path of
 //! adaptive) never receives a notification at all. The launcher removes the segment with the run.
+//!
+//! The same slot carries a process's start-up words: the pid it writes once its ports are
+//! up (word 1), which the launcher polls for the processes it started, and the pid the
+//! launcher acknowledged (word 2), after which the process stops repeating its `ready`
+//! notification. Only cohort's own processes use them; a foreign process notifies `ready`.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU32, Ordering, fence};
@@ -27,6 +32,10 @@ use crate::error::IpcError;
 /// Bytes per flag: one cache line, so processes never contend on a shared line.
 pub const SLOT: usize = 64;
 const SLOTS: usize = process_index::MAX + 1;
+/// Start-up words of a slot, after the wake flag (word 0): the ready process's pid, and
+/// the pid the launcher acknowledged.
+const READY: usize = 1;
+const ACK: usize = 2;
 pub const SIZE: usize = SLOT * SLOTS;
 
 /// File name (in `/dev/shm`) of a domain's wake flags (one per host: a wake flag only
@@ -95,6 +104,46 @@ impl WakeFlags {
         // SAFETY: in bounds of the mapping (checked above), 64-byte aligned (mmap is page
         // aligned), and the mapping lives as long as `self`.
         unsafe { &*self.base.add(index * SLOT).cast::<AtomicU32>() }
+    }
+
+    /// The start-up word of process `index` at byte offset `4 * word` of its slot (the
+    /// wake flag is word 0).
+    fn word(&self, index: usize, word: usize) -> &AtomicU32 {
+        assert!(index < SLOTS, "process index {index} out of range");
+        // SAFETY: in bounds (a slot is 64 bytes, `word` is 1 or 2), 4-byte aligned, and the
+        // mapping lives as long as `self`.
+        unsafe { &*self.base.add(index * SLOT + 4 * word).cast::<AtomicU32>() }
+    }
+
+    /// A process of index `index` says it is ready: it writes its pid into its slot (word
+    /// 1). The launcher polls these words for the processes it started, so a ready
+    /// notification lost to a full event socket (64 agents notify at once, and the socket
+    /// holds 10 datagrams) costs nothing.
+    pub fn set_ready(&self, index: usize, pid: u32) {
+        self.word(index, READY).store(pid, Ordering::Release);
+    }
+
+    /// The pid process `index` wrote with [`WakeFlags::set_ready`] (0: none).
+    pub fn ready_pid(&self, index: usize) -> u32 {
+        self.word(index, READY).load(Ordering::Acquire)
+    }
+
+    /// The launcher has seen process `index` (of pid `pid`) ready (word 2): it may stop
+    /// repeating its ready notification.
+    pub fn acknowledge(&self, index: usize, pid: u32) {
+        self.word(index, ACK).store(pid, Ordering::Release);
+    }
+
+    /// The pid the launcher acknowledged for process `index` (0: none yet).
+    pub fn acknowledged(&self, index: usize) -> u32 {
+        self.word(index, ACK).load(Ordering::Acquire)
+    }
+
+    /// Clears the start-up words of process `index`, before it is started (words a
+    /// process of an earlier run with this id left must not count).
+    pub fn clear_start(&self, index: usize) {
+        self.word(index, READY).store(0, Ordering::Release);
+        self.word(index, ACK).store(0, Ordering::Release);
     }
 
     /// Removes the run's segment name (mappings stay valid until unmapped).
@@ -184,6 +233,22 @@ mod tests {
         consumer.withdraw();
         consumer.announce();
         assert_eq!(producers.iter().filter(|p| p.asleep()).count(), 1);
+        WakeFlags::unlink(&domain);
+    }
+
+    #[test]
+    fn ready_and_acknowledged_pids_are_kept_per_process_apart_from_the_wake_flag() {
+        let domain = format!("wfr{}", std::process::id());
+        let flags = WakeFlags::open(&domain).expect("segment");
+        assert_eq!((flags.ready_pid(3), flags.acknowledged(3)), (0, 0));
+        flags.set_ready(3, 4242);
+        flags.acknowledge(3, 4242);
+        assert_eq!((flags.ready_pid(3), flags.acknowledged(3)), (4242, 4242));
+        // Control: its neighbours' words and its own wake flag are untouched.
+        assert_eq!((flags.ready_pid(2), flags.ready_pid(4)), (0, 0));
+        assert_eq!(flags.flag(3).load(Ordering::Relaxed), 0);
+        flags.clear_start(3);
+        assert_eq!((flags.ready_pid(3), flags.acknowledged(3)), (0, 0));
         WakeFlags::unlink(&domain);
     }
 }

@@ -34,8 +34,21 @@ pub struct Handshake {
     control: Sub<RunControl>,
     control_name: String,
     ready: cohort_ipc::Wake,
+    flags: std::sync::Arc<cohort_ipc::wake_flags::WakeFlags>,
     index: usize,
 }
+
+/// First pause before a ready notification is repeated, doubled each time up to
+/// [`RENOTIFY_MAX`]: a launcher that polls the ready words acknowledges at once, so only
+/// a process whose launcher does not (a run across hosts, where the primary hears it
+/// through the tunnel; a launcher started after the process) repeats, and 68 processes no
+/// longer flood one event socket every 500 ms.
+const RENOTIFY_FIRST: Duration = Duration::from_millis(500);
+const RENOTIFY_MAX: Duration = Duration::from_secs(4);
+/// How often a process waiting for START looks for it: START's lead (50 ms in realtime)
+/// leaves room, and 68 processes polling every 200 us kept the cores busy while the last
+/// of them were still starting.
+const START_POLL: Duration = Duration::from_millis(2);
 
 impl Handshake {
     /// Opens the control and ready services. Create it before the other ports, and call
@@ -47,6 +60,7 @@ impl Handshake {
             control,
             control_name: Service::Control.name(run.run_id()),
             ready,
+            flags: run.flags().clone(),
             index: role.index(),
         })
     }
@@ -54,9 +68,12 @@ impl Handshake {
     /// Tells the launcher this process is ready and waits for `START`, which it returns
     /// (its send time is the realtime mode's common time origin).
     pub fn ready_and_wait_start(&self, timeout: Duration) -> anyhow::Result<RunControl> {
+        let pid = std::process::id();
+        self.flags.set_ready(self.index, pid);
         self.ready.notify_id(self.index);
         let start = Instant::now();
         let mut last_notify = Instant::now();
+        let mut pause = RENOTIFY_FIRST;
         loop {
             while let Some(msg) = receive(&self.control, &self.control_name)? {
                 match RunCommand::of(&msg) {
@@ -74,14 +91,16 @@ impl Handshake {
             if start.elapsed() > timeout {
                 bail!("no START from the launcher within {timeout:?}");
             }
-            // The launcher may have created its ready listener after our first notify
-            // (a process started by hand before `cohort run`): repeat now and then.
-            if last_notify.elapsed() > Duration::from_millis(500) {
+            // Unacknowledged, the notification may have been lost (a full socket), or
+            // the launcher may have created its ready listener after it (a process
+            // started by hand before `cohort run`): repeat it, less and less often.
+            if self.flags.acknowledged(self.index) != pid && last_notify.elapsed() > pause {
                 self.ready.notify_id(self.index);
                 last_notify = Instant::now();
+                pause = (pause * 2).min(RENOTIFY_MAX);
             }
             // Start-up is not time critical: a short sleep, not a busy wait.
-            std::thread::sleep(Duration::from_micros(200));
+            std::thread::sleep(START_POLL);
         }
     }
 

@@ -305,6 +305,7 @@ fn launch_inner(
     // Spawn.
     let base = plan.role_args(m, p, offset);
     for role in &plan.roles {
+        ports.run.flags().clear_start(role.index);
         let log = plan.logs().join(format!("{}.log", role.name));
         let argv = plan.argv(role, &base, &latency_dir);
         let proc = Proc::spawn(
@@ -563,13 +564,27 @@ fn await_ready(
     let mut external_seen = std::collections::BTreeMap::new();
     let deadline = Instant::now() + Duration::from_secs_f64(timeout.max(0.1));
     // A subset, not equality: through the tunnel a host also hears the others' roles.
+    let flags = ports.run.flags();
     while !expected.is_subset(&up) {
+        // The notifications (of every process: a foreign one, another host's through the
+        // tunnel) and, for this launcher's children, the ready words, which no full event
+        // socket can lose.
         let _ = ports.ready.timed_wait_all(
             |id| {
                 up.insert(id.as_value());
             },
             Duration::from_millis(20),
         );
+        for p in procs.iter() {
+            if flags.ready_pid(p.index) == p.pid() {
+                up.insert(p.index);
+                // The primary is who waits: its children may stop repeating. A secondary's
+                // keep notifying, for the primary to hear them through the tunnel.
+                if plan.primary {
+                    flags.acknowledge(p.index, p.pid());
+                }
+            }
+        }
         if let Some(p) = procs
             .iter_mut()
             .find_map(|p| p.failed().is_some().then_some(p))
