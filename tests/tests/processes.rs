@@ -385,10 +385,8 @@ fn bin_dir_without_a_recorder(tag: &str) -> std::path::PathBuf {
 fn a_start_that_times_out_says_who_is_missing_and_leaves_no_shared_memory() {
     // Control: the leak check does see a file of a run id.
     let id = unique("abort-control");
-    let probe = Path::new("/dev/shm").join(format!(
-        "{}probe",
-        cohort_ipc_schema::domain_prefix(&id)
-    ));
+    let probe =
+        Path::new("/dev/shm").join(format!("{}probe", cohort_ipc_schema::domain_prefix(&id)));
     std::fs::write(&probe, b"").expect("writing a probe file");
     let seen = std::panic::catch_unwind(|| assert_no_shm(&id)).is_err();
     std::fs::remove_file(&probe).expect("removing the probe file");
@@ -405,12 +403,23 @@ fn a_start_that_times_out_says_who_is_missing_and_leaves_no_shared_memory() {
             "sim2-novel-64",
             "processes",
             &out,
-            &["--duration", "1", "--run-id", &id, "--start-timeout", timeout],
+            &[
+                "--duration",
+                "1",
+                "--run-id",
+                &id,
+                "--start-timeout",
+                timeout,
+            ],
         );
         cmd.arg("--bin-dir").arg(&bins);
         let o = output_timeout(cmd, RUN_TIMEOUT);
         let said = cohort_tests::text(&o);
-        assert_eq!(o.status.code(), Some(1), "--start-timeout {timeout}: {said}");
+        assert_eq!(
+            o.status.code(),
+            Some(1),
+            "--start-timeout {timeout}: {said}"
+        );
         assert!(
             said.contains(&format!("run {id}: not ready after {timeout}.0 s: "))
                 && said.contains("recorder (pid "),
