@@ -7,9 +7,11 @@
 //!    atomically into the run folder before any process starts (every role loads that
 //!    file), what dead runs left in `/dev/shm` swept, the run id checked free, this host's
 //!    tunnel up ([`split`], runs across hosts).
-//! 3. Spawn ([`procs`]) and ready: every child notifies the run's `ready` event with its
-//!    process index once its ports are up; the primary host waits for every role of the
-//!    run, wherever it runs, then publishes `START`.
+//! 3. Spawn ([`procs`]) and ready: every child writes its pid into its ready word (see
+//!    `cohort_ipc::wake_flags`) and notifies the run's `ready` event with its process index
+//!    once its ports are up; the launcher polls its children's words, hears the others'
+//!    notifications, and acknowledges what it saw; the primary host waits for every role
+//!    of the run, wherever it runs, then publishes `START`.
 //! 4. Supervise ([`supervise`]): deaths (a child's, a dead node's, another host's), the
 //!    run's progress, Ctrl-C.
 //! 5. Finish: producers stopped first and the recorder last (it records every tick that
@@ -583,6 +585,14 @@ fn await_ready(
                 if plan.primary {
                     flags.acknowledge(p.index, p.pid());
                 }
+            }
+        }
+        // An --external process heard on the event: acknowledged too if it writes a ready
+        // word (a cohort binary started by hand), so that it stops repeating.
+        for &i in plan.external.iter().filter(|i| up.contains(i)) {
+            let pid = flags.ready_pid(i);
+            if plan.primary && pid != 0 && flags.acknowledged(i) != pid {
+                flags.acknowledge(i, pid);
             }
         }
         if let Some(p) = procs
