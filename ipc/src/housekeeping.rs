@@ -8,15 +8,14 @@ use cohort_ipc_schema::domain_prefix;
 use iceoryx2::node::{Node, NodeState};
 use iceoryx2::prelude::CallbackProgression;
 
-use crate::domain::{SHM_DIR, Svc, run_config, shm_files_with_owner};
+use crate::domain::{SHM_DIR, Svc, check_shm_owner, domain_config, shm_files_with_owner};
 use crate::error::{IpcError, iox};
-use crate::wake_flags::WakeFlags;
 
 /// Removes what dead processes of the domain (a run id, see [`domain_of`]) left behind
 /// (shared memory, node and port records), e.g. after a `kill -9`. Returns (cleaned,
 /// failed).
 pub fn cleanup_dead_nodes(domain: &str) -> Result<(u64, u64), IpcError> {
-    let config = run_config(domain)?;
+    let config = domain_config(domain)?;
     let state = Node::<Svc>::try_cleanup_dead_nodes(&config);
     Ok((state.cleanups, state.failed_cleanups))
 }
@@ -37,7 +36,7 @@ pub struct NodeEntry {
 /// started by hand) is seen to die.
 pub fn nodes(domain: &str) -> Result<Vec<NodeEntry>, IpcError> {
     use iceoryx2::node::NodeView;
-    let config = run_config(domain)?;
+    let config = domain_config(domain)?;
     let mut out = Vec::new();
     Node::<Svc>::list(&config, |state| {
         let (view_name, id, dead) = match &state {
@@ -72,7 +71,7 @@ pub fn nodes(domain: &str) -> Result<Vec<NodeEntry>, IpcError> {
 /// Whether it was there to remove.
 pub fn remove_dead_node(domain: &str, id: u128) -> Result<bool, IpcError> {
     use iceoryx2::node::NodeView;
-    let config = run_config(domain)?;
+    let config = domain_config(domain)?;
     let mut found = None;
     Node::<Svc>::list(&config, |state| {
         if let NodeState::Dead(view) = state
@@ -95,7 +94,7 @@ pub fn remove_dead_node(domain: &str, id: u128) -> Result<bool, IpcError> {
 
 /// Number of live nodes of the domain (any process still attached to it).
 pub fn live_nodes(domain: &str) -> Result<usize, IpcError> {
-    let config = run_config(domain)?;
+    let config = domain_config(domain)?;
     let mut alive = 0;
     Node::<Svc>::list(&config, |state| {
         if let NodeState::Alive(_) = state {
@@ -143,27 +142,82 @@ pub fn shm_files(domain: &str) -> Vec<String> {
         .collect()
 }
 
-/// Removes the run domain's node counter (`<prefix>..._node.<version>.global_mgmt` in
-/// `/dev/shm`), which iceoryx2 keeps for ever by design (it numbers the nodes of a domain).
-/// Done only once no node of the run is alive, dead or alive: with one domain per run,
-/// nothing else will ever use it. Returns the files still left.
+/// Removes what is left of a run's domain once none of its processes is alive: every
+/// file of the domain in `/dev/shm` that is this user's (its node counter
+/// `<prefix>..._node.<version>.global_mgmt`, which iceoryx2 keeps for ever by design, its
+/// wake flags, and any segment a process stopped half-way left) and the domain's records
+/// in iceoryx2's root folder. With one domain per run, nothing else will ever use them. A
+/// node that is alive, or whose state this user may not read, keeps them all. Returns the
+/// domain's files still left in `/dev/shm`.
+///
+/// Call it once [`cleanup_dead_nodes`] has removed what it can. A process stopped while it
+/// created or tore down its node or a port (a start that timed out stops the roles at
+/// every stage of their start-up) leaves what iceoryx2 does not clean: a dead node whose
+/// details file is gone (without it iceoryx2 looks for the node's records under its
+/// global configuration, `/tmp/iceoryx2/` and the default prefix, not the run's),
+/// half-made monitor files no node listing shows, a service segment without its service.
+/// They kept the node counter and the wake flags for ever.
 pub fn remove_domain_counter(domain: &str) -> Result<Vec<String>, IpcError> {
-    let config = run_config(domain)?;
-    let mut nodes = 0;
-    Node::<Svc>::list(&config, |_| {
-        nodes += 1;
+    let config = domain_config(domain)?;
+    let mut blocking = 0;
+    Node::<Svc>::list(&config, |state| {
+        match state {
+            NodeState::Alive(_) | NodeState::Inaccessible(_) => blocking += 1,
+            NodeState::Dead(view) => {
+                // What iceoryx2 can clean is cleaned its way; the rest goes below.
+                let _ = view.try_remove_stale_resources();
+            }
+            NodeState::Undefined(_) => {}
+        }
         CallbackProgression::Continue
     })
     .map_err(|e| iox("listing nodes of domain", domain, e))?;
-    if nodes == 0 {
-        WakeFlags::unlink(domain);
-        for name in shm_files(domain) {
-            if name.ends_with(".global_mgmt") {
+    if blocking == 0 {
+        let prefix = domain_prefix(domain);
+        // SAFETY: geteuid has no preconditions.
+        let me = unsafe { libc::geteuid() };
+        // Only our own: another user's run of the id (its nodes out of our sight) may have
+        // begun since, and root could remove its files.
+        for (name, owner) in shm_files_with_owner(&prefix) {
+            if owner == me {
                 let _ = std::fs::remove_file(std::path::Path::new(SHM_DIR).join(&name));
             }
         }
+        // The records are under our own root folder: all ours.
+        remove_records(&config.global.node_dir().to_string(), &prefix);
+        remove_records(&config.global.service_dir().to_string(), &prefix);
     }
     Ok(shm_files(domain))
+}
+
+/// Removes the records of the domain with file prefix `prefix` from iceoryx2's folder
+/// `dir` (of nodes or services): its files, named with the prefix, and each sub-folder
+/// (a node's) that held only such files.
+fn remove_records(dir: &str, prefix: &str) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let path = e.path();
+        if e.file_name().to_string_lossy().starts_with(prefix) {
+            let _ = std::fs::remove_file(&path);
+        } else if e.file_type().is_ok_and(|t| t.is_dir())
+            && let Ok(inner) = std::fs::read_dir(&path)
+        {
+            let mut any = false;
+            for f in inner.flatten() {
+                if f.file_name().to_string_lossy().starts_with(prefix) {
+                    any = true;
+                    let _ = std::fs::remove_file(f.path());
+                }
+            }
+            // Only a folder that held the domain's files, and now none (a folder of another
+            // domain's node is never empty while its node lives).
+            if any {
+                let _ = std::fs::remove_dir(&path);
+            }
+        }
+    }
 }
 
 /// Cleans up earlier runs whose processes are all gone but left files behind (their
@@ -199,8 +253,9 @@ pub fn sweep_dead_runs(min_age: Duration) -> Vec<String> {
     }
     let mut swept = Vec::new();
     for id in ids {
-        // Refused (so kept) too if another user has files of this domain as well.
-        if live_nodes(&id).unwrap_or(1) == 0 {
+        // Kept if another user has files of this domain as well: their live nodes are out
+        // of our sight.
+        if check_shm_owner(&id).is_ok() && live_nodes(&id).unwrap_or(1) == 0 {
             let _ = cleanup_dead_nodes(&id);
             let _ = remove_domain_counter(&id);
             swept.push(id);

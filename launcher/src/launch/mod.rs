@@ -7,9 +7,11 @@
 //!    atomically into the run folder before any process starts (every role loads that
 //!    file), what dead runs left in `/dev/shm` swept, the run id checked free, this host's
 //!    tunnel up ([`split`], runs across hosts).
-//! 3. Spawn ([`procs`]) and ready: every child notifies the run's `ready` event with its
-//!    process index once its ports are up; the primary host waits for every role of the
-//!    run, wherever it runs, then publishes `START`.
+//! 3. Spawn ([`procs`]) and ready: every child writes its pid into its ready word (see
+//!    `cohort_ipc::wake_flags`) and notifies the run's `ready` event with its process index
+//!    once its ports are up; the launcher polls its children's words, hears the others'
+//!    notifications, and acknowledges what it saw; the primary host waits for every role
+//!    of the run, wherever it runs, then publishes `START`.
 //! 4. Supervise ([`supervise`]): deaths (a child's, a dead node's, another host's), the
 //!    run's progress, Ctrl-C.
 //! 5. Finish: producers stopped first and the recorder last (it records every tick that
@@ -257,6 +259,7 @@ fn launch_inner(
         split: None,
         ports: None,
         domain: plan.domain.clone(),
+        torn_down: false,
     };
 
     // The tunnel first: it pre-creates the services that cross hosts, which must exist
@@ -304,6 +307,7 @@ fn launch_inner(
     // Spawn.
     let base = plan.role_args(m, p, offset);
     for role in &plan.roles {
+        ports.run.flags().clear_start(role.index);
         let log = plan.logs().join(format!("{}.log", role.name));
         let argv = plan.argv(role, &base, &latency_dir);
         let proc = Proc::spawn(
@@ -500,6 +504,9 @@ fn prepare(m: &Model, plan: &Plan) -> anyhow::Result<(Model, Option<Band>)> {
     // this text resolves to (`Model::from_loaded` resolves the text it renders).
     cohort_runfolder::write_atomic(&plan.scenario_file, m.resolved_toml.as_bytes())
         .with_context(|| format!("writing {}", plan.scenario_file.display()))?;
+    // Another Unix user's run of this id: refused before anything of ours touches its
+    // files (once here and at the launcher's join, not on every look-up of the run).
+    cohort_ipc::domain::check_shm_owner(&plan.domain)?;
     // Runs whose launcher died (kill -9) left their bookkeeping files: sweep them.
     for id in cohort_ipc::housekeeping::sweep_dead_runs(Duration::from_secs(10)) {
         tracing::info!("removed the leftovers of the dead run {id}");
@@ -559,13 +566,35 @@ fn await_ready(
     let mut external_seen = std::collections::BTreeMap::new();
     let deadline = Instant::now() + Duration::from_secs_f64(timeout.max(0.1));
     // A subset, not equality: through the tunnel a host also hears the others' roles.
+    let flags = ports.run.flags();
     while !expected.is_subset(&up) {
+        // The notifications (of every process: a foreign one, another host's through the
+        // tunnel) and, for this launcher's children, the ready words, which no full event
+        // socket can lose.
         let _ = ports.ready.timed_wait_all(
             |id| {
                 up.insert(id.as_value());
             },
             Duration::from_millis(20),
         );
+        for p in procs.iter() {
+            if flags.ready_pid(p.index) == p.pid() {
+                up.insert(p.index);
+                // The primary is who waits: its children may stop repeating. A secondary's
+                // keep notifying, for the primary to hear them through the tunnel.
+                if plan.primary {
+                    flags.acknowledge(p.index, p.pid());
+                }
+            }
+        }
+        // An --external process heard on the event: acknowledged too if it writes a ready
+        // word (a cohort binary started by hand), so that it stops repeating.
+        for &i in plan.external.iter().filter(|i| up.contains(i)) {
+            let pid = flags.ready_pid(i);
+            if plan.primary && pid != 0 && flags.acknowledged(i) != pid {
+                flags.acknowledge(i, pid);
+            }
+        }
         if let Some(p) = procs
             .iter_mut()
             .find_map(|p| p.failed().is_some().then_some(p))
@@ -722,6 +751,8 @@ struct Live {
     split: Option<Split>,
     ports: Option<Ports>,
     domain: String,
+    /// [`Live::tear_down`] has run.
+    torn_down: bool,
 }
 
 impl Live {
@@ -732,19 +763,23 @@ impl Live {
         if let Some(s) = self.split.as_mut() {
             stop_tunnel(s);
         }
-        let Some(ports) = self.ports.take() else {
+        if std::mem::replace(&mut self.torn_down, true) {
             return Vec::new();
-        };
+        }
         // Every port before the node it belongs to, or iceoryx2 cannot remove the node.
-        let Ports {
+        if let Some(Ports {
             run,
             control_pub,
             control_sub,
             ready,
             clock,
-        } = ports;
-        drop((control_pub, control_sub, ready, clock));
-        drop(run);
+        }) = self.ports.take()
+        {
+            drop((control_pub, control_sub, ready, clock));
+            drop(run);
+        }
+        // Also when the launcher's own ports never opened: the children (and the tunnel)
+        // may have joined the run before the start failed.
         let _ = cohort_ipc::housekeeping::cleanup_dead_nodes(&self.domain);
         cohort_ipc::housekeeping::remove_domain_counter(&self.domain)
             .unwrap_or_else(|_| cohort_ipc::housekeeping::shm_files(&self.domain))
