@@ -510,6 +510,12 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         Ok(None) => return Ok(ExitCode::SUCCESS),
         Err(e) => {
             claimed.discard();
+            if e.is::<cohort_launcher::handshake::ContractRefused>() {
+                // An outside process brought a contract of another run: an invalid run,
+                // like a scenario that contradicts itself.
+                eprintln!("error: {e:#}");
+                return Ok(ExitCode::from(EXIT_INVALID));
+            }
             return Err(e);
         }
     };

@@ -206,6 +206,10 @@ pub enum Service {
     Lost,
     /// Secondary hosts' launchers -> the primary's: a death on another host.
     Exits,
+    /// An outside agent `j` (`--external`) -> the launcher: the contract it was given.
+    Hello(usize),
+    /// The launcher -> an outside agent `j`: the run's own contract values.
+    Welcome(usize),
 }
 
 /// What a [`Service`] carries and whom it reaches, as `cohort schema` and the README show it.
@@ -257,6 +261,8 @@ impl Service {
             Service::Exits,
             Service::Lost,
         ]);
+        out.extend((1..=m).map(Service::Hello));
+        out.extend((1..=m).map(Service::Welcome));
         out
     }
 
@@ -282,6 +288,8 @@ impl Service {
             Service::Clock => n::clock(run_id),
             Service::Lost => n::vehicle_lost(run_id),
             Service::Exits => n::exits(run_id),
+            Service::Hello(j) => n::hello(run_id, j),
+            Service::Welcome(j) => n::welcome(run_id, j),
         }
     }
 
@@ -297,6 +305,8 @@ impl Service {
             ["vehicle", j, "sensor"] => per_vehicle(j, Service::Sensor),
             ["vehicle", j, "command"] => per_vehicle(j, Service::Command),
             ["vehicle", j, "broadcast"] => per_vehicle(j, Service::Broadcast),
+            ["vehicle", j, "hello"] => per_vehicle(j, Service::Hello),
+            ["vehicle", j, "welcome"] => per_vehicle(j, Service::Welcome),
             _ => Service::patterns()
                 .into_iter()
                 .filter(|s| s.vehicle().is_none())
@@ -307,7 +317,11 @@ impl Service {
     /// The vehicle of a per-vehicle service.
     pub fn vehicle(self) -> Option<usize> {
         match self {
-            Service::Sensor(j) | Service::Command(j) | Service::Broadcast(j) => Some(j),
+            Service::Sensor(j)
+            | Service::Command(j)
+            | Service::Broadcast(j)
+            | Service::Hello(j)
+            | Service::Welcome(j) => Some(j),
             _ => None,
         }
     }
@@ -378,6 +392,18 @@ impl Service {
                 "topology manager",
                 "plant, every agent, recorder",
             ),
+            Service::Hello(_) => d(
+                "vehicle/<j>/hello",
+                "Hello",
+                "an outside agent `j` (`--external`)",
+                "launcher",
+            ),
+            Service::Welcome(_) => d(
+                "vehicle/<j>/welcome",
+                "Hello",
+                "launcher",
+                "an outside agent `j` (`--external`)",
+            ),
         }
     }
 
@@ -392,7 +418,8 @@ impl Service {
             Service::Topology | Service::TopologyEvents | Service::Lost => {
                 Party::Role(Role::Topology)
             }
-            Service::Control | Service::Exits => Party::Launcher,
+            Service::Control | Service::Exits | Service::Welcome(_) => Party::Launcher,
+            Service::Hello(j) => Party::Role(Role::Agent(j)),
         }
     }
 
@@ -423,7 +450,8 @@ impl Service {
                 role(Role::Recorder),
                 Party::Launcher,
             ],
-            Service::Exits => vec![Party::Launcher],
+            Service::Exits | Service::Hello(_) => vec![Party::Launcher],
+            Service::Welcome(j) => vec![role(Role::Agent(j))],
         }
     }
 
@@ -450,14 +478,18 @@ impl Service {
             | Service::TopologyEvents
             | Service::PlantEvents
             | Service::Control
-            | Service::Exits => Vec::new(),
+            | Service::Exits
+            | Service::Hello(_)
+            | Service::Welcome(_) => Vec::new(),
         }
     }
 
     /// The largest subscriber buffer the service allows (`subscriber_max_buffer_size`).
     pub fn max_buffer(self) -> usize {
         match self {
-            Service::Broadcast(_) | Service::Control => STEP_BUFFER,
+            Service::Broadcast(_) | Service::Control | Service::Hello(_) | Service::Welcome(_) => {
+                STEP_BUFFER
+            }
             Service::Lost => crate::MAX_VEHICLES,
             Service::Exits => crate::process_index::MAX + 1,
             _ => RECORDER_BUFFER,
@@ -469,8 +501,19 @@ impl Service {
     pub fn crosses_hosts(self) -> bool {
         !matches!(
             self,
-            Service::Applied | Service::TopologyEvents | Service::PlantEvents
+            Service::Applied
+                | Service::TopologyEvents
+                | Service::PlantEvents
+                | Service::Hello(_)
+                | Service::Welcome(_)
         )
+    }
+
+    /// Whether it overwrites its oldest sample in lockstep runs too: the handshake of an
+    /// outside agent, whose side that brought the wrong contract may run the other mode,
+    /// and where a stale hello never matters and neither side may ever be held.
+    pub fn always_safe_overflow(self) -> bool {
+        matches!(self, Service::Hello(_) | Service::Welcome(_))
     }
 
     /// The service a sample of this one answers, for the end-to-end time: a command of

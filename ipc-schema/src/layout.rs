@@ -4,7 +4,7 @@
 //! be checked against one source and never drift.
 
 use crate::{
-    Applied, Broadcast, Command, ControlRequest, ControlResponse, EventRecord, Header,
+    Applied, Broadcast, Command, ControlRequest, ControlResponse, EventRecord, Header, Hello,
     LeaderSample, ProcessExit, RunControl, SensorSample, Topology, TunnelBeacon,
 };
 
@@ -264,6 +264,17 @@ pub fn layouts() -> Vec<TypeLayout> {
             code,
             signal,
             host
+        }),
+        layout!(Hello {
+            header,
+            vehicle,
+            mode,
+            fingerprint,
+            ticks,
+            scenario_len,
+            run_id_len,
+            scenario,
+            run_id
         }),
         layout!(TunnelBeacon {
             schema_version,

@@ -75,13 +75,14 @@ message!(
     EventRecord,
     ProcessExit,
     ControlRequest,
-    ControlResponse
+    ControlResponse,
+    Hello
 );
 
 /// Version of this wire contract. Bump it whenever a layout, a meaning or a service changes.
 /// Every service is created with it as the attribute [`SCHEMA_ATTRIBUTE`], and a process
 /// speaking another version is refused when it opens the service.
-pub const SCHEMA_VERSION: u32 = 3;
+pub const SCHEMA_VERSION: u32 = 4;
 
 /// Key of the service attribute that carries [`SCHEMA_VERSION`] (decimal text).
 pub const SCHEMA_ATTRIBUTE: &str = "cohort.schema_version";
@@ -490,6 +491,48 @@ pub struct ProcessExit {
     pub host: [u8; 16],
 }
 
+/// Bytes of [`Hello::scenario`]: a longer scenario name is cut (the fingerprint still
+/// covers it whole).
+pub const HELLO_SCENARIO_LEN: usize = 64;
+/// Bytes of [`Hello::run_id`]: the longest run id.
+pub const HELLO_RUN_ID_LEN: usize = 40;
+
+/// The start-up handshake of a process cohort did not start (`--external`): on
+/// `vehicle/<j>/hello` the outside agent `j` says which contract it was given (sent with
+/// every `ready` notification until `START`); on `vehicle/<j>/welcome` the launcher
+/// answers each hello with the run's own values. Either side refuses a fingerprint that
+/// differs and names the key fields that do.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend), type_name("cohort::Hello"))]
+#[repr(C)]
+pub struct Hello {
+    /// `source`: the vehicle (hello) or [`source::LAUNCHER`] (welcome); `tick` 0.
+    pub header: Header,
+    /// The vehicle the contract is for.
+    pub vehicle: u32,
+    /// One of [`hello_mode`].
+    pub mode: u32,
+    /// The contract's `fingerprint.value` (FNV-1a 64 of `fingerprint.text`).
+    pub fingerprint: u64,
+    /// The last tick `N` of the contract (ticks run `0..=N`).
+    pub ticks: u64,
+    /// Length in bytes of the UTF-8 text in `scenario`.
+    pub scenario_len: u32,
+    /// Length in bytes of the text in `run_id`; 0: a contract made without a run id,
+    /// which fits any run id.
+    pub run_id_len: u32,
+    /// The scenario's `name`, UTF-8, zero padded.
+    pub scenario: [u8; HELLO_SCENARIO_LEN],
+    /// The run id of the contract, zero padded.
+    pub run_id: [u8; HELLO_RUN_ID_LEN],
+}
+
+/// [`Hello::mode`] values.
+pub mod hello_mode {
+    pub const LOCKSTEP: u32 = 0;
+    pub const REALTIME: u32 = 1;
+}
+
 /// One row for `events.csv` (topology switches, faults, warnings): `events`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
@@ -685,6 +728,7 @@ const _: () = assert!(size_of::<RunControl>() == 48 && align_of::<RunControl>() 
 const _: () = assert!(size_of::<TunnelBeacon>() == 96 && align_of::<TunnelBeacon>() == 8);
 const _: () = assert!(size_of::<EventRecord>() == 520 && align_of::<EventRecord>() == 8);
 const _: () = assert!(size_of::<ProcessExit>() == 64 && align_of::<ProcessExit>() == 8);
+const _: () = assert!(size_of::<Hello>() == 168 && align_of::<Hello>() == 8);
 const _: () = assert!(size_of::<ControlRequest>() == 48 && align_of::<ControlRequest>() == 8);
 const _: () = assert!(size_of::<ControlResponse>() == 648 && align_of::<ControlResponse>() == 8);
 const _: () = assert!(core::mem::offset_of!(ControlResponse, links) == 96);
@@ -764,6 +808,14 @@ pub mod names {
     /// process of the run that died.
     pub fn exits(run_id: &str) -> String {
         format!("cohort/{run_id}/exits")
+    }
+    /// An outside agent `j` -> the launcher: [`crate::Hello`], the contract it was given.
+    pub fn hello(run_id: &str, vehicle: usize) -> String {
+        format!("cohort/{run_id}/vehicle/{vehicle}/hello")
+    }
+    /// The launcher -> an outside agent `j`: [`crate::Hello`], the run's own values.
+    pub fn welcome(run_id: &str, vehicle: usize) -> String {
+        format!("cohort/{run_id}/vehicle/{vehicle}/welcome")
     }
     /// Every host's `cohort-tunnel` -> the others: [`crate::TunnelBeacon`].
     pub fn tunnel_beacon(run_id: &str) -> String {

@@ -94,8 +94,10 @@ pub struct PubSubService {
     pub subscriber_max_buffer_size: usize,
     pub subscriber_max_borrowed_samples: usize,
     pub history_size: usize,
-    /// `enable_safe_overflow` in a lockstep run; a realtime run has the opposite.
+    /// `enable_safe_overflow` in a lockstep run.
     pub safe_overflow_lockstep: bool,
+    /// `enable_safe_overflow` in a realtime run.
+    pub safe_overflow_realtime: bool,
     /// The Zenoh tunnel relays it between hosts (pre-created with one more publisher and
     /// one more subscriber, the tunnel's).
     pub crosses_hosts: bool,
@@ -125,7 +127,8 @@ pub fn pubsub_services() -> Vec<PubSubService> {
                 subscriber_max_buffer_size: at(1).buffer,
                 subscriber_max_borrowed_samples: BORROWED_SAMPLES,
                 history_size: HISTORY,
-                safe_overflow_lockstep: false,
+                safe_overflow_lockstep: service.always_safe_overflow(),
+                safe_overflow_realtime: true,
                 crosses_hosts: service.crosses_hosts(),
             }
         })

@@ -252,6 +252,11 @@ impl Run {
         let name = Self::service_name(service)?;
         // A relayed service (the tunnel pre-creates it) has the tunnel's subscriber too.
         let relay = usize::from(publishers > 1);
+        let safe_overflow = self.safe_overflow
+            || service
+                .strip_prefix(&format!("{}/", names::root(&self.run_id)))
+                .and_then(Service::from_tail)
+                .is_some_and(Service::always_safe_overflow);
         let result = self
             .node
             .service_builder(&name)
@@ -262,7 +267,7 @@ impl Run {
             .subscriber_max_buffer_size(limits.buffer)
             .subscriber_max_borrowed_samples(crate::contract::BORROWED_SAMPLES)
             .history_size(crate::contract::HISTORY)
-            .enable_safe_overflow(self.safe_overflow)
+            .enable_safe_overflow(safe_overflow)
             .open_or_create_with_attributes(&self.verifier(service)?);
         use PublishSubscribeOpenError as O;
         match result {
@@ -294,7 +299,7 @@ impl Run {
                     subscribers: limits.subscribers + relay,
                     nodes: limits.nodes,
                     buffer: limits.buffer,
-                    safe_overflow: self.safe_overflow,
+                    safe_overflow,
                 };
                 let mut differences = self.pubsub_differences(&name, &ours);
                 if differences.is_empty() {
@@ -546,6 +551,7 @@ impl Run {
             x @ Service::Applied => find!(s::Applied, x),
             x @ (Service::Control | Service::Clock | Service::Lost) => find!(s::RunControl, x),
             x @ Service::Exits => find!(s::ProcessExit, x),
+            x @ (Service::Hello(_) | Service::Welcome(_)) => find!(s::Hello, x),
             x @ (Service::TopologyEvents | Service::PlantEvents) => find!(s::EventRecord, x),
         }
         let owner = owner?;

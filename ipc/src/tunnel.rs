@@ -264,6 +264,8 @@ pub fn precreate(run: &Run) -> Result<Precreated, IpcError> {
             Service::Control | Service::Clock | Service::Lost => {
                 Box::new(run.pubsub::<RunControl>(service, p)?)
             }
+            // Host-local (`crosses_hosts` is false): never among the tunneled services.
+            Service::Hello(_) | Service::Welcome(_) => continue,
         };
         keep.push(factory);
         names_out.push(service.name(run.run_id()));

@@ -6,6 +6,10 @@
 //! its subscribers exist), then notifies the run's `ready` event with its process index,
 //! then waits for `START` on the `control` service. The launcher sends `START` once every
 //! process of the run is ready, and `STOP` at the end of every run.
+//!
+//! An agent started by hand (no `--parent-pid`: an `--external` role) also says which
+//! contract it holds, on `vehicle/<j>/hello` with each ready notification, and leaves if
+//! the launcher's welcome says the run is another one ([`crate::handshake`]).
 
 use std::rc::Rc;
 use std::time::{Duration, Instant};
@@ -15,7 +19,7 @@ use cohort_engine::{Freshness, Model};
 use cohort_ipc::transport::receive;
 use cohort_ipc::{Run, Sub, Waiter};
 use cohort_ipc_schema::graph::STEP_BUFFER;
-use cohort_ipc_schema::{Priority, Role, RunCommand, RunControl, Service, names};
+use cohort_ipc_schema::{Hello, Priority, Role, RunCommand, RunControl, Service, names};
 use cohort_os::sched::{Sched, parse_cpus, priority};
 use cohort_os::signals;
 use cohort_runtime::drive::{Clocked, Links, lockstep, realtime};
@@ -35,6 +39,16 @@ pub struct Handshake {
     control_name: String,
     ready: cohort_ipc::Wake,
     index: usize,
+    greeting: Option<Greeting>,
+}
+
+/// An outside agent's end of the contract handshake.
+struct Greeting {
+    hello: cohort_ipc::Pub<Hello>,
+    hello_name: String,
+    welcome: Sub<Hello>,
+    welcome_name: String,
+    said: Hello,
 }
 
 impl Handshake {
@@ -48,16 +62,59 @@ impl Handshake {
             control_name: Service::Control.name(run.run_id()),
             ready,
             index: role.index(),
+            greeting: None,
         })
+    }
+
+    /// Agent `j` started by hand: sends `said` (its contract's hello) with every ready
+    /// notification and checks the launcher's welcome. Open it with the other ports.
+    pub fn greeting(mut self, run: &Run, j: usize, said: Hello) -> anyhow::Result<Handshake> {
+        let welcome = Service::Welcome(j);
+        self.greeting = Some(Greeting {
+            hello: run.publisher(Service::Hello(j))?,
+            hello_name: Service::Hello(j).name(run.run_id()),
+            welcome: run.subscriber(welcome, STEP_BUFFER)?,
+            welcome_name: welcome.name(run.run_id()),
+            said,
+        });
+        Ok(self)
+    }
+
+    /// The hello first (the launcher counts the ready only with it), then the ready.
+    fn notify(&self) -> anyhow::Result<()> {
+        if let Some(g) = &self.greeting {
+            cohort_ipc::transport::send(&g.hello, g.said, &g.hello_name)?;
+        }
+        self.ready.notify_id(self.index);
+        Ok(())
+    }
+
+    /// A welcome that says the run is another one than this process's contract: why.
+    fn refused(&self) -> anyhow::Result<Option<String>> {
+        let Some(g) = &self.greeting else {
+            return Ok(None);
+        };
+        while let Some(ours) = receive(&g.welcome, &g.welcome_name)? {
+            let theirs = crate::handshake::decode(&g.said);
+            if let Some(what) =
+                crate::handshake::differences(&theirs, &crate::handshake::decode(&ours))
+            {
+                return Ok(Some(what));
+            }
+        }
+        Ok(None)
     }
 
     /// Tells the launcher this process is ready and waits for `START`, which it returns
     /// (its send time is the realtime mode's common time origin).
     pub fn ready_and_wait_start(&self, timeout: Duration) -> anyhow::Result<RunControl> {
-        self.ready.notify_id(self.index);
+        self.notify()?;
         let start = Instant::now();
         let mut last_notify = Instant::now();
         loop {
+            if let Some(what) = self.refused()? {
+                bail!("the launcher refused this process's contract: {what}");
+            }
             while let Some(msg) = receive(&self.control, &self.control_name)? {
                 match RunCommand::of(&msg) {
                     Some(RunCommand::Start) => return Ok(msg),
@@ -77,7 +134,7 @@ impl Handshake {
             // The launcher may have created its ready listener after our first notify
             // (a process started by hand before `cohort run`): repeat now and then.
             if last_notify.elapsed() > Duration::from_millis(500) {
-                self.ready.notify_id(self.index);
+                self.notify()?;
                 last_notify = Instant::now();
             }
             // Start-up is not time critical: a short sleep, not a busy wait.
@@ -146,7 +203,16 @@ pub fn run_role<T: Task>(
         );
     }
     let run = Run::join_mode(&args.run_id, &node, m, mode.is_realtime())?;
-    let handshake = Rc::new(Handshake::new(&run, role)?);
+    let mut handshake = Handshake::new(&run, role)?;
+    if let Role::Agent(j) = role
+        && args.parent_pid.is_none()
+    {
+        // Not the launcher's child: an outside agent, whose contract is the scenario it
+        // was given (by hand, a run id is always given).
+        let said = crate::handshake::hello_of(&model, j, mode, Some(&args.run_id), j as u32);
+        handshake = handshake.greeting(&run, j, said)?;
+    }
+    let handshake = Rc::new(handshake);
     let transport = IoxTransport { run: &run };
     let wiring = Wiring::of(&model);
     let meter = Meter::shared(mode.is_realtime());

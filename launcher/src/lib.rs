@@ -7,12 +7,14 @@
 //! * [`band`]: the realtime band check against the in-process reference.
 //! * [`control`]: the client of a live run's topology manager (`cohort link`, `cohort
 //!   vehicle`, `cohort status`).
+//! * [`handshake`]: the contract handshake of an outside agent (hello, welcome).
 //! * [`args`]: the flags of a run's processes, declared once.
 //! * [`schema`]: `cohort schema`, the wire contract as one document.
 
 pub mod args;
 pub mod band;
 pub mod control;
+pub mod handshake;
 pub mod host;
 pub mod iox;
 pub mod launch;

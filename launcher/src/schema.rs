@@ -77,6 +77,8 @@ pub struct Constants {
     pub control: BTreeMap<&'static str, u32>,
     pub control_op: BTreeMap<&'static str, u32>,
     pub control_status: BTreeMap<&'static str, u32>,
+    /// `Hello.mode`.
+    pub hello_mode: BTreeMap<&'static str, u32>,
 }
 
 /// A message type as JSON: what a ctypes or C struct needs.
@@ -211,6 +213,8 @@ pub struct VehicleContract {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub run_id: Option<String>,
     pub scenario: String,
+    /// The scenario's `name` (what the hello carries).
+    pub scenario_name: String,
     pub plant_model: &'static str,
     pub state: Vec<&'static str>,
     pub input: Vec<&'static str>,
@@ -244,6 +248,93 @@ pub struct VehicleContract {
     /// Wake names its broadcast notifies (`vehicle/<i>`), and its command.
     pub broadcast_wakes: Vec<String>,
     pub command_wakes: Vec<String>,
+    /// What the controller's behaviour depends on, hashed: the foreign process sends it
+    /// back in its hello, and the launcher refuses a contract that does not fit the run.
+    pub fingerprint: Fingerprint,
+}
+
+/// What [`Fingerprint::text`] is made of, in words (for a mismatch's explanation).
+pub const FINGERPRINT_COVERS: [&str; 9] = [
+    "the resolved scenario.toml (without [realtime] tolerance and heading_tolerance)",
+    "vehicle",
+    "mode",
+    "run id (when the contract names one)",
+    "ticks",
+    "dt",
+    "control period",
+    "agent rate",
+    "plant rate",
+];
+
+/// The fingerprint of a vehicle's contract: FNV-1a 64 of [`Fingerprint::text`], which
+/// holds everything the controller's behaviour depends on. The key fields also travel in
+/// the hello on their own, so that a mismatch can be said in words.
+#[derive(Debug, Clone, Serialize)]
+pub struct Fingerprint {
+    /// The hash, 16 lowercase hex digits (`Hello.fingerprint` as a `u64`).
+    pub value: String,
+    pub algorithm: &'static str,
+    pub covers: [&'static str; 9],
+    #[serde(skip)]
+    pub hash: u64,
+}
+
+/// FNV-1a, 64 bits: small, stable, and easy to write in any language.
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+impl Fingerprint {
+    /// The text hashed for vehicle `j` of `m` in `mode` (`run_id`: `None` for a contract
+    /// that fits any run id). `[realtime] tolerance` and `heading_tolerance` are left out:
+    /// the launcher computes that bound (how a realtime run is judged) at launch and
+    /// writes it into the run's scenario; no controller reads it.
+    pub fn text(m: &Model, j: usize, mode: Mode, run_id: Option<&str>) -> String {
+        let mut table = String::new();
+        let mut scenario = String::new();
+        for line in m.resolved_toml.lines() {
+            let t = line.trim_start();
+            if t.starts_with('[') {
+                table = t.to_string();
+            }
+            let judged = t.starts_with("tolerance =") || t.starts_with("heading_tolerance =");
+            if table == "[realtime]" && judged {
+                continue;
+            }
+            scenario.push_str(line);
+            scenario.push('\n');
+        }
+        let control_period = match mode {
+            Mode::Lockstep => m.dt(),
+            Mode::Realtime => m.r.realtime.control_period(),
+        };
+        format!(
+            "cohort contract fingerprint 1\nvehicle = {j}\nmode = {}\nrun_id = {}\n\
+             ticks = {}\ndt = {:e}\ncontrol_period = {control_period:e}\n\
+             agent_rate = {:e}\nplant_rate = {:e}\n[scenario.toml]\n{scenario}",
+            mode.name(),
+            run_id.unwrap_or(""),
+            m.ticks(),
+            m.dt(),
+            m.r.realtime.agent_rate,
+            m.r.realtime.plant_rate,
+        )
+    }
+
+    pub fn of(m: &Model, j: usize, mode: Mode, run_id: Option<&str>) -> Fingerprint {
+        let hash = fnv1a64(Self::text(m, j, mode, run_id).as_bytes());
+        Fingerprint {
+            value: format!("{hash:016x}"),
+            algorithm: "FNV-1a 64",
+            covers: FINGERPRINT_COVERS,
+            hash,
+        }
+    }
 }
 
 /// The contract; with `vehicle`, the part of agent `j` of `model` in `mode` (service
@@ -353,6 +444,10 @@ fn constants() -> Constants {
             ("NO_SUCH_VEHICLE", st::NO_SUCH_VEHICLE),
             ("BAD_REQUEST", st::BAD_REQUEST),
             ("RUN_OVER", st::RUN_OVER),
+        ]),
+        hello_mode: BTreeMap::from([
+            ("lockstep", s::hello_mode::LOCKSTEP),
+            ("realtime", s::hello_mode::REALTIME),
         ]),
     }
 }
@@ -554,6 +649,14 @@ fn vehicle_contract(
             Service::Lost,
             "VEHICLE_LOST notices: stop waiting for that neighbour",
         ),
+        publ(
+            Service::Hello(j),
+            "with every ready notification until START: this contract's key fields and fingerprint",
+        ),
+        sub(
+            Service::Welcome(j),
+            "the launcher's answer to each hello: the run's values; another fingerprint: leave",
+        ),
     ]);
     Ok(VehicleContract {
         vehicle: j,
@@ -564,6 +667,7 @@ fn vehicle_contract(
         mode: mode.name(),
         run_id: run_id.map(str::to_string),
         scenario: m.origin.clone(),
+        scenario_name: m.r.name.clone(),
         plant_model: m.r.model.name(),
         state: m.r.model.state_names().to_vec(),
         input: m.r.model.input_names().to_vec(),
@@ -587,6 +691,7 @@ fn vehicle_contract(
         ports,
         broadcast_wakes: wakes(Service::Broadcast(j)),
         command_wakes: wakes(Service::Command(j)),
+        fingerprint: Fingerprint::of(m, j, mode, run_id),
     })
 }
 
@@ -783,6 +888,15 @@ pub fn text(c: &Contract) -> String {
                 );
             }
         }
+        line(
+            &mut out,
+            format!(
+                "  fingerprint {} ({}; sent in the hello, checked by the launcher), covers: {}",
+                v.fingerprint.value,
+                v.fingerprint.algorithm,
+                v.fingerprint.covers.join(", ")
+            ),
+        );
         line(&mut out, "  ports:".into());
         for p in &v.ports {
             line(

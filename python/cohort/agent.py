@@ -5,8 +5,10 @@ It does what cohort's own agent process does (``runtime/src/tasks/agent.rs`` and
 computes the same numbers yields the same run bit for bit:
 
 1. join the run's iceoryx2 domain as node ``agent-<j>`` (iceoryx2's default config with
-   cohort's prefix and root path), open the ports the contract lists, notify ``ready``
-   with the process index ``j`` until ``START``;
+   cohort's prefix and root path), open the ports the contract lists, send the hello
+   (the contract's key fields and fingerprint) and notify ``ready`` with the process
+   index ``j`` every 0.5 s until ``START``; a welcome from the launcher that says the
+   run is another one raises :class:`cohort.contract.ContractMismatch`;
 2. per tick ``k`` (lockstep: every tick ``0..=N``, waiting for each sample of tick ``k``;
    realtime: on its own timer at ``agent_rate``, with the newest samples): its own
    ``SensorSample``, then its ``Broadcast`` (a function of that state only), the leader's
@@ -34,7 +36,7 @@ import iceoryx2 as iox2
 import numpy as np
 
 from . import wire
-from .contract import Contract
+from .contract import Contract, ContractMismatch, differences
 from .laws import LeaderLink, LeaderSample, Neighbour
 from .links import LossyLink, fresh
 
@@ -134,6 +136,15 @@ class WakeFlags:
         if ctypes.c_uint32.from_address(address).value == 0:
             return False
         return self._atomics.swap_to_zero(address) != 0
+
+
+def _cut(text: str, size: int) -> bytes:
+    """``text`` as UTF-8, cut to at most ``size`` bytes on a character boundary."""
+    data = text.encode("utf-8")
+    while len(data) > size:
+        text = text[:-1]
+        data = text.encode("utf-8")
+    return data
 
 
 def _wake_index(who: str) -> int:
@@ -251,7 +262,7 @@ class Agent:
 
     def _pubsub(self, suffix: str, cls):
         s = self._settings(suffix)
-        overflow = bool(s["safe_overflow_lockstep"]) != self.realtime
+        overflow = bool(s["safe_overflow_realtime" if self.realtime else "safe_overflow_lockstep"])
         return (
             self.node.service_builder(iox2.ServiceName.new(f"cohort/{self.run_id}/{suffix}"))
             .publish_subscribe(cls)
@@ -321,6 +332,10 @@ class Agent:
         )
         self._ports: List[object] = []
         j = self.j
+        # The handshake's services first (they are the same in either mode): a contract
+        # of another run can still be told so when a later service will not open.
+        self.welcome = self._inbox(f"vehicle/{j}/welcome", wire.Hello, self._buffer(f"vehicle/{j}/welcome"))
+        self.hello_pub = self._publisher(f"vehicle/{j}/hello", wire.Hello)
         self.control = self._inbox("control", wire.RunControl, self._buffer("control"))
         self.ready = self._notifier("ready")
         self.neighbours = {
@@ -366,16 +381,83 @@ class Agent:
             self._stop_seen = True
         return seen
 
+    def said(self) -> Dict[str, object]:
+        """What this process's hello says: the contract's key fields and fingerprint."""
+        # As the contract document says it (a caller may have changed the dataclass).
+        v = self.c.raw["vehicle"]
+        return {
+            "scenario": v["scenario_name"],
+            "vehicle": int(v["vehicle"]),
+            "mode": v["mode"],
+            "ticks": int(v["ticks"]),
+            "run_id": v.get("run_id"),
+            "fingerprint": self.c.fingerprint,
+        }
+
+    def hello(self) -> "wire.Hello":
+        """The ``Hello`` message of :meth:`said` (texts cut to their fields, as UTF-8)."""
+        s = self.said()
+        empty = wire.Hello()
+        scenario = _cut(str(s["scenario"]), len(empty.scenario))
+        run_id = _cut(str(s["run_id"] or ""), len(empty.run_id))
+        modes = wire.CONSTANTS["hello_mode"]
+        return wire.Hello(
+            header=self._header(0, 0.0),
+            vehicle=self.j,
+            mode=modes[str(s["mode"])],
+            fingerprint=int(s["fingerprint"]),
+            ticks=int(s["ticks"]),
+            scenario_len=len(scenario),
+            run_id_len=len(run_id),
+            scenario=(ctypes.c_uint8 * len(empty.scenario))(*scenario),
+            run_id=(ctypes.c_uint8 * len(empty.run_id))(*run_id),
+        )
+
+    def _check_welcome(self) -> None:
+        """Raises :class:`ContractMismatch` if a welcome says the run is another one."""
+        modes = {v: k for k, v in wire.CONSTANTS["hello_mode"].items()}
+        while self.welcome._take():
+            w = self.welcome.latest
+            ours = {
+                "scenario": bytes(w.scenario[: w.scenario_len]).decode("utf-8", "replace"),
+                "vehicle": int(w.vehicle),
+                "mode": modes.get(int(w.mode), f"mode {w.mode}"),
+                "ticks": int(w.ticks),
+                "run_id": bytes(w.run_id[: w.run_id_len]).decode("utf-8", "replace") or None,
+                "fingerprint": int(w.fingerprint),
+            }
+            covers = self.c.raw["vehicle"]["fingerprint"]["covers"]
+            what = differences(self.said(), ours, covers)
+            if what is not None:
+                raise ContractMismatch(what)
+
+    def explain_refusal(self, timeout: float = 1.0) -> None:
+        """After a port would not open: sends the hello and waits up to ``timeout`` s for
+        the launcher's welcome; raises :class:`ContractMismatch` if it says the contract
+        is another run's (the likely cause), else returns."""
+        if getattr(self, "hello_pub", None) is None:
+            return
+        self.hello_pub.send_copy(self.hello())
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self._check_welcome()
+            time.sleep(0.005)
+
     def wait_start(self) -> "wire.RunControl":
-        """Notifies ready (event id ``j``) every 0.5 s until START; returns START."""
+        """Sends the hello and notifies ready (event id ``j``) every 0.5 s until START;
+        returns START. Raises :class:`ContractMismatch` on a welcome of another run."""
         ready_id = iox2.EventId.new(self.j)
         deadline = time.monotonic() + self.start_timeout
         last = 0.0
+        hello = self.hello()
         while True:
             now = time.monotonic()
             if now - last >= 0.5:
+                # The hello first: the launcher counts the ready only with it.
+                self.hello_pub.send_copy(hello)
                 self.ready.notify_with_custom_event_id(ready_id)
                 last = now
+            self._check_welcome()
             while self.control._take():
                 msg = self.control.latest
                 if msg.command == wire.START:
@@ -558,7 +640,14 @@ class Agent:
     def run(self) -> RunStats:
         """The whole life: join, hand-shake, every tick, wait for STOP, leave."""
         self._install_signals()
-        self.open()
+        try:
+            self.open()
+        except Exception:
+            try:
+                self.explain_refusal()
+            finally:
+                self.close()
+            raise
         try:
             start = self.wait_start()
             if self.realtime:

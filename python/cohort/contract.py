@@ -4,7 +4,9 @@ prints and ``cohort run --external agent:J`` writes to ``<run>/external/agent-J.
 It carries everything a foreign agent needs to act exactly as cohort's own: the law and
 its gains, the formation offset, the link weights of every graph in the order the
 neighbour terms are summed, the loss model, the link timeout, the control period and the
-services with their buffer sizes.
+services with their buffer sizes; and its fingerprint, which :class:`cohort.agent.Agent`
+sends in its hello so that the launcher refuses a contract of another run
+(:func:`differences` words what differs, as the launcher does).
 """
 
 from __future__ import annotations
@@ -16,6 +18,16 @@ import shutil
 import subprocess
 from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+
+class ContractError(Exception):
+    """A contract that cannot be had: a missing or unreadable file, a document that is
+    not a vehicle's contract, a ``cohort schema`` that failed. The message is one line."""
+
+
+class ContractMismatch(Exception):
+    """The launcher's welcome says the run is not the one this contract is for; the
+    message names what differs (the launcher prints the same)."""
 
 
 @dataclass(frozen=True)
@@ -49,6 +61,13 @@ class Contract:
     node_name: str
     mode: str
     run_id: Optional[str]
+    #: The scenario's name (what the hello carries).
+    scenario_name: str
+    #: The run id the contract was made for (``None``: made without one, fits any).
+    #: :meth:`with_run_id` changes :attr:`run_id` (the run joined), never this.
+    contract_run_id: Optional[str]
+    #: ``vehicle.fingerprint.value`` as a number.
+    fingerprint: int
     dt: float
     ticks: int
     control_period: float
@@ -71,12 +90,26 @@ class Contract:
     @staticmethod
     def from_json(doc: Dict[str, Any]) -> "Contract":
         """From the whole ``cohort schema --json`` document (with its ``vehicle`` part)."""
-        v = doc.get("vehicle")
+        from . import wire
+
+        v = doc.get("vehicle") if isinstance(doc, dict) else None
         if v is None:
-            raise ValueError(
+            raise ContractError(
                 "this schema has no vehicle part: make it with "
                 "`cohort schema --json --scenario S --vehicle J`"
             )
+        if doc.get("schema_version") != wire.SCHEMA_VERSION:
+            raise ContractError(
+                f"the contract is of schema version {doc.get('schema_version')}, this package "
+                f"speaks {wire.SCHEMA_VERSION}: make the contract with the cohort of this checkout"
+            )
+        try:
+            return Contract._from_vehicle(doc, v)
+        except (KeyError, TypeError, ValueError) as e:
+            raise ContractError(f"the contract lacks or garbles {e}") from None
+
+    @staticmethod
+    def _from_vehicle(doc: Dict[str, Any], v: Dict[str, Any]) -> "Contract":
         return Contract(
             raw=doc,
             vehicle=v["vehicle"],
@@ -84,6 +117,9 @@ class Contract:
             node_name=v["node_name"],
             mode=v["mode"],
             run_id=v.get("run_id"),
+            scenario_name=v["scenario_name"],
+            contract_run_id=v.get("run_id"),
+            fingerprint=int(v["fingerprint"]["value"], 16),
             dt=v["dt"],
             ticks=v["ticks"],
             control_period=v["control_period"],
@@ -115,8 +151,14 @@ class Contract:
     @staticmethod
     def load(path: str) -> "Contract":
         """From a file (``<run>/external/agent-J.json``)."""
-        with open(path, encoding="utf-8") as f:
-            return Contract.from_json(json.load(f))
+        try:
+            with open(path, encoding="utf-8") as f:
+                doc = json.load(f)
+        except OSError as e:
+            raise ContractError(f"cannot read the contract {path}: {e.strerror or e}") from None
+        except ValueError as e:
+            raise ContractError(f"the contract {path} is not JSON: {e}") from None
+        return Contract.from_json(doc)
 
     @staticmethod
     def from_cohort(
@@ -130,15 +172,26 @@ class Contract:
         vehicle ``vehicle`` of ``scenario``."""
         exe = cohort or os.environ.get("COHORT") or shutil.which("cohort")
         if exe is None:
-            raise FileNotFoundError(
+            raise ContractError(
                 "no cohort binary: put it on PATH, set $COHORT, or pass a contract file"
             )
         args: List[str] = [exe, "schema", "--json", "--scenario", scenario]
         args += ["--vehicle", str(vehicle), "--mode", mode]
         if run_id is not None:
             args += ["--run-id", run_id]
-        out = subprocess.run(args, check=True, capture_output=True, text=True)
-        return Contract.from_json(json.loads(out.stdout))
+        try:
+            out = subprocess.run(args, check=True, capture_output=True, text=True)
+            doc = json.loads(out.stdout)
+        except OSError as e:
+            raise ContractError(f"cannot run {exe}: {e.strerror or e}") from None
+        except subprocess.CalledProcessError as e:
+            said = (e.stderr or "").strip().splitlines()
+            raise ContractError(
+                f"`cohort schema` failed (exit {e.returncode}): {said[-1] if said else ''}"
+            ) from None
+        except ValueError as e:
+            raise ContractError(f"`cohort schema` printed no JSON: {e}") from None
+        return Contract.from_json(doc)
 
     def law_kind(self) -> str:
         return str(self.law["kind"])
@@ -158,9 +211,44 @@ class Contract:
         return dataclasses.replace(self, run_id=run_id)
 
 
+def differences(
+    theirs: Dict[str, Any], ours: Dict[str, Any], covers: Sequence[str] = ()
+) -> Optional[str]:
+    """What differs between a contract (``theirs``) and the run (``ours``), each a dict
+    with ``scenario``, ``vehicle``, ``mode``, ``ticks``, ``run_id`` (``None``: any) and
+    ``fingerprint``, in the launcher's words; ``None`` if the fingerprints agree."""
+    if theirs["fingerprint"] == ours["fingerprint"]:
+        return None
+    parts = []
+    if theirs["scenario"] != ours["scenario"]:
+        parts.append(
+            f"the contract is for scenario {theirs['scenario']}, this run is {ours['scenario']}"
+        )
+    t, o = theirs["run_id"], ours["run_id"]
+    if t is not None and o is not None and t != o:
+        parts.append(f"the contract is for run {t}, this run is {o}")
+    if theirs["ticks"] != ours["ticks"]:
+        parts.append(f"the contract is for {theirs['ticks']} ticks, this run has {ours['ticks']}")
+    if theirs["mode"] != ours["mode"]:
+        parts.append(f"the contract is for {theirs['mode']}, this run is {ours['mode']}")
+    if theirs["vehicle"] != ours["vehicle"]:
+        parts.append(
+            f"the contract is for vehicle {theirs['vehicle']}, this process is agent-{ours['vehicle']}"
+        )
+    if not parts:
+        parts.append(
+            "the contract was made from another resolved scenario of the same name (an "
+            "edited file, another seed or override): fingerprint "
+            f"{theirs['fingerprint']:016x}, this run's {ours['fingerprint']:016x} "
+            f"(it covers {', '.join(covers)})"
+        )
+    return "contract mismatch: " + "; ".join(parts)
+
+
 def parse_args_contract(argv: Optional[Sequence[str]], description: str):
     """The command line every example shares: where the contract comes from and which
-    run to join. Returns the parsed arguments and the contract."""
+    run to join. Returns the parsed arguments and the contract; raises
+    :class:`ContractError` (one line) when there is none to be had."""
     import argparse
 
     p = argparse.ArgumentParser(description=description)

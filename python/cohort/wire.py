@@ -88,6 +88,7 @@ RunControl = TYPES["RunControl"]
 Applied = TYPES["Applied"]
 EventRecord = TYPES["EventRecord"]
 ProcessExit = TYPES["ProcessExit"]
+Hello = TYPES["Hello"]
 
 CONTROL = CONSTANTS["control"]
 START: int = CONTROL["START"]

@@ -10,6 +10,10 @@
 //!   leaves early and one that never comes are named; one that attached and failed to
 //!   open its ports (a Python process) is named as that at once; a live process that is not an
 //!   external role makes the run id "in use".
+//! * The contract handshake: a Python agent brought a contract of another scenario, run id,
+//!   duration or mode is refused before the start with exit status 2 and what differs, on
+//!   both sides; cohort's own agent started by hand with another duration too. A Python
+//!   agent that passed the handshake and then leaves early is a death.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -318,8 +322,23 @@ fn an_external_agent_killed_mid_run_is_named_and_nothing_is_left_behind() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
+/// A Python agent holding the run's contract that stops after tick 1000 of 2000 (the
+/// contract's document, which its hello repeats, is left as it is).
+const EARLY_AGENT: &str = "
+import dataclasses, sys
+from cohort.agent import Agent
+from cohort.contract import Contract
+from cohort.laws import FirstOrderLaw
+c = Contract.load(sys.argv[1])
+c = dataclasses.replace(c, ticks=1000)
+Agent(c, FirstOrderLaw(float(c.law['p']))).run()
+";
+
 #[test]
 fn an_external_agent_that_leaves_early_is_a_death() {
+    let Some(py) = python_or_skip("an_external_agent_that_leaves_early_is_a_death") else {
+        return;
+    };
     let out = scratch("ext-leave");
     let id = unique("extleave");
     let mut launcher = launch(
@@ -329,9 +348,16 @@ fn an_external_agent_that_leaves_early_is_a_death() {
         "agent:5",
         &["--duration", "2"],
     );
-    wait_file(&out.join("external/agent-5.json"), &mut launcher);
-    // It believes the run lasts 1 s: it leaves, cleanly, after tick 1000.
-    let agent = hand_agent(5, &out.join("scenario.toml"), &id, &["--duration", "1"]);
+    let contract = out.join("external/agent-5.json");
+    wait_file(&contract, &mut launcher);
+    let agent = Command::new(&py)
+        .current_dir("/")
+        .args(["-c", EARLY_AGENT])
+        .arg(&contract)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawning the Python agent");
     let o = wait_output(launcher, TIMEOUT);
     let said = text(&o);
     assert!(!o.status.success(), "the run must fail: {said}");
@@ -339,10 +365,243 @@ fn an_external_agent_that_leaves_early_is_a_death() {
         said.contains("agent-5") && said.contains("left the run before its end"),
         "{said}"
     );
-    let a = wait_output(agent, Duration::from_secs(10));
+    // Negative control: it passed the handshake.
+    assert!(!said.contains("contract mismatch"), "{said}");
+    let a = wait_output(agent, Duration::from_secs(30));
     assert!(a.status.success(), "{}", text(&a));
     assert_no_shm(&id);
     let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn cohort_agent_started_by_hand_with_another_duration_is_refused_before_the_start() {
+    let out = scratch("ext-hand-dur");
+    let id = unique("exthanddur");
+    let started = Instant::now();
+    let mut launcher = launch(
+        "ex3.1-first-order",
+        &out,
+        &id,
+        "agent:5",
+        &["--duration", "2"],
+    );
+    wait_file(&out.join("external/agent-5.json"), &mut launcher);
+    // It believes the run lasts 1 s.
+    let agent = hand_agent(5, &out.join("scenario.toml"), &id, &["--duration", "1"]);
+    let o = wait_output(launcher, TIMEOUT);
+    let said = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{said}");
+    assert!(
+        said.contains("agent-5 (external) was given a contract that does not fit this run")
+            && said.contains("the contract is for 1000 ticks, this run has 2000"),
+        "{said}"
+    );
+    let a = wait_output(agent, Duration::from_secs(30));
+    let theirs = text(&a);
+    assert!(!a.status.success(), "{theirs}");
+    assert!(
+        theirs.contains("the launcher refused this process's contract")
+            && theirs.contains("the contract is for 1000 ticks, this run has 2000"),
+        "{theirs}"
+    );
+    assert!(started.elapsed() < Duration::from_secs(60));
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// A Python agent over the examples' `main` for a law of kind `argv[1]` that is never
+/// stepped: what a refused contract does to an agent, and how the examples end.
+const PROBE_AGENT: &str = "
+import sys
+from cohort.examples import main
+sys.exit(main(sys.argv[2:], 'a handshake probe', sys.argv[1], lambda c: None))
+";
+
+/// What one refused handshake said: the launcher's and the agent's output.
+struct Refusal {
+    launcher: std::process::Output,
+    agent: std::process::Output,
+    /// From the agent's start to the launcher's exit.
+    took: Duration,
+}
+
+/// `sim1-cascade` with vehicle 3 external (and `run_extra`), and the probe agent given
+/// `cohort schema --json --vehicle 3 <schema>` as its contract (and `agent_extra`).
+fn refused_handshake(
+    py: &Path,
+    run_extra: &[&str],
+    schema: &[&str],
+    agent_extra: &[&str],
+) -> Refusal {
+    let out = scratch("ext-refuse");
+    let id = unique("extrefuse");
+    let mut extra = vec!["--start-timeout", "120"];
+    extra.extend_from_slice(run_extra);
+    let mut launcher = launch("sim1-cascade", &out, &id, "agent:3", &extra);
+    wait_file(&out.join("external/agent-3.json"), &mut launcher);
+    let dir = scratch("ext-refuse-contract");
+    std::fs::create_dir_all(&dir).expect("scratch");
+    let file = dir.join("agent-3.json");
+    let schema = Command::new(&*COHORT)
+        .args(["schema", "--json", "--vehicle", "3"])
+        .args(schema.iter().map(|a| a.replace("{id}", &id)))
+        .output()
+        .expect("cohort schema");
+    assert!(schema.status.success(), "{}", text(&schema));
+    std::fs::write(&file, &schema.stdout).expect("writing the contract");
+    let started = Instant::now();
+    let agent = Command::new(py)
+        .current_dir("/")
+        .args(["-c", PROBE_AGENT, "cascade", "--contract"])
+        .arg(&file)
+        .args(agent_extra.iter().map(|a| a.replace("{id}", &id)))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawning the Python agent");
+    let launcher = wait_output(launcher, Duration::from_secs(120));
+    let took = started.elapsed();
+    let agent = wait_output(agent, Duration::from_secs(30));
+    assert_no_shm(&id);
+    for d in [&out, &dir] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+    Refusal {
+        launcher,
+        agent,
+        took,
+    }
+}
+
+/// Both sides refused with exit status 2, naming `what`, long before the start timeout.
+fn assert_refused(r: &Refusal, what: &str) {
+    let (ours, theirs) = (text(&r.launcher), text(&r.agent));
+    eprintln!("refused after {:?}: {ours}", r.took);
+    assert_eq!(r.launcher.status.code(), Some(2), "the launcher: {ours}");
+    assert!(
+        ours.contains("agent-3 (external) was given a contract that does not fit this run")
+            && ours.contains(what),
+        "the launcher names {what:?}: {ours}"
+    );
+    assert_eq!(r.agent.status.code(), Some(2), "the agent: {theirs}");
+    assert!(
+        theirs.contains("the launcher refused this contract: contract mismatch")
+            && theirs.contains(what),
+        "the agent names {what:?}: {theirs}"
+    );
+    assert!(!theirs.contains("Traceback"), "{theirs}");
+    // A bound to catch a hang only: the start timeout is 120 s.
+    assert!(
+        r.took < Duration::from_secs(60),
+        "refused after {:?}",
+        r.took
+    );
+}
+
+#[test]
+fn a_contract_of_another_scenario_is_refused_on_both_sides() {
+    let Some(py) = python_or_skip("a_contract_of_another_scenario_is_refused_on_both_sides") else {
+        return;
+    };
+    let r = refused_handshake(
+        &py,
+        &[],
+        &["--scenario", "sim1-cascade-ring", "--run-id", "{id}"],
+        &[],
+    );
+    assert_refused(
+        &r,
+        "the contract is for scenario sim1-cascade-ring, this run is sim1-cascade",
+    );
+}
+
+#[test]
+fn a_contract_of_another_run_id_is_refused_on_both_sides() {
+    let Some(py) = python_or_skip("a_contract_of_another_run_id_is_refused_on_both_sides") else {
+        return;
+    };
+    // Made for run wrong1, brought to this run with --run-id.
+    let r = refused_handshake(
+        &py,
+        &[],
+        &["--scenario", "sim1-cascade", "--run-id", "wrong1"],
+        &["--run-id", "{id}"],
+    );
+    assert_refused(&r, "the contract is for run wrong1, this run is t");
+}
+
+#[test]
+fn a_contract_of_another_duration_is_refused_on_both_sides() {
+    let Some(py) = python_or_skip("a_contract_of_another_duration_is_refused_on_both_sides") else {
+        return;
+    };
+    let r = refused_handshake(
+        &py,
+        &["--duration", "3"],
+        &["--scenario", "sim1-cascade", "--run-id", "{id}"],
+        &[],
+    );
+    assert_refused(&r, "the contract is for 20000 ticks, this run has 3000");
+}
+
+#[test]
+fn a_contract_of_another_mode_is_refused_on_both_sides() {
+    let Some(py) = python_or_skip("a_contract_of_another_mode_is_refused_on_both_sides") else {
+        return;
+    };
+    let r = refused_handshake(
+        &py,
+        &[],
+        &[
+            "--scenario",
+            "sim1-cascade",
+            "--run-id",
+            "{id}",
+            "--mode",
+            "realtime",
+        ],
+        &[],
+    );
+    assert_refused(&r, "the contract is for realtime, this run is lockstep");
+}
+
+#[test]
+fn a_missing_contract_file_is_one_line_and_status_2() {
+    let Some(py) = python_or_skip("a_missing_contract_file_is_one_line_and_status_2") else {
+        return;
+    };
+    let missing = scratch("ext-missing").join("agent-3.json");
+    let o = Command::new(&py)
+        .current_dir("/")
+        .args(["-m", "cohort.examples.novel", "--contract"])
+        .arg(&missing)
+        .output()
+        .expect("python");
+    let said = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{said}");
+    assert!(
+        said.contains("error: cannot read the contract") && said.contains("agent-3.json"),
+        "{said}"
+    );
+    assert!(!said.contains("Traceback"), "{said}");
+    // Negative control: a file that exists but is no contract is its own line.
+    let dir = scratch("ext-notjson");
+    std::fs::create_dir_all(&dir).expect("scratch");
+    let bad = dir.join("agent-3.json");
+    std::fs::write(&bad, "not json").expect("writing");
+    let o = Command::new(&py)
+        .current_dir("/")
+        .args(["-m", "cohort.examples.novel", "--contract"])
+        .arg(&bad)
+        .output()
+        .expect("python");
+    let said = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{said}");
+    assert!(
+        said.contains("is not JSON") && !said.contains("Traceback"),
+        "{said}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// `ex3.1` with vehicle 5 external and a 2 s start timeout, which must fail: what it said.

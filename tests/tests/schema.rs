@@ -225,3 +225,58 @@ fn cohort_schema_prints_a_vehicles_part_with_its_weights_and_ports() {
     let o = cohort(&["schema", "--scenario", "no-such-scenario", "--vehicle", "1"]);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
 }
+
+#[test]
+fn a_vehicles_contract_carries_a_fingerprint_of_what_its_behaviour_depends_on() {
+    let fingerprint = |extra: &[&str]| -> String {
+        let mut args = vec!["schema", "--json", "--vehicle", "3"];
+        args.extend_from_slice(extra);
+        let o = cohort(&args);
+        assert!(o.status.success(), "{}", text(&o));
+        let c: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+        let f = &c["vehicle"]["fingerprint"];
+        assert_eq!(f["algorithm"], "FNV-1a 64");
+        assert!(f["covers"].as_array().is_some_and(|c| !c.is_empty()));
+        assert_eq!(
+            c["vehicle"]["scenario_name"].as_str().map(|s| s.is_empty()),
+            Some(false)
+        );
+        let v = f["value"].as_str().expect("a value").to_string();
+        assert_eq!(v.len(), 16, "{v}");
+        v
+    };
+    let base = ["--scenario", "sim1-cascade", "--run-id", "r1"];
+    let ours = fingerprint(&base);
+    // Stable: the same contract twice is the same fingerprint.
+    assert_eq!(fingerprint(&base), ours);
+    // Negative controls: each key field changes it.
+    for other in [
+        vec!["--scenario", "sim1-cascade-ring", "--run-id", "r1"],
+        vec!["--scenario", "sim1-cascade", "--run-id", "r2"],
+        vec!["--scenario", "sim1-cascade"],
+        vec![
+            "--scenario",
+            "sim1-cascade",
+            "--run-id",
+            "r1",
+            "--mode",
+            "realtime",
+        ],
+    ] {
+        assert_ne!(fingerprint(&other), ours, "{other:?}");
+    }
+    let o = cohort(&[
+        "schema",
+        "--scenario",
+        "sim1-cascade",
+        "--vehicle",
+        "3",
+        "--run-id",
+        "r1",
+    ]);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains(&format!("fingerprint {ours} (FNV-1a 64")),
+        "{}",
+        text(&o)
+    );
+}

@@ -3,6 +3,10 @@
 //! that process must open (and writes its contract, `cohort schema`, into the run folder),
 //! accepts it if it attached first, waits for its `ready` like for its own children's, and
 //! after `STOP` gives it a moment to leave before the run's shared memory is removed.
+//!
+//! An outside agent counts as ready only once its hello ([`Greeting`],
+//! [`crate::handshake`]) says it was given this run's contract: one for another scenario,
+//! run id, duration or mode is refused at once, with what differs.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::{Duration, Instant};
@@ -12,8 +16,84 @@ use cohort_engine::Model;
 use cohort_ipc_schema::Role;
 use cohort_ipc_schema::{names, process_index};
 
+use cohort_ipc::transport::{self, receive};
+use cohort_ipc::{Pub, Run, Sub};
+use cohort_ipc_schema::{Hello, Party, Service};
+
 use super::plan::Plan;
+use crate::handshake::{self, decode, differences};
 use crate::schema;
+
+/// How long an outside agent may have notified ready without a hello before it is
+/// refused (it repeats both every 0.5 s; a process of the handshake sends the hello
+/// first).
+pub const HELLO_GRACE: Duration = Duration::from_secs(2);
+
+/// The launcher's end of one outside agent's handshake.
+pub struct Greeting {
+    pub vehicle: usize,
+    hello: Sub<Hello>,
+    welcome: Pub<Hello>,
+    /// Its hello fitted the run.
+    pub accepted: bool,
+    /// When its first ready came without an accepted hello.
+    pub ready_at: Option<Instant>,
+}
+
+impl Greeting {
+    /// The hello subscriber and welcome publisher of every external agent of `plan`.
+    pub fn open(run: &Run, plan: &Plan, vehicles: usize) -> anyhow::Result<Vec<Greeting>> {
+        let realtime = plan.mode.is_realtime();
+        plan.external
+            .iter()
+            .filter(|&&i| (1..=vehicles).contains(&i))
+            .map(|&j| {
+                let service = Service::Hello(j);
+                Ok(Greeting {
+                    vehicle: j,
+                    hello: run
+                        .subscriber(service, service.buffer_for(Party::Launcher, realtime))?,
+                    welcome: run.publisher(Service::Welcome(j))?,
+                    accepted: false,
+                    ready_at: None,
+                })
+            })
+            .collect()
+    }
+
+    /// Reads the hellos waiting, answers each with the run's values; the refusal of a
+    /// contract that does not fit, in words.
+    pub fn read(&mut self, m: &Model, plan: &Plan) -> anyhow::Result<Option<String>> {
+        let id = &plan.run_id;
+        let hello_name = Service::Hello(self.vehicle).name(id);
+        while let Some(theirs) = receive(&self.hello, &hello_name)? {
+            let said = decode(&theirs);
+            // The vehicle it says is the one it joined as (its node name): compare with
+            // this role's own values.
+            let mut asked = theirs;
+            asked.vehicle = self.vehicle as u32;
+            let ours = handshake::welcome(m, &asked, plan.mode, id);
+            transport::send(
+                &self.welcome,
+                ours,
+                &Service::Welcome(self.vehicle).name(id),
+            )?;
+            if let Some(what) = differences(&said, &decode(&ours)) {
+                let role = Role::Agent(self.vehicle).node();
+                return Ok(Some(format!(
+                    "{role} (external) was given a contract that does not fit this run: {what}; \
+                     this run's contract is {}",
+                    plan.out
+                        .join(CONTRACTS)
+                        .join(format!("{role}.json"))
+                        .display(),
+                )));
+            }
+            self.accepted = true;
+        }
+        Ok(None)
+    }
+}
 
 /// The folder of the run folder holding the outside processes' contracts.
 pub const CONTRACTS: &str = "external";

@@ -62,7 +62,7 @@ impl Verdict<'_> {
                     self.tick
                 ),
                 Failure::Stalled(why) => format!("aborted: stalled: {why}"),
-                Failure::Other(why) => format!("aborted: {why}"),
+                Failure::Other(why) | Failure::Refused(why) => format!("aborted: {why}"),
             };
             // A run that did not end is not judged on the ticks it got to.
             summary.bound_met = false;

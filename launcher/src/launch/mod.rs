@@ -346,11 +346,15 @@ fn launch_inner(
         );
     }
 
+    // Before the announcement: a hello sent as soon as the user starts the process finds
+    // its subscriber.
+    let mut greetings = external::Greeting::open(&ports.run, &plan, vehicles)?;
     external::announce(m, &plan)?;
     let mut failure = await_ready(
         &plan,
-        vehicles,
+        m,
         ports,
+        &mut greetings,
         procs,
         live.split.as_mut(),
         p.start_timeout(),
@@ -424,6 +428,8 @@ fn launch_inner(
     let tick = sup.tick;
     let survived = std::mem::take(&mut sup.survived);
     drop(sup);
+    // Every port before the node it belongs to.
+    drop(greetings);
     let leftovers = live.tear_down();
     let procs = &mut live.procs;
     if !quiet {
@@ -442,7 +448,7 @@ fn launch_inner(
     }
     if !plan.primary {
         return match failure {
-            Some(f) => Err(anyhow!(failure_message(&plan, &f, procs))),
+            Some(f) => Err(refusal_or(&f, failure_message(&plan, &f, procs))),
             None => Ok(None),
         };
     }
@@ -459,7 +465,7 @@ fn launch_inner(
     };
     let summary = verdict.write();
     if let Some(f) = &failure {
-        bail!(failure_message(&plan, f, procs));
+        return Err(refusal_or(f, failure_message(&plan, f, procs)));
     }
     let summary = summary?;
     if plan.mode.is_realtime()
@@ -544,12 +550,14 @@ fn prepare(m: &Model, plan: &Plan) -> anyhow::Result<(Model, Option<Band>)> {
 /// secondary for its own.
 fn await_ready(
     plan: &Plan,
-    vehicles: usize,
+    m: &Model,
     ports: &Ports,
+    greetings: &mut [external::Greeting],
     procs: &mut [Proc],
     mut split: Option<&mut Split>,
     timeout: f64,
 ) -> Option<Failure> {
+    let vehicles = m.vehicles();
     let expected: BTreeSet<usize> = if plan.primary {
         Placement::all(vehicles).indices().collect()
     } else {
@@ -558,14 +566,48 @@ fn await_ready(
     let mut up: BTreeSet<usize> = BTreeSet::new();
     let mut external_seen = std::collections::BTreeMap::new();
     let deadline = Instant::now() + Duration::from_secs_f64(timeout.max(0.1));
+    // An outside agent counts once its hello fitted the run.
+    let counted = |up: &BTreeSet<usize>, greetings: &[external::Greeting]| -> BTreeSet<usize> {
+        up.iter()
+            .copied()
+            .filter(|i| {
+                greetings
+                    .iter()
+                    .find(|g| g.vehicle == *i)
+                    .is_none_or(|g| g.accepted)
+            })
+            .collect()
+    };
     // A subset, not equality: through the tunnel a host also hears the others' roles.
-    while !expected.is_subset(&up) {
+    while !expected.is_subset(&counted(&up, greetings)) {
         let _ = ports.ready.timed_wait_all(
             |id| {
                 up.insert(id.as_value());
             },
             Duration::from_millis(20),
         );
+        for g in greetings.iter_mut() {
+            match g.read(m, plan) {
+                Ok(Some(why)) => return Some(Failure::Refused(why)),
+                Ok(None) => {}
+                Err(e) => return Some(Failure::Other(format!("{e:#}"))),
+            }
+            if g.accepted || !up.contains(&g.vehicle) {
+                continue;
+            }
+            let since = *g.ready_at.get_or_insert_with(Instant::now);
+            if since.elapsed() > external::HELLO_GRACE {
+                let role = Role::Agent(g.vehicle).node();
+                return Some(Failure::Refused(format!(
+                    "{role} (external) notified ready but sent no hello on {} within {:.0} s: \
+                     the launcher cannot tell which contract it was given (schema version {} \
+                     has the hello; see docs/foreign-controllers.md)",
+                    names::hello(&plan.run_id, g.vehicle),
+                    external::HELLO_GRACE.as_secs_f64(),
+                    cohort_ipc_schema::SCHEMA_VERSION
+                )));
+            }
+        }
         if let Some(p) = procs
             .iter_mut()
             .find_map(|p| p.failed().is_some().then_some(p))
@@ -658,6 +700,15 @@ fn supervise_run(
     }
 }
 
+/// The error of failure `f` with `message`: a refused contract is its own error type (the
+/// CLI's exit status 2), anything else a plain one.
+fn refusal_or(f: &Failure, message: String) -> anyhow::Error {
+    match f {
+        Failure::Refused(_) => crate::handshake::ContractRefused(message).into(),
+        _ => anyhow!(message),
+    }
+}
+
 /// The error a failed launch reports: the cause, the culprit's last words (kept in
 /// memory, so a full disk does not lose them), and where the run folder is.
 fn failure_message(plan: &Plan, f: &Failure, procs: &mut [Proc]) -> String {
@@ -668,6 +719,7 @@ fn failure_message(plan: &Plan, f: &Failure, procs: &mut [Proc]) -> String {
             None,
         ),
         Failure::Stalled(why) => (format!("stalled: {why}"), None),
+        Failure::Refused(why) => (why.clone(), None),
         Failure::Other(why) => {
             let culprit = procs
                 .iter()

@@ -39,6 +39,8 @@ pub enum Failure {
     Stalled(String),
     /// Anything else (the tunnel failed, a process never came up): the message.
     Other(String),
+    /// An outside process brought a contract that does not fit the run: the message.
+    Refused(String),
 }
 
 /// How often the launcher lists the run's nodes for dead ones.
