@@ -232,6 +232,24 @@ mod tests {
     }
 
     #[test]
+    fn the_run_folders_copy_of_the_scenario_has_the_runs_fingerprint() {
+        let run = model("ex3.1-first-order", Some(2.0));
+        let dir = std::env::temp_dir().join(format!("cohort-fp-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("a scratch folder");
+        let file = dir.join("scenario.toml");
+        std::fs::write(&file, &run.resolved_toml).expect("writing");
+        let copy = Model::load_with(file.to_str().expect("utf-8"), &Default::default())
+            .expect("the copy loads");
+        let _ = std::fs::remove_dir_all(&dir);
+        // The copy's text names another source in a comment: not a difference.
+        assert_ne!(copy.resolved_toml, run.resolved_toml);
+        let fp = |m: &Model| schema::Fingerprint::of(m, 5, Mode::Lockstep, Some("r")).hash;
+        assert_eq!(fp(&copy), fp(&run));
+        // Negative control: another duration is.
+        assert_ne!(fp(&model("ex3.1-first-order", Some(1.0))), fp(&run));
+    }
+
+    #[test]
     fn texts_round_trip_through_the_message() {
         let run = model("sim2-novel", None);
         let h = hello_of(&run, 2, Mode::Realtime, Some("abc-1"), 2);

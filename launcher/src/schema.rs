@@ -255,7 +255,7 @@ pub struct VehicleContract {
 
 /// What [`Fingerprint::text`] is made of, in words (for a mismatch's explanation).
 pub const FINGERPRINT_COVERS: [&str; 9] = [
-    "the resolved scenario.toml (without [realtime] tolerance and heading_tolerance)",
+    "the resolved scenario.toml (without comments, and without [realtime] tolerance and heading_tolerance)",
     "vehicle",
     "mode",
     "run id (when the contract names one)",
@@ -291,9 +291,11 @@ pub fn fnv1a64(bytes: &[u8]) -> u64 {
 
 impl Fingerprint {
     /// The text hashed for vehicle `j` of `m` in `mode` (`run_id`: `None` for a contract
-    /// that fits any run id). `[realtime] tolerance` and `heading_tolerance` are left out:
-    /// the launcher computes that bound (how a realtime run is judged) at launch and
-    /// writes it into the run's scenario; no controller reads it.
+    /// that fits any run id). Comments are left out (the resolved text names where it
+    /// came from, which a run folder's copy says otherwise), and so are `[realtime]
+    /// tolerance` and `heading_tolerance`: the launcher computes that bound (how a
+    /// realtime run is judged) at launch and writes it into the run's scenario; no
+    /// controller reads it.
     pub fn text(m: &Model, j: usize, mode: Mode, run_id: Option<&str>) -> String {
         let mut table = String::new();
         let mut scenario = String::new();
@@ -303,7 +305,7 @@ impl Fingerprint {
                 table = t.to_string();
             }
             let judged = t.starts_with("tolerance =") || t.starts_with("heading_tolerance =");
-            if table == "[realtime]" && judged {
+            if t.starts_with('#') || (table == "[realtime]" && judged) {
                 continue;
             }
             scenario.push_str(line);

@@ -310,7 +310,9 @@ class Agent:
     def _buffer(self, suffix: str) -> int:
         name = f"cohort/{self.run_id}/{suffix}"
         for p in self.c.ports:
-            if p["service"] == name and p.get("buffer_size"):
+            # Below the contract's own run id (the run joined may be another: --run-id).
+            tail = p["service"].split("/", 2)[-1]
+            if tail == suffix and p.get("buffer_size"):
                 return int(p["buffer_size"])
         raise KeyError(f"the contract has no subscriber on {name} (is it for run {self.run_id}?)")
 

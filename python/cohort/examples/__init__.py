@@ -46,6 +46,9 @@ def main(
     except iox2_errors() as e:
         print(f"agent-{contract.vehicle}: iceoryx2 refused a port: {e!r}", file=sys.stderr)
         return 1
+    except Exception as e:  # noqa: BLE001 - an example ends in one line, whatever failed
+        print(f"agent-{contract.vehicle}: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
     print(
         f"agent-{contract.vehicle} done: {stats.ticks} ticks in {stats.wall_s:.3f} s "
         f"({stats.ticks_per_s:.0f} ticks/s), {stats.commands} commands, "
