@@ -754,10 +754,23 @@ fn print_summary(s: &Summary, out: &Path) {
 /// The tolerance, and for a realtime run where it came from.
 fn tolerance_text(s: &Summary) -> String {
     match &s.realtime {
-        Some(rt) if rt.tolerance_source == "emulated" => format!(
-            "{:.4} (3x the band the agents' rate reaches without delay or jitter; lockstep {})",
-            s.tolerance, rt.lockstep_tolerance
-        ),
+        Some(rt) if rt.tolerance_source == "emulated" => {
+            let factor = cohort_launcher::band::BAND_FACTOR;
+            match rt.emulated_band {
+                // The floor applied: the band times the factor is below `[check]`'s.
+                Some((position, _)) if factor * position < rt.lockstep_tolerance => format!(
+                    "{} (the lockstep tolerance: {factor}x the band the agents' rate reaches \
+                     without delay or jitter, {:.4}, is below it)",
+                    s.tolerance,
+                    factor * position
+                ),
+                _ => format!(
+                    "{:.4} ({factor}x the band the agents' rate reaches without delay or \
+                     jitter; lockstep {})",
+                    s.tolerance, rt.lockstep_tolerance
+                ),
+            }
+        }
         Some(rt) => format!(
             "{} ([realtime] tolerance; lockstep {})",
             s.tolerance, rt.lockstep_tolerance
@@ -795,4 +808,37 @@ fn report(
         println!("{}", f.display());
     }
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cohort_runfolder::RealtimeSummary;
+
+    /// A realtime summary judged by the emulated band `emulated` (m) with the lockstep
+    /// tolerance 0.03.
+    fn judged(emulated: f64) -> Summary {
+        let tolerance = (cohort_launcher::band::BAND_FACTOR * emulated).max(0.03);
+        Summary {
+            tolerance,
+            realtime: Some(RealtimeSummary {
+                tolerance_source: "emulated".into(),
+                emulated_band: Some((emulated, 0.0)),
+                lockstep_tolerance: 0.03,
+                ..RealtimeSummary::default()
+            }),
+            ..Summary::default()
+        }
+    }
+
+    #[test]
+    fn the_tolerance_label_says_which_rule_set_it() {
+        let floor = tolerance_text(&judged(0.004));
+        assert!(floor.starts_with("0.03 (the lockstep tolerance"), "{floor}");
+        assert!(floor.contains("0.0120, is below it"), "{floor}");
+        // Negative control: a band above the floor is the band's.
+        let band = tolerance_text(&judged(0.02));
+        assert!(band.starts_with("0.0600 (3x the band"), "{band}");
+        assert!(!band.contains("is below it"), "{band}");
+    }
 }

@@ -251,6 +251,11 @@ pub struct VehicleContract {
     /// What the controller's behaviour depends on, hashed: the foreign process sends it
     /// back in its hello, and the launcher refuses a contract that does not fit the run.
     pub fingerprint: Fingerprint,
+    /// Realtime, in a run folder (`cohort run --external` writes it): where the agent
+    /// may write its loop's timing report, in the format of `latency.json`'s processes,
+    /// so that the run's latency table lists it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub timing_report: Option<String>,
 }
 
 /// What [`Fingerprint::text`] is made of, in words (for a mismatch's explanation).
@@ -694,6 +699,7 @@ fn vehicle_contract(
         broadcast_wakes: wakes(Service::Broadcast(j)),
         command_wakes: wakes(Service::Command(j)),
         fingerprint: Fingerprint::of(m, j, mode, run_id),
+        timing_report: None,
     })
 }
 

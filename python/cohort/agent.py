@@ -39,6 +39,7 @@ from . import wire
 from .contract import Contract, ContractMismatch, differences
 from .laws import LeaderLink, LeaderSample, Neighbour
 from .links import LossyLink, fresh
+from .timing import LoopTimer
 
 #: The realtime time origin is this long after START's send time (``START_LEAD_NS``).
 START_LEAD_NS = 50_000_000
@@ -66,6 +67,28 @@ def iceoryx2_root() -> str:
     except FileExistsError:
         pass
     return base + "/iceoryx2/"
+
+
+def _remove_records(folder: str, prefix: str) -> None:
+    """Removes a run's records from one of iceoryx2's folders: the files named with the
+    run's prefix, and each node's sub-folder that held only such files."""
+    try:
+        entries = os.listdir(folder)
+    except OSError:
+        return
+    for name in entries:
+        path = os.path.join(folder, name)
+        try:
+            if name.startswith(prefix):
+                os.remove(path)
+            elif os.path.isdir(path):
+                inner = [f for f in os.listdir(path) if f.startswith(prefix)]
+                for f in inner:
+                    os.remove(os.path.join(path, f))
+                if inner:
+                    os.rmdir(path)
+        except OSError:
+            pass
 
 
 def _count(c: Dict[str, int], m: int) -> int:
@@ -316,11 +339,16 @@ class Agent:
                 return int(p["buffer_size"])
         raise KeyError(f"the contract has no subscriber on {name} (is it for run {self.run_id}?)")
 
-    def open(self) -> None:
-        """Joins the run and opens every port (subscribers first), as the contract says."""
+    def _config(self):
+        """iceoryx2's configuration of the run's domain (its file prefix and root)."""
         cfg = iox2.config.default()
         cfg.global_cfg.prefix = iox2.FileName.new(f"cohort_{self.run_id}_")
         cfg.global_cfg.root_path = iox2.Path.new(iceoryx2_root())
+        return cfg
+
+    def open(self) -> None:
+        """Joins the run and opens every port (subscribers first), as the contract says."""
+        cfg = self._config()
         self.node = (
             iox2.NodeBuilder.new()
             .name(iox2.NodeName.new(self.c.node_name))
@@ -364,11 +392,39 @@ class Agent:
         self._wake_id = iox2.EventId.new(0)
 
     def close(self) -> None:
-        """Leaves the run: every port, then the node."""
+        """Leaves the run: every port, then the node; the last one out (a controller
+        started first whose launcher never came) removes the run's files."""
         for p in reversed(getattr(self, "_ports", [])):
             p.delete()
         self._ports = []
-        self.node = None
+        if getattr(self, "node", None) is not None:
+            self.node = None
+            self._remove_domain_if_last()
+
+    def _remove_domain_if_last(self) -> None:
+        """What cohort's launcher removes at the end of a run, when no process of the run
+        is alive any more: this user's ``/dev/shm`` files of the run (iceoryx2's node
+        counter, which it keeps by design, and the wake flags) and the run's records under
+        iceoryx2's root folder."""
+        cfg = self._config()
+        try:
+            states = iox2.Node.list(iox2.ServiceType.Ipc, cfg)
+        except Exception:  # noqa: BLE001 - a failed listing keeps everything
+            return
+        if any(not isinstance(n, iox2.NodeState.Dead) for n in states):
+            return
+        prefix = f"cohort_{self.run_id}_"
+        me = os.geteuid()
+        for name in os.listdir("/dev/shm"):
+            path = os.path.join("/dev/shm", name)
+            try:
+                if name.startswith(prefix) and os.stat(path).st_uid == me:
+                    os.remove(path)
+            except OSError:
+                pass
+        root = iceoryx2_root()
+        for folder in ("nodes", "services"):
+            _remove_records(os.path.join(root, folder), prefix)
 
     # -- the handshake ---------------------------------------------------------------
 
@@ -651,9 +707,11 @@ class Agent:
                 self.close()
             raise
         try:
-            start = self.wait_start()
+            # Ready only when the first deadline can be met: locking memory faults every
+            # page in (tens of ms), which after START would eat the run's 50 ms lead.
             if self.realtime:
                 self._realtime_scheduling()
+            start = self.wait_start()
             began = time.monotonic()
             if self.realtime:
                 self._realtime(start)
@@ -664,6 +722,8 @@ class Agent:
                     self.lockstep_tick(k)
                 self.stats.ticks = self.c.ticks + 1
             self.stats.wall_s = time.monotonic() - began
+            if self.realtime:
+                self._write_timing()
             if not self._stop_seen:
                 self._await_stop(10.0)
         finally:
@@ -682,15 +742,31 @@ class Agent:
     def _realtime_scheduling(self) -> None:
         """Realtime: the scheduling cohort's agents take, ``SCHED_FIFO`` at the
         contract's priority with memory locked, where the user may (else a note)."""
+        self.sched = {
+            "fifo": False,
+            "priority": None,
+            "fifo_error": None,
+            "cpus_requested": None,
+            "cpus_granted": False,
+            "cpus_error": None,
+            "memory_locked": False,
+            "memory_lock_error": None,
+        }
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.c.realtime_priority))
         except (PermissionError, OSError, AttributeError) as e:
             self.stats.notes.append(f"SCHED_FIFO refused ({e}): timing is the default scheduler's")
+            self.sched["fifo_error"] = str(e)
             return
+        self.sched.update(fifo=True, priority=self.c.realtime_priority)
         libc = ctypes.CDLL(None, use_errno=True)
         mcl_current, mcl_future = 1, 2
         if libc.mlockall(mcl_current | mcl_future) != 0:
-            self.stats.notes.append(f"mlockall refused (errno {ctypes.get_errno()})")
+            errno = ctypes.get_errno()
+            self.stats.notes.append(f"mlockall refused (errno {errno})")
+            self.sched["memory_lock_error"] = os.strerror(errno)
+        else:
+            self.sched["memory_locked"] = True
 
     def _realtime(self, start) -> None:
         """On a timer at ``agent_rate`` from the run's time origin, with the newest
@@ -701,6 +777,7 @@ class Agent:
         first = origin + int(AGENT_PHASE * plant_period)
         gather = period // 5
         n = 0
+        self.timer = LoopTimer(self.c.node_name, self.c.agent_rate, origin)
         while True:
             now = time.clock_gettime_ns(time.CLOCK_MONOTONIC)
             if now > first + n * period + period:
@@ -710,6 +787,7 @@ class Agent:
             deadline = first + n * period
             if not self._sleep_until(deadline):
                 return
+            self.timer.wake(time.clock_gettime_ns(time.CLOCK_MONOTONIC), deadline)
             n += 1
             if self._control_command() == wire.STOP:
                 return
@@ -727,8 +805,40 @@ class Agent:
                 continue
             for inbox in self.neighbours.values():
                 inbox.poll_newest()
+            self._measure(k, s, self.topology.latest)
             self._act(k, t, own, self.topology.latest)
             self.stats.ticks += 1
+
+    def _measure(self, k: int, own, topo) -> None:
+        """Realtime: the age of every sample this period uses, as cohort's agents
+        measure it (own state, the leader when its link is in force, each neighbour
+        heard), and whether it was fresh enough to use."""
+        now = time.clock_gettime_ns(time.CLOCK_MONOTONIC)
+        me = f"vehicle/{self.j}"
+        self.timer.link(f"plant -> {me}", now - own.header.send_time_ns, True)
+        max_age = self.c.link_timeout_ticks
+
+        def use(name: str, msg) -> None:
+            if msg is None:
+                self.timer.link(name, None, False)
+            else:
+                fresh_enough = fresh(max_age, msg.header.tick, k)
+                self.timer.link(name, now - msg.header.send_time_ns, fresh_enough)
+
+        if self.graphs[topo.graph][1] > 0.0 and topo.leader_links >> (self.j - 1) & 1:
+            use(f"leader -> {me}", self.leader.latest)
+        for i in self._hears(topo):
+            use(f"vehicle/{i} -> {me}", self.neighbours[i].latest)
+
+    def _write_timing(self) -> None:
+        """Realtime, when the contract names a report file: the loop's timing report."""
+        timer = getattr(self, "timer", None)
+        if self.c.timing_report is None or timer is None:
+            return
+        try:
+            timer.write(self.c.timing_report, self.stats.misses, self.sched, {})
+        except OSError as e:
+            self.stats.notes.append(f"no timing report ({e.strerror or e})")
 
     def _sleep_until(self, deadline_ns: int) -> bool:
         """Sleeps to ``deadline_ns`` of ``CLOCK_MONOTONIC`` (coarse sleep, then a yield

@@ -16,6 +16,8 @@ import json
 import os
 import shutil
 import subprocess
+import sys
+import time
 from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
@@ -86,6 +88,8 @@ class Contract:
     broadcast_wakes: Tuple[str, ...]
     command_wakes: Tuple[str, ...]
     ports: Tuple[Dict[str, Any], ...]
+    # Realtime, in a run folder: where the agent writes its loop's timing report.
+    timing_report: Optional[str] = None
 
     @staticmethod
     def from_json(doc: Dict[str, Any]) -> "Contract":
@@ -146,11 +150,19 @@ class Contract:
             broadcast_wakes=tuple(v["broadcast_wakes"]),
             command_wakes=tuple(v["command_wakes"]),
             ports=tuple(v["ports"]),
+            timing_report=v.get("timing_report"),
         )
 
     @staticmethod
-    def load(path: str) -> "Contract":
-        """From a file (``<run>/external/agent-J.json``)."""
+    def load(path: str, wait: float = 0.0) -> "Contract":
+        """From a file (``<run>/external/agent-J.json``). A file not there yet is waited
+        for up to ``wait`` seconds: ``cohort run --external`` writes it (whole, by a
+        rename) as it starts, so an agent started beside the launcher may look first."""
+        deadline = time.monotonic() + wait
+        if wait > 0 and not os.path.exists(path):
+            print(f"waiting up to {wait:.0f} s for the contract {path}", file=sys.stderr, flush=True)
+            while not os.path.exists(path) and time.monotonic() < deadline:
+                time.sleep(0.02)
         try:
             with open(path, encoding="utf-8") as f:
                 doc = json.load(f)
@@ -264,6 +276,13 @@ def parse_args_contract(argv: Optional[Sequence[str]], description: str):
     )
     p.add_argument("--cohort", help="(--scenario) the cohort binary [default: $COHORT or PATH]")
     p.add_argument(
+        "--contract-wait",
+        type=float,
+        default=30.0,
+        help="(--contract) seconds to wait for the file to appear, as `cohort run "
+        "--external` writes it when it starts [default: 30]",
+    )
+    p.add_argument(
         "--start-timeout",
         type=float,
         default=120.0,
@@ -271,7 +290,7 @@ def parse_args_contract(argv: Optional[Sequence[str]], description: str):
     )
     args = p.parse_args(argv)
     if args.contract:
-        contract = Contract.load(args.contract)
+        contract = Contract.load(args.contract, wait=args.contract_wait)
     else:
         if args.vehicle is None:
             p.error("--scenario needs --vehicle")

@@ -14,6 +14,7 @@
 //! | [`SUMMARY`] | the engine's recorder, amended by the launcher in realtime mode | the command-line contract |
 //! | [`LATENCY`] | the launcher, realtime mode only | latency percentiles per process and link |
 //! | [`LOGS`]`/` | the launcher | one log per role process |
+//! | [`TIMING`]`/` | each realtime process (an external agent too, where it may) | its loop's timing report, merged into [`LATENCY`] |
 //! | [`FIGURES`]`/` | `cohort report` | PNG, SVG and `index.html` |
 //! | [`LOCK`] | `cohort run` / `replay` (`sweep`: its campaign folder) | the advisory lock that makes the folder one run's ([`lock`]) |
 //!
@@ -103,5 +104,7 @@ pub const SUMMARY: &str = "summary.json";
 pub const LATENCY: &str = "latency.json";
 /// The folder of the role processes' logs.
 pub const LOGS: &str = "logs";
+/// The folder of the realtime processes' timing reports, one `<role>.json` each.
+pub const TIMING: &str = "latency";
 /// The folder `cohort report` writes by default.
 pub const FIGURES: &str = "figures";

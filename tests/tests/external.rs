@@ -10,6 +10,7 @@
 //!   leaves early and one that never comes are named; one that attached and failed to
 //!   open its ports (a Python process) is named as that at once; a live process that is not an
 //!   external role makes the run id "in use".
+//! * A run that diverges with a Python agent ends (status 3) and the agent leaves.
 //! * The contract handshake: a Python agent brought a contract of another scenario, run id,
 //!   duration or mode is refused before the start with exit status 2 and what differs, on
 //!   both sides; cohort's own agent started by hand with another duration too. A Python
@@ -76,6 +77,43 @@ fn python_agent(python: &Path, example: &str, args: &[&str]) -> Child {
         .expect("spawning the Python agent")
 }
 
+/// What a Python process runs, given a contract's path.
+enum Py<'a> {
+    /// A shipped example, `python -m cohort.examples.<name> --contract PATH`.
+    Example(&'a str),
+    /// A script given inline, `python -c SCRIPT PATH`.
+    Script(&'a str),
+}
+
+/// `cohort run SCENARIO --external agent:J EXTRA` in the background and, once the launcher
+/// has written agent `j`'s contract, a Python process given it: the launcher and the
+/// Python process.
+fn launch_with_python(
+    python: &Path,
+    what: Py,
+    scenario: &str,
+    out: &Path,
+    id: &str,
+    j: usize,
+    extra: &[&str],
+) -> (Child, Child) {
+    let mut launcher = launch(scenario, out, id, &format!("agent:{j}"), extra);
+    let contract = out.join(format!("external/agent-{j}.json"));
+    wait_file(&contract, &mut launcher);
+    let path = contract.to_str().expect("utf-8");
+    let agent = match what {
+        Py::Example(name) => python_agent(python, name, &["--contract", path]),
+        Py::Script(script) => Command::new(python)
+            .current_dir("/")
+            .args(["-c", script, path])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawning the Python process"),
+    };
+    (launcher, agent)
+}
+
 /// The venv's interpreter, or `None` after recording why the test cannot run here.
 fn python_or_skip(test: &str) -> Option<PathBuf> {
     match python() {
@@ -129,14 +167,8 @@ fn a_python_novel_agent_replaces_vehicle_2_of_sim2_bit_for_bit() {
     let reference = reference("sim2-novel", &[]);
     let out = scratch("ext-novel");
     let id = unique("extnovel");
-    let mut launcher = launch("sim2-novel", &out, &id, "agent:2", &[]);
-    let contract = out.join("external/agent-2.json");
-    wait_file(&contract, &mut launcher);
-    let agent = python_agent(
-        &py,
-        "novel",
-        &["--contract", contract.to_str().expect("utf-8")],
-    );
+    let (launcher, agent) =
+        launch_with_python(&py, Py::Example("novel"), "sim2-novel", &out, &id, 2, &[]);
     let o = wait_output(launcher, TIMEOUT);
     assert!(o.status.success(), "the run: {}", text(&o));
     let a = wait_output(agent, Duration::from_secs(30));
@@ -214,19 +246,14 @@ fn a_python_agent_in_realtime_keeps_sim2_in_the_realtime_band() {
     };
     let out = scratch("ext-rt");
     let id = unique("extrt");
-    let mut launcher = launch(
+    let (launcher, agent) = launch_with_python(
+        &py,
+        Py::Example("novel"),
         "sim2-novel",
         &out,
         &id,
-        "agent:2",
+        2,
         &["--mode", "realtime", "--duration", "14"],
-    );
-    let contract = out.join("external/agent-2.json");
-    wait_file(&contract, &mut launcher);
-    let agent = python_agent(
-        &py,
-        "novel",
-        &["--contract", contract.to_str().expect("utf-8")],
     );
     let o = wait_output(launcher, TIMEOUT);
     assert!(o.status.success(), "the run: {}", text(&o));
@@ -243,6 +270,113 @@ fn a_python_agent_in_realtime_keeps_sim2_in_the_realtime_band() {
         .unwrap_or(0);
     assert!(ticks > 2000, "the Python agent ran {ticks} periods: {said}");
     cohort_tests::assert_in_realtime_band(&out, 10.0, cohort_launcher::band::RECOVERY_S);
+    // Ready only once it can meet its first deadline: no brake at the start.
+    let early = command_timeouts_before(&out, 1.0);
+    assert!(
+        early.is_empty(),
+        "command timeouts in the first second: {early:?}"
+    );
+    // Its loop is in latency.json and the summary like cohort's own agents'.
+    let (part, rt) = timing_of(&out, "agent-2");
+    let part = part.expect("agent-2 in latency.json");
+    assert!(part["loops"].as_u64().unwrap_or(0) > 2000, "{part}");
+    assert!(
+        part["jitter"]["count"].as_u64().unwrap_or(0) > 2000,
+        "{part}"
+    );
+    assert!(
+        part["links"]["plant -> vehicle/2"]["age"]["count"]
+            .as_u64()
+            .unwrap_or(0)
+            > 2000,
+        "{part}"
+    );
+    assert!(rt["granted"]["agent-2"].is_object(), "{rt}");
+    assert!(rt["granted"]["agent-1"].is_object(), "{rt}");
+    assert!(
+        !rt["missing_reports"].to_string().contains("agent-2"),
+        "{rt}"
+    );
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// `role`'s entry in a realtime run's latency.json (if any), and the summary's `realtime`.
+fn timing_of(out: &Path, role: &str) -> (Option<serde_json::Value>, serde_json::Value) {
+    let latency: serde_json::Value =
+        serde_json::from_slice(&read(&out.join("latency.json"))).expect("latency.json");
+    let part = latency["processes"].get(role).cloned();
+    (part, cohort_tests::summary(out)["realtime"].clone())
+}
+
+/// The plant's `command-timeout` events before `t_max` (s) of a run folder.
+fn command_timeouts_before(out: &Path, t_max: f64) -> Vec<String> {
+    String::from_utf8_lossy(&read(&out.join("events.csv")))
+        .lines()
+        .filter(|l| l.split(',').nth(2) == Some("command-timeout"))
+        .filter(|l| {
+            l.split(',')
+                .nth(1)
+                .and_then(|t| t.parse::<f64>().ok())
+                .is_some_and(|t| t < t_max)
+        })
+        .map(str::to_string)
+        .collect()
+}
+
+/// The novel example's agent, but one that arms its loop only a while after START, as
+/// locking memory after START would: the plant has to brake its vehicle.
+/// It writes no timing report either (its contract's file name dropped).
+const LATE_AGENT: &str = "
+import dataclasses, sys, time
+from cohort.agent import Agent
+from cohort.contract import Contract
+from cohort.examples.novel import make
+class Late(Agent):
+    def wait_start(self):
+        start = super().wait_start()
+        time.sleep(0.15)
+        return start
+c = dataclasses.replace(Contract.load(sys.argv[1]), timing_report=None)
+Late(c, make(c)).run()
+";
+
+#[test]
+fn a_python_agent_late_after_start_is_braked_which_the_start_check_sees() {
+    let Some(py) =
+        python_or_skip("a_python_agent_late_after_start_is_braked_which_the_start_check_sees")
+    else {
+        return;
+    };
+    let out = scratch("ext-rt-late");
+    let id = unique("extrtlate");
+    let (launcher, agent) = launch_with_python(
+        &py,
+        Py::Script(LATE_AGENT),
+        "sim2-novel",
+        &out,
+        &id,
+        2,
+        &["--mode", "realtime", "--duration", "3"],
+    );
+    let o = wait_output(launcher, TIMEOUT);
+    let a = wait_output(agent, Duration::from_secs(30));
+    assert!(a.status.success(), "the Python agent: {}", text(&a));
+    // The run may end outside the band (it braked); what matters is what events.csv says.
+    let early = command_timeouts_before(&out, 1.0);
+    assert!(
+        early.iter().any(|l| l.contains("vehicle=2 ")),
+        "a vehicle whose agent starts 150 ms late must time out: {early:?}\n{}",
+        text(&o)
+    );
+    // And an agent that writes no timing report is listed as missing, not left out.
+    let (part, rt) = timing_of(&out, "agent-2");
+    assert!(part.is_none(), "{part:?}");
+    assert!(
+        rt["missing_reports"].to_string().contains("agent-2"),
+        "{rt}"
+    );
+    assert!(rt["granted"]["agent-1"].is_object(), "{rt}");
     assert_no_shm(&id);
     let _ = std::fs::remove_dir_all(&out);
 }
@@ -341,23 +475,15 @@ fn an_external_agent_that_leaves_early_is_a_death() {
     };
     let out = scratch("ext-leave");
     let id = unique("extleave");
-    let mut launcher = launch(
+    let (launcher, agent) = launch_with_python(
+        &py,
+        Py::Script(EARLY_AGENT),
         "ex3.1-first-order",
         &out,
         &id,
-        "agent:5",
+        5,
         &["--duration", "2"],
     );
-    let contract = out.join("external/agent-5.json");
-    wait_file(&contract, &mut launcher);
-    let agent = Command::new(&py)
-        .current_dir("/")
-        .args(["-c", EARLY_AGENT])
-        .arg(&contract)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawning the Python agent");
     let o = wait_output(launcher, TIMEOUT);
     let said = text(&o);
     assert!(!o.status.success(), "the run must fail: {said}");
@@ -573,7 +699,13 @@ fn a_missing_contract_file_is_one_line_and_status_2() {
     let missing = scratch("ext-missing").join("agent-3.json");
     let o = Command::new(&py)
         .current_dir("/")
-        .args(["-m", "cohort.examples.novel", "--contract"])
+        .args([
+            "-m",
+            "cohort.examples.novel",
+            "--contract-wait",
+            "0",
+            "--contract",
+        ])
         .arg(&missing)
         .output()
         .expect("python");
@@ -601,6 +733,118 @@ fn a_missing_contract_file_is_one_line_and_status_2() {
         said.contains("is not JSON") && !said.contains("Traceback"),
         "{said}"
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_contract_written_after_the_agent_started_is_waited_for() {
+    let Some(py) = python_or_skip("a_contract_written_after_the_agent_started_is_waited_for")
+    else {
+        return;
+    };
+    let dir = scratch("ext-late-contract");
+    std::fs::create_dir_all(&dir).expect("scratch");
+    let path = dir.join("agent-2.json");
+    let id = unique("extlatec");
+    // No launcher: the agent, once it has its contract, waits for a START that never
+    // comes and says so with the contract's run id.
+    let mut agent = Command::new(&py)
+        .current_dir("/")
+        .args([
+            "-m",
+            "cohort.examples.novel",
+            "--start-timeout",
+            "1",
+            "--contract",
+        ])
+        .arg(&path)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawning the Python agent");
+    // Its stderr, line by line: the contract is written only once it said it waits.
+    let (tx, rx) = std::sync::mpsc::channel();
+    let stderr = agent.stderr.take().expect("stderr");
+    let reader = std::thread::spawn(move || {
+        let mut all = String::new();
+        for line in std::io::BufRead::lines(std::io::BufReader::new(stderr)).map_while(Result::ok) {
+            let _ = tx.send(line.clone());
+            all.push_str(&line);
+            all.push('\n');
+        }
+        all
+    });
+    let waiting = rx
+        .recv_timeout(Duration::from_secs(60))
+        .expect("a first line from the agent");
+    assert!(
+        waiting.contains("waiting up to 30 s for the contract"),
+        "{waiting}"
+    );
+    let schema = cohort_tests::cohort(&[
+        "schema",
+        "--json",
+        "--scenario",
+        "sim2-novel",
+        "--vehicle",
+        "2",
+        "--run-id",
+        &id,
+    ]);
+    assert!(schema.status.success(), "{}", text(&schema));
+    let tmp = dir.join("agent-2.json.tmp");
+    std::fs::write(&tmp, &schema.stdout).expect("writing");
+    std::fs::rename(&tmp, &path).expect("renaming");
+    let status = wait_output(agent, Duration::from_secs(60)).status;
+    let said = reader.join().expect("the reader");
+    assert_eq!(status.code(), Some(1), "{said}");
+    assert!(said.contains(&format!("no START from run {id}")), "{said}");
+    assert!(!said.contains("Traceback"), "{said}");
+    assert_no_shm(&id);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_run_that_diverges_with_a_python_agent_ends_with_status_3() {
+    let Some(py) = python_or_skip("a_run_that_diverges_with_a_python_agent_ends_with_status_3")
+    else {
+        return;
+    };
+    // faults-vehicle-loss with a divergence bound its transient passes (4 m near t = 0.2 s).
+    let dir = scratch("ext-diverge");
+    std::fs::create_dir_all(&dir).expect("scratch");
+    let toml = cohort_scenario::builtin("faults-vehicle-loss")
+        .expect("built-in")
+        .toml;
+    let from = "[check]\n";
+    assert!(toml.contains(from), "faults-vehicle-loss has no [check]");
+    let file = dir.join("diverging.toml");
+    let diverging = toml.replacen(from, "[check]\ndivergence_bound = 4.0\n", 1);
+    std::fs::write(&file, diverging).expect("writing");
+    let path = file.to_str().expect("utf-8");
+    let out = dir.join("run");
+    let id = unique("extdiv");
+    let (launcher, agent) = launch_with_python(&py, Py::Example("novel"), path, &out, &id, 2, &[]);
+    let o = wait_output(launcher, TIMEOUT);
+    let said = text(&o);
+    assert_eq!(o.status.code(), Some(3), "{said}");
+    assert!(said.contains("passed check.divergence_bound"), "{said}");
+    assert_eq!(cohort_tests::summary(&out)["diverged"], true);
+    // The agent is told the run is over and leaves with one line.
+    let a = wait_output(agent, Duration::from_secs(60));
+    let told = text(&a);
+    assert_eq!(a.status.code(), Some(1), "{told}");
+    assert!(
+        told.contains("agent-2: stopped") && !told.contains("Traceback"),
+        "{told}"
+    );
+    assert_no_shm(&id);
+    // Negative control: the same scenario without the bound completes.
+    let plain = dir.join("plain");
+    let o = run_cmd("faults-vehicle-loss", "in-process", &plain, &[])
+        .output()
+        .expect("running in-process");
+    assert!(o.status.success(), "{}", text(&o));
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -674,23 +918,15 @@ fn an_external_agent_that_fails_to_open_its_ports_is_named_at_once() {
     let out = scratch("ext-mismatch");
     let id = unique("extmism");
     let started = Instant::now();
-    let mut launcher = launch(
+    let (launcher, agent) = launch_with_python(
+        &py,
+        Py::Script(MISMATCHED_AGENT),
         "ex3.1-first-order",
         &out,
         &id,
-        "agent:5",
+        5,
         &["--duration", "2", "--start-timeout", "120"],
     );
-    let contract = out.join("external/agent-5.json");
-    wait_file(&contract, &mut launcher);
-    let agent = Command::new(&py)
-        .current_dir("/")
-        .args(["-c", MISMATCHED_AGENT])
-        .arg(&contract)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawning the Python process");
     let a = wait_output(agent, Duration::from_secs(60));
     assert_eq!(a.status.code(), Some(1), "its open must fail: {}", text(&a));
     let o = wait_output(launcher, TIMEOUT);

@@ -129,7 +129,13 @@ pub fn announce(m: &Model, plan: &Plan) -> anyhow::Result<()> {
             }
             text.push_str("  (`cohort schema` gives every layout and setting)\n");
         } else {
-            let contract = schema::contract(Some((m, i)), Some(id), plan.mode)?;
+            let mut contract = schema::contract(Some((m, i)), Some(id), plan.mode)?;
+            if plan.mode.is_realtime()
+                && let Some(v) = &mut contract.vehicle
+            {
+                let report = plan.latency_dir().join(format!("{role}.json"));
+                v.timing_report = Some(report.display().to_string());
+            }
             let path = dir.join(format!("{role}.json"));
             cohort_runfolder::write_atomic(
                 &path,

@@ -72,7 +72,11 @@ impl Verdict<'_> {
         }
         summary.external = self.external.to_vec();
         if let Some((band, host, roles)) = &self.realtime {
-            let report = LatencyReport::merge(&self.out.join("latency"), roles, host.clone());
+            let report = LatencyReport::merge(
+                &self.out.join(cohort_runfolder::TIMING),
+                roles,
+                host.clone(),
+            );
             let latency = self.out.join(cohort_runfolder::LATENCY);
             let text = serde_json::to_string_pretty(&report)?;
             cohort_runfolder::write_atomic(&latency, text.as_bytes())

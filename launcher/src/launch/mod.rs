@@ -298,7 +298,7 @@ fn launch_inner(
         .unwrap_or(0);
     cohort_os::clock::set_offset_ns(offset);
     let ports: &Ports = live.ports.insert(Ports::open(&plan, vehicles)?);
-    let latency_dir = plan.out.join("latency");
+    let latency_dir = plan.latency_dir();
     if plan.mode.is_realtime() {
         std::fs::create_dir_all(&latency_dir)
             .with_context(|| format!("creating {}", latency_dir.display()))?;
@@ -456,8 +456,13 @@ fn launch_inner(
             None => Ok(None),
         };
     }
-    let roles: Vec<String> = procs.iter().map(|p| p.role.clone()).collect();
     let external: Vec<String> = plan.external.iter().map(|&i| Role::node_of(i)).collect();
+    // An external agent writes its timing report where its contract says, if it does.
+    let roles: Vec<String> = procs
+        .iter()
+        .map(|p| p.role.clone())
+        .chain(external.iter().filter(|r| r.starts_with("agent-")).cloned())
+        .collect();
     let verdict = finish::Verdict {
         external: &external,
         model: m,

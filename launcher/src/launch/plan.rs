@@ -172,6 +172,12 @@ impl Plan {
     pub fn logs(&self) -> PathBuf {
         self.out.join(cohort_runfolder::LOGS)
     }
+
+    /// The folder of the processes' timing reports (realtime), merged into
+    /// `latency.json` at the end.
+    pub fn latency_dir(&self) -> PathBuf {
+        self.out.join(cohort_runfolder::TIMING)
+    }
 }
 
 impl RolePlan {
