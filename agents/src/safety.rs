@@ -5,8 +5,8 @@
 //!
 //! Each agent `i` minimally changes its nominal unicycle command `(v, w)` so that for every
 //! vehicle `j` it senses, `h_ij = |p_i - p_j|^2 - Ds^2` stays non-negative, where `p` is
-//! the look-ahead point `l` ahead of the axle and `Ds = D + 2 l` (then the axles stay at
-//! least `D` apart). The discrete-time barrier condition
+//! the look-ahead point `l` ahead of the axle (a car's rear axle) and `Ds = D + 2 l` (then
+//! the axles stay at least `D` apart). The discrete-time barrier condition
 //! `h(k+1) >= (1 - gamma dt) h(k)` is split in halves between the two agents of a pair
 //! (each knows only its own command): since
 //! `h(k+1) = |Delta + d_i - d_j|^2 - Ds^2 >= h(k) + 2 Delta.d_i - 2 Delta.d_j`
@@ -18,7 +18,8 @@
 //!
 //! The command is the Euclidean projection of the nominal `(v, w)` (m/s and rad/s weighed
 //! alike) onto the half-planes `Delta . p'(v, w) >= -(gamma / 4) h + c`, with the
-//! look-ahead point's velocity `p' = v e_th + l w e_perp` linear in `(v, w)`. Weighing
+//! look-ahead point's velocity `p'` linearised in `(v, w)` ([`Vehicle::point_velocity`]).
+//! For the unicycle (4.1) `p' = v e_th + l w e_perp`. Weighing
 //! `(v, w)` and not `p'` (Wang et al.'s choice) makes the filter brake rather than turn:
 //! a turn costs `1 / l^2` times less in `p'` and would swing the heading past the chained
 //! form's `|theta - theta_0| < pi/2`, where the formation laws break down. Solved exactly by enumerating the candidates of a
@@ -28,8 +29,18 @@
 //! (`(v, w) = (0, 0)`: its look-ahead point does not move, which satisfies every half
 //! while `h >= 0`). With `gamma dt <= 1` and `h(0) >= 0`, `h` stays non-negative at every
 //! tick for every pair that senses each other.
+//!
+//! The car-like vehicle (4.2) turns at `theta' = v tan(phi) / L` (`L` the wheelbase) with
+//! the steering angle `phi` a state behind a rate-limited lag: within a tick `w` only moves
+//! the wheel's target `phi_des` ([`cohort_plant::steering_command`]), and the point's
+//! velocity `p' = v (e_th + (l tan(phi) / L) e_perp)` does not depend on `w` to first
+//! order. Its half-planes have no `w` component, so the projection changes `v` alone (a
+//! car brakes or backs off; it cannot swerve faster than its wheel turns), and the exact
+//! check runs the car's own step, steering lag and rate limit included. Its fallback is
+//! the same `(0, 0)`: at `v = 0` a car's pose, and so its point, stays where it is
+//! whatever its wheel does.
 
-use cohort_plant::{Input, Model, SpeedLimit, State, clip_speed, rk4_step};
+use cohort_plant::{CarParams, Input, Model, SpeedLimit, State, clip_speed, rk4_step};
 
 /// How many vehicles a sensor reports at most (the nearest ones).
 pub const MAX_SENSED: usize = 16;
@@ -48,6 +59,63 @@ pub struct SafetySpec {
     pub radius: f64,
     /// `l` (m): how far ahead of the axle the look-ahead point is.
     pub lookahead: f64,
+    /// The plant the filter predicts.
+    pub vehicle: Vehicle,
+}
+
+/// What differs between the plants the filter protects: the one-step prediction of a
+/// held command and the look-ahead point's velocity as a linear function of `(v, w)`.
+/// Both take the unicycle command `(v, w)`; the projection and the exact check around
+/// them are shared.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Vehicle {
+    /// The kinematic unicycle (4.1).
+    Unicycle,
+    /// The car-like vehicle (4.2) with its steering actuator.
+    Car(CarParams),
+}
+
+impl Vehicle {
+    /// The filter's vehicle for a plant model; `None` for a model it cannot protect
+    /// (the scalar integrators, the dynamic unicycle whose input is torques).
+    pub fn of(model: &Model) -> Option<Vehicle> {
+        match model {
+            Model::Unicycle => Some(Vehicle::Unicycle),
+            Model::CarLike(p) => Some(Vehicle::Car(*p)),
+            _ => None,
+        }
+    }
+
+    /// The plant model it predicts with.
+    pub fn model(&self) -> Model {
+        match self {
+            Vehicle::Unicycle => Model::Unicycle,
+            Vehicle::Car(p) => Model::CarLike(*p),
+        }
+    }
+
+    /// The state after holding `u` for `dt`, as the plant computes it: the speed limit
+    /// clips the command, then one RK4 step of (4.1) or (4.2) (the car's steering through
+    /// `steering_command`, its lag and rate limit, are part of (4.2)'s right-hand side).
+    pub fn predict(&self, own: &State, u: &Input, dt: f64, limit: Option<&SpeedLimit>) -> State {
+        let applied = limit.map_or(*u, |limit| clip_speed(u, limit).0);
+        rk4_step(&self.model(), own, &applied, dt)
+    }
+
+    /// `(dp'/dv, dp'/dw)` at `own` for the point `l` ahead of the axle, so that
+    /// `p' = v dp'/dv + w dp'/dw`: `(e_th, l e_perp)` for the unicycle (4.1) and
+    /// `(e_th + (l tan(phi) / L) e_perp, 0)` for the car (4.2), whose `w` reaches the
+    /// heading only through the steering lag.
+    pub fn point_velocity(&self, own: &State, l: f64) -> [[f64; 2]; 2] {
+        let (s, c) = own[2].sin_cos();
+        match self {
+            Vehicle::Unicycle => [[c, s], [-l * s, l * c]],
+            Vehicle::Car(p) => {
+                let k = l * own[3].tan() / p.wheelbase;
+                [[c - k * s, s + k * c], [0.0, 0.0]]
+            }
+        }
+    }
 }
 
 impl SafetySpec {
@@ -160,7 +228,7 @@ fn project(u0: [f64; 2], halves: &[Half]) -> Option<[f64; 2]> {
     best.map(|(u, _)| u)
 }
 
-/// The filter of agent `i` for its kinematic unicycle at state `own`: `nominal` if its
+/// The filter of agent `i` for its vehicle (`spec.vehicle`) at state `own`: `nominal` if its
 /// exact one-step prediction keeps every half-condition, else the nearest command (in
 /// look-ahead velocity) that does (see the module doc). `sensed` holds the relative
 /// look-ahead points `p_j - p_i` at this tick; `dt` is how long the command is held (the
@@ -193,8 +261,7 @@ pub fn filter(
         .collect();
     // Per pair: how far the exact displacement falls short of its half (<= 0: kept).
     let shortfall = |u: Input| -> Vec<f64> {
-        let applied = limit.map_or(u, |limit| clip_speed(&u, limit).0);
-        let next = rk4_step(&Model::Unicycle, own, &applied, dt);
+        let next = spec.vehicle.predict(own, &u, dt, limit);
         let p1 = lookahead_point(&next, l);
         let d = [p1[0] - p0[0], p1[1] - p0[1]];
         pairs
@@ -210,12 +277,12 @@ pub fn filter(
             stopped: false,
         };
     }
-    // p' = v e_th + l w e_perp: Delta . p' is linear in (v, w).
-    let (s, c) = own[2].sin_cos();
+    // p' = v dp'/dv + w dp'/dw: Delta . p' is linear in (v, w).
+    let [dv, dw] = spec.vehicle.point_velocity(own, l);
     let mut halves: Vec<Half> = pairs
         .iter()
         .map(|&(delta, need)| Half {
-            a: [dot(delta, [c, s]), l * dot(delta, [-s, c])],
+            a: [dot(delta, dv), dot(delta, dw)],
             b: need / dt,
         })
         .collect();
@@ -255,21 +322,105 @@ mod tests {
         gain: 500.0,
         radius: 1.0,
         lookahead: 0.05,
+        vehicle: Vehicle::Unicycle,
     };
     const DT: f64 = 1e-3;
 
     fn sensed_from(own: &State, other: &State) -> Vec<Sensed> {
-        let mut out = Vec::new();
-        sense(&[*own, *other], 1, &SPEC, &mut out);
-        out
+        sensed_with(&SPEC, own, other)
     }
 
     fn h(a: &State, b: &State) -> f64 {
+        h_with(&SPEC, a, b)
+    }
+
+    /// What `own` senses of `other` under `spec`.
+    pub(super) fn sensed_with(spec: &SafetySpec, own: &State, other: &State) -> Vec<Sensed> {
+        let mut out = Vec::new();
+        sense(&[*own, *other], 1, spec, &mut out);
+        out
+    }
+
+    /// `h` of the pair under `spec`.
+    pub(super) fn h_with(spec: &SafetySpec, a: &State, b: &State) -> f64 {
         let (p, q) = (
-            lookahead_point(a, SPEC.lookahead),
-            lookahead_point(b, SPEC.lookahead),
+            lookahead_point(a, spec.lookahead),
+            lookahead_point(b, spec.lookahead),
         );
-        (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) - SPEC.lookahead_distance().powi(2)
+        (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) - spec.lookahead_distance().powi(2)
+    }
+
+    /// A seeded xorshift source of uniform numbers in `[lo, hi)`.
+    pub(super) fn uniform_from(mut seed: u64) -> impl FnMut(f64, f64) -> f64 {
+        move |lo, hi| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            lo + (hi - lo) * (seed >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    /// A vehicle at heading `th` (steering `phi`) whose look-ahead point is `r` from the
+    /// origin's (a vehicle parked at the origin, heading 0) at `bearing`.
+    pub(super) fn near(r: f64, bearing: f64, th: f64, phi: f64, l: f64) -> State {
+        [
+            r * bearing.cos() + l - l * th.cos(),
+            r * bearing.sin() - l * th.sin(),
+            th,
+            phi,
+            0.0,
+        ]
+    }
+
+    /// Two vehicles of `spec.vehicle` driven head-on at each other with `nominal` for
+    /// `ticks`, filtered or not: the smallest `h` over the run, the agent-ticks the filter
+    /// was active, and the final states. `check` sees every filtered command.
+    pub(super) fn head_on(
+        spec: &SafetySpec,
+        nominal: Input,
+        ticks: usize,
+        with_filter: bool,
+        mut check: impl FnMut(&Filtered),
+    ) -> (f64, u32, State, State) {
+        let model = spec.vehicle.model();
+        let mut a: State = [-1.0, 0.001, 0.0, 0.0, 0.0];
+        let mut b: State = [1.0, -0.001, std::f64::consts::PI, 0.0, 0.0];
+        let mut min_h = f64::INFINITY;
+        let mut active = 0;
+        for _ in 0..ticks {
+            let (ua, ub) = if with_filter {
+                let fa = filter(spec, &a, nominal, &sensed_with(spec, &a, &b), DT, None);
+                let fb = filter(spec, &b, nominal, &sensed_with(spec, &b, &a), DT, None);
+                for f in [&fa, &fb] {
+                    active += u32::from(f.active);
+                    check(f);
+                }
+                (fa.input, fb.input)
+            } else {
+                (nominal, nominal)
+            };
+            a = rk4_step(&model, &a, &ua, DT);
+            b = rk4_step(&model, &b, &ub, DT);
+            min_h = min_h.min(h_with(spec, &a, &b));
+        }
+        (min_h, active, a, b)
+    }
+
+    /// The head-on run with and without the filter: `h >= 0` at every tick and the axles
+    /// `D` apart with it, `h < 0` without (the negative control).
+    pub(super) fn assert_head_on(
+        spec: &SafetySpec,
+        nominal: Input,
+        ticks: usize,
+        check: impl FnMut(&Filtered),
+    ) {
+        let (min_h, active, a, b) = head_on(spec, nominal, ticks, true, check);
+        assert!(min_h >= 0.0, "h fell to {min_h}");
+        assert!(active > 0);
+        let axle = (a[0] - b[0]).hypot(a[1] - b[1]);
+        assert!(axle >= spec.distance, "{axle}");
+        let (min_h, ..) = head_on(spec, nominal, ticks, false, |_| {});
+        assert!(min_h < 0.0, "the negative control did not collide: {min_h}");
     }
 
     #[test]
@@ -340,34 +491,7 @@ mod tests {
     /// at every tick; the same without it (the negative control) collide.
     #[test]
     fn head_on_pair_keeps_the_distance_at_every_tick_and_collides_without() {
-        for with_filter in [true, false] {
-            let mut a: State = [-1.0, 0.001, 0.0, 0.0, 0.0];
-            let mut b: State = [1.0, -0.001, std::f64::consts::PI, 0.0, 0.0];
-            let mut min_h = f64::INFINITY;
-            let mut active = 0;
-            for _ in 0..2000 {
-                let nominal = [2.0, 0.0];
-                let (ua, ub) = if with_filter {
-                    let fa = filter(&SPEC, &a, nominal, &sensed_from(&a, &b), DT, None);
-                    let fb = filter(&SPEC, &b, nominal, &sensed_from(&b, &a), DT, None);
-                    active += u32::from(fa.active);
-                    (fa.input, fb.input)
-                } else {
-                    (nominal, nominal)
-                };
-                a = rk4_step(&Model::Unicycle, &a, &ua, DT);
-                b = rk4_step(&Model::Unicycle, &b, &ub, DT);
-                min_h = min_h.min(h(&a, &b));
-            }
-            if with_filter {
-                assert!(min_h >= 0.0, "h fell to {min_h}");
-                assert!(active > 0);
-                let axle = (a[0] - b[0]).hypot(a[1] - b[1]);
-                assert!(axle >= SPEC.distance, "{axle}");
-            } else {
-                assert!(min_h < 0.0, "the negative control did not collide: {min_h}");
-            }
-        }
+        assert_head_on(&SPEC, [2.0, 0.0], 2000, |_| {});
     }
 
     /// Under a plant-side speed limit the filter predicts the clipped command, as the plant
@@ -383,13 +507,7 @@ mod tests {
         };
         let b: State = [0.0, 0.0, 0.0, 0.0, 0.0];
         let ds = SPEC.lookahead_distance();
-        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
-        let mut uniform = |lo: f64, hi: f64| {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            lo + (hi - lo) * (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut uniform = uniform_from(0x2545_f491_4f6c_dd1d);
         let (mut aware, mut blind) = (0, 0);
         for _ in 0..20_000 {
             let (bearing, r, th) = (
@@ -397,14 +515,7 @@ mod tests {
                 ds + uniform(0.0, 0.002),
                 uniform(-3.2, 3.2),
             );
-            let l = SPEC.lookahead;
-            let a: State = [
-                r * bearing.cos() + l - l * th.cos(),
-                r * bearing.sin() - l * th.sin(),
-                th,
-                0.0,
-                0.0,
-            ];
+            let a = near(r, bearing, th, 0.0, SPEC.lookahead);
             let nominal = [uniform(-20.0, 20.0), uniform(-60.0, 60.0)];
             let sensed = sensed_from(&a, &b);
             for (known, count) in [(Some(&limit), &mut aware), (None, &mut blind)] {
@@ -489,5 +600,120 @@ mod tests {
             own = rk4_step(&Model::Unicycle, &own, &f.input, DT);
             assert!(h(&own, &other) >= 0.0, "tick {k}: h = {}", h(&own, &other));
         }
+    }
+}
+
+#[cfg(test)]
+mod car_tests {
+    use super::tests::{assert_head_on, h_with, near, sensed_with, uniform_from};
+    use super::*;
+
+    /// Simulation II's cars (`scenarios/sim2-car.toml`).
+    const CAR: CarParams = CarParams {
+        wheelbase: 0.3,
+        phi_max: 0.6,
+        phi_rate_max: 3.0,
+        steer_lag: 0.05,
+    };
+    const SPEC: SafetySpec = SafetySpec {
+        distance: 0.3,
+        gain: 500.0,
+        radius: 1.0,
+        lookahead: 0.05,
+        vehicle: Vehicle::Car(CAR),
+    };
+    const DT: f64 = 1e-3;
+
+    fn h(a: &State, b: &State) -> f64 {
+        h_with(&SPEC, a, b)
+    }
+
+    fn car_step(x: &State, u: &Input) -> State {
+        rk4_step(&Model::CarLike(CAR), x, u, DT)
+    }
+
+    #[test]
+    fn the_vehicle_follows_the_model() {
+        assert_eq!(Vehicle::of(&Model::Unicycle), Some(Vehicle::Unicycle));
+        assert_eq!(Vehicle::of(&Model::CarLike(CAR)), Some(Vehicle::Car(CAR)));
+        assert_eq!(Vehicle::of(&Model::SingleIntegrator), None);
+        // The car's point velocity: straight wheel, heading 0: p' = v (1, 0), none from w.
+        let [dv, dw] = Vehicle::Car(CAR).point_velocity(&[0.0; 5], 0.05);
+        assert_eq!((dv, dw), ([1.0, 0.0], [0.0, 0.0]));
+        // Full lock: the point also moves sideways at l tan(phi) / L per m/s.
+        let [dv, _] = Vehicle::Car(CAR).point_velocity(&[0.0, 0.0, 0.0, 0.6, 0.0], 0.05);
+        assert!((dv[1] - 0.05 * 0.6f64.tan() / 0.3).abs() < 1e-15, "{dv:?}");
+    }
+
+    /// Two cars driven head-on at 1 m/s with the filter keep `h >= 0` at every tick (the
+    /// filter brakes them: `w` passes unchanged unless the car is stopped); the same
+    /// without it (the negative control) collide.
+    #[test]
+    fn head_on_cars_keep_the_distance_at_every_tick_and_collide_without() {
+        let nominal = [1.0, 0.2];
+        assert_head_on(&SPEC, nominal, 2500, |f| {
+            if !f.stopped {
+                assert_eq!(f.input[1], nominal[1], "a car's filter only brakes");
+            }
+        });
+    }
+
+    /// Cars placed just outside the unsafe set of a parked one, with random headings,
+    /// steering angles, speed limit and nominal commands: what the car's plant does with
+    /// the filtered command never takes `h` below 0. The negative control: the unicycle's
+    /// filter on the same cars (it predicts (4.1) and believes `w` turns the point away)
+    /// lets some into the unsafe set.
+    #[test]
+    fn the_car_filter_predicts_the_cars_own_step() {
+        let limit = SpeedLimit {
+            v_max: 1.5,
+            w_max: 1.5,
+        };
+        let b: State = [0.0, 0.0, 0.0, 0.0, 0.0];
+        let ds = SPEC.lookahead_distance();
+        let mut uniform = uniform_from(0x9e37_79b9_7f4a_7c15);
+        let blind_spec = SafetySpec {
+            vehicle: Vehicle::Unicycle,
+            ..SPEC
+        };
+        let (mut aware, mut blind, mut stopped) = (0, 0, 0);
+        for _ in 0..20_000 {
+            let (bearing, r, th, phi) = (
+                uniform(-3.2, 3.2),
+                ds + uniform(0.0, 0.002),
+                uniform(-3.2, 3.2),
+                uniform(-0.6, 0.6),
+            );
+            let a = near(r, bearing, th, phi, SPEC.lookahead);
+            let nominal = [uniform(-3.0, 3.0), uniform(-10.0, 10.0)];
+            for (spec, car_aware) in [(&SPEC, true), (&blind_spec, false)] {
+                let f = filter(
+                    spec,
+                    &a,
+                    nominal,
+                    &sensed_with(spec, &a, &b),
+                    DT,
+                    Some(&limit),
+                );
+                let next = car_step(&a, &clip_speed(&f.input, &limit).0);
+                let entered = usize::from(h(&next, &b) < 0.0);
+                if car_aware {
+                    aware += entered;
+                    stopped += usize::from(f.stopped);
+                } else {
+                    blind += entered;
+                }
+            }
+        }
+        assert_eq!(
+            aware, 0,
+            "the car filter let {aware} cases into the unsafe set"
+        );
+        assert!(
+            blind > 0,
+            "the negative control never entered the unsafe set"
+        );
+        // Braking is almost always enough: the fallback is rare.
+        assert!(stopped < 1000, "{stopped} stops");
     }
 }

@@ -127,6 +127,16 @@ static BUILTINS: &[Builtin] = &[
         "Beyond the thesis: negative control of crossing",
         "The same formation swap without the safety filter: vehicles collide"
     ),
+    builtin!(
+        "crossing-car",
+        "Beyond the thesis: collision avoidance for cars",
+        "Look-ahead law, sim2-car's cars starting mirrored through the formation centre, safety filter on"
+    ),
+    builtin!(
+        "crossing-car-unsafe",
+        "Beyond the thesis: negative control of crossing-car",
+        "The same crossing of cars without the safety filter: cars collide"
+    ),
 ];
 
 /// Every built-in scenario, in the order of `docs/scenarios.md` (Ch. 3 to Ch. 5), then the

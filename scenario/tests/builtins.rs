@@ -9,7 +9,7 @@ use cohort_topology::Schedule;
 
 #[test]
 fn every_builtin_loads_resolves_and_validates_as_expected() {
-    assert_eq!(builtins().len(), 20);
+    assert_eq!(builtins().len(), 22);
     for b in builtins() {
         let loaded = load(b.name).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(loaded.origin, format!("builtin:{}", b.name));
@@ -22,6 +22,10 @@ fn every_builtin_loads_resolves_and_validates_as_expected() {
             "sim3-switching" => {
                 assert_eq!(codes, ["union-spanning-tree-only"], "{a}");
                 assert_eq!(a.warnings[0].severity, Severity::Note);
+                assert_eq!(a.serious().count(), 0);
+            }
+            "crossing-car" => {
+                assert_eq!(codes, ["safety-car-body"], "{a}");
                 assert_eq!(a.serious().count(), 0);
             }
             _ => assert!(codes.is_empty(), "{}: {a}", b.name),

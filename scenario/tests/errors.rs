@@ -1,7 +1,7 @@
 //! Broken scenarios: each error names the key and, where the file has the text,
 //! `line:column`; the validator's warnings explain themselves.
 
-use cohort_scenario::{ErrorKind, ScenarioError, builtin, load, parse, validate};
+use cohort_scenario::{ErrorKind, ScenarioError, Severity, builtin, load, parse, validate};
 
 /// A built-in's text with `from` replaced by `to` (which must occur).
 fn edited(name: &str, from: &str, to: &str) -> String {
@@ -1080,4 +1080,47 @@ fn look_ahead_law_keys_and_models_are_checked() {
     ));
     let e = error(&text);
     assert!(e.to_string().contains("look-ahead"), "{e}");
+}
+
+/// `[safety]` settings that defeat the formation or the bodies are named: `D + 2 l` beyond
+/// the nearest two slots (`safety-formation`) and, for cars, `D` below the wheelbase
+/// (`safety-car-body`, a note). The shipped settings are the negative controls.
+#[test]
+fn safety_settings_that_hold_the_formation_off_or_miss_a_cars_body_warn() {
+    let analysed = |text: &str| validate(&parse(text, "my.toml").unwrap().resolve().unwrap());
+    let ok = analysed(builtin("sim2-novel-safe").expect("builtin").toml);
+    assert!(
+        !ok.has("safety-formation") && !ok.has("safety-car-body"),
+        "{ok}"
+    );
+    let a = analysed(&edited(
+        "sim2-novel-safe",
+        "\ndistance = 0.2",
+        "\ndistance = 0.5",
+    ));
+    let finding = |a: &cohort_scenario::Analysis, code: &str| {
+        a.warnings
+            .iter()
+            .find(|w| w.code == code)
+            .cloned()
+            .unwrap_or_else(|| panic!("no {code}: {a}"))
+    };
+    let w = finding(&a, "safety-formation");
+    assert_eq!(w.severity, Severity::Warning);
+    assert!(
+        w.message.contains("0.587785 m apart, less than the 0.6 m"),
+        "{}",
+        w.message
+    );
+    // The cars: D = 0.2 m below the 0.3 m wheelbase is noted; D = 0.3 m is not.
+    let car = analysed(builtin("crossing-car").expect("builtin").toml);
+    let w = finding(&car, "safety-car-body");
+    assert_eq!(w.severity, Severity::Note);
+    assert!(w.message.contains("car.wheelbase = 0.3 m"), "{}", w.message);
+    let wide = analysed(&edited(
+        "crossing-car",
+        "\ndistance = 0.2",
+        "\ndistance = 0.3",
+    ));
+    assert!(!wide.has("safety-car-body"), "{wide}");
 }

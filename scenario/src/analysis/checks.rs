@@ -428,6 +428,58 @@ pub(super) fn car_turning_radius(r: &Resolved, found: &mut Findings) {
     }
 }
 
+/// Findings about `[safety]` with the filter on. `safety-formation`: two formation slots
+/// closer than `D + 2 l`, the distance the filter keeps between look-ahead points (in
+/// formation every vehicle has the leader's heading, so the points are as far apart as
+/// the slots): the filter holds the vehicles off their slots. `safety-car-body`: a car's
+/// body reaches a wheelbase ahead of the rear axle the filter keeps `D` around, so with
+/// `D` below the wheelbase two cars' fronts can touch while the axles are `D` apart.
+pub(super) fn safety(r: &Resolved, found: &mut Findings) {
+    let Some(spec) = &r.safety.filter else {
+        return;
+    };
+    let ds = spec.lookahead_distance();
+    let nearest = r
+        .offsets
+        .iter()
+        .enumerate()
+        .flat_map(|(i, a)| {
+            r.offsets[i + 1..]
+                .iter()
+                .enumerate()
+                .map(move |(k, b)| ((a[0] - b[0]).hypot(a[1] - b[1]), i + 1, i + k + 2))
+        })
+        .min_by(|x, y| x.0.total_cmp(&y.0));
+    if let Some((d, i, j)) = nearest.filter(|&(d, _, _)| d < ds) {
+        found.warn(
+            "safety-formation",
+            Severity::Warning,
+            format!(
+                "the slots of vehicles {i} and {j} are {} m apart, less than the {} m \
+                 (safety.distance + 2 safety.lookahead) the safety filter keeps between \
+                 look-ahead points: the filter holds them off the formation; expect a \
+                 persistent error",
+                round_sig(d),
+                round_sig(ds)
+            ),
+        );
+    }
+    if let cohort_plant::Model::CarLike(car) = &r.model
+        && spec.distance < car.wheelbase
+    {
+        found.warn(
+            "safety-car-body",
+            Severity::Note,
+            format!(
+                "safety.distance = {} m is below car.wheelbase = {} m: the filter keeps the \
+                 rear axles that far apart, but a car's body reaches a wheelbase ahead of \
+                 its rear axle, so two cars' fronts can touch",
+                spec.distance, car.wheelbase
+            ),
+        );
+    }
+}
+
 /// Findings about `[faults]`: survivors the disabled vehicles cut off from the leader,
 /// and events that never happen.
 pub(super) fn faults(r: &Resolved, used: &[usize], found: &mut Findings) {

@@ -35,7 +35,8 @@ pub enum Severity {
 /// Codes: `no-spanning-tree`, `union-spanning-tree-only`, `final-graph-no-spanning-tree`,
 /// `gain-below-rate`, `leader-not-turning`, `too-many-vehicles`, `settle-after-end`,
 /// `unused-graph`, `no-leader-link`, `switch-faster-than-dt`, `vehicle-loss-cuts-off`,
-/// `fault-after-end`, `long-run`, `large-recording`.
+/// `fault-after-end`, `long-run`, `large-recording`, `turn-below-car-radius`,
+/// `safety-formation`, `safety-car-body`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Warning {
     pub code: &'static str,
@@ -146,6 +147,7 @@ pub fn validate(r: &Resolved) -> Analysis {
     checks::leader_links(r, &graphs, &mut found);
     checks::leader_turning(r, &mut found);
     checks::car_turning_radius(r, &mut found);
+    checks::safety(r, &mut found);
     checks::faults(r, &graphs.used, &mut found);
     // Sign gains against the leader's rates.
     let gains = checks::gain_reports(r);

@@ -291,9 +291,10 @@ pub(super) fn realtime(section: Option<&RealtimeSection>, dt: f64) -> Result<Rea
     })
 }
 
-/// `[safety]` with its defaults; the filter needs the kinematic unicycle (it predicts the
-/// held command with that plant's step), `gain * dt <= 1` (else `h(k+1) >= (1 - gamma dt)
-/// h(k)` lets `h` change sign) and a sensing radius beyond `D + 2 l`.
+/// `[safety]` with its defaults; the filter needs a plant whose one-step prediction it
+/// knows (the kinematic unicycle or the car-like vehicle, both driven by `(v, w)`),
+/// `gain * dt <= 1` (else `h(k+1) >= (1 - gamma dt) h(k)` lets `h` change sign) and a
+/// sensing radius beyond `D + 2 l`.
 pub(super) fn safety(section: Option<&SafetySection>, dt: f64, model: Model) -> Result<Safety> {
     let Some(s) = section else {
         return Ok(Safety {
@@ -326,11 +327,24 @@ pub(super) fn safety(section: Option<&SafetySection>, dt: f64, model: Model) -> 
     }
     let lookahead = opt("safety.lookahead", &s.lookahead)?.unwrap_or(Safety::DEFAULT_LOOKAHEAD);
     let radius = opt("safety.radius", &s.radius)?.unwrap_or(Safety::DEFAULT_RADIUS);
+    let Some(vehicle) = cohort_agents::safety::Vehicle::of(&model) else {
+        return Err(err(
+            "safety.enabled",
+            s.enabled.as_ref().map(|v| v.span()),
+            format!(
+                "the filter is for the kinematic unicycle and the car-like vehicle (it \
+                 predicts the held (v, w) with that plant's step), not agents.model = \
+                 \"{}\"; set enabled = false",
+                model.name()
+            ),
+        ));
+    };
     let spec = cohort_agents::safety::SafetySpec {
         distance,
         gain,
         radius,
         lookahead,
+        vehicle,
     };
     if radius <= spec.lookahead_distance() {
         return Err(err(
@@ -340,17 +354,6 @@ pub(super) fn safety(section: Option<&SafetySection>, dt: f64, model: Model) -> 
                 "{radius} m does not reach past D + 2 l = {} m: a vehicle would be inside \
                  the unsafe set before it is sensed",
                 spec.lookahead_distance()
-            ),
-        ));
-    }
-    if model != Model::Unicycle {
-        return Err(err(
-            "safety.enabled",
-            s.enabled.as_ref().map(|v| v.span()),
-            format!(
-                "the filter is for the kinematic unicycle (it predicts the held (v, w) with \
-                 that plant's step), not agents.model = \"{}\"; set enabled = false",
-                model.name()
             ),
         ));
     }
@@ -408,8 +411,17 @@ mod tests {
                 distance: 0.2,
                 gain: 500.0,
                 radius: 1.0,
-                lookahead: 0.05
+                lookahead: 0.05,
+                vehicle: cohort_agents::safety::Vehicle::Unicycle,
             })
+        );
+        // A car scenario: accepted, the filter predicts with the car's own plant.
+        let car = with_safety("sim2-car", "")
+            .ok()
+            .and_then(|r| r.safety.filter.map(|f| (f.vehicle, r.model)));
+        assert!(
+            matches!(car, Some((cohort_agents::safety::Vehicle::Car(p), Model::CarLike(q))) if p == q),
+            "{car:?}"
         );
         // Off, but the body size stays the stated one.
         let r = with_safety("sim2-novel", "enabled = false\ndistance = 0.3").map(|r| r.safety);
@@ -440,6 +452,12 @@ mod tests {
                 "D + 2 l = 0.3",
             ),
             ("sim3-exact", "", "safety.enabled", "kinematic unicycle"),
+            (
+                "ex3.1-first-order",
+                "",
+                "safety.enabled",
+                "car-like vehicle",
+            ),
         ] {
             let e = with_safety(base, section).err();
             assert_eq!(
