@@ -201,6 +201,67 @@ pub struct LossJson {
     pub drop: f64,
 }
 
+/// `[safety]` as vehicle `j`'s agent applies it: cohort's agent runs the filter
+/// (`cohort_agents::safety::filter`) behind its law when `filter` is true, on the vehicles
+/// its sensor sample lists (`SensorSample.sensed`); a foreign agent that replaces it must
+/// do the same to match it.
+#[derive(Debug, Clone, Serialize)]
+pub struct SafetyJson {
+    /// Whether the filter runs for this vehicle.
+    pub filter: bool,
+    /// `D` (m): the distance the filter keeps between axles (a car's rear axles); also the
+    /// body size the run's summary counts close approaches against, with the filter off.
+    pub distance: f64,
+    /// `gamma` (1/s) of the barrier condition (with the filter on).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gain: Option<f64>,
+    /// The sensing radius (m) around the look-ahead point (with the filter on).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub radius: Option<f64>,
+    /// `l` (m): the look-ahead point ahead of the axle (with the filter on).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lookahead: Option<f64>,
+    /// The plant whose one-step prediction the filter checks (with the filter on).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub predicts: Option<&'static str>,
+    /// Which command components the filter may change: `v, w` for a unicycle, `v` for a
+    /// car (it brakes; its wheel reaches the heading only through the steering lag).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub changes: Option<&'static str>,
+}
+
+impl SafetyJson {
+    fn of(m: &Model) -> SafetyJson {
+        use cohort_agents::safety::Vehicle;
+        let f = m.r.safety.filter;
+        SafetyJson {
+            filter: f.is_some(),
+            distance: m.r.safety.body_size,
+            gain: f.map(|f| f.gain),
+            radius: f.map(|f| f.radius),
+            lookahead: f.map(|f| f.lookahead),
+            predicts: f.map(|f| f.vehicle.model().name()),
+            changes: f.map(|f| match f.vehicle {
+                Vehicle::Unicycle => "v, w",
+                Vehicle::Car(_) => "v",
+            }),
+        }
+    }
+
+    /// One line for the text tables.
+    fn text(&self) -> String {
+        match (self.gain, self.radius, self.lookahead, self.predicts) {
+            (Some(gain), Some(radius), Some(l), Some(model)) if self.filter => format!(
+                "safety filter on: D = {} m, gamma = {gain} 1/s, radius {radius} m, \
+                 lookahead {l} m, predicts {model}, changes [{}]",
+                self.distance,
+                self.changes.unwrap_or("")
+            ),
+            _ => format!("safety filter off (body size D = {} m)", self.distance),
+        }
+    }
+}
+
 /// Everything agent `j` of a scenario must know.
 #[derive(Debug, Clone, Serialize)]
 pub struct VehicleContract {
@@ -248,6 +309,8 @@ pub struct VehicleContract {
     /// Wake names its broadcast notifies (`vehicle/<i>`), and its command.
     pub broadcast_wakes: Vec<String>,
     pub command_wakes: Vec<String>,
+    /// `[safety]`: whether the collision-avoidance filter runs behind the law, and how.
+    pub safety: SafetyJson,
     /// What the controller's behaviour depends on, hashed: the foreign process sends it
     /// back in its hello, and the launcher refuses a contract that does not fit the run.
     pub fingerprint: Fingerprint,
@@ -693,6 +756,7 @@ fn vehicle_contract(
         ports,
         broadcast_wakes: wakes(Service::Broadcast(j)),
         command_wakes: wakes(Service::Command(j)),
+        safety: SafetyJson::of(m),
         fingerprint: Fingerprint::of(m, j, mode, run_id),
     })
 }
@@ -879,6 +943,7 @@ pub fn text(c: &Contract) -> String {
                 ),
             );
         }
+        line(&mut out, format!("  {}", v.safety.text()));
         for l in &v.loss {
             if l.delay_ticks > 0 || l.drop > 0.0 {
                 line(

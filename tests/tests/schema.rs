@@ -280,3 +280,54 @@ fn a_vehicles_contract_carries_a_fingerprint_of_what_its_behaviour_depends_on() 
         text(&o)
     );
 }
+
+/// A vehicle's contract says whether cohort's agent runs the safety filter behind its law
+/// and with what: the plant it predicts and the command components it may change (a car
+/// only brakes). Without `[safety]` (the negative control) the filter is off and only the
+/// body size is given.
+#[test]
+fn a_vehicles_contract_says_whether_the_safety_filter_runs_and_how() {
+    let safety = |scenario: &str| -> serde_json::Value {
+        let o = cohort(&["schema", "--json", "--scenario", scenario, "--vehicle", "1"]);
+        assert!(o.status.success(), "{}", text(&o));
+        let c: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+        c["vehicle"]["safety"].clone()
+    };
+    assert_eq!(
+        safety("crossing-car"),
+        serde_json::json!({
+            "filter": true, "distance": 0.2, "gain": 30.0, "radius": 1.0,
+            "lookahead": 0.05, "predicts": "car_like", "changes": "v"
+        })
+    );
+    assert_eq!(
+        safety("crossing"),
+        serde_json::json!({
+            "filter": true, "distance": 0.2, "gain": 500.0, "radius": 1.0,
+            "lookahead": 0.05, "predicts": "unicycle", "changes": "v, w"
+        })
+    );
+    for off in ["sim2-car", "crossing-car-unsafe"] {
+        let s = safety(off);
+        assert_eq!(s["filter"], false, "{off}: {s}");
+        assert!(
+            s.get("gain").is_none() && s.get("predicts").is_none(),
+            "{off}: {s}"
+        );
+    }
+    let o = cohort(&["schema", "--scenario", "crossing-car", "--vehicle", "2"]);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains(
+            "safety filter on: D = 0.2 m, gamma = 30 1/s, radius 1 m, lookahead 0.05 m, \
+             predicts car_like, changes [v]"
+        ),
+        "{}",
+        text(&o)
+    );
+    let o = cohort(&["schema", "--scenario", "sim2-car", "--vehicle", "2"]);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("safety filter off (body size D = 0.2 m)"),
+        "{}",
+        text(&o)
+    );
+}
