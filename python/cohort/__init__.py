@@ -5,11 +5,12 @@
 * :class:`Contract`: one vehicle's part of a run;
 * :class:`Agent`: the handshake and the tick loop (lockstep or realtime) of cohort's own
   agent, around a law of yours;
-* :mod:`cohort.laws`: reference laws that reproduce cohort's bit for bit.
+* :mod:`cohort.laws`: reference laws that reproduce cohort's bit for bit;
+* :mod:`cohort.safety`: the collision-avoidance filter of ``[safety]``, bit for bit too.
 """
 
 from .agent import Agent, RunStats, Stopped
 from .contract import Contract
-from . import laws, links, wire
+from . import laws, links, safety, wire
 
-__all__ = ["Agent", "Contract", "RunStats", "Stopped", "laws", "links", "wire"]
+__all__ = ["Agent", "Contract", "RunStats", "Stopped", "laws", "links", "safety", "wire"]

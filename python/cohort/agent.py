@@ -30,7 +30,7 @@ import signal
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Dict, List, Optional, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import iceoryx2 as iox2
 import numpy as np
@@ -39,6 +39,7 @@ from . import wire
 from .contract import Contract, ContractMismatch, differences
 from .laws import LeaderLink, LeaderSample, Neighbour
 from .links import LossyLink, fresh
+from .safety import FILTER_IDLE, SafetyFilter, sensed_of
 
 #: The realtime time origin is this long after START's send time (``START_LEAD_NS``).
 START_LEAD_NS = 50_000_000
@@ -248,6 +249,10 @@ class Agent:
             self.leader_link = LossyLink(j, 0, l.delay_ticks, l.drop)
         # Per graph: {i: a_ji} and b_j.
         self.graphs = [(dict(g.neighbours), g.leader_weight) for g in contract.graphs]
+        # `[safety]`: the law's command goes through the filter, as cohort's agents do
+        # (None: off; a caller may set it to None to leave the law's command as it is).
+        self.safety: Optional[SafetyFilter] = SafetyFilter.from_contract(contract.raw["vehicle"])
+        self.filtered = FILTER_IDLE
         self._stop_requested = False
         self._stop_seen = False
 
@@ -529,10 +534,15 @@ class Agent:
             if row >> (i - 1) & 1 and topo.alive >> (i - 1) & 1
         ]
 
-    def command(self, k: int, own: np.ndarray, topo) -> Tuple[Tuple[float, float], List[float]]:
+    def command(
+        self, k: int, own: np.ndarray, topo, sensed: Sequence[Tuple[float, float]] = ()
+    ) -> Tuple[Tuple[float, float], List[float]]:
         """``AgentRole::command``: the command of tick ``k`` and the law's recorded values
-        as they were at ``t_k``; the law advances by one control period."""
+        as they were at ``t_k``; the law advances by one control period. With the safety
+        filter on, the law's command goes through it with ``sensed`` (the sensor
+        sample's relative look-ahead points); :attr:`filtered` says what it did."""
         j = self.j
+        self.filtered = FILTER_IDLE
         extras = list(self.law.extras()) + [0.0] * wire.CONSTANTS["extras_len"]
         extras = extras[: wire.CONSTANTS["extras_len"]]
         if not topo.alive >> (j - 1) & 1:
@@ -572,10 +582,13 @@ class Agent:
             if held is not None:
                 leader = LeaderLink(b, held)
         u = self.law.step(own, leader, heard, self.c.control_period)
-        return (float(u[0]), float(u[1])), extras
+        u = (float(u[0]), float(u[1]))
+        if self.safety is not None:
+            u, self.filtered = self.safety.filter(own, u, sensed, self.c.control_period)
+        return u, extras
 
-    def _act(self, k: int, t: float, own: np.ndarray, topo) -> None:
-        u, extras = self.command(k, own, topo)
+    def _act(self, k: int, t: float, own: np.ndarray, topo, sensed) -> None:
+        u, extras = self.command(k, own, topo, sensed)
         dropped = sum(l.dropped for l in self.links.values())
         if self.leader_link is not None:
             dropped += self.leader_link.dropped
@@ -586,6 +599,7 @@ class Agent:
             input=(ctypes.c_double * 2)(*u),
             extras=(ctypes.c_double * len(extras))(*extras),
             dropped=dropped + self.stats.stale,
+            filter=self.filtered,
         )
         self._publish(self.command_pub, msg, self.command_wakes)
         self.stats.commands += 1
@@ -628,7 +642,7 @@ class Agent:
             return ok
 
         self._wait(lambda: f"the broadcasts of {hears} at tick {k}", neighbours_in)
-        self._act(k, t, own, topo)
+        self._act(k, t, own, topo, sensed_of(s))
 
     # -- the run ---------------------------------------------------------------------
 
@@ -727,7 +741,7 @@ class Agent:
                 continue
             for inbox in self.neighbours.values():
                 inbox.poll_newest()
-            self._act(k, t, own, self.topology.latest)
+            self._act(k, t, own, self.topology.latest, sensed_of(s))
             self.stats.ticks += 1
 
     def _sleep_until(self, deadline_ns: int) -> bool:

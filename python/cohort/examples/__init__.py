@@ -1,5 +1,6 @@
-"""Examples: a foreign agent for Ex. 3.1 (``first_order``) and for the novel law of
-Sim. II (``novel``). Run one with ``python -m cohort.examples.novel --help``.
+"""Examples: a foreign agent for Ex. 3.1 (``first_order``), for the novel law of Sim. II
+(``novel``, also ``crossing``'s, through the safety filter) and for the look-ahead law
+(``look_ahead``, ``sim2-car``'s cars). Run one with ``python -m cohort.examples.novel --help``.
 
 Every failure ends with one line on stderr and a non-zero status, never a traceback:
 2 for a contract that cannot be had or does not fit the run (the launcher's refusal,

@@ -1,5 +1,6 @@
 """The novel distributed law (Thm 4.8-4.10) on a kinematic unicycle in Python, taking
-vehicle J's place in a run such as Sim. II (``sim2-novel``).
+vehicle J's place in a run such as Sim. II (``sim2-novel``), or, with its boundary layer
+and the safety filter the contract turns on, ``crossing``.
 
     cohort run sim2-novel --external agent:2 --run-id demo &
     python -m cohort.examples.novel --contract runs/.../external/agent-2.json
@@ -16,7 +17,12 @@ from . import main
 def make(c):
     law = c.law
     return NovelLaw(
-        float(law["alpha1"]), float(law["ku"]), float(law["rho1"]), float(law["rho2"]), c.offset
+        float(law["alpha1"]),
+        float(law["ku"]),
+        float(law["rho1"]),
+        float(law["rho2"]),
+        c.offset,
+        float(law.get("boundary_layer", 0.0)),
     )
 
 
