@@ -12,6 +12,7 @@ use cohort_ipc_schema::graph::{CLOCK_BATCH, LOOKAHEAD};
 use cohort_ipc_schema::layout::{FieldType, TypeLayout, layouts};
 use cohort_ipc_schema::{self as s, names, process_index};
 use cohort_ipc_schema::{Party, Role, Service};
+use cohort_plant::SpeedLimit;
 use cohort_runtime::Wiring;
 use cohort_topology::Link;
 use serde::Serialize;
@@ -201,6 +202,20 @@ pub struct LossJson {
     pub drop: f64,
 }
 
+/// `[safety]`: the collision-avoidance filter (docs/safety.md) every controller puts its
+/// law's command through, with the vehicles its sensor sample reports.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct SafetyJson {
+    /// `D` (m): the smallest axle-to-axle distance kept.
+    pub distance: f64,
+    /// `gamma` (1/s) of the barrier condition.
+    pub gain: f64,
+    /// Sensing radius (m) around the look-ahead point.
+    pub radius: f64,
+    /// `l` (m): how far ahead of the axle the filter's look-ahead point is.
+    pub lookahead: f64,
+}
+
 /// Everything agent `j` of a scenario must know.
 #[derive(Debug, Clone, Serialize)]
 pub struct VehicleContract {
@@ -235,6 +250,14 @@ pub struct VehicleContract {
     pub offset: [f64; 2],
     /// The resolved `[law]` table of the scenario (kind and gains).
     pub law: serde_json::Value,
+    /// The look-ahead law's smallest turning radius `r_min` (m) of its floor (L.4):
+    /// `wheelbase / tan(phi_max)` of a car, 0 for a unicycle or another law.
+    pub turn_radius: f64,
+    /// The plant-side speed limit (`v_max`, `w_max`), which the safety filter's
+    /// prediction applies as the plant will; `None`: no limit.
+    pub speed_limit: Option<SpeedLimit>,
+    /// The safety filter; `None`: off.
+    pub safety: Option<SafetyJson>,
     pub broadcast: [&'static str; s::BROADCAST_LEN],
     pub extras: Vec<&'static str>,
     pub graphs: Vec<GraphJson>,
@@ -683,6 +706,17 @@ fn vehicle_contract(
         link_timeout_ticks: Freshness::from_seconds(rt.link_timeout, m.dt()).max_age_ticks,
         offset: m.r.offsets[j - 1],
         law: serde_json::to_value(law)?,
+        turn_radius: match m.r.law {
+            LawSpec::LookAhead { turn_radius, .. } => turn_radius,
+            _ => 0.0,
+        },
+        speed_limit: m.r.speed_limit,
+        safety: m.r.safety.filter.map(|f| SafetyJson {
+            distance: f.distance,
+            gain: f.gain,
+            radius: f.radius,
+            lookahead: f.lookahead,
+        }),
         broadcast: Agent::broadcast_slots(&m.r.law),
         extras: Agent::extra_columns(&m.r.law).to_vec(),
         graphs,
@@ -862,6 +896,33 @@ pub fn text(c: &Contract) -> String {
                 v.extras.join(", ")
             ),
         );
+        if v.turn_radius > 0.0 {
+            line(
+                &mut out,
+                format!(
+                    "  turning radius r_min {} m (the look-ahead law's floor)",
+                    v.turn_radius
+                ),
+            );
+        }
+        if let Some(l) = &v.speed_limit {
+            line(
+                &mut out,
+                format!(
+                    "  speed limit v_max {} m/s, w_max {} rad/s",
+                    l.v_max, l.w_max
+                ),
+            );
+        }
+        if let Some(f) = &v.safety {
+            line(
+                &mut out,
+                format!(
+                    "  safety filter: distance {} m, gain {} 1/s, radius {} m, lookahead {} m",
+                    f.distance, f.gain, f.radius, f.lookahead
+                ),
+            );
+        }
         for g in &v.graphs {
             let n: Vec<String> = g
                 .neighbours

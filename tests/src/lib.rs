@@ -1,8 +1,11 @@
 //! The test kit of cohort's end-to-end tests (this package's `tests/`, and the tunnel's):
 //! the real binaries found next to the test executable, unique run ids and scratch
 //! folders (so test binaries running at once never collide), `cohort run` with a timeout,
-//! the children of a process from `/proc`, and output text for assertion messages. Tests
-//! signal only their own children, by pid.
+//! the children of a process from `/proc`, output text for assertion messages, and a
+//! Python agent taking a vehicle's place in a run ([`python_agent`]). Tests signal only
+//! their own children, by pid.
+
+pub mod python_agent;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};

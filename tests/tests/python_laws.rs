@@ -1,0 +1,211 @@
+//! The Python package's look-ahead law and safety filter against cohort's own, over real
+//! processes and iceoryx2 (the package in `python/`, in the venv `python/setup-venv.sh`
+//! makes), in lockstep:
+//!
+//! * `sim2-car`: a Python look-ahead law (`cohort.examples.look_ahead`, the car's
+//!   turning-radius floor from the contract's `turn_radius`) as vehicle 1, which hears the
+//!   leader and is heard by 2 and 3, gives `trajectory.csv` and `events.csv` byte for
+//!   byte as the in-process engine; the same law without its floor does not.
+//! * `crossing`: a Python novel law with its boundary layer (`cohort.examples.novel`)
+//!   as vehicle 3, which hears 1 and is heard by 4, its command through the package's
+//!   safety filter (`cohort.safety`, the contract's `safety`), gives both files byte for
+//!   byte, the filter having bitten for vehicle 3; the same agent with the filter off
+//!   does not.
+
+use std::path::{Path, PathBuf};
+
+use cohort_tests::python_agent::{PythonRun, in_process_reference, run_with_python};
+use cohort_tests::{assert_no_shm, python, read, skip, text, unique};
+
+/// The venv's interpreter, or `None` after recording why the test cannot run here.
+fn venv_python(test: &str) -> Option<PathBuf> {
+    python().map_err(|why| skip(test, &why)).ok()
+}
+
+/// Whether `file` of the two run folders is the same bytes.
+fn same(file: &str, a: &Path, b: &Path) -> bool {
+    read(&a.join(file)) == read(&b.join(file))
+}
+
+/// The run and its agent ended well, the agent having acted at every tick.
+fn assert_ran(run: &PythonRun, j: usize, ticks: u64) {
+    assert!(
+        run.launcher.status.success(),
+        "the run: {}",
+        text(&run.launcher)
+    );
+    let said = text(&run.agent);
+    assert!(run.agent.status.success(), "the Python agent: {said}");
+    assert!(
+        said.contains(&format!("agent-{j} done: {ticks} ticks")),
+        "{said}"
+    );
+}
+
+/// Runs `scenario` with vehicle `j` left to `python <args>` and checks it ran to its end.
+fn python_run(py: &Path, scenario: &str, j: usize, ticks: u64, args: &[&str]) -> PythonRun {
+    let id = unique("pylaw");
+    let run = run_with_python(py, scenario, j, &id, args);
+    assert_ran(&run, j, ticks);
+    assert_no_shm(&id);
+    run
+}
+
+/// A Python agent of vehicle `J` whose law or filter is changed by `setup` (Python code
+/// run on the contract `c`, the law `law` and the agent `agent` before the run).
+fn perturbed(example: &str, setup: &str) -> String {
+    format!(
+        "import sys\n\
+         from cohort.agent import Agent\n\
+         from cohort.contract import parse_args_contract\n\
+         from cohort.examples.{example} import make\n\
+         args, c = parse_args_contract(sys.argv[1:], 'a perturbed agent')\n\
+         law = make(c)\n\
+         agent = Agent(c, law)\n\
+         {setup}\n\
+         s = agent.run()\n\
+         print(f'agent-{{c.vehicle}} done: {{s.ticks}} ticks', file=sys.stderr)\n"
+    )
+}
+
+/// What [`against_in_process`] leaves to check further: the in-process run, vehicle
+/// `j`'s contract and the run with the perturbed agent (folders the caller removes).
+struct Compared {
+    reference: PathBuf,
+    contract: serde_json::Value,
+    perturbed: PathBuf,
+}
+
+/// Vehicle `j` of `scenario` left to `cohort.examples.<example>` gives `trajectory.csv`
+/// and `events.csv` of the in-process run byte for byte; the same agent changed by
+/// `setup` (see [`perturbed`]), the negative control, does not.
+fn against_in_process(
+    py: &Path,
+    scenario: &str,
+    j: usize,
+    ticks: u64,
+    example: &str,
+    setup: &str,
+) -> Compared {
+    let reference = in_process_reference(scenario);
+    let module = format!("cohort.examples.{example}");
+    let run = python_run(py, scenario, j, ticks, &["-m", &module]);
+    let contract: serde_json::Value =
+        serde_json::from_slice(&read(&run.out.join(format!("external/agent-{j}.json"))))
+            .expect("the contract is JSON");
+    for file in ["trajectory.csv", "events.csv"] {
+        assert!(
+            same(file, &run.out, &reference),
+            "{file} of {scenario} with a Python vehicle {j} differs from the in-process run"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&run.out);
+    let script = perturbed(example, setup);
+    let bad = python_run(py, scenario, j, ticks, &["-c", &script]);
+    assert!(
+        !same("trajectory.csv", &bad.out, &reference),
+        "{scenario} with vehicle {j}'s agent changed by `{setup}` gave the in-process run"
+    );
+    Compared {
+        reference,
+        contract: contract["vehicle"].clone(),
+        perturbed: bad.out,
+    }
+}
+
+#[test]
+fn a_python_look_ahead_car_replaces_vehicle_1_of_sim2_car_bit_for_bit() {
+    let Some(py) =
+        venv_python("a_python_look_ahead_car_replaces_vehicle_1_of_sim2_car_bit_for_bit")
+    else {
+        return;
+    };
+    // The negative control: the same law without the car's floor (L.4).
+    let c = against_in_process(
+        &py,
+        "sim2-car",
+        1,
+        20001,
+        "look_ahead",
+        "law.turn_radius = 0.0",
+    );
+    assert_car_floor(&c.contract);
+    let _ = std::fs::remove_dir_all(&c.reference);
+    let _ = std::fs::remove_dir_all(&c.perturbed);
+}
+
+/// The `safety-on` rows of `events.csv` for vehicle `j` (detail `vehicle=<j>`: the filter
+/// started to bite).
+fn safety_on(out: &Path, j: usize) -> usize {
+    let events = String::from_utf8_lossy(&read(&out.join("events.csv"))).into_owned();
+    events
+        .lines()
+        .filter(|l| {
+            l.contains("safety-on")
+                && l.split(',')
+                    .any(|f| f.trim_matches('"') == format!("vehicle={j}"))
+        })
+        .count()
+}
+
+#[test]
+fn a_python_vehicle_with_the_safety_filter_replaces_vehicle_3_of_crossing_bit_for_bit() {
+    let Some(py) = venv_python(
+        "a_python_vehicle_with_the_safety_filter_replaces_vehicle_3_of_crossing_bit_for_bit",
+    ) else {
+        return;
+    };
+    // The negative control: the same agent with its filter off.
+    let c = against_in_process(&py, "crossing", 3, 25001, "novel", "agent.safety = None");
+    // The filter bit for vehicle 3 (else the comparison would not see it), and not with
+    // it off.
+    assert!(
+        safety_on(&c.reference, 3) > 0,
+        "the filter never bit for vehicle 3"
+    );
+    assert_eq!(safety_on(&c.perturbed, 3), 0, "vehicle 3's filter was off");
+    assert_eq!(
+        c.contract["safety"],
+        serde_json::json!({"distance": 0.2, "gain": 500.0, "radius": 1.0, "lookahead": 0.05})
+    );
+    let _ = std::fs::remove_dir_all(&c.reference);
+    let _ = std::fs::remove_dir_all(&c.perturbed);
+}
+
+/// A `sim2-car` vehicle's contract gives the car's floor, `wheelbase / tan(phi_max)` =
+/// `0.3 / tan(0.6)` (to a last-bit tolerance: this side's JSON parser is not
+/// guaranteed to round the 17 digits correctly; Python's is).
+fn assert_car_floor(vehicle: &serde_json::Value) {
+    let r_min = vehicle["turn_radius"].as_f64().unwrap_or(f64::NAN);
+    assert!((r_min - 0.3 / 0.6f64.tan()).abs() < 1e-15, "{vehicle}");
+}
+
+/// Vehicle `j`'s part of `scenario`'s contract (`cohort schema --json`).
+fn vehicle_contract(scenario: &str, j: &str) -> serde_json::Value {
+    let o = cohort_tests::cohort(&["schema", "--json", "--scenario", scenario, "--vehicle", j]);
+    assert!(o.status.success(), "{}", text(&o));
+    let c: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+    c["vehicle"].clone()
+}
+
+#[test]
+fn the_contract_gives_the_filter_the_speed_limit_and_the_turning_radius() {
+    let crossing = vehicle_contract("crossing", "3");
+    assert_eq!(
+        crossing["safety"],
+        serde_json::json!({"distance": 0.2, "gain": 500.0, "radius": 1.0, "lookahead": 0.05})
+    );
+    assert_eq!(crossing["speed_limit"], serde_json::Value::Null);
+    assert_eq!(crossing["turn_radius"], 0.0);
+    let car = vehicle_contract("sim2-car", "1");
+    assert_eq!(
+        car["speed_limit"],
+        serde_json::json!({"v_max": 1.5, "w_max": 1.5})
+    );
+    assert_car_floor(&car);
+    // Negative controls: without [safety] the filter is off, a unicycle has no floor.
+    let novel = vehicle_contract("sim2-novel", "2");
+    assert_eq!(novel["safety"], serde_json::Value::Null);
+    assert_eq!(novel["turn_radius"], 0.0);
+    assert_eq!(car["safety"], serde_json::Value::Null);
+}
