@@ -10,12 +10,12 @@
 //!   as vehicle 3, which hears 1 and is heard by 4, its command through the package's
 //!   safety filter (`cohort.safety`, the contract's `safety`), gives both files byte for
 //!   byte, the filter having bitten for vehicle 3; the same agent with the filter off
-//!   does not.
+//!   does not, and its pairs come closer than `D`.
 
 use std::path::{Path, PathBuf};
 
 use cohort_tests::python_agent::{PythonRun, in_process_reference, run_with_python};
-use cohort_tests::{assert_no_shm, python, read, skip, text, unique};
+use cohort_tests::{assert_no_shm, python, read, skip, summary, text, unique};
 
 /// The venv's interpreter, or `None` after recording why the test cannot run here.
 fn venv_python(test: &str) -> Option<PathBuf> {
@@ -164,6 +164,11 @@ fn a_python_vehicle_with_the_safety_filter_replaces_vehicle_3_of_crossing_bit_fo
         "the filter never bit for vehicle 3"
     );
     assert_eq!(safety_on(&c.perturbed, 3), 0, "vehicle 3's filter was off");
+    // Without vehicle 3's half of the barrier condition its pairs come closer than D
+    // (measured: 2 and 3 at 0.185 m, 59 ticks), with it never.
+    let closer = |out: &Path| summary(out)["ticks_closer_than_body"].as_u64();
+    assert_eq!(closer(&c.reference), Some(0));
+    assert!(closer(&c.perturbed) > Some(0), "{}", summary(&c.perturbed));
     assert_eq!(
         c.contract["safety"],
         serde_json::json!({"distance": 0.2, "gain": 500.0, "radius": 1.0, "lookahead": 0.05})
