@@ -147,9 +147,10 @@ class SafetyFilter:
 
     @staticmethod
     def from_contract(vehicle) -> Optional["SafetyFilter"]:
-        """From a contract's vehicle part (``None`` when its ``safety`` is off)."""
+        """From a contract's vehicle part (``None`` when its ``safety`` is off: absent,
+        null, or ``"filter": false``)."""
         s = vehicle.get("safety")
-        if s is None:
+        if s is None or not s.get("filter", True):
             return None
         return SafetyFilter(
             float(s["distance"]),

@@ -169,10 +169,7 @@ fn a_python_vehicle_with_the_safety_filter_replaces_vehicle_3_of_crossing_bit_fo
     let closer = |out: &Path| summary(out)["ticks_closer_than_body"].as_u64();
     assert_eq!(closer(&c.reference), Some(0));
     assert!(closer(&c.perturbed) > Some(0), "{}", summary(&c.perturbed));
-    assert_eq!(
-        c.contract["safety"],
-        serde_json::json!({"distance": 0.2, "gain": 500.0, "radius": 1.0, "lookahead": 0.05})
-    );
+    assert_filter_on(&c.contract["safety"]);
     let _ = std::fs::remove_dir_all(&c.reference);
     let _ = std::fs::remove_dir_all(&c.perturbed);
 }
@@ -183,6 +180,24 @@ fn a_python_vehicle_with_the_safety_filter_replaces_vehicle_3_of_crossing_bit_fo
 fn assert_car_floor(vehicle: &serde_json::Value) {
     let r_min = vehicle["turn_radius"].as_f64().unwrap_or(f64::NAN);
     assert!((r_min - 0.3 / 0.6f64.tan()).abs() < 1e-15, "{vehicle}");
+}
+
+/// `crossing`'s `[safety]` in the contract: on, with the keys the Python filter reads.
+fn assert_filter_on(safety: &serde_json::Value) {
+    assert!(!filter_off(safety), "{safety}");
+    for (key, value) in [
+        ("distance", 0.2),
+        ("gain", 500.0),
+        ("radius", 1.0),
+        ("lookahead", 0.05),
+    ] {
+        assert_eq!(safety[key].as_f64(), Some(value), "{key} in {safety}");
+    }
+}
+
+/// The contract's `safety` says the filter is off (null, or `"filter": false`).
+fn filter_off(safety: &serde_json::Value) -> bool {
+    safety.is_null() || safety["filter"] == false
 }
 
 /// Vehicle `j`'s part of `scenario`'s contract (`cohort schema --json`).
@@ -196,10 +211,7 @@ fn vehicle_contract(scenario: &str, j: &str) -> serde_json::Value {
 #[test]
 fn the_contract_gives_the_filter_the_speed_limit_and_the_turning_radius() {
     let crossing = vehicle_contract("crossing", "3");
-    assert_eq!(
-        crossing["safety"],
-        serde_json::json!({"distance": 0.2, "gain": 500.0, "radius": 1.0, "lookahead": 0.05})
-    );
+    assert_filter_on(&crossing["safety"]);
     assert_eq!(crossing["speed_limit"], serde_json::Value::Null);
     assert_eq!(crossing["turn_radius"], 0.0);
     let car = vehicle_contract("sim2-car", "1");
@@ -210,7 +222,7 @@ fn the_contract_gives_the_filter_the_speed_limit_and_the_turning_radius() {
     assert_car_floor(&car);
     // Negative controls: without [safety] the filter is off, a unicycle has no floor.
     let novel = vehicle_contract("sim2-novel", "2");
-    assert_eq!(novel["safety"], serde_json::Value::Null);
+    assert!(filter_off(&novel["safety"]), "{novel}");
     assert_eq!(novel["turn_radius"], 0.0);
-    assert_eq!(car["safety"], serde_json::Value::Null);
+    assert!(filter_off(&car["safety"]), "{car}");
 }
