@@ -18,7 +18,7 @@
 //!
 //! The command is the Euclidean projection of the nominal `(v, w)` (m/s and rad/s weighed
 //! alike) onto the half-planes `Delta . p'(v, w) >= -(gamma / 4) h + c`, with the
-//! look-ahead point's velocity `p'` linearised in `(v, w)` ([`Vehicle::point_velocity`]).
+//! look-ahead point's velocity `p'` linearised in `(v, w)` ([`Vehicle::point_velocity_along`]).
 //! For the unicycle (4.1) `p' = v e_th + l w e_perp`. Weighing
 //! `(v, w)` and not `p'` (Wang et al.'s choice) makes the filter brake rather than turn:
 //! a turn costs `1 / l^2` times less in `p'` and would swing the heading past the chained
@@ -102,17 +102,18 @@ impl Vehicle {
         rk4_step(&self.model(), own, &applied, dt)
     }
 
-    /// `(dp'/dv, dp'/dw)` at `own` for the point `l` ahead of the axle, so that
-    /// `p' = v dp'/dv + w dp'/dw`: `(e_th, l e_perp)` for the unicycle (4.1) and
-    /// `(e_th + (l tan(phi) / L) e_perp, 0)` for the car (4.2), whose `w` reaches the
-    /// heading only through the steering lag.
-    pub fn point_velocity(&self, own: &State, l: f64) -> [[f64; 2]; 2] {
+    /// `(Delta . dp'/dv, Delta . dp'/dw)` at `own` for the point `l` ahead of the axle,
+    /// so that `Delta . p' = v a[0] + w a[1]`: `dp'/dv, dp'/dw = e_th, l e_perp` for the
+    /// unicycle (4.1) and `e_th + (l tan(phi) / L) e_perp, 0` for the car (4.2), whose `w`
+    /// reaches the heading only through the steering lag. The unicycle's is evaluated as
+    /// `l (Delta . e_perp)`, the order every engine and the Python package use.
+    pub fn point_velocity_along(&self, own: &State, l: f64, delta: [f64; 2]) -> [f64; 2] {
         let (s, c) = own[2].sin_cos();
         match self {
-            Vehicle::Unicycle => [[c, s], [-l * s, l * c]],
+            Vehicle::Unicycle => [dot(delta, [c, s]), l * dot(delta, [-s, c])],
             Vehicle::Car(p) => {
                 let k = l * own[3].tan() / p.wheelbase;
-                [[c - k * s, s + k * c], [0.0, 0.0]]
+                [dot(delta, [c - k * s, s + k * c]), 0.0]
             }
         }
     }
@@ -278,11 +279,10 @@ pub fn filter(
         };
     }
     // p' = v dp'/dv + w dp'/dw: Delta . p' is linear in (v, w).
-    let [dv, dw] = spec.vehicle.point_velocity(own, l);
     let mut halves: Vec<Half> = pairs
         .iter()
         .map(|&(delta, need)| Half {
-            a: [dot(delta, dv), dot(delta, dw)],
+            a: spec.vehicle.point_velocity_along(own, l, delta),
             b: need / dt,
         })
         .collect();
@@ -638,11 +638,22 @@ mod car_tests {
         assert_eq!(Vehicle::of(&Model::CarLike(CAR)), Some(Vehicle::Car(CAR)));
         assert_eq!(Vehicle::of(&Model::SingleIntegrator), None);
         // The car's point velocity: straight wheel, heading 0: p' = v (1, 0), none from w.
-        let [dv, dw] = Vehicle::Car(CAR).point_velocity(&[0.0; 5], 0.05);
-        assert_eq!((dv, dw), ([1.0, 0.0], [0.0, 0.0]));
+        let car = Vehicle::Car(CAR);
+        let along = |x: &State, delta| car.point_velocity_along(x, 0.05, delta);
+        assert_eq!(along(&[0.0; 5], [1.0, 0.0]), [1.0, 0.0]);
+        assert_eq!(along(&[0.0; 5], [0.0, 1.0]), [0.0, 0.0]);
         // Full lock: the point also moves sideways at l tan(phi) / L per m/s.
-        let [dv, _] = Vehicle::Car(CAR).point_velocity(&[0.0, 0.0, 0.0, 0.6, 0.0], 0.05);
-        assert!((dv[1] - 0.05 * 0.6f64.tan() / 0.3).abs() < 1e-15, "{dv:?}");
+        let sideways = along(&[0.0, 0.0, 0.0, 0.6, 0.0], [0.0, 1.0])[0];
+        assert!(
+            (sideways - 0.05 * 0.6f64.tan() / 0.3).abs() < 1e-15,
+            "{sideways}"
+        );
+        // The unicycle's: l (Delta . e_perp), the grouping the thesis scenarios' bits need.
+        let th: f64 = 0.7;
+        let (s, c) = th.sin_cos();
+        let delta = [0.3, -0.2];
+        let u = Vehicle::Unicycle.point_velocity_along(&[0.0, 0.0, th, 0.0, 0.0], 0.05, delta);
+        assert_eq!(u[1], 0.05 * dot(delta, [-s, c]));
     }
 
     /// Two cars driven head-on at 1 m/s with the filter keep `h >= 0` at every tick (the
