@@ -799,7 +799,7 @@ struct Law {
     filtered: bool,
 }
 
-const LAWS: [Law; 10] = [
+const LAWS: [Law; 11] = [
     Law {
         family: "first-order (3.8)",
         scenario: "ex3.1-first-order",
@@ -860,6 +860,14 @@ const LAWS: [Law; 10] = [
         // Vehicle 3 starts within the filter's reach of another: it acts from tick 0.
         vehicle: 3,
         filtered: true,
+    },
+    Law {
+        family: "car-like look-ahead with the safety filter",
+        scenario: "crossing-car",
+        // The filter first acts at 0.37 s, after the ticks driven: it runs, and passes
+        // the law's command through.
+        vehicle: 2,
+        filtered: false,
     },
 ];
 
