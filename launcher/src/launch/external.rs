@@ -25,9 +25,10 @@ use crate::handshake::{self, decode, differences};
 use crate::schema;
 
 /// How long an outside agent may have notified ready without a hello before it is
-/// refused (it repeats both every 0.5 s; a process of the handshake sends the hello
-/// first).
-pub const HELLO_GRACE: Duration = Duration::from_secs(2);
+/// refused: it repeats both until it is acknowledged (the Python package every 0.5 s,
+/// cohort's binaries at pauses doubling up to 4 s), so a hello lost to a subscriber that
+/// did not exist yet comes again within this.
+pub const HELLO_GRACE: Duration = Duration::from_secs(10);
 
 /// The launcher's end of one outside agent's handshake.
 pub struct Greeting {

@@ -613,8 +613,15 @@ fn await_ready(
             }
         }
         // An --external process heard on the event: acknowledged too if it writes a ready
-        // word (a cohort binary started by hand), so that it stops repeating.
-        for &i in plan.external.iter().filter(|i| up.contains(i)) {
+        // word (a cohort binary started by hand), so that it stops repeating; an agent only
+        // once its hello is in (a hello sent before our subscriber existed is lost, and
+        // only its repetition brings another).
+        let greeted = |i: usize| greetings.iter().all(|g| g.vehicle != i || g.accepted);
+        for &i in plan
+            .external
+            .iter()
+            .filter(|&&i| up.contains(&i) && greeted(i))
+        {
             let pid = flags.ready_pid(i);
             if plan.primary && pid != 0 && flags.acknowledged(i) != pid {
                 flags.acknowledge(i, pid);
