@@ -507,7 +507,17 @@ impl RunWriter {
         }
     }
 
-    fn errors(&self, j: usize, x: &State, leader: &LeaderSample) -> (f64, f64) {
+    /// Whether the topology of the last [`RunWriter::record_with`] gave every live
+    /// vehicle a path from the leader.
+    pub fn connected(&self) -> bool {
+        self.topo_cache
+            .as_ref()
+            .is_some_and(|(_, verdict)| *verdict)
+    }
+
+    /// Vehicle `j`'s (0-based) position and heading error against `leader`, as its row
+    /// writes them.
+    pub fn errors(&self, j: usize, x: &State, leader: &LeaderSample) -> (f64, f64) {
         match self.layout.model {
             ModelKind::SingleIntegrator | ModelKind::DoubleIntegrator => {
                 ((x[0] - leader.pose[0]).abs(), 0.0)

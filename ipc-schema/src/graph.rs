@@ -5,7 +5,9 @@
 //! services cross hosts, each role's ports and `cohort schema`'s service table.
 //!
 //! Roles are the five kinds of process of a run; parties add the others that open a
-//! service: the launcher, a host's Zenoh tunnel.
+//! service: the launcher, a host's Zenoh tunnel, and observers: any process that watches
+//! a run (`cohort`'s own tools, a monitor in another language) through the `observe/*`
+//! services, which have slots for [`OBSERVERS`] of them and never hold their publisher.
 
 /// One of the processes of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -177,7 +179,20 @@ pub enum Party {
     Launcher,
     /// A host's `cohort-tunnel`.
     Tunnel,
+    /// A process that watches the run: it subscribes to the `observe/*` services only,
+    /// whose [`OBSERVERS`] slots are for observers alone.
+    Observer,
 }
+
+/// Observers a run has room for at once, on each `observe/*` service. The run's other
+/// services keep exactly the slots of their roles, so an observer (or a stray process)
+/// never takes a vehicle's place.
+pub const OBSERVERS: usize = 4;
+
+/// The iceoryx2 node name of an observer: a run may start with observers already
+/// waiting for it (any other process attached to a run id that is about to start is
+/// refused as a run of that id in use).
+pub const OBSERVER_NODE: &str = "observer";
 
 /// Every publish-subscribe service of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -210,6 +225,10 @@ pub enum Service {
     Hello(usize),
     /// The launcher -> an outside agent `j`: the run's own contract values.
     Welcome(usize),
+    /// Recorder -> observers: each recorded tick as a [`crate::Frame`].
+    Frame,
+    /// Recorder -> observers: each row written to `events.csv`.
+    ObservedEvents,
 }
 
 /// What a [`Service`] carries and whom it reaches, as `cohort schema` and the README show it.
@@ -239,6 +258,9 @@ pub const AHEAD_BUFFER: usize = LOOKAHEAD as usize + 8;
 pub const RECORDER_BUFFER: usize = 256;
 /// Subscriber buffer of a realtime consumer that only wants the newest sample.
 pub const NEWEST_BUFFER: usize = 4;
+/// The largest buffer an observer may ask of `observe/frame` (a frame is 5 kB): enough
+/// for a realtime recorder's burst of ticks between two of its wakes.
+pub const FRAME_BUFFER: usize = 64;
 // A consumer of a run-ahead producer must hold the whole lookahead, and the recorder at
 // least as much as anyone.
 const _: () = assert!(AHEAD_BUFFER as u64 >= LOOKAHEAD && RECORDER_BUFFER >= AHEAD_BUFFER);
@@ -263,6 +285,7 @@ impl Service {
         ]);
         out.extend((1..=m).map(Service::Hello));
         out.extend((1..=m).map(Service::Welcome));
+        out.extend([Service::Frame, Service::ObservedEvents]);
         out
     }
 
@@ -290,6 +313,8 @@ impl Service {
             Service::Exits => n::exits(run_id),
             Service::Hello(j) => n::hello(run_id, j),
             Service::Welcome(j) => n::welcome(run_id, j),
+            Service::Frame => n::frame(run_id),
+            Service::ObservedEvents => n::observed_events(run_id),
         }
     }
 
@@ -404,6 +429,8 @@ impl Service {
                 "launcher",
                 "an outside agent `j` (`--external`)",
             ),
+            Service::Frame => d("observe/frame", "Frame", "recorder", "observers"),
+            Service::ObservedEvents => d("observe/events", "EventRecord", "recorder", "observers"),
         }
     }
 
@@ -420,6 +447,7 @@ impl Service {
             }
             Service::Control | Service::Exits | Service::Welcome(_) => Party::Launcher,
             Service::Hello(j) => Party::Role(Role::Agent(j)),
+            Service::Frame | Service::ObservedEvents => Party::Role(Role::Recorder),
         }
     }
 
@@ -452,6 +480,7 @@ impl Service {
             ],
             Service::Exits | Service::Hello(_) => vec![Party::Launcher],
             Service::Welcome(j) => vec![role(Role::Agent(j))],
+            Service::Frame | Service::ObservedEvents => vec![Party::Observer; OBSERVERS],
         }
     }
 
@@ -480,7 +509,9 @@ impl Service {
             | Service::Control
             | Service::Exits
             | Service::Hello(_)
-            | Service::Welcome(_) => Vec::new(),
+            | Service::Welcome(_)
+            | Service::Frame
+            | Service::ObservedEvents => Vec::new(),
         }
     }
 
@@ -492,6 +523,7 @@ impl Service {
             }
             Service::Lost => crate::MAX_VEHICLES,
             Service::Exits => crate::process_index::MAX + 1,
+            Service::Frame => FRAME_BUFFER,
             _ => RECORDER_BUFFER,
         }
     }
@@ -506,14 +538,22 @@ impl Service {
                 | Service::PlantEvents
                 | Service::Hello(_)
                 | Service::Welcome(_)
+                | Service::Frame
+                | Service::ObservedEvents
         )
     }
 
     /// Whether it overwrites its oldest sample in lockstep runs too: the handshake of an
     /// outside agent, whose side that brought the wrong contract may run the other mode,
-    /// and where a stale hello never matters and neither side may ever be held.
+    /// and where a stale hello never matters and neither side may ever be held; and what
+    /// observers read, which must never hold the recorder (a slow observer misses frames).
     pub fn always_safe_overflow(self) -> bool {
-        matches!(self, Service::Hello(_) | Service::Welcome(_))
+        self.observed() || matches!(self, Service::Hello(_) | Service::Welcome(_))
+    }
+
+    /// Whether it is one of the `observe/*` services, whose subscribers are observers.
+    pub fn observed(self) -> bool {
+        matches!(self, Service::Frame | Service::ObservedEvents)
     }
 
     /// The service a sample of this one answers, for the end-to-end time: a command of
@@ -539,7 +579,7 @@ impl Service {
     /// consumer only the newest few. Capped at [`Service::max_buffer`].
     pub fn buffer_for(self, subscriber: Party, realtime: bool) -> usize {
         let wanted = match (subscriber, realtime) {
-            (Party::Role(Role::Recorder) | Party::Launcher, _) => RECORDER_BUFFER,
+            (Party::Role(Role::Recorder) | Party::Launcher | Party::Observer, _) => RECORDER_BUFFER,
             (_, true) => NEWEST_BUFFER,
             (_, false) if self.runs_ahead() => AHEAD_BUFFER,
             (_, false) => STEP_BUFFER,
@@ -592,6 +632,12 @@ mod tests {
         assert_eq!(count(Service::Topology), m + 2);
         assert_eq!(count(Service::Control), m + 5);
         assert_eq!(count(Service::Clock), 4);
+        assert_eq!(count(Service::Frame), OBSERVERS);
+        // Observers have slots of their own, and only there.
+        for s in Service::all(m) {
+            assert_eq!(s.is_subscriber(Party::Observer, m), s.observed(), "{s:?}");
+            assert!(!s.observed() || s.always_safe_overflow(), "{s:?}");
+        }
         assert!(Service::Sensor(2).is_subscriber(Party::Role(Role::Agent(2)), m));
         assert!(!Service::Sensor(2).is_subscriber(Party::Role(Role::Agent(3)), m));
     }

@@ -4,8 +4,8 @@
 //! be checked against one source and never drift.
 
 use crate::{
-    Applied, Broadcast, Command, ControlRequest, ControlResponse, EventRecord, Header, Hello,
-    LeaderSample, ProcessExit, RunControl, SensorSample, Topology, TunnelBeacon,
+    Applied, Broadcast, Command, ControlRequest, ControlResponse, EventRecord, Frame, Header,
+    Hello, LeaderSample, ProcessExit, RunControl, SensorSample, Topology, TunnelBeacon,
 };
 
 /// The scalar types messages are built from.
@@ -275,6 +275,25 @@ pub fn layouts() -> Vec<TypeLayout> {
             run_id_len,
             scenario,
             run_id
+        }),
+        layout!(Frame {
+            header,
+            vehicles,
+            graph,
+            last_tick,
+            events,
+            epoch,
+            leader_pose,
+            leader_vel,
+            states,
+            inputs,
+            errors,
+            links,
+            leader_links,
+            alive,
+            filtered,
+            connected,
+            reserved
         }),
         layout!(TunnelBeacon {
             schema_version,

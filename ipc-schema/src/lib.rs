@@ -76,13 +76,14 @@ message!(
     ProcessExit,
     ControlRequest,
     ControlResponse,
-    Hello
+    Hello,
+    Frame
 );
 
 /// Version of this wire contract. Bump it whenever a layout, a meaning or a service changes.
 /// Every service is created with it as the attribute [`SCHEMA_ATTRIBUTE`], and a process
 /// speaking another version is refused when it opens the service.
-pub const SCHEMA_VERSION: u32 = 4;
+pub const SCHEMA_VERSION: u32 = 5;
 
 /// Key of the service attribute that carries [`SCHEMA_VERSION`] (decimal text).
 pub const SCHEMA_ATTRIBUTE: &str = "cohort.schema_version";
@@ -533,6 +534,52 @@ pub mod hello_mode {
     pub const REALTIME: u32 = 1;
 }
 
+/// One recorded tick as an observer sees it: `observe/frame`, published by the recorder
+/// right after it wrote the tick to the run folder (every tick, also those
+/// `record_every` leaves out of `trajectory.csv`). The values are the ones the tick's row
+/// holds, bit for bit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend), type_name("cohort::Frame"))]
+#[repr(C)]
+pub struct Frame {
+    /// `tick` and `sim_time` of the recorded tick.
+    pub header: Header,
+    /// Number of vehicles `m`: entries `0..m` of the per-vehicle arrays are used.
+    pub vehicles: u32,
+    /// Index of the scenario graph in force.
+    pub graph: u32,
+    /// The run's last tick (`duration / dt`).
+    pub last_tick: u64,
+    /// Rows in `events.csv` so far, this tick's included (each is also on
+    /// `observe/events`).
+    pub events: u64,
+    /// Increments whenever the active link set changes (as `Topology::epoch`).
+    pub epoch: u64,
+    /// The virtual leader's `[x, y, theta]` (scalar leader: `[s0, 0, 0]`).
+    pub leader_pose: [f64; 3],
+    /// The virtual leader's `[v, w]` (scalar leader: `[ds0/dt, 0]`).
+    pub leader_vel: [f64; 2],
+    /// Entry `j-1`: vehicle `j`'s state (as `SensorSample::state`).
+    pub states: [[f64; 5]; MAX_VEHICLES],
+    /// Entry `j-1`: the input applied to vehicle `j` over the tick (as `Applied::inputs`).
+    pub inputs: [[f64; 2]; MAX_VEHICLES],
+    /// Entry `j-1`: vehicle `j`'s `[position error, heading error]` (m, rad), as
+    /// `trajectory.csv`'s `e_pos_j`, `e_theta_j`.
+    pub errors: [[f64; 2]; MAX_VEHICLES],
+    /// Row `j-1`: bit `i-1` set iff the link `j <- i` is in force (as `Topology::links`).
+    pub links: [u64; MAX_VEHICLES],
+    /// Bit `j-1` set iff `j` hears the leader.
+    pub leader_links: u64,
+    /// Bit `j-1` set iff vehicle `j` takes part (a lost vehicle's bit is clear).
+    pub alive: u64,
+    /// Bit `j-1` set iff the safety filter changed vehicle `j`'s command of this tick.
+    pub filtered: u64,
+    /// 1 iff the links in force give every live vehicle a path from the leader.
+    pub connected: u32,
+    /// Always 0.
+    pub reserved: u32,
+}
+
 /// One row for `events.csv` (topology switches, faults, warnings): `events`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
@@ -729,6 +776,8 @@ const _: () = assert!(size_of::<TunnelBeacon>() == 96 && align_of::<TunnelBeacon
 const _: () = assert!(size_of::<EventRecord>() == 520 && align_of::<EventRecord>() == 8);
 const _: () = assert!(size_of::<ProcessExit>() == 64 && align_of::<ProcessExit>() == 8);
 const _: () = assert!(size_of::<Hello>() == 168 && align_of::<Hello>() == 8);
+const _: () = assert!(size_of::<Frame>() == 5256 && align_of::<Frame>() == 8);
+const _: () = assert!(core::mem::offset_of!(Frame, states) == 104);
 const _: () = assert!(size_of::<ControlRequest>() == 48 && align_of::<ControlRequest>() == 8);
 const _: () = assert!(size_of::<ControlResponse>() == 648 && align_of::<ControlResponse>() == 8);
 const _: () = assert!(core::mem::offset_of!(ControlResponse, links) == 96);
@@ -793,6 +842,14 @@ pub mod names {
     /// `VEHICLE_LOST`, one per vehicle whose process died.
     pub fn vehicle_lost(run_id: &str) -> String {
         format!("cohort/{run_id}/vehicle-lost")
+    }
+    /// Recorder -> observers: a [`crate::Frame`] per recorded tick.
+    pub fn frame(run_id: &str) -> String {
+        format!("cohort/{run_id}/observe/frame")
+    }
+    /// Recorder -> observers: every [`crate::EventRecord`] written to `events.csv`.
+    pub fn observed_events(run_id: &str) -> String {
+        format!("cohort/{run_id}/observe/events")
     }
     /// Event service: every process notifies it once with its process index when its ports
     /// are up. The launcher listens.

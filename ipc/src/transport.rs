@@ -552,7 +552,10 @@ impl Run {
             x @ (Service::Control | Service::Clock | Service::Lost) => find!(s::RunControl, x),
             x @ Service::Exits => find!(s::ProcessExit, x),
             x @ (Service::Hello(_) | Service::Welcome(_)) => find!(s::Hello, x),
-            x @ (Service::TopologyEvents | Service::PlantEvents) => find!(s::EventRecord, x),
+            x @ (Service::TopologyEvents | Service::PlantEvents | Service::ObservedEvents) => {
+                find!(s::EventRecord, x)
+            }
+            x @ Service::Frame => find!(s::Frame, x),
         }
         let owner = owner?;
         let pid = u32::try_from(owner.pid().value()).unwrap_or(0);

@@ -265,7 +265,9 @@ pub fn precreate(run: &Run) -> Result<Precreated, IpcError> {
                 Box::new(run.pubsub::<RunControl>(service, p)?)
             }
             // Host-local (`crosses_hosts` is false): never among the tunneled services.
-            Service::Hello(_) | Service::Welcome(_) => continue,
+            Service::Hello(_) | Service::Welcome(_) | Service::Frame | Service::ObservedEvents => {
+                continue;
+            }
         };
         keep.push(factory);
         names_out.push(service.name(run.run_id()));

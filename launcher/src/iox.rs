@@ -3,7 +3,7 @@
 //! for a phase's inputs by the process's `--wait` strategy. Everything a task does with
 //! them is `cohort-runtime`'s; this is only the carrying.
 
-use cohort_ipc::transport::{ControlFactory, Svc, receive, send};
+use cohort_ipc::transport::{ControlFactory, PubSubFactory, Svc, receive, send};
 use cohort_ipc::wait::WaitError as IpcWaitError;
 use cohort_ipc::{IpcError, Pub, Run, Sub, Waiter, Wake};
 use cohort_ipc_schema::{ControlRequest, ControlResponse, Message, Role, Service};
@@ -40,6 +40,9 @@ struct IoxTx<T: Message> {
     publisher: Pub<T>,
     name: String,
     wakes: Vec<Wake>,
+    /// An observed service's factory, which counts its subscribers (the others are
+    /// always listened to: the run graph gives each of their slots to a role).
+    counted: Option<PubSubFactory<T>>,
 }
 
 impl<T: Message> Publish<T> for IoxTx<T> {
@@ -49,6 +52,13 @@ impl<T: Message> Publish<T> for IoxTx<T> {
         send(&self.publisher, value, &self.name).map_err(port_error)?;
         self.wakes.iter().for_each(Wake::notify);
         Ok(())
+    }
+
+    fn listened(&self) -> bool {
+        self.counted.as_ref().is_none_or(|f| {
+            use iceoryx2::prelude::PortFactory as _;
+            f.dynamic_config().number_of_subscribers() > 0
+        })
     }
 }
 
@@ -113,10 +123,16 @@ impl Transport for IoxTransport<'_> {
             .map(|r| self.run.wake_of(&r.wake()))
             .collect::<Result<Vec<_>, _>>()
             .map_err(port_error)?;
+        let counted = if service.observed() {
+            Some(self.run.pubsub::<T>(service, 1).map_err(port_error)?)
+        } else {
+            None
+        };
         Ok(Box::new(IoxTx {
             publisher: self.run.publisher::<T>(service).map_err(port_error)?,
             name: service.name(self.run.run_id()),
             wakes,
+            counted,
         }))
     }
 

@@ -80,6 +80,10 @@ pub struct Constants {
     pub control_status: BTreeMap<&'static str, u32>,
     /// `Hello.mode`.
     pub hello_mode: BTreeMap<&'static str, u32>,
+    /// Observers each `observe/*` service has slots for.
+    pub observers: usize,
+    /// An observer's node name.
+    pub observer_node: &'static str,
 }
 
 /// A message type as JSON: what a ctypes or C struct needs.
@@ -481,6 +485,8 @@ fn constants() -> Constants {
         extras_len: s::EXTRAS_LEN,
         lookahead_ticks: LOOKAHEAD,
         clock_batch_ticks: CLOCK_BATCH,
+        observers: cohort_ipc_schema::graph::OBSERVERS,
+        observer_node: cohort_ipc_schema::graph::OBSERVER_NODE,
         source: BTreeMap::from([
             ("leader", s::source::LEADER),
             ("plant", s::source::PLANT),

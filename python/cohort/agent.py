@@ -70,6 +70,14 @@ def iceoryx2_root() -> str:
     return base + "/iceoryx2/"
 
 
+def run_config(run_id: str):
+    """iceoryx2's configuration of run ``run_id``'s domain (its file prefix and root)."""
+    cfg = iox2.config.default()
+    cfg.global_cfg.prefix = iox2.FileName.new(f"cohort_{run_id}_")
+    cfg.global_cfg.root_path = iox2.Path.new(iceoryx2_root())
+    return cfg
+
+
 def _remove_records(folder: str, prefix: str) -> None:
     """Removes a run's records from one of iceoryx2's folders: the files named with the
     run's prefix, and each node's sub-folder that held only such files."""
@@ -90,6 +98,33 @@ def _remove_records(folder: str, prefix: str) -> None:
                     os.rmdir(path)
         except OSError:
             pass
+
+
+def remove_run_if_last(run_id: str) -> None:
+    """What cohort's launcher removes at the end of a run, when no process of the run is
+    alive any more (a controller started first whose launcher never came, an observer
+    that outlived the run): this user's ``/dev/shm`` files of the run (iceoryx2's node
+    counter, which it keeps by design, and the wake flags) and the run's records under
+    iceoryx2's root folder."""
+    cfg = run_config(run_id)
+    try:
+        states = iox2.Node.list(iox2.ServiceType.Ipc, cfg)
+    except Exception:  # noqa: BLE001 - a failed listing keeps everything
+        return
+    if any(not isinstance(n, iox2.NodeState.Dead) for n in states):
+        return
+    prefix = f"cohort_{run_id}_"
+    me = os.geteuid()
+    for name in os.listdir("/dev/shm"):
+        path = os.path.join("/dev/shm", name)
+        try:
+            if name.startswith(prefix) and os.stat(path).st_uid == me:
+                os.remove(path)
+        except OSError:
+            pass
+    root = iceoryx2_root()
+    for folder in ("nodes", "services"):
+        _remove_records(os.path.join(root, folder), prefix)
 
 
 def _count(c: Dict[str, int], m: int) -> int:
@@ -345,11 +380,7 @@ class Agent:
         raise KeyError(f"the contract has no subscriber on {name} (is it for run {self.run_id}?)")
 
     def _config(self):
-        """iceoryx2's configuration of the run's domain (its file prefix and root)."""
-        cfg = iox2.config.default()
-        cfg.global_cfg.prefix = iox2.FileName.new(f"cohort_{self.run_id}_")
-        cfg.global_cfg.root_path = iox2.Path.new(iceoryx2_root())
-        return cfg
+        return run_config(self.run_id)
 
     def open(self) -> None:
         """Joins the run and opens every port (subscribers first), as the contract says."""
@@ -407,29 +438,7 @@ class Agent:
             self._remove_domain_if_last()
 
     def _remove_domain_if_last(self) -> None:
-        """What cohort's launcher removes at the end of a run, when no process of the run
-        is alive any more: this user's ``/dev/shm`` files of the run (iceoryx2's node
-        counter, which it keeps by design, and the wake flags) and the run's records under
-        iceoryx2's root folder."""
-        cfg = self._config()
-        try:
-            states = iox2.Node.list(iox2.ServiceType.Ipc, cfg)
-        except Exception:  # noqa: BLE001 - a failed listing keeps everything
-            return
-        if any(not isinstance(n, iox2.NodeState.Dead) for n in states):
-            return
-        prefix = f"cohort_{self.run_id}_"
-        me = os.geteuid()
-        for name in os.listdir("/dev/shm"):
-            path = os.path.join("/dev/shm", name)
-            try:
-                if name.startswith(prefix) and os.stat(path).st_uid == me:
-                    os.remove(path)
-            except OSError:
-                pass
-        root = iceoryx2_root()
-        for folder in ("nodes", "services"):
-            _remove_records(os.path.join(root, folder), prefix)
+        remove_run_if_last(self.run_id)
 
     # -- the handshake ---------------------------------------------------------------
 

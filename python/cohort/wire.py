@@ -89,6 +89,7 @@ Applied = TYPES["Applied"]
 EventRecord = TYPES["EventRecord"]
 ProcessExit = TYPES["ProcessExit"]
 Hello = TYPES["Hello"]
+Frame = TYPES["Frame"]
 
 CONTROL = CONSTANTS["control"]
 START: int = CONTROL["START"]

@@ -171,6 +171,10 @@ impl<T: Copy> Publish<T> for MemTx<T> {
         topic.ring.push_back(sample);
         Ok(())
     }
+
+    fn listened(&self) -> bool {
+        self.topic.borrow().cursors.iter().any(|c| c.get() != GONE)
+    }
 }
 
 struct MemServer {

@@ -98,6 +98,12 @@ pub trait Receive<T> {
 /// wakes the consumers the run graph names.
 pub trait Publish<T> {
     fn publish(&mut self, value: T) -> Result<(), PortError>;
+
+    /// Whether anyone subscribes now (a sample nobody reads need not be made: an
+    /// observer's frame).
+    fn listened(&self) -> bool {
+        true
+    }
 }
 
 /// How an [`Inbox`] delivers samples.
@@ -313,6 +319,11 @@ impl<T: Message> Outbox<T> {
 
     pub fn service(&self) -> Service {
         self.service
+    }
+
+    /// Whether any subscriber is there to read what it sends.
+    pub fn listened(&self) -> bool {
+        self.tx.listened()
     }
 
     /// Publishes `value` (the transport stamps its send time and wakes whoever sleeps on

@@ -174,7 +174,7 @@ impl<X: Transport> Ports<'_, X> {
             Some((meter, timeout)) if measured(self.role, service) => {
                 let from = match service.publisher() {
                     Party::Role(r) => r.wake(),
-                    Party::Launcher | Party::Tunnel => "launcher".into(),
+                    Party::Launcher | Party::Tunnel | Party::Observer => "launcher".into(),
                 };
                 let answers = service.answers().and_then(Service::vehicle);
                 // A command is used only when fresh (the plant applies its own timeout).

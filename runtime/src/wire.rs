@@ -4,8 +4,8 @@
 use cohort_agents::safety::Sensed;
 use cohort_engine::{ActiveTopology, Event, Input, Model, State};
 use cohort_ipc_schema::{
-    Broadcast, Command, EventRecord, EventTextError, Header, MAX_SENSED, SensorSample, Topology,
-    command_kind, source,
+    Broadcast, Command, EventRecord, EventTextError, Frame, Header, MAX_SENSED, MAX_VEHICLES,
+    SensorSample, Topology, command_kind, source,
 };
 
 /// A header for a message of `src` at `tick`. Its send time is the transport's to stamp,
@@ -23,6 +23,68 @@ pub fn active_topology(msg: &Topology) -> ActiveTopology {
         leader_links: msg.leader_links,
         alive: msg.alive,
     }
+}
+
+/// An empty `Frame` of a run of `vehicles` followers ending at `last_tick`, to be filled
+/// by [`fill_frame`].
+pub fn frame_msg(vehicles: usize, last_tick: u64) -> Frame {
+    Frame {
+        header: header(source::RECORDER, 0, 0.0),
+        vehicles: vehicles as u32,
+        graph: 0,
+        last_tick,
+        events: 0,
+        epoch: 0,
+        leader_pose: [0.0; 3],
+        leader_vel: [0.0; 2],
+        states: [[0.0; 5]; MAX_VEHICLES],
+        inputs: [[0.0; 2]; MAX_VEHICLES],
+        errors: [[0.0; 2]; MAX_VEHICLES],
+        links: [0; MAX_VEHICLES],
+        leader_links: 0,
+        alive: 0,
+        filtered: 0,
+        connected: 0,
+        reserved: 0,
+    }
+}
+
+/// What an observer sees of tick `k` (the values its rows hold).
+pub struct FrameRow<'a> {
+    pub tick: u64,
+    pub leader: &'a cohort_engine::LeaderSample,
+    pub states: &'a [State],
+    pub inputs: &'a [Input],
+    pub errors: &'a [[f64; 2]],
+    pub topology: &'a ActiveTopology,
+    /// Per vehicle: the safety filter's verdict (`cohort_engine::FILTER_*`).
+    pub filter: &'a [u32],
+    pub connected: bool,
+    pub events: u64,
+}
+
+/// Writes `row` into `frame`, whose per-vehicle arrays are as long as the run.
+pub fn fill_frame(frame: &mut Frame, row: &FrameRow) {
+    let m = row.states.len();
+    frame.header = header(source::RECORDER, row.tick, row.leader.t);
+    frame.graph = row.topology.graph;
+    frame.epoch = row.topology.epoch;
+    frame.events = row.events;
+    frame.leader_pose = row.leader.pose;
+    frame.leader_vel = row.leader.vel;
+    frame.states[..m].copy_from_slice(row.states);
+    frame.inputs[..m].copy_from_slice(row.inputs);
+    frame.errors[..m].copy_from_slice(row.errors);
+    frame.links = row.topology.links;
+    frame.leader_links = row.topology.leader_links;
+    frame.alive = row.topology.alive;
+    frame.filtered = row
+        .filter
+        .iter()
+        .enumerate()
+        .filter(|(_, f)| **f != cohort_engine::FILTER_IDLE)
+        .fold(0, |bits, (j, _)| bits | 1 << j);
+    frame.connected = u32::from(row.connected);
 }
 
 /// The `Topology` message of tick `k`, after `events` event records.

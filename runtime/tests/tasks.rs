@@ -12,8 +12,9 @@ use cohort_engine::{
     TopologyStep, WriterTuning,
 };
 use cohort_ipc_schema::{
-    Applied, Broadcast, Command, ControlRequest, EventRecord, LeaderSample, Role, RunCommand,
-    RunControl, SensorSample, Service, Topology, control, control_op, control_status, source,
+    Applied, Broadcast, Command, ControlRequest, EventRecord, Frame, LeaderSample, Role,
+    RunCommand, RunControl, SensorSample, Service, Topology, control, control_op, control_status,
+    source,
 };
 use cohort_runtime::tasks::{
     AgentTask, LeaderTask, PlantTask, RecorderSetup, RecorderTask, TopologyTask,
@@ -450,6 +451,64 @@ fn lockstep_folder(m: &Model, samples: &[TickSamples], dir: &Path) -> Vec<String
     assert_eq!(task.ready_to_finish(&ctx).ok(), Some(Ready::Yes));
     task.finish(&mut ctx, End::Done).expect("closing");
     trajectory(dir)
+}
+
+#[test]
+fn the_recorder_hands_observers_each_row_it_writes_from_when_they_come() {
+    let m = short_model("sim1-cascade", 12);
+    let n = m.vehicles();
+    let samples = run_samples(&m);
+    let dir = tempfile::tempdir().expect("temp dir");
+    let h = Harness::new(&m);
+    let mut feeds = RecorderFeeds::new(&h, n);
+    let mut task = recorder(&m, &h, Policies::Lockstep, dir.path());
+    let mut ctx = Ctx::unmetered();
+    let mut frames: Option<Capture<Frame>> = None;
+    let mut events: Option<Capture<EventRecord>> = None;
+    let mut seen = Vec::new();
+    for (k, s) in samples.iter().enumerate() {
+        // An observer comes at tick 3: nothing before it is kept for it.
+        if k == 3 {
+            frames = Some(h.capture(Service::Frame));
+            events = Some(h.capture(Service::ObservedEvents));
+        }
+        for stream in 0..RecorderFeeds::streams(n) {
+            feeds.send(s, stream);
+        }
+        step(&mut task, Phase::Record, k as u64, &mut ctx);
+        if let Some(c) = &mut frames {
+            seen.extend(c.take());
+        }
+    }
+    feeds.done(&m, m.ticks());
+    assert_eq!(task.ready_to_finish(&ctx).ok(), Some(Ready::Yes));
+    task.finish(&mut ctx, End::Done).expect("closing");
+    let rows = trajectory(dir.path());
+    let ticks: Vec<u64> = seen.iter().map(|f| f.header.tick).collect();
+    assert_eq!(ticks, (3..=m.ticks()).collect::<Vec<_>>());
+    for f in &seen {
+        assert_eq!(f.vehicles as usize, n);
+        assert_eq!(f.last_tick, m.ticks());
+        for j in 0..n {
+            // The row of vehicle j+1 at this tick: x, y as trajectory.csv wrote them.
+            let row = &rows[1 + f.header.tick as usize * (n + 1) + j + 1];
+            let cells: Vec<&str> = row.split(',').collect();
+            assert_eq!(cells[2], (j + 1).to_string());
+            assert_eq!(
+                cells[3],
+                f.states[j][0].to_string(),
+                "x of {j} at {}",
+                f.header.tick
+            );
+            assert_eq!(cells[4], f.states[j][1].to_string());
+        }
+    }
+    // The events of tick 0 came before the observer did; none after.
+    assert!(events.expect("subscribed").take().is_empty());
+    assert!(
+        seen.iter()
+            .all(|f| f.events == seen[0].events && f.events > 0)
+    );
 }
 
 #[test]

@@ -11,6 +11,9 @@
 //!   safety filter (`cohort.safety`, the contract's `safety`), gives both files byte for
 //!   byte, the filter having bitten for vehicle 3; the same agent with the filter off
 //!   does not, and its pairs come closer than `D`.
+//! * The control of what a byte-for-byte match proves: a vehicle 1 of `sim2-car` that
+//!   commands as it should but broadcasts garbage keeps its own rows and changes those of
+//!   the vehicles that hear it.
 
 use std::path::{Path, PathBuf};
 
@@ -132,6 +135,45 @@ fn a_python_look_ahead_car_replaces_vehicle_1_of_sim2_car_bit_for_bit() {
     assert_car_floor(&c.contract);
     let _ = std::fs::remove_dir_all(&c.reference);
     let _ = std::fs::remove_dir_all(&c.perturbed);
+}
+
+/// The rows of each vehicle (the leader is 0) in a run folder's `trajectory.csv`.
+fn rows_by_vehicle(out: &Path) -> std::collections::BTreeMap<usize, Vec<String>> {
+    let text = String::from_utf8_lossy(&read(&out.join("trajectory.csv"))).into_owned();
+    let mut by = std::collections::BTreeMap::<usize, Vec<String>>::new();
+    for line in text.lines().skip(1) {
+        let vehicle = line.split(',').nth(2).and_then(|v| v.parse().ok());
+        by.entry(vehicle.expect("a vehicle column"))
+            .or_default()
+            .push(line.to_string());
+    }
+    by
+}
+
+#[test]
+fn a_python_vehicle_that_broadcasts_garbage_changes_the_vehicles_that_hear_it() {
+    let Some(py) =
+        venv_python("a_python_vehicle_that_broadcasts_garbage_changes_the_vehicles_that_hear_it")
+    else {
+        return;
+    };
+    let reference = in_process_reference("sim2-car");
+    let script = perturbed(
+        "look_ahead",
+        "law.broadcast = lambda own: [7.0, -3.0, 1000.0, 0.5]",
+    );
+    let bad = python_run(&py, "sim2-car", 1, 20001, &["-c", &script]);
+    let (want, got) = (rows_by_vehicle(&reference), rows_by_vehicle(&bad.out));
+    // Vehicle 1 hears only the leader: its own command, and rows, are right.
+    assert!(got[&1] == want[&1], "vehicle 1's own rows changed");
+    for j in [2, 3] {
+        assert!(
+            got[&j] != want[&j],
+            "vehicle {j} hears vehicle 1's garbage and still matched"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&reference);
+    let _ = std::fs::remove_dir_all(&bad.out);
 }
 
 /// The `safety-on` rows of `events.csv` for vehicle `j` (detail `vehicle=<j>`: the filter

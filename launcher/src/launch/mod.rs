@@ -527,10 +527,11 @@ fn prepare(m: &Model, plan: &Plan) -> anyhow::Result<(Model, Option<Band>)> {
     if cleaned > 0 {
         tracing::info!("removed {cleaned} dead node(s) of run {}", plan.run_id);
     }
-    // A process of an --external role may attach before the launcher: it is expected.
+    // A process of an --external role may attach before the launcher: it is expected; so
+    // may an observer waiting for the run (it takes no role's slot).
     let (early, others): (Vec<_>, Vec<_>) = cohort_ipc::housekeeping::nodes(&plan.domain)?
         .into_iter()
-        .filter(|n| !n.dead)
+        .filter(|n| !n.dead && n.name != cohort_ipc_schema::graph::OBSERVER_NODE)
         .partition(|n| plan.external.iter().any(|&i| n.name == Role::node_of(i)));
     if !others.is_empty() {
         let who: Vec<String> = others

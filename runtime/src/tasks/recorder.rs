@@ -11,6 +11,10 @@
 //! (which a replay needs). When the plant diverged, the next tick is the plant's
 //! `diverged` event and the end.
 //!
+//! After each tick's row it publishes the tick as a `Frame` on `observe/frame`, and each
+//! `events.csv` row on `observe/events`, for whoever observes the run (only when someone
+//! does: a frame nobody reads is not made).
+//!
 //! How the samples come in is the driver's: in lockstep every tick in order, waiting; in
 //! realtime the services overwrite their oldest sample so that a slow recorder never holds
 //! a producer's timer, and the driver hands in each tick that came in completely, skipping
@@ -22,11 +26,11 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, anyhow};
 use cohort_engine::{EXTRA_LEN, Input, Model, Outcome, RunWriter, State, Summary, WriterTuning};
 use cohort_ipc_schema::{
-    Applied, Command, EventRecord, LeaderSample, Role, RunCommand, RunControl, SensorSample,
-    Service, Topology,
+    Applied, Command, EventRecord, Frame, LeaderSample, Role, RunCommand, RunControl, SensorSample,
+    Service, Topology, source,
 };
 
-use crate::port::{Inbox, PortError};
+use crate::port::{Inbox, Outbox, PortError};
 use crate::ports::{Ports, Transport};
 use crate::task::{Ctx, End, Flow, Phase, Ready, Schedule, Task};
 use crate::wire;
@@ -59,6 +63,14 @@ pub struct RecorderTask {
     topology_events: Inbox<EventRecord>,
     plant_events: Inbox<EventRecord>,
     clock: Inbox<RunControl>,
+    /// What observers read: a frame per tick, the events as written.
+    frames: Outbox<Frame>,
+    observed_events: Outbox<EventRecord>,
+    /// Scratch of one tick's frame (5 kB, on the heap).
+    frame: Box<Frame>,
+    errors: Vec<[f64; 2]>,
+    /// Rows written to `events.csv` so far.
+    logged: u64,
     /// The plant's DONE or DIVERGED.
     end: Option<RunCommand>,
     /// Bit `j-1`: vehicle `j`'s command of the tick being recorded will not come (found by
@@ -114,6 +126,11 @@ impl RecorderTask {
             topology_events: ports.inbox(Service::TopologyEvents)?,
             plant_events: ports.inbox(Service::PlantEvents)?,
             clock: ports.inbox(Service::Clock)?,
+            frames: ports.outbox(Service::Frame)?,
+            observed_events: ports.outbox(Service::ObservedEvents)?,
+            frame: Box::new(wire::frame_msg(m, model.ticks())),
+            errors: vec![[0.0; 2]; m],
+            logged: 0,
             end: None,
             gone: 0,
             silent: 0,
@@ -134,6 +151,52 @@ impl RecorderTask {
         self.writer
             .as_mut()
             .ok_or_else(|| anyhow!("the run folder {} is closed", self.out.display()))
+    }
+
+    /// Writes a row of `events.csv`, and hands it to the observers.
+    fn log(&mut self, tick: u64, kind: &str, detail: &str) -> anyhow::Result<()> {
+        self.writer()?.event(tick, kind, detail)?;
+        self.logged += 1;
+        if self.observed_events.listened() {
+            let header = wire::header(source::RECORDER, tick, tick as f64 * self.model.dt());
+            match EventRecord::new(header, kind, detail) {
+                Ok(record) => self.observed_events.send(record)?,
+                // Written in full to the folder; only an observer misses it.
+                Err(e) => tracing::debug!("event of tick {tick} not observed: {e}"),
+            }
+        }
+        Ok(())
+    }
+
+    /// Hands tick `k`'s row to the observers, if any.
+    fn observe(
+        &mut self,
+        k: u64,
+        leader: &cohort_engine::LeaderSample,
+        active: &cohort_engine::ActiveTopology,
+    ) -> anyhow::Result<()> {
+        if !self.frames.listened() {
+            return Ok(());
+        }
+        let writer = self.writer.as_ref().context("the run folder is closed")?;
+        for (j, x) in self.states.iter().enumerate() {
+            let (pos, head) = writer.errors(j, x, leader);
+            self.errors[j] = [pos, head];
+        }
+        let row = wire::FrameRow {
+            tick: k,
+            leader,
+            states: &self.states,
+            inputs: &self.inputs,
+            errors: &self.errors,
+            topology: active,
+            filter: &self.filter,
+            connected: writer.connected(),
+            events: self.logged,
+        };
+        wire::fill_frame(&mut self.frame, &row);
+        self.frames.send(*self.frame)?;
+        Ok(())
     }
 
     /// Takes the plant's end-of-run messages off the clock.
@@ -172,8 +235,7 @@ impl RecorderTask {
             let Some(e) = inbox.take() else {
                 return Ok(());
             };
-            self.writer()?
-                .event(e.header.tick, e.kind()?, e.detail()?)?;
+            self.log(e.header.tick, e.kind()?, e.detail()?)?;
         }
     }
 
@@ -195,8 +257,7 @@ impl RecorderTask {
             if e.kind()? == "diverged" && detail.is_none() {
                 detail = Some(e.detail()?.to_string());
             }
-            self.writer()?
-                .event(e.header.tick, e.kind()?, e.detail()?)?;
+            self.log(e.header.tick, e.kind()?, e.detail()?)?;
         }
         let detail = detail.unwrap_or_else(|| format!("the plant diverged at tick {tick}"));
         self.writer()?.set_saturations(saturations);
@@ -217,7 +278,7 @@ impl RecorderTask {
         self.silent |= newly;
         for j in (1..=self.model.vehicles()).filter(|j| newly >> (j - 1) & 1 == 1) {
             let e = cohort_engine::silent_event(k, j);
-            self.writer()?.event(e.tick, e.kind, &e.detail)?;
+            self.log(e.tick, e.kind, &e.detail)?;
         }
         let mut active = self
             .topology
@@ -262,10 +323,11 @@ impl RecorderTask {
             &active,
         )?;
         writer.set_saturations(saturations);
+        self.observe(k, &leader, &active)?;
         // The scenario's divergence bound, checked where the errors are known: the run
         // ends here, before the plant would advance.
         if let Some(why) = self.model.divergence(k, max_pos) {
-            self.writer()?.event(k, "diverged", &why)?;
+            self.log(k, "diverged", &why)?;
             self.outcome = Some(Outcome::Diverged(why));
             return Ok(Flow::End(End::Diverged(k)));
         }
