@@ -45,6 +45,8 @@ pub struct RecorderSetup {
     pub mode: &'static str,
     /// Write the trajectory (a campaign keeps only the summary and the events).
     pub trajectory: bool,
+    /// How the trajectory is written (a durable recorder writes on its own thread, not on
+    /// a writer thread, whatever this says).
     pub writer: WriterTuning,
     /// Flush after every tick, so that whichever other process crashes every tick
     /// recorded up to then is on disk (the lockstep processes).
@@ -106,13 +108,19 @@ impl RecorderTask {
             sensors.push(ports.inbox(Service::Sensor(j))?);
             commands.push(ports.inbox(Service::Command(j))?);
         }
+        // A durable tick waits for the writer thread to have written it: a thread of its
+        // own would then only add two thread wake-ups per tick to the lockstep.
+        let tuning = WriterTuning {
+            pipelined: setup.writer.pipelined && !setup.durable,
+            ..setup.writer
+        };
         let mut writer = RunWriter::create_formatted(
             model,
             out,
             setup.engine,
             setup.mode,
             setup.trajectory,
-            setup.writer,
+            tuning,
         )
         .with_context(|| format!("creating the run folder {}", out.display()))?;
         writer.set_durable(setup.durable);
