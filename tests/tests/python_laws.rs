@@ -11,9 +11,10 @@
 //!   safety filter (`cohort.safety`, the contract's `safety`), gives both files byte for
 //!   byte, the filter having bitten for vehicle 3; the same agent with the filter off
 //!   does not, and its pairs come closer than `D`.
-//! * The control of what a byte-for-byte match proves: a vehicle 1 of `sim2-car` that
-//!   commands as it should but broadcasts garbage keeps its own rows and changes those of
-//!   the vehicles that hear it.
+//! * What a byte-for-byte match proves: `sim2-car` with a gain that is no power of two
+//!   (1.7), its vehicle 1 in Python byte for byte; the control, the same vehicle
+//!   commanding as it should but broadcasting garbage, keeps its own rows and changes
+//!   those of the vehicles that hear it.
 
 use std::path::{Path, PathBuf};
 
@@ -150,6 +151,22 @@ fn rows_by_vehicle(out: &Path) -> std::collections::BTreeMap<usize, Vec<String>>
     by
 }
 
+/// `sim2-car` with a law gain that is no power of two (1.7 instead of 2.0; L = 0.3), so
+/// that a law's operations in another order would not round the same by chance.
+fn sim2_car_odd_gain() -> PathBuf {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/sim2-car.toml"),
+    )
+    .expect("scenarios/sim2-car.toml");
+    let odd = text.replacen("gain = 2.0 ", "gain = 1.7 ", 1);
+    assert_ne!(odd, text, "sim2-car.toml has no `gain = 2.0`");
+    let dir = cohort_tests::scratch("odd-gain");
+    std::fs::create_dir_all(&dir).expect("a scratch folder");
+    let path = dir.join("sim2-car.toml");
+    std::fs::write(&path, odd).expect("writing the scenario");
+    path
+}
+
 #[test]
 fn a_python_vehicle_that_broadcasts_garbage_changes_the_vehicles_that_hear_it() {
     let Some(py) =
@@ -157,12 +174,22 @@ fn a_python_vehicle_that_broadcasts_garbage_changes_the_vehicles_that_hear_it() 
     else {
         return;
     };
-    let reference = in_process_reference("sim2-car");
+    let scenario = sim2_car_odd_gain();
+    let scenario = scenario.to_str().expect("a UTF-8 path");
+    let reference = in_process_reference(scenario);
+    // Vehicle 1 hears the leader and is heard by 2 and 3: its law, gain 1.7, byte for byte.
+    let good = python_run(&py, scenario, 1, 20001, &["-m", "cohort.examples.look_ahead"]);
+    for file in ["trajectory.csv", "events.csv"] {
+        assert!(
+            same(file, &good.out, &reference),
+            "{file} with a Python vehicle 1 (gain 1.7) differs from the in-process run"
+        );
+    }
     let script = perturbed(
         "look_ahead",
         "law.broadcast = lambda own: [7.0, -3.0, 1000.0, 0.5]",
     );
-    let bad = python_run(&py, "sim2-car", 1, 20001, &["-c", &script]);
+    let bad = python_run(&py, scenario, 1, 20001, &["-c", &script]);
     let (want, got) = (rows_by_vehicle(&reference), rows_by_vehicle(&bad.out));
     // Vehicle 1 hears only the leader: its own command, and rows, are right.
     assert!(got[&1] == want[&1], "vehicle 1's own rows changed");
@@ -172,8 +199,9 @@ fn a_python_vehicle_that_broadcasts_garbage_changes_the_vehicles_that_hear_it() 
             "vehicle {j} hears vehicle 1's garbage and still matched"
         );
     }
-    let _ = std::fs::remove_dir_all(&reference);
-    let _ = std::fs::remove_dir_all(&bad.out);
+    for out in [&reference, &good.out, &bad.out] {
+        let _ = std::fs::remove_dir_all(out);
+    }
 }
 
 /// The `safety-on` rows of `events.csv` for vehicle `j` (detail `vehicle=<j>`: the filter
