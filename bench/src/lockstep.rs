@@ -102,6 +102,14 @@ pub struct LockstepArgs {
     /// "target/python-venv/bin/python -m cohort.examples.novel --contract {contract}".
     #[arg(long = "with", value_name = "COMMAND", requires = "external")]
     pub with: Option<String>,
+    /// Also run each fleet with this many observers attached (threads of this process
+    /// reading the recorder's observe/frame at --observer-hz, as a live view would), with
+    /// the first of --waits: what watching a run costs it [default: 0, none; at most 4].
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub observers: usize,
+    /// (--observers) How often each observer takes the newest frame, per second.
+    #[arg(long, value_name = "HZ", default_value_t = 30.0)]
+    pub observer_hz: f64,
 }
 
 /// The settings a benchmark ran with (after `--quick` and the defaults).
@@ -281,6 +289,38 @@ pub fn lockstep(args: &LockstepArgs) -> Result<LockstepReport> {
                 }
                 cells.push(cell);
             }
+            if args.observers > 0 {
+                let wait = waits_of(args)
+                    .first()
+                    .copied()
+                    .unwrap_or(WaitStrategy::Adaptive);
+                let mut cell = new_cell(&model, n, duration, Some(wait));
+                cell.label = format!("{} + {} observers", wait.name(), args.observers);
+                for i in 0..settings.repeat {
+                    eprintln!(
+                        "cohort bench lockstep: {} ({n} vehicles) processes --wait {}, {} \
+                         observers, run {}/{}",
+                        model.r.name,
+                        wait.name(),
+                        args.observers,
+                        i + 1,
+                        settings.repeat
+                    );
+                    let out = scratch.join(format!("{n}-observed-{i}"));
+                    let start = Instant::now();
+                    observed_run(
+                        &model,
+                        &out,
+                        &process_args(wait),
+                        args.observers,
+                        args.observer_hz,
+                    )?;
+                    cell.wall_s.push(start.elapsed().as_secs_f64());
+                    cell.ticks_per_s.push(plant_loop_rate(&out)?);
+                    let _ = std::fs::remove_dir_all(&out);
+                }
+                cells.push(cell);
+            }
             if let (Some(role), Some(command)) = (&args.external, &args.with) {
                 let wait = waits_of(args)
                     .first()
@@ -450,6 +490,69 @@ fn external_run(
             model.r.name
         )
     })?;
+    Ok(())
+}
+
+/// One run of `model` watched by `observers` observers, each a thread of this process
+/// that attaches before the launch (a run may start with its observers waiting) and takes
+/// the newest frame `hz` times a second until the run's last tick.
+fn observed_run(
+    model: &Model,
+    out: &Path,
+    process: &ProcessArgs,
+    observers: usize,
+    hz: f64,
+) -> Result<()> {
+    use std::sync::Arc;
+    use std::sync::atomic::AtomicBool;
+    let slots = cohort_ipc_schema::graph::OBSERVERS;
+    if observers > slots {
+        bail!("--observers {observers}: a run has room for {slots}");
+    }
+    if !(hz.is_finite() && hz > 0.0) {
+        bail!("--observer-hz {hz}: must be a positive number");
+    }
+    let run_id = cohort_ipc::housekeeping::fresh_run_id();
+    let over = Arc::new(AtomicBool::new(false));
+    let period = std::time::Duration::from_secs_f64(1.0 / hz);
+    let threads: Vec<_> = (0..observers)
+        .map(|_| {
+            let (id, over) = (run_id.clone(), over.clone());
+            std::thread::spawn(move || -> Result<u64> {
+                let o = cohort_ipc::observe::Observer::open(
+                    &id,
+                    16,
+                    std::time::Duration::from_secs(60),
+                )?;
+                let mut frames = 0;
+                while !over.load(Ordering::Relaxed) {
+                    if let Some(f) = o.newest_frame()? {
+                        frames += 1;
+                        if f.header.tick >= f.last_tick {
+                            break;
+                        }
+                    }
+                    std::thread::sleep(period);
+                }
+                Ok(frames)
+            })
+        })
+        .collect();
+    let process = ProcessArgs {
+        run_id: Some(run_id),
+        ..process.clone()
+    };
+    let launched = launch(model, out, &process, true);
+    over.store(true, Ordering::Relaxed);
+    for t in threads {
+        let frames = t
+            .join()
+            .map_err(|_| anyhow::anyhow!("an observer thread panicked"))??;
+        if frames == 0 && launched.is_ok() {
+            bail!("an observer of {} saw no frame", model.r.name);
+        }
+    }
+    launched.with_context(|| format!("running {} with {observers} observers", model.r.name))?;
     Ok(())
 }
 

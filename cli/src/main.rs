@@ -106,6 +106,10 @@ enum Command {
     Vehicle(cohort_launcher::control::VehicleArgs),
     /// Show a live run's tick, graph in force, spanning tree and vehicles alive.
     Status(cohort_launcher::control::StatusArgs),
+    /// Follow a live run as an observer (its recorder's observe/* services, taking no
+    /// vehicle's place): a line per period (tick, time, largest errors, vehicles alive,
+    /// connectivity, graph) and every event as it is written, until its last tick.
+    Watch(cohort_launcher::watch::WatchArgs),
     /// Run iceoryx2's Zenoh tunnel for one run on this host (normally started by
     /// `cohort run --only ...`): execs `cohort-tunnel`, built from the separate `tunnel/`
     /// workspace. `cohort tunnel --help` shows its flags.
@@ -330,6 +334,10 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         Command::Status(args) => {
             cohort_launcher::control::status(&args)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Watch(args) => {
+            cohort_launcher::watch::watch(&args)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench(Bench::Latency(args)) => {

@@ -1,7 +1,7 @@
 //! The iceoryx2 transport of cohort's process engine, with no simulation in it: one run's
 //! node and typed ports ([`transport`]), the services' settings derived from the run
 //! graph ([`contract`]), where a run lives ([`domain`]) and what its processes leave
-//! behind ([`housekeeping`]), the `--wait` strategies ([`wait`]), their watchdog
+//! behind ([`housekeeping`]), an observer of a live run ([`observe`]), the `--wait` strategies ([`wait`]), their watchdog
 //! ([`watchdog`]) and the shared-memory sleep flags behind them ([`wake_flags`]), the
 //! set-up every supervised process shares ([`process`]) and the Zenoh-free half of a run across hosts ([`tunnel`]). The message
 //! types and the run graph are the wire contract in `cohort-ipc-schema`; what the
@@ -11,6 +11,7 @@ pub mod contract;
 pub mod domain;
 pub mod error;
 pub mod housekeeping;
+pub mod observe;
 pub mod process;
 pub mod transport;
 pub mod tunnel;

@@ -384,6 +384,34 @@ impl Run {
         self.publisher_named(&service.name(&self.run_id), self.limits(service))
     }
 
+    /// Opens an existing `observe/*` service of the run as an observer does: never
+    /// creating it (`None`: the run has not made it, or is gone), asking for no more than
+    /// one publisher, one subscriber slot, one node and a one-sample buffer (lower bounds
+    /// when opening), and the service's own overflow setting.
+    pub fn open_observed<T: Message>(
+        &self,
+        service: Service,
+    ) -> Result<Option<PubSubFactory<T>>, IpcError> {
+        let name = service.name(&self.run_id);
+        let result = self
+            .node
+            .service_builder(&Self::service_name(&name)?)
+            .publish_subscribe::<T>()
+            .max_publishers(1)
+            .max_subscribers(1)
+            .max_nodes(1)
+            .subscriber_max_buffer_size(1)
+            .subscriber_max_borrowed_samples(crate::contract::BORROWED_SAMPLES)
+            .history_size(crate::contract::HISTORY)
+            .enable_safe_overflow(service.always_safe_overflow())
+            .open_with_attributes(&self.verifier(&name)?);
+        match result {
+            Ok(factory) => Ok(Some(factory)),
+            Err(PublishSubscribeOpenError::DoesNotExist) => Ok(None),
+            Err(e) => Err(iox("opening service", &name, e)),
+        }
+    }
+
     /// [`Run::publisher`] of a service by its name and limits (the tunnel's beacon, a
     /// benchmark's services: not a role's).
     pub fn publisher_named<T: std::fmt::Debug + ZeroCopySend>(

@@ -10,6 +10,7 @@
 //! * [`handshake`]: the contract handshake of an outside agent (hello, welcome).
 //! * [`args`]: the flags of a run's processes, declared once.
 //! * [`schema`]: `cohort schema`, the wire contract as one document.
+//! * [`watch`]: `cohort watch`, a live run as an observer sees it.
 
 pub mod args;
 pub mod band;
@@ -19,5 +20,6 @@ pub mod host;
 pub mod iox;
 pub mod launch;
 pub mod schema;
+pub mod watch;
 
 pub use args::{Mode, RoleArgs, SharedArgs};

@@ -255,6 +255,36 @@ fn quick_lockstep_measures_a_fleet_with_an_external_agent() {
 }
 
 #[test]
+fn quick_lockstep_measures_a_fleet_with_observers_attached() {
+    let plant = cohort_tests::bin("cohort-plant");
+    let bin_dir = plant.parent().expect("bin folder").display().to_string();
+    let args = |observers: &str| {
+        LockstepCli::try_parse_from([
+            "bench",
+            "--quick",
+            "--vehicles",
+            "5",
+            "--waits",
+            "adaptive",
+            "--observers",
+            observers,
+            "--bin-dir",
+            &bin_dir,
+        ])
+        .expect("flags parse")
+    };
+    let report = lockstep(&args("2").args).expect("the benchmark runs");
+    let cell = report
+        .get(5, "adaptive + 2 observers")
+        .expect("the observed cell");
+    assert_eq!(cell.ticks_per_s.len(), 1);
+    assert!(cell.median_ticks_per_s > 0.0 && cell.ratio_to_in_process.is_some());
+    // A run has four observer slots: a fifth observer is refused before any run.
+    let refused = lockstep(&args("5").args).expect_err("five observers");
+    assert!(format!("{refused:#}").contains("room for 4"), "{refused:#}");
+}
+
+#[test]
 fn lockstep_flags_have_their_documented_defaults() {
     let cli = LockstepCli::try_parse_from(["bench"]).expect("no flag is required");
     let a = &cli.args;
@@ -263,6 +293,7 @@ fn lockstep_flags_have_their_documented_defaults() {
     assert_eq!(waits, ["block", "yield", "adaptive"]);
     assert!(a.duration.is_empty() && !a.quick && a.json.is_none());
     assert_eq!(a.repeat, 3);
+    assert_eq!((a.observers, a.observer_hz), (0, 30.0));
     assert!(LockstepCli::try_parse_from(["bench", "--waits", "block,nope"]).is_err());
 }
 

@@ -5,7 +5,8 @@
 //! read are the rows of its `trajectory.csv`, bit for bit; a realtime run has room for
 //! `OBSERVERS` of them and refuses the next with a clear error; and the control: a
 //! process that subscribes to a role's service instead takes that role's slot, which the
-//! run refuses.
+//! run refuses. `cohort watch`, cohort's own observer, follows a run to its end and
+//! says plainly when there is none.
 
 use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
@@ -415,4 +416,65 @@ time.sleep(120)
         "{}",
         text(&run)
     );
+}
+
+#[test]
+fn cohort_watch_follows_a_run_to_its_last_tick_and_names_a_missing_one() {
+    let id = unique("watch");
+    // It may come first: it waits for the run.
+    let watch = Command::new(bin("cohort"))
+        .args(["watch", &id, "--period", "0.2", "--wait", "60"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawning cohort watch");
+    let out = scratch("watch-run");
+    let run = output_timeout(
+        run_cmd(
+            "faults-link-outage",
+            "processes",
+            &out,
+            &["--run-id", &id, "--duration", "12"],
+        ),
+        Duration::from_secs(300),
+    );
+    assert!(run.status.success(), "the watched run: {}", text(&run));
+    let watch = wait_output(watch, Duration::from_secs(60));
+    let said = String::from_utf8_lossy(&watch.stdout).into_owned();
+    assert!(watch.status.success(), "cohort watch: {}", text(&watch));
+    let mut lines = said.lines();
+    let header = lines.next().expect("a header");
+    for column in [
+        "tick",
+        "t [s]",
+        "max e_pos [m]",
+        "alive",
+        "connected",
+        "graph",
+    ] {
+        assert!(header.contains(column), "{header}");
+    }
+    assert!(
+        said.contains("8000 event link-down: link=1<-0"),
+        "no link-down event: {said}"
+    );
+    let last = said.lines().last().expect("a line");
+    assert!(
+        last.trim_start().starts_with("12000 ") && last.contains("5/5"),
+        "its last line is not the run's last tick: {last}"
+    );
+    assert_no_shm(&id);
+
+    let nobody = unique("nowatch");
+    let none = output_timeout(
+        {
+            let mut c = Command::new(bin("cohort"));
+            c.args(["watch", &nobody, "--wait", "0.5"]);
+            c
+        },
+        Duration::from_secs(60),
+    );
+    assert!(!none.status.success());
+    assert!(text(&none).contains("no live run"), "{}", text(&none));
+    assert_no_shm(&nobody);
 }

@@ -178,7 +178,13 @@ fn a_python_vehicle_that_broadcasts_garbage_changes_the_vehicles_that_hear_it() 
     let scenario = scenario.to_str().expect("a UTF-8 path");
     let reference = in_process_reference(scenario);
     // Vehicle 1 hears the leader and is heard by 2 and 3: its law, gain 1.7, byte for byte.
-    let good = python_run(&py, scenario, 1, 20001, &["-m", "cohort.examples.look_ahead"]);
+    let good = python_run(
+        &py,
+        scenario,
+        1,
+        20001,
+        &["-m", "cohort.examples.look_ahead"],
+    );
     for file in ["trajectory.csv", "events.csv"] {
         assert!(
             same(file, &good.out, &reference),
