@@ -12,7 +12,7 @@ use cohort_ipc_schema::graph::{CLOCK_BATCH, LOOKAHEAD};
 use cohort_ipc_schema::layout::{FieldType, TypeLayout, layouts};
 use cohort_ipc_schema::{self as s, names, process_index};
 use cohort_ipc_schema::{Party, Role, Service};
-use cohort_plant::SpeedLimit;
+use cohort_plant::{CarParams, SpeedLimit};
 use cohort_runtime::Wiring;
 use cohort_topology::Link;
 use serde::Serialize;
@@ -233,6 +233,11 @@ pub struct SafetyJson {
     /// car (it brakes; its wheel reaches the heading only through the steering lag).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub changes: Option<&'static str>,
+    /// The car whose step the filter predicts (`[car]`: wheelbase, steering limit, rate
+    /// limit and lag), with the filter on for a car: a foreign filter needs all four to
+    /// predict the car's step as cohort's does.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub car: Option<CarParams>,
 }
 
 impl SafetyJson {
@@ -250,6 +255,10 @@ impl SafetyJson {
                 Vehicle::Unicycle => "v, w",
                 Vehicle::Car(_) => "v",
             }),
+            car: f.and_then(|f| match f.vehicle {
+                Vehicle::Car(p) => Some(p),
+                Vehicle::Unicycle => None,
+            }),
         }
     }
 
@@ -258,9 +267,14 @@ impl SafetyJson {
         match (self.gain, self.radius, self.lookahead, self.predicts) {
             (Some(gain), Some(radius), Some(l), Some(model)) if self.filter => format!(
                 "safety filter on: D = {} m, gamma = {gain} 1/s, radius {radius} m, \
-                 lookahead {l} m, predicts {model}, changes [{}]",
+                 lookahead {l} m, predicts {model}, changes [{}]{}",
                 self.distance,
-                self.changes.unwrap_or("")
+                self.changes.unwrap_or(""),
+                self.car.map_or(String::new(), |c| format!(
+                    ", car wheelbase {} m, phi_max {} rad, phi_rate_max {} rad/s, \
+                     steer_lag {} s",
+                    c.wheelbase, c.phi_max, c.phi_rate_max, c.steer_lag
+                ))
             ),
             _ => format!("safety filter off (body size D = {} m)", self.distance),
         }

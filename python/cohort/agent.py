@@ -36,7 +36,7 @@ import iceoryx2 as iox2
 import numpy as np
 
 from . import wire
-from .contract import Contract, ContractMismatch, differences
+from .contract import Contract, ContractError, ContractMismatch, differences
 from .laws import LeaderLink, LeaderSample, Neighbour
 from .links import LossyLink, fresh
 from .safety import FILTER_IDLE, SafetyFilter, sensed_of
@@ -309,7 +309,13 @@ class Agent:
         self.graphs = [(dict(g.neighbours), g.leader_weight) for g in contract.graphs]
         # `[safety]`: the law's command goes through the filter, as cohort's agents do
         # (None: off; a caller may set it to None to leave the law's command as it is).
-        self.safety: Optional[SafetyFilter] = SafetyFilter.from_contract(contract.raw["vehicle"])
+        # A filter this package cannot reproduce is the contract's fault, said in one line.
+        try:
+            self.safety: Optional[SafetyFilter] = SafetyFilter.from_contract(
+                contract.raw["vehicle"]
+            )
+        except ValueError as e:
+            raise ContractError(str(e)) from None
         self.filtered = FILTER_IDLE
         self._stop_requested = False
         self._stop_seen = False

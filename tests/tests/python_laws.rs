@@ -11,6 +11,11 @@
 //!   safety filter (`cohort.safety`, the contract's `safety`), gives both files byte for
 //!   byte, the filter having bitten for vehicle 3; the same agent with the filter off
 //!   does not, and its pairs come closer than `D`.
+//! * `crossing-car`: a Python look-ahead car (`cohort.examples.look_ahead`) as vehicle 3,
+//!   which hears 1 and is heard by 4, its command through the package's filter on the
+//!   car's own step (the contract's `safety.car`), gives both files byte for byte, the
+//!   filter having bitten for vehicle 3; with the filter off it does not, nor with the
+//!   unicycle's prediction in the car's place.
 //! * The control of what a byte-for-byte match proves: a vehicle 1 of `sim2-car` that
 //!   commands as it should but broadcasts garbage keeps its own rows and changes those of
 //!   the vehicles that hear it.
@@ -214,6 +219,54 @@ fn a_python_vehicle_with_the_safety_filter_replaces_vehicle_3_of_crossing_bit_fo
     assert_filter_on(&c.contract["safety"]);
     let _ = std::fs::remove_dir_all(&c.reference);
     let _ = std::fs::remove_dir_all(&c.perturbed);
+}
+
+#[test]
+fn a_python_car_with_the_safety_filter_replaces_vehicle_3_of_crossing_car_bit_for_bit() {
+    let Some(py) = venv_python(
+        "a_python_car_with_the_safety_filter_replaces_vehicle_3_of_crossing_car_bit_for_bit",
+    ) else {
+        return;
+    };
+    // The negative control: the same agent with its filter off.
+    let c = against_in_process(
+        &py,
+        "crossing-car",
+        3,
+        25001,
+        "look_ahead",
+        "agent.safety = None",
+    );
+    assert!(
+        safety_on(&c.reference, 3) > 0,
+        "the filter never bit for vehicle 3"
+    );
+    assert_eq!(safety_on(&c.perturbed, 3), 0, "vehicle 3's filter was off");
+    assert_eq!(c.contract["safety"]["predicts"], "car_like");
+    assert_eq!(
+        c.contract["safety"]["car"],
+        serde_json::json!({
+            "wheelbase": 0.3, "phi_max": 0.6, "phi_rate_max": 3.0, "steer_lag": 0.05
+        })
+    );
+    // The other negative control: the filter on, predicting a unicycle (what the package
+    // did before it knew cars) instead of the car's step.
+    let script = perturbed(
+        "look_ahead",
+        "import dataclasses; agent.safety = dataclasses.replace(agent.safety, car=None)",
+    );
+    let unicycle = python_run(&py, "crossing-car", 3, 25001, &["-c", &script]);
+    assert!(
+        safety_on(&unicycle.out, 3) > 0,
+        "the unicycle's filter never bit"
+    );
+    assert!(
+        !same("trajectory.csv", &unicycle.out, &c.reference),
+        "crossing-car with a unicycle's filter on vehicle 3 gave the in-process run"
+    );
+    for out in [&c.reference, &c.perturbed, &unicycle.out] {
+        let _ = std::fs::remove_dir_all(out);
+    }
 }
 
 /// A `sim2-car` vehicle's contract gives the car's floor, `wheelbase / tan(phi_max)` =

@@ -297,7 +297,8 @@ fn a_vehicles_contract_says_whether_the_safety_filter_runs_and_how() {
         safety("crossing-car"),
         serde_json::json!({
             "filter": true, "distance": 0.2, "gain": 30.0, "radius": 1.0,
-            "lookahead": 0.05, "predicts": "car_like", "changes": "v"
+            "lookahead": 0.05, "predicts": "car_like", "changes": "v",
+            "car": {"wheelbase": 0.3, "phi_max": 0.6, "phi_rate_max": 3.0, "steer_lag": 0.05}
         })
     );
     assert_eq!(

@@ -1,6 +1,7 @@
 """Examples: a foreign agent for Ex. 3.1 (``first_order``), for the novel law of Sim. II
 (``novel``, also ``crossing``'s, through the safety filter) and for the look-ahead law
-(``look_ahead``, ``sim2-car``'s cars). Run one with ``python -m cohort.examples.novel --help``.
+(``look_ahead``, ``sim2-car``'s cars, also ``crossing-car``'s, through the filter). Run
+one with ``python -m cohort.examples.novel --help``.
 
 Every failure ends with one line on stderr and a non-zero status, never a traceback:
 2 for a contract that cannot be had or does not fit the run (the launcher's refusal,
@@ -35,7 +36,11 @@ def main(
             file=sys.stderr,
         )
         return 2
-    agent = Agent(contract, make_law(contract), start_timeout=args.start_timeout)
+    try:
+        agent = Agent(contract, make_law(contract), start_timeout=args.start_timeout)
+    except (ContractError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     try:
         stats = agent.run()
     except ContractMismatch as e:

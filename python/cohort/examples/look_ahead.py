@@ -1,5 +1,6 @@
 """The look-ahead-point law (docs/control-laws.md §14) in Python, taking vehicle J's place
-in a run of unicycles or cars, such as Sim. II on car-like vehicles (``sim2-car``).
+in a run of unicycles or cars, such as Sim. II on car-like vehicles (``sim2-car``), or the
+cars' crossing (``crossing-car``) through the safety filter the contract turns on.
 
     cohort run sim2-car --external agent:3 --run-id demo &
     python -m cohort.examples.look_ahead --contract runs/.../external/agent-3.json
