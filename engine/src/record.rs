@@ -515,6 +515,18 @@ impl RunWriter {
             .is_some_and(|(_, verdict)| *verdict)
     }
 
+    /// Vehicle `j`'s (0-based) formation reference `[x_ref, y_ref]` against `leader`, as
+    /// its row writes it (a scalar model: `[s0, 0]`).
+    pub fn reference(&self, j: usize, leader: &LeaderSample) -> [f64; 2] {
+        match self.layout.model {
+            ModelKind::SingleIntegrator | ModelKind::DoubleIntegrator => [leader.pose[0], 0.0],
+            _ => {
+                let [px, py] = self.layout.offsets[j];
+                [leader.pose[0] + px, leader.pose[1] + py]
+            }
+        }
+    }
+
     /// Vehicle `j`'s (0-based) position and heading error against `leader`, as its row
     /// writes them.
     pub fn errors(&self, j: usize, x: &State, leader: &LeaderSample) -> (f64, f64) {

@@ -258,7 +258,7 @@ pub const AHEAD_BUFFER: usize = LOOKAHEAD as usize + 8;
 pub const RECORDER_BUFFER: usize = 256;
 /// Subscriber buffer of a realtime consumer that only wants the newest sample.
 pub const NEWEST_BUFFER: usize = 4;
-/// The largest buffer an observer may ask of `observe/frame` (a frame is 5 kB): enough
+/// The largest buffer an observer may ask of `observe/frame` (a frame is 6 kB): enough
 /// for a realtime recorder's burst of ticks between two of its wakes.
 pub const FRAME_BUFFER: usize = 64;
 // A consumer of a run-ahead producer must hold the whole lookahead, and the recorder at

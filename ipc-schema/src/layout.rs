@@ -288,6 +288,7 @@ pub fn layouts() -> Vec<TypeLayout> {
             states,
             inputs,
             errors,
+            references,
             links,
             leader_links,
             alive,

@@ -566,6 +566,9 @@ pub struct Frame {
     /// Entry `j-1`: vehicle `j`'s `[position error, heading error]` (m, rad), as
     /// `trajectory.csv`'s `e_pos_j`, `e_theta_j`.
     pub errors: [[f64; 2]; MAX_VEHICLES],
+    /// Entry `j-1`: vehicle `j`'s formation reference `[x_ref, y_ref]` (the leader's
+    /// position plus its offset; a scalar model: `[s0, 0]`), as its row's.
+    pub references: [[f64; 2]; MAX_VEHICLES],
     /// Row `j-1`: bit `i-1` set iff the link `j <- i` is in force (as `Topology::links`).
     pub links: [u64; MAX_VEHICLES],
     /// Bit `j-1` set iff `j` hears the leader.
@@ -776,7 +779,7 @@ const _: () = assert!(size_of::<TunnelBeacon>() == 96 && align_of::<TunnelBeacon
 const _: () = assert!(size_of::<EventRecord>() == 520 && align_of::<EventRecord>() == 8);
 const _: () = assert!(size_of::<ProcessExit>() == 64 && align_of::<ProcessExit>() == 8);
 const _: () = assert!(size_of::<Hello>() == 168 && align_of::<Hello>() == 8);
-const _: () = assert!(size_of::<Frame>() == 5256 && align_of::<Frame>() == 8);
+const _: () = assert!(size_of::<Frame>() == 6280 && align_of::<Frame>() == 8);
 const _: () = assert!(core::mem::offset_of!(Frame, states) == 104);
 const _: () = assert!(size_of::<ControlRequest>() == 48 && align_of::<ControlRequest>() == 8);
 const _: () = assert!(size_of::<ControlResponse>() == 648 && align_of::<ControlResponse>() == 8);

@@ -40,6 +40,7 @@ pub fn frame_msg(vehicles: usize, last_tick: u64) -> Frame {
         states: [[0.0; 5]; MAX_VEHICLES],
         inputs: [[0.0; 2]; MAX_VEHICLES],
         errors: [[0.0; 2]; MAX_VEHICLES],
+        references: [[0.0; 2]; MAX_VEHICLES],
         links: [0; MAX_VEHICLES],
         leader_links: 0,
         alive: 0,
@@ -56,6 +57,7 @@ pub struct FrameRow<'a> {
     pub states: &'a [State],
     pub inputs: &'a [Input],
     pub errors: &'a [[f64; 2]],
+    pub references: &'a [[f64; 2]],
     pub topology: &'a ActiveTopology,
     /// Per vehicle: the safety filter's verdict (`cohort_engine::FILTER_*`).
     pub filter: &'a [u32],
@@ -75,6 +77,7 @@ pub fn fill_frame(frame: &mut Frame, row: &FrameRow) {
     frame.states[..m].copy_from_slice(row.states);
     frame.inputs[..m].copy_from_slice(row.inputs);
     frame.errors[..m].copy_from_slice(row.errors);
+    frame.references[..m].copy_from_slice(row.references);
     frame.links = row.topology.links;
     frame.leader_links = row.topology.leader_links;
     frame.alive = row.topology.alive;

@@ -19,7 +19,7 @@ use cohort_ipc_schema::graph::OBSERVERS;
 use cohort_tests::*;
 
 /// An observer that prints what it reads: `F <tick> <m>` then per vehicle `V <j> <x> <y>
-/// <theta> <position error> <heading error>` (hex floats), `E <tick> <kind> <detail>` per
+/// <theta> <position error> <heading error> <x_ref> <y_ref>` (hex floats), `E <tick> <kind> <detail>` per
 /// event, `OPEN` once subscribed, `END` at the run's last tick. `hold` seconds: sleep
 /// that long after opening before reading (an observer that stops reading; SIGTERM ends
 /// it cleanly); `die`: kill itself (no clean-up) after its first frames.
@@ -49,7 +49,9 @@ while time.monotonic() < deadline:
         for j in range(f.vehicles):
             x = f.states[j]
             e = f.errors[j]
-            print("V", j + 1, x[0].hex(), x[1].hex(), x[2].hex(), e[0].hex(), e[1].hex())
+            r = f.references[j]
+            print("V", j + 1, x[0].hex(), x[1].hex(), x[2].hex(), e[0].hex(), e[1].hex(),
+                  r[0].hex(), r[1].hex())
     for tick, kind, detail in o.events():
         print("E", tick, kind, detail)
     sys.stdout.flush()
@@ -104,8 +106,8 @@ fn await_open(child: &mut Child, lines: &Receiver<String>, who: &str) {
 }
 
 /// Every `(tick, vehicle)` row of `trajectory.csv`: x, y, theta, position and heading
-/// error.
-fn rows(out: &Path) -> HashMap<(u64, usize), [f64; 5]> {
+/// error, the reference's x and y.
+fn rows(out: &Path) -> HashMap<(u64, usize), [f64; 7]> {
     let text = std::fs::read_to_string(out.join("trajectory.csv")).expect("trajectory.csv");
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
@@ -116,6 +118,8 @@ fn rows(out: &Path) -> HashMap<(u64, usize), [f64; 5]> {
         col("theta"),
         col("position_error"),
         col("heading_error"),
+        col("x_ref"),
+        col("y_ref"),
     ];
     let (tick, vehicle) = (col("tick"), col("vehicle"));
     lines
@@ -151,7 +155,7 @@ fn from_hex(s: &str) -> f64 {
 
 /// What an observer's output says: its frames' rows, its events, whether it saw the end.
 struct Seen {
-    rows: Vec<((u64, usize), [f64; 5])>,
+    rows: Vec<((u64, usize), [f64; 7])>,
     ticks: Vec<u64>,
     events: Vec<(u64, String)>,
     ended: bool,
@@ -174,7 +178,7 @@ fn seen(lines: &Receiver<String>) -> Seen {
             }
             "V" => {
                 let j = f[1].parse().expect("vehicle");
-                let v = [f[2], f[3], f[4], f[5], f[6]].map(from_hex);
+                let v = [f[2], f[3], f[4], f[5], f[6], f[7], f[8]].map(from_hex);
                 s.rows.push(((tick, j), v));
             }
             "E" => s

@@ -68,9 +68,10 @@ pub struct RecorderTask {
     /// What observers read: a frame per tick, the events as written.
     frames: Outbox<Frame>,
     observed_events: Outbox<EventRecord>,
-    /// Scratch of one tick's frame (5 kB, on the heap).
+    /// Scratch of one tick's frame (6 kB, on the heap).
     frame: Box<Frame>,
     errors: Vec<[f64; 2]>,
+    references: Vec<[f64; 2]>,
     /// Rows written to `events.csv` so far.
     logged: u64,
     /// The plant's DONE or DIVERGED.
@@ -138,6 +139,7 @@ impl RecorderTask {
             observed_events: ports.outbox(Service::ObservedEvents)?,
             frame: Box::new(wire::frame_msg(m, model.ticks())),
             errors: vec![[0.0; 2]; m],
+            references: vec![[0.0; 2]; m],
             logged: 0,
             end: None,
             gone: 0,
@@ -190,6 +192,7 @@ impl RecorderTask {
         for (j, x) in self.states.iter().enumerate() {
             let (pos, head) = writer.errors(j, x, leader);
             self.errors[j] = [pos, head];
+            self.references[j] = writer.reference(j, leader);
         }
         let row = wire::FrameRow {
             tick: k,
@@ -197,6 +200,7 @@ impl RecorderTask {
             states: &self.states,
             inputs: &self.inputs,
             errors: &self.errors,
+            references: &self.references,
             topology: active,
             filter: &self.filter,
             connected: writer.connected(),
