@@ -110,6 +110,10 @@ enum Command {
     /// vehicle's place): a line per period (tick, time, largest errors, vehicles alive,
     /// connectivity, graph) and every event as it is written, until its last tick.
     Watch(cohort_launcher::watch::WatchArgs),
+    /// Serve a live run to Foxglove over its WebSocket protocol (default
+    /// ws://127.0.0.1:8765): the scene, the errors, the events, the status, as an
+    /// observer that never holds the run (docs/foxglove.md).
+    View(cohort_view::ViewArgs),
     /// Run iceoryx2's Zenoh tunnel for one run on this host (normally started by
     /// `cohort run --only ...`): execs `cohort-tunnel`, built from the separate `tunnel/`
     /// workspace. `cohort tunnel --help` shows its flags.
@@ -338,6 +342,10 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         Command::Watch(args) => {
             cohort_launcher::watch::watch(&args)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::View(args) => {
+            cohort_view::view(&args)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench(Bench::Latency(args)) => {

@@ -31,6 +31,16 @@ pub enum ObserveError {
     Ipc(#[from] IpcError),
 }
 
+/// A row of `events.csv` as an observer reads it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObservedEvent {
+    pub tick: u64,
+    /// Its simulated time, s.
+    pub t: f64,
+    pub kind: String,
+    pub detail: String,
+}
+
 /// The two subscriptions of an observer and their services.
 struct Ports {
     frames: Sub<Frame>,
@@ -120,8 +130,8 @@ impl Observer {
         Ok(newest)
     }
 
-    /// The next `events.csv` row written: `(tick, kind, detail)`.
-    pub fn next_event(&self) -> Result<Option<(u64, String, String)>, IpcError> {
+    /// The next `events.csv` row written.
+    pub fn next_event(&self) -> Result<Option<ObservedEvent>, IpcError> {
         let Some(p) = &self.ports else {
             return Ok(None);
         };
@@ -132,7 +142,12 @@ impl Observer {
             r.map(str::to_string)
                 .map_err(|err| iox("reading an event", "observe/events", err))
         };
-        Ok(Some((e.header.tick, text(e.kind())?, text(e.detail())?)))
+        Ok(Some(ObservedEvent {
+            tick: e.header.tick,
+            t: e.header.sim_time,
+            kind: text(e.kind())?,
+            detail: text(e.detail())?,
+        }))
     }
 }
 

@@ -93,10 +93,8 @@ pub fn watch(args: &WatchArgs) -> anyhow::Result<u64> {
     loop {
         std::thread::sleep(next.saturating_duration_since(Instant::now()));
         next += period;
-        while let Some((tick, kind, detail)) =
-            observer.next_event().context("reading the run's events")?
-        {
-            println!("{tick:>9} event {kind}: {detail}");
+        while let Some(e) = observer.next_event().context("reading the run's events")? {
+            println!("{:>9} event {}: {}", e.tick, e.kind, e.detail);
         }
         while let Some(f) = observer.next_frame().context("reading the run's frames")? {
             seen += 1;

@@ -20,6 +20,7 @@ pub mod figure;
 mod figures;
 /// Public for `cohort bench`, whose plots use the same embedded font.
 pub mod font;
+pub mod foxglove;
 mod html;
 pub mod latency;
 pub mod mcap;

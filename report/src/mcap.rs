@@ -33,6 +33,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use serde_json::{Value, json};
 
+use crate::foxglove::{
+    EVENT_SCHEMA, SceneVehicle, event, nanos, numbers_schema, scene, scene_schema,
+};
 use crate::run::{InvalidRun, Link, Run, Track, input_columns, trajectory_path};
 use crate::series::switch_timeline;
 
@@ -82,93 +85,6 @@ fn every_for(hz: f64, row_dt: f64) -> usize {
         return 1;
     }
     ((1.0 / hz) / row_dt).round().max(1.0) as usize
-}
-
-fn nanos(t: f64) -> u64 {
-    (t * 1e9).round().max(0.0) as u64
-}
-
-fn stamp(t: f64) -> Value {
-    let ns = nanos(t);
-    json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
-}
-
-/// The JSON Schema of a flat message of number fields.
-fn numbers_schema(title: &str, fields: &[String]) -> Vec<u8> {
-    let props: serde_json::Map<String, Value> = std::iter::once("t".to_string())
-        .chain(fields.iter().cloned())
-        .map(|f| (f, json!({"type": "number"})))
-        .collect();
-    json!({"title": title, "type": "object", "properties": props})
-        .to_string()
-        .into_bytes()
-}
-
-/// The part of `foxglove.SceneUpdate`'s JSON Schema this file uses (Foxglove knows
-/// the schema by its name; the fields follow foxglove's `SceneUpdate`).
-fn scene_schema() -> Vec<u8> {
-    let vec3 = json!({"type": "object", "properties": {
-        "x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}});
-    let quat = json!({"type": "object", "properties": {
-        "x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"},
-        "w": {"type": "number"}}});
-    let color = json!({"type": "object", "properties": {
-        "r": {"type": "number"}, "g": {"type": "number"}, "b": {"type": "number"},
-        "a": {"type": "number"}}});
-    let pose = json!({"type": "object", "properties": {"position": vec3, "orientation": quat}});
-    let time = json!({"type": "object", "properties": {
-        "sec": {"type": "integer"}, "nsec": {"type": "integer"}}});
-    let array = |items: Value| json!({"type": "array", "items": items});
-    let arrow = json!({"type": "object", "properties": {"pose": pose, "shaft_length":
-        {"type": "number"}, "shaft_diameter": {"type": "number"}, "head_length":
-        {"type": "number"}, "head_diameter": {"type": "number"}, "color": color}});
-    let sphere = json!({"type": "object", "properties": {"pose": pose, "size": vec3,
-        "color": color}});
-    let line = json!({"type": "object", "properties": {"type": {"type": "integer"},
-        "pose": pose, "thickness": {"type": "number"}, "scale_invariant": {"type": "boolean"},
-        "points": array(vec3.clone()), "color": color, "colors": array(color.clone()),
-        "indices": array(json!({"type": "integer"}))}});
-    let text = json!({"type": "object", "properties": {"pose": pose, "billboard":
-        {"type": "boolean"}, "font_size": {"type": "number"}, "scale_invariant":
-        {"type": "boolean"}, "color": color, "text": {"type": "string"}}});
-    let entity = json!({"type": "object", "properties": {
-        "timestamp": time, "frame_id": {"type": "string"}, "id": {"type": "string"},
-        "lifetime": time, "frame_locked": {"type": "boolean"},
-        "metadata": array(json!({"type": "object"})),
-        "arrows": array(arrow), "cubes": array(json!({"type": "object"})),
-        "spheres": array(sphere), "cylinders": array(json!({"type": "object"})),
-        "lines": array(line), "triangles": array(json!({"type": "object"})),
-        "texts": array(text), "models": array(json!({"type": "object"}))}});
-    json!({"title": "foxglove.SceneUpdate", "type": "object", "properties": {
-        "deletions": array(json!({"type": "object"})), "entities": array(entity)}})
-    .to_string()
-    .into_bytes()
-}
-
-/// An entity of the scene with its primitives (the others empty).
-fn entity(t: f64, id: &str, arrows: Vec<Value>, spheres: Vec<Value>, lines: Vec<Value>) -> Value {
-    json!({
-        "timestamp": stamp(t), "frame_id": "world", "id": id,
-        "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": false, "metadata": [],
-        "arrows": arrows, "cubes": [], "spheres": spheres, "cylinders": [],
-        "lines": lines, "triangles": [], "texts": [], "models": [],
-    })
-}
-
-fn pose(x: f64, y: f64, theta: f64) -> Value {
-    // A rotation by theta about z.
-    let (s, c) = (theta / 2.0).sin_cos();
-    json!({"position": {"x": x, "y": y, "z": 0.0},
-           "orientation": {"x": 0.0, "y": 0.0, "z": s, "w": c}})
-}
-
-fn color(r: f64, g: f64, b: f64) -> Value {
-    json!({"r": r, "g": g, "b": b, "a": 1.0})
-}
-
-fn arrow(x: f64, y: f64, theta: f64, size: f64, rgb: Value) -> Value {
-    json!({"pose": pose(x, y, theta), "shaft_length": 0.6 * size, "shaft_diameter":
-        0.15 * size, "head_length": 0.4 * size, "head_diameter": 0.35 * size, "color": rgb})
 }
 
 /// A vehicle's position in the scene: `(x, y, theta)`; scalar agents stand on the
@@ -415,11 +331,7 @@ pub fn export(run: &Run, path: &Path, rates: Rates) -> Result<Exported> {
         "cohort.Topology",
         br#"{"title":"cohort.Topology","type":"object","properties":{"t":{"type":"number"},"graph":{"type":"string"},"spanning_tree":{"type":["boolean","null"]},"links":{"type":"array","items":{"type":"string"}}}}"#,
     )?;
-    let events_ch = out.channel(
-        "/events",
-        "cohort.Event",
-        br#"{"title":"cohort.Event","type":"object","properties":{"t":{"type":"number"},"tick":{"type":"integer"},"kind":{"type":"string"},"detail":{"type":"string"}}}"#,
-    )?;
+    let events_ch = out.channel("/events", "cohort.Event", EVENT_SCHEMA)?;
 
     // The topology in force: the switch timeline, or the scenario's one graph.
     let (t0, t1) = traj.time_span();
@@ -451,11 +363,7 @@ pub fn export(run: &Run, path: &Path, rates: Rates) -> Result<Exported> {
         )?;
     }
     for e in &run.events {
-        out.write(
-            events_ch,
-            e.t,
-            &json!({"t": e.t, "tick": e.tick, "kind": e.kind, "detail": e.detail}),
-        )?;
+        out.write(events_ch, e.t, &event(e.t, e.tick, &e.kind, &e.detail))?;
     }
 
     let cols = Columns::of(run)?;
@@ -519,52 +427,26 @@ pub fn export(run: &Run, path: &Path, rates: Rates) -> Result<Exported> {
 /// The scene at row `i`: vehicles, leader, references, links.
 fn scene_at(run: &Run, cols: &Columns, links: &[Link], i: usize, t: f64) -> Value {
     let traj = &run.trajectory;
-    let mut positions: BTreeMap<usize, (f64, f64)> = BTreeMap::new();
-    let mut arrows = Vec::new();
-    let mut refs = Vec::new();
     let lost_col = traj.column(cohort_runfolder::LOST);
+    let mut vehicles = Vec::new();
     for (j, track) in traj.followers() {
         if i >= track.len() {
             continue;
         }
-        let (x, y, th) = cols.pose(track, i, j);
-        positions.insert(j, (x, y));
-        let lost = lost_col.is_some_and(|c| track.values[c][i] != 0.0);
-        let rgb = if lost {
-            color(0.5, 0.5, 0.5)
-        } else {
-            color(0.12, 0.47, 0.71)
-        };
-        arrows.push(arrow(x, y, th, 1.0, rgb));
-        let (rx, ry) = cols.reference(track, i, j);
-        refs.push(
-            json!({"pose": pose(rx, ry, 0.0), "size": {"x": 0.25, "y": 0.25, "z": 0.25},
-                         "color": {"r": 1.0, "g": 0.5, "b": 0.05, "a": 0.6}}),
-        );
+        let (x, y, theta) = cols.pose(track, i, j);
+        vehicles.push(SceneVehicle {
+            vehicle: j,
+            pose: (x, y, theta),
+            reference: cols.reference(track, i, j),
+            lost: lost_col.is_some_and(|c| track.values[c][i] != 0.0),
+        });
     }
-    let mut leader_arrows = Vec::new();
-    if let Some(l) = traj.leader().filter(|l| i < l.len()) {
-        let (x, y, th) = cols.pose(l, i, 0);
-        positions.insert(0, (x, y));
-        leader_arrows.push(arrow(x, y, th, 1.6, color(0.84, 0.15, 0.16)));
-    }
-    let mut points = Vec::new();
-    for l in links {
-        if let (Some(a), Some(b)) = (positions.get(&l.sender), positions.get(&l.receiver)) {
-            points.push(json!({"x": a.0, "y": a.1, "z": 0.0}));
-            points.push(json!({"x": b.0, "y": b.1, "z": 0.0}));
-        }
-    }
-    // LINE_LIST (2): every two points a segment.
-    let line = json!({"type": 2, "pose": pose(0.0, 0.0, 0.0), "thickness": 0.04,
-        "scale_invariant": false, "points": points, "color": color(0.3, 0.3, 0.3),
-        "colors": [], "indices": []});
-    json!({"deletions": [], "entities": [
-        entity(t, "vehicles", arrows, vec![], vec![]),
-        entity(t, "leader", leader_arrows, vec![], vec![]),
-        entity(t, "references", vec![], refs, vec![]),
-        entity(t, "links", vec![], vec![], vec![line]),
-    ]})
+    let leader = traj
+        .leader()
+        .filter(|l| i < l.len())
+        .map(|l| cols.pose(l, i, 0));
+    let links: Vec<(usize, usize)> = links.iter().map(|l| (l.sender, l.receiver)).collect();
+    scene(t, &vehicles, leader, &links)
 }
 
 #[cfg(test)]
@@ -579,14 +461,5 @@ mod tests {
         assert!(decimated(0, 4).is_empty());
         assert_eq!(every_for(50.0, 0.001), 20);
         assert_eq!(every_for(50.0, 0.1), 1);
-    }
-
-    #[test]
-    fn a_heading_is_a_rotation_about_z() {
-        let p = pose(1.0, 2.0, std::f64::consts::PI);
-        let q = &p["orientation"];
-        assert!((q["z"].as_f64().unwrap() - 1.0).abs() < 1e-12);
-        assert!(q["w"].as_f64().unwrap().abs() < 1e-12);
-        assert_eq!(q["x"], 0.0);
     }
 }

@@ -218,14 +218,7 @@ fn hex_floats_read_back() {
 fn observers_that_read_stop_reading_or_die_leave_a_lockstep_run_byte_for_byte() {
     let python = python().expect("the Python venv");
     let scenario = "faults-link-outage";
-    let reference = scratch("obs-ref");
-    run_ok(
-        scenario,
-        "in-process",
-        &reference,
-        &[],
-        Duration::from_secs(300),
-    );
+    let reference = cohort_tests::python_agent::in_process_reference(scenario);
     let id = unique("obs");
     // Observers may wait for a run that has not started.
     let mut reader = observer(&python, &id, 0.0, false);
