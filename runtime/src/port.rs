@@ -113,7 +113,8 @@ pub enum Policy {
     /// past the tick asked for is a protocol error (lockstep).
     Exact,
     /// The newest sample, whatever its tick, and never waited for: always "in", the
-    /// task uses what there is, if anything (realtime).
+    /// task uses what there is, if anything (realtime). Once it holds a sample of tick
+    /// `k` or later, tick `k` takes no newer one.
     Newest,
     /// A queue in tick order: tick `k` is in while a sample of tick `k` is queued, and
     /// missed once the queue has passed it (the realtime recorder, which reassembles
@@ -202,11 +203,22 @@ impl<T: Message> Inbox<T> {
                 }
             },
             Policy::Newest => {
-                self.drain()?;
+                // What came after a sample of tick `k` or later is of a later tick still:
+                // not what tick `k` should use, and not worth a receive (see below).
+                if self.held.as_ref().is_none_or(|v| v.tick() < k) {
+                    self.drain()?;
+                }
                 Ok(true)
             }
             Policy::Queue => {
-                self.drain()?;
+                // A receive costs a pass over the subscriber's connections even when
+                // nothing came (most of a realtime recorder's time in a debug build): a
+                // queue that already reaches tick `k` has what `k` needs, since what
+                // comes later is of later ticks. A recorder catching up then reads its
+                // queues instead of polling the transport for every tick.
+                if self.queue.back().is_none_or(|v| v.tick() < k) {
+                    self.drain()?;
+                }
                 while self.queue.front().is_some_and(|v| v.tick() < k) {
                     self.queue.pop_front();
                 }
@@ -335,5 +347,73 @@ impl<T: Message> Outbox<T> {
             probe.sent(tick);
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cohort_ipc_schema::Broadcast;
+    use std::cell::Cell;
+
+    /// Hands out the ticks it was given and counts every receive, empty ones too.
+    struct Counting {
+        ticks: VecDeque<u64>,
+        receives: Rc<Cell<usize>>,
+    }
+
+    impl Receive<Broadcast> for Counting {
+        fn receive(&mut self) -> Result<Option<Sample<Broadcast>>, PortError> {
+            self.receives.set(self.receives.get() + 1);
+            Ok(self.ticks.pop_front().map(|k| {
+                Sample::Owned(crate::wire::broadcast_msg(
+                    1,
+                    k,
+                    0.0,
+                    [0.0; cohort_agents::BROADCAST_LEN],
+                ))
+            }))
+        }
+    }
+
+    fn inbox(policy: Policy, ticks: &[u64]) -> (Inbox<Broadcast>, Rc<Cell<usize>>) {
+        let receives = Rc::new(Cell::new(0));
+        let rx = Counting {
+            ticks: ticks.iter().copied().collect(),
+            receives: receives.clone(),
+        };
+        let service = Service::Broadcast(1);
+        (
+            Inbox::new(Box::new(rx), service, "b".into(), policy),
+            receives,
+        )
+    }
+
+    #[test]
+    fn a_queue_that_reaches_the_tick_asked_for_does_not_receive() {
+        let (mut q, receives) = inbox(Policy::Queue, &[3, 4, 5]);
+        assert!(!q.poll(2).unwrap(), "tick 2 is not in");
+        // Three samples and the empty receive that ends the drain.
+        assert_eq!(receives.get(), 4);
+        assert!(q.missed(2));
+        assert!(q.poll(3).unwrap() && q.poll(4).unwrap() && q.poll(5).unwrap());
+        assert_eq!(receives.get(), 4, "ticks 3..=5 were queued already");
+        assert_eq!(q.latest().map(|b| b.header.tick), Some(5));
+        // Control: past what is queued, it asks the transport again.
+        assert!(!q.poll(6).unwrap());
+        assert_eq!(receives.get(), 5);
+    }
+
+    #[test]
+    fn the_newest_sample_of_the_tick_or_later_is_kept_without_a_receive() {
+        let (mut n, receives) = inbox(Policy::Newest, &[7, 8]);
+        assert!(n.poll(5).unwrap());
+        assert_eq!(n.latest().map(|b| b.header.tick), Some(8));
+        assert_eq!(receives.get(), 3);
+        assert!(n.poll(8).unwrap());
+        assert_eq!(receives.get(), 3, "tick 8 is held");
+        // Control: a later tick asks for a newer sample.
+        assert!(n.poll(9).unwrap());
+        assert_eq!(receives.get(), 4);
     }
 }
