@@ -52,17 +52,13 @@ pub fn header() -> String {
 pub fn line(f: &Frame) -> String {
     let m = f.vehicles as usize;
     let alive: Vec<usize> = (0..m).filter(|j| f.alive >> j & 1 == 1).collect();
-    let worst = |i: usize| {
-        alive
-            .iter()
-            .map(|&j| f.errors[j][i].abs())
-            .fold(0.0f64, f64::max)
-    };
+    let (worst_pos, worst_head) =
+        cohort_runfolder::worst_errors(alive.iter().map(|&j| (f.errors[j][0], f.errors[j][1])));
     let cells = [
         f.header.tick.to_string(),
         format!("{:.3}", f.header.sim_time),
-        format!("{:.6}", worst(0)),
-        format!("{:.6}", worst(1)),
+        format!("{worst_pos:.6}"),
+        format!("{worst_head:.6}"),
         format!("{}/{m}", alive.len()),
         if f.connected == 1 { "yes" } else { "no" }.to_string(),
         f.graph.to_string(),

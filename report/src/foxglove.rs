@@ -103,6 +103,12 @@ pub fn event(t: f64, tick: u64, kind: &str, detail: &str) -> Value {
     json!({"t": t, "tick": tick, "kind": kind, "detail": detail})
 }
 
+/// A `cohort.Errors` (`/errors`): `worst`, the largest position and heading errors over
+/// the live vehicles ([`cohort_runfolder::worst_errors`]).
+pub fn errors(t: f64, worst: (f64, f64)) -> Value {
+    json!({"t": t, "max_position_error": worst.0, "max_heading_error": worst.1})
+}
+
 /// One vehicle of a [`scene`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SceneVehicle {

@@ -34,7 +34,7 @@ use anyhow::{Context, Result};
 use serde_json::{Value, json};
 
 use crate::foxglove::{
-    EVENT_SCHEMA, SceneVehicle, event, nanos, numbers_schema, scene, scene_schema,
+    EVENT_SCHEMA, SceneVehicle, errors, event, nanos, numbers_schema, scene, scene_schema,
 };
 use crate::run::{InvalidRun, Link, Run, Track, input_columns, trajectory_path};
 use crate::series::switch_timeline;
@@ -384,7 +384,7 @@ pub fn export(run: &Run, path: &Path, rates: Rates) -> Result<Exported> {
             if let (Some(ch), Some(leader)) = (leader_ch, traj.leader()) {
                 out.write(ch, t, &object(t, names, &state_cols, leader, i))?;
             }
-            let (mut max_pos, mut max_head) = (0.0f64, 0.0f64);
+            let mut live = Vec::new();
             for &(j, st, inp, err) in &per_vehicle {
                 let track = &traj.tracks[&j];
                 if i >= track.len() {
@@ -395,14 +395,14 @@ pub fn export(run: &Run, path: &Path, rates: Rates) -> Result<Exported> {
                 out.write(err, t, &object(t, names, &error_cols, track, i))?;
                 let lost = lost_col.is_some_and(|c| track.values[c][i] != 0.0);
                 if !lost {
-                    max_pos = max_pos.max(pos_col.map_or(0.0, |c| track.values[c][i]));
-                    max_head = max_head.max(head_col.map_or(0.0, |c| track.values[c][i].abs()));
+                    let e = |c: Option<usize>| c.map_or(0.0, |c| track.values[c][i]);
+                    live.push((e(pos_col), e(head_col)));
                 }
             }
             out.write(
                 errors_ch,
                 t,
-                &json!({"t": t, "max_position_error": max_pos, "max_heading_error": max_head}),
+                &errors(t, cohort_runfolder::worst_errors(live)),
             )?;
         }
         if next_s == i {

@@ -108,3 +108,26 @@ pub const LOGS: &str = "logs";
 pub const TIMING: &str = "latency";
 /// The folder `cohort report` writes by default.
 pub const FIGURES: &str = "figures";
+
+/// The largest position error and the largest absolute heading error over `live`, the
+/// `(position_error, heading_error)` of each vehicle that still takes part (0 for none):
+/// what `/errors`, `cohort watch` and the live view show, computed once.
+pub fn worst_errors(live: impl IntoIterator<Item = (f64, f64)>) -> (f64, f64) {
+    live.into_iter().fold((0.0f64, 0.0f64), |(p, h), (ep, eh)| {
+        (p.max(ep.abs()), h.max(eh.abs()))
+    })
+}
+
+#[cfg(test)]
+mod worst_errors_tests {
+    #[test]
+    fn worst_errors_are_the_largest_magnitudes() {
+        assert_eq!(
+            super::worst_errors([(0.5, -0.3), (0.2, 0.1), (-0.7, 0.05)]),
+            (0.7, 0.3)
+        );
+        assert_eq!(super::worst_errors([]), (0.0, 0.0));
+        // Negative control: a sign is not a magnitude.
+        assert_ne!(super::worst_errors([(0.1, -0.9)]).1, -0.9);
+    }
+}

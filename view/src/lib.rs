@@ -23,7 +23,7 @@ use anyhow::{Context as _, Result, bail};
 use cohort_ipc::observe::Observer;
 use cohort_ipc_schema::Frame;
 use cohort_report::foxglove::{
-    EVENT_SCHEMA, SceneVehicle, event, nanos, numbers_schema, scene, scene_schema,
+    EVENT_SCHEMA, SceneVehicle, errors, event, nanos, numbers_schema, scene, scene_schema,
 };
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
 use serde_json::{Value, json};
@@ -153,16 +153,9 @@ impl Channels {
             }
         }
         Self::log(&self.scene, t, &scene(t, &vehicles, leader, &links));
-        let (mut max_pos, mut max_head) = (0.0f64, 0.0f64);
-        for j in (0..m).filter(|&j| alive(j)) {
-            max_pos = max_pos.max(f.errors[j][0]);
-            max_head = max_head.max(f.errors[j][1].abs());
-        }
-        Self::log(
-            &self.errors,
-            t,
-            &json!({"t": t, "max_position_error": max_pos, "max_heading_error": max_head}),
-        );
+        let live = (0..m).filter(|&j| alive(j));
+        let worst = cohort_runfolder::worst_errors(live.map(|j| (f.errors[j][0], f.errors[j][1])));
+        Self::log(&self.errors, t, &errors(t, worst));
         for (j, ch) in self.vehicles.iter().enumerate().take(m) {
             Self::log(
                 ch,
