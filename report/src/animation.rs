@@ -64,13 +64,36 @@ pub struct Epoch {
     pub links: Vec<(usize, usize)>,
     /// Of the graph in force, but down (a fault or a command), between alive vehicles.
     pub down: Vec<(usize, usize)>,
+    /// The graph in force: its name and its index in the scenario.
+    pub graph: (String, usize),
+    /// The vehicles still alive.
+    pub live: Vec<usize>,
 }
 
-/// The links in force after each change logged in `events.csv`.
+/// The links in force after each change logged in `events.csv`, at most [`MAX_EPOCHS`].
 fn epochs(run: &Run, notes: &mut Vec<String>) -> Vec<Epoch> {
+    let mut out = link_epochs(run);
+    if out.len() > MAX_EPOCHS {
+        notes.push(format!(
+            "the links drawn change {} times; the view shows the first {MAX_EPOCHS}",
+            out.len()
+        ));
+        out.truncate(MAX_EPOCHS);
+    }
+    out
+}
+
+/// The links in force after each change logged in `events.csv` (a switch, a link down
+/// or up, a vehicle lost or disabled), from the scenario's first graph at 0; empty
+/// without the scenario.
+pub(crate) fn link_epochs(run: &Run) -> Vec<Epoch> {
     let Some(info) = &run.scenario else {
         return Vec::new();
     };
+    let m = info
+        .vehicles
+        .unwrap_or_else(|| run.trajectory.follower_count());
+    let index_of = |name: &str| info.graphs.iter().position(|(n, _)| n == name);
     let graph_links = |name: &str| -> Option<Vec<(usize, usize)>> {
         info.graphs
             .iter()
@@ -92,27 +115,50 @@ fn epochs(run: &Run, notes: &mut Vec<String>) -> Vec<Epoch> {
         let (r, s) = text.split_once("<-")?;
         Some((r.parse().ok()?, s.parse().ok()?))
     };
-    let mut push =
-        |t: f64, graph: &Vec<(usize, usize)>, failed: &BTreeSet<_>, gone: &BTreeSet<_>| {
-            let alive = |l: &(usize, usize)| !gone.contains(&l.0) && !gone.contains(&l.1);
-            let (links, down): (Vec<Pair>, Vec<Pair>) = graph
-                .iter()
-                .copied()
-                .filter(alive)
-                .partition(|l| !failed.contains(l));
-            let e = Epoch { t, links, down };
-            match out.last_mut() {
-                Some(last) if last.links == e.links && last.down == e.down => {}
-                Some(last) if last.t == t => *last = e,
-                _ => out.push(e),
-            }
+    let mut name = (
+        info.graphs
+            .first()
+            .map_or_else(String::new, |(n, _)| n.clone()),
+        0,
+    );
+    let mut push = |t: f64,
+                    graph: &Vec<(usize, usize)>,
+                    name: &(String, usize),
+                    failed: &BTreeSet<_>,
+                    gone: &BTreeSet<_>| {
+        let alive = |l: &(usize, usize)| !gone.contains(&l.0) && !gone.contains(&l.1);
+        let (links, down): (Vec<Pair>, Vec<Pair>) = graph
+            .iter()
+            .copied()
+            .filter(alive)
+            .partition(|l| !failed.contains(l));
+        let live = (1..=m).filter(|j| !gone.contains(j)).collect();
+        let e = Epoch {
+            t,
+            links,
+            down,
+            graph: name.clone(),
+            live,
         };
-    push(0.0, &graph, &failed, &gone);
+        match out.last_mut() {
+            Some(last)
+                if last.links == e.links
+                    && last.down == e.down
+                    && last.graph == e.graph
+                    && last.live == e.live => {}
+            Some(last) if last.t == t => *last = e,
+            _ => out.push(e),
+        }
+    };
+    push(0.0, &graph, &name, &failed, &gone);
     for e in &run.events {
         match e.kind.as_str() {
             "switch" => {
-                if let Some(l) = e.detail_value("graph").and_then(graph_links) {
+                if let Some(g) = e.detail_value("graph")
+                    && let (Some(l), Some(k)) = (graph_links(g), index_of(g))
+                {
                     graph = l;
+                    name = (g.to_string(), k);
                 }
             }
             "link-down" => failed.extend(link(&e.detail)),
@@ -129,14 +175,7 @@ fn epochs(run: &Run, notes: &mut Vec<String>) -> Vec<Epoch> {
             }
             _ => continue,
         }
-        push(e.t, &graph, &failed, &gone);
-    }
-    if out.len() > MAX_EPOCHS {
-        notes.push(format!(
-            "the links drawn change {} times; the view shows the first {MAX_EPOCHS}",
-            out.len()
-        ));
-        out.truncate(MAX_EPOCHS);
+        push(e.t, &graph, &name, &failed, &gone);
     }
     out
 }

@@ -2,7 +2,12 @@
 //! for a finished run (`cohort export mcap`) and a live one (`cohort view`), so that one
 //! layout (`docs/foxglove-layout.json`) serves both. [`scene`] is the 2-D scene in frame
 //! `world`: every vehicle an arrow (grey once lost), the leader a larger red arrow, each
-//! formation reference a sphere, the links in force lines from sender to receiver.
+//! formation reference a sphere, the links in force grey lines from sender to receiver,
+//! the links of the graph in force that are down (a fault, `cohort link`) red and
+//! half transparent, and with `[safety]` on a disc of radius `D` around each live
+//! vehicle. [`transforms`] is `/tf`, [`numbers`] every flat message of numbers
+//! (`/leader`, `/vehicle/J/state`, `/vehicle/J/input`, `/vehicle/J/error`),
+//! [`topology`] `/topology` and [`status`] `/status`.
 
 use serde_json::{Value, json};
 
@@ -55,12 +60,14 @@ pub fn scene_schema() -> Vec<u8> {
     let text = json!({"type": "object", "properties": {"pose": pose, "billboard":
         {"type": "boolean"}, "font_size": {"type": "number"}, "scale_invariant":
         {"type": "boolean"}, "color": color, "text": {"type": "string"}}});
+    let cylinder = json!({"type": "object", "properties": {"pose": pose, "size": vec3,
+        "bottom_scale": {"type": "number"}, "top_scale": {"type": "number"}, "color": color}});
     let entity = json!({"type": "object", "properties": {
         "timestamp": time, "frame_id": {"type": "string"}, "id": {"type": "string"},
         "lifetime": time, "frame_locked": {"type": "boolean"},
         "metadata": array(json!({"type": "object"})),
         "arrows": array(arrow), "cubes": array(json!({"type": "object"})),
-        "spheres": array(sphere), "cylinders": array(json!({"type": "object"})),
+        "spheres": array(sphere), "cylinders": array(cylinder),
         "lines": array(line), "triangles": array(json!({"type": "object"})),
         "texts": array(text), "models": array(json!({"type": "object"}))}});
     json!({"title": "foxglove.SceneUpdate", "type": "object", "properties": {
@@ -69,13 +76,22 @@ pub fn scene_schema() -> Vec<u8> {
     .into_bytes()
 }
 
-/// An entity of the scene with its primitives (the others empty).
-fn entity(t: f64, id: &str, arrows: Vec<Value>, spheres: Vec<Value>, lines: Vec<Value>) -> Value {
+/// The primitives of an entity of the scene (the others empty).
+#[derive(Default)]
+struct Primitives {
+    arrows: Vec<Value>,
+    spheres: Vec<Value>,
+    cylinders: Vec<Value>,
+    lines: Vec<Value>,
+}
+
+/// An entity of the scene with its primitives.
+fn entity(t: f64, id: &str, p: Primitives) -> Value {
     json!({
         "timestamp": stamp(t), "frame_id": "world", "id": id,
         "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": false, "metadata": [],
-        "arrows": arrows, "cubes": [], "spheres": spheres, "cylinders": [],
-        "lines": lines, "triangles": [], "texts": [], "models": [],
+        "arrows": p.arrows, "cubes": [], "spheres": p.spheres, "cylinders": p.cylinders,
+        "lines": p.lines, "triangles": [], "texts": [], "models": [],
     })
 }
 
@@ -87,7 +103,11 @@ fn pose(x: f64, y: f64, theta: f64) -> Value {
 }
 
 fn color(r: f64, g: f64, b: f64) -> Value {
-    json!({"r": r, "g": g, "b": b, "a": 1.0})
+    rgba(r, g, b, 1.0)
+}
+
+fn rgba(r: f64, g: f64, b: f64, a: f64) -> Value {
+    json!({"r": r, "g": g, "b": b, "a": a})
 }
 
 fn arrow(x: f64, y: f64, theta: f64, size: f64, rgb: Value) -> Value {
@@ -120,17 +140,29 @@ pub struct SceneVehicle {
     pub lost: bool,
 }
 
+/// What the scene shows of the links: `(sender, receiver)` pairs, 0 the leader.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SceneLinks {
+    /// The links in force.
+    pub up: Vec<(usize, usize)>,
+    /// The links of the graph in force that are down (a fault, `cohort link`).
+    pub down: Vec<(usize, usize)>,
+}
+
 /// The `foxglove.SceneUpdate` at time `t`: the vehicles, the leader's pose `(x, y, theta)`
-/// if it has one, and the links in force as `(sender, receiver)` (0 is the leader).
+/// if it has one, the links, and `safety`, the `[safety]` distance `D` if the filter is
+/// on (a disc of that radius around each live vehicle: no other vehicle's centre enters it).
 pub fn scene(
     t: f64,
     vehicles: &[SceneVehicle],
     leader: Option<(f64, f64, f64)>,
-    links: &[(usize, usize)],
+    links: &SceneLinks,
+    safety: Option<f64>,
 ) -> Value {
     let mut positions = std::collections::BTreeMap::new();
     let mut arrows = Vec::new();
     let mut refs = Vec::new();
+    let mut discs = Vec::new();
     for v in vehicles {
         let (x, y, th) = v.pose;
         positions.insert(v.vehicle, (x, y));
@@ -145,29 +177,158 @@ pub fn scene(
             json!({"pose": pose(rx, ry, 0.0), "size": {"x": 0.25, "y": 0.25, "z": 0.25},
                          "color": {"r": 1.0, "g": 0.5, "b": 0.05, "a": 0.6}}),
         );
+        if let Some(d) = safety.filter(|_| !v.lost) {
+            discs.push(json!({"pose": pose(x, y, 0.0),
+                "size": {"x": 2.0 * d, "y": 2.0 * d, "z": 0.01},
+                "bottom_scale": 1.0, "top_scale": 1.0, "color": rgba(0.17, 0.63, 0.17, 0.2)}));
+        }
     }
     let mut leader_arrows = Vec::new();
     if let Some((x, y, th)) = leader {
         positions.insert(0, (x, y));
         leader_arrows.push(arrow(x, y, th, 1.6, color(0.84, 0.15, 0.16)));
     }
-    let mut points = Vec::new();
-    for (sender, receiver) in links {
-        if let (Some(a), Some(b)) = (positions.get(sender), positions.get(receiver)) {
-            points.push(json!({"x": a.0, "y": a.1, "z": 0.0}));
-            points.push(json!({"x": b.0, "y": b.1, "z": 0.0}));
+    let segments = |pairs: &[(usize, usize)], thickness: f64, rgb: Value| {
+        let mut points = Vec::new();
+        for (sender, receiver) in pairs {
+            if let (Some(a), Some(b)) = (positions.get(sender), positions.get(receiver)) {
+                points.push(json!({"x": a.0, "y": a.1, "z": 0.0}));
+                points.push(json!({"x": b.0, "y": b.1, "z": 0.0}));
+            }
+        }
+        // LINE_LIST (2): every two points a segment.
+        json!({"type": 2, "pose": pose(0.0, 0.0, 0.0), "thickness": thickness,
+            "scale_invariant": false, "points": points, "color": rgb,
+            "colors": [], "indices": []})
+    };
+    let up = segments(&links.up, 0.04, color(0.3, 0.3, 0.3));
+    let down = segments(&links.down, 0.03, rgba(0.84, 0.15, 0.16, 0.5));
+    json!({"deletions": [], "entities": [
+        entity(t, "vehicles", Primitives { arrows, ..Default::default() }),
+        entity(t, "leader", Primitives { arrows: leader_arrows, ..Default::default() }),
+        entity(t, "references", Primitives { spheres: refs, ..Default::default() }),
+        entity(t, "links", Primitives { lines: vec![up], ..Default::default() }),
+        entity(t, "links_down", Primitives { lines: vec![down], ..Default::default() }),
+        entity(t, "safety", Primitives { cylinders: discs, ..Default::default() }),
+    ]})
+}
+
+/// The child frame of vehicle `j` in `/tf` (`leader` for 0).
+pub fn frame_name(j: usize) -> String {
+    if j == 0 {
+        "leader".to_string()
+    } else {
+        format!("vehicle_{j}")
+    }
+}
+
+/// The JSON Schema of `foxglove.FrameTransforms` (the fields this file uses).
+pub fn transforms_schema() -> Vec<u8> {
+    let vec3 = json!({"type": "object", "properties": {
+        "x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}});
+    let quat = json!({"type": "object", "properties": {
+        "x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"},
+        "w": {"type": "number"}}});
+    let time = json!({"type": "object", "properties": {
+        "sec": {"type": "integer"}, "nsec": {"type": "integer"}}});
+    json!({"title": "foxglove.FrameTransforms", "type": "object", "properties": {
+        "transforms": {"type": "array", "items": {"type": "object", "properties": {
+            "timestamp": time, "parent_frame_id": {"type": "string"},
+            "child_frame_id": {"type": "string"}, "translation": vec3, "rotation": quat}}}}})
+    .to_string()
+    .into_bytes()
+}
+
+/// `/tf` at time `t`: a `foxglove.FrameTransforms` with, for every vehicle and the
+/// leader (if any), the transform from `world` to its frame ([`frame_name`]): its
+/// position and its heading about z, so a panel can follow one vehicle.
+pub fn transforms(t: f64, vehicles: &[SceneVehicle], leader: Option<(f64, f64, f64)>) -> Value {
+    let one = |j: usize, (x, y, th): (f64, f64, f64)| {
+        let p = pose(x, y, th);
+        json!({"timestamp": stamp(t), "parent_frame_id": "world",
+               "child_frame_id": frame_name(j), "translation": p["position"],
+               "rotation": p["orientation"]})
+    };
+    let list: Vec<Value> = leader
+        .map(|l| one(0, l))
+        .into_iter()
+        .chain(vehicles.iter().map(|v| one(v.vehicle, v.pose)))
+        .collect();
+    json!({"transforms": list})
+}
+
+/// A flat message of numbers at time `t`: `t` and each `(name, value)`.
+pub fn numbers<'a>(t: f64, fields: impl IntoIterator<Item = (&'a str, f64)>) -> Value {
+    let mut m = serde_json::Map::new();
+    m.insert("t".into(), json!(t));
+    for (name, v) in fields {
+        m.insert(name.to_string(), json!(v));
+    }
+    Value::Object(m)
+}
+
+/// The JSON Schema of `cohort.Topology`.
+pub const TOPOLOGY_SCHEMA: &[u8] = br#"{"title":"cohort.Topology","type":"object","properties":{"t":{"type":"number"},"graph":{"type":"string"},"index":{"type":"integer"},"link_count":{"type":"integer"},"links":{"type":"array","items":{"type":"string"}},"down":{"type":"array","items":{"type":"string"}},"connected":{"type":"boolean"}}}"#;
+
+/// A `cohort.Topology` (`/topology`): graph `name` (index `index` in the scenario) in
+/// force, its links in force and those down as `receiver<-sender` (0 the leader), and
+/// whether the links in force give every live vehicle a path from the leader.
+pub fn topology(t: f64, name: &str, index: usize, links: &SceneLinks, connected: bool) -> Value {
+    let text = |pairs: &[(usize, usize)]| -> Vec<String> {
+        pairs.iter().map(|(s, r)| format!("{r}<-{s}")).collect()
+    };
+    json!({"t": t, "graph": name, "index": index, "link_count": links.up.len(),
+           "links": text(&links.up), "down": text(&links.down), "connected": connected})
+}
+
+/// Whether `up` (`(sender, receiver)`, 0 the leader) gives each of `live` a path from
+/// the leader.
+pub fn connected(up: &[(usize, usize)], live: &[usize]) -> bool {
+    let mut reached = std::collections::BTreeSet::from([0usize]);
+    loop {
+        let before = reached.len();
+        for &(s, r) in up {
+            if reached.contains(&s) {
+                reached.insert(r);
+            }
+        }
+        if reached.len() == before {
+            break;
         }
     }
-    // LINE_LIST (2): every two points a segment.
-    let line = json!({"type": 2, "pose": pose(0.0, 0.0, 0.0), "thickness": 0.04,
-        "scale_invariant": false, "points": points, "color": color(0.3, 0.3, 0.3),
-        "colors": [], "indices": []});
-    json!({"deletions": [], "entities": [
-        entity(t, "vehicles", arrows, vec![], vec![]),
-        entity(t, "leader", leader_arrows, vec![], vec![]),
-        entity(t, "references", vec![], refs, vec![]),
-        entity(t, "links", vec![], vec![], vec![line]),
-    ]})
+    live.iter().all(|j| reached.contains(j))
+}
+
+/// The JSON Schema of `cohort.Status`.
+pub fn status_schema() -> Vec<u8> {
+    json!({"title": "cohort.Status", "type": "object", "properties": {
+        "t": {"type": "number"}, "tick": {"type": "integer"},
+        "last_tick": {"type": "integer"}, "graph": {"type": "integer"},
+        "vehicles": {"type": "integer"}, "alive": {"type": "integer"},
+        "connected": {"type": "boolean"}, "ended": {"type": "boolean"}}})
+    .to_string()
+    .into_bytes()
+}
+
+/// What `/status` says of a tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Status {
+    pub tick: u64,
+    pub last_tick: u64,
+    /// Index of the graph in force.
+    pub graph: usize,
+    pub vehicles: usize,
+    pub alive: usize,
+    pub connected: bool,
+    /// Whether it is the run's last tick.
+    pub ended: bool,
+}
+
+/// A `cohort.Status` at time `t`.
+pub fn status(t: f64, s: &Status) -> Value {
+    json!({"t": t, "tick": s.tick, "last_tick": s.last_tick, "graph": s.graph,
+           "vehicles": s.vehicles, "alive": s.alive, "connected": s.connected,
+           "ended": s.ended})
 }
 
 #[cfg(test)]
@@ -181,5 +342,92 @@ mod tests {
         assert!((q["z"].as_f64().unwrap() - 1.0).abs() < 1e-12);
         assert!(q["w"].as_f64().unwrap().abs() < 1e-12);
         assert_eq!(q["x"], 0.0);
+    }
+
+    fn vehicle(j: usize, x: f64, lost: bool) -> SceneVehicle {
+        SceneVehicle {
+            vehicle: j,
+            pose: (x, 0.5, 0.25),
+            reference: (x, 1.0),
+            lost,
+        }
+    }
+
+    #[test]
+    fn down_links_and_safety_discs_are_drawn_apart_from_the_links_in_force() {
+        let vehicles = [vehicle(1, 1.0, false), vehicle(2, 2.0, true)];
+        let links = SceneLinks {
+            up: vec![(0, 1)],
+            down: vec![(1, 2)],
+        };
+        let s = scene(1.0, &vehicles, Some((0.0, 0.0, 0.0)), &links, Some(0.3));
+        let entity = |id: &str| {
+            s["entities"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|e| e["id"] == id)
+                .unwrap()
+                .clone()
+        };
+        let up = &entity("links")["lines"][0];
+        let down = &entity("links_down")["lines"][0];
+        assert_eq!(up["points"].as_array().unwrap().len(), 2);
+        assert_eq!(down["points"][1]["x"], 2.0);
+        assert_eq!(down["color"]["a"], 0.5);
+        // One disc, around the live vehicle only, of diameter 2 D.
+        let discs = entity("safety")["cylinders"].as_array().unwrap().clone();
+        assert_eq!(discs.len(), 1);
+        assert_eq!(discs[0]["size"]["x"], 0.6);
+        // Negative control: without [safety] no disc, without a down link no red line.
+        let plain = scene(1.0, &vehicles, None, &SceneLinks::default(), None);
+        let ent = |id: &str| {
+            plain["entities"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|e| e["id"] == id)
+                .unwrap()
+                .clone()
+        };
+        assert!(ent("safety")["cylinders"].as_array().unwrap().is_empty());
+        assert!(
+            ent("links_down")["lines"][0]["points"]
+                .as_array()
+                .unwrap()
+                .is_empty()
+        );
+    }
+
+    #[test]
+    fn transforms_name_every_vehicle_and_the_leader() {
+        let tf = transforms(2.0, &[vehicle(3, 1.5, false)], Some((0.1, 0.2, 0.0)));
+        let list = tf["transforms"].as_array().unwrap();
+        assert_eq!(list.len(), 2);
+        assert_eq!(list[0]["child_frame_id"], "leader");
+        assert_eq!(list[1]["child_frame_id"], "vehicle_3");
+        assert_eq!(list[1]["parent_frame_id"], "world");
+        assert_eq!(list[1]["translation"]["x"], 1.5);
+        assert_eq!(list[1]["timestamp"]["sec"], 2);
+    }
+
+    #[test]
+    fn connected_needs_a_path_from_the_leader_to_every_live_vehicle() {
+        assert!(connected(&[(0, 1), (1, 2)], &[1, 2]));
+        assert!(!connected(&[(0, 1)], &[1, 2]));
+        assert!(connected(&[(0, 1)], &[1]));
+        let t = topology(
+            0.0,
+            "G",
+            0,
+            &SceneLinks {
+                up: vec![(0, 1)],
+                down: vec![(1, 2)],
+            },
+            false,
+        );
+        assert_eq!(t["links"][0], "1<-0");
+        assert_eq!(t["down"][0], "2<-1");
+        assert_eq!(t["link_count"], 1);
     }
 }

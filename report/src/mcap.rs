@@ -31,13 +31,15 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use serde_json::{Value, json};
+use serde_json::Value;
 
+use crate::animation::{Epoch, link_epochs};
 use crate::foxglove::{
-    EVENT_SCHEMA, SceneVehicle, errors, event, nanos, numbers_schema, scene, scene_schema,
+    EVENT_SCHEMA, SceneLinks, SceneVehicle, Status, TOPOLOGY_SCHEMA, errors, event, nanos, numbers,
+    numbers_schema, scene, scene_schema, status, status_schema, topology, transforms,
+    transforms_schema,
 };
-use crate::run::{InvalidRun, Link, Run, Track, input_columns, trajectory_path};
-use crate::series::switch_timeline;
+use crate::run::{InvalidRun, Run, Track, input_columns, trajectory_path};
 
 /// The file `cohort export mcap` writes by default.
 pub const MCAP_FILE: &str = "run.mcap";
@@ -156,25 +158,11 @@ fn split_columns(run: &Run) -> (Vec<usize>, Vec<usize>, Vec<usize>) {
 }
 
 fn object(t: f64, names: &[String], cols: &[usize], track: &Track, i: usize) -> Value {
-    let mut m = serde_json::Map::new();
-    m.insert("t".into(), json!(t));
-    for &c in cols {
-        m.insert(names[c].clone(), json!(track.values[c][i]));
-    }
-    Value::Object(m)
-}
-
-/// The links of graph `label` in force, as `(sender, receiver)`.
-fn links_of(run: &Run, label: &str) -> Vec<Link> {
-    let graphs = run.scenario.as_ref().map(|s| &s.graphs);
-    graphs
-        .and_then(|g| {
-            g.iter()
-                .find(|(name, _)| name == label)
-                .or_else(|| (g.len() == 1).then(|| &g[0]))
-        })
-        .map(|(_, links)| links.clone())
-        .unwrap_or_default()
+    numbers(
+        t,
+        cols.iter()
+            .map(|&c| (names[c].as_str(), track.values[c][i])),
+    )
 }
 
 struct Out {
@@ -258,8 +246,34 @@ pub fn check(run: &Run) -> Result<(), InvalidRun> {
     Ok(())
 }
 
-/// Writes `run`'s folder as MCAP to `path`, once [`check`] passes.
-pub fn export(run: &Run, path: &Path, rates: Rates) -> Result<Exported> {
+/// A channel of the stream: topic, schema name, JSON Schema.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Channel {
+    pub topic: String,
+    pub schema_name: String,
+    pub schema: Vec<u8>,
+}
+
+/// Where [`stream`] sends a run's channels and messages: the MCAP file, or `cohort view`
+/// playing a run folder.
+pub trait Sink {
+    /// Declares a channel; the id [`Sink::write`] gets for it.
+    fn channel(&mut self, channel: Channel) -> Result<usize>;
+    /// A message of channel `id` at simulated time `t`.
+    fn write(&mut self, id: usize, t: f64, msg: &Value) -> Result<()>;
+}
+
+/// Recorded rows between two scene messages, and between two plot messages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Every {
+    pub scene: usize,
+    pub plot: usize,
+}
+
+/// Every message of `run` at `rates` into `sink`, once [`check`] passes: the channels
+/// first, then `/topology` and `/events` (each change, each row), then the decimated rows
+/// in time order (a plot row and a scene row at the same tick both go out).
+pub fn stream(run: &Run, rates: Rates, sink: &mut dyn Sink) -> Result<Every> {
     check(run)?;
     let traj = &run.trajectory;
     let (_, reference) = traj
@@ -273,8 +287,173 @@ pub fn export(run: &Run, path: &Path, rates: Rates) -> Result<Exported> {
     } else {
         0.0
     };
-    let scene_every = every_for(rates.scene_hz, row_dt);
-    let plot_every = every_for(rates.plot_hz, row_dt);
+    let every = Every {
+        scene: every_for(rates.scene_hz, row_dt),
+        plot: every_for(rates.plot_hz, row_dt),
+    };
+    let mut channel = |topic: &str, name: &str, schema: Vec<u8>| {
+        sink.channel(Channel {
+            topic: topic.to_string(),
+            schema_name: name.to_string(),
+            schema,
+        })
+    };
+    let names = &traj.columns;
+    let (state_cols, input_cols, error_cols) = split_columns(run);
+    let pick = |cols: &[usize]| cols.iter().map(|&c| names[c].clone()).collect::<Vec<_>>();
+    let scene_ch = channel("/scene", "foxglove.SceneUpdate", scene_schema())?;
+    let tf_ch = channel("/tf", "foxglove.FrameTransforms", transforms_schema())?;
+    let leader_ch = match traj.leader() {
+        Some(_) => Some(channel(
+            "/leader",
+            "cohort.Leader",
+            numbers_schema("cohort.Leader", &pick(&state_cols)),
+        )?),
+        None => None,
+    };
+    let mut per_vehicle = Vec::new();
+    for (j, _) in traj.followers() {
+        per_vehicle.push((
+            j,
+            channel(
+                &format!("/vehicle/{j}/state"),
+                "cohort.State",
+                numbers_schema("cohort.State", &pick(&state_cols)),
+            )?,
+            channel(
+                &format!("/vehicle/{j}/input"),
+                "cohort.Input",
+                numbers_schema("cohort.Input", &pick(&input_cols)),
+            )?,
+            channel(
+                &format!("/vehicle/{j}/error"),
+                "cohort.Error",
+                numbers_schema("cohort.Error", &pick(&error_cols)),
+            )?,
+        ));
+    }
+    let errors_ch = channel(
+        "/errors",
+        "cohort.Errors",
+        numbers_schema(
+            "cohort.Errors",
+            &["max_position_error".into(), "max_heading_error".into()],
+        ),
+    )?;
+    let topo_ch = channel("/topology", "cohort.Topology", TOPOLOGY_SCHEMA.to_vec())?;
+    let events_ch = channel("/events", "cohort.Event", EVENT_SCHEMA.to_vec())?;
+    let status_ch = channel("/status", "cohort.Status", status_schema())?;
+
+    // The links in force, and those down, from each change logged in events.csv.
+    let (t0, _) = traj.time_span();
+    let epochs = link_epochs(run);
+    let up_down = |e: &Epoch| SceneLinks {
+        up: e.links.iter().map(|&(r, s)| (s, r)).collect(),
+        down: e.down.iter().map(|&(r, s)| (s, r)).collect(),
+    };
+    let links: Vec<SceneLinks> = epochs.iter().map(up_down).collect();
+    let connected: Vec<bool> = epochs
+        .iter()
+        .zip(&links)
+        .map(|(e, l)| crate::foxglove::connected(&l.up, &e.live))
+        .collect();
+    if epochs.is_empty() {
+        // No scenario: the graph in force is unknown, so no link is drawn.
+        sink.write(
+            topo_ch,
+            t0,
+            &topology(t0, "", 0, &SceneLinks::default(), false),
+        )?;
+    }
+    for ((e, l), &c) in epochs.iter().zip(&links).zip(&connected) {
+        let t = e.t.max(t0);
+        sink.write(topo_ch, t, &topology(t, &e.graph.0, e.graph.1, l, c))?;
+    }
+    for e in &run.events {
+        sink.write(events_ch, e.t, &event(e.t, e.tick, &e.kind, &e.detail))?;
+    }
+
+    let cols = Columns::of(run)?;
+    let safety = run.scenario.as_ref().and_then(|s| s.safety_distance);
+    let last_tick = reference.tick.last().copied().unwrap_or(0);
+    let plot_rows = decimated(rows, every.plot);
+    let scene_rows = decimated(rows, every.scene);
+    let (mut p, mut s) = (0, 0);
+    let pos_col = traj.column("position_error");
+    let head_col = traj.column("heading_error");
+    let lost_col = traj.column(cohort_runfolder::LOST);
+    let no_links = SceneLinks::default();
+    while p < plot_rows.len() || s < scene_rows.len() {
+        let next_p = plot_rows.get(p).copied().unwrap_or(usize::MAX);
+        let next_s = scene_rows.get(s).copied().unwrap_or(usize::MAX);
+        let i = next_p.min(next_s);
+        let t = reference.t[i];
+        if next_p == i {
+            p += 1;
+            if let (Some(ch), Some(leader)) = (leader_ch, traj.leader()) {
+                sink.write(ch, t, &object(t, names, &state_cols, leader, i))?;
+            }
+            let mut live = Vec::new();
+            for &(j, st, inp, err) in &per_vehicle {
+                let track = &traj.tracks[&j];
+                if i >= track.len() {
+                    continue;
+                }
+                sink.write(st, t, &object(t, names, &state_cols, track, i))?;
+                sink.write(inp, t, &object(t, names, &input_cols, track, i))?;
+                sink.write(err, t, &object(t, names, &error_cols, track, i))?;
+                let lost = lost_col.is_some_and(|c| track.values[c][i] != 0.0);
+                if !lost {
+                    let e = |c: Option<usize>| c.map_or(0.0, |c| track.values[c][i]);
+                    live.push((e(pos_col), e(head_col)));
+                }
+            }
+            sink.write(
+                errors_ch,
+                t,
+                &errors(t, cohort_runfolder::worst_errors(live)),
+            )?;
+        }
+        if next_s == i {
+            s += 1;
+            let k = epochs.iter().rposition(|e| e.t <= t + 1e-12);
+            let (vehicles, leader) = scene_vehicles(run, &cols, i);
+            let l = k.map_or(&no_links, |k| &links[k]);
+            sink.write(scene_ch, t, &scene(t, &vehicles, leader, l, safety))?;
+            sink.write(tf_ch, t, &transforms(t, &vehicles, leader))?;
+            let st = Status {
+                tick: reference.tick[i],
+                last_tick,
+                graph: k.map_or(0, |k| epochs[k].graph.1),
+                vehicles: per_vehicle.len(),
+                alive: vehicles.iter().filter(|v| !v.lost).count(),
+                connected: k.is_some_and(|k| connected[k]),
+                ended: i + 1 == rows,
+            };
+            sink.write(status_ch, t, &status(t, &st))?;
+        }
+    }
+    Ok(every)
+}
+
+impl Sink for Out {
+    fn channel(&mut self, c: Channel) -> Result<usize> {
+        Ok(Out::channel(self, &c.topic, &c.schema_name, &c.schema)? as usize)
+    }
+
+    fn write(&mut self, id: usize, t: f64, msg: &Value) -> Result<()> {
+        Out::write(
+            self,
+            u16::try_from(id).context("too many channels")?,
+            t,
+            msg,
+        )
+    }
+}
+
+/// Writes `run`'s folder as MCAP to `path`, once [`check`] passes.
+pub fn export(run: &Run, path: &Path, rates: Rates) -> Result<Exported> {
+    check(run)?;
     let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let writer = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
@@ -285,147 +464,22 @@ pub fn export(run: &Run, path: &Path, rates: Rates) -> Result<Exported> {
         counts: BTreeMap::new(),
         topics: BTreeMap::new(),
     };
-    let names = &traj.columns;
-    let (state_cols, input_cols, error_cols) = split_columns(run);
-    let pick = |cols: &[usize]| cols.iter().map(|&c| names[c].clone()).collect::<Vec<_>>();
-    let scene = out.channel("/scene", "foxglove.SceneUpdate", &scene_schema())?;
-    let leader_ch = match traj.leader() {
-        Some(_) => Some(out.channel(
-            "/leader",
-            "cohort.Leader",
-            &numbers_schema("cohort.Leader", &pick(&state_cols)),
-        )?),
-        None => None,
-    };
-    let mut per_vehicle = Vec::new();
-    for (j, _) in traj.followers() {
-        per_vehicle.push((
-            j,
-            out.channel(
-                &format!("/vehicle/{j}/state"),
-                "cohort.State",
-                &numbers_schema("cohort.State", &pick(&state_cols)),
-            )?,
-            out.channel(
-                &format!("/vehicle/{j}/input"),
-                "cohort.Input",
-                &numbers_schema("cohort.Input", &pick(&input_cols)),
-            )?,
-            out.channel(
-                &format!("/vehicle/{j}/error"),
-                "cohort.Error",
-                &numbers_schema("cohort.Error", &pick(&error_cols)),
-            )?,
-        ));
-    }
-    let errors_ch = out.channel(
-        "/errors",
-        "cohort.Errors",
-        &numbers_schema(
-            "cohort.Errors",
-            &["max_position_error".into(), "max_heading_error".into()],
-        ),
-    )?;
-    let topo_ch = out.channel(
-        "/topology",
-        "cohort.Topology",
-        br#"{"title":"cohort.Topology","type":"object","properties":{"t":{"type":"number"},"graph":{"type":"string"},"spanning_tree":{"type":["boolean","null"]},"links":{"type":"array","items":{"type":"string"}}}}"#,
-    )?;
-    let events_ch = out.channel("/events", "cohort.Event", EVENT_SCHEMA)?;
-
-    // The topology in force: the switch timeline, or the scenario's one graph.
-    let (t0, t1) = traj.time_span();
-    let mut segments = switch_timeline(&run.events, t1);
-    if segments.is_empty() {
-        let label = run
-            .scenario
-            .as_ref()
-            .and_then(|s| s.graphs.first())
-            .map_or_else(|| "G".to_string(), |(n, _)| n.clone());
-        segments.push(crate::series::Segment {
-            from: t0,
-            to: t1,
-            label,
-            spanning_tree: None,
-        });
-    }
-    let seg_links: Vec<Vec<Link>> = segments.iter().map(|s| links_of(run, &s.label)).collect();
-    for (s, links) in segments.iter().zip(&seg_links) {
-        let text: Vec<String> = links
-            .iter()
-            .map(|l| format!("{}<-{}", l.receiver, l.sender))
-            .collect();
-        out.write(
-            topo_ch,
-            s.from.max(t0),
-            &json!({"t": s.from, "graph": s.label, "spanning_tree": s.spanning_tree,
-                    "links": text}),
-        )?;
-    }
-    for e in &run.events {
-        out.write(events_ch, e.t, &event(e.t, e.tick, &e.kind, &e.detail))?;
-    }
-
-    let cols = Columns::of(run)?;
-    let plot_rows = decimated(rows, plot_every);
-    let scene_rows = decimated(rows, scene_every);
-    let (mut p, mut s) = (0, 0);
-    let pos_col = traj.column("position_error");
-    let head_col = traj.column("heading_error");
-    let lost_col = traj.column(cohort_runfolder::LOST);
-    // Rows in time order: a plot row and a scene row at the same tick both go out.
-    while p < plot_rows.len() || s < scene_rows.len() {
-        let next_p = plot_rows.get(p).copied().unwrap_or(usize::MAX);
-        let next_s = scene_rows.get(s).copied().unwrap_or(usize::MAX);
-        let i = next_p.min(next_s);
-        let t = reference.t[i];
-        if next_p == i {
-            p += 1;
-            if let (Some(ch), Some(leader)) = (leader_ch, traj.leader()) {
-                out.write(ch, t, &object(t, names, &state_cols, leader, i))?;
-            }
-            let mut live = Vec::new();
-            for &(j, st, inp, err) in &per_vehicle {
-                let track = &traj.tracks[&j];
-                if i >= track.len() {
-                    continue;
-                }
-                out.write(st, t, &object(t, names, &state_cols, track, i))?;
-                out.write(inp, t, &object(t, names, &input_cols, track, i))?;
-                out.write(err, t, &object(t, names, &error_cols, track, i))?;
-                let lost = lost_col.is_some_and(|c| track.values[c][i] != 0.0);
-                if !lost {
-                    let e = |c: Option<usize>| c.map_or(0.0, |c| track.values[c][i]);
-                    live.push((e(pos_col), e(head_col)));
-                }
-            }
-            out.write(
-                errors_ch,
-                t,
-                &errors(t, cohort_runfolder::worst_errors(live)),
-            )?;
-        }
-        if next_s == i {
-            s += 1;
-            let seg = segments
-                .iter()
-                .rposition(|g| g.from <= t + 1e-12)
-                .unwrap_or(0);
-            let msg = scene_at(run, &cols, &seg_links[seg], i, t);
-            out.write(scene, t, &msg)?;
-        }
-    }
+    let every = stream(run, rates, &mut out)?;
     out.writer.finish()?;
     Ok(Exported {
         path: path.to_path_buf(),
         messages: out.counts,
-        scene_every,
-        plot_every,
+        scene_every: every.scene,
+        plot_every: every.plot,
     })
 }
 
-/// The scene at row `i`: vehicles, leader, references, links.
-fn scene_at(run: &Run, cols: &Columns, links: &[Link], i: usize, t: f64) -> Value {
+/// The vehicles of the scene at row `i`, and the leader's pose.
+fn scene_vehicles(
+    run: &Run,
+    cols: &Columns,
+    i: usize,
+) -> (Vec<SceneVehicle>, Option<(f64, f64, f64)>) {
     let traj = &run.trajectory;
     let lost_col = traj.column(cohort_runfolder::LOST);
     let mut vehicles = Vec::new();
@@ -433,10 +487,9 @@ fn scene_at(run: &Run, cols: &Columns, links: &[Link], i: usize, t: f64) -> Valu
         if i >= track.len() {
             continue;
         }
-        let (x, y, theta) = cols.pose(track, i, j);
         vehicles.push(SceneVehicle {
             vehicle: j,
-            pose: (x, y, theta),
+            pose: cols.pose(track, i, j),
             reference: cols.reference(track, i, j),
             lost: lost_col.is_some_and(|c| track.values[c][i] != 0.0),
         });
@@ -445,8 +498,7 @@ fn scene_at(run: &Run, cols: &Columns, links: &[Link], i: usize, t: f64) -> Valu
         .leader()
         .filter(|l| i < l.len())
         .map(|l| cols.pose(l, i, 0));
-    let links: Vec<(usize, usize)> = links.iter().map(|l| (l.sender, l.receiver)).collect();
-    scene(t, &vehicles, leader, &links)
+    (vehicles, leader)
 }
 
 #[cfg(test)]

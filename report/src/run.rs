@@ -583,6 +583,10 @@ pub struct ScenarioInfo {
     pub truth: Option<(Option<f64>, Option<f64>)>,
     /// Why `cohort-scenario` could not resolve the file (the tolerant reading was used).
     pub resolve_error: Option<String>,
+    /// The plant model (resolved files only).
+    pub model: Option<ModelKind>,
+    /// `[safety]`'s distance `D` (m) when the safety filter is on (resolved files only).
+    pub safety_distance: Option<f64>,
 }
 
 impl ScenarioInfo {
@@ -623,6 +627,14 @@ impl ScenarioInfo {
                 if let cohort_plant::Model::DynamicUnicycle(p) = r.model {
                     info.truth = Some((Some(p.m), Some(p.inertia)));
                 }
+                info.model = Some(match r.model {
+                    cohort_plant::Model::SingleIntegrator => ModelKind::SingleIntegrator,
+                    cohort_plant::Model::DoubleIntegrator => ModelKind::DoubleIntegrator,
+                    cohort_plant::Model::Unicycle => ModelKind::Unicycle,
+                    cohort_plant::Model::DynamicUnicycle(_) => ModelKind::DynamicUnicycle,
+                    cohort_plant::Model::CarLike(_) => ModelKind::CarLike,
+                });
+                info.safety_distance = r.safety.filter.is_some().then_some(r.safety.body_size);
             }
             Err(e) => info.resolve_error = Some(e.to_string()),
         }
@@ -654,6 +666,8 @@ impl ScenarioInfo {
             graphs: graphs(&doc),
             truth: plant_truth(&doc),
             resolve_error: None,
+            model: None,
+            safety_distance: None,
         })
     }
 }

@@ -17,22 +17,36 @@
 //! Message times are the run's simulated time, as in the MCAP file. After the run's last
 //! tick the viewer says so and keeps serving the last state until it is stopped.
 
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, Result, bail};
 use cohort_ipc::observe::Observer;
 use cohort_ipc_schema::Frame;
 use cohort_report::foxglove::{
-    EVENT_SCHEMA, SceneVehicle, errors, event, nanos, numbers_schema, scene, scene_schema,
+    EVENT_SCHEMA, SceneLinks, SceneVehicle, Status, TOPOLOGY_SCHEMA, errors, event, nanos, numbers,
+    numbers_schema, scene, scene_schema, status, status_schema, topology, transforms,
+    transforms_schema,
 };
+use cohort_report::run::{ModelKind, ScenarioInfo, input_columns};
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
-use serde_json::{Value, json};
+use serde_json::Value;
+
+mod playback;
 
 /// `cohort view <RUN_ID>`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ViewArgs {
-    /// The run id `cohort run` printed (or gave with --run-id).
+    /// The run id `cohort run` printed (or gave with --run-id): a live run; or a run
+    /// folder (a path to an existing folder): played back, with a time slider.
+    #[arg(value_name = "RUN_ID|RUN_DIR")]
     pub run_id: String,
+    /// (live run) The run's folder (its `--out`), for what the frames do not carry: the
+    /// names of the states and inputs, the scenario's graphs (to draw a link down) and
+    /// the safety distance.
+    #[arg(long, value_name = "DIR")]
+    pub run_dir: Option<PathBuf>,
     /// Address and port to serve on. The server answers anyone who can reach it: keep
     /// the default (this machine only) unless the network is yours; port 0 picks a free
     /// one (printed).
@@ -53,23 +67,110 @@ pub struct ViewArgs {
     pub host: Option<String>,
 }
 
-/// The channels of the view, each a JSON channel with its JSON Schema.
-struct Channels {
-    ctx: std::sync::Arc<Context>,
-    scene: std::sync::Arc<RawChannel>,
-    errors: std::sync::Arc<RawChannel>,
-    events: std::sync::Arc<RawChannel>,
-    status: std::sync::Arc<RawChannel>,
-    /// Per vehicle.
-    vehicles: Vec<std::sync::Arc<RawChannel>>,
+/// What the viewer knows of a live run from its folder's `scenario.toml` (`--run-dir`):
+/// the model (the names of the states and inputs), the graphs (the links down) and the
+/// safety distance. Without it the states are `x, y, theta`, the inputs `u1, u2`, and no
+/// link is drawn down.
+#[derive(Debug, Clone, Default)]
+pub struct Known {
+    pub scenario: Option<ScenarioInfo>,
 }
 
-fn channel(
-    ctx: &std::sync::Arc<Context>,
+impl Known {
+    /// Reads `dir/scenario.toml`.
+    pub fn of_dir(dir: &Path) -> Result<Known> {
+        let path = dir.join(cohort_runfolder::SCENARIO);
+        let info = ScenarioInfo::load(&path)?;
+        Ok(Known {
+            scenario: Some(info),
+        })
+    }
+
+    fn model(&self) -> Option<ModelKind> {
+        self.scenario.as_ref().and_then(|s| s.model)
+    }
+
+    /// The names of the states a frame's `states[j]` hold, in order.
+    fn state_names(&self) -> Vec<&'static str> {
+        match self.model() {
+            None => vec!["x", "y", "theta"],
+            Some(m) => {
+                let inputs = input_columns(m);
+                m.base_columns()
+                    .iter()
+                    .copied()
+                    .filter(|c| {
+                        !inputs.contains(c)
+                            && !c.ends_with("_error")
+                            && !c.ends_with("_ref")
+                            && *c != "reference"
+                    })
+                    .collect()
+            }
+        }
+    }
+
+    /// The names of the inputs a frame's `inputs[j]` hold, in order.
+    fn input_names(&self) -> Vec<&'static str> {
+        self.model()
+            .map_or(vec!["u1", "u2"], |m| input_columns(m).to_vec())
+    }
+
+    /// The leader's fields from its pose and velocity.
+    fn leader_fields(&self, p: [f64; 3], v: [f64; 2]) -> Vec<(&'static str, f64)> {
+        match self.model() {
+            Some(ModelKind::SingleIntegrator) => vec![("state", p[0]), ("u", v[0])],
+            Some(ModelKind::DoubleIntegrator) => vec![("state", p[0]), ("d", v[0])],
+            _ => vec![
+                ("x", p[0]),
+                ("y", p[1]),
+                ("theta", p[2]),
+                ("v", v[0]),
+                ("w", v[1]),
+            ],
+        }
+    }
+
+    /// The graph in force: its name and links `(receiver, sender)` (none if unknown).
+    fn graph(&self, index: usize) -> (String, Vec<(usize, usize)>) {
+        match self.scenario.as_ref().and_then(|s| s.graphs.get(index)) {
+            Some((name, links)) => (
+                name.clone(),
+                links.iter().map(|l| (l.receiver, l.sender)).collect(),
+            ),
+            None => (index.to_string(), Vec::new()),
+        }
+    }
+
+    fn safety(&self) -> Option<f64> {
+        self.scenario.as_ref().and_then(|s| s.safety_distance)
+    }
+}
+
+/// The channels of the view, each a JSON channel with its JSON Schema.
+struct Channels {
+    ctx: Arc<Context>,
+    scene: Arc<RawChannel>,
+    tf: Arc<RawChannel>,
+    leader: Arc<RawChannel>,
+    errors: Arc<RawChannel>,
+    topology: Arc<RawChannel>,
+    events: Arc<RawChannel>,
+    status: Arc<RawChannel>,
+    /// Per vehicle: state, input, error.
+    vehicles: Vec<[Arc<RawChannel>; 3]>,
+    known: Known,
+    /// What `/topology` last said: graph, epoch, alive.
+    topology_sent: std::cell::Cell<Option<(u32, u64, u64)>>,
+}
+
+/// A JSON channel of `ctx` with its JSON Schema.
+pub(crate) fn channel(
+    ctx: &Arc<Context>,
     topic: &str,
     schema: &str,
     data: Vec<u8>,
-) -> Result<std::sync::Arc<RawChannel>> {
+) -> Result<Arc<RawChannel>> {
     ChannelBuilder::new(topic)
         .context(ctx)
         .message_encoding("json")
@@ -78,56 +179,82 @@ fn channel(
         .with_context(|| format!("making the Foxglove channel {topic}"))
 }
 
-/// The JSON Schema of `cohort.Status`.
-fn status_schema() -> Vec<u8> {
-    json!({"title": "cohort.Status", "type": "object", "properties": {
-        "t": {"type": "number"}, "tick": {"type": "integer"},
-        "last_tick": {"type": "integer"}, "graph": {"type": "integer"},
-        "vehicles": {"type": "integer"}, "alive": {"type": "integer"},
-        "connected": {"type": "boolean"}, "ended": {"type": "boolean"}}})
-    .to_string()
-    .into_bytes()
+/// Logs `msg` on `channel` at simulated time `t`.
+pub(crate) fn log(channel: &RawChannel, t: f64, msg: &Value) {
+    channel.log_with_meta(
+        msg.to_string().as_bytes(),
+        PartialMetadata::with_log_time(nanos(t)),
+    );
+}
+
+fn names(list: &[&str]) -> Vec<String> {
+    list.iter().map(|s| s.to_string()).collect()
 }
 
 impl Channels {
     /// The channels of a run of `m` vehicles.
-    fn new(m: usize) -> Result<Channels> {
+    fn new(m: usize, known: Known) -> Result<Channels> {
         let ctx = Context::new();
-        let names = ["max_position_error".to_string(), "max_heading_error".into()];
-        let error = ["position_error".to_string(), "heading_error".into()];
+        let error = names(&["position_error", "heading_error"]);
+        let state = names(&known.state_names());
+        let input = names(&known.input_names());
         let vehicles = (1..=m)
-            .map(|j| {
-                channel(
-                    &ctx,
-                    &format!("/vehicle/{j}/error"),
-                    "cohort.Error",
-                    numbers_schema("cohort.Error", &error),
-                )
+            .map(|j| -> Result<[Arc<RawChannel>; 3]> {
+                let ch = |what: &str, name: &str, fields: &[String]| {
+                    channel(
+                        &ctx,
+                        &format!("/vehicle/{j}/{what}"),
+                        name,
+                        numbers_schema(name, fields),
+                    )
+                };
+                Ok([
+                    ch("state", "cohort.State", &state)?,
+                    ch("input", "cohort.Input", &input)?,
+                    ch("error", "cohort.Error", &error)?,
+                ])
             })
             .collect::<Result<_>>()?;
+        let leader: Vec<String> = known
+            .leader_fields([0.0; 3], [0.0; 2])
+            .iter()
+            .map(|(n, _)| n.to_string())
+            .collect();
         Ok(Channels {
             scene: channel(&ctx, "/scene", "foxglove.SceneUpdate", scene_schema())?,
+            tf: channel(&ctx, "/tf", "foxglove.FrameTransforms", transforms_schema())?,
+            leader: channel(
+                &ctx,
+                "/leader",
+                "cohort.Leader",
+                numbers_schema("cohort.Leader", &leader),
+            )?,
             errors: channel(
                 &ctx,
                 "/errors",
                 "cohort.Errors",
-                numbers_schema("cohort.Errors", &names),
+                numbers_schema(
+                    "cohort.Errors",
+                    &names(&["max_position_error", "max_heading_error"]),
+                ),
+            )?,
+            topology: channel(
+                &ctx,
+                "/topology",
+                "cohort.Topology",
+                TOPOLOGY_SCHEMA.to_vec(),
             )?,
             events: channel(&ctx, "/events", "cohort.Event", EVENT_SCHEMA.to_vec())?,
             status: channel(&ctx, "/status", "cohort.Status", status_schema())?,
             vehicles,
+            known,
+            topology_sent: std::cell::Cell::new(None),
             ctx,
         })
     }
 
-    fn log(channel: &RawChannel, t: f64, msg: &Value) {
-        channel.log_with_meta(
-            msg.to_string().as_bytes(),
-            PartialMetadata::with_log_time(nanos(t)),
-        );
-    }
-
-    /// Sends what `f` shows: the scene, the errors, the status.
+    /// Sends what `f` shows: the scene, the transforms, the numbers, the status, and the
+    /// topology when it changed.
     fn frame(&self, f: &Frame, ended: bool) {
         let m = (f.vehicles as usize).min(self.vehicles.len());
         let t = f.header.sim_time;
@@ -141,41 +268,82 @@ impl Channels {
             })
             .collect();
         let leader = Some((f.leader_pose[0], f.leader_pose[1], f.leader_pose[2]));
-        let mut links = Vec::new();
+        let mut up = Vec::new();
         for j in 0..m {
             if f.leader_links >> j & 1 == 1 {
-                links.push((0, j + 1));
+                up.push((0, j + 1));
             }
             for i in 0..m {
                 if f.links[j] >> i & 1 == 1 {
-                    links.push((i + 1, j + 1));
+                    up.push((i + 1, j + 1));
                 }
             }
         }
-        Self::log(&self.scene, t, &scene(t, &vehicles, leader, &links));
-        let live = (0..m).filter(|&j| alive(j));
-        let worst = cohort_runfolder::worst_errors(live.map(|j| (f.errors[j][0], f.errors[j][1])));
-        Self::log(&self.errors, t, &errors(t, worst));
-        for (j, ch) in self.vehicles.iter().enumerate().take(m) {
-            Self::log(
-                ch,
+        // Down: of the graph in force, between live vehicles, and not in force.
+        let (graph, graph_links) = self.known.graph(f.graph as usize);
+        let live = |v: usize| v == 0 || (v <= m && alive(v - 1));
+        let down = graph_links
+            .iter()
+            .map(|&(r, s)| (s, r))
+            .filter(|&(s, r)| live(s) && live(r) && !up.contains(&(s, r)))
+            .collect();
+        let links = SceneLinks { up, down };
+        log(
+            &self.scene,
+            t,
+            &scene(t, &vehicles, leader, &links, self.known.safety()),
+        );
+        log(&self.tf, t, &transforms(t, &vehicles, leader));
+        log(
+            &self.leader,
+            t,
+            &numbers(t, self.known.leader_fields(f.leader_pose, f.leader_vel)),
+        );
+        let state = self.known.state_names();
+        let input = self.known.input_names();
+        for (j, [st, inp, err]) in self.vehicles.iter().enumerate().take(m) {
+            log(st, t, &numbers(t, state.iter().copied().zip(f.states[j])));
+            log(inp, t, &numbers(t, input.iter().copied().zip(f.inputs[j])));
+            log(
+                err,
                 t,
-                &json!({"t": t, "position_error": f.errors[j][0],
-                        "heading_error": f.errors[j][1]}),
+                &numbers(
+                    t,
+                    [
+                        ("position_error", f.errors[j][0]),
+                        ("heading_error", f.errors[j][1]),
+                    ],
+                ),
             );
         }
-        Self::log(
-            &self.status,
-            t,
-            &json!({"t": t, "tick": f.header.tick, "last_tick": f.last_tick,
-                    "graph": f.graph, "vehicles": m, "alive": f.alive.count_ones(),
-                    "connected": f.connected == 1, "ended": ended}),
-        );
+        let live_errors = (0..m).filter(|&j| alive(j));
+        let worst =
+            cohort_runfolder::worst_errors(live_errors.map(|j| (f.errors[j][0], f.errors[j][1])));
+        log(&self.errors, t, &errors(t, worst));
+        let key = (f.graph, f.epoch, f.alive);
+        if self.topology_sent.get() != Some(key) {
+            self.topology_sent.set(Some(key));
+            log(
+                &self.topology,
+                t,
+                &topology(t, &graph, f.graph as usize, &links, f.connected == 1),
+            );
+        }
+        let st = Status {
+            tick: f.header.tick,
+            last_tick: f.last_tick,
+            graph: f.graph as usize,
+            vehicles: m,
+            alive: f.alive.count_ones() as usize,
+            connected: f.connected == 1,
+            ended,
+        };
+        log(&self.status, t, &status(t, &st));
     }
 }
 
 /// Serves run `args.run_id` until it is stopped (or, with `--exit-at-end`, until the
-/// run's last tick has been sent).
+/// run's last tick has been sent); a run folder is played back ([`playback`]).
 pub fn view(args: &ViewArgs) -> Result<()> {
     if !(args.rate.is_finite() && args.rate > 0.0) {
         bail!(
@@ -193,6 +361,20 @@ pub fn view(args: &ViewArgs) -> Result<()> {
                 args.listen
             )
         })?;
+    let folder = Path::new(&args.run_id);
+    if folder.is_dir() {
+        return playback::play(folder, args, host, port);
+    }
+    if args.run_id.contains('/') {
+        bail!(
+            "{}: no such run folder (a run folder is an existing folder; a run id has no '/')",
+            args.run_id
+        );
+    }
+    let known = match &args.run_dir {
+        Some(dir) => Known::of_dir(dir).with_context(|| format!("--run-dir {}", dir.display()))?,
+        None => Known::default(),
+    };
     cohort_ipc::domain::set_host(args.host.as_deref())?;
     cohort_os::signals::install();
     let observer = Observer::open(
@@ -219,7 +401,7 @@ pub fn view(args: &ViewArgs) -> Result<()> {
         }
         std::thread::sleep(Duration::from_millis(5));
     };
-    let channels = Channels::new(first.vehicles as usize)?;
+    let channels = Channels::new(first.vehicles as usize, known)?;
     let server = WebSocketServer::new()
         .name(format!("cohort run {}", args.run_id))
         .context(&channels.ctx)
@@ -239,7 +421,7 @@ pub fn view(args: &ViewArgs) -> Result<()> {
         std::thread::sleep(next.saturating_duration_since(Instant::now()));
         next += period;
         while let Some(e) = observer.next_event()? {
-            Channels::log(
+            log(
                 &channels.events,
                 e.t,
                 &event(e.t, e.tick, &e.kind, &e.detail),
