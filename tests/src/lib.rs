@@ -2,9 +2,11 @@
 //! the real binaries found next to the test executable, unique run ids and scratch
 //! folders (so test binaries running at once never collide), `cohort run` with a timeout,
 //! the children of a process from `/proc`, output text for assertion messages, and a
-//! Python agent taking a vehicle's place in a run ([`python_agent`]). Tests signal only
+//! Python agent taking a vehicle's place in a run ([`python_agent`]), and a Foxglove
+//! WebSocket client for `cohort view` ([`foxglove_client`]). Tests signal only
 //! their own children, by pid.
 
+pub mod foxglove_client;
 pub mod python_agent;
 
 use std::path::{Path, PathBuf};

@@ -6,110 +6,13 @@
 //! vehicle positions the scene shows are those of `trajectory.csv` at the tick its log
 //! time names, bit for bit.
 
-use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
-use std::net::TcpStream;
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
+use cohort_tests::foxglove_client::*;
 use cohort_tests::*;
-use serde_json::{Value, json};
-use tungstenite::client::IntoClientRequest;
-use tungstenite::{Message, WebSocket};
-
-type Socket = WebSocket<TcpStream>;
-
-/// A client connected to `port` with Foxglove's subprotocol, and the channels the server
-/// advertised (topic -> id).
-fn connect(port: u16) -> (Socket, HashMap<String, u64>) {
-    let mut request = format!("ws://127.0.0.1:{port}/")
-        .into_client_request()
-        .expect("a request");
-    request.headers_mut().insert(
-        "Sec-WebSocket-Protocol",
-        "foxglove.sdk.v1".parse().expect("a header"),
-    );
-    let stream = TcpStream::connect(("127.0.0.1", port)).expect("connecting to cohort view");
-    stream
-        .set_read_timeout(Some(Duration::from_secs(20)))
-        .expect("a timeout");
-    let (mut ws, _) = tungstenite::client(request, stream).expect("the WebSocket handshake");
-    let mut channels = HashMap::new();
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while !channels.contains_key("/status") && Instant::now() < deadline {
-        if let Message::Text(t) = ws.read().expect("the server's first messages") {
-            let v: Value = serde_json::from_str(&t).expect("JSON");
-            if v["op"] == "advertise" {
-                for c in v["channels"].as_array().expect("channels") {
-                    channels.insert(
-                        c["topic"].as_str().expect("a topic").to_string(),
-                        c["id"].as_u64().expect("an id"),
-                    );
-                }
-            }
-        }
-    }
-    (ws, channels)
-}
-
-/// Subscribes to `topics` (subscription id = its index + 1).
-fn subscribe(ws: &mut Socket, channels: &HashMap<String, u64>, topics: &[&str]) {
-    let subs: Vec<Value> = topics
-        .iter()
-        .enumerate()
-        .map(|(i, t)| json!({"id": i + 1, "channelId": channels[*t]}))
-        .collect();
-    ws.send(Message::Text(
-        json!({"op": "subscribe", "subscriptions": subs})
-            .to_string()
-            .into(),
-    ))
-    .expect("subscribing");
-}
-
-/// The messages of a client until the status says the run ended: (subscription id, log
-/// time in ns, payload).
-fn read_to_end(ws: &mut Socket, status_sub: u32) -> Vec<(u32, u64, Value)> {
-    let mut out = Vec::new();
-    loop {
-        let msg = match ws.read() {
-            Ok(m) => m,
-            Err(e) => panic!("reading from cohort view: {e}"),
-        };
-        let Message::Binary(b) = msg else { continue };
-        assert_eq!(b[0], 1, "a message data frame");
-        let sub = u32::from_le_bytes(b[1..5].try_into().expect("4 bytes"));
-        let time = u64::from_le_bytes(b[5..13].try_into().expect("8 bytes"));
-        let v: Value = serde_json::from_slice(&b[13..]).expect("a JSON payload");
-        let ended = sub == status_sub && v["ended"] == true;
-        out.push((sub, time, v));
-        if ended {
-            return out;
-        }
-    }
-}
-
-/// `(x, y)` of each vehicle row of `trajectory.csv`, by `(tick, vehicle)`.
-fn positions(out: &std::path::Path) -> HashMap<(u64, u64), (f64, f64)> {
-    let text = std::fs::read_to_string(out.join("trajectory.csv")).expect("trajectory.csv");
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
-    let col = |n: &str| header.iter().position(|h| *h == n).expect(n);
-    let (tick, vehicle, x, y) = (col("tick"), col("vehicle"), col("x"), col("y"));
-    lines
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            let n = |i: usize| f[i].parse::<f64>().expect("a number");
-            (
-                (
-                    f[tick].parse().expect("tick"),
-                    f[vehicle].parse().expect("vehicle"),
-                ),
-                (n(x), n(y)),
-            )
-        })
-        .collect()
-}
+use serde_json::Value;
 
 #[test]
 fn two_foxglove_clients_see_a_lockstep_run_which_stays_byte_for_byte() {

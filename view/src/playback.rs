@@ -159,8 +159,13 @@ pub fn play(dir: &Path, args: &super::ViewArgs, host: &str, port: u16) -> Result
     let period = Duration::from_secs_f64(1.0 / args.rate);
     let mut next = 0usize;
     let mut last = Instant::now();
+    let mut finished = false;
     while !cohort_os::signals::stop_requested() {
         std::thread::sleep(period);
+        // A period after the last message, so that it reaches the clients first.
+        if finished {
+            break;
+        }
         let wall = last.elapsed();
         last = Instant::now();
         let mut c = listener.control.lock().unwrap_or_else(|p| p.into_inner());
@@ -183,9 +188,7 @@ pub fn play(dir: &Path, args: &super::ViewArgs, host: &str, port: u16) -> Result
             c.ended = true;
             c.playing = false;
             server.broadcast_playback_state(c.state(false));
-            if args.exit_at_end {
-                break;
-            }
+            finished = args.exit_at_end;
         }
     }
     server.stop().wait_blocking();
