@@ -149,6 +149,14 @@ pub struct SceneLinks {
     pub down: Vec<(usize, usize)>,
 }
 
+/// `(sender, receiver)` pairs by receiver, then sender: one order whatever the source
+/// (a frame's bit sets, a scenario's graph), so the live view and the export agree.
+fn sorted(pairs: &[(usize, usize)]) -> Vec<(usize, usize)> {
+    let mut v = pairs.to_vec();
+    v.sort_by_key(|&(s, r)| (r, s));
+    v
+}
+
 /// The `foxglove.SceneUpdate` at time `t`: the vehicles, the leader's pose `(x, y, theta)`
 /// if it has one, the links, and `safety`, the `[safety]` distance `D` if the filter is
 /// on (a disc of that radius around each live vehicle: no other vehicle's centre enters it).
@@ -190,8 +198,8 @@ pub fn scene(
     }
     let segments = |pairs: &[(usize, usize)], thickness: f64, rgb: Value| {
         let mut points = Vec::new();
-        for (sender, receiver) in pairs {
-            if let (Some(a), Some(b)) = (positions.get(sender), positions.get(receiver)) {
+        for (sender, receiver) in sorted(pairs) {
+            if let (Some(a), Some(b)) = (positions.get(&sender), positions.get(&receiver)) {
                 points.push(json!({"x": a.0, "y": a.1, "z": 0.0}));
                 points.push(json!({"x": b.0, "y": b.1, "z": 0.0}));
             }
@@ -275,7 +283,10 @@ pub const TOPOLOGY_SCHEMA: &[u8] = br#"{"title":"cohort.Topology","type":"object
 /// whether the links in force give every live vehicle a path from the leader.
 pub fn topology(t: f64, name: &str, index: usize, links: &SceneLinks, connected: bool) -> Value {
     let text = |pairs: &[(usize, usize)]| -> Vec<String> {
-        pairs.iter().map(|(s, r)| format!("{r}<-{s}")).collect()
+        sorted(pairs)
+            .into_iter()
+            .map(|(s, r)| format!("{r}<-{s}"))
+            .collect()
     };
     json!({"t": t, "graph": name, "index": index, "link_count": links.up.len(),
            "links": text(&links.up), "down": text(&links.down), "connected": connected})

@@ -2,7 +2,8 @@
 //! `cohort view`: connect and collect the advertised channels, subscribe, read message
 //! data (opcode 1: subscription id, log time, JSON payload), and for a played-back run
 //! folder the playback requests (opcode 3) and the server's time (opcode 2) and playback
-//! state (opcode 5). Shared by the tests of the live view and of playback.
+//! state (opcode 5); and every message of an MCAP file ([`mcap_messages`]). Shared by the
+//! tests of the live view, of playback and of the MCAP export.
 
 use std::collections::HashMap;
 use std::net::TcpStream;
@@ -181,4 +182,24 @@ pub fn await_playback_state(ws: &mut Socket, id: &str) -> u64 {
             return current_time;
         }
     }
+}
+
+/// Every message of `path`: topic -> (log time ns, JSON) in order.
+pub fn mcap_messages(
+    path: &std::path::Path,
+) -> std::collections::BTreeMap<String, Vec<(u64, serde_json::Value)>> {
+    let bytes = std::fs::read(path).expect("mcap");
+    let mut out: std::collections::BTreeMap<String, Vec<(u64, serde_json::Value)>> =
+        std::collections::BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).expect("an mcap file") {
+        let m = m.expect("a message");
+        assert_eq!(m.channel.message_encoding, "json");
+        let schema = m.channel.schema.as_ref().expect("a schema");
+        assert_eq!(schema.encoding, "jsonschema");
+        let v: serde_json::Value = serde_json::from_slice(&m.data).expect("JSON");
+        out.entry(m.channel.topic.clone())
+            .or_default()
+            .push((m.log_time, v));
+    }
+    out
 }

@@ -5,11 +5,11 @@
 //! * `cohort run --mcap` writes run.mcap, read back with the mcap crate: its channels,
 //!   message counts and values against trajectory.csv.
 
-use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
+use cohort_tests::foxglove_client::mcap_messages;
 use cohort_tests::{cohort, python, run_ok, scratch, skip, text};
 
 const LIMIT: Duration = Duration::from_secs(120);
@@ -94,23 +94,6 @@ fn parquet_as_processes_matches_the_in_process_csv_and_reads_in_pyarrow() {
         Err(why) => skip("parquet_..._reads_in_pyarrow", &why),
     }
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// Every message of `path`: topic -> (log time ns, JSON) in order.
-fn mcap_messages(path: &Path) -> BTreeMap<String, Vec<(u64, serde_json::Value)>> {
-    let bytes = std::fs::read(path).expect("mcap");
-    let mut out: BTreeMap<String, Vec<(u64, serde_json::Value)>> = BTreeMap::new();
-    for m in mcap::MessageStream::new(&bytes).expect("an mcap file") {
-        let m = m.expect("a message");
-        assert_eq!(m.channel.message_encoding, "json");
-        let schema = m.channel.schema.as_ref().expect("a schema");
-        assert_eq!(schema.encoding, "jsonschema");
-        let v: serde_json::Value = serde_json::from_slice(&m.data).expect("JSON");
-        out.entry(m.channel.topic.clone())
-            .or_default()
-            .push((m.log_time, v));
-    }
-    out
 }
 
 #[test]

@@ -7,7 +7,9 @@
 //! shows `trajectory.csv`'s positions bit for bit, and every 20 ms of the run has its
 //! scene; a seek while paused sends the scene of that time next, which draws 1<-0 down
 //! inside the outage and not before it. A folder that is not a run is refused, naming
-//! the file.
+//! the file. And a live view of the same run (`--run-dir` for its scenario) sends, for
+//! the run's last tick, the very `/scene`, `/tf`, `/status` and `/vehicle/1/error`
+//! messages the MCAP export of that run writes.
 
 use std::collections::{BTreeSet, HashMap};
 use std::io::{BufRead, BufReader};
@@ -33,27 +35,38 @@ static RUN: LazyLock<PathBuf> = LazyLock::new(|| {
     out
 });
 
-/// `cohort view DIR --rate 50` on a free port, and that port (from its first line).
-fn serve(dir: &Path, extra: &[&str]) -> (Child, u16) {
-    let mut viewer = Command::new(bin("cohort"))
+/// `cohort view TARGET --rate 50 <extra>` on a free port.
+fn spawn_view(target: &Path, extra: &[&str]) -> Child {
+    Command::new(bin("cohort"))
         .arg("view")
-        .arg(dir)
+        .arg(target)
         .args(["--listen", "127.0.0.1:0", "--rate", "50"])
         .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .expect("spawning cohort view");
+        .expect("spawning cohort view")
+}
+
+/// The port `viewer` serves on, from its first line (once it serves).
+fn port_of(viewer: &mut Child) -> u16 {
+    let mut said = BufReader::new(viewer.stdout.take().expect("piped"));
     let mut first = String::new();
-    BufReader::new(viewer.stdout.take().expect("piped"))
-        .read_line(&mut first)
-        .expect("the viewer's first line");
-    let port = first
+    said.read_line(&mut first).expect("the viewer's first line");
+    // The rest is read too, so that its later lines never meet a closed pipe.
+    std::thread::spawn(move || std::io::copy(&mut said, &mut std::io::sink()));
+    first
         .split_once("ws://127.0.0.1:")
         .map(|(_, r)| r)
         .and_then(|r| r.split_whitespace().next())
         .and_then(|p| p.parse().ok())
-        .unwrap_or_else(|| panic!("no port in {first:?}"));
+        .unwrap_or_else(|| panic!("no port in {first:?}"))
+}
+
+/// [`spawn_view`] of a run folder, and its port.
+fn serve(dir: &Path, extra: &[&str]) -> (Child, u16) {
+    let mut viewer = spawn_view(dir, extra);
+    let port = port_of(&mut viewer);
     (viewer, port)
 }
 
@@ -230,4 +243,63 @@ fn a_folder_that_is_not_a_run_is_refused_naming_the_file() {
     assert!(port > 0);
     signal(viewer.id(), libc::SIGTERM);
     let _ = viewer.wait();
+}
+
+#[test]
+fn the_live_view_sends_the_mcap_exports_messages_for_the_last_tick() {
+    let id = unique("view-mcap");
+    let run_dir = RUN.to_str().expect("UTF-8").to_string();
+    let mut viewer = spawn_view(
+        Path::new(&id),
+        &["--exit-at-end", "--wait", "120", "--run-dir", &run_dir],
+    );
+    let out = scratch("view-mcap-run");
+    let run = run_cmd(
+        "faults-link-outage",
+        "processes",
+        &out,
+        &[
+            "--run-id",
+            &id,
+            "--duration",
+            "12",
+            "--record-every",
+            "10",
+            "--mcap",
+        ],
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .expect("spawning cohort run");
+    let port = port_of(&mut viewer);
+    let (mut ws, channels) = connect(port);
+    let topics = ["/scene", "/tf", "/status", "/vehicle/1/error"];
+    subscribe(&mut ws, &channels, &topics);
+    let got = read_to_end(&mut ws, 3);
+    let run = wait_output(run, Duration::from_secs(600));
+    assert!(run.status.success(), "the viewed run: {}", text(&run));
+    let viewer = wait_output(viewer, Duration::from_secs(60));
+    assert!(viewer.status.success(), "cohort view: {}", text(&viewer));
+    // The live scenes draw 1<-0 down inside the outage (8 s to 11 s), and only there.
+    for (_, time, scene) in got.iter().filter(|m| m.0 == 1) {
+        let tick = tick_of(*time);
+        if (8100..=10900).contains(&tick) {
+            assert_eq!(down_points(scene), 2, "tick {tick}");
+        } else if !(7900..=11100).contains(&tick) {
+            assert_eq!(down_points(scene), 0, "tick {tick}");
+        }
+    }
+    let exported = mcap_messages(&out.join("run.mcap"));
+    for (k, topic) in topics.iter().enumerate() {
+        let live = got
+            .iter()
+            .rfind(|m| m.0 == k as u32 + 1)
+            .unwrap_or_else(|| panic!("no live {topic}"));
+        let (time, message) = exported[*topic].last().expect("exported messages");
+        assert_eq!(tick_of(live.1), 12000, "{topic}: the run's last tick");
+        assert_eq!(live.1, *time, "{topic}: the log time");
+        assert_eq!(&live.2, message, "{topic} at the last tick");
+    }
+    assert_no_shm(&id);
 }
