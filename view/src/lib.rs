@@ -58,7 +58,8 @@ pub struct ViewArgs {
     /// Seconds to wait for the run to start (the viewer may come first).
     #[arg(long, value_name = "SECONDS", default_value_t = 30.0)]
     pub wait: f64,
-    /// Stop once the run has ended instead of serving its last state until stopped.
+    /// Stop once the run has ended (a playback: once its last message has gone out),
+    /// a second after the last message, instead of serving the last state until stopped.
     #[arg(long)]
     pub exit_at_end: bool,
     /// The host tag the run was started with (`cohort run --host`; only for several hosts
@@ -66,6 +67,10 @@ pub struct ViewArgs {
     #[arg(long, value_name = "TAG")]
     pub host: Option<String>,
 }
+
+/// How long `--exit-at-end` keeps serving after the last message: a client that reads
+/// late (its backlog still in the server's queue) gets the end before the server stops.
+pub(crate) const LINGER: Duration = Duration::from_secs(1);
 
 /// What the viewer knows of a live run from its folder's `scenario.toml` (`--run-dir`):
 /// the model (the names of the states and inputs), the graphs (the links down) and the
@@ -415,8 +420,9 @@ pub fn view(args: &ViewArgs) -> Result<()> {
     );
     let period = Duration::from_secs_f64(1.0 / args.rate);
     let mut next = Instant::now();
-    let mut ended = first.header.tick >= first.last_tick;
+    let ended = first.header.tick >= first.last_tick;
     channels.frame(&first, ended);
+    let mut ended_at = ended.then(Instant::now);
     while !cohort_os::signals::stop_requested() {
         std::thread::sleep(next.saturating_duration_since(Instant::now()));
         next += period;
@@ -427,16 +433,17 @@ pub fn view(args: &ViewArgs) -> Result<()> {
                 &event(e.t, e.tick, &e.kind, &e.detail),
             );
         }
-        if ended {
-            if args.exit_at_end {
+        if let Some(at) = ended_at {
+            if args.exit_at_end && at.elapsed() >= LINGER {
                 break;
             }
             continue;
         }
         if let Some(f) = observer.newest_frame()? {
-            ended = f.header.tick >= f.last_tick;
+            let ended = f.header.tick >= f.last_tick;
             channels.frame(&f, ended);
             if ended {
+                ended_at = Some(Instant::now());
                 println!(
                     "cohort view: run {} ended at tick {}",
                     args.run_id, f.header.tick
@@ -444,6 +451,19 @@ pub fn view(args: &ViewArgs) -> Result<()> {
             }
         }
     }
-    server.stop().wait_blocking();
+    stop(server);
     Ok(())
+}
+
+/// Stops `server`, waiting at most [`LINGER`] for its connections to close: the server
+/// sends each client a Close frame, which waits forever on a client that stopped
+/// reading with its socket full.
+pub(crate) fn stop(server: foxglove::WebSocketServerHandle) {
+    let handle = server.stop();
+    let (done, wait) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        handle.wait_blocking();
+        let _ = done.send(());
+    });
+    let _ = wait.recv_timeout(LINGER);
 }

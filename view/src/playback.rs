@@ -159,11 +159,10 @@ pub fn play(dir: &Path, args: &super::ViewArgs, host: &str, port: u16) -> Result
     let period = Duration::from_secs_f64(1.0 / args.rate);
     let mut next = 0usize;
     let mut last = Instant::now();
-    let mut finished = false;
+    let mut finished: Option<Instant> = None;
     while !cohort_os::signals::stop_requested() {
         std::thread::sleep(period);
-        // A period after the last message, so that it reaches the clients first.
-        if finished {
+        if finished.is_some_and(|at| at.elapsed() >= super::LINGER) {
             break;
         }
         let wall = last.elapsed();
@@ -188,9 +187,11 @@ pub fn play(dir: &Path, args: &super::ViewArgs, host: &str, port: u16) -> Result
             c.ended = true;
             c.playing = false;
             server.broadcast_playback_state(c.state(false));
-            finished = args.exit_at_end;
+            if args.exit_at_end {
+                finished = Some(Instant::now());
+            }
         }
     }
-    server.stop().wait_blocking();
+    super::stop(server);
     Ok(())
 }
