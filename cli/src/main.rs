@@ -112,7 +112,8 @@ enum Command {
     Watch(cohort_launcher::watch::WatchArgs),
     /// Serve a live run to Foxglove over its WebSocket protocol (default
     /// ws://127.0.0.1:8765): the scene, the errors, the events, the status, as an
-    /// observer that never holds the run (docs/foxglove.md).
+    /// observer that never holds the run; or play a finished run folder back with a
+    /// time slider (docs/foxglove.md).
     View(cohort_view::ViewArgs),
     /// Run iceoryx2's Zenoh tunnel for one run on this host (normally started by
     /// `cohort run --only ...`): execs `cohort-tunnel`, built from the separate `tunnel/`

@@ -364,6 +364,11 @@ mod tests {
         }
     }
 
+    fn entity_of(scene: &Value, id: &str) -> Value {
+        let list = scene["entities"].as_array().unwrap();
+        list.iter().find(|e| e["id"] == id).unwrap().clone()
+    }
+
     #[test]
     fn down_links_and_safety_discs_are_drawn_apart_from_the_links_in_force() {
         let vehicles = [vehicle(1, 1.0, false), vehicle(2, 2.0, true)];
@@ -372,15 +377,7 @@ mod tests {
             down: vec![(1, 2)],
         };
         let s = scene(1.0, &vehicles, Some((0.0, 0.0, 0.0)), &links, Some(0.3));
-        let entity = |id: &str| {
-            s["entities"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .find(|e| e["id"] == id)
-                .unwrap()
-                .clone()
-        };
+        let entity = |id: &str| entity_of(&s, id);
         let up = &entity("links")["lines"][0];
         let down = &entity("links_down")["lines"][0];
         assert_eq!(up["points"].as_array().unwrap().len(), 2);
@@ -392,15 +389,7 @@ mod tests {
         assert_eq!(discs[0]["size"]["x"], 0.6);
         // Negative control: without [safety] no disc, without a down link no red line.
         let plain = scene(1.0, &vehicles, None, &SceneLinks::default(), None);
-        let ent = |id: &str| {
-            plain["entities"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .find(|e| e["id"] == id)
-                .unwrap()
-                .clone()
-        };
+        let ent = |id: &str| entity_of(&plain, id);
         assert!(ent("safety")["cylinders"].as_array().unwrap().is_empty());
         assert!(
             ent("links_down")["lines"][0]["points"]

@@ -1,19 +1,22 @@
 //! `cohort export mcap`: a run folder as `run.mcap`, for Foxglove (docs/foxglove.md).
 //!
-//! Written with the `mcap` crate, JSON-encoded messages with JSON Schemas (no
+//! [`stream`] makes the channels and messages for a [`Sink`]: the MCAP file here, or
+//! `cohort view RUN_DIR`'s playback. Written with the `mcap` crate, JSON-encoded messages with JSON Schemas (no
 //! protobuf), zstd-compressed chunks; log time = publish time = simulated time.
 //! Channels:
 //!
 //! | topic | schema | what |
 //! |---|---|---|
-//! | `/scene` | `foxglove.SceneUpdate` | the 2-D scene in frame `world`: every vehicle as an arrow (heading as a quaternion about z), the leader as a larger arrow, each vehicle's formation reference as a sphere, the communication links in force as lines (sender to receiver) |
+//! | `/scene` | `foxglove.SceneUpdate` | the 2-D scene in frame `world`: every vehicle as an arrow (heading as a quaternion about z), the leader as a larger arrow, each vehicle's formation reference as a sphere, the communication links in force as lines (sender to receiver), those of the graph in force that are down, the `[safety]` discs |
+//! | `/tf` | `foxglove.FrameTransforms` | `world` to `vehicle_J` and `leader`, at the scene's rate |
 //! | `/leader` | `cohort.Leader` | the leader's columns |
 //! | `/vehicle/J/state` | `cohort.State` | vehicle J's state columns (and `lost`, the law's extras) |
 //! | `/vehicle/J/input` | `cohort.Input` | vehicle J's applied inputs |
 //! | `/vehicle/J/error` | `cohort.Error` | vehicle J's position and heading errors |
 //! | `/errors` | `cohort.Errors` | the largest position and heading errors over the vehicles |
-//! | `/topology` | `cohort.Topology` | the graph in force and its links, at the start and at every switch |
+//! | `/topology` | `cohort.Topology` | the graph in force, its links in force and down, connectivity, at the start and at every change |
 //! | `/events` | `cohort.Event` | every row of `events.csv` |
+//! | `/status` | `cohort.Status` | tick, last tick, graph index, vehicles alive, connectivity, the end, at the scene's rate |
 //!
 //! Decimation: the scene at [`Rates::scene_hz`] (default 50 Hz) and the plot channels
 //! at [`Rates::plot_hz`] (default 100 Hz) of simulated time, each rounded to a whole

@@ -1,21 +1,27 @@
 //! `cohort view RUN_ID`: a live run of this host served over the Foxglove WebSocket
 //! protocol (the official `foxglove` crate's server), so that Foxglove shows it as it
-//! runs. The viewer is an observer of the run (the recorder's `observe/*` services, see
-//! `ipc-schema/README.md`): it takes the newest frame at its own rate, never holds the
-//! run, and may come and go while it runs. The messages are the JSON ones `cohort export
-//! mcap` writes (`cohort_report::foxglove`), on the same topics, so one layout serves a
-//! live run and a recorded one:
+//! runs; `cohort view RUN_DIR`: a finished run folder played back with a time slider
+//! ([`playback`]). The viewer of a live run is an observer of the run (the recorder's
+//! `observe/*` services, see `ipc-schema/README.md`): it takes the newest frame at its own
+//! rate, never holds the run, and may come and go while it runs. The messages are the
+//! JSON ones `cohort export mcap` writes (`cohort_report::foxglove`), on the same topics,
+//! so one layout serves a live run and a recorded one:
 //!
 //! | topic | schema | what |
 //! |---|---|---|
-//! | `/scene` | `foxglove.SceneUpdate` | vehicles, leader, formation references, links in force |
+//! | `/scene` | `foxglove.SceneUpdate` | vehicles, leader, formation references, links in force and down, safety discs |
+//! | `/tf` | `foxglove.FrameTransforms` | `world` to `vehicle_J` and `leader` |
+//! | `/leader` | `cohort.Leader` | the leader's pose and velocity |
+//! | `/vehicle/J/state`, `/input`, `/error` | `cohort.State`, `.Input`, `.Error` | vehicle J's state, applied input, errors |
 //! | `/errors` | `cohort.Errors` | the largest position and heading errors over the live vehicles |
-//! | `/vehicle/J/error` | `cohort.Error` | vehicle J's position and heading errors |
+//! | `/topology` | `cohort.Topology` | graph in force, links in force and down, connectivity, on change |
 //! | `/events` | `cohort.Event` | every row written to `events.csv` |
 //! | `/status` | `cohort.Status` | tick, last tick, graph in force, vehicles alive, connectivity, whether the run ended |
 //!
 //! Message times are the run's simulated time, as in the MCAP file. After the run's last
-//! tick the viewer says so and keeps serving the last state until it is stopped.
+//! tick the viewer says so and keeps serving the last state until it is stopped. What a
+//! frame does not carry (the names of the states, the graphs, the safety distance) comes
+//! from the run folder's `scenario.toml` (`--run-dir`, [`Known`]).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
