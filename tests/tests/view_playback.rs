@@ -9,7 +9,8 @@
 //! inside the outage and not before it. A folder that is not a run is refused, naming
 //! the file. And a live view of the same run (`--run-dir` for its scenario) sends, for
 //! the run's last tick, the very `/scene`, `/tf`, `/status` and `/vehicle/1/error`
-//! messages the MCAP export of that run writes.
+//! messages the MCAP export of that run writes. With `[safety]` on (crossing) each
+//! vehicle has its disc of the safety distance, and with it off (crossing-unsafe) none.
 
 use std::collections::{BTreeSet, HashMap};
 use std::io::{BufRead, BufReader};
@@ -302,4 +303,56 @@ fn the_live_view_sends_the_mcap_exports_messages_for_the_last_tick() {
         assert_eq!(&live.2, message, "{topic} at the last tick");
     }
     assert_no_shm(&id);
+}
+
+/// The first scene of run folder `dir` once the playback is paused and sought to 0.
+fn first_scene(dir: &Path) -> Value {
+    let (mut viewer, port) = serve(dir, &[]);
+    let (mut ws, channels) = connect(port);
+    subscribe(&mut ws, &channels, &["/scene"]);
+    playback_request(&mut ws, false, 1.0, Some(0), "start");
+    await_playback_state(&mut ws, "start");
+    // Data sent before the seek came first: the scene at 0 is the last at 0 to come,
+    // and comes before any later one now that playback is paused.
+    let scene = loop {
+        if let ServerFrame::Data(1, 0, scene) = read_frame(&mut ws) {
+            break scene;
+        }
+    };
+    signal(viewer.id(), libc::SIGTERM);
+    let _ = viewer.wait();
+    scene
+}
+
+#[test]
+fn with_safety_on_each_vehicle_has_its_disc_and_without_none() {
+    let discs = |scenario: &str| {
+        let out = scratch(scenario);
+        run_ok(
+            scenario,
+            "in-process",
+            &out,
+            &["--duration", "0.2"],
+            Duration::from_secs(300),
+        );
+        let scene = first_scene(&out);
+        let safety = scene["entities"]
+            .as_array()
+            .and_then(|e| e.iter().find(|e| e["id"] == "safety"))
+            .expect("the safety entity")["cylinders"]
+            .as_array()
+            .expect("cylinders")
+            .clone();
+        (safety, scene_positions(&scene))
+    };
+    // crossing: [safety] on, distance 0.2 m; crossing-unsafe: the same with it off.
+    let (on, at) = discs("crossing");
+    assert_eq!(on.len(), 5);
+    for (disc, (x, y)) in on.iter().zip(at) {
+        assert_eq!(disc["size"]["x"].as_f64(), Some(0.4));
+        let p = &disc["pose"]["position"];
+        assert_eq!((p["x"].as_f64(), p["y"].as_f64()), (Some(x), Some(y)));
+    }
+    let (off, _) = discs("crossing-unsafe");
+    assert!(off.is_empty(), "{off:?}");
 }
