@@ -1,8 +1,9 @@
-//! Runtime control of a live run: `cohort link`, `cohort vehicle`, `cohort status`, and the
-//! launcher's vehicle-death notices. All of them are requests to the run's topology manager
-//! on its request-response service `cohort/<run-id>/control/topology` (see
-//! ipc-schema/README.md); the manager applies a change at the first tick it has not
-//! published yet and answers with that tick.
+//! Runtime control of a live run: `cohort link`, `cohort vehicle`, `cohort status`, the
+//! launcher's vehicle-death notices, and `cohort view --allow-control`'s services (the
+//! latter through [`steer_link`] and [`steer_vehicle`], as the CLI). All of them are
+//! requests to the run's topology manager on its request-response service
+//! `cohort/<run-id>/control/topology` (see ipc-schema/README.md); the manager applies a
+//! change at the first tick it has not published yet and answers with that tick.
 
 use std::time::{Duration, Instant};
 
@@ -271,46 +272,91 @@ fn check(
     })
 }
 
+/// A change of a live run accepted by its topology manager: the manager's answer and the
+/// line `cohort link` / `cohort vehicle` prints (and `cohort view --allow-control` answers).
+#[derive(Debug, Clone)]
+pub struct Steered {
+    pub response: ControlResponse,
+    /// E.g. `run demo: link 3<-1 disabled from tick 812 (t = 0.812 s)`.
+    pub answer: String,
+}
+
+/// Disables or enables link `receiver<-sender` of run `run_id` (in the domain set with
+/// `cohort_ipc::domain::set_host`), waiting up to `timeout` for the manager's answer.
+pub fn steer_link(
+    run_id: &str,
+    action: LinkAction,
+    receiver: u32,
+    sender: u32,
+    timeout: Duration,
+) -> Result<Steered, ControlError> {
+    let (op, verb) = match action {
+        LinkAction::Disable => (control_op::DISABLE_LINK, "disabled"),
+        LinkAction::Enable => (control_op::ENABLE_LINK, "enabled"),
+    };
+    let r = ask(run_id, request(op, receiver, sender, 0), timeout)?;
+    Ok(steered(
+        r,
+        format!("run {run_id}: link {receiver}<-{sender} {verb}"),
+    ))
+}
+
+/// Disables vehicle `vehicle` of run `run_id`; as [`steer_link`].
+pub fn steer_vehicle(
+    run_id: &str,
+    action: VehicleAction,
+    vehicle: u32,
+    timeout: Duration,
+) -> Result<Steered, ControlError> {
+    let (req, verb) = match action {
+        VehicleAction::Disable => (
+            request(control_op::DISABLE_VEHICLE, 0, 0, vehicle),
+            "disabled",
+        ),
+    };
+    let r = ask(run_id, req, timeout)?;
+    Ok(steered(
+        r,
+        format!("run {run_id}: vehicle {vehicle} {verb}"),
+    ))
+}
+
+/// `what` completed with the tick (and time) the change takes effect at.
+fn steered(response: ControlResponse, what: String) -> Steered {
+    let answer = format!(
+        "{what} from tick {} (t = {} s)",
+        response.effective_tick,
+        effective_time(&response)
+    );
+    Steered { response, answer }
+}
+
 /// `cohort link`: disables or enables a link of a live run; prints the tick it takes
 /// effect at.
 pub fn link(args: &LinkArgs) -> Result<ControlResponse, ControlError> {
     cohort_ipc::domain::set_host(args.host.as_deref())?;
-    let op = match args.action {
-        LinkAction::Disable => control_op::DISABLE_LINK,
-        LinkAction::Enable => control_op::ENABLE_LINK,
-    };
-    let req = request(op, args.receiver, args.sender, 0);
-    let r = ask(&args.run_id, req, timeout_of(args.timeout)?)?;
-    let verb = match args.action {
-        LinkAction::Disable => "disabled",
-        LinkAction::Enable => "enabled",
-    };
-    println!(
-        "run {}: link {}<-{} {verb} from tick {} (t = {} s)",
-        args.run_id,
+    let s = steer_link(
+        &args.run_id,
+        args.action,
         args.receiver,
         args.sender,
-        r.effective_tick,
-        effective_time(&r)
-    );
-    Ok(r)
+        timeout_of(args.timeout)?,
+    )?;
+    println!("{}", s.answer);
+    Ok(s.response)
 }
 
 /// `cohort vehicle`: disables a vehicle of a live run; prints the tick it takes effect at.
 pub fn vehicle(args: &VehicleArgs) -> Result<ControlResponse, ControlError> {
     cohort_ipc::domain::set_host(args.host.as_deref())?;
-    let req = match args.action {
-        VehicleAction::Disable => request(control_op::DISABLE_VEHICLE, 0, 0, args.vehicle),
-    };
-    let r = ask(&args.run_id, req, timeout_of(args.timeout)?)?;
-    println!(
-        "run {}: vehicle {} disabled from tick {} (t = {} s)",
-        args.run_id,
+    let s = steer_vehicle(
+        &args.run_id,
+        args.action,
         args.vehicle,
-        r.effective_tick,
-        effective_time(&r)
-    );
-    Ok(r)
+        timeout_of(args.timeout)?,
+    )?;
+    println!("{}", s.answer);
+    Ok(s.response)
 }
 
 /// The simulated time of the response's effective tick.

@@ -16,6 +16,11 @@
 //!
 //! Message times are the run's simulated time, as in the MCAP file. After the run's last
 //! tick the viewer says so and keeps serving the last state until it is stopped.
+//!
+//! With `--allow-control` it also offers Foxglove services that steer the run as
+//! `cohort link` and `cohort vehicle` do (see [`control`]).
+
+pub mod control;
 
 use std::time::{Duration, Instant};
 
@@ -51,6 +56,11 @@ pub struct ViewArgs {
     /// on one machine) [default: untagged].
     #[arg(long, value_name = "TAG")]
     pub host: Option<String>,
+    /// Offer the Foxglove services /link and /vehicle, which disable or enable links and
+    /// disable vehicles of the run as `cohort link` and `cohort vehicle` do. Off by
+    /// default: the server checks no one, so anyone who can reach the port could use them.
+    #[arg(long)]
+    pub allow_control: bool,
 }
 
 /// The channels of the view, each a JSON channel with its JSON Schema.
@@ -227,9 +237,13 @@ pub fn view(args: &ViewArgs) -> Result<()> {
         std::thread::sleep(Duration::from_millis(5));
     };
     let channels = Channels::new(first.vehicles as usize)?;
-    let server = WebSocketServer::new()
+    let mut server = WebSocketServer::new()
         .name(format!("cohort run {}", args.run_id))
-        .context(&channels.ctx)
+        .context(&channels.ctx);
+    if args.allow_control {
+        server = server.services(control::services(&args.run_id));
+    }
+    let server = server
         .bind(host, port)
         .start_blocking()
         .with_context(|| format!("serving on {}", args.listen))?;
