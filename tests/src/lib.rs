@@ -155,6 +155,17 @@ pub fn cohort(args: &[&str]) -> Output {
     output_timeout(cmd, Duration::from_secs(120))
 }
 
+/// `cohort replay <run_dir> --out <out> --quiet` to its end.
+pub fn replay(run_dir: &Path, out: &Path) -> Output {
+    cohort(&[
+        "replay",
+        &run_dir.to_string_lossy(),
+        "--out",
+        &out.to_string_lossy(),
+        "--quiet",
+    ])
+}
+
 /// Newlines in `path` (0 if it is not there yet).
 pub fn lines(path: &Path) -> usize {
     std::fs::read(path)

@@ -92,13 +92,7 @@ fn a_live_run_with_commands_and_a_death_replays_byte_for_byte() {
 
     let again = base.join("again");
     let started = std::time::Instant::now();
-    let o = cohort(&[
-        "replay",
-        &live.to_string_lossy(),
-        "--out",
-        &again.to_string_lossy(),
-        "--quiet",
-    ]);
+    let o = cohort_tests::replay(&live, &again);
     assert!(o.status.success(), "cohort replay: {}", text(&o));
     eprintln!("replayed in {:.2} s", started.elapsed().as_secs_f64());
     // Nobody heard vehicle 2: nothing unlogged can matter.
@@ -130,13 +124,7 @@ fn a_live_run_with_commands_and_a_death_replays_byte_for_byte() {
         .collect();
     std::fs::write(edited.join("events.csv"), without).expect("write");
     let wrong = base.join("wrong");
-    let o = cohort(&[
-        "replay",
-        &edited.to_string_lossy(),
-        "--out",
-        &wrong.to_string_lossy(),
-        "--quiet",
-    ]);
+    let o = cohort_tests::replay(&edited, &wrong);
     assert!(o.status.success(), "{}", text(&o));
     assert!(
         !same(&live, &wrong, "trajectory.csv"),

@@ -110,11 +110,15 @@ fn data(b: &[u8]) -> (u32, u64, Value) {
 /// The messages of a client until the status says the run ended: (subscription id, log
 /// time in ns, payload).
 fn read_to_end(ws: &mut Socket, status_sub: u32) -> Vec<(u32, u64, Value)> {
-    let mut out = Vec::new();
+    let mut out: Vec<(u32, u64, Value)> = Vec::new();
     loop {
         let msg = match ws.read() {
             Ok(m) => m,
-            Err(e) => panic!("reading from cohort view: {e}"),
+            Err(e) => panic!(
+                "reading from cohort view after {} messages (the last status: {:?}): {e}",
+                out.len(),
+                out.iter().rev().find(|m| m.0 == status_sub).map(|m| &m.2)
+            ),
         };
         let Message::Binary(b) = msg else { continue };
         let m = data(&b);
@@ -362,6 +366,20 @@ impl Watched {
     }
 }
 
+impl Watched {
+    /// [`call`] of the service named `service`.
+    fn call(
+        &mut self,
+        service: &str,
+        id: u32,
+        request: Value,
+        got: &mut Vec<(u32, u64, Value)>,
+    ) -> Result<Value, String> {
+        let service = self.advertised.services[service];
+        call(&mut self.ws, service, id, &request, got)
+    }
+}
+
 /// Whether `events` has a `command` row `detail` at `tick`.
 fn logged(events: &str, tick: u64, detail: &str) -> bool {
     events.lines().any(|l| {
@@ -396,15 +414,14 @@ fn a_realtime_run_steered_from_foxglove_logs_each_call_at_the_tick_it_answered()
         "{:?}",
         a.capabilities
     );
-    let (link, vehicle) = (a.services["/link"], a.services["/vehicle"]);
+    assert!(a.services.contains_key("/link") && a.services.contains_key("/vehicle"));
     let id = w.id.clone();
     let mut got = Vec::new();
     // Refused with the CLI's text: a link in none of the graphs, and a malformed request.
-    let refused = call(
-        &mut w.ws,
-        link,
+    let refused = w.call(
+        "/link",
         1,
-        &json!({"action": "disable", "receiver": 2, "sender": 4}),
+        json!({"action": "disable", "receiver": 2, "sender": 4}),
         &mut got,
     );
     let refused = refused.expect_err("a link in none of the graphs");
@@ -414,11 +431,10 @@ fn a_realtime_run_steered_from_foxglove_logs_each_call_at_the_tick_it_answered()
         )),
         "{refused}"
     );
-    let malformed = call(
-        &mut w.ws,
-        vehicle,
+    let malformed = w.call(
+        "/vehicle",
         2,
-        &json!({"action": "remove", "vehicle": 2}),
+        json!({"action": "remove", "vehicle": 2}),
         &mut got,
     );
     let malformed = malformed.expect_err("an unknown action");
@@ -426,11 +442,10 @@ fn a_realtime_run_steered_from_foxglove_logs_each_call_at_the_tick_it_answered()
         malformed.contains(r#"the request is {"action": "disable", "vehicle": J}"#),
         "{malformed}"
     );
-    let down = call(
-        &mut w.ws,
-        link,
+    let down = w.call(
+        "/link",
         3,
-        &json!({"action": "disable", "receiver": 3, "sender": 1}),
+        json!({"action": "disable", "receiver": 3, "sender": 1}),
         &mut got,
     );
     let down = accepted(down, &format!("run {id}: link 3<-1 disabled"));
@@ -450,26 +465,20 @@ fn a_realtime_run_steered_from_foxglove_logs_each_call_at_the_tick_it_answered()
 #[test]
 fn a_lockstep_run_steered_from_foxglove_replays_byte_for_byte() {
     let mut w = watch("viewctl-ls", &["--duration", "15"], true);
-    let (link, vehicle) = (
-        w.advertised.services["/link"],
-        w.advertised.services["/vehicle"],
-    );
     let id = w.id.clone();
     let mut got = Vec::new();
-    let down = call(
-        &mut w.ws,
-        link,
+    let down = w.call(
+        "/link",
         1,
-        &json!({"action": "disable", "receiver": 3, "sender": 1}),
+        json!({"action": "disable", "receiver": 3, "sender": 1}),
         &mut got,
     );
     let down = accepted(down, &format!("run {id}: link 3<-1 disabled"));
     // Nobody hears vehicle 2.
-    let off = call(
-        &mut w.ws,
-        vehicle,
+    let off = w.call(
+        "/vehicle",
         2,
-        &json!({"action": "disable", "vehicle": 2}),
+        json!({"action": "disable", "vehicle": 2}),
         &mut got,
     );
     let off = accepted(off, &format!("run {id}: vehicle 2 disabled"));
@@ -480,13 +489,7 @@ fn a_lockstep_run_steered_from_foxglove_replays_byte_for_byte() {
     assert_eq!(commands(&events), 2, "{events}");
     scenes_are_the_trajectory(&got, &positions(&live));
     let again = scratch("viewctl-replay");
-    let o = cohort(&[
-        "replay",
-        &live.to_string_lossy(),
-        "--out",
-        &again.to_string_lossy(),
-        "--quiet",
-    ]);
+    let o = replay(&live, &again);
     assert!(o.status.success(), "cohort replay: {}", text(&o));
     for file in ["trajectory.csv", "events.csv", "scenario.toml"] {
         assert!(

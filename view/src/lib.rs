@@ -33,6 +33,10 @@ use cohort_report::foxglove::{
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
 use serde_json::{Value, json};
 
+/// How long `--exit-at-end` keeps serving the run's end before it stops, and how long
+/// it then waits for the clients to be told.
+const EXIT_GRACE: Duration = Duration::from_secs(1);
+
 /// `cohort view <RUN_ID>`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ViewArgs {
@@ -49,7 +53,8 @@ pub struct ViewArgs {
     /// Seconds to wait for the run to start (the viewer may come first).
     #[arg(long, value_name = "SECONDS", default_value_t = 30.0)]
     pub wait: f64,
-    /// Stop once the run has ended instead of serving its last state until stopped.
+    /// Stop once the run has ended (a second after its last state went out) instead of
+    /// serving its last state until stopped.
     #[arg(long)]
     pub exit_at_end: bool,
     /// The host tag the run was started with (`cohort run --host`; only for several hosts
@@ -255,6 +260,7 @@ pub fn view(args: &ViewArgs) -> Result<()> {
     let period = Duration::from_secs_f64(1.0 / args.rate);
     let mut next = Instant::now();
     let mut ended = first.header.tick >= first.last_tick;
+    let mut ended_at = Instant::now();
     channels.frame(&first, ended);
     while !cohort_os::signals::stop_requested() {
         std::thread::sleep(next.saturating_duration_since(Instant::now()));
@@ -267,13 +273,16 @@ pub fn view(args: &ViewArgs) -> Result<()> {
             );
         }
         if ended {
-            if args.exit_at_end {
+            // The server drops what a client has not been sent yet when it stops: a
+            // client a little behind gets the run's end first.
+            if args.exit_at_end && ended_at.elapsed() > EXIT_GRACE {
                 break;
             }
             continue;
         }
         if let Some(f) = observer.newest_frame()? {
             ended = f.header.tick >= f.last_tick;
+            ended_at = Instant::now();
             channels.frame(&f, ended);
             if ended {
                 println!(
@@ -283,6 +292,14 @@ pub fn view(args: &ViewArgs) -> Result<()> {
             }
         }
     }
-    server.stop().wait_blocking();
+    // A client that stopped reading holds the server's goodbye (and its wait) for as long
+    // as it stays: wait a little, then leave it to the end of the process.
+    let stopping = server.stop();
+    let (done, stopped) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        stopping.wait_blocking();
+        let _ = done.send(());
+    });
+    let _ = stopped.recv_timeout(EXIT_GRACE);
     Ok(())
 }
