@@ -5,6 +5,12 @@
 //! two clients and a third that never reads is byte for byte the in-process run, and the
 //! vehicle positions the scene shows are those of `trajectory.csv` at the tick its log
 //! time names, bit for bit.
+//!
+//! Steering (`--allow-control`): a client calls the services `/link` and `/vehicle`
+//! (binary frames of opcode 2; answers of opcode 3 or `serviceCallFailure`) on a realtime
+//! run and on a lockstep one; each answer is the CLI's text, each accepted change is
+//! logged at the tick it names, and the lockstep run replays byte for byte. Without the
+//! flag the server advertises no service and refuses the call, and nothing is logged.
 
 use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
@@ -463,7 +469,7 @@ fn a_realtime_run_steered_from_foxglove_logs_each_call_at_the_tick_it_answered()
 }
 
 #[test]
-fn a_lockstep_run_steered_from_foxglove_replays_byte_for_byte() {
+fn a_lockstep_run_steered_from_foxglove_and_the_cli_replays_byte_for_byte() {
     let mut w = watch("viewctl-ls", &["--duration", "15"], true);
     let id = w.id.clone();
     let mut got = Vec::new();
@@ -482,11 +488,24 @@ fn a_lockstep_run_steered_from_foxglove_replays_byte_for_byte() {
         &mut got,
     );
     let off = accepted(off, &format!("run {id}: vehicle 2 disabled"));
+    // The CLI beside it, answering in the same words.
+    let o = cohort(&["link", &id, "enable", "3", "1"]);
+    assert!(o.status.success(), "cohort link: {}", text(&o));
+    let said = String::from_utf8_lossy(&o.stdout).trim_end().to_string();
+    let up = accepted(
+        Ok(
+            json!({"answer": said, "tick": said.split("from tick ").nth(1)
+            .and_then(|r| r.split_whitespace().next())
+            .and_then(|k| k.parse::<u64>().ok())}),
+        ),
+        &format!("run {id}: link 3<-1 enabled"),
+    );
     let live = w.out.clone();
     let (got, events) = w.finish(got);
     assert!(logged(&events, down, "disable link=3<-1"), "{events}");
     assert!(logged(&events, off, "disable vehicle=2"), "{events}");
-    assert_eq!(commands(&events), 2, "{events}");
+    assert!(logged(&events, up, "enable link=3<-1"), "{events}");
+    assert_eq!(commands(&events), 3, "{events}");
     scenes_are_the_trajectory(&got, &positions(&live));
     let again = scratch("viewctl-replay");
     let o = replay(&live, &again);
