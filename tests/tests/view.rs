@@ -404,6 +404,7 @@ fn accepted(answer: Result<Value, String>, starts: &str) -> u64 {
     let answer = answer.expect("an accepted call");
     let tick = answer["tick"].as_u64().expect("the tick");
     let text = answer["answer"].as_str().expect("the answer's text");
+    eprintln!("answered: {answer}");
     assert!(
         text.starts_with(&format!("{starts} from tick {tick} (t = ")) && text.ends_with(" s)"),
         "{text}"
@@ -431,6 +432,7 @@ fn a_realtime_run_steered_from_foxglove_logs_each_call_at_the_tick_it_answered()
         &mut got,
     );
     let refused = refused.expect_err("a link in none of the graphs");
+    eprintln!("refused: {refused}");
     assert!(
         refused.starts_with(&format!(
             "run {id}: link 2<-4 is in none of the scenario's graphs"
