@@ -450,6 +450,15 @@ fn a_realtime_run_steered_from_foxglove_logs_each_call_at_the_tick_it_answered()
         malformed.contains(r#"the request is {"action": "disable", "vehicle": J}"#),
         "{malformed}"
     );
+    // An id the server did not advertise: the crate refuses it.
+    let unknown = call(
+        &mut w.ws,
+        999,
+        4,
+        &json!({"action": "disable", "vehicle": 2}),
+        &mut got,
+    );
+    assert_eq!(unknown.expect_err("an unknown service"), "Unknown service");
     let down = w.call(
         "/link",
         3,
