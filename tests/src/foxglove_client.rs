@@ -6,7 +6,9 @@
 //! tests of the live view, of playback and of the MCAP export.
 
 use std::collections::HashMap;
+use std::io::{BufRead, BufReader};
 use std::net::TcpStream;
+use std::process::{Child, ChildStdout, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
@@ -15,9 +17,17 @@ use tungstenite::{Message, WebSocket};
 
 pub type Socket = WebSocket<TcpStream>;
 
-/// A client connected to `port` with Foxglove's subprotocol, and the channels the server
-/// advertised (topic -> id).
-pub fn connect(port: u16) -> (Socket, HashMap<String, u64>) {
+/// What the server told a client on connecting: its capabilities, its channels (topic ->
+/// id) and its services (name -> id).
+pub struct Advertised {
+    pub capabilities: Vec<String>,
+    pub channels: HashMap<String, u64>,
+    pub services: HashMap<String, u32>,
+}
+
+/// A client connected to `port` with Foxglove's subprotocol, and what the server
+/// advertised (its services come after its channels, when it has any).
+pub fn connect_advertised(port: u16) -> (Socket, Advertised) {
     let mut request = format!("ws://127.0.0.1:{port}/")
         .into_client_request()
         .expect("a request");
@@ -30,22 +40,51 @@ pub fn connect(port: u16) -> (Socket, HashMap<String, u64>) {
         .set_read_timeout(Some(Duration::from_secs(20)))
         .expect("a timeout");
     let (mut ws, _) = tungstenite::client(request, stream).expect("the WebSocket handshake");
-    let mut channels = HashMap::new();
+    let mut got = Advertised {
+        capabilities: Vec::new(),
+        channels: HashMap::new(),
+        services: HashMap::new(),
+    };
     let deadline = Instant::now() + Duration::from_secs(20);
-    while !channels.contains_key("/status") && Instant::now() < deadline {
+    let services = |got: &Advertised| got.capabilities.iter().any(|c| c == "services");
+    while !(got.channels.contains_key("/status") && (!services(&got) || !got.services.is_empty()))
+        && Instant::now() < deadline
+    {
         if let Message::Text(t) = ws.read().expect("the server's first messages") {
             let v: Value = serde_json::from_str(&t).expect("JSON");
-            if v["op"] == "advertise" {
-                for c in v["channels"].as_array().expect("channels") {
-                    channels.insert(
+            let list = |key: &str| v[key].as_array().cloned().unwrap_or_default();
+            if v["op"] == "serverInfo" {
+                got.capabilities = list("capabilities")
+                    .iter()
+                    .filter_map(|c| c.as_str().map(String::from))
+                    .collect();
+            } else if v["op"] == "advertise" {
+                for c in list("channels") {
+                    got.channels.insert(
                         c["topic"].as_str().expect("a topic").to_string(),
                         c["id"].as_u64().expect("an id"),
+                    );
+                }
+            } else if v["op"] == "advertiseServices" {
+                for c in list("services") {
+                    got.services.insert(
+                        c["name"].as_str().expect("a name").to_string(),
+                        c["id"]
+                            .as_u64()
+                            .and_then(|i| u32::try_from(i).ok())
+                            .expect("an id"),
                     );
                 }
             }
         }
     }
-    (ws, channels)
+    (ws, got)
+}
+
+/// [`connect_advertised`], keeping the channels (topic -> id).
+pub fn connect(port: u16) -> (Socket, HashMap<String, u64>) {
+    let (ws, advertised) = connect_advertised(port);
+    (ws, advertised.channels)
 }
 
 /// Subscribes to `topics` (subscription id = its index + 1).
@@ -63,24 +102,139 @@ pub fn subscribe(ws: &mut Socket, channels: &HashMap<String, u64>, topics: &[&st
     .expect("subscribing");
 }
 
+/// A message data frame (opcode 1): (subscription id, log time in ns, payload).
+pub fn data(b: &[u8]) -> (u32, u64, Value) {
+    assert_eq!(b[0], 1, "a message data frame");
+    let sub = u32::from_le_bytes(b[1..5].try_into().expect("4 bytes"));
+    let time = u64::from_le_bytes(b[5..13].try_into().expect("8 bytes"));
+    let v: Value = serde_json::from_slice(&b[13..]).expect("a JSON payload");
+    (sub, time, v)
+}
+
 /// The messages of a client until the status says the run ended: (subscription id, log
 /// time in ns, payload).
 pub fn read_to_end(ws: &mut Socket, status_sub: u32) -> Vec<(u32, u64, Value)> {
-    let mut out = Vec::new();
+    let mut out: Vec<(u32, u64, Value)> = Vec::new();
     loop {
         let msg = match ws.read() {
             Ok(m) => m,
-            Err(e) => panic!("reading from cohort view: {e}"),
+            Err(e) => panic!(
+                "reading from cohort view after {} messages (the last status: {:?}): {e}",
+                out.len(),
+                out.iter().rev().find(|m| m.0 == status_sub).map(|m| &m.2)
+            ),
         };
         let Message::Binary(b) = msg else { continue };
-        assert_eq!(b[0], 1, "a message data frame");
-        let sub = u32::from_le_bytes(b[1..5].try_into().expect("4 bytes"));
-        let time = u64::from_le_bytes(b[5..13].try_into().expect("8 bytes"));
-        let v: Value = serde_json::from_slice(&b[13..]).expect("a JSON payload");
-        let ended = sub == status_sub && v["ended"] == true;
-        out.push((sub, time, v));
+        let m = data(&b);
+        let ended = m.0 == status_sub && m.2["ended"] == true;
+        out.push(m);
         if ended {
             return out;
+        }
+    }
+}
+
+/// Calls service `service` with the JSON `request` as call `call` (a binary frame of
+/// opcode 2: service id, call id, encoding length, encoding, payload) and reads until its
+/// answer, keeping the data messages that come meanwhile in `got`: the response's JSON
+/// (opcode 3, laid out as the request) or the failure's message (`serviceCallFailure`).
+pub fn call(
+    ws: &mut Socket,
+    service: u32,
+    call: u32,
+    request: &Value,
+    got: &mut Vec<(u32, u64, Value)>,
+) -> Result<Value, String> {
+    let mut frame = vec![2u8];
+    frame.extend(service.to_le_bytes());
+    frame.extend(call.to_le_bytes());
+    frame.extend(4u32.to_le_bytes());
+    frame.extend(b"json");
+    frame.extend(request.to_string().as_bytes());
+    ws.send(Message::Binary(frame.into())).expect("calling");
+    loop {
+        match ws.read().expect("the answer to a service call") {
+            Message::Binary(b) if b[0] == 1 => got.push(data(&b)),
+            Message::Binary(b) if b[0] == 3 => {
+                let word = |i: usize| u32::from_le_bytes(b[i..i + 4].try_into().expect("4 bytes"));
+                assert_eq!((word(1), word(5)), (service, call), "the answer's ids");
+                let length = word(9) as usize;
+                assert_eq!(&b[13..13 + length], b"json");
+                return Ok(serde_json::from_slice(&b[13 + length..]).expect("a JSON response"));
+            }
+            Message::Text(t) => {
+                let v: Value = serde_json::from_str(&t).expect("JSON");
+                if v["op"] == "serviceCallFailure" && v["callId"] == call {
+                    return Err(v["message"].as_str().expect("a message").to_string());
+                }
+            }
+            _ => {}
+        }
+    }
+}
+
+/// `cohort view RUN_ID` with `extra` flags, started before the run, ending at its end.
+pub fn viewer(id: &str, extra: &[&str]) -> Child {
+    Command::new(crate::bin("cohort"))
+        .args([
+            "view",
+            id,
+            "--listen",
+            "127.0.0.1:0",
+            "--exit-at-end",
+            "--wait",
+            "120",
+        ])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawning cohort view")
+}
+
+/// The port the viewer serves on: its first line names it, once it is attached and
+/// serving. Keep the reader until the viewer ends: it prints the run's end there.
+pub fn port_of(viewer: &mut Child) -> (u16, BufReader<ChildStdout>) {
+    let mut said = BufReader::new(viewer.stdout.take().expect("piped"));
+    let mut line = String::new();
+    said.read_line(&mut line).expect("the viewer's first line");
+    let port = line
+        .split("ws://127.0.0.1:")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|p| p.parse().ok())
+        .unwrap_or_else(|| panic!("no port in {line:?}"));
+    (port, said)
+}
+
+/// Checks the scenes of `got` (subscription 1) against the `rows` of `trajectory.csv`
+/// (5 vehicles, dt = 1 ms): the vehicle positions of each are those of the tick its log
+/// time names, bit for bit.
+pub fn scenes_are_the_trajectory(
+    got: &[(u32, u64, Value)],
+    rows: &HashMap<(u64, u64), (f64, f64)>,
+) {
+    let scenes: Vec<&(u32, u64, Value)> = got.iter().filter(|m| m.0 == 1).collect();
+    assert!(scenes.len() >= 3, "only {} scenes", scenes.len());
+    for (_, time, scene) in scenes {
+        // dt = 1 ms: the log time names the tick.
+        let tick = (*time as f64 / 1e6).round() as u64;
+        let vehicles = scene["entities"]
+            .as_array()
+            .and_then(|e| e.iter().find(|e| e["id"] == "vehicles"))
+            .expect("the vehicles entity");
+        let arrows = vehicles["arrows"].as_array().expect("arrows");
+        assert_eq!(arrows.len(), 5);
+        for (j, arrow) in arrows.iter().enumerate() {
+            let p = &arrow["pose"]["position"];
+            let shown = (p["x"].as_f64().expect("x"), p["y"].as_f64().expect("y"));
+            let row = rows[&(tick, j as u64 + 1)];
+            assert_eq!(
+                (shown.0.to_bits(), shown.1.to_bits()),
+                (row.0.to_bits(), row.1.to_bits()),
+                "vehicle {} at tick {tick}",
+                j + 1
+            );
         }
     }
 }

@@ -22,6 +22,11 @@
 //! tick the viewer says so and keeps serving the last state until it is stopped. What a
 //! frame does not carry (the names of the states, the graphs, the safety distance) comes
 //! from the run folder's `scenario.toml` (`--run-dir`, [`Known`]).
+//!
+//! With `--allow-control` it also offers Foxglove services that steer the run as
+//! `cohort link` and `cohort vehicle` do (see [`control`]).
+
+pub mod control;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -72,6 +77,11 @@ pub struct ViewArgs {
     /// on one machine) [default: untagged].
     #[arg(long, value_name = "TAG")]
     pub host: Option<String>,
+    /// Offer the Foxglove services /link and /vehicle, which disable or enable links and
+    /// disable vehicles of the run as `cohort link` and `cohort vehicle` do. Off by
+    /// default: the server checks no one, so anyone who can reach the port could use them.
+    #[arg(long)]
+    pub allow_control: bool,
 }
 
 /// How long `--exit-at-end` keeps serving after the last message: a client that reads
@@ -413,9 +423,13 @@ pub fn view(args: &ViewArgs) -> Result<()> {
         std::thread::sleep(Duration::from_millis(5));
     };
     let channels = Channels::new(first.vehicles as usize, known)?;
-    let server = WebSocketServer::new()
+    let mut server = WebSocketServer::new()
         .name(format!("cohort run {}", args.run_id))
-        .context(&channels.ctx)
+        .context(&channels.ctx);
+    if args.allow_control {
+        server = server.services(control::services(&args.run_id));
+    }
+    let server = server
         .bind(host, port)
         .start_blocking()
         .with_context(|| format!("serving on {}", args.listen))?;
