@@ -11,6 +11,8 @@ use cohort_engine::{Model, Overrides, Summary};
 use cohort_launcher::Mode;
 use cohort_report::run::InvalidRun;
 
+mod live;
+
 /// Exit status for a scenario that cannot be loaded or is invalid.
 const EXIT_INVALID: u8 = 2;
 /// Exit status for a run whose states diverged.
@@ -294,6 +296,18 @@ struct RunArgs {
     /// Do not show the progress bar.
     #[arg(long)]
     quiet: bool,
+    /// (--engine processes) Serve the run to Foxglove while it runs (`cohort view` in a
+    /// process of its own, on ADDR:PORT [default when given without a value:
+    /// 127.0.0.1:8765]; port 0 picks a free one, printed). Once the run is over the viewer
+    /// keeps serving its last state until Ctrl-C. It answers anyone who can reach the
+    /// port: keep it on 127.0.0.1 unless the network is yours [default: off].
+    #[arg(
+        long,
+        value_name = "ADDR:PORT",
+        num_args = 0..=1,
+        default_missing_value = "127.0.0.1:8765"
+    )]
+    live: Option<String>,
     #[command(flatten)]
     process: cohort_launcher::launch::ProcessArgs,
 }
@@ -504,6 +518,15 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         }
         (mode, _) => args.process.mode = mode,
     }
+    if args.live.is_some()
+        && let Err(why) = live::check(
+            args.engine == Engine::InProcess,
+            args.process.only.as_deref(),
+        )
+    {
+        eprintln!("error: {why}");
+        return Ok(ExitCode::from(EXIT_INVALID));
+    }
     for w in &cohort_scenario::validate(&m.r).warnings {
         eprintln!("warning: [{}] {}", w.code, w.message);
     }
@@ -522,6 +545,25 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         Err(code) => return Ok(code),
     };
     let out = claimed.path().to_path_buf();
+    let viewer = match &args.live {
+        Some(listen) => {
+            // The viewer must know the run id before the launcher would make one up.
+            let run_id = args
+                .process
+                .run_id
+                .get_or_insert_with(cohort_ipc::housekeeping::fresh_run_id)
+                .clone();
+            let wait = args.process.start_timeout.unwrap_or(30.0) + 30.0;
+            Some(live::Live::start(
+                &run_id,
+                &out,
+                listen,
+                args.process.shared.host.as_deref(),
+                std::time::Duration::from_secs_f64(wait),
+            )?)
+        }
+        None => None,
+    };
     let summary = match run_engine(&m, &args, &out) {
         Ok(Some(summary)) => summary,
         Ok(None) => return Ok(ExitCode::SUCCESS),
@@ -539,7 +581,11 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     if args.mcap {
         export_mcap(&out, None, args.mcap_rates)?;
     }
-    conclude(&summary, &out, args.report)
+    let code = conclude(&summary, &out, args.report)?;
+    if let Some(viewer) = viewer {
+        viewer.serve_until_stopped()?;
+    }
+    Ok(code)
 }
 
 /// The folder of default run folders.

@@ -88,6 +88,9 @@ pub struct ViewArgs {
 /// late (its backlog still in the server's queue) gets the end before the server stops.
 pub(crate) const LINGER: Duration = Duration::from_secs(1);
 
+/// How often a live run that has ended sends its last state again.
+const REPEAT: Duration = Duration::from_secs(1);
+
 /// What the viewer knows of a live run from its folder's `scenario.toml` (`--run-dir`):
 /// the model (the names of the states and inputs), the graphs (the links down) and the
 /// safety distance. Without it the states are `x, y, theta`, the inputs `u1, u2`, and no
@@ -443,6 +446,10 @@ pub fn view(args: &ViewArgs) -> Result<()> {
     let ended = first.header.tick >= first.last_tick;
     channels.frame(&first, ended);
     let mut ended_at = ended.then(Instant::now);
+    let mut last = first;
+    // After the end the last state goes out again now and then, for a client that
+    // connects (or subscribes) later: a channel keeps no message for it.
+    let mut repeated = Instant::now();
     while !cohort_os::signals::stop_requested() {
         std::thread::sleep(next.saturating_duration_since(Instant::now()));
         next += period;
@@ -457,6 +464,11 @@ pub fn view(args: &ViewArgs) -> Result<()> {
             if args.exit_at_end && at.elapsed() >= LINGER {
                 break;
             }
+            if repeated.elapsed() >= REPEAT {
+                channels.topology_sent.set(None);
+                channels.frame(&last, true);
+                repeated = Instant::now();
+            }
             continue;
         }
         if let Some(f) = observer.newest_frame()? {
@@ -464,11 +476,13 @@ pub fn view(args: &ViewArgs) -> Result<()> {
             channels.frame(&f, ended);
             if ended {
                 ended_at = Some(Instant::now());
+                repeated = Instant::now();
                 println!(
                     "cohort view: run {} ended at tick {}",
                     args.run_id, f.header.tick
                 );
             }
+            last = f;
         }
     }
     stop(server);
