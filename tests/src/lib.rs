@@ -6,6 +6,7 @@
 //! WebSocket client for `cohort view` ([`foxglove_client`]). Tests signal only
 //! their own children, by pid.
 
+#[cfg(feature = "foxglove-client")]
 pub mod foxglove_client;
 pub mod python_agent;
 
