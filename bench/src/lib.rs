@@ -28,6 +28,7 @@ pub mod safety;
 mod sockets;
 pub mod sweep;
 pub mod tunnel;
+pub mod viewers;
 pub mod wire;
 
 pub use latency::{LatencyArgs, LatencyReport, latency};

@@ -110,6 +110,13 @@ pub struct LockstepArgs {
     /// (--observers) How often each observer takes the newest frame, per second.
     #[arg(long, value_name = "HZ", default_value_t = 30.0)]
     pub observer_hz: f64,
+    /// Also run each fleet with this many `cohort view` processes attached (each a live
+    /// Foxglove server, with one WebSocket client of this process subscribed to every
+    /// channel), with the first of --waits. Each viewer takes one of a run's 4 observer
+    /// slots, as an --observers thread does (the two cells are separate runs)
+    /// [default: 0, none; at most 4].
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub viewers: usize,
 }
 
 /// The settings a benchmark ran with (after `--quick` and the defaults).
@@ -150,6 +157,17 @@ pub struct LockstepCell {
     pub ratio_to_in_process: Option<f64>,
     /// Wall time of each run as the launcher saw it, start-up of every process included, s.
     pub wall_s: Vec<f64>,
+    /// (a watched cell: observers or viewers) This median over the median of the same
+    /// wait strategy unwatched, in the same invocation.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ratio_to_unwatched: Option<f64>,
+    /// (the viewer cell) Message data frames the viewers' clients got, per run (summed
+    /// over the clients).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub client_messages: Vec<u64>,
+    /// (the viewer cell) Bytes of those frames, per run.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub client_bytes: Vec<u64>,
 }
 
 /// Everything `cohort bench lockstep` measured.
@@ -177,7 +195,7 @@ impl LockstepReport {
 
     /// The aligned table printed on stdout.
     pub fn table(&self) -> String {
-        let header = [
+        let mut header = vec![
             "vehicles",
             "engine",
             "ticks",
@@ -187,9 +205,19 @@ impl LockstepReport {
             "vs in-process",
             "wall s",
         ];
+        // The watched cells' columns, only when there are such cells.
+        let watched = self.results.iter().any(|c| c.ratio_to_unwatched.is_some());
+        let viewed = self.results.iter().any(|c| !c.client_messages.is_empty());
+        if watched {
+            header.push("vs unwatched");
+        }
+        if viewed {
+            header.extend(["client msgs", "client bytes"]);
+        }
         let mut rows: Vec<Vec<String>> = vec![header.iter().map(|s| s.to_string()).collect()];
+        let dash = || "-".to_string();
         for c in &self.results {
-            rows.push(vec![
+            let mut row = vec![
                 c.vehicles.to_string(),
                 c.label.clone(),
                 c.ticks.to_string(),
@@ -197,9 +225,28 @@ impl LockstepReport {
                 format!("{:.0}", c.median_ticks_per_s),
                 format!("{:.1}", c.median_us_per_tick),
                 c.ratio_to_in_process
-                    .map_or_else(|| "-".to_string(), |r| format!("{r:.3}x")),
+                    .map_or_else(dash, |r| format!("{r:.3}x")),
                 format!("{:.2}", median(&c.wall_s)),
-            ]);
+            ];
+            if watched {
+                row.push(
+                    c.ratio_to_unwatched
+                        .map_or_else(dash, |r| format!("{r:.3}x")),
+                );
+            }
+            if viewed {
+                // Medians over the runs.
+                let of = |v: &[u64]| {
+                    let f: Vec<f64> = v.iter().map(|&x| x as f64).collect();
+                    if f.is_empty() {
+                        dash()
+                    } else {
+                        format!("{:.0}", median(&f))
+                    }
+                };
+                row.extend([of(&c.client_messages), of(&c.client_bytes)]);
+            }
+            rows.push(row);
         }
         let widths: Vec<usize> = (0..header.len())
             .map(|i| rows.iter().map(|r| r[i].chars().count()).max().unwrap_or(0))
@@ -244,7 +291,12 @@ pub fn lockstep(args: &LockstepArgs) -> Result<LockstepReport> {
         ..ProcessArgs::default()
     };
     // Fail before the first run if the binaries are missing, not after the in-process one.
-    cohort_launcher::launch::find_bin_dir(args.bin_dir.as_deref())?;
+    let bin_dir = cohort_launcher::launch::find_bin_dir(args.bin_dir.as_deref())?;
+    // `cohort view` is this program when it is `cohort`, else the one next to the roles.
+    let viewer_exe = match bin_dir.join("cohort") {
+        beside if beside.is_file() => beside,
+        _ => std::env::current_exe().context("locating the running executable")?,
+    };
     let scratch = scratch_dir();
     let mut results = Vec::new();
     let measured = (|| -> Result<()> {
@@ -319,6 +371,45 @@ pub fn lockstep(args: &LockstepArgs) -> Result<LockstepReport> {
                     cell.ticks_per_s.push(plant_loop_rate(&out)?);
                     let _ = std::fs::remove_dir_all(&out);
                 }
+                against_unwatched(&cells, &mut cell);
+                cells.push(cell);
+            }
+            if args.viewers > 0 {
+                let wait = waits_of(args)
+                    .first()
+                    .copied()
+                    .unwrap_or(WaitStrategy::Adaptive);
+                let mut cell = new_cell(&model, n, duration, Some(wait));
+                cell.label = match args.viewers {
+                    1 => format!("{} + 1 viewer + client", wait.name()),
+                    v => format!("{} + {v} viewers + clients", wait.name()),
+                };
+                for i in 0..settings.repeat {
+                    eprintln!(
+                        "cohort bench lockstep: {} ({n} vehicles) processes --wait {}, {} \
+                         viewers, run {}/{}",
+                        model.r.name,
+                        wait.name(),
+                        args.viewers,
+                        i + 1,
+                        settings.repeat
+                    );
+                    let out = scratch.join(format!("{n}-viewed-{i}"));
+                    let start = Instant::now();
+                    let got = super::viewers::viewed_run(
+                        &model,
+                        &out,
+                        &process_args(wait),
+                        args.viewers,
+                        &viewer_exe,
+                    )?;
+                    cell.wall_s.push(start.elapsed().as_secs_f64());
+                    cell.ticks_per_s.push(plant_loop_rate(&out)?);
+                    cell.client_messages.push(got.messages);
+                    cell.client_bytes.push(got.bytes);
+                    let _ = std::fs::remove_dir_all(&out);
+                }
+                against_unwatched(&cells, &mut cell);
                 cells.push(cell);
             }
             if let (Some(role), Some(command)) = (&args.external, &args.with) {
@@ -415,6 +506,13 @@ fn settings(args: &LockstepArgs) -> Result<Settings> {
     };
     if let Some(d) = duration_s.iter().find(|d| !(d.is_finite() && **d > 0.0)) {
         bail!("--duration {d}: must be a positive number of seconds");
+    }
+    let slots = cohort_ipc_schema::graph::OBSERVERS;
+    if args.viewers > slots {
+        bail!(
+            "--viewers {}: a run has room for {slots} observers, and each viewer is one",
+            args.viewers
+        );
     }
     let repeat = if args.quick { 1 } else { args.repeat };
     if repeat == 0 {
@@ -601,7 +699,21 @@ fn new_cell(model: &Model, n: usize, duration: f64, wait: Option<WaitStrategy>) 
         median_us_per_tick: 0.0,
         ratio_to_in_process: None,
         wall_s: Vec::new(),
+        ratio_to_unwatched: None,
+        client_messages: Vec::new(),
+        client_bytes: Vec::new(),
     }
+}
+
+/// Sets the ratio of a watched `cell` (observers or viewers) to the cell of the same wait
+/// strategy without them, among `cells`.
+fn against_unwatched(cells: &[LockstepCell], cell: &mut LockstepCell) {
+    let base = cells
+        .iter()
+        .find(|c| c.wait == cell.wait && c.label == c.wait.clone().unwrap_or_default())
+        .map(|c| median(&c.ticks_per_s))
+        .filter(|b| *b > 0.0);
+    cell.ratio_to_unwatched = base.map(|b| median(&cell.ticks_per_s) / b);
 }
 
 /// Fills best, median and the ratios of one fleet's cells (in-process first).
@@ -684,6 +796,9 @@ mod tests {
             median_us_per_tick: 0.0,
             ratio_to_in_process: None,
             wall_s: vec![],
+            ratio_to_unwatched: None,
+            client_messages: vec![],
+            client_bytes: vec![],
         };
         let mut cells = vec![
             mk(None, vec![100.0, 300.0, 200.0]),

@@ -285,6 +285,65 @@ fn quick_lockstep_measures_a_fleet_with_observers_attached() {
 }
 
 #[test]
+fn lockstep_measures_a_fleet_with_a_viewer_and_its_client() {
+    let plant = cohort_tests::bin("cohort-plant");
+    let bin_dir = plant.parent().expect("bin folder").display().to_string();
+    // A second of simulated time, not --quick: the viewer serves from the run's first
+    // frame on, and its client should see the run rather than only its last state.
+    let args = |viewers: &str| {
+        LockstepCli::try_parse_from([
+            "bench",
+            "--vehicles",
+            "5",
+            "--duration",
+            "1",
+            "--repeat",
+            "1",
+            "--waits",
+            "yield",
+            "--viewers",
+            viewers,
+            "--bin-dir",
+            &bin_dir,
+        ])
+        .expect("flags parse")
+    };
+    let report = lockstep(&args("1").args).expect("the benchmark runs");
+    let cell = report
+        .get(5, "yield + 1 viewer + client")
+        .expect("the viewer cell");
+    assert_eq!(cell.ticks_per_s.len(), 1);
+    assert!(cell.median_ticks_per_s > 0.0 && cell.ratio_to_unwatched.is_some());
+    assert!(cell.client_messages[0] > 0, "{:?}", cell.client_messages);
+    assert!(cell.client_bytes[0] > cell.client_messages[0]);
+    // The plain cell has no client figures.
+    assert!(
+        report
+            .get(5, "yield")
+            .expect("yield")
+            .client_messages
+            .is_empty()
+    );
+    let table = report.table();
+    assert!(table.contains("yield + 1 viewer + client") && table.contains("client msgs"));
+
+    // Control: a fifth viewer does not fit a run's four observer slots, refused before
+    // any run, by the library and by the command (exit status 1, as for --vehicles 0).
+    let refused = lockstep(&args("5").args).expect_err("five viewers");
+    assert!(format!("{refused:#}").contains("room for 4"), "{refused:#}");
+    for bad in [["--viewers", "5"], ["--vehicles", "0"]] {
+        let out = std::process::Command::new(cohort_tests::bin("cohort"))
+            .args(["bench", "lockstep", "--bin-dir", &bin_dir])
+            .args(bad)
+            .output()
+            .expect("cohort bench lockstep");
+        assert_eq!(out.status.code(), Some(1), "{bad:?}");
+        let said = String::from_utf8_lossy(&out.stderr);
+        assert!(said.contains(bad[0]), "{bad:?}: {said}");
+    }
+}
+
+#[test]
 fn lockstep_flags_have_their_documented_defaults() {
     let cli = LockstepCli::try_parse_from(["bench"]).expect("no flag is required");
     let a = &cli.args;
@@ -293,7 +352,7 @@ fn lockstep_flags_have_their_documented_defaults() {
     assert_eq!(waits, ["block", "yield", "adaptive"]);
     assert!(a.duration.is_empty() && !a.quick && a.json.is_none());
     assert_eq!(a.repeat, 3);
-    assert_eq!((a.observers, a.observer_hz), (0, 30.0));
+    assert_eq!((a.observers, a.observer_hz, a.viewers), (0, 30.0, 0));
     assert!(LockstepCli::try_parse_from(["bench", "--waits", "block,nope"]).is_err());
 }
 
