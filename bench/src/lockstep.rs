@@ -14,6 +14,10 @@
 //!
 //! Both engines write the same run folder (trajectory.csv with every tick), so the ratio
 //! compares the cost of the lockstep protocol, not of what is recorded.
+//!
+//! A watched cell (`--observers`: threads reading the recorder's frames; `--viewers`: real
+//! `cohort view` processes, each with a Foxglove client, see [`crate::viewers`]) runs with
+//! the first wait strategy and also shows its ratio to that strategy's unwatched cell.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
