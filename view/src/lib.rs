@@ -204,6 +204,14 @@ pub(crate) fn channel(
 }
 
 /// Logs `msg` on `channel` at simulated time `t`.
+/// [`log`] of a message made only when a client subscribes to `channel`: a Foxglove
+/// layout subscribes to a few topics, and a fleet has three channels per vehicle.
+fn log_if_read(channel: &RawChannel, t: f64, msg: impl FnOnce() -> Value) {
+    if channel.has_sinks() {
+        log(channel, t, &msg());
+    }
+}
+
 pub(crate) fn log(channel: &RawChannel, t: f64, msg: &Value) {
     channel.log_with_meta(
         msg.to_string().as_bytes(),
@@ -312,46 +320,40 @@ impl Channels {
             .filter(|&(s, r)| live(s) && live(r) && !up.contains(&(s, r)))
             .collect();
         let links = SceneLinks { up, down };
-        log(
-            &self.scene,
-            t,
-            &scene(t, &vehicles, leader, &links, self.known.safety()),
-        );
-        log(&self.tf, t, &transforms(t, &vehicles, leader));
-        log(
-            &self.leader,
-            t,
-            &numbers(t, self.known.leader_fields(f.leader_pose, f.leader_vel)),
-        );
+        log_if_read(&self.scene, t, || {
+            scene(t, &vehicles, leader, &links, self.known.safety())
+        });
+        log_if_read(&self.tf, t, || transforms(t, &vehicles, leader));
+        log_if_read(&self.leader, t, || {
+            numbers(t, self.known.leader_fields(f.leader_pose, f.leader_vel))
+        });
         let state = self.known.state_names();
         let input = self.known.input_names();
         for (j, [st, inp, err]) in self.vehicles.iter().enumerate().take(m) {
-            log(st, t, &numbers(t, state.iter().copied().zip(f.states[j])));
-            log(inp, t, &numbers(t, input.iter().copied().zip(f.inputs[j])));
-            log(
-                err,
-                t,
-                &numbers(
+            log_if_read(st, t, || numbers(t, state.iter().copied().zip(f.states[j])));
+            log_if_read(inp, t, || {
+                numbers(t, input.iter().copied().zip(f.inputs[j]))
+            });
+            log_if_read(err, t, || {
+                numbers(
                     t,
                     [
                         ("position_error", f.errors[j][0]),
                         ("heading_error", f.errors[j][1]),
                     ],
-                ),
-            );
+                )
+            });
         }
         let live_errors = (0..m).filter(|&j| alive(j));
         let worst =
             cohort_runfolder::worst_errors(live_errors.map(|j| (f.errors[j][0], f.errors[j][1])));
-        log(&self.errors, t, &errors(t, worst));
+        log_if_read(&self.errors, t, || errors(t, worst));
         let key = (f.graph, f.epoch, f.alive);
         if self.topology_sent.get() != Some(key) {
             self.topology_sent.set(Some(key));
-            log(
-                &self.topology,
-                t,
-                &topology(t, &graph, f.graph as usize, &links, f.connected == 1),
-            );
+            log_if_read(&self.topology, t, || {
+                topology(t, &graph, f.graph as usize, &links, f.connected == 1)
+            });
         }
         let st = Status {
             tick: f.header.tick,
@@ -362,7 +364,7 @@ impl Channels {
             connected: f.connected == 1,
             ended,
         };
-        log(&self.status, t, &status(t, &st));
+        log_if_read(&self.status, t, || status(t, &st));
     }
 }
 
@@ -395,10 +397,6 @@ pub fn view(args: &ViewArgs) -> Result<()> {
             args.run_id
         );
     }
-    let known = match &args.run_dir {
-        Some(dir) => Known::of_dir(dir).with_context(|| format!("--run-dir {}", dir.display()))?,
-        None => Known::default(),
-    };
     cohort_ipc::domain::set_host(args.host.as_deref())?;
     cohort_os::signals::install();
     let observer = Observer::open(
@@ -424,6 +422,12 @@ pub fn view(args: &ViewArgs) -> Result<()> {
             );
         }
         std::thread::sleep(Duration::from_millis(5));
+    };
+    // Read once the run has begun: a viewer started with the run (`cohort run --live`)
+    // comes before the launcher has written the folder's scenario.toml.
+    let known = match &args.run_dir {
+        Some(dir) => Known::of_dir(dir).with_context(|| format!("--run-dir {}", dir.display()))?,
+        None => Known::default(),
     };
     let channels = Channels::new(first.vehicles as usize, known)?;
     let mut server = WebSocketServer::new()
