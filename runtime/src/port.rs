@@ -113,9 +113,14 @@ pub enum Policy {
     /// past the tick asked for is a protocol error (lockstep).
     Exact,
     /// The newest sample, whatever its tick, and never waited for: always "in", the
-    /// task uses what there is, if anything (realtime). Once it holds a sample of tick
-    /// `k` or later, tick `k` takes no newer one.
+    /// task uses what there is, if anything (realtime).
     Newest,
+    /// As [`Policy::Newest`], except that a sample of tick `k` or later already held is
+    /// kept for tick `k` (what came after it is of a later tick): the realtime recorder's
+    /// commands, read for ticks it records behind the wall clock. Not for a task on its
+    /// own clock: one whose clock runs behind the sender's (another host's) would keep a
+    /// sample a whole period longer.
+    NewestUpTo,
     /// A queue in tick order: tick `k` is in while a sample of tick `k` is queued, and
     /// missed once the queue has passed it (the realtime recorder, which reassembles
     /// ticks).
@@ -181,7 +186,8 @@ impl<T: Message> Inbox<T> {
 
     /// Receives what the policy asks for at tick `k`; whether the inbox now holds what
     /// tick `k` needs: with [`Policy::Exact`] and [`Policy::Queue`] the sample of tick
-    /// `k`; with [`Policy::Newest`] always (whatever it holds, if anything).
+    /// `k`; with [`Policy::Newest`] and [`Policy::NewestUpTo`] always (whatever it holds, if
+    /// anything).
     pub fn poll(&mut self, k: u64) -> Result<bool, PortError> {
         match self.policy {
             Policy::Exact => loop {
@@ -203,8 +209,11 @@ impl<T: Message> Inbox<T> {
                 }
             },
             Policy::Newest => {
-                // What came after a sample of tick `k` or later is of a later tick still:
-                // not what tick `k` should use, and not worth a receive (see below).
+                self.drain()?;
+                Ok(true)
+            }
+            Policy::NewestUpTo => {
+                // Not worth a receive either (see below).
                 if self.held.as_ref().is_none_or(|v| v.tick() < k) {
                     self.drain()?;
                 }
@@ -240,7 +249,9 @@ impl<T: Message> Inbox<T> {
                     self.queue.push_back(v);
                 }
             }
-            Policy::Exact | Policy::Newest => while self.rx.receive_into(&mut self.held)? {},
+            Policy::Exact | Policy::Newest | Policy::NewestUpTo => {
+                while self.rx.receive_into(&mut self.held)? {}
+            }
         }
         Ok(())
     }
@@ -256,7 +267,7 @@ impl<T: Message> Inbox<T> {
     pub fn latest(&self) -> Option<&T> {
         match self.policy {
             Policy::Queue => self.queue.front().map(Deref::deref),
-            Policy::Exact | Policy::Newest => self.held.as_deref(),
+            Policy::Exact | Policy::Newest | Policy::NewestUpTo => self.held.as_deref(),
         }
     }
 
@@ -281,7 +292,7 @@ impl<T: Message> Inbox<T> {
         let r = self.latest().map(f);
         match self.policy {
             Policy::Queue => drop(self.queue.pop_front()),
-            Policy::Exact | Policy::Newest => self.held = None,
+            Policy::Exact | Policy::Newest | Policy::NewestUpTo => self.held = None,
         }
         r
     }
@@ -290,7 +301,7 @@ impl<T: Message> Inbox<T> {
     pub fn take(&mut self) -> Option<T> {
         match self.policy {
             Policy::Queue => self.queue.pop_front(),
-            Policy::Exact | Policy::Newest => self.held.take(),
+            Policy::Exact | Policy::Newest | Policy::NewestUpTo => self.held.take(),
         }
         .map(Sample::into_inner)
     }
@@ -406,7 +417,7 @@ mod tests {
 
     #[test]
     fn the_newest_sample_of_the_tick_or_later_is_kept_without_a_receive() {
-        let (mut n, receives) = inbox(Policy::Newest, &[7, 8]);
+        let (mut n, receives) = inbox(Policy::NewestUpTo, &[7, 8]);
         assert!(n.poll(5).unwrap());
         assert_eq!(n.latest().map(|b| b.header.tick), Some(8));
         assert_eq!(receives.get(), 3);
@@ -415,5 +426,9 @@ mod tests {
         // Control: a later tick asks for a newer sample.
         assert!(n.poll(9).unwrap());
         assert_eq!(receives.get(), 4);
+        // Newest always asks: a task on its own clock takes whatever came.
+        let (mut n, receives) = inbox(Policy::Newest, &[7]);
+        assert!(n.poll(5).unwrap() && n.poll(5).unwrap());
+        assert_eq!(receives.get(), 3);
     }
 }

@@ -124,7 +124,7 @@ impl Policies {
                 Policy::Newest
             }
             (Policies::HeldCommands, _, _) => Policy::Exact,
-            (Policies::Realtime, Role::Recorder, Service::Command(_)) => Policy::Newest,
+            (Policies::Realtime, Role::Recorder, Service::Command(_)) => Policy::NewestUpTo,
             (Policies::Realtime, Role::Recorder, _) => Policy::Queue,
             (Policies::Realtime, _, _) => Policy::Newest,
         }
