@@ -62,7 +62,7 @@ impl Machine {
                 "release"
             }
             .to_string(),
-            iceoryx2: "0.9.3".to_string(),
+            iceoryx2: cohort_launcher::schema::ICEORYX2_VERSION.to_string(),
         }
     }
 }

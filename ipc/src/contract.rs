@@ -226,7 +226,7 @@ pub fn control_settings() -> ControlSettings {
 /// The iceoryx2 type name of a payload type (`cohort::SensorSample`).
 pub fn type_name_of<T: iceoryx2::prelude::ZeroCopySend>() -> &'static str {
     // SAFETY: `type_name` only returns the name given by `#[type_name]`; it reads nothing.
-    unsafe { T::type_name() }
+    unsafe { <T as iceoryx2::prelude::ZeroCopySend>::type_name() }
 }
 
 /// The publish-subscribe service a concrete name (below `cohort/<run-id>/`) belongs to.

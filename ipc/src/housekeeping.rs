@@ -5,8 +5,10 @@
 use std::time::Duration;
 
 use cohort_ipc_schema::domain_prefix;
-use iceoryx2::node::{Node, NodeState};
+use iceoryx2::identifiers::UniqueNodeId;
+use iceoryx2::node::{Node, NodeBuilder, NodeState};
 use iceoryx2::prelude::CallbackProgression;
+use iceoryx2::prelude::{NodeName, SignalHandlingMode};
 
 use crate::domain::{SHM_DIR, Svc, check_shm_owner, domain_config, shm_files_with_owner};
 use crate::error::{IpcError, iox};
@@ -16,8 +18,24 @@ use crate::error::{IpcError, iox};
 /// failed).
 pub fn cleanup_dead_nodes(domain: &str) -> Result<(u64, u64), IpcError> {
     let config = domain_config(domain)?;
-    let state = Node::<Svc>::try_cleanup_dead_nodes(&config);
+    // Since iceoryx2 0.10 the cleanup is a method of a node: a short-lived one of the
+    // domain's, which leaves nothing behind when dropped.
+    let node = NodeBuilder::new()
+        .name(&NodeName::new("cleanup").map_err(|e| iox("node name", "cleanup", e))?)
+        .config(&config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Svc>()
+        .map_err(|e| iox("cleanup node of domain", domain, e))?;
+    let state = node.try_cleanup_dead_nodes();
     Ok((state.cleanups, state.failed_cleanups))
+}
+
+/// The process that made node `id` (0 when iceoryx2 cannot tell).
+pub(crate) fn node_pid(id: &UniqueNodeId) -> u32 {
+    id.pid::<Svc>()
+        .ok()
+        .and_then(|p| u32::try_from(p.value()).ok())
+        .unwrap_or(0)
 }
 
 /// One node of a domain as [`nodes`] lists it: its name (the role, e.g. `agent-3`), the
@@ -56,7 +74,7 @@ pub fn nodes(domain: &str) -> Result<Vec<NodeEntry>, IpcError> {
         };
         out.push(NodeEntry {
             name: view_name.unwrap_or_default(),
-            pid: u32::try_from(id.pid().value()).unwrap_or(0),
+            pid: node_pid(&id),
             dead,
             id: id.value(),
         });

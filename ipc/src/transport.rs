@@ -122,9 +122,6 @@ impl Run {
         }
         let domain = domain_key(run_id, host);
         let config = run_config(&domain)?;
-        // iceoryx2 also cleans up on node creation, but only when it is configured to; do it
-        // explicitly so it does not depend on a user's iceoryx2.toml.
-        let _ = Node::<Svc>::try_cleanup_dead_nodes(&config);
         let name = NodeName::new(role).map_err(|e| iox("node name", role, e))?;
         let node = NodeBuilder::new()
             .name(&name)
@@ -141,6 +138,10 @@ impl Run {
                     Ok(()) => iox("creating node", role, e),
                 }
             })?;
+        // iceoryx2 also cleans up on node creation, but only when it is configured to; do it
+        // explicitly so it does not depend on a user's iceoryx2.toml (a method of the node
+        // since iceoryx2 0.10).
+        let _ = node.try_cleanup_dead_nodes();
         Ok(Run {
             run_id: run_id.to_string(),
             flags: WakeFlags::open(&domain)?,
@@ -586,7 +587,7 @@ impl Run {
             x @ Service::Frame => find!(s::Frame, x),
         }
         let owner = owner?;
-        let pid = u32::try_from(owner.pid().value()).unwrap_or(0);
+        let pid = crate::housekeeping::node_pid(&owner);
         let name = nodes(&self.domain)
             .ok()?
             .into_iter()

@@ -7,11 +7,12 @@
 //! default build never compiles Zenoh; everything here is unit-tested by the default test
 //! command.
 //!
-//! Why pre-create: iceoryx2's tunnel (0.9.3) creates a service it learns of from a remote
-//! host without attributes, and every cohort opener refuses a service without
-//! `cohort.schema_version`. So each host's tunnel creates every crossing service with
-//! cohort's exact settings (and room for the tunnel's own relay publisher) before the
-//! tunnel or any role starts.
+//! Why pre-create: iceoryx2's tunnel (0.10.0) creates a service it learns of from a remote
+//! host with the local defaults and without attributes, and every cohort opener refuses a
+//! service without `cohort.schema_version`. So each host's tunnel creates every crossing
+//! service with cohort's exact settings (and room for the tunnel's own relay publisher)
+//! before the tunnel or any role starts; the tunnel then only exports services that exist
+//! on every host, and never mirrors one.
 
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
@@ -20,6 +21,9 @@ use cohort_ipc_schema::{
     SCHEMA_VERSION, SensorSample, Service, Topology, TunnelBeacon, beacon, names, process_index,
 };
 use serde::{Deserialize, Serialize};
+
+use iceoryx2::service::port_factory::PortFactory as _;
+use iceoryx2::service::service_hash::ServiceHash;
 
 use crate::contract::Limits;
 use crate::error::IpcError;
@@ -232,6 +236,9 @@ pub struct Precreated {
     _keep: Vec<Box<dyn std::any::Any>>,
     /// The names, publish-subscribe ones first, then the `ready` event.
     pub names: Vec<String>,
+    /// iceoryx2's hashes of the services, in the order of `names` (how the tunnel tells
+    /// which of them it bridges).
+    pub hashes: Vec<ServiceHash>,
 }
 
 impl std::fmt::Debug for Precreated {
@@ -248,21 +255,29 @@ impl std::fmt::Debug for Precreated {
 pub fn precreate(run: &Run) -> Result<Precreated, IpcError> {
     let mut keep: Vec<Box<dyn std::any::Any>> = Vec::new();
     let mut names_out = Vec::new();
+    let mut hashes = Vec::new();
     let p = TUNNELED_PUBLISHERS;
+    // The factory, kept alive, and its service's hash.
+    fn kept<F: iceoryx2::service::port_factory::PortFactory + 'static>(
+        factory: F,
+    ) -> (Box<dyn std::any::Any>, ServiceHash) {
+        let hash = *factory.service_hash();
+        (Box::new(factory), hash)
+    }
     for service in tunneled_services(run.vehicles()) {
-        let factory: Box<dyn std::any::Any> = match service {
-            Service::Sensor(_) => Box::new(run.pubsub::<SensorSample>(service, p)?),
-            Service::Command(_) => Box::new(run.pubsub::<Command>(service, p)?),
-            Service::Broadcast(_) => Box::new(run.pubsub::<Broadcast>(service, p)?),
-            Service::Leader => Box::new(run.pubsub::<LeaderSample>(service, p)?),
-            Service::Topology => Box::new(run.pubsub::<Topology>(service, p)?),
-            Service::Exits => Box::new(run.pubsub::<ProcessExit>(service, p)?),
-            Service::Applied => Box::new(run.pubsub::<Applied>(service, p)?),
+        let (factory, hash) = match service {
+            Service::Sensor(_) => kept(run.pubsub::<SensorSample>(service, p)?),
+            Service::Command(_) => kept(run.pubsub::<Command>(service, p)?),
+            Service::Broadcast(_) => kept(run.pubsub::<Broadcast>(service, p)?),
+            Service::Leader => kept(run.pubsub::<LeaderSample>(service, p)?),
+            Service::Topology => kept(run.pubsub::<Topology>(service, p)?),
+            Service::Exits => kept(run.pubsub::<ProcessExit>(service, p)?),
+            Service::Applied => kept(run.pubsub::<Applied>(service, p)?),
             Service::TopologyEvents | Service::PlantEvents => {
-                Box::new(run.pubsub::<EventRecord>(service, p)?)
+                kept(run.pubsub::<EventRecord>(service, p)?)
             }
             Service::Control | Service::Clock | Service::Lost => {
-                Box::new(run.pubsub::<RunControl>(service, p)?)
+                kept(run.pubsub::<RunControl>(service, p)?)
             }
             // Host-local (`crosses_hosts` is false): never among the tunneled services.
             Service::Hello(_) | Service::Welcome(_) | Service::Frame | Service::ObservedEvents => {
@@ -270,20 +285,31 @@ pub fn precreate(run: &Run) -> Result<Precreated, IpcError> {
             }
         };
         keep.push(factory);
+        hashes.push(hash);
         names_out.push(service.name(run.run_id()));
     }
     let ready = names::ready(run.run_id());
-    keep.push(Box::new(run.event(&ready)?));
+    let (factory, hash) = kept(run.event(&ready)?);
+    keep.push(factory);
+    hashes.push(hash);
     names_out.push(ready);
     Ok(Precreated {
         _keep: keep,
         names: names_out,
+        hashes,
     })
+}
+
+/// The tunnel's beacon ports and the beacon service's hash.
+pub struct BeaconPorts {
+    pub publisher: Pub<TunnelBeacon>,
+    pub subscriber: Sub<TunnelBeacon>,
+    pub hash: ServiceHash,
 }
 
 /// The beacon service's ports: created after the tunnel relays every other service, so
 /// that its relay is the last one declared (see [`Beacons`]).
-pub fn beacon_ports(run: &Run) -> Result<(Pub<TunnelBeacon>, Sub<TunnelBeacon>), IpcError> {
+pub fn beacon_ports(run: &Run) -> Result<BeaconPorts, IpcError> {
     let name = names::tunnel_beacon(run.run_id());
     // Every host's tunnel, one subscriber each; at most a few beacons queued.
     let limits = Limits {
@@ -292,10 +318,14 @@ pub fn beacon_ports(run: &Run) -> Result<(Pub<TunnelBeacon>, Sub<TunnelBeacon>),
         buffer: 16,
     };
     // The factory's settings are those the subscriber and publisher below open with.
-    let _factory = run.pubsub_named::<TunnelBeacon>(&name, limits, TUNNELED_PUBLISHERS)?;
+    let factory = run.pubsub_named::<TunnelBeacon>(&name, limits, TUNNELED_PUBLISHERS)?;
     let publisher = run.publisher_named::<TunnelBeacon>(&name, limits)?;
     let subscriber = run.subscriber_named::<TunnelBeacon>(&name, limits, 16)?;
-    Ok((publisher, subscriber))
+    Ok(BeaconPorts {
+        publisher,
+        subscriber,
+        hash: *factory.service_hash(),
+    })
 }
 
 /// A host tag as the beacon's NUL-padded bytes.
@@ -400,6 +430,18 @@ pub struct TunnelStatus {
     pub round_trips: Option<RoundTrips>,
     /// Why the tunnel gave up, if it did.
     pub error: Option<String>,
+    /// Tunnels heard whose beacons carry another [`SCHEMA_VERSION`]: another cohort build,
+    /// whose roles this host's cannot talk to (their beacons are otherwise ignored).
+    #[serde(default)]
+    pub foreign: Vec<ForeignPeer>,
+}
+
+/// A tunnel of another cohort build, as its beacons tell.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ForeignPeer {
+    pub host: String,
+    pub instance: u64,
+    pub schema_version: u32,
 }
 
 impl TunnelStatus {
@@ -467,6 +509,7 @@ pub struct Beacons {
     /// (instance, seq, its t_send, our t_recv) of the last beacon heard.
     last_heard: Option<(u64, u64, u64, u64)>,
     peers: BTreeMap<u64, Peer>,
+    foreign: BTreeMap<u64, ForeignPeer>,
     sync: ClockSync,
     round_trips: hdrhistogram::Histogram<u64>,
 }
@@ -485,6 +528,7 @@ impl Beacons {
             seq: 0,
             last_heard: None,
             peers: BTreeMap::new(),
+            foreign: BTreeMap::new(),
             sync: ClockSync::default(),
             // 1 ns to 100 s, 3 significant digits: cannot fail.
             round_trips: hdrhistogram::Histogram::new_with_bounds(1, 100_000_000_000, 3)
@@ -519,7 +563,18 @@ impl Beacons {
     /// Takes in a beacon received at `now_ns` (ours included: the subscriber also sees
     /// this tunnel's own beacons, which are ignored).
     pub fn receive(&mut self, b: &TunnelBeacon, now_ns: u64) {
-        if b.instance == self.instance || b.schema_version != SCHEMA_VERSION {
+        if b.instance == self.instance {
+            return;
+        }
+        if b.schema_version != SCHEMA_VERSION {
+            self.foreign.insert(
+                b.instance,
+                ForeignPeer {
+                    host: host_text(&b.host),
+                    instance: b.instance,
+                    schema_version: b.schema_version,
+                },
+            );
             return;
         }
         self.last_heard = Some((b.instance, b.seq, b.t_send_ns, now_ns));
@@ -594,6 +649,7 @@ impl Beacons {
                 }
             }),
             error: None,
+            foreign: self.foreign.values().cloned().collect(),
         }
     }
 }
@@ -720,6 +776,36 @@ mod tests {
         let own = a.next(now);
         a.receive(&own, now);
         assert_eq!(a.status(now, 10, 1).peers.len(), 1);
+    }
+
+    #[test]
+    fn a_tunnel_of_another_schema_version_is_named_and_never_a_peer() {
+        let primary_place = Placement::parse("plant,leader,topology,recorder", 2).unwrap();
+        let agents = Placement::parse("agents", 2).unwrap();
+        let mut a = Beacons::new(11, Some("a"), &primary_place);
+        let mut b = Beacons::new(22, Some("b"), &agents);
+        let mut other = b.next(1_000);
+        other.schema_version = SCHEMA_VERSION - 1;
+        a.receive(&other, 2_000);
+        let s = a.status(3_000, 10, 1);
+        assert!(!s.up && s.peers.is_empty(), "{s:?}");
+        assert_eq!(
+            s.foreign,
+            vec![ForeignPeer {
+                host: "b".into(),
+                instance: 22,
+                schema_version: SCHEMA_VERSION - 1
+            }]
+        );
+        // The control: the same beacon at this build's version makes a peer, not a
+        // foreign tunnel.
+        a.receive(&b.next(4_000), 5_000);
+        let s = a.status(6_000, 10, 1);
+        assert_eq!(s.peers.len(), 1);
+        assert_eq!(s.foreign.len(), 1, "what was heard before stays named");
+        let mut fresh = Beacons::new(33, Some("c"), &primary_place);
+        fresh.receive(&b.next(7_000), 8_000);
+        assert!(fresh.status(9_000, 10, 1).foreign.is_empty());
     }
 
     #[test]

@@ -236,7 +236,7 @@ impl Waiter {
         }
         // Errors (EINTR from a stop signal) just send us back to the poll and the stop
         // check. A notification left over from an earlier sleep only costs one extra poll.
-        let _ = listener.timed_wait_all(|_| {}, SLEEP_SLICE);
+        let _ = listener.timed_wait(|_| {}, SLEEP_SLICE);
         flag.withdraw();
         self.stats.sleeps += 1;
         Ok(None)

@@ -21,7 +21,7 @@ use std::collections::BTreeMap;
 use crate::args::Mode;
 
 /// The version of iceoryx2 cohort speaks (the workspace pins it with `=`).
-pub const ICEORYX2_VERSION: &str = "0.9.3";
+pub const ICEORYX2_VERSION: &str = "0.10.0";
 
 /// The document.
 #[derive(Debug, Clone, Serialize)]

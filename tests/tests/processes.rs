@@ -239,8 +239,8 @@ fn await_ready(
     let mut seen = false;
     while !seen {
         assert!(Instant::now() < deadline, "process {index} did not come up");
-        let _ = listener.timed_wait_all(
-            |id| seen |= id.as_value() == index,
+        let _ = listener.timed_wait(
+            |event| seen |= event.id.as_value() == index,
             Duration::from_millis(50),
         );
     }

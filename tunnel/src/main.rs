@@ -1,18 +1,25 @@
 //! `cohort-tunnel`: iceoryx2's Zenoh tunnel for one cohort run on one host.
 //!
 //! It joins the run's iceoryx2 domain on this host, pre-creates every service that crosses
-//! hosts (`cohort_ipc::tunnel::precreate`), relays them over Zenoh with
-//! `iceoryx2-services-tunnel`, and runs the beacon protocol with the other hosts' tunnels:
+//! hosts (`cohort_ipc::tunnel::precreate`), relays them over Zenoh with iceoryx2's link
+//! (`iceoryx2-link`: a `Link` over a `Tunnel` over a `ZenohCarrier`), and runs the beacon
+//! protocol with the other hosts' tunnels:
 //! it reports "up" in its status file once every expected peer has echoed a beacon, and a
 //! secondary host's tunnel estimates the offset of its clock from the primary's. Started by
 //! `cohort run --only ...` (or by hand through `cohort tunnel`); SIGINT/SIGTERM end it
 //! cleanly, and so does its launcher's death.
 //!
-//! The loop: `propagate()` every `--period-us`; `discover_over_backend()` every
-//! `--discover-ms` (its replies queue in a bounded channel that must be drained); a beacon
-//! every 100 ms. Local discovery runs twice at start-up and never again, so the set of
-//! relayed services is exactly the pre-created one plus the beacon, whose relay is
-//! declared last.
+//! The loop: `propagate()` every `--period-us`; `discover()` (the local services and the
+//! other hosts' offers) every `--discover-ms`; a beacon every 100 ms. The link runs on a
+//! node of its own (it exports only services that other nodes hold, here the tunnel's
+//! run node) and is filtered to the pre-created services plus the beacon, so the set of
+//! relayed services is exactly those; the beacon's relay is declared last (its ports are
+//! created after the first discovery has bridged the others).
+//!
+//! Since iceoryx2 0.10 two hosts exchange a service's samples only if they describe it with
+//! the same types: hosts of different cohort builds (schema versions) do not hear each
+//! other. The link logs "has other types on a peer" for such a service, and the beacons of
+//! another schema version are reported in the status (`foreign`) for the launcher to name.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -26,8 +33,12 @@ use cohort_ipc_schema::names;
 use cohort_os::clock::host_ns;
 use cohort_os::sched::{Sched, priority};
 use cohort_os::signals;
-use iceoryx2_integrations_zenoh_tunnel_backend::ZenohBackend;
-use iceoryx2_services_tunnel::{Config as TunnelConfig, Tunnel};
+use iceoryx2::node::{Node, NodeBuilder};
+use iceoryx2::prelude::{NodeName, SignalHandlingMode};
+use iceoryx2::service::service_hash::ServiceHash;
+use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
+use iceoryx2_link::Link;
+use iceoryx2_link_tunnel::Tunnel;
 
 type Svc = iceoryx2::service::ipc::Service;
 
@@ -37,8 +48,8 @@ type Svc = iceoryx2::service::ipc::Service;
     version,
     about = "Relays one cohort run's services between hosts over Zenoh (iceoryx2's tunnel)",
     long_about = "Relays one cohort run's services between this host's iceoryx2 domain and \
-        the other hosts' over Zenoh, with iceoryx2's tunnel (iceoryx2-services-tunnel and its \
-        Zenoh backend, 0.9.3). One instance per host and run, started before the host's roles. \
+        the other hosts' over Zenoh, with iceoryx2's link (iceoryx2-link, its tunnel and the \
+        Zenoh carrier, 0.10.0). One instance per host and run, started before the host's roles. \
         Normally started by `cohort run --only ...`; see docs/multi-host.md."
 )]
 struct Args {
@@ -81,10 +92,12 @@ struct Args {
     #[arg(long, value_name = "NS")]
     namespace: Option<String>,
     /// Period of the relay loop, in microseconds: the latency a sample gains per hop, at
-    /// worst (the tunnel cannot wait on data at 0.9.3). 0 = poll with yield.
+    /// worst (the relay polls; iceoryx2 0.10's reactive link is not used yet). 0 = poll with
+    /// yield.
     #[arg(long, value_name = "US", default_value_t = 500)]
     period_us: u64,
-    /// Period of the remote discovery, in milliseconds.
+    /// Period of the discovery (this host's services and the other hosts' offers), in
+    /// milliseconds.
     #[arg(long, value_name = "MS", default_value_t = 250)]
     discover_ms: u64,
     /// Other hosts' tunnels to hear from before this one reports "up".
@@ -207,27 +220,43 @@ fn relay(
         args.realtime,
     )?;
     let services = precreate(&run).context("pre-creating the run's crossing services")?;
-    let mut tunnel =
-        Tunnel::<Svc, ZenohBackend<Svc>>::create(&TunnelConfig::default(), run.node().config(), &z)
-            .map_err(|e| {
-                anyhow!("starting the Zenoh tunnel: {e:?} (is the listen endpoint taken?)")
-            })?;
-    tunnel
-        .discover_over_iceoryx()
-        .map_err(|e| anyhow!("relaying the run's services: {e:?}"))?;
-    let (beacon_pub, beacon_sub) = beacon_ports(&run)?;
-    tunnel
-        .discover_over_iceoryx()
-        .map_err(|e| anyhow!("relaying the beacon: {e:?}"))?;
-    let relayed = tunnel.tunneled_services().len();
-    let expected = services.names.len() + 1;
-    if relayed < expected {
+    let beacon_name = names::tunnel_beacon(&args.run_id);
+    // The link's own node: it exports only what other nodes hold (the run node's
+    // pre-created services), and the filter keeps host-local services out.
+    let link_node = link_node(&run, &args.run_id)?;
+    let admitted: Vec<String> = services
+        .names
+        .iter()
+        .cloned()
+        .chain([beacon_name.clone()])
+        .collect();
+    let carrier = ZenohCarrier::create(z)
+        .map_err(|e| anyhow!("starting the Zenoh tunnel: {e} (is the listen endpoint taken?)"))?;
+    let tunnel = Tunnel::new(carrier, run.node().config());
+    let mut link = Link::new(link_node, tunnel)
+        .with_filter(move |name| admitted.iter().any(|a| a.as_str() == name.as_str()));
+    link.discover()
+        .map_err(|e| anyhow!("relaying the run's services: {e}"))?;
+    let beacon = beacon_ports(&run)?;
+    link.discover()
+        .map_err(|e| anyhow!("relaying the beacon: {e}"))?;
+    let expected: Vec<ServiceHash> = services
+        .hashes
+        .iter()
+        .copied()
+        .chain([beacon.hash])
+        .collect();
+    let relayed = expected
+        .iter()
+        .filter(|h| link.bridges().contains(h))
+        .count();
+    if relayed < expected.len() {
         bail!(
-            "the tunnel relays {relayed} of the run's {expected} crossing services (was a \
-             role of this host started before its tunnel?)"
+            "the tunnel relays {relayed} of the run's {} crossing services (was a role of \
+             this host started before its tunnel?)",
+            expected.len()
         );
     }
-    let beacon_name = names::tunnel_beacon(&args.run_id);
     let instance = instance_id();
     let mut beacons = Beacons::new(instance, args.host.as_deref(), placement);
     tracing::info!(
@@ -250,25 +279,20 @@ fn relay(
     let (mut longest_propagate, mut longest_discover) = (Duration::ZERO, Duration::ZERO);
     loop {
         let t = Instant::now();
-        tunnel
-            .propagate()
-            .map_err(|e| anyhow!("relaying samples: {e:?}"))?;
+        link.propagate()
+            .map_err(|e| anyhow!("relaying samples: {e}"))?;
         longest_propagate = longest_propagate.max(t.elapsed());
-        while let Some(b) = receive(&beacon_sub, &beacon_name)? {
+        while let Some(b) = receive(&beacon.subscriber, &beacon_name)? {
             beacons.receive(&b, host_ns());
         }
         let now = Instant::now();
         if now >= next_discover {
-            // Also drains the replies of the remote discovery, which would otherwise fill
-            // the backend's channel and stall Zenoh's receive thread.
-            tunnel
-                .discover_over_backend()
-                .map_err(|e| anyhow!("remote discovery: {e:?}"))?;
+            link.discover().map_err(|e| anyhow!("discovery: {e}"))?;
             longest_discover = longest_discover.max(now.elapsed());
             next_discover = now + discover_every;
         }
         if now >= next_beacon {
-            send(&beacon_pub, beacons.next(host_ns()), &beacon_name)?;
+            send(&beacon.publisher, beacons.next(host_ns()), &beacon_name)?;
             next_beacon = now + beacon_every;
         }
         if now >= next_report {
@@ -307,12 +331,23 @@ fn relay(
         "tunnel of run {} closing",
         args.run_id
     );
-    drop(tunnel);
-    drop(beacon_pub);
-    drop(beacon_sub);
+    drop(link);
+    drop(beacon);
     drop(services);
     drop(run);
     Ok(())
+}
+
+/// The node the link runs on, in the run's domain on this host.
+fn link_node(run: &Run, run_id: &str) -> anyhow::Result<Node<Svc>> {
+    let name = NodeName::new("tunnel-link").map_err(|e| anyhow!("node name: {e:?}"))?;
+    NodeBuilder::new()
+        .name(&name)
+        .config(run.node().config())
+        // cohort_os::signals handles SIGINT/SIGTERM (see the loop's farewell).
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Svc>()
+        .map_err(|e| anyhow!("creating the link's node in run {run_id}'s domain: {e:?}"))
 }
 
 /// A random-enough id of this tunnel process (time and pid).

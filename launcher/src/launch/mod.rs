@@ -597,9 +597,9 @@ fn await_ready(
         // The notifications (of every process: a foreign one, another host's through the
         // tunnel) and, for this launcher's children, the ready words, which no full event
         // socket can lose.
-        let _ = ports.ready.timed_wait_all(
-            |id| {
-                up.insert(id.as_value());
+        let _ = ports.ready.timed_wait(
+            |event| {
+                up.insert(event.id.as_value());
             },
             Duration::from_millis(20),
         );

@@ -2,11 +2,13 @@
 //! before any role and supervised like one, and what the tunnel's status file says about
 //! the other hosts.
 
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::bail;
 use cohort_ipc::tunnel::{Placement, TunnelStatus};
+use cohort_ipc_schema::SCHEMA_VERSION;
 use cohort_os::signals;
 
 use super::ProcessArgs;
@@ -126,24 +128,75 @@ pub fn wait_tunnel_up(split: &mut Split, timeout: f64, quiet: bool) -> anyhow::R
             );
         }
         if Instant::now() > deadline {
-            let heard: Vec<String> = split
-                .status
-                .peers
-                .iter()
-                .map(|p| format!("{} ({} beacons, echoed: {})", p.host, p.beacons, p.echoed))
-                .collect();
-            bail!(
-                "the tunnel is not up after {timeout:.1} s: heard from {} (is the other host's \
-                 `cohort run --only ...` started, with matching endpoints?)",
-                if heard.is_empty() {
-                    "no host".to_string()
-                } else {
-                    heard.join(", ")
-                }
-            );
+            let log = split
+                .tunnel
+                .as_ref()
+                .and_then(|t| std::fs::read_to_string(&t.log).ok())
+                .unwrap_or_default();
+            bail!("{}", not_up(&split.status, &log, timeout));
         }
         std::thread::sleep(Duration::from_millis(20));
     }
+}
+
+/// What iceoryx2's link logs for a service whose types differ on a peer: no sample of it
+/// crosses (0.10.0, `iceoryx2-link-tunnel`'s resolver).
+const OTHER_TYPES: &str = " has other types on a peer";
+
+/// Why the tunnel is not up after `timeout` seconds, from its status and its log: the hosts
+/// heard, and the likely cause. Hosts of different cohort builds (schema versions) do not
+/// hear each other, which otherwise looks like a host that was never started.
+pub fn not_up(status: &TunnelStatus, log: &str, timeout: f64) -> String {
+    let heard: Vec<String> = status
+        .peers
+        .iter()
+        .map(|p| format!("{} ({} beacons, echoed: {})", p.host, p.beacons, p.echoed))
+        .collect();
+    let mut msg = format!(
+        "the tunnel is not up after {timeout:.1} s: heard from {}",
+        if heard.is_empty() {
+            "no host".to_string()
+        } else {
+            heard.join(", ")
+        }
+    );
+    let disputed: BTreeSet<&str> = log
+        .lines()
+        .filter_map(|l| {
+            let (head, _) = l.split_once(OTHER_TYPES)?;
+            head.rsplit("Service ").next().map(str::trim)
+        })
+        .collect();
+    if !status.foreign.is_empty() {
+        let hosts: Vec<String> = status
+            .foreign
+            .iter()
+            .map(|f| format!("{} (schema version {})", f.host, f.schema_version))
+            .collect();
+        msg.push_str(&format!(
+            "; but heard the tunnel of {}, and this host's cohort speaks schema version \
+             {SCHEMA_VERSION}: the hosts run different cohort builds; run the same build on \
+             every host",
+            hosts.join(", ")
+        ));
+    } else if !disputed.is_empty() {
+        let names: Vec<&str> = disputed.into_iter().collect();
+        msg.push_str(&format!(
+            "; another host describes {} service(s) with other types (e.g. {}), so iceoryx2 \
+             relays none of their samples: the hosts run different cohort builds (schema \
+             versions); run the same build on every host",
+            names.len(),
+            names[0]
+        ));
+    } else {
+        msg.push_str(&format!(
+            " (is the other host's `cohort run --only ...` started, with matching endpoints? \
+             If it is, the hosts likely run different cohort builds: iceoryx2 relays no \
+             sample between hosts whose messages differ, so neither hears the other; this \
+             host's cohort speaks schema version {SCHEMA_VERSION}, see `cohort schema`)"
+        ));
+    }
+    msg
 }
 
 /// Whether the tunnel process died or gave up, as a failure message.
@@ -172,5 +225,77 @@ pub fn tunnel_failure(split: &mut Split) -> Option<String> {
 pub fn stop_tunnel(split: &mut Split) {
     if let Some(t) = split.tunnel.as_mut() {
         stop_group(vec![t], TERM_GRACE);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cohort_ipc::tunnel::{ForeignPeer, PeerStatus};
+
+    fn peer(host: &str) -> PeerStatus {
+        PeerStatus {
+            host: host.into(),
+            instance: 7,
+            primary: true,
+            done: false,
+            roles: vec![],
+            echoed: false,
+            silent_ms: 0,
+            beacons: 3,
+        }
+    }
+
+    #[test]
+    fn a_tunnel_that_hears_nobody_names_a_different_build_as_a_likely_cause() {
+        let m = not_up(&TunnelStatus::default(), "", 10.0);
+        assert!(m.contains("heard from no host"), "{m}");
+        assert!(m.contains("matching endpoints"), "{m}");
+        assert!(m.contains("different cohort builds"), "{m}");
+        assert!(
+            m.contains(&format!("schema version {SCHEMA_VERSION}")),
+            "{m}"
+        );
+    }
+
+    #[test]
+    fn a_foreign_schema_version_is_named_plainly() {
+        let status = TunnelStatus {
+            foreign: vec![ForeignPeer {
+                host: "host-a".into(),
+                instance: 9,
+                schema_version: SCHEMA_VERSION - 1,
+            }],
+            ..TunnelStatus::default()
+        };
+        let m = not_up(&status, "", 10.0);
+        assert!(
+            m.contains(&format!("host-a (schema version {})", SCHEMA_VERSION - 1)),
+            "{m}"
+        );
+        assert!(m.contains("the hosts run different cohort builds"), "{m}");
+        assert!(!m.contains("matching endpoints"), "{m}");
+    }
+
+    #[test]
+    fn services_of_other_types_on_a_peer_are_named_from_the_log() {
+        // As iceoryx2's console logger prints it: the origin, then the message.
+        let log = "12 [W] Resolver::resolve \n| Service cohort/r1/plant/clock has other types \
+                   on a peer, samples cannot be exchanged with it \n";
+        let m = not_up(&TunnelStatus::default(), log, 10.0);
+        assert!(m.contains("1 service(s) with other types"), "{m}");
+        assert!(m.contains("e.g. cohort/r1/plant/clock"), "{m}");
+        assert!(m.contains("different cohort builds"), "{m}");
+        // The control: a log without that warning and a peer that echoes nothing.
+        let status = TunnelStatus {
+            peers: vec![peer("host-a")],
+            ..TunnelStatus::default()
+        };
+        let m = not_up(&status, "2 [W] something else\n", 10.0);
+        assert!(
+            m.contains("heard from host-a (3 beacons, echoed: false)"),
+            "{m}"
+        );
+        assert!(!m.contains("with other types"), "{m}");
     }
 }
