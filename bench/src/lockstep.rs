@@ -121,6 +121,16 @@ pub struct LockstepArgs {
     /// [default: 0, none; at most 4].
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub viewers: usize,
+    /// (--viewers) The channels each client subscribes to, comma separated topics such as
+    /// "/scene,/status,/vehicle/1/error": what a layout of a few panels asks for
+    /// [default: every advertised channel].
+    #[arg(
+        long,
+        value_name = "TOPIC,..",
+        value_delimiter = ',',
+        requires = "viewers"
+    )]
+    pub viewer_topics: Option<Vec<String>>,
 }
 
 /// The settings a benchmark ran with (after `--quick` and the defaults).
@@ -172,6 +182,10 @@ pub struct LockstepCell {
     /// (the viewer cell) Bytes of those frames, per run.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub client_bytes: Vec<u64>,
+    /// (the viewer cell) CPU time of the viewer processes, per run, s (start-up, the run
+    /// and the second they linger after it).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub viewer_cpu_s: Vec<f64>,
 }
 
 /// Everything `cohort bench lockstep` measured.
@@ -216,7 +230,7 @@ impl LockstepReport {
             header.push("vs unwatched");
         }
         if viewed {
-            header.extend(["client msgs", "client bytes"]);
+            header.extend(["client msgs", "client bytes", "viewer cpu s"]);
         }
         let mut rows: Vec<Vec<String>> = vec![header.iter().map(|s| s.to_string()).collect()];
         let dash = || "-".to_string();
@@ -249,6 +263,11 @@ impl LockstepReport {
                     }
                 };
                 row.extend([of(&c.client_messages), of(&c.client_bytes)]);
+                row.push(if c.viewer_cpu_s.is_empty() {
+                    dash()
+                } else {
+                    format!("{:.2}", median(&c.viewer_cpu_s))
+                });
             }
             rows.push(row);
         }
@@ -324,119 +343,73 @@ pub fn lockstep(args: &LockstepArgs) -> Result<LockstepReport> {
                 let _ = std::fs::remove_dir_all(&out);
             }
             cells.push(cell);
+            let fleet = format!("{} ({n} vehicles) processes", model.r.name);
+            let model = &model;
+            // Every processes cell of the fleet, each with the run it repeats.
+            let mut planned: Vec<Planned> = Vec::new();
             for &wait in &waits_of(args) {
-                let mut cell = new_cell(&model, n, duration, Some(wait));
-                for i in 0..settings.repeat {
-                    eprintln!(
-                        "cohort bench lockstep: {} ({n} vehicles) processes --wait {}, run {}/{}",
-                        model.r.name,
-                        wait.name(),
-                        i + 1,
-                        settings.repeat
-                    );
-                    let out = scratch.join(format!("{n}-{}-{i}", wait.name()));
-                    let start = Instant::now();
-                    launch(&model, &out, &process_args(wait), true).with_context(|| {
+                let what = format!("{fleet} --wait {}", wait.name());
+                let run: Box<RunOnce> = Box::new(move |out| {
+                    launch(model, out, &process_args(wait), true).with_context(|| {
                         format!("running {} --wait {}", model.r.name, wait.name())
                     })?;
-                    cell.wall_s.push(start.elapsed().as_secs_f64());
-                    cell.ticks_per_s.push(plant_loop_rate(&out)?);
-                    let _ = std::fs::remove_dir_all(&out);
-                }
-                cells.push(cell);
+                    Ok(None)
+                });
+                planned.push((new_cell(model, n, duration, Some(wait)), what, run));
             }
+            // The watched and external cells run with the first wait strategy.
+            let wait = waits_of(args)
+                .first()
+                .copied()
+                .unwrap_or(WaitStrategy::Adaptive);
+            let what = |extra: &str| format!("{fleet} --wait {}, {extra}", wait.name());
+            let labelled = |label: String| {
+                let mut cell = new_cell(model, n, duration, Some(wait));
+                cell.label = label;
+                cell
+            };
             if args.observers > 0 {
-                let wait = waits_of(args)
-                    .first()
-                    .copied()
-                    .unwrap_or(WaitStrategy::Adaptive);
-                let mut cell = new_cell(&model, n, duration, Some(wait));
-                cell.label = format!("{} + {} observers", wait.name(), args.observers);
-                for i in 0..settings.repeat {
-                    eprintln!(
-                        "cohort bench lockstep: {} ({n} vehicles) processes --wait {}, {} \
-                         observers, run {}/{}",
-                        model.r.name,
-                        wait.name(),
-                        args.observers,
-                        i + 1,
-                        settings.repeat
-                    );
-                    let out = scratch.join(format!("{n}-observed-{i}"));
-                    let start = Instant::now();
-                    observed_run(
-                        &model,
-                        &out,
-                        &process_args(wait),
-                        args.observers,
-                        args.observer_hz,
-                    )?;
-                    cell.wall_s.push(start.elapsed().as_secs_f64());
-                    cell.ticks_per_s.push(plant_loop_rate(&out)?);
-                    let _ = std::fs::remove_dir_all(&out);
-                }
-                against_unwatched(&cells, &mut cell);
-                cells.push(cell);
+                let (o, hz) = (args.observers, args.observer_hz);
+                let run: Box<RunOnce> = Box::new(move |out| {
+                    observed_run(model, out, &process_args(wait), o, hz)?;
+                    Ok(None)
+                });
+                let cell = labelled(format!("{} + {o} observers", wait.name()));
+                planned.push((cell, what(&format!("{o} observers")), run));
             }
             if args.viewers > 0 {
-                let wait = waits_of(args)
-                    .first()
-                    .copied()
-                    .unwrap_or(WaitStrategy::Adaptive);
-                let mut cell = new_cell(&model, n, duration, Some(wait));
-                cell.label = match args.viewers {
-                    1 => format!("{} + 1 viewer + client", wait.name()),
-                    v => format!("{} + {v} viewers + clients", wait.name()),
+                let clients = match &args.viewer_topics {
+                    Some(t) => format!("client on {}", t.join(",")),
+                    None => "client".to_string(),
                 };
-                for i in 0..settings.repeat {
-                    eprintln!(
-                        "cohort bench lockstep: {} ({n} vehicles) processes --wait {}, {} \
-                         viewers, run {}/{}",
-                        model.r.name,
-                        wait.name(),
-                        args.viewers,
-                        i + 1,
-                        settings.repeat
-                    );
-                    let out = scratch.join(format!("{n}-viewed-{i}"));
-                    let start = Instant::now();
+                let label = match args.viewers {
+                    1 => format!("{} + 1 viewer + {clients}", wait.name()),
+                    v => format!("{} + {v} viewers + {clients}s", wait.name()),
+                };
+                let (viewers, topics) = (args.viewers, args.viewer_topics.as_deref());
+                let viewer_exe = &viewer_exe;
+                let run: Box<RunOnce> = Box::new(move |out| {
+                    let process = process_args(wait);
                     let got = super::viewers::viewed_run(
-                        &model,
-                        &out,
-                        &process_args(wait),
-                        args.viewers,
-                        &viewer_exe,
+                        model, out, &process, viewers, viewer_exe, topics,
                     )?;
-                    cell.wall_s.push(start.elapsed().as_secs_f64());
-                    cell.ticks_per_s.push(plant_loop_rate(&out)?);
-                    cell.client_messages.push(got.messages);
-                    cell.client_bytes.push(got.bytes);
-                    let _ = std::fs::remove_dir_all(&out);
-                }
-                against_unwatched(&cells, &mut cell);
-                cells.push(cell);
+                    Ok(Some(got))
+                });
+                planned.push((labelled(label), what(&format!("{viewers} viewers")), run));
             }
             if let (Some(role), Some(command)) = (&args.external, &args.with) {
-                let wait = waits_of(args)
-                    .first()
-                    .copied()
-                    .unwrap_or(WaitStrategy::Adaptive);
-                let mut cell = new_cell(&model, n, duration, Some(wait));
-                cell.label = format!("{} + external {role}", wait.name());
-                for i in 0..settings.repeat {
-                    eprintln!(
-                        "cohort bench lockstep: {} ({n} vehicles) processes --wait {}, {role}                          external, run {}/{}",
-                        model.r.name,
-                        wait.name(),
-                        i + 1,
-                        settings.repeat
-                    );
-                    let out = scratch.join(format!("{n}-external-{i}"));
-                    let start = Instant::now();
-                    external_run(&model, &out, &process_args(wait), role, command)?;
-                    cell.wall_s.push(start.elapsed().as_secs_f64());
-                    cell.ticks_per_s.push(plant_loop_rate(&out)?);
-                    let _ = std::fs::remove_dir_all(&out);
+                let run: Box<RunOnce> = Box::new(move |out| {
+                    external_run(model, out, &process_args(wait), role, command)?;
+                    Ok(None)
+                });
+                let cell = labelled(format!("{} + external {role}", wait.name()));
+                planned.push((cell, what(&format!("{role} external")), run));
+            }
+            in_rounds(&mut planned, settings.repeat, &scratch)?;
+            let watched = args.observers > 0 || args.viewers > 0;
+            for (mut cell, _, _) in planned {
+                if watched && cell.label != cell.wait.clone().unwrap_or_default() {
+                    against_unwatched(&cells, &mut cell);
                 }
                 cells.push(cell);
             }
@@ -455,7 +428,8 @@ pub fn lockstep(args: &LockstepArgs) -> Result<LockstepReport> {
         method: "Simulation II fleets run for a short simulated duration with --engine \
                  processes once per wait strategy (figure: the plant's loop rate from the \
                  start signal to its last tick, logged by cohort-plant) and with the \
-                 in-process engine (its own ticks per second); best and median of the \
+                 in-process engine (its own ticks per second); the processes cells of a \
+                 fleet run in rounds (one run of each per round); best and median of the \
                  repeats; ratio = median / in-process median of the same fleet."
             .to_string(),
         results,
@@ -706,7 +680,41 @@ fn new_cell(model: &Model, n: usize, duration: f64, wait: Option<WaitStrategy>) 
         ratio_to_unwatched: None,
         client_messages: Vec::new(),
         client_bytes: Vec::new(),
+        viewer_cpu_s: Vec::new(),
     }
+}
+
+/// One run of a processes cell in the folder it is given (which it may fill), saying
+/// what a viewer's clients got, if there were any.
+type RunOnce<'a> = dyn Fn(&Path) -> Result<Option<super::viewers::Received>> + 'a;
+
+/// A processes cell, its progress line, and its run.
+type Planned<'a> = (LockstepCell, String, Box<RunOnce<'a>>);
+
+/// Runs every cell of `planned` `repeat` times, in rounds (each round runs each cell
+/// once, in order), so that a machine that gets busier or quieter during the benchmark
+/// weighs on every cell alike rather than on the last ones. Each run has its own folder
+/// under `scratch` (removed after); a cell keeps the launcher's wall time and the
+/// plant's loop rate of each run.
+fn in_rounds(planned: &mut [Planned<'_>], repeat: usize, scratch: &Path) -> Result<()> {
+    static FOLDERS: AtomicU64 = AtomicU64::new(0);
+    for i in 0..repeat {
+        for (cell, what, run) in planned.iter_mut() {
+            eprintln!("cohort bench lockstep: {what}, run {}/{repeat}", i + 1);
+            let out = scratch.join(format!("run-{}", FOLDERS.fetch_add(1, Ordering::Relaxed)));
+            let start = Instant::now();
+            let got = run(&out)?;
+            cell.wall_s.push(start.elapsed().as_secs_f64());
+            cell.ticks_per_s.push(plant_loop_rate(&out)?);
+            if let Some(got) = got {
+                cell.client_messages.push(got.messages);
+                cell.client_bytes.push(got.bytes);
+                cell.viewer_cpu_s.push(got.viewer_cpu_s);
+            }
+            let _ = std::fs::remove_dir_all(&out);
+        }
+    }
+    Ok(())
 }
 
 /// Sets the ratio of a watched `cell` (observers or viewers) to the cell of the same wait
@@ -803,6 +811,7 @@ mod tests {
             ratio_to_unwatched: None,
             client_messages: vec![],
             client_bytes: vec![],
+            viewer_cpu_s: vec![],
         };
         let mut cells = vec![
             mk(None, vec![100.0, 300.0, 200.0]),

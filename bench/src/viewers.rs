@@ -1,6 +1,7 @@
 //! The viewer cell of `cohort bench lockstep`: one run watched by real `cohort view`
 //! processes, each with a Foxglove WebSocket client of this process that subscribes to
-//! every channel the viewer advertises and reads everything until the viewer closes. What
+//! every channel the viewer advertises (or to the topics asked for) and reads everything
+//! until the viewer closes. What
 //! it costs the run is the plant's loop rate, as for every cell; what the clients got
 //! (message data frames and their bytes) shows that the viewers did serve the run.
 
@@ -27,17 +28,21 @@ pub struct Received {
     pub messages: u64,
     /// Bytes of those frames.
     pub bytes: u64,
+    /// CPU time the viewer processes used, user and system, start to end, s.
+    pub viewer_cpu_s: f64,
 }
 
 /// One run of `model` watched by `viewers` `cohort view` processes (the executable
 /// `cohort`), started before the launch: each prints its port once the run sends its
-/// first frame, and ends a second after the run's last tick (`--exit-at-end`).
+/// first frame, and ends a second after the run's last tick (`--exit-at-end`). Each
+/// client subscribes to `topics` (every channel if `None`).
 pub fn viewed_run(
     model: &Model,
     out: &Path,
     process: &ProcessArgs,
     viewers: usize,
     cohort: &Path,
+    topics: Option<&[String]>,
 ) -> Result<Received> {
     let run_id = cohort_ipc::housekeeping::fresh_run_id();
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
@@ -56,7 +61,10 @@ pub fn viewed_run(
             let stdout = child.stdout.take().context("the viewer's stdout")?;
             let name = format!("viewer {} (`cohort view {run_id}`, pid {})", k, child.id());
             children.push(child);
-            clients.push(std::thread::spawn(move || client(stdout, &name, &log)));
+            let topics = topics.map(<[String]>::to_vec);
+            clients.push(std::thread::spawn(move || {
+                client(stdout, &name, &log, topics.as_deref())
+            }));
         }
         Ok(())
     })();
@@ -89,7 +97,7 @@ pub fn viewed_run(
         if failed.is_some() {
             let _ = child.kill();
         }
-        let _ = child.wait();
+        received.viewer_cpu_s += cpu_of_ended(child);
     }
     launched.with_context(|| format!("running {} with {viewers} viewers", model.r.name))?;
     if let Some(e) = failed {
@@ -99,10 +107,15 @@ pub fn viewed_run(
 }
 
 /// The client of one viewer: the port from the viewer's first line, then a Foxglove
-/// connection that subscribes to each channel as it is advertised and counts the message
-/// data until the viewer closes it. Keeps reading the viewer's stdout to its end, so
-/// that its last lines never meet a closed pipe.
-fn client(stdout: std::process::ChildStdout, name: &str, log: &Path) -> Result<Received> {
+/// connection that subscribes to each channel of `topics` (every channel if `None`) as it
+/// is advertised and counts the message data until the viewer closes it. Keeps reading
+/// the viewer's stdout to its end, so that its last lines never meet a closed pipe.
+fn client(
+    stdout: std::process::ChildStdout,
+    name: &str,
+    log: &Path,
+    topics: Option<&[String]>,
+) -> Result<Received> {
     let mut said = BufReader::new(stdout);
     let mut line = String::new();
     said.read_line(&mut line)
@@ -121,13 +134,13 @@ fn client(stdout: std::process::ChildStdout, name: &str, log: &Path) -> Result<R
             why.trim()
         );
     };
-    let received = read_all(port).with_context(|| format!("the client of {name}"))?;
+    let received = read_all(port, topics).with_context(|| format!("the client of {name}"))?;
     let _ = said.read_to_end(&mut Vec::new());
     Ok(received)
 }
 
 /// Connects to `ws://127.0.0.1:port` with Foxglove's subprotocol and reads to the close.
-fn read_all(port: u16) -> Result<Received> {
+fn read_all(port: u16, topics: Option<&[String]>) -> Result<Received> {
     let mut request = format!("ws://127.0.0.1:{port}/").into_client_request()?;
     request
         .headers_mut()
@@ -138,6 +151,27 @@ fn read_all(port: u16) -> Result<Received> {
         tungstenite::client(request, stream).map_err(|e| anyhow!("the handshake: {e}"))?;
     let mut got = Received::default();
     let mut next_id = 1u64;
+    let mut advertised: Vec<String> = Vec::new();
+    // A topic nobody advertised would measure a client that gets nothing: say so.
+    let unknown = |advertised: &[String]| -> Result<()> {
+        let missing: Vec<&String> = topics
+            .into_iter()
+            .flatten()
+            .filter(|t| !advertised.contains(t))
+            .collect();
+        if missing.is_empty() {
+            return Ok(());
+        }
+        bail!(
+            "--viewer-topics: the viewer has no channel {} (it advertised: {})",
+            missing
+                .iter()
+                .map(|t| t.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
+            advertised.join(", ")
+        )
+    };
     loop {
         let message = match ws.read() {
             Ok(m) => m,
@@ -153,7 +187,7 @@ fn read_all(port: u16) -> Result<Received> {
                 )
             }
             // The viewer closed (a Close frame, or the connection once it has stopped).
-            Err(_) => return Ok(got),
+            Err(_) => return unknown(&advertised).map(|()| got),
         };
         match message {
             Message::Binary(b) if b.first() == Some(&1) => {
@@ -169,6 +203,10 @@ fn read_all(port: u16) -> Result<Received> {
                     .as_array()
                     .into_iter()
                     .flatten()
+                    .inspect(|c| advertised.extend(c["topic"].as_str().map(str::to_string)))
+                    .filter(|c| {
+                        topics.is_none_or(|t| t.iter().any(|t| c["topic"].as_str() == Some(t)))
+                    })
                     .filter_map(|c| c["id"].as_u64())
                     .map(|channel| {
                         next_id += 1;
@@ -181,4 +219,24 @@ fn read_all(port: u16) -> Result<Received> {
             _ => {}
         }
     }
+}
+
+/// Waits for `child` to end and returns the CPU time it used (user + system, s), which
+/// `wait4` reports for a child it reaps.
+fn cpu_of_ended(child: &mut Child) -> f64 {
+    let Ok(pid) = i32::try_from(child.id()) else {
+        let _ = child.wait();
+        return 0.0;
+    };
+    let mut status = 0;
+    // SAFETY: an all-zero rusage is a valid value for wait4 to overwrite.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: reaps our own child, which `Child` has not waited for (so its pid is still
+    // ours), into locals that outlive the call.
+    let reaped = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
+    if reaped != pid {
+        return 0.0;
+    }
+    let seconds = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    seconds(usage.ru_utime) + seconds(usage.ru_stime)
 }

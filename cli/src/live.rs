@@ -54,8 +54,19 @@ impl Live {
     }
 
     /// The run is over: lets the viewer serve its last state until Ctrl-C (or until it
-    /// ends by itself), then stops it.
-    pub fn serve_until_stopped(mut self) -> Result<()> {
+    /// ends by itself), then stops it. A viewer that failed is a warning: the run's own
+    /// result and exit status stand.
+    pub fn serve_until_stopped(self) {
+        let pid = self.child.id();
+        if let Err(e) = self.serve() {
+            eprintln!(
+                "warning: the live view (cohort view, pid {pid}) failed: {e:#}; the run itself \
+                 is not affected"
+            );
+        }
+    }
+
+    fn serve(mut self) -> Result<()> {
         if self.child.try_wait()?.is_none() {
             println!(
                 "cohort view (pid {}) keeps serving the run's last state; Ctrl-C to stop",
@@ -102,8 +113,19 @@ impl Drop for Live {
 }
 
 /// Refuses `--live` where no viewer could see the run: the in-process engine publishes to
-/// nobody outside its process, and a host without the recorder makes no frames.
-pub fn check(engine_in_process: bool, only: Option<&str>) -> Result<(), String> {
+/// nobody outside its process, and a host without the recorder makes no frames; and an
+/// address the viewer could not serve on (malformed, or a port already taken), before the
+/// run rather than after it has begun.
+pub fn check(listen: &str, engine_in_process: bool, only: Option<&str>) -> Result<(), String> {
+    let (host, port) = cohort_view::listen_address(listen).map_err(|e| format!("--live {e:#}"))?;
+    if port != 0
+        && let Err(e) = std::net::TcpListener::bind((host, port))
+    {
+        return Err(format!(
+            "--live {listen}: the viewer could not listen there ({e}); give another port, or \
+             port 0 for a free one"
+        ));
+    }
     if engine_in_process {
         return Err(
             "--live needs --engine processes: an in-process run has no services an observer \
@@ -120,4 +142,26 @@ pub fn check(engine_in_process: bool, only: Option<&str>) -> Result<(), String> 
         ));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::check;
+
+    #[test]
+    fn an_address_the_viewer_could_not_serve_on_is_refused() {
+        let held = std::net::TcpListener::bind("127.0.0.1:0").expect("a free port");
+        let taken = held.local_addr().expect("its address").to_string();
+        let why = check(&taken, false, None).expect_err("a port in use");
+        assert!(why.contains("could not listen there"), "{why}");
+        for bad in ["8765", ":8765", "127.0.0.1:port", "127.0.0.1:70000"] {
+            let why = check(bad, false, None).expect_err(bad);
+            assert!(why.contains("give ADDR:PORT"), "{bad}: {why}");
+        }
+        // Control: the same port once it is free, and port 0.
+        drop(held);
+        assert_eq!(check(&taken, false, None), Ok(()));
+        assert_eq!(check("127.0.0.1:0", false, None), Ok(()));
+        assert!(check("127.0.0.1:0", true, None).is_err(), "in-process");
+    }
 }

@@ -518,8 +518,9 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         }
         (mode, _) => args.process.mode = mode,
     }
-    if args.live.is_some()
+    if let Some(listen) = &args.live
         && let Err(why) = live::check(
+            listen,
             args.engine == Engine::InProcess,
             args.process.only.as_deref(),
         )
@@ -583,7 +584,7 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     }
     let code = conclude(&summary, &out, args.report)?;
     if let Some(viewer) = viewer {
-        viewer.serve_until_stopped()?;
+        viewer.serve_until_stopped();
     }
     Ok(code)
 }

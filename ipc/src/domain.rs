@@ -69,8 +69,15 @@ pub fn domain_config(domain: &str) -> Result<Config, IpcError> {
     let root = iceoryx2_root()?;
     let path = IoxPath::new(root.as_bytes()).map_err(|e| iox("iceoryx2 root", &root, e))?;
     config.global.set_root_path(&path);
+    // How long an opener waits for a service another process is still creating before
+    // iceoryx2 calls it hung (`HangsInCreation`): its 500 ms default is less than a
+    // creator can be kept off the CPU while 60+ processes of a run start on 2 cores.
+    config.global.creation_timeout = CREATION_TIMEOUT;
     Ok(config)
 }
+
+/// See [`domain_config`]: a creator that has not finished after this long has died.
+pub const CREATION_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// Environment variable naming the folder iceoryx2 keeps cohort's node and service
 /// records in, instead of [`iceoryx2_root`]'s per-user default.

@@ -9,17 +9,12 @@
 //! (`/leader`, `/vehicle/J/state`, `/vehicle/J/input`, `/vehicle/J/error`),
 //! [`topology`] `/topology` and [`status`] `/status`.
 
+use serde::Serialize;
 use serde_json::{Value, json};
 
 /// Nanoseconds of `t` seconds (0 before the origin).
 pub fn nanos(t: f64) -> u64 {
     (t * 1e9).round().max(0.0) as u64
-}
-
-/// `t` as a Foxglove `Time`.
-pub fn stamp(t: f64) -> Value {
-    let ns = nanos(t);
-    json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
 }
 
 /// The JSON Schema of a flat message of number fields.
@@ -33,20 +28,32 @@ pub fn numbers_schema(title: &str, fields: &[String]) -> Vec<u8> {
         .into_bytes()
 }
 
+/// The JSON Schemas of Foxglove's `Vector3`, `Quaternion` and `Time`, shared by the
+/// scene's and the transforms' schemas.
+fn vector3_schema() -> Value {
+    json!({"type": "object", "properties": {
+        "x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}})
+}
+
+fn quaternion_schema() -> Value {
+    json!({"type": "object", "properties": {
+        "x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"},
+        "w": {"type": "number"}}})
+}
+
+fn time_schema() -> Value {
+    json!({"type": "object", "properties": {
+        "sec": {"type": "integer"}, "nsec": {"type": "integer"}}})
+}
+
 /// The part of `foxglove.SceneUpdate`'s JSON Schema this file uses (Foxglove knows
 /// the schema by its name; the fields follow foxglove's `SceneUpdate`).
 pub fn scene_schema() -> Vec<u8> {
-    let vec3 = json!({"type": "object", "properties": {
-        "x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}});
-    let quat = json!({"type": "object", "properties": {
-        "x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"},
-        "w": {"type": "number"}}});
+    let (vec3, quat, time) = (vector3_schema(), quaternion_schema(), time_schema());
     let color = json!({"type": "object", "properties": {
         "r": {"type": "number"}, "g": {"type": "number"}, "b": {"type": "number"},
         "a": {"type": "number"}}});
     let pose = json!({"type": "object", "properties": {"position": vec3, "orientation": quat}});
-    let time = json!({"type": "object", "properties": {
-        "sec": {"type": "integer"}, "nsec": {"type": "integer"}}});
     let array = |items: Value| json!({"type": "array", "items": items});
     let arrow = json!({"type": "object", "properties": {"pose": pose, "shaft_length":
         {"type": "number"}, "shaft_diameter": {"type": "number"}, "head_length":
@@ -76,43 +83,239 @@ pub fn scene_schema() -> Vec<u8> {
     .into_bytes()
 }
 
-/// The primitives of an entity of the scene (the others empty).
-#[derive(Default)]
+// The scene's and the transforms' messages are typed rather than `Value` trees: a
+// 64-vehicle scene is some 1 500 JSON objects, 30 times a second in a live view, and
+// building them as maps cost a viewer most of its time. Fields are declared in
+// alphabetical order, the order a `Value` map writes them in, so the bytes are those of
+// the map-built messages.
+
+/// Foxglove's `Vector3`.
+#[derive(Debug, Clone, Copy, Serialize)]
+struct Vector3 {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+/// Foxglove's `Quaternion`.
+#[derive(Debug, Clone, Copy, Serialize)]
+struct Quaternion {
+    w: f64,
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+/// Foxglove's `Color`.
+#[derive(Debug, Clone, Copy, Serialize)]
+struct Color {
+    a: f64,
+    b: f64,
+    g: f64,
+    r: f64,
+}
+
+/// Foxglove's `Time`.
+#[derive(Debug, Clone, Copy, Serialize)]
+struct Time {
+    nsec: u64,
+    sec: u64,
+}
+
+impl Time {
+    fn of(t: f64) -> Time {
+        let ns = nanos(t);
+        Time {
+            nsec: ns % 1_000_000_000,
+            sec: ns / 1_000_000_000,
+        }
+    }
+}
+
+/// Foxglove's `Pose`.
+#[derive(Debug, Clone, Copy, Serialize)]
+struct Pose {
+    orientation: Quaternion,
+    position: Vector3,
+}
+
+/// An empty list of a kind of primitive cohort does not draw.
+type None0 = [(); 0];
+
+#[derive(Debug, Clone, Serialize)]
+struct ArrowPrimitive {
+    color: Color,
+    head_diameter: f64,
+    head_length: f64,
+    pose: Pose,
+    shaft_diameter: f64,
+    shaft_length: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct SpherePrimitive {
+    color: Color,
+    pose: Pose,
+    size: Vector3,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct CylinderPrimitive {
+    bottom_scale: f64,
+    color: Color,
+    pose: Pose,
+    size: Vector3,
+    top_scale: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct LinePrimitive {
+    color: Color,
+    colors: None0,
+    indices: None0,
+    points: Vec<Vector3>,
+    pose: Pose,
+    scale_invariant: bool,
+    thickness: f64,
+    /// 2: LINE_LIST, every two points a segment.
+    #[serde(rename = "type")]
+    kind: u8,
+}
+
+/// An entity of the scene with its primitives (the kinds not listed stay empty).
+#[derive(Debug, Clone, Default, Serialize)]
 struct Primitives {
-    arrows: Vec<Value>,
-    spheres: Vec<Value>,
-    cylinders: Vec<Value>,
-    lines: Vec<Value>,
+    arrows: Vec<ArrowPrimitive>,
+    spheres: Vec<SpherePrimitive>,
+    cylinders: Vec<CylinderPrimitive>,
+    lines: Vec<LinePrimitive>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct SceneEntity {
+    arrows: Vec<ArrowPrimitive>,
+    cubes: None0,
+    cylinders: Vec<CylinderPrimitive>,
+    frame_id: &'static str,
+    frame_locked: bool,
+    id: &'static str,
+    lifetime: Time,
+    lines: Vec<LinePrimitive>,
+    metadata: None0,
+    models: None0,
+    spheres: Vec<SpherePrimitive>,
+    texts: None0,
+    timestamp: Time,
+    triangles: None0,
+}
+
+/// A `foxglove.SceneUpdate` ([`scene`]), written by [`Message::to_json`].
+#[derive(Debug, Clone, Serialize)]
+pub struct SceneUpdate {
+    deletions: None0,
+    entities: Vec<SceneEntity>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct FrameTransform {
+    child_frame_id: String,
+    parent_frame_id: &'static str,
+    rotation: Quaternion,
+    timestamp: Time,
+    translation: Vector3,
+}
+
+/// A `foxglove.FrameTransforms` ([`transforms`]), written by [`Message::to_json`].
+#[derive(Debug, Clone, Serialize)]
+pub struct FrameTransforms {
+    transforms: Vec<FrameTransform>,
+}
+
+/// The JSON text of a typed message: structs of numbers, strings and lists, which
+/// `serde_json` always serializes.
+fn json_text(msg: &impl Serialize) -> String {
+    serde_json::to_string(msg).expect("a message of numbers, strings and lists serializes")
+}
+
+/// A message cohort writes, as its JSON text: a `Value` for the small ones, typed for
+/// the scene and the transforms.
+pub trait Message {
+    fn to_json(&self) -> String;
+}
+
+impl Message for Value {
+    fn to_json(&self) -> String {
+        self.to_string()
+    }
+}
+
+impl Message for SceneUpdate {
+    fn to_json(&self) -> String {
+        json_text(self)
+    }
+}
+
+impl Message for FrameTransforms {
+    fn to_json(&self) -> String {
+        json_text(self)
+    }
 }
 
 /// An entity of the scene with its primitives.
-fn entity(t: f64, id: &str, p: Primitives) -> Value {
-    json!({
-        "timestamp": stamp(t), "frame_id": "world", "id": id,
-        "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": false, "metadata": [],
-        "arrows": p.arrows, "cubes": [], "spheres": p.spheres, "cylinders": p.cylinders,
-        "lines": p.lines, "triangles": [], "texts": [], "models": [],
-    })
+fn entity(t: f64, id: &'static str, p: Primitives) -> SceneEntity {
+    SceneEntity {
+        arrows: p.arrows,
+        cubes: [],
+        cylinders: p.cylinders,
+        frame_id: "world",
+        frame_locked: false,
+        id,
+        lifetime: Time { nsec: 0, sec: 0 },
+        lines: p.lines,
+        metadata: [],
+        models: [],
+        spheres: p.spheres,
+        texts: [],
+        timestamp: Time::of(t),
+        triangles: [],
+    }
 }
 
-fn pose(x: f64, y: f64, theta: f64) -> Value {
+fn point(x: f64, y: f64) -> Vector3 {
+    Vector3 { x, y, z: 0.0 }
+}
+
+fn pose(x: f64, y: f64, theta: f64) -> Pose {
     // A rotation by theta about z.
     let (s, c) = (theta / 2.0).sin_cos();
-    json!({"position": {"x": x, "y": y, "z": 0.0},
-           "orientation": {"x": 0.0, "y": 0.0, "z": s, "w": c}})
+    Pose {
+        orientation: Quaternion {
+            w: c,
+            x: 0.0,
+            y: 0.0,
+            z: s,
+        },
+        position: point(x, y),
+    }
 }
 
-fn color(r: f64, g: f64, b: f64) -> Value {
+fn color(r: f64, g: f64, b: f64) -> Color {
     rgba(r, g, b, 1.0)
 }
 
-fn rgba(r: f64, g: f64, b: f64, a: f64) -> Value {
-    json!({"r": r, "g": g, "b": b, "a": a})
+fn rgba(r: f64, g: f64, b: f64, a: f64) -> Color {
+    Color { a, b, g, r }
 }
 
-fn arrow(x: f64, y: f64, theta: f64, size: f64, rgb: Value) -> Value {
-    json!({"pose": pose(x, y, theta), "shaft_length": 0.6 * size, "shaft_diameter":
-        0.15 * size, "head_length": 0.4 * size, "head_diameter": 0.35 * size, "color": rgb})
+fn arrow(x: f64, y: f64, theta: f64, size: f64, color: Color) -> ArrowPrimitive {
+    ArrowPrimitive {
+        color,
+        head_diameter: 0.35 * size,
+        head_length: 0.4 * size,
+        pose: pose(x, y, theta),
+        shaft_diameter: 0.15 * size,
+        shaft_length: 0.6 * size,
+    }
 }
 
 /// The JSON Schema of `cohort.Event`, a row of `events.csv` (`/events`).
@@ -166,10 +369,10 @@ pub fn scene(
     leader: Option<(f64, f64, f64)>,
     links: &SceneLinks,
     safety: Option<f64>,
-) -> Value {
+) -> SceneUpdate {
     let mut positions = std::collections::BTreeMap::new();
-    let mut arrows = Vec::new();
-    let mut refs = Vec::new();
+    let mut arrows = Vec::with_capacity(vehicles.len());
+    let mut refs = Vec::with_capacity(vehicles.len());
     let mut discs = Vec::new();
     for v in vehicles {
         let (x, y, th) = v.pose;
@@ -181,14 +384,27 @@ pub fn scene(
         };
         arrows.push(arrow(x, y, th, 1.0, rgb));
         let (rx, ry) = v.reference;
-        refs.push(
-            json!({"pose": pose(rx, ry, 0.0), "size": {"x": 0.25, "y": 0.25, "z": 0.25},
-                         "color": {"r": 1.0, "g": 0.5, "b": 0.05, "a": 0.6}}),
-        );
+        refs.push(SpherePrimitive {
+            color: rgba(1.0, 0.5, 0.05, 0.6),
+            pose: pose(rx, ry, 0.0),
+            size: Vector3 {
+                x: 0.25,
+                y: 0.25,
+                z: 0.25,
+            },
+        });
         if let Some(d) = safety.filter(|_| !v.lost) {
-            discs.push(json!({"pose": pose(x, y, 0.0),
-                "size": {"x": 2.0 * d, "y": 2.0 * d, "z": 0.01},
-                "bottom_scale": 1.0, "top_scale": 1.0, "color": rgba(0.17, 0.63, 0.17, 0.2)}));
+            discs.push(CylinderPrimitive {
+                bottom_scale: 1.0,
+                color: rgba(0.17, 0.63, 0.17, 0.2),
+                pose: pose(x, y, 0.0),
+                size: Vector3 {
+                    x: 2.0 * d,
+                    y: 2.0 * d,
+                    z: 0.01,
+                },
+                top_scale: 1.0,
+            });
         }
     }
     let mut leader_arrows = Vec::new();
@@ -196,29 +412,80 @@ pub fn scene(
         positions.insert(0, (x, y));
         leader_arrows.push(arrow(x, y, th, 1.6, color(0.84, 0.15, 0.16)));
     }
-    let segments = |pairs: &[(usize, usize)], thickness: f64, rgb: Value| {
-        let mut points = Vec::new();
+    let segments = |pairs: &[(usize, usize)], thickness: f64, color: Color| {
+        let mut points = Vec::with_capacity(2 * pairs.len());
         for (sender, receiver) in sorted(pairs) {
             if let (Some(a), Some(b)) = (positions.get(&sender), positions.get(&receiver)) {
-                points.push(json!({"x": a.0, "y": a.1, "z": 0.0}));
-                points.push(json!({"x": b.0, "y": b.1, "z": 0.0}));
+                points.push(point(a.0, a.1));
+                points.push(point(b.0, b.1));
             }
         }
-        // LINE_LIST (2): every two points a segment.
-        json!({"type": 2, "pose": pose(0.0, 0.0, 0.0), "thickness": thickness,
-            "scale_invariant": false, "points": points, "color": rgb,
-            "colors": [], "indices": []})
+        LinePrimitive {
+            color,
+            colors: [],
+            indices: [],
+            points,
+            pose: pose(0.0, 0.0, 0.0),
+            scale_invariant: false,
+            thickness,
+            kind: 2,
+        }
     };
     let up = segments(&links.up, 0.04, color(0.3, 0.3, 0.3));
     let down = segments(&links.down, 0.03, rgba(0.84, 0.15, 0.16, 0.5));
-    json!({"deletions": [], "entities": [
-        entity(t, "vehicles", Primitives { arrows, ..Default::default() }),
-        entity(t, "leader", Primitives { arrows: leader_arrows, ..Default::default() }),
-        entity(t, "references", Primitives { spheres: refs, ..Default::default() }),
-        entity(t, "links", Primitives { lines: vec![up], ..Default::default() }),
-        entity(t, "links_down", Primitives { lines: vec![down], ..Default::default() }),
-        entity(t, "safety", Primitives { cylinders: discs, ..Default::default() }),
-    ]})
+    SceneUpdate {
+        deletions: [],
+        entities: vec![
+            entity(
+                t,
+                "vehicles",
+                Primitives {
+                    arrows,
+                    ..Default::default()
+                },
+            ),
+            entity(
+                t,
+                "leader",
+                Primitives {
+                    arrows: leader_arrows,
+                    ..Default::default()
+                },
+            ),
+            entity(
+                t,
+                "references",
+                Primitives {
+                    spheres: refs,
+                    ..Default::default()
+                },
+            ),
+            entity(
+                t,
+                "links",
+                Primitives {
+                    lines: vec![up],
+                    ..Default::default()
+                },
+            ),
+            entity(
+                t,
+                "links_down",
+                Primitives {
+                    lines: vec![down],
+                    ..Default::default()
+                },
+            ),
+            entity(
+                t,
+                "safety",
+                Primitives {
+                    cylinders: discs,
+                    ..Default::default()
+                },
+            ),
+        ],
+    }
 }
 
 /// The child frame of vehicle `j` in `/tf` (`leader` for 0).
@@ -232,13 +499,7 @@ pub fn frame_name(j: usize) -> String {
 
 /// The JSON Schema of `foxglove.FrameTransforms` (the fields this file uses).
 pub fn transforms_schema() -> Vec<u8> {
-    let vec3 = json!({"type": "object", "properties": {
-        "x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}});
-    let quat = json!({"type": "object", "properties": {
-        "x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"},
-        "w": {"type": "number"}}});
-    let time = json!({"type": "object", "properties": {
-        "sec": {"type": "integer"}, "nsec": {"type": "integer"}}});
+    let (vec3, quat, time) = (vector3_schema(), quaternion_schema(), time_schema());
     json!({"title": "foxglove.FrameTransforms", "type": "object", "properties": {
         "transforms": {"type": "array", "items": {"type": "object", "properties": {
             "timestamp": time, "parent_frame_id": {"type": "string"},
@@ -250,19 +511,27 @@ pub fn transforms_schema() -> Vec<u8> {
 /// `/tf` at time `t`: a `foxglove.FrameTransforms` with, for every vehicle and the
 /// leader (if any), the transform from `world` to its frame ([`frame_name`]): its
 /// position and its heading about z, so a panel can follow one vehicle.
-pub fn transforms(t: f64, vehicles: &[SceneVehicle], leader: Option<(f64, f64, f64)>) -> Value {
+pub fn transforms(
+    t: f64,
+    vehicles: &[SceneVehicle],
+    leader: Option<(f64, f64, f64)>,
+) -> FrameTransforms {
     let one = |j: usize, (x, y, th): (f64, f64, f64)| {
         let p = pose(x, y, th);
-        json!({"timestamp": stamp(t), "parent_frame_id": "world",
-               "child_frame_id": frame_name(j), "translation": p["position"],
-               "rotation": p["orientation"]})
+        FrameTransform {
+            child_frame_id: frame_name(j),
+            parent_frame_id: "world",
+            rotation: p.orientation,
+            timestamp: Time::of(t),
+            translation: p.position,
+        }
     };
-    let list: Vec<Value> = leader
+    let transforms = leader
         .map(|l| one(0, l))
         .into_iter()
         .chain(vehicles.iter().map(|v| one(v.vehicle, v.pose)))
         .collect();
-    json!({"transforms": list})
+    FrameTransforms { transforms }
 }
 
 /// A flat message of numbers at time `t`: `t` and each `(name, value)`.
@@ -348,7 +617,7 @@ mod tests {
 
     #[test]
     fn a_heading_is_a_rotation_about_z() {
-        let p = pose(1.0, 2.0, std::f64::consts::PI);
+        let p = serde_json::to_value(pose(1.0, 2.0, std::f64::consts::PI)).unwrap();
         let q = &p["orientation"];
         assert!((q["z"].as_f64().unwrap() - 1.0).abs() < 1e-12);
         assert!(q["w"].as_f64().unwrap().abs() < 1e-12);
@@ -364,6 +633,36 @@ mod tests {
         }
     }
 
+    fn parsed(text: &str) -> Value {
+        serde_json::from_str(text).unwrap()
+    }
+
+    /// The typed messages write their fields in the order a `Value` map does (sorted), so
+    /// a message read back and written again is the same text.
+    #[test]
+    fn typed_messages_write_their_fields_in_sorted_order() {
+        let vehicles = [vehicle(1, 1.0, false), vehicle(2, 2.0, true)];
+        let links = SceneLinks {
+            up: vec![(0, 1), (1, 2)],
+            down: vec![(2, 1)],
+        };
+        let leader = Some((0.3, -0.2, 0.7));
+        for text in [
+            scene(1.25, &vehicles, leader, &links, Some(0.3)).to_json(),
+            transforms(1.25, &vehicles, leader).to_json(),
+        ] {
+            assert_eq!(parsed(&text).to_string(), text);
+        }
+        // Control: a struct whose fields are not sorted is caught.
+        #[derive(Serialize)]
+        struct Unsorted {
+            b: f64,
+            a: f64,
+        }
+        let text = serde_json::to_string(&Unsorted { b: 1.0, a: 2.0 }).unwrap();
+        assert_ne!(parsed(&text).to_string(), text);
+    }
+
     fn entity_of(scene: &Value, id: &str) -> Value {
         let list = scene["entities"].as_array().unwrap();
         list.iter().find(|e| e["id"] == id).unwrap().clone()
@@ -376,7 +675,7 @@ mod tests {
             up: vec![(0, 1)],
             down: vec![(1, 2)],
         };
-        let s = scene(1.0, &vehicles, Some((0.0, 0.0, 0.0)), &links, Some(0.3));
+        let s = parsed(&scene(1.0, &vehicles, Some((0.0, 0.0, 0.0)), &links, Some(0.3)).to_json());
         let entity = |id: &str| entity_of(&s, id);
         let up = &entity("links")["lines"][0];
         let down = &entity("links_down")["lines"][0];
@@ -388,7 +687,7 @@ mod tests {
         assert_eq!(discs.len(), 1);
         assert_eq!(discs[0]["size"]["x"], 0.6);
         // Negative control: without [safety] no disc, without a down link no red line.
-        let plain = scene(1.0, &vehicles, None, &SceneLinks::default(), None);
+        let plain = parsed(&scene(1.0, &vehicles, None, &SceneLinks::default(), None).to_json());
         let ent = |id: &str| entity_of(&plain, id);
         assert!(ent("safety")["cylinders"].as_array().unwrap().is_empty());
         assert!(
@@ -401,7 +700,8 @@ mod tests {
 
     #[test]
     fn transforms_name_every_vehicle_and_the_leader() {
-        let tf = transforms(2.0, &[vehicle(3, 1.5, false)], Some((0.1, 0.2, 0.0)));
+        let tf =
+            parsed(&transforms(2.0, &[vehicle(3, 1.5, false)], Some((0.1, 0.2, 0.0))).to_json());
         let list = tf["transforms"].as_array().unwrap();
         assert_eq!(list.len(), 2);
         assert_eq!(list[0]["child_frame_id"], "leader");

@@ -38,8 +38,8 @@ use serde_json::Value;
 
 use crate::animation::{Epoch, link_epochs};
 use crate::foxglove::{
-    EVENT_SCHEMA, SceneLinks, SceneVehicle, Status, TOPOLOGY_SCHEMA, errors, event, nanos, numbers,
-    numbers_schema, scene, scene_schema, status, status_schema, topology, transforms,
+    EVENT_SCHEMA, Message, SceneLinks, SceneVehicle, Status, TOPOLOGY_SCHEMA, errors, event, nanos,
+    numbers, numbers_schema, scene, scene_schema, status, status_schema, topology, transforms,
     transforms_schema,
 };
 use crate::run::{InvalidRun, Run, Track, input_columns, trajectory_path};
@@ -185,7 +185,7 @@ impl Out {
         Ok(id)
     }
 
-    fn write(&mut self, channel: u16, t: f64, msg: &Value) -> Result<()> {
+    fn write(&mut self, channel: u16, t: f64, msg: &dyn Message) -> Result<()> {
         let topic = &self.topics[&channel];
         let n = self.counts.get_mut(topic).context("unknown channel")?;
         let header = mcap::records::MessageHeader {
@@ -196,7 +196,7 @@ impl Out {
         };
         *n += 1;
         self.writer
-            .write_to_known_channel(&header, msg.to_string().as_bytes())?;
+            .write_to_known_channel(&header, msg.to_json().as_bytes())?;
         Ok(())
     }
 }
@@ -263,7 +263,7 @@ pub trait Sink {
     /// Declares a channel; the id [`Sink::write`] gets for it.
     fn channel(&mut self, channel: Channel) -> Result<usize>;
     /// A message of channel `id` at simulated time `t`.
-    fn write(&mut self, id: usize, t: f64, msg: &Value) -> Result<()>;
+    fn write(&mut self, id: usize, t: f64, msg: &dyn Message) -> Result<()>;
 }
 
 /// Recorded rows between two scene messages, and between two plot messages.
@@ -444,7 +444,7 @@ impl Sink for Out {
         Ok(Out::channel(self, &c.topic, &c.schema_name, &c.schema)? as usize)
     }
 
-    fn write(&mut self, id: usize, t: f64, msg: &Value) -> Result<()> {
+    fn write(&mut self, id: usize, t: f64, msg: &dyn Message) -> Result<()> {
         Out::write(
             self,
             u16::try_from(id).context("too many channels")?,

@@ -196,15 +196,33 @@ pub fn viewer(id: &str, extra: &[&str]) -> Child {
 /// serving. Keep the reader until the viewer ends: it prints the run's end there.
 pub fn port_of(viewer: &mut Child) -> (u16, BufReader<ChildStdout>) {
     let mut said = BufReader::new(viewer.stdout.take().expect("piped"));
-    let mut line = String::new();
-    said.read_line(&mut line).expect("the viewer's first line");
-    let port = line
-        .split("ws://127.0.0.1:")
-        .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .and_then(|p| p.parse().ok())
-        .unwrap_or_else(|| panic!("no port in {line:?}"));
+    let port = value_after(&mut said, "ws://127.0.0.1:", &mut Vec::new());
     (port, said)
+}
+
+/// Reads `said` line by line to the first line that holds `before`, and parses what
+/// follows it (up to a space or a `)`); the lines before go to `skipped`. Panics, with
+/// them, at the end of the output.
+pub fn value_after<T: std::str::FromStr>(
+    said: &mut impl BufRead,
+    before: &str,
+    skipped: &mut Vec<String>,
+) -> T {
+    loop {
+        let mut line = String::new();
+        if said.read_line(&mut line).expect("reading a child's output") == 0 {
+            panic!("no line with {before:?} in {skipped:?}");
+        }
+        if let Some(v) = line
+            .split(before)
+            .nth(1)
+            .and_then(|r| r.split([' ', ')', '\n']).next())
+            .and_then(|v| v.parse().ok())
+        {
+            return v;
+        }
+        skipped.push(line);
+    }
 }
 
 /// Checks the scenes of `got` (subscription 1) against the `rows` of `trajectory.csv`

@@ -290,8 +290,8 @@ fn lockstep_measures_a_fleet_with_a_viewer_and_its_client() {
     let bin_dir = plant.parent().expect("bin folder").display().to_string();
     // A second of simulated time, not --quick: the viewer serves from the run's first
     // frame on, and its client should see the run rather than only its last state.
-    let args = |viewers: &str| {
-        LockstepCli::try_parse_from([
+    let with = |viewers: &str, more: &[&str]| {
+        let mut flags = vec![
             "bench",
             "--vehicles",
             "5",
@@ -305,9 +305,11 @@ fn lockstep_measures_a_fleet_with_a_viewer_and_its_client() {
             viewers,
             "--bin-dir",
             &bin_dir,
-        ])
-        .expect("flags parse")
+        ];
+        flags.extend(more);
+        LockstepCli::try_parse_from(flags).expect("flags parse")
     };
+    let args = |viewers: &str| with(viewers, &[]);
     let report = lockstep(&args("1").args).expect("the benchmark runs");
     let cell = report
         .get(5, "yield + 1 viewer + client")
@@ -326,6 +328,19 @@ fn lockstep_measures_a_fleet_with_a_viewer_and_its_client() {
     );
     let table = report.table();
     assert!(table.contains("yield + 1 viewer + client") && table.contains("client msgs"));
+    assert!(cell.viewer_cpu_s[0] > 0.0, "{:?}", cell.viewer_cpu_s);
+
+    // A client on the scene alone gets a scene per frame and nothing else: far fewer
+    // bytes than a client on every channel, in the same benchmark setting.
+    let scene = lockstep(&with("1", &["--viewer-topics", "/scene"]).args).expect("scene only");
+    let few = scene
+        .get(5, "yield + 1 viewer + client on /scene")
+        .expect("the cell names its topics");
+    assert!(few.client_messages[0] > 0, "{:?}", few.client_messages);
+    assert!(few.client_messages[0] < cell.client_messages[0]);
+    // Control: a topic no viewer advertises is an error naming it, not a quiet zero.
+    let none = lockstep(&with("1", &["--viewer-topics", "/nope"]).args).expect_err("/nope");
+    assert!(format!("{none:#}").contains("no channel /nope"), "{none:#}");
 
     // Control: a fifth viewer does not fit a run's four observer slots, refused before
     // any run, by the library and by the command (exit status 1, as for --vehicles 0).

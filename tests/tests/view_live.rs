@@ -1,13 +1,14 @@
 //! `cohort run ... --live`: the run starts its own viewer (`cohort view` in a process of
 //! its own), a Foxglove protocol client follows the run to its end, the viewer keeps
 //! serving after the run until `cohort run` is stopped, and then it is gone too. Where no
-//! viewer could see the run (the in-process engine) `--live` is refused.
+//! viewer could see the run (the in-process engine) or serve it (an address it cannot
+//! listen on) `--live` is refused before the run.
 
-use std::io::{BufRead, BufReader};
+use std::io::BufReader;
 use std::process::Stdio;
 use std::time::Duration;
 
-use cohort_tests::foxglove_client::{connect, read_to_end, subscribe};
+use cohort_tests::foxglove_client::{connect, read_to_end, subscribe, value_after};
 use cohort_tests::*;
 
 #[test]
@@ -29,21 +30,7 @@ fn a_run_with_live_serves_itself_until_stopped() {
         .expect("spawning cohort run --live");
     let mut said = BufReader::new(run.stdout.take().expect("piped"));
     let mut lines = Vec::new();
-    let port: u16 = loop {
-        let mut line = String::new();
-        if said.read_line(&mut line).expect("cohort run's output") == 0 {
-            panic!("no viewer address in {lines:?}");
-        }
-        if let Some(p) = line
-            .split("ws://127.0.0.1:")
-            .nth(1)
-            .and_then(|r| r.split_whitespace().next())
-            .and_then(|p| p.parse().ok())
-        {
-            break p;
-        }
-        lines.push(line);
-    };
+    let port: u16 = value_after(&mut said, "ws://127.0.0.1:", &mut lines);
     let (mut ws, channels) = connect(port);
     subscribe(&mut ws, &channels, &["/scene", "/status"]);
     let got = read_to_end(&mut ws, 2);
@@ -53,21 +40,7 @@ fn a_run_with_live_serves_itself_until_stopped() {
         got.iter().filter(|m| m.0 == 1).count()
     );
     // After the run: the summary table, then the viewer's pid, still serving.
-    let pid: u32 = loop {
-        let mut line = String::new();
-        if said.read_line(&mut line).expect("cohort run's output") == 0 {
-            panic!("cohort run did not say the viewer keeps serving: {lines:?}");
-        }
-        if let Some(p) = line
-            .split("cohort view (pid ")
-            .nth(1)
-            .and_then(|r| r.split(')').next())
-            .and_then(|p| p.parse().ok())
-        {
-            break p;
-        }
-        lines.push(line);
-    };
+    let pid: u32 = value_after(&mut said, "cohort view (pid ", &mut lines);
     let proc_dir = std::path::PathBuf::from(format!("/proc/{pid}"));
     assert!(proc_dir.exists(), "the viewer {pid} serves after the run");
     std::thread::sleep(Duration::from_millis(300));
@@ -101,4 +74,28 @@ fn live_is_refused_where_no_viewer_could_see_the_run() {
         .output()
         .expect("running cohort");
     assert!(o.status.success(), "{}", text(&o));
+}
+
+#[test]
+fn live_is_refused_before_the_run_on_an_address_it_could_not_serve() {
+    // A port another process holds, then an address that is not ADDR:PORT.
+    let held = std::net::TcpListener::bind("127.0.0.1:0").expect("a free port");
+    let taken = held.local_addr().expect("its address").to_string();
+    for (listen, says) in [
+        (taken.as_str(), "the viewer could not listen there"),
+        ("8765", "give ADDR:PORT"),
+    ] {
+        let out = scratch("live-bad-address");
+        let o = run_cmd("sim2-novel", "processes", &out, &["--live", listen])
+            .output()
+            .expect("running cohort");
+        assert_eq!(o.status.code(), Some(2), "--live {listen}: {}", text(&o));
+        assert!(text(&o).contains(says), "--live {listen}: {}", text(&o));
+        assert!(
+            !out.join("trajectory.csv").exists(),
+            "--live {listen}: refused before the run"
+        );
+    }
+    // Control: a_run_with_live_serves_itself_until_stopped (port 0); `live::check`'s
+    // unit tests accept the same port once it is free.
 }

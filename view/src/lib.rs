@@ -36,13 +36,12 @@ use anyhow::{Context as _, Result, bail};
 use cohort_ipc::observe::Observer;
 use cohort_ipc_schema::Frame;
 use cohort_report::foxglove::{
-    EVENT_SCHEMA, SceneLinks, SceneVehicle, Status, TOPOLOGY_SCHEMA, errors, event, nanos, numbers,
-    numbers_schema, scene, scene_schema, status, status_schema, topology, transforms,
+    EVENT_SCHEMA, Message, SceneLinks, SceneVehicle, Status, TOPOLOGY_SCHEMA, errors, event, nanos,
+    numbers, numbers_schema, scene, scene_schema, status, status_schema, topology, transforms,
     transforms_schema,
 };
 use cohort_report::run::{ModelKind, ScenarioInfo, input_columns};
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
-use serde_json::Value;
 
 mod playback;
 
@@ -203,18 +202,18 @@ pub(crate) fn channel(
         .with_context(|| format!("making the Foxglove channel {topic}"))
 }
 
-/// Logs `msg` on `channel` at simulated time `t`.
 /// [`log`] of a message made only when a client subscribes to `channel`: a Foxglove
 /// layout subscribes to a few topics, and a fleet has three channels per vehicle.
-fn log_if_read(channel: &RawChannel, t: f64, msg: impl FnOnce() -> Value) {
+fn log_if_read<M: Message>(channel: &RawChannel, t: f64, msg: impl FnOnce() -> M) {
     if channel.has_sinks() {
         log(channel, t, &msg());
     }
 }
 
-pub(crate) fn log(channel: &RawChannel, t: f64, msg: &Value) {
+/// Logs `msg` on `channel` at simulated time `t`.
+pub(crate) fn log(channel: &RawChannel, t: f64, msg: &dyn Message) {
     channel.log_with_meta(
-        msg.to_string().as_bytes(),
+        msg.to_json().as_bytes(),
         PartialMetadata::with_log_time(nanos(t)),
     );
 }
@@ -368,6 +367,15 @@ impl Channels {
     }
 }
 
+/// The host and port of a `--listen ADDR:PORT` (an IPv6 host in brackets).
+pub fn listen_address(listen: &str) -> Result<(&str, u16)> {
+    listen
+        .rsplit_once(':')
+        .and_then(|(h, p)| Some((h.trim_matches(['[', ']']), p.parse::<u16>().ok()?)))
+        .filter(|(h, _)| !h.is_empty())
+        .with_context(|| format!("--listen {listen}: give ADDR:PORT, e.g. 127.0.0.1:8765"))
+}
+
 /// Serves run `args.run_id` until it is stopped (or, with `--exit-at-end`, until the
 /// run's last tick has been sent); a run folder is played back ([`playback`]).
 pub fn view(args: &ViewArgs) -> Result<()> {
@@ -377,16 +385,7 @@ pub fn view(args: &ViewArgs) -> Result<()> {
             args.rate
         );
     }
-    let (host, port) = args
-        .listen
-        .rsplit_once(':')
-        .and_then(|(h, p)| Some((h.trim_matches(['[', ']']), p.parse::<u16>().ok()?)))
-        .with_context(|| {
-            format!(
-                "--listen {}: give ADDR:PORT, e.g. 127.0.0.1:8765",
-                args.listen
-            )
-        })?;
+    let (host, port) = listen_address(&args.listen)?;
     let folder = Path::new(&args.run_id);
     if folder.is_dir() {
         return playback::play(folder, args, host, port);

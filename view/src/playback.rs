@@ -17,7 +17,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, Result};
-use cohort_report::foxglove::nanos;
+use cohort_report::foxglove::{Message, nanos};
 use cohort_report::mcap::{Channel, Rates, Sink, stream};
 use cohort_report::run::Run;
 use foxglove::websocket::{
@@ -25,7 +25,6 @@ use foxglove::websocket::{
     ServerListener,
 };
 use foxglove::{Context, PartialMetadata, RawChannel, WebSocketServer};
-use serde_json::Value;
 
 /// The channels of a run folder and its messages in time order.
 struct Collected {
@@ -42,8 +41,8 @@ impl Sink for Collected {
         Ok(self.channels.len() - 1)
     }
 
-    fn write(&mut self, id: usize, t: f64, msg: &Value) -> Result<()> {
-        self.messages.push((id, nanos(t), msg.to_string()));
+    fn write(&mut self, id: usize, t: f64, msg: &dyn Message) -> Result<()> {
+        self.messages.push((id, nanos(t), msg.to_json()));
         Ok(())
     }
 }
