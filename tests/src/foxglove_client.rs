@@ -5,6 +5,7 @@
 //! state (opcode 5); and every message of an MCAP file ([`mcap_messages`]). Shared by the
 //! tests of the live view, of playback and of the MCAP export.
 
+use crate::SpawnGuarded;
 use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
 use std::net::TcpStream;
@@ -188,7 +189,7 @@ pub fn viewer(id: &str, extra: &[&str]) -> Child {
         .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning cohort view")
 }
 

@@ -4,11 +4,15 @@
 //! the children of a process from `/proc`, output text for assertion messages, and a
 //! Python agent taking a vehicle's place in a run ([`python_agent`]), and a Foxglove
 //! WebSocket client for `cohort view` ([`foxglove_client`]). Tests signal only
-//! their own children, by pid.
+//! their own children, by pid, and spawn them guarded ([`guard`]): a failing test's
+//! children die with it.
 
 #[cfg(feature = "foxglove-client")]
 pub mod foxglove_client;
+pub mod guard;
 pub mod python_agent;
+
+pub use guard::SpawnGuarded;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -120,7 +124,7 @@ pub fn output_timeout(mut cmd: Command, timeout: Duration) -> Output {
     let child = cmd
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning");
     wait_output(child, timeout)
 }
@@ -224,7 +228,7 @@ pub fn start(mut cmd: Command, out: &Path, id: &str, m: usize, ticks: usize) -> 
     let mut child = cmd
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning cohort run");
     let deadline = std::time::Instant::now() + Duration::from_secs(60);
     while lines(&out.join("trajectory.csv")) < 1 + (m + 1) * ticks {

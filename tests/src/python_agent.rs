@@ -3,6 +3,7 @@
 //! that takes vehicle `J`'s place with it, and both waited for. The tests that hold a
 //! Python law to cohort's own compare the run folder with the in-process engine's.
 
+use crate::SpawnGuarded;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -20,7 +21,7 @@ pub fn spawn_python(python: &Path, args: &[&str]) -> Child {
         .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning the Python agent")
 }
 
@@ -50,7 +51,7 @@ pub fn run_with_python(
     )
     .stdout(Stdio::piped())
     .stderr(Stdio::piped())
-    .spawn()
+    .spawn_guarded()
     .expect("spawning cohort run");
     // The launcher writes the contract after spawning its own roles.
     let contract = out.join(format!("external/agent-{j}.json"));

@@ -3,6 +3,7 @@
 //! Ctrl-C, an aborted realtime run, and many `cohort status` at once. Each names what
 //! happened in `summary.json`.
 
+use cohort_tests::SpawnGuarded;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -38,7 +39,7 @@ fn split_with_hand_started_agent(
     )
     .stdout(Stdio::piped())
     .stderr(Stdio::piped())
-    .spawn()
+    .spawn_guarded()
     .expect("spawning cohort run");
     // The launcher checks the run id is free before it starts anyone: start the agent
     // once its roles are up.
@@ -52,7 +53,7 @@ fn split_with_hand_started_agent(
         .args(["--duration", duration])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning agent 5");
     (launcher, agent)
 }
@@ -164,7 +165,7 @@ fn ctrl_c_is_an_interruption_not_a_failure_of_a_process() {
         let child = cmd
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
-            .spawn()
+            .spawn_guarded()
             .expect("spawning cohort run");
         let deadline = Instant::now() + Duration::from_secs(60);
         while lines(&out.join("trajectory.csv")) < 1 + rows {
@@ -237,7 +238,7 @@ fn many_status_calls_at_once_all_get_an_answer() {
                 .args(["status", &id, "--timeout", "30"])
                 .stdout(Stdio::piped())
                 .stderr(Stdio::piped())
-                .spawn()
+                .spawn_guarded()
                 .expect("spawning cohort status")
         })
         .collect();

@@ -16,6 +16,7 @@
 //!   both sides; cohort's own agent started by hand with another duration too. A Python
 //!   agent that passed the handshake and then leaves early is a death.
 
+use cohort_tests::SpawnGuarded;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -51,7 +52,7 @@ fn launch(scenario: &str, out: &Path, id: &str, external: &str, extra: &[&str]) 
     .args(extra)
     .stdout(Stdio::piped())
     .stderr(Stdio::piped())
-    .spawn()
+    .spawn_guarded()
     .expect("spawning cohort run")
 }
 
@@ -73,7 +74,7 @@ fn python_agent(python: &Path, example: &str, args: &[&str]) -> Child {
         .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning the Python agent")
 }
 
@@ -108,7 +109,7 @@ fn launch_with_python(
             .args(["-c", script, path])
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
-            .spawn()
+            .spawn_guarded()
             .expect("spawning the Python process"),
     };
     (launcher, agent)
@@ -390,7 +391,7 @@ fn hand_agent(j: usize, scenario: &Path, id: &str, extra: &[&str]) -> Child {
         .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning cohort-agent")
 }
 
@@ -415,7 +416,7 @@ fn an_external_leader_started_by_hand_gives_the_in_process_run() {
         .args(["--run-id", &id])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning cohort-leader");
     let o = wait_output(launcher, TIMEOUT);
     assert!(o.status.success(), "the run: {}", text(&o));
@@ -583,7 +584,7 @@ fn refused_handshake(
         .args(agent_extra.iter().map(|a| a.replace("{id}", &id)))
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning the Python agent");
     let launcher = wait_output(launcher, Duration::from_secs(120));
     let took = started.elapsed();
@@ -760,7 +761,7 @@ fn a_contract_written_after_the_agent_started_is_waited_for() {
         .arg(&path)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning the Python agent");
     // Its stderr, line by line: the contract is written only once it said it waits.
     let (tx, rx) = std::sync::mpsc::channel();

@@ -4,6 +4,7 @@
 //! in-process run's byte for byte; `--out /` is refused; a scenario name with `../` stays
 //! inside the runs folder.
 
+use cohort_tests::SpawnGuarded;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -20,7 +21,7 @@ fn run_in(cwd: &Path, args: &[&str]) -> std::process::Output {
         .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning cohort run");
     wait_output(child, TIMEOUT)
 }
@@ -58,7 +59,7 @@ fn two_runs_started_together_without_out_get_two_complete_folders() {
             .args(["--quiet", "--run-id", &unique("pair")])
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
-            .spawn()
+            .spawn_guarded()
             .expect("spawning cohort run")
     };
     let (a, b) = (start(), start());

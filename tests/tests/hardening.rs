@@ -2,6 +2,7 @@
 //! run folder's scenario, absurd scenario files, a lockstep run that hangs silently, a
 //! stray subscriber, a full disk, a second Unix user.
 
+use cohort_tests::SpawnGuarded;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -40,7 +41,7 @@ fn measured(mut cmd: Command) -> (std::process::ExitStatus, Duration, i64, Strin
     let child = cmd
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning");
     let pid = child.id() as libc::pid_t;
     let mut status = 0;
@@ -489,7 +490,7 @@ fn two_unix_users_share_a_run_id_in_turn_and_are_refused_at_the_same_time() {
         .run("first", &id, "6")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning nobody's run");
     let started = Instant::now();
     while !has_shm_of(&id, NOBODY) {

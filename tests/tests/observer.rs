@@ -71,7 +71,7 @@ fn observer(python: &Path, run_id: &str, hold: f64, die: bool) -> Child {
         .arg(if die { "die" } else { "live" })
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning a Python observer")
 }
 
@@ -318,7 +318,7 @@ fn a_realtime_run_has_room_for_its_observers_and_refuses_one_more() {
     let run = cmd
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning cohort run");
     let mut watching: Vec<(Child, Receiver<String>)> = (0..OBSERVERS)
         .map(|_| {
@@ -388,7 +388,7 @@ time.sleep(120)
         .args(["-c", &rogue])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning the rogue subscriber");
     let lines = lines_of(&mut rogue);
     await_open(&mut rogue, &lines, "the rogue subscriber");
@@ -423,7 +423,7 @@ fn cohort_watch_follows_a_run_to_its_last_tick_and_names_a_missing_one() {
         .args(["watch", &id, "--period", "0.2", "--wait", "60"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning cohort watch");
     let out = scratch("watch-run");
     let run = output_timeout(

@@ -5,6 +5,7 @@
 //! shared-memory files of its own runs, so test binaries running at once never collide.
 //! Tests signal only processes they started (or the children of those), by pid.
 
+use cohort_tests::SpawnGuarded;
 use std::path::Path;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -112,7 +113,7 @@ fn two_runs_at_once_do_not_interfere() {
             )
             .stdout(Stdio::null())
             .stderr(Stdio::null())
-            .spawn()
+            .spawn_guarded()
             .expect("spawning cohort run")
         })
         .collect();
@@ -136,7 +137,7 @@ fn start_long_run(out: &Path, id: &str, ticks: usize) -> Child {
     let child = run_cmd("sim2-novel", "processes", out, &["--run-id", id])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning cohort run");
     let deadline = Instant::now() + Duration::from_secs(120);
     // sim2-novel: 5 followers, so one tick is 6 rows (the leader's and each vehicle's).
@@ -268,7 +269,7 @@ fn a_second_publisher_on_a_command_service_is_refused() {
     let mut first = agent_cmd(&id, 2)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning agent 2");
     await_ready(&run, &ready, 2);
 

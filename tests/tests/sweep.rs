@@ -8,6 +8,7 @@
 //! `sweep.csv` holds no wall time (that is in `timing.csv` and `sweep.json`), so the
 //! comparisons are of whole files. The tests signal only the sweeps they started, by pid.
 
+use cohort_tests::SpawnGuarded;
 use std::collections::BTreeSet;
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
@@ -239,7 +240,7 @@ fn three_shards_as_processes_collected_equal_the_unsharded_sweep() {
                 .arg(base.join(format!("shard-{i}")))
                 .stdout(Stdio::piped())
                 .stderr(Stdio::piped());
-            cmd.spawn().expect("spawning a shard")
+            cmd.spawn_guarded().expect("spawning a shard")
         })
         .collect();
     for (i, c) in children.into_iter().enumerate() {
@@ -318,7 +319,7 @@ fn a_sweep_killed_halfway_resumes_to_the_same_result() {
         .arg(&killed)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning the sweep");
     let start = Instant::now();
     while finished_runs(&killed).len() < total / 2 {

@@ -30,7 +30,7 @@ fn two_foxglove_clients_see_a_lockstep_run_which_stays_byte_for_byte() {
     let run = run_cmd(scenario, "processes", &out, &["--run-id", &id])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning cohort run");
     let (port, _said) = port_of(&mut viewer);
     let (mut a, channels) = connect(port);
@@ -100,7 +100,7 @@ fn watch(tag: &str, extra: &[&str], allow: bool) -> Watched {
         .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning cohort run");
     let (port, said) = port_of(&mut viewer);
     let (mut ws, advertised) = connect_advertised(port);

@@ -26,7 +26,7 @@ fn a_run_with_live_serves_itself_until_stopped() {
         ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning cohort run --live");
     let mut said = BufReader::new(run.stdout.take().expect("piped"));
     let mut lines = Vec::new();

@@ -45,7 +45,7 @@ fn spawn_view(target: &Path, extra: &[&str]) -> Child {
         .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("spawning cohort view")
 }
 
@@ -271,7 +271,7 @@ fn the_live_view_sends_the_mcap_exports_messages_for_the_last_tick() {
     )
     .stdout(Stdio::piped())
     .stderr(Stdio::piped())
-    .spawn()
+    .spawn_guarded()
     .expect("spawning cohort run");
     let port = port_of(&mut viewer);
     let (mut ws, channels) = connect(port);
