@@ -10,7 +10,13 @@
 //! cleanly, and so does its launcher's death.
 //!
 //! The loop: `propagate()` every `--period-us`; `discover()` (the local services and the
-//! other hosts' offers) every `--discover-ms`; a beacon every 100 ms. The link runs on a
+//! other hosts' offers) every `--discover-ms` until the tunnel is up, never after; a beacon
+//! every 100 ms. Discovery stops because it blocks the relay while it lists every service
+//! of the domain (up to 55 ms in a debug build): with a discovery every 250 ms the agents'
+//! sensor samples arrived up to 110 ms old and Zenoh's per-channel inbox (64 frames)
+//! overflowed, and the formation left its band. Nothing needs it once up: the crossing
+//! services are pre-created before any role, so their bridges exist from the first
+//! discovery, and each bridge's Zenoh channel reaches the peers without it. The link runs on a
 //! node of its own (it exports only services that other nodes hold, here the tunnel's
 //! run node) and is filtered to the pre-created services plus the beacon, so the set of
 //! relayed services is exactly those; the beacon's relay is declared last (its ports are
@@ -97,7 +103,7 @@ struct Args {
     #[arg(long, value_name = "US", default_value_t = 500)]
     period_us: u64,
     /// Period of the discovery (this host's services and the other hosts' offers), in
-    /// milliseconds.
+    /// milliseconds, until the tunnel is up (it stops then: see the module doc).
     #[arg(long, value_name = "MS", default_value_t = 250)]
     discover_ms: u64,
     /// Other hosts' tunnels to hear from before this one reports "up".
@@ -286,7 +292,8 @@ fn relay(
             beacons.receive(&b, host_ns());
         }
         let now = Instant::now();
-        if now >= next_discover {
+        // Until up only (module doc): a discovery blocks the relay for milliseconds.
+        if !was_up && now >= next_discover {
             link.discover().map_err(|e| anyhow!("discovery: {e}"))?;
             longest_discover = longest_discover.max(now.elapsed());
             next_discover = now + discover_every;
