@@ -9,6 +9,9 @@
 //! [`lockstep`] (`cohort bench lockstep`) measures the ticks per second of whole lockstep
 //! runs as processes, per fleet size and wait strategy, next to the in-process engine.
 //!
+//! [`realtime`](mod@realtime) (`cohort bench realtime`) measures how fast a realtime run's
+//! controllers answer the plant (response and end to end) per `[realtime] trigger`.
+//!
 //! [`sweep`](mod@sweep) (`cohort bench sweep`) measures the runs per second of a small
 //! campaign with one and two worker threads, and the parallel efficiency.
 //!
@@ -23,16 +26,33 @@ pub mod lockstep;
 pub mod machine;
 pub mod peer;
 mod plot;
+pub mod realtime;
 pub mod record;
 pub mod safety;
 mod sockets;
 pub mod sweep;
+mod table;
 pub mod tunnel;
 pub mod viewers;
 pub mod wire;
 
 pub use latency::{LatencyArgs, LatencyReport, latency};
 pub use lockstep::{LockstepArgs, LockstepReport, lockstep};
+pub use realtime::{RealtimeBenchArgs, RealtimeReport};
 pub use record::{RecordBenchArgs, RecordReport};
 pub use safety::{SafetyBenchArgs, SafetyReport};
 pub use sweep::{SweepBenchArgs, SweepReport};
+
+/// Writes `report` as pretty JSON (and a final newline) to `path`, creating its folder.
+pub(crate) fn write_json(
+    path: &std::path::Path,
+    report: &impl serde::Serialize,
+) -> anyhow::Result<()> {
+    use anyhow::Context as _;
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("cannot create {}", parent.display()))?;
+    }
+    let text = serde_json::to_string_pretty(report)?;
+    std::fs::write(path, text + "\n").with_context(|| format!("cannot write {}", path.display()))
+}

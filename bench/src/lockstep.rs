@@ -271,31 +271,13 @@ impl LockstepReport {
             }
             rows.push(row);
         }
-        let widths: Vec<usize> = (0..header.len())
-            .map(|i| rows.iter().map(|r| r[i].chars().count()).max().unwrap_or(0))
-            .collect();
         let m = &self.machine;
         let mut out = format!(
             "lockstep ticks per second (processes: the plant's loop, start-up excluded; wall s: \
              the launcher's, start-up included), median of {} run(s); {} CPUs, {}, {} build\n",
             self.settings.repeat, m.nproc, m.kernel, m.build
         );
-        for row in &rows {
-            let cells: Vec<String> = row
-                .iter()
-                .enumerate()
-                .map(|(i, text)| {
-                    // Names left, figures right.
-                    if i == 1 {
-                        format!("{text:<w$}", w = widths[i])
-                    } else {
-                        format!("{text:>w$}", w = widths[i])
-                    }
-                })
-                .collect();
-            out.push_str(cells.join("  ").trim_end());
-            out.push('\n');
-        }
+        out.push_str(&crate::table::aligned(&rows, &[1], false));
         out
     }
 }
@@ -436,14 +418,8 @@ pub fn lockstep(args: &LockstepArgs) -> Result<LockstepReport> {
         json: None,
     };
     if let Some(path) = &args.json {
-        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent)
-                .with_context(|| format!("cannot create {}", parent.display()))?;
-        }
         report.json = Some(path.clone());
-        let text = serde_json::to_string_pretty(&report)?;
-        std::fs::write(path, text + "\n")
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        crate::write_json(path, &report)?;
     }
     print!("{}", report.table());
     Ok(report)
@@ -644,17 +620,23 @@ fn waits_of(args: &LockstepArgs) -> Vec<WaitStrategy> {
 }
 
 /// Simulation II with `n` vehicles: sim2-novel itself for 5, else the generated fleet.
-fn fleet_model(n: usize, duration: f64) -> Result<Model> {
-    let overrides = Overrides {
-        duration: Some(duration),
-        ..Overrides::default()
-    };
+/// The Simulation II fleet of `n` vehicles (sim2-novel itself for 5) with `overrides`
+/// (without a duration: the scenario's own).
+pub(crate) fn fleet_model_with(n: usize, overrides: Overrides) -> Result<Model> {
     if n == 5 {
         return Ok(Model::load_with("sim2-novel", &overrides)?);
     }
     let name = format!("novel_fleet_toml({n})");
     let loaded = cohort_scenario::parse(&cohort_scenario::novel_fleet_toml(n), &name)?;
     Model::from_loaded(&loaded, &overrides).with_context(|| format!("loading {name}"))
+}
+
+fn fleet_model(n: usize, duration: f64) -> Result<Model> {
+    let overrides = Overrides {
+        duration: Some(duration),
+        ..Overrides::default()
+    };
+    fleet_model_with(n, overrides)
 }
 
 fn new_cell(model: &Model, n: usize, duration: f64, wait: Option<WaitStrategy>) -> LockstepCell {

@@ -326,11 +326,7 @@ pub fn record(args: &RecordBenchArgs) -> Result<RecordReport> {
         cells,
     };
     if let Some(path) = &args.json {
-        if let Some(parent) = path.parent() {
-            std::fs::create_dir_all(parent).ok();
-        }
-        std::fs::write(path, serde_json::to_string_pretty(&report)? + "\n")
-            .with_context(|| format!("writing {}", path.display()))?;
+        crate::write_json(path, &report)?;
     }
     Ok(report)
 }

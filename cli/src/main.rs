@@ -201,6 +201,9 @@ enum Bench {
     /// Ticks per second of lockstep runs as processes, per fleet size and wait strategy,
     /// next to the in-process engine.
     Lockstep(cohort_bench::LockstepArgs),
+    /// How fast a realtime run's controllers answer the plant, per fleet size and
+    /// [realtime] trigger (timer, sensor).
+    Realtime(cohort_bench::RealtimeBenchArgs),
     /// Runs per second of a small campaign (`cohort sweep`) with --jobs 1 and 2, and the
     /// parallel efficiency of the worker threads.
     Sweep(cohort_bench::SweepBenchArgs),
@@ -275,6 +278,13 @@ struct RunArgs {
     /// Write every N-th tick to trajectory.csv [default: the scenario's record_every].
     #[arg(long, value_name = "N")]
     record_every: Option<u64>,
+    /// (--mode realtime) What starts an agent's control step: timer (its own loop at
+    /// agent_rate, on the newest samples, as an embedded controller runs) or sensor (woken
+    /// by the plant's sensor sample of each control tick: a command reaches the plant one
+    /// plant period after its state) [default: the scenario's [realtime] trigger, else
+    /// timer].
+    #[arg(long, value_enum, value_name = "TRIGGER")]
+    trigger: Option<cohort_launcher::TriggerArg>,
     /// The trajectory's format: csv (trajectory.csv) or parquet (trajectory.parquet:
     /// columnar, zstd, about 4x smaller; for long or large runs)
     /// [default: the scenario's [output] format, else csv].
@@ -369,6 +379,10 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         Command::Bench(Bench::Lockstep(args)) => {
             cohort_bench::lockstep(&args)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench(Bench::Realtime(args)) => {
+            cohort_bench::realtime::realtime(&args)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Export(Export::Mcap(args)) => {
@@ -489,6 +503,7 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
             Precision::Float64 => cohort_scenario::OutputPrecision::Float64,
             Precision::Float32 => cohort_scenario::OutputPrecision::Float32,
         }),
+        trigger: args.trigger.map(cohort_launcher::TriggerArg::trigger),
         ..Overrides::default()
     };
     let m = match load(&args.scenario, &overrides) {
@@ -496,6 +511,12 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         Err(code) => return Ok(code),
     };
     let mut args = args;
+    if args.trigger.is_some() && args.mode != Mode::Realtime {
+        eprintln!(
+            "warning: --trigger acts in --mode realtime only (a lockstep step always starts \
+             when its inputs are in); it is written into the run's scenario.toml"
+        );
+    }
     match (args.mode, args.engine) {
         (Mode::Realtime, Engine::InProcess) => {
             eprintln!(

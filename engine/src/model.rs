@@ -21,6 +21,8 @@ pub struct Overrides {
     pub format: Option<cohort_scenario::OutputFormat>,
     /// `[output] precision` (the CLI's `--precision`).
     pub precision: Option<cohort_scenario::OutputPrecision>,
+    /// `[realtime] trigger` (the CLI's `--trigger`).
+    pub trigger: Option<cohort_scenario::Trigger>,
 }
 
 impl Overrides {
@@ -79,6 +81,9 @@ impl Model {
         }
         if let Some(precision) = overrides.precision {
             scenario.set_output_precision(precision);
+        }
+        if let Some(trigger) = overrides.trigger {
+            scenario.set_trigger(trigger);
         }
         if let Some((position, heading)) = overrides.realtime_tolerance {
             scenario.set_realtime_tolerance(position, heading);

@@ -70,6 +70,10 @@ pub fn auto_budget(processes: usize) -> Duration {
 /// notification comes.
 const SLEEP_SLICE: Duration = Duration::from_millis(20);
 
+/// Longest single sleep of [`Waiter::wait_until`]: a sample that comes without a
+/// notification (through a tunnel, whose relay wakes nobody) is seen this late at worst.
+pub const UNTIL_SLICE: Duration = Duration::from_micros(250);
+
 /// Why a wait ended without its samples; `E` is the poll's own error.
 #[derive(Debug, thiserror::Error)]
 pub enum WaitError<E: std::error::Error + 'static = IpcError> {
@@ -218,11 +222,52 @@ impl Waiter {
         }
     }
 
+    /// Calls `poll` until it yields a value or the run clock
+    /// ([`cohort_os::clock::monotonic_ns`]) reaches `deadline_ns` (then `None`), asleep on
+    /// the wake event between calls whatever the strategy, for at most [`UNTIL_SLICE`] at
+    /// a time. A realtime controller woken by its sensor sample waits so.
+    pub fn wait_until<T, E: std::error::Error + 'static>(
+        &mut self,
+        deadline_ns: u64,
+        what: &dyn Fn() -> String,
+        mut poll: impl FnMut() -> Result<Option<T>, E>,
+    ) -> Result<Option<T>, WaitError<E>> {
+        let mut started: Option<Instant> = None;
+        loop {
+            if let Some(value) = poll().map_err(WaitError::Poll)? {
+                self.done(started, false, what);
+                return Ok(Some(value));
+            }
+            if signals::stop_requested() {
+                return Err(WaitError::Stopped);
+            }
+            started.get_or_insert_with(Instant::now);
+            let now = cohort_os::clock::monotonic_ns();
+            if now >= deadline_ns {
+                return Ok(None);
+            }
+            let slice = Duration::from_nanos(deadline_ns - now).min(UNTIL_SLICE);
+            if let Some(value) = self.sleep_for(&mut poll, slice).map_err(WaitError::Poll)? {
+                self.done(started, false, what);
+                return Ok(Some(value));
+            }
+        }
+    }
+
     /// Announces the sleep, polls once more (a producer that published before seeing the
     /// announcement did not notify), then sleeps until notified or a time slice passed.
     fn sleep<T, E>(
         &mut self,
         poll: &mut impl FnMut() -> Result<Option<T>, E>,
+    ) -> Result<Option<T>, E> {
+        self.sleep_for(poll, SLEEP_SLICE)
+    }
+
+    /// [`Waiter::sleep`] for at most `slice`.
+    fn sleep_for<T, E>(
+        &mut self,
+        poll: &mut impl FnMut() -> Result<Option<T>, E>,
+        slice: Duration,
     ) -> Result<Option<T>, E> {
         let Some((listener, flag)) = &self.listener else {
             std::thread::yield_now();
@@ -236,7 +281,7 @@ impl Waiter {
         }
         // Errors (EINTR from a stop signal) just send us back to the poll and the stop
         // check. A notification left over from an earlier sleep only costs one extra poll.
-        let _ = listener.timed_wait(|_| {}, SLEEP_SLICE);
+        let _ = listener.timed_wait(|_| {}, slice);
         flag.withdraw();
         self.stats.sleeps += 1;
         Ok(None)

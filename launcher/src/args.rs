@@ -34,6 +34,26 @@ impl Mode {
     }
 }
 
+/// `--trigger` (`cohort run`, `cohort bench realtime`): `[realtime] trigger` on the
+/// command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TriggerArg {
+    /// The agent's own timer at agent_rate.
+    Timer,
+    /// The plant's sensor sample.
+    Sensor,
+}
+
+impl TriggerArg {
+    pub fn trigger(self) -> cohort_scenario::Trigger {
+        match self {
+            TriggerArg::Timer => cohort_scenario::Trigger::Timer,
+            TriggerArg::Sensor => cohort_scenario::Trigger::Sensor,
+        }
+    }
+}
+
 /// Default of `--watchdog`.
 pub const DEFAULT_WATCHDOG_S: f64 = 10.0;
 

@@ -17,6 +17,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, anyhow, bail};
 use cohort_engine::{Freshness, Model};
 use cohort_ipc::transport::receive;
+use cohort_ipc::wait::WaitStrategy;
 use cohort_ipc::{Run, Sub, Waiter};
 use cohort_ipc_schema::graph::STEP_BUFFER;
 use cohort_ipc_schema::{Hello, Priority, Role, RunCommand, RunControl, Service, names};
@@ -242,7 +243,7 @@ pub fn run_role<T: Task>(
         wiring: &wiring,
         policies: match mode {
             Mode::Lockstep => Policies::Lockstep,
-            Mode::Realtime => Policies::Realtime,
+            Mode::Realtime => Policies::realtime(model.r.realtime.trigger),
         },
         meter: mode.is_realtime().then(|| {
             let timeout = Freshness::from_seconds(model.r.realtime.link_timeout, model.dt());
@@ -267,7 +268,13 @@ pub fn run_role<T: Task>(
         },
         stop: Some(Box::new(move || stop.stop_sent())),
     };
-    let waiter = Waiter::new(&run, role, args.shared.wait)?.with_budget(args.shared.budget(m));
+    // A realtime task woken by its samples sleeps on its wake event (`--wait` is
+    // lockstep's), so that its producers notify it.
+    let strategy = match (mode, task.schedule()) {
+        (Mode::Realtime, Schedule::Triggered { .. }) => WaitStrategy::Block,
+        _ => args.shared.wait,
+    };
+    let waiter = Waiter::new(&run, role, strategy)?.with_budget(args.shared.budget(m));
     let mut wait = IoxWait(waiter);
     let mut ctx = Ctx::new(meter);
     let cpus = args.shared.cpus.as_deref().map(parse_cpus).transpose()?;
@@ -290,7 +297,8 @@ pub fn run_role<T: Task>(
                 origin_ns: start.header.send_time_ns + START_LEAD_NS,
                 plant_rate: model.r.realtime.plant_rate,
             };
-            let (end, pacer, rate) = realtime(&mut task, &mut ctx, &mut links, ticks, clock)?;
+            let (end, pacer, rate) =
+                realtime(&mut task, &mut ctx, &mut links, &mut wait, ticks, clock)?;
             (end, Some((pacer, rate)))
         }
     };

@@ -160,10 +160,28 @@ impl Wait for IoxWait {
     ) -> Result<(), WaitError> {
         self.0
             .wait(what, || poll().map(|ready| ready.then_some(())))
-            .map_err(|e| match e {
-                IpcWaitError::Stopped => WaitError::Stopped,
-                IpcWaitError::TimedOut(after, what) => WaitError::TimedOut(after, what),
-                IpcWaitError::Poll(e) => WaitError::Port(e),
+            .map_err(wait_error)
+    }
+
+    fn wait_until(
+        &mut self,
+        deadline_ns: u64,
+        what: &dyn Fn() -> String,
+        poll: &mut dyn FnMut() -> Result<bool, PortError>,
+    ) -> Result<bool, WaitError> {
+        self.0
+            .wait_until(deadline_ns, what, || {
+                poll().map(|ready| ready.then_some(()))
             })
+            .map(|came| came.is_some())
+            .map_err(wait_error)
+    }
+}
+
+fn wait_error(e: IpcWaitError<PortError>) -> WaitError {
+    match e {
+        IpcWaitError::Stopped => WaitError::Stopped,
+        IpcWaitError::TimedOut(after, what) => WaitError::TimedOut(after, what),
+        IpcWaitError::Poll(e) => WaitError::Port(e),
     }
 }

@@ -22,4 +22,4 @@ pub mod launch;
 pub mod schema;
 pub mod watch;
 
-pub use args::{Mode, RoleArgs, SharedArgs};
+pub use args::{Mode, RoleArgs, SharedArgs, TriggerArg};

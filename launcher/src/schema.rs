@@ -307,6 +307,11 @@ pub struct VehicleContract {
     pub control_period: f64,
     pub agent_rate: f64,
     pub plant_rate: f64,
+    /// Realtime: what starts a control step, `timer` (its own loop at `agent_rate`) or
+    /// `sensor` (the plant's sample of every `trigger_stride`-th tick).
+    pub trigger: &'static str,
+    /// Realtime, `sensor`: plant ticks per control step (`plant_rate / agent_rate`).
+    pub trigger_stride: u64,
     /// Realtime: the `SCHED_FIFO` priority cohort's agents take (the plant runs above
     /// them, the leader and topology manager below); granted if the user may.
     pub realtime_priority: i32,
@@ -774,6 +779,9 @@ fn vehicle_contract(
         control_period,
         agent_rate: rt.agent_rate,
         plant_rate: rt.plant_rate,
+        trigger: rt.trigger.name(),
+        trigger_stride: cohort_scenario::Realtime::stride_of(rt.plant_rate, rt.agent_rate)
+            .unwrap_or(1),
         realtime_priority: cohort_os::sched::priority::AGENT,
         link_timeout_ticks: Freshness::from_seconds(rt.link_timeout, m.dt()).max_age_ticks,
         offset: m.r.offsets[j - 1],

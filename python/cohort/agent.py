@@ -10,13 +10,19 @@ computes the same numbers yields the same run bit for bit:
    index ``j`` every 0.5 s until ``START``; a welcome from the launcher that says the
    run is another one raises :class:`cohort.contract.ContractMismatch`;
 2. per tick ``k`` (lockstep: every tick ``0..=N``, waiting for each sample of tick ``k``;
-   realtime: on its own timer at ``agent_rate``, with the newest samples): its own
-   ``SensorSample``, then its ``Broadcast`` (a function of that state only), the leader's
-   sample and the topology, the broadcasts of the neighbours the topology lets it hear,
-   the command (link weights of the graph in force, ascending sender, loss model, link
-   timeout) and its ``Command``;
+   realtime: on its own timer at ``agent_rate``, with the newest samples, or with
+   ``[realtime] trigger = "sensor"`` at every ``trigger_stride``-th plant tick ``k``,
+   from the plant's deadline of ``k`` on, as soon as its sensor sample of tick ``k`` is
+   in and then as soon as the broadcasts of tick ``k`` of the neighbours it hears are,
+   polling: a period whose sample has not come half a control period after the deadline
+   is skipped, ``trigger_missed``, and one whose broadcasts are not all in by then goes
+   with those that are): its own ``SensorSample``, then its ``Broadcast`` (a function
+   of that state only), the leader's sample and the topology, the broadcasts of the
+   neighbours the topology lets it hear, the command (link weights of the graph in
+   force, ascending sender, loss model, link timeout) and its ``Command``;
 3. wake the consumers that sleep (the run's wake flags), and poll politely itself
-   (``sched_yield`` between polls: a Python loop that spins starves a 2-core machine);
+   (``sched_yield`` between polls, 20 us sleeps for the sensor trigger: a Python loop
+   that spins starves a 2-core machine);
 4. after ``STOP`` (the end of every run), leave.
 """
 
@@ -50,6 +56,10 @@ AGENT_PHASE = 0.25
 STOP_CHECK_POLLS = 256
 #: A wait that lasts this long says what it waits for (cohort's default --watchdog).
 WATCHDOG_S = 10.0
+#: Sensor trigger: the sleep between two polls of an inbox (a plant period is 1 ms; a yield
+#: loop at SCHED_FIFO would keep the processes below it off this core for up to half a
+#: control period).
+TRIGGER_POLL_S = 20e-6
 
 
 class Stopped(Exception):
@@ -265,6 +275,8 @@ class RunStats:
     dropped: int = 0
     stale: int = 0
     misses: int = 0
+    #: Sensor trigger: periods skipped because their sensor sample did not come in time.
+    trigger_missed: int = 0
     commands: int = 0
     notes: List[str] = field(default_factory=list)
 
@@ -799,7 +811,15 @@ class Agent:
 
     def _realtime(self, start) -> None:
         """On a timer at ``agent_rate`` from the run's time origin, with the newest
-        samples, until STOP."""
+        samples, until STOP (``trigger = "sensor"``: :meth:`_triggered`)."""
+        if self.c.trigger == "sensor":
+            self._triggered(start)
+            if self.stats.trigger_missed:
+                self.stats.notes.append(
+                    f"{self.stats.trigger_missed} periods skipped, their sensor sample late "
+                    "(trigger_missed)"
+                )
+            return
         origin = start.header.send_time_ns + START_LEAD_NS
         plant_period = 1e9 / self.c.plant_rate
         period = max(1, round(1e9 / self.c.agent_rate))
@@ -838,6 +858,94 @@ class Agent:
             self._act(k, t, own, self.topology.latest, sensed_of(s))
             self.stats.ticks += 1
 
+    def _triggered(self, start) -> None:
+        """``trigger = "sensor"``: control tick ``k = n * trigger_stride`` from the plant's
+        deadline of tick ``k`` on (the run's time origin + ``k`` plant periods): as soon as
+        its own sensor sample of tick ``k`` (or later) is in, the broadcast; as soon as the
+        broadcasts of tick ``k`` of every neighbour it hears (the topology in force, not
+        lost) are in, the command with the newest samples, until STOP. By the deadline +
+        half a control period a period whose sample has not come is skipped
+        (``trigger_missed``), and the command goes with the broadcasts there are.
+
+        It polls (short sleeps): this process never sleeps on an iceoryx2 event, so the
+        plant's publisher does not wake it (see :class:`WakeFlags`)."""
+        origin = start.header.send_time_ns + START_LEAD_NS
+        stride = max(1, int(self.c.trigger_stride))
+        plant_period = 1e9 / self.c.plant_rate
+        period = stride * plant_period
+        ticks = self.c.ticks
+        n = 0
+        self.timer = LoopTimer(self.c.node_name, self.c.plant_rate / stride, origin)
+        sensor = self.sensor
+        while True:
+            now = time.clock_gettime_ns(time.CLOCK_MONOTONIC)
+            if now > origin + (n + 1) * period:
+                # Overrun: on with the newest control tick whose deadline has come.
+                newest = int((now - origin) // period)
+                self.stats.misses += newest - n
+                n = newest
+            deadline = origin + round(n * period)
+            if not self._sleep_until(deadline):
+                return
+            self.timer.wake(time.clock_gettime_ns(time.CLOCK_MONOTONIC), deadline)
+            k = min(n * stride, ticks)
+            n += 1
+            if self._control_command() == wire.STOP:
+                return
+            give_up = deadline + round(period / 2)
+
+            def sensed() -> bool:
+                return sensor.poll_newest() and sensor.latest.header.tick >= k
+
+            came = self._poll_until(give_up, sensed)
+            if came is None:
+                return
+            if not came:
+                self.stats.trigger_missed += 1
+                continue
+            s = sensor.latest
+            t = s.header.sim_time
+            own = np.frombuffer(s.state, dtype=np.float64)
+            self._broadcast(s.header.tick, t, own)
+
+            def inputs_in() -> bool:
+                self.leader.poll_newest()
+                if not self.topology.poll_newest():
+                    return False
+                hears = self._hears(self.topology.latest)
+                ok = True
+                dead = None
+                for i, inbox in self.neighbours.items():
+                    inbox.poll_newest()
+                    v = inbox.latest
+                    if (v is None or v.header.tick < k) and i in hears:
+                        if dead is None:
+                            dead = self._dead_now()
+                        if not dead >> (i - 1) & 1:
+                            ok = False
+                return ok
+
+            if self._poll_until(give_up, inputs_in) is None:
+                return
+            if self.topology.latest is None:
+                continue
+            self._measure(s.header.tick, s, self.topology.latest)
+            self._act(s.header.tick, t, own, self.topology.latest, sensed_of(s))
+            self.stats.ticks += 1
+
+    def _poll_until(self, give_up_ns: int, ready: Callable[[], bool]) -> Optional[bool]:
+        """Sensor trigger: polls ``ready`` (short sleeps between polls) until it holds,
+        ``True``, or ``give_up_ns`` of ``CLOCK_MONOTONIC`` has passed, ``False``;
+        ``None`` on a signal."""
+        while True:
+            if ready():
+                return True
+            if self._stop_requested:
+                return None
+            if time.clock_gettime_ns(time.CLOCK_MONOTONIC) >= give_up_ns:
+                return False
+            time.sleep(TRIGGER_POLL_S)
+
     def _measure(self, k: int, own, topo) -> None:
         """Realtime: the age of every sample this period uses, as cohort's agents
         measure it (own state, the leader when its link is in force, each neighbour
@@ -865,7 +973,10 @@ class Agent:
         if self.c.timing_report is None or timer is None:
             return
         try:
-            timer.write(self.c.timing_report, self.stats.misses, self.sched, {})
+            notes = {}
+            if self.stats.trigger_missed:
+                notes["trigger_missed"] = self.stats.trigger_missed
+            timer.write(self.c.timing_report, self.stats.misses, self.sched, notes)
         except OSError as e:
             self.stats.notes.append(f"no timing report ({e.strerror or e})")
 

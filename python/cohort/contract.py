@@ -3,10 +3,11 @@ prints and ``cohort run --external agent:J`` writes to ``<run>/external/agent-J.
 
 It carries everything a foreign agent needs to act exactly as cohort's own: the law and
 its gains, the formation offset, the link weights of every graph in the order the
-neighbour terms are summed, the loss model, the link timeout, the control period and the
-services with their buffer sizes; and its fingerprint, which :class:`cohort.agent.Agent`
-sends in its hello so that the launcher refuses a contract of another run
-(:func:`differences` words what differs, as the launcher does).
+neighbour terms are summed, the loss model, the link timeout, the control period, what
+starts a realtime control step (``trigger``: the agent's own timer or the plant's sensor
+sample) and the services with their buffer sizes; and its fingerprint, which
+:class:`cohort.agent.Agent` sends in its hello so that the launcher refuses a contract of
+another run (:func:`differences` words what differs, as the launcher does).
 """
 
 from __future__ import annotations
@@ -75,6 +76,12 @@ class Contract:
     control_period: float
     agent_rate: float
     plant_rate: float
+    #: Realtime: what starts a control step, ``"timer"`` (the agent's own loop at
+    #: :attr:`agent_rate`) or ``"sensor"`` (the plant's sample of every
+    #: :attr:`trigger_stride`-th tick).
+    trigger: str
+    #: Realtime, ``"sensor"``: plant ticks per control step (``plant_rate / agent_rate``).
+    trigger_stride: int
     realtime_priority: int
     link_timeout_ticks: int
     offset: Tuple[float, float]
@@ -129,6 +136,8 @@ class Contract:
             control_period=v["control_period"],
             agent_rate=v["agent_rate"],
             plant_rate=v["plant_rate"],
+            trigger=str(v["trigger"]),
+            trigger_stride=int(v["trigger_stride"]),
             realtime_priority=v["realtime_priority"],
             link_timeout_ticks=v["link_timeout_ticks"],
             offset=(v["offset"][0], v["offset"][1]),

@@ -96,6 +96,12 @@ pub fn extract(v: &Value) -> Latency {
             points: points(e),
         });
     }
+    if let Some(e) = v.get("response").filter(|e| !e.is_null()) {
+        out.ages.push(Distribution {
+            label: "response (sensor -> command published)".into(),
+            points: points(e),
+        });
+    }
     out.jitter.retain(|d| !d.points.is_empty());
     out.ages.retain(|d| !d.points.is_empty());
     out
@@ -140,7 +146,7 @@ pub fn figure(latency: &Latency, title: String) -> Result<Figure, String> {
     let (end_to_end, mut links): (Vec<&Distribution>, Vec<&Distribution>) = latency
         .ages
         .iter()
-        .partition(|d| d.label.starts_with("end to end"));
+        .partition(|d| d.label.starts_with("end to end") || d.label.starts_with("response"));
     links.sort_by(|a, b| p99(b).total_cmp(&p99(a)));
     for (i, d) in links.iter().enumerate().rev() {
         let (label, stroke) = if i < NAMED_LINKS {
@@ -159,11 +165,12 @@ pub fn figure(latency: &Latency, title: String) -> Result<Figure, String> {
         ages.line(label, d.points.clone(), stroke);
     }
     for d in end_to_end {
-        ages.line(
-            Some(d.label.clone()),
-            d.points.clone(),
-            Stroke::solid(RED, 4),
-        );
+        let stroke = if d.label.starts_with("response") {
+            Stroke::dashed(RED, 3)
+        } else {
+            Stroke::solid(RED, 4)
+        };
+        ages.line(Some(d.label.clone()), d.points.clone(), stroke);
     }
     Ok(Figure {
         stem: "latency".into(),
@@ -171,8 +178,9 @@ pub fn figure(latency: &Latency, title: String) -> Result<Figure, String> {
         caption: "Realtime run: percentile distributions from latency.json. Left, how late \
                   each process's loop woke past its deadline, with the launcher's bare \
                   timer loop (dashed) as the host's own share; right, the age of the \
-                  newest sample on each link when it was used, and the time from the plant \
-                  publishing a sensor sample to receiving the command computed from it."
+                  newest sample on each link when it was used, the time from the plant \
+                  publishing a sensor sample to receiving the command computed from it (end \
+                  to end), and to its agent publishing that command (response, dashed)."
             .into(),
         size: (1600, 800),
         columns: 2,

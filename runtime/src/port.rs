@@ -121,6 +121,10 @@ pub enum Policy {
     /// own clock: one whose clock runs behind the sender's (another host's) would keep a
     /// sample a whole period longer.
     NewestUpTo,
+    /// As [`Policy::Newest`], except that tick `k` is in only once the sample held is of
+    /// tick `k` or later: what a controller woken by its samples waits for (realtime,
+    /// `Schedule::Triggered`), which then still uses the newest it has.
+    NewestFrom,
     /// A queue in tick order: tick `k` is in while a sample of tick `k` is queued, and
     /// missed once the queue has passed it (the realtime recorder, which reassembles
     /// ticks).
@@ -212,6 +216,10 @@ impl<T: Message> Inbox<T> {
                 self.drain()?;
                 Ok(true)
             }
+            Policy::NewestFrom => {
+                self.drain()?;
+                Ok(self.held.as_ref().is_some_and(|v| v.tick() >= k))
+            }
             Policy::NewestUpTo => {
                 // Not worth a receive either (see below).
                 if self.held.as_ref().is_none_or(|v| v.tick() < k) {
@@ -249,7 +257,7 @@ impl<T: Message> Inbox<T> {
                     self.queue.push_back(v);
                 }
             }
-            Policy::Exact | Policy::Newest | Policy::NewestUpTo => {
+            Policy::Exact | Policy::Newest | Policy::NewestUpTo | Policy::NewestFrom => {
                 while self.rx.receive_into(&mut self.held)? {}
             }
         }
@@ -267,7 +275,9 @@ impl<T: Message> Inbox<T> {
     pub fn latest(&self) -> Option<&T> {
         match self.policy {
             Policy::Queue => self.queue.front().map(Deref::deref),
-            Policy::Exact | Policy::Newest | Policy::NewestUpTo => self.held.as_deref(),
+            Policy::Exact | Policy::Newest | Policy::NewestUpTo | Policy::NewestFrom => {
+                self.held.as_deref()
+            }
         }
     }
 
@@ -292,7 +302,9 @@ impl<T: Message> Inbox<T> {
         let r = self.latest().map(f);
         match self.policy {
             Policy::Queue => drop(self.queue.pop_front()),
-            Policy::Exact | Policy::Newest | Policy::NewestUpTo => self.held = None,
+            Policy::Exact | Policy::Newest | Policy::NewestUpTo | Policy::NewestFrom => {
+                self.held = None
+            }
         }
         r
     }
@@ -301,7 +313,9 @@ impl<T: Message> Inbox<T> {
     pub fn take(&mut self) -> Option<T> {
         match self.policy {
             Policy::Queue => self.queue.pop_front(),
-            Policy::Exact | Policy::Newest | Policy::NewestUpTo => self.held.take(),
+            Policy::Exact | Policy::Newest | Policy::NewestUpTo | Policy::NewestFrom => {
+                self.held.take()
+            }
         }
         .map(Sample::into_inner)
     }
@@ -430,5 +444,21 @@ mod tests {
         let (mut n, receives) = inbox(Policy::Newest, &[7]);
         assert!(n.poll(5).unwrap() && n.poll(5).unwrap());
         assert_eq!(receives.get(), 3);
+    }
+
+    #[test]
+    fn a_triggered_inbox_is_in_once_it_holds_the_tick_or_a_later_one() {
+        let (mut n, _) = inbox(Policy::NewestFrom, &[4, 5]);
+        assert!(n.poll(5).unwrap(), "tick 5 came");
+        assert_eq!(n.latest().map(|b| b.header.tick), Some(5));
+        // A later one held counts for an earlier tick, and it is what the phase uses.
+        assert!(n.poll(3).unwrap());
+        assert_eq!(n.used(3).map(|b| b.header.tick), Some(5));
+        // Control: tick 6 has not come; the newest is still held for the phase to use.
+        assert!(!n.poll(6).unwrap());
+        assert_eq!(n.latest().map(|b| b.header.tick), Some(5));
+        // Newest, asked the same, says in without tick 6.
+        let (mut n, _) = inbox(Policy::Newest, &[4, 5]);
+        assert!(n.poll(6).unwrap());
     }
 }

@@ -105,6 +105,10 @@ pub enum Policies {
     HeldCommands,
     /// The newest sample (realtime), the recorder reassembling ticks.
     Realtime,
+    /// As [`Policies::Realtime`], for agents woken by their samples (`[realtime] trigger =
+    /// "sensor"`): an agent's sensor sample and its neighbours' broadcasts are in once
+    /// they are of the tick asked for ([`Policy::NewestFrom`]).
+    Triggered,
 }
 
 impl Policies {
@@ -124,14 +128,27 @@ impl Policies {
                 Policy::Newest
             }
             (Policies::HeldCommands, _, _) => Policy::Exact,
-            (Policies::Realtime, Role::Recorder, Service::Command(_)) => Policy::NewestUpTo,
-            (Policies::Realtime, Role::Recorder, _) => Policy::Queue,
-            (Policies::Realtime, _, _) => Policy::Newest,
+            (Policies::Triggered, Role::Agent(_), Service::Sensor(_) | Service::Broadcast(_)) => {
+                Policy::NewestFrom
+            }
+            (Policies::Realtime | Policies::Triggered, Role::Recorder, Service::Command(_)) => {
+                Policy::NewestUpTo
+            }
+            (Policies::Realtime | Policies::Triggered, Role::Recorder, _) => Policy::Queue,
+            (Policies::Realtime | Policies::Triggered, _, _) => Policy::Newest,
+        }
+    }
+
+    /// The realtime policies of a run whose agents start their steps by `trigger`.
+    pub fn realtime(trigger: cohort_scenario::Trigger) -> Policies {
+        match trigger {
+            cohort_scenario::Trigger::Timer => Policies::Realtime,
+            cohort_scenario::Trigger::Sensor => Policies::Triggered,
         }
     }
 
     pub fn is_realtime(self) -> bool {
-        self == Policies::Realtime
+        matches!(self, Policies::Realtime | Policies::Triggered)
     }
 }
 
@@ -233,4 +250,29 @@ fn measured(role: Role, service: Service) -> bool {
             Service::Sensor(_) | Service::Leader | Service::Broadcast(_)
         ) | (Role::Plant, Service::Command(_))
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_a_triggered_agent_waits_for_its_sample_and_its_neighbours() {
+        let p = Policies::realtime(cohort_scenario::Trigger::Sensor);
+        assert!(p.is_realtime());
+        let agent = Role::Agent(2);
+        assert_eq!(p.policy(agent, Service::Sensor(2)), Policy::NewestFrom);
+        assert_eq!(p.policy(agent, Service::Broadcast(1)), Policy::NewestFrom);
+        // The leader's sample and the topology are read as the timer reads them.
+        assert_eq!(p.policy(agent, Service::Leader), Policy::Newest);
+        assert_eq!(p.policy(Role::Plant, Service::Command(2)), Policy::Newest);
+        assert_eq!(
+            p.policy(Role::Recorder, Service::Command(2)),
+            Policy::NewestUpTo
+        );
+        // Control: the timer's agent never waits.
+        let t = Policies::realtime(cohort_scenario::Trigger::Timer);
+        assert_eq!(t, Policies::Realtime);
+        assert_eq!(t.policy(agent, Service::Sensor(2)), Policy::Newest);
+    }
 }

@@ -64,6 +64,11 @@ pub enum Schedule {
     /// Realtime: at each period of `rate_hz`, the tick the wall clock is at (a controller,
     /// which wants the newest state). Lockstep: every tick.
     NewestTick { rate_hz: f64, phase: f64 },
+    /// Realtime: woken by its first phase's input at every `stride`-th plant tick (a
+    /// controller woken by its sensor sample): each phase runs as soon as its inputs of
+    /// that tick are in, or goes with what there is half a period later. `rate_hz` is the
+    /// plant's rate divided by `stride`. Lockstep: every tick.
+    Triggered { rate_hz: f64, stride: u64 },
     /// Realtime: at each period of `rate_hz`, every tick that has come in completely (the
     /// recorder). Lockstep: every tick.
     Drain { rate_hz: f64, phase: f64 },
@@ -79,6 +84,7 @@ impl Schedule {
         match *self {
             Schedule::EveryTick { rate_hz, .. }
             | Schedule::NewestTick { rate_hz, .. }
+            | Schedule::Triggered { rate_hz, .. }
             | Schedule::Drain { rate_hz, .. }
             | Schedule::Ahead { rate_hz } => rate_hz,
         }

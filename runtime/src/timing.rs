@@ -286,6 +286,11 @@ pub struct Part {
     pub links: BTreeMap<String, LinkFigures>,
     /// The plant only: sensor sample published to the command computed from it received.
     pub end_to_end: Option<Figures>,
+    /// The plant only: sensor sample published to the command computed from it published
+    /// (the command's send time): the controller's response, without the plant's wait
+    /// for its next period.
+    #[serde(default)]
+    pub response: Option<Figures>,
     /// Counters worth a look (samples dropped by overflow, ...).
     pub notes: BTreeMap<String, u64>,
 }
@@ -313,6 +318,7 @@ pub struct Meter {
     on: bool,
     links: Vec<(String, Dist, u64)>,
     end_to_end: Option<Dist>,
+    response: Option<Dist>,
     /// Per question key (a vehicle): when each recent tick's question was published, and
     /// the last tick whose answer was timed.
     questions: BTreeMap<usize, Question>,
@@ -390,9 +396,9 @@ impl Meter {
         q.sent[tick as usize % QUESTION_RING] = (tick, ns);
     }
 
-    /// The answer to question `key` of `tick` was used at `ns`: its end-to-end time, the
-    /// first time only.
-    pub fn answered(&mut self, key: usize, tick: u64, ns: u64) {
+    /// The answer to question `key` of `tick`, published at `answer_ns`, was used at
+    /// `ns`: its end-to-end time and the response time, the first time only.
+    pub fn answered(&mut self, key: usize, tick: u64, answer_ns: u64, ns: u64) {
         let Some(q) = self.questions.get_mut(&key) else {
             return;
         };
@@ -400,6 +406,11 @@ impl Meter {
         if q.answered != Some(tick) && sent_tick == tick {
             q.answered = Some(tick);
             self.end_to_end(ns.saturating_sub(sent_ns));
+            if self.on {
+                self.response
+                    .get_or_insert_with(Dist::new)
+                    .record_ns(answer_ns.saturating_sub(sent_ns));
+            }
         }
     }
 
@@ -426,6 +437,7 @@ impl Meter {
             })
             .collect();
         part.end_to_end = self.end_to_end.as_ref().map(Dist::figures);
+        part.response = self.response.as_ref().map(Dist::figures);
         part.notes.extend(self.notes.clone());
     }
 }
@@ -498,7 +510,7 @@ impl Probe {
                     meter.lost(link);
                 }
                 if let Some(key) = answers {
-                    meter.answered(key, tick, now);
+                    meter.answered(key, tick, sent_ns, now);
                 }
             }
             None => meter.lost(link),
@@ -527,6 +539,10 @@ pub struct LatencyReport {
     /// Sensor sample published by the plant to the command computed from it received by
     /// the plant.
     pub end_to_end: Option<Figures>,
+    /// Sensor sample published by the plant to the command computed from it published by
+    /// its agent: the controllers' response.
+    #[serde(default)]
+    pub response: Option<Figures>,
     /// Roles whose part is missing (the process died before writing it).
     pub missing: Vec<String>,
 }
@@ -548,6 +564,9 @@ impl LatencyReport {
                     r.links.extend(p.links.clone());
                     if p.end_to_end.is_some() {
                         r.end_to_end = p.end_to_end;
+                    }
+                    if p.response.is_some() {
+                        r.response = p.response;
                     }
                     r.processes.insert(role.clone(), p);
                 }
@@ -582,6 +601,12 @@ impl LatencyReport {
         out.push_str(&row("host (bare)", &self.host));
         for (name, p) in &self.processes {
             out.push_str(&row(name, p));
+        }
+        if let Some(e) = &self.response {
+            out.push_str(&format!(
+                "response (sensor published -> command published): p50 {} us, p99 {} us, p99.9 {} us, max {} us ({} commands)\n",
+                e.p50_us, e.p99_us, e.p999_us, e.max_us, e.count
+            ));
         }
         if let Some(e) = &self.end_to_end {
             out.push_str(&format!(
@@ -667,6 +692,31 @@ mod tests {
         assert_eq!(part.links["a -> b"].age.count, 1);
         assert_eq!(part.links["a -> b"].lost, 1);
         assert_eq!(part.end_to_end.map(|f| f.count), Some(1));
+    }
+
+    #[test]
+    fn an_answer_is_timed_end_to_end_and_as_a_response_once() {
+        let mut on = Meter::new(true);
+        on.asked(1, 10, 1_000_000);
+        // Published 300 us after the question, used by the asker 2 ms after it.
+        on.answered(1, 10, 1_300_000, 3_000_000);
+        on.answered(1, 10, 1_300_000, 4_000_000);
+        // An answer to a question it does not remember is not timed.
+        on.answered(1, 11, 1_300_000, 3_000_000);
+        let mut part = Part::default();
+        on.fill(&mut part);
+        let (e, r) = (
+            part.end_to_end.unwrap_or_default(),
+            part.response.unwrap_or_default(),
+        );
+        assert_eq!((e.count, e.p50_us), (1, 2000));
+        assert_eq!((r.count, r.p50_us), (1, 300));
+        let mut off = Meter::new(false);
+        off.asked(1, 10, 1_000_000);
+        off.answered(1, 10, 1_300_000, 3_000_000);
+        let mut part = Part::default();
+        off.fill(&mut part);
+        assert!(part.response.is_none() && part.end_to_end.is_none());
     }
 
     #[test]

@@ -42,7 +42,7 @@ pub use schema::{
     Law, LawKind, Leader, LeaderKind, LinkLossSection, LossSection, ModelKind, NamedGraphs,
     Nominal, OnDisableKind, OnVehicleLossKind, OutputFormat, OutputPrecision, OutputSection,
     PlantSection, Polygon, RandomSection, RealtimeSection, SafetySection, Scenario, ScheduleKind,
-    ScheduleSection, Timing, Torque, TorqueKind, keys_for,
+    ScheduleSection, Timing, Torque, TorqueKind, Trigger, keys_for,
 };
 /// Re-exported so that callers can build or inspect spanned fields.
 pub use serde_spanned::Spanned;

@@ -177,6 +177,35 @@ pub struct RealtimeSection {
     /// the run].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub heading_tolerance: Option<Spanned<f64>>,
+    /// What starts an agent's control step: its own timer at `agent_rate`, or the
+    /// plant's sensor sample [default: timer].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trigger: Option<Spanned<Trigger>>,
+}
+
+/// `[realtime] trigger`: what starts an agent's control step in a realtime run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Trigger {
+    /// Its own timer at `agent_rate`, reading the newest samples: what an embedded
+    /// controller on a fixed-rate loop does. A command reaches the plant about two plant
+    /// periods after the state it answers.
+    #[default]
+    Timer,
+    /// The plant's sensor sample of each control tick wakes the agent, which computes
+    /// as soon as that tick's inputs are in: a command reaches the plant at its next
+    /// period.
+    Sensor,
+}
+
+impl Trigger {
+    /// The spelling in a scenario file and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Trigger::Timer => "timer",
+            Trigger::Sensor => "sensor",
+        }
+    }
 }
 
 /// `[safety]`: the decentralised collision-avoidance filter (`agents::safety`). Every key

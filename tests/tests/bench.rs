@@ -21,6 +21,12 @@ struct LockstepCli {
     args: LockstepArgs,
 }
 
+#[derive(Parser, Debug)]
+struct RealtimeCli {
+    #[command(flatten)]
+    args: cohort_bench::RealtimeBenchArgs,
+}
+
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("cohort-bench-test-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -215,6 +221,52 @@ fn quick_lockstep_writes_every_cell_to_json() {
         Some("sim2-novel-64")
     );
     assert!(report.table().contains("adaptive"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn realtime_measures_both_triggers_and_their_ratio() {
+    let dir = scratch("realtime");
+    let json = dir.join("realtime.json");
+    let bin_dir = cohort_tests::bin("cohort-plant")
+        .parent()
+        .expect("bin folder")
+        .display()
+        .to_string();
+    let cli = RealtimeCli::try_parse_from(
+        ["bench", "--vehicles", "5", "--duration", "2", "--json"]
+            .map(String::from)
+            .into_iter()
+            .chain([json.display().to_string(), "--bin-dir".into(), bin_dir]),
+    )
+    .expect("flags parse");
+    let report = cohort_bench::realtime::realtime(&cli.args).expect("the benchmark runs");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("JSON written"))
+            .expect("well-formed JSON");
+    assert_eq!(v["schema"], "cohort.bench.realtime/1");
+    let results = v["results"].as_array().expect("results");
+    assert_eq!(results.len(), 2, "{v}");
+    for (cell, trigger) in results.iter().zip(["timer", "sensor"]) {
+        assert_eq!(cell["trigger"], trigger);
+        assert_eq!(cell["vehicles"], 5);
+        for figures in ["response", "end_to_end"] {
+            let runs = cell[figures].as_array().expect("figures per run");
+            assert_eq!(runs.len(), 1, "{cell}");
+            assert!(runs[0]["count"].as_u64().unwrap_or(0) > 100, "{cell}");
+        }
+    }
+    // The timer is its own baseline; the table names both rows.
+    assert_eq!(report.results[0].ratio_to_timer, Some(1.0));
+    assert!(report.results[1].ratio_to_timer.is_some_and(|r| r > 0.0));
+    let table = report.table();
+    assert!(
+        table.contains("timer") && table.contains("sensor"),
+        "{table}"
+    );
+    // A fleet the wire cannot carry is refused before any run.
+    let cli = RealtimeCli::try_parse_from(["bench", "--vehicles", "65"]).expect("flags parse");
+    assert!(cohort_bench::realtime::realtime(&cli.args).is_err());
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -4,7 +4,9 @@
 //!   the virtual environment `python/setup-venv.sh` makes): the novel law for vehicle 2 of
 //!   `sim2-novel` and the first-order law for vehicle 5 of `ex3.1` reproduce the
 //!   in-process run byte for byte in lockstep; in realtime at 200 Hz the Python agent
-//!   keeps `sim2-novel` within the band every realtime run is held to.
+//!   keeps `sim2-novel` within the band every realtime run is held to, on its timer and
+//!   triggered by its sensor sample (then answering within a plant period, where the
+//!   timer takes two).
 //! * The launcher's side, with cohort's own agent binary started by hand as the outside
 //!   process (no Python needed): one that attached first is accepted; one killed, one that
 //!   leaves early and one that never comes are named; one that attached and failed to
@@ -239,14 +241,21 @@ fn a_python_first_order_agent_that_attached_first_replaces_vehicle_5_bit_for_bit
     }
 }
 
-#[test]
-fn a_python_agent_in_realtime_keeps_sim2_in_the_realtime_band() {
-    let Some(py) = python_or_skip("a_python_agent_in_realtime_keeps_sim2_in_the_realtime_band")
-    else {
-        return;
-    };
+/// The realtime runs of this file, one at a time.
+static REALTIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// A realtime run of `sim2-novel` with the Python novel agent as vehicle 2 (`extra`:
+/// more flags, e.g. `--trigger sensor`), held to what every such run must do: in the
+/// realtime band, no brake at the start, its loop in latency.json and the summary. Returns
+/// the run's latency.json (the run folder is removed).
+fn python_realtime_run(test: &str, extra: &[&str]) -> Option<serde_json::Value> {
+    // Two realtime runs at once on two cores would hold each other's loops.
+    let _serial = REALTIME.lock().unwrap_or_else(|e| e.into_inner());
+    let py = python_or_skip(test)?;
     let out = scratch("ext-rt");
     let id = unique("extrt");
+    let mut flags = vec!["--mode", "realtime", "--duration", "14"];
+    flags.extend_from_slice(extra);
     let (launcher, agent) = launch_with_python(
         &py,
         Py::Example("novel"),
@@ -254,7 +263,7 @@ fn a_python_agent_in_realtime_keeps_sim2_in_the_realtime_band() {
         &out,
         &id,
         2,
-        &["--mode", "realtime", "--duration", "14"],
+        &flags,
     );
     let o = wait_output(launcher, TIMEOUT);
     assert!(o.status.success(), "the run: {}", text(&o));
@@ -298,8 +307,64 @@ fn a_python_agent_in_realtime_keeps_sim2_in_the_realtime_band() {
         !rt["missing_reports"].to_string().contains("agent-2"),
         "{rt}"
     );
+    let latency: serde_json::Value =
+        serde_json::from_slice(&read(&out.join("latency.json"))).expect("latency.json");
     assert_no_shm(&id);
     let _ = std::fs::remove_dir_all(&out);
+    Some(latency)
+}
+
+/// A plant period of `sim2-novel` (1 kHz), us.
+const PLANT_PERIOD_US: u64 = 1000;
+/// Between one plant period (the plant applies a command computed at once from its
+/// sample at its next tick) and two (a timer a quarter period after the tick, then a
+/// fifth of the control period for the broadcasts: applied two ticks after its state).
+const ONE_PERIOD_END_TO_END_US: u64 = 1900;
+
+/// The end-to-end p50 of a run's latency.json (every agent's commands), and the p50 age
+/// of vehicle 2's own sensor sample when the Python agent computed its command from it;
+/// both printed.
+fn answer_figures(latency: &serde_json::Value, run: &str) -> (u64, u64) {
+    let p50 = |v: &serde_json::Value| v["p50_us"].as_u64().expect("a p50_us");
+    let e2e = &latency["end_to_end"];
+    let own = &latency["processes"]["agent-2"]["links"]["plant -> vehicle/2"]["age"];
+    eprintln!(
+        "{run}: response {}, end to end {}, the Python agent's sensor sample at use {own}",
+        latency["response"], e2e
+    );
+    (p50(e2e), p50(own))
+}
+
+#[test]
+fn a_python_agent_in_realtime_keeps_sim2_in_the_realtime_band() {
+    let Some(latency) = python_realtime_run(
+        "a_python_agent_in_realtime_keeps_sim2_in_the_realtime_band",
+        &[],
+    ) else {
+        return;
+    };
+    // The timer's loop, by construction two plant periods from state to command applied:
+    // the negative control of the sensor trigger's figures.
+    let (e2e, own) = answer_figures(&latency, "timer");
+    assert!(e2e > ONE_PERIOD_END_TO_END_US, "end to end p50 {e2e} us");
+    assert!(own > PLANT_PERIOD_US, "its sample at use p50 {own} us");
+}
+
+#[test]
+fn a_python_agent_triggered_by_its_sensor_answers_within_a_plant_period() {
+    let Some(latency) = python_realtime_run(
+        "a_python_agent_triggered_by_its_sensor_answers_within_a_plant_period",
+        &["--trigger", "sensor"],
+    ) else {
+        return;
+    };
+    let (e2e, own) = answer_figures(&latency, "sensor");
+    assert!(e2e < ONE_PERIOD_END_TO_END_US, "end to end p50 {e2e} us");
+    // The Python agent's own share (the run's end to end is mostly cohort's agents'):
+    // its command is computed within a plant period of its sample, not on its timer.
+    assert!(own < PLANT_PERIOD_US, "its sample at use p50 {own} us");
+    let notes = &latency["processes"]["agent-2"]["notes"];
+    eprintln!("sensor: the Python agent's notes {notes}");
 }
 
 /// `role`'s entry in a realtime run's latency.json (if any), and the summary's `realtime`.
@@ -344,6 +409,7 @@ Late(c, make(c)).run()
 
 #[test]
 fn a_python_agent_late_after_start_is_braked_which_the_start_check_sees() {
+    let _serial = REALTIME.lock().unwrap_or_else(|e| e.into_inner());
     let Some(py) =
         python_or_skip("a_python_agent_late_after_start_is_braked_which_the_start_check_sees")
     else {

@@ -17,12 +17,47 @@
 //! and leaves a transient; the launcher's bare timer loop measures them, and the band is
 //! measured outside their recovery windows. The 20 s scenario is cut to 14 s (the bound
 //! holds from 10 s): 4 s of settled run is 800 control periods.
+//!
+//! Triggers. With `[realtime] trigger = "timer"` (the default) an agent commands a fifth of
+//! its period after its own deadline, so the plant applies a command two plant periods
+//! (2 ms) after the state it answers, by construction; with `"sensor"` the sample wakes the
+//! agent and its command is in by the plant's next period (1 ms). The sensor test holds
+//! the median end-to-end time below 1.9 plant periods, and the timer test is its negative
+//! control: the same check fails there. A median, not a tail: a stall of the shared VM
+//! moves the tail, not half of 14 000 commands.
 
 use std::process::Command;
+use std::sync::Mutex;
 
 use cohort_tests::{COHORT, scratch, unique};
 
 const DURATION: f64 = 14.0;
+
+/// The realtime runs share two cores: one at a time.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+/// Below this median end-to-end time (us) a run's commands reach the plant within about
+/// one plant period of sim2-novel (1 ms); a timer-triggered run's take two.
+const ONE_PERIOD_P50_US: u64 = 1_900;
+
+/// `cohort run sim2-novel --mode realtime` for DURATION into a new folder, with `extra`.
+fn realtime_run(tag: &str, extra: &[&str]) -> std::path::PathBuf {
+    let out = scratch(tag);
+    let status = Command::new(&*COHORT)
+        .args(["run", "sim2-novel", "--mode", "realtime", "--quiet"])
+        .args(["--duration", &DURATION.to_string()])
+        .args(extra)
+        .arg("--out")
+        .arg(&out)
+        .args(["--run-id", &unique("rt")])
+        .status()
+        .expect("running cohort");
+    assert!(
+        status.success(),
+        "cohort run --mode realtime {extra:?} failed: {status}"
+    );
+    out
+}
 
 fn json(path: &std::path::Path) -> serde_json::Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -44,19 +79,8 @@ fn figures_ok(v: &serde_json::Value, what: &str) {
 
 #[test]
 fn sim2_novel_converges_in_realtime_and_reports_its_latency() {
-    let out = scratch("rt-sim2");
-    let status = Command::new(&*COHORT)
-        .args(["run", "sim2-novel", "--mode", "realtime", "--quiet"])
-        .args(["--duration", &DURATION.to_string()])
-        .arg("--out")
-        .arg(&out)
-        .args(["--run-id", &unique("rt")])
-        .status()
-        .expect("running cohort");
-    assert!(
-        status.success(),
-        "cohort run --mode realtime failed: {status}"
-    );
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let out = realtime_run("rt-sim2", &[]);
 
     let summary = json(&out.join("summary.json"));
     assert_eq!(summary["mode"], "realtime");
@@ -93,6 +117,14 @@ fn sim2_novel_converges_in_realtime_and_reports_its_latency() {
     assert!(lat["host"]["loops"].as_u64().unwrap_or(0) > 0);
     figures_ok(&lat["end_to_end"], "end to end");
     assert!(lat["end_to_end"]["count"].as_u64().unwrap_or(0) > 0);
+    figures_ok(&lat["response"], "response");
+    // The sensor trigger's check fails on the timer (see the module doc).
+    let e2e = lat["end_to_end"]["p50_us"].as_u64().unwrap_or(0);
+    assert!(
+        e2e >= ONE_PERIOD_P50_US,
+        "a timer run's commands reached the plant within one period: {}",
+        lat["end_to_end"]
+    );
     // Every graph edge (sim2-novel: 2<-1, 3<-1, 4<-3, 5<-4, 2<-5), the leader link of
     // vehicle 1, and each vehicle's sensor and command.
     let links = lat["links"].as_object().expect("links");
@@ -127,6 +159,86 @@ fn sim2_novel_converges_in_realtime_and_reports_its_latency() {
         assert!(size > 10_000, "{} is missing or trivial", f.display());
     }
     let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn agents_woken_by_their_sensor_sample_answer_within_one_plant_period() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let out = realtime_run("rt-sensor", &["--trigger", "sensor"]);
+    let scenario = std::fs::read_to_string(out.join("scenario.toml")).unwrap_or_default();
+    assert!(scenario.contains("trigger = \"sensor\""), "{scenario}");
+    cohort_tests::assert_in_realtime_band(&out, 10.0, cohort_launcher::band::RECOVERY_S);
+    let lat = json(&out.join("latency.json"));
+    figures_ok(&lat["response"], "response");
+    figures_ok(&lat["end_to_end"], "end to end");
+    // 14 s of 200 Hz for 5 agents, less the start and the odd skipped period.
+    let count = lat["end_to_end"]["count"].as_u64().unwrap_or(0);
+    assert!(count > 10_000, "{}", lat["end_to_end"]);
+    let e2e = lat["end_to_end"]["p50_us"].as_u64().unwrap_or(u64::MAX);
+    assert!(
+        e2e < ONE_PERIOD_P50_US,
+        "commands reached the plant {e2e} us after their state (median): {}",
+        lat["end_to_end"]
+    );
+    // The response is part of the end-to-end time.
+    let response = lat["response"]["p50_us"].as_u64().unwrap_or(u64::MAX);
+    assert!(
+        response <= e2e,
+        "{} vs {}",
+        lat["response"],
+        lat["end_to_end"]
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_sensor_trigger_needs_an_agent_rate_that_divides_the_plant_rate() {
+    let dir = scratch("rt-stride");
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    let text = cohort_scenario::builtin("sim2-novel")
+        .map(|b| b.toml.to_string())
+        .unwrap_or_default();
+    let write = |name: &str, rate: f64| {
+        let path = dir.join(name);
+        std::fs::write(
+            &path,
+            format!("{text}\n[realtime]\nagent_rate = {rate:?}\ntrigger = \"sensor\"\n"),
+        )
+        .expect("writing the scenario");
+        path
+    };
+    let (odd, even) = (write("odd.toml", 300.0), write("even.toml", 250.0));
+    let output = Command::new(&*COHORT)
+        .arg("run")
+        .arg(&odd)
+        .args(["--mode", "realtime", "--duration", "0.5"])
+        .arg("--out")
+        .arg(dir.join("out"))
+        .output()
+        .expect("running cohort");
+    assert_eq!(output.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        err.contains("odd.toml") && err.contains("realtime.trigger") && err.contains("divide"),
+        "{err}"
+    );
+    assert!(!dir.join("out").exists());
+    // The control: 1000 Hz / 250 Hz is every 4th sample, which the same check accepts.
+    let validate = |path: &std::path::Path| {
+        Command::new(&*COHORT)
+            .arg("validate")
+            .arg(path)
+            .output()
+            .expect("running cohort validate")
+    };
+    assert!(!validate(&odd).status.success());
+    let output = validate(&even);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

@@ -125,13 +125,7 @@ fn run_benchmark(args: &LatencyArgs) -> Result<LatencyReport> {
         report.plots = report::write_plot(&report, &dir)?;
     }
     if let Some(path) = &args.json {
-        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent)
-                .with_context(|| format!("cannot create {}", parent.display()))?;
-        }
-        let text = serde_json::to_string_pretty(&report)?;
-        std::fs::write(path, text + "\n")
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        crate::write_json(path, &report)?;
     }
     print!("{}", report.table());
     if let Some(hop) = &report.tunnel {

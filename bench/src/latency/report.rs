@@ -144,37 +144,13 @@ impl LatencyReport {
                 },
             ]);
         }
-        let columns = header.len();
-        let widths: Vec<usize> = (0..columns)
-            .map(|c| rows.iter().map(|r| r[c].chars().count()).max().unwrap_or(0))
-            .collect();
         let m = &self.machine;
         let mut out = format!(
             "one-way latency = RTT/2, in us (ping-pong, {} warm-up round trips per row; cpus: \
              where this process and the peer ran); {} CPUs, {}, {} build\n",
             self.settings.warmup, m.nproc, m.kernel, m.build
         );
-        for (i, row) in rows.iter().enumerate() {
-            let cells: Vec<String> = row
-                .iter()
-                .enumerate()
-                .map(|(c, text)| {
-                    // Names left, figures right.
-                    if c < 2 {
-                        format!("{text:<w$}", w = widths[c])
-                    } else {
-                        format!("{text:>w$}", w = widths[c])
-                    }
-                })
-                .collect();
-            out.push_str(cells.join("  ").trim_end());
-            out.push('\n');
-            if i == 0 {
-                let total = widths.iter().sum::<usize>() + 2 * (columns - 1);
-                out.push_str(&"-".repeat(total));
-                out.push('\n');
-            }
-        }
+        out.push_str(&crate::table::aligned(&rows, &[0, 1], true));
         for r in &self.results {
             if let Some(note) = &r.note {
                 out.push_str(&format!("note: {} {}: {note}\n", r.label, r.payload.name()));

@@ -9,11 +9,18 @@
 //!   when every agent of the period has broadcast (measured on sim2-novel: reading the
 //!   neighbours in the same instant as broadcasting left them a whole period old and
 //!   tripled the error band).
+//! * A controller woken by its sensor sample ([`Schedule::Triggered`]) sleeps until the
+//!   plant's deadline for each control tick, then on its wake event until that tick's
+//!   sample is in (the plant's publisher notifies it), runs its first phase at once, and
+//!   each later phase as soon as its inputs of that tick are in (the neighbours, woken by
+//!   the same tick's samples, broadcast within tens of microseconds), or with what there is
+//!   half a control period after the deadline. A tick whose sample does not come by then
+//!   is skipped (`trigger_missed` in its timing report).
 //! * The recorder ([`Schedule::Drain`]) records every tick that has come in completely,
 //!   skipping one an overflow broke.
 //! * A run-ahead task ([`Schedule::Ahead`]) publishes every tick up to the wall clock's.
 
-use super::{Clock, Links};
+use super::{Clock, Links, Wait};
 use crate::task::{Ctx, End, Flow, Ready, Schedule, Task};
 use crate::timing::{Pacer, sleep_until};
 use cohort_os::clock::monotonic_ns;
@@ -34,12 +41,13 @@ impl Clocked {
 }
 
 /// Runs `task` on its realtime timer until it ends, the plant's clock says the run is
-/// over (run-ahead tasks), or the launcher stops it. Returns how it ended, the loop's
-/// timing and its rate.
+/// over (run-ahead tasks), or the launcher stops it; `wait` is how a task woken by its
+/// samples sleeps until they come. Returns how it ended, the loop's timing and its rate.
 pub fn realtime<T: Task>(
     task: &mut T,
     ctx: &mut Ctx,
     links: &mut Links,
+    wait: &mut dyn Wait,
     ticks: u64,
     clock: Clocked,
 ) -> anyhow::Result<(End, Pacer, f64)> {
@@ -48,7 +56,8 @@ pub fn realtime<T: Task>(
     let (catch_up, phase) = match schedule {
         Schedule::EveryTick { phase, .. } => (true, phase),
         Schedule::NewestTick { phase, .. } | Schedule::Drain { phase, .. } => (false, phase),
-        Schedule::Ahead { .. } => (false, 0.0),
+        // Deadline n is the plant's for tick n * stride: the sample is due then.
+        Schedule::Triggered { .. } | Schedule::Ahead { .. } => (false, 0.0),
     };
     let plant_period = 1e9 / clock.plant_rate;
     let mut pacer = Pacer::new(
@@ -95,6 +104,10 @@ pub fn realtime<T: Task>(
                 let settle = pacer.deadline(n) + pacer.period_ns() / 5;
                 phases(task, clock.now_tick().min(ticks), ctx, Some(settle))?
             }
+            Schedule::Triggered { stride, .. } => {
+                let give_up = pacer.deadline(n) + pacer.period_ns() / 2;
+                on_samples(task, (n * stride).min(ticks), ctx, wait, give_up)?
+            }
             Schedule::Drain { .. } => drain(task, &mut next, ticks, ctx)?,
         };
         if let Flow::End(e) = flow {
@@ -130,6 +143,36 @@ fn phases<T: Task>(
         }
         // Polls the inboxes; whatever they hold is what the phase gets.
         task.ready(phase, k, ctx)?;
+        if let Flow::End(e) = task.process(phase, k, ctx)? {
+            return Ok(Flow::End(e));
+        }
+    }
+    Ok(Flow::Next)
+}
+
+/// Every phase of tick `k`, each as soon as its inputs of tick `k` are in, asleep until
+/// then; by `give_up` (run clock, ns) the first phase's tick is skipped, a later phase
+/// goes with what there is.
+fn on_samples<T: Task>(
+    task: &mut T,
+    k: u64,
+    ctx: &mut Ctx,
+    wait: &mut dyn Wait,
+    give_up: u64,
+) -> anyhow::Result<Flow> {
+    for (i, &phase) in task.phases().iter().enumerate() {
+        let awaited = task.awaits(phase, k);
+        let came = match wait.wait_until(give_up, &|| awaited.clone(), &mut || {
+            Ok(task.ready(phase, k, ctx)? == Ready::Yes)
+        }) {
+            Ok(came) => came,
+            Err(super::WaitError::Stopped) => return Ok(Flow::End(End::Stopped)),
+            Err(e) => return Err(e.into()),
+        };
+        if !came && i == 0 {
+            ctx.count("trigger_missed", 1);
+            return Ok(Flow::Next);
+        }
         if let Flow::End(e) = task.process(phase, k, ctx)? {
             return Ok(Flow::End(e));
         }

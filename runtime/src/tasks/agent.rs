@@ -15,6 +15,7 @@
 
 use cohort_engine::{ActiveTopology, AgentStep, Model, Stamped};
 use cohort_ipc_schema::{Broadcast, Command, LeaderSample, Role, SensorSample, Service, Topology};
+use cohort_scenario::{Realtime, Trigger};
 
 use crate::port::{Inbox, Outbox, PortError};
 use crate::ports::{Ports, Transport};
@@ -170,10 +171,18 @@ impl Task for AgentTask {
     }
 
     fn schedule(&self) -> Schedule {
-        Schedule::NewestTick {
-            rate_hz: self.model.r.realtime.agent_rate,
-            // A little after the plant's tick, so that the sensor sample is fresh.
-            phase: 0.25,
+        let rt = &self.model.r.realtime;
+        match rt.trigger {
+            Trigger::Timer => Schedule::NewestTick {
+                rate_hz: rt.agent_rate,
+                // A little after the plant's tick, so that the sensor sample is fresh.
+                phase: 0.25,
+            },
+            Trigger::Sensor => Schedule::Triggered {
+                rate_hz: rt.agent_rate,
+                // The scenario's check: agent_rate divides plant_rate.
+                stride: Realtime::stride_of(rt.plant_rate, rt.agent_rate).unwrap_or(1),
+            },
         }
     }
 

@@ -8,7 +8,7 @@ use super::law::DEFAULT_PROJECTION;
 use crate::error::ScenarioError;
 use crate::schema::{
     EtaKind, Formation, LawKind, LeaderKind, Nominal, OutputFormat, OutputPrecision, Scenario,
-    ScheduleKind, ScheduleSection, TorqueKind, unplaced,
+    ScheduleKind, ScheduleSection, TorqueKind, Trigger, unplaced,
 };
 
 impl Scenario {
@@ -141,6 +141,11 @@ impl Scenario {
     /// Overrides how often ticks are recorded (the CLI's `--record-every`).
     pub fn set_record_every(&mut self, every: u64) {
         self.timing.record_every = unplaced(every);
+    }
+
+    /// Overrides what starts an agent's control step in realtime (the CLI's `--trigger`).
+    pub fn set_trigger(&mut self, trigger: Trigger) {
+        self.realtime.get_or_insert_with(Default::default).trigger = Some(unplaced(trigger));
     }
 
     /// Sets the bound a realtime run is judged against (`[realtime] tolerance` and

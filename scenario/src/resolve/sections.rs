@@ -7,7 +7,9 @@ use serde_spanned::Spanned;
 
 use super::check::{Result, err, non_negative, positive};
 use crate::error::number;
-use crate::schema::{OutputFormat, OutputPrecision, RealtimeSection, SafetySection, Scenario};
+use crate::schema::{
+    OutputFormat, OutputPrecision, RealtimeSection, SafetySection, Scenario, Trigger,
+};
 
 /// A tick count must be an integer to within this many ticks (`duration / dt` carries
 /// floating-point noise: `20 / 0.001 = 20000.000000000004`).
@@ -59,6 +61,8 @@ pub struct Realtime {
     pub tolerance: Option<f64>,
     /// Heading error bound (rad) of a realtime run; `None`: the run computes it.
     pub heading_tolerance: Option<f64>,
+    /// What starts an agent's control step.
+    pub trigger: Trigger,
 }
 
 impl Realtime {
@@ -74,6 +78,13 @@ impl Realtime {
     /// estimators.
     pub fn control_period(&self) -> f64 {
         self.speed / self.agent_rate
+    }
+
+    /// Plant ticks per control period when `agent_rate` divides `plant_rate` (within a
+    /// part in 10^9), else `None`.
+    pub fn stride_of(plant_rate: f64, agent_rate: f64) -> Option<u64> {
+        let n = (plant_rate / agent_rate).round();
+        (n >= 1.0 && (plant_rate / agent_rate / n - 1.0).abs() < 1e-9).then_some(n as u64)
     }
 }
 
@@ -258,6 +269,17 @@ pub(super) fn realtime(section: Option<&RealtimeSection>, dt: f64) -> Result<Rea
             ));
         }
     }
+    let trigger = s.trigger.as_ref().map(|t| *t.get_ref()).unwrap_or_default();
+    if trigger == Trigger::Sensor && Realtime::stride_of(plant_rate, agent_rate).is_none() {
+        return Err(err(
+            "realtime.trigger",
+            s.trigger.as_ref().map(|t| t.span()),
+            format!(
+                "\"sensor\" wakes an agent on every n-th sensor sample, so agent_rate must \
+                 divide plant_rate: {plant_rate} Hz / {agent_rate} Hz is not a whole number"
+            ),
+        ));
+    }
     let control_period = speed / agent_rate;
     let command_timeout = match &s.command_timeout {
         None => Realtime::DEFAULT_COMMAND_TIMEOUT_PERIODS * control_period,
@@ -288,6 +310,7 @@ pub(super) fn realtime(section: Option<&RealtimeSection>, dt: f64) -> Result<Rea
         command_timeout,
         tolerance: opt("realtime.tolerance", &s.tolerance)?,
         heading_tolerance: opt("realtime.heading_tolerance", &s.heading_tolerance)?,
+        trigger,
     })
 }
 
@@ -486,6 +509,7 @@ mod tests {
             command_timeout: 0.02,
             tolerance: None,
             heading_tolerance: None,
+            trigger: Trigger::Timer,
         };
         assert_eq!(r, Some(want));
         let r = with_realtime("agent_rate = 100.0\nspeed = 0.5\nlink_timeout = 0.02")
@@ -502,6 +526,7 @@ mod tests {
                 command_timeout: 0.02,
                 tolerance: None,
                 heading_tolerance: None,
+                trigger: Trigger::Timer,
             })
         );
         assert!((want.control_period() - 0.005).abs() < 1e-15);
@@ -571,6 +596,11 @@ mod tests {
                 "realtime.heading_tolerance",
                 "not a finite",
             ),
+            (
+                "trigger = \"sensor\"\nagent_rate = 300.0",
+                "realtime.trigger",
+                "must divide plant_rate",
+            ),
         ] {
             let e = with_realtime(section).err();
             assert_eq!(
@@ -583,6 +613,30 @@ mod tests {
             // Located at the value in the file.
             assert!(e.starts_with("test.toml:"), "{e}");
         }
+    }
+
+    #[test]
+    fn realtime_trigger_is_timer_unless_sensor_is_asked_for() {
+        let trigger = |section: &str| with_realtime(section).map(|r| r.realtime.trigger).ok();
+        assert_eq!(trigger(""), Some(Trigger::Timer));
+        assert_eq!(trigger("trigger = \"timer\""), Some(Trigger::Timer));
+        assert_eq!(trigger("trigger = \"sensor\""), Some(Trigger::Sensor));
+        // 1000 Hz / 250 Hz: every 4th sample.
+        assert_eq!(
+            trigger("trigger = \"sensor\"\nagent_rate = 250.0"),
+            Some(Trigger::Sensor)
+        );
+        let e = with_realtime("trigger = \"clock\"")
+            .err()
+            .map(|e| e.to_string());
+        assert!(
+            e.as_deref()
+                .is_some_and(|e| e.contains("trigger") && e.contains("sensor")),
+            "{e:?}"
+        );
+        assert_eq!(Realtime::stride_of(1000.0, 200.0), Some(5));
+        assert_eq!(Realtime::stride_of(1000.0, 300.0), None);
+        assert_eq!(Realtime::stride_of(1000.0, 1000.0), Some(1));
     }
 
     #[test]
