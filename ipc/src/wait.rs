@@ -154,26 +154,52 @@ impl Waiter {
     pub fn wait<T, E: std::error::Error + 'static>(
         &mut self,
         what: &dyn Fn() -> String,
-        mut poll: impl FnMut() -> Result<Option<T>, E>,
+        poll: impl FnMut() -> Result<Option<T>, E>,
     ) -> Result<T, WaitError<E>> {
+        match self.wait_for(None, what, poll)? {
+            Some(value) => Ok(value),
+            None => unreachable!("a wait without a deadline ends with its value or an error"),
+        }
+    }
+
+    /// The loop of [`Waiter::wait`] and [`Waiter::wait_until`]: with a deadline it sleeps
+    /// between polls whatever the strategy, in slices that end by the deadline, and
+    /// returns `None` there.
+    fn wait_for<T, E: std::error::Error + 'static>(
+        &mut self,
+        deadline_ns: Option<u64>,
+        what: &dyn Fn() -> String,
+        mut poll: impl FnMut() -> Result<Option<T>, E>,
+    ) -> Result<Option<T>, WaitError<E>> {
         let mut started: Option<Instant> = None;
         let mut reported = false;
         let mut polls = 0u32;
         loop {
             if let Some(value) = poll().map_err(WaitError::Poll)? {
                 self.done(started, reported, what);
-                return Ok(value);
+                return Ok(Some(value));
             }
             if signals::stop_requested() {
                 return Err(WaitError::Stopped);
             }
             let start = *started.get_or_insert_with(Instant::now);
-            polls = polls.wrapping_add(1);
-            let sleeps = match self.strategy {
-                WaitStrategy::Block => true,
-                WaitStrategy::Adaptive => start.elapsed() >= self.budget,
-                WaitStrategy::Yield | WaitStrategy::Spin => false,
+            let slice = match deadline_ns {
+                Some(deadline) => {
+                    let now = cohort_os::clock::monotonic_ns();
+                    if now >= deadline {
+                        return Ok(None);
+                    }
+                    Duration::from_nanos(deadline - now).min(UNTIL_SLICE)
+                }
+                None => SLEEP_SLICE,
             };
+            polls = polls.wrapping_add(1);
+            let sleeps = deadline_ns.is_some()
+                || match self.strategy {
+                    WaitStrategy::Block => true,
+                    WaitStrategy::Adaptive => start.elapsed() >= self.budget,
+                    WaitStrategy::Yield | WaitStrategy::Spin => false,
+                };
             // The clock only now and then while polling (a loop of a microsecond or so);
             // before every sleep (a slice of up to 20 ms) always.
             if !reported
@@ -194,9 +220,9 @@ impl Waiter {
                 return Err(WaitError::TimedOut(patience, what()));
             }
             if sleeps {
-                if let Some(value) = self.sleep(&mut poll).map_err(WaitError::Poll)? {
+                if let Some(value) = self.sleep(&mut poll, slice).map_err(WaitError::Poll)? {
                     self.done(started, reported, what);
-                    return Ok(value);
+                    return Ok(Some(value));
                 }
             } else if self.strategy == WaitStrategy::Spin {
                 std::hint::spin_loop();
@@ -225,46 +251,19 @@ impl Waiter {
     /// Calls `poll` until it yields a value or the run clock
     /// ([`cohort_os::clock::monotonic_ns`]) reaches `deadline_ns` (then `None`), asleep on
     /// the wake event between calls whatever the strategy, for at most [`UNTIL_SLICE`] at
-    /// a time. A realtime controller woken by its sensor sample waits so.
+    /// a time. A realtime controller woken by its sensor sample waits so; the deadline
+    /// bounds it, so it has nothing to name for a watchdog or a timeout.
     pub fn wait_until<T, E: std::error::Error + 'static>(
         &mut self,
         deadline_ns: u64,
-        what: &dyn Fn() -> String,
-        mut poll: impl FnMut() -> Result<Option<T>, E>,
+        poll: impl FnMut() -> Result<Option<T>, E>,
     ) -> Result<Option<T>, WaitError<E>> {
-        let mut started: Option<Instant> = None;
-        loop {
-            if let Some(value) = poll().map_err(WaitError::Poll)? {
-                self.done(started, false, what);
-                return Ok(Some(value));
-            }
-            if signals::stop_requested() {
-                return Err(WaitError::Stopped);
-            }
-            started.get_or_insert_with(Instant::now);
-            let now = cohort_os::clock::monotonic_ns();
-            if now >= deadline_ns {
-                return Ok(None);
-            }
-            let slice = Duration::from_nanos(deadline_ns - now).min(UNTIL_SLICE);
-            if let Some(value) = self.sleep_for(&mut poll, slice).map_err(WaitError::Poll)? {
-                self.done(started, false, what);
-                return Ok(Some(value));
-            }
-        }
+        self.wait_for(Some(deadline_ns), &String::new, poll)
     }
 
     /// Announces the sleep, polls once more (a producer that published before seeing the
-    /// announcement did not notify), then sleeps until notified or a time slice passed.
+    /// announcement did not notify), then sleeps until notified or `slice` passed.
     fn sleep<T, E>(
-        &mut self,
-        poll: &mut impl FnMut() -> Result<Option<T>, E>,
-    ) -> Result<Option<T>, E> {
-        self.sleep_for(poll, SLEEP_SLICE)
-    }
-
-    /// [`Waiter::sleep`] for at most `slice`.
-    fn sleep_for<T, E>(
         &mut self,
         poll: &mut impl FnMut() -> Result<Option<T>, E>,
         slice: Duration,

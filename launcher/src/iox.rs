@@ -166,13 +166,10 @@ impl Wait for IoxWait {
     fn wait_until(
         &mut self,
         deadline_ns: u64,
-        what: &dyn Fn() -> String,
         poll: &mut dyn FnMut() -> Result<bool, PortError>,
     ) -> Result<bool, WaitError> {
         self.0
-            .wait_until(deadline_ns, what, || {
-                poll().map(|ready| ready.then_some(()))
-            })
+            .wait_until(deadline_ns, || poll().map(|ready| ready.then_some(())))
             .map(|came| came.is_some())
             .map_err(wait_error)
     }

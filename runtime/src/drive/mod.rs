@@ -36,11 +36,10 @@ pub trait Wait {
     /// Calls `poll` until it returns true or the run clock
     /// ([`cohort_os::clock::monotonic_ns`]) reaches `deadline_ns`, asleep between calls
     /// whatever the strategy (a realtime controller woken by its samples); whether `poll`
-    /// returned true.
+    /// returned true. The deadline bounds it: no watchdog report, no timeout.
     fn wait_until(
         &mut self,
         deadline_ns: u64,
-        what: &dyn Fn() -> String,
         poll: &mut dyn FnMut() -> Result<bool, PortError>,
     ) -> Result<bool, WaitError>;
 }

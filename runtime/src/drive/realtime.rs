@@ -161,14 +161,15 @@ fn on_samples<T: Task>(
     give_up: u64,
 ) -> anyhow::Result<Flow> {
     for (i, &phase) in task.phases().iter().enumerate() {
-        let awaited = task.awaits(phase, k);
-        let came = match wait.wait_until(give_up, &|| awaited.clone(), &mut || {
-            Ok(task.ready(phase, k, ctx)? == Ready::Yes)
-        }) {
-            Ok(came) => came,
-            Err(super::WaitError::Stopped) => return Ok(Flow::End(End::Stopped)),
-            Err(e) => return Err(e.into()),
-        };
+        let came =
+            match wait.wait_until(
+                give_up,
+                &mut || Ok(task.ready(phase, k, ctx)? == Ready::Yes),
+            ) {
+                Ok(came) => came,
+                Err(super::WaitError::Stopped) => return Ok(Flow::End(End::Stopped)),
+                Err(e) => return Err(e.into()),
+            };
         if !came && i == 0 {
             ctx.count("trigger_missed", 1);
             return Ok(Flow::Next);
