@@ -727,15 +727,9 @@ fn finish(cells: &mut [LockstepCell]) {
     }
 }
 
-/// The median (mean of the middle two for an even count); 0 for none.
+/// The median of a cell's runs; 0 for none.
 fn median(xs: &[f64]) -> f64 {
-    let mut v = xs.to_vec();
-    v.sort_by(f64::total_cmp);
-    match v.len() {
-        0 => 0.0,
-        n if n % 2 == 1 => v[n / 2],
-        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
-    }
+    crate::table::median(xs).unwrap_or(0.0)
 }
 
 /// The plant's loop rate from its log's `plant done ... ticks_per_s=<rate>` line.
@@ -774,8 +768,6 @@ mod tests {
 
     #[test]
     fn median_and_ratios() {
-        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
-        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), 2.5);
         let mk = |wait: Option<&str>, rates: Vec<f64>| LockstepCell {
             vehicles: 5,
             scenario: "x".into(),

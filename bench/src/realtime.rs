@@ -82,13 +82,8 @@ pub struct RealtimeCell {
 impl RealtimeCell {
     /// The median over the runs of one percentile of `of`.
     fn median(&self, of: impl Fn(&RealtimeCell) -> &Vec<Figures>, p: fn(&Figures) -> u64) -> f64 {
-        let mut v: Vec<f64> = of(self).iter().map(|f| p(f) as f64).collect();
-        v.sort_by(f64::total_cmp);
-        match v.len() {
-            0 => f64::NAN,
-            n if n % 2 == 1 => v[n / 2],
-            n => (v[n / 2 - 1] + v[n / 2]) / 2.0,
-        }
+        let v: Vec<f64> = of(self).iter().map(|f| p(f) as f64).collect();
+        crate::table::median(&v).unwrap_or(f64::NAN)
     }
 }
 

@@ -1,4 +1,5 @@
-//! Aligned text tables for the benchmarks' printouts: names left, figures right.
+//! Aligned text tables for the benchmarks' printouts (names left, figures right), and the
+//! median their cells show.
 
 /// `rows` (the header first) as aligned lines: the columns `left` left-aligned, the
 /// others right-aligned, two spaces apart; with `rule`, a line of dashes under the header.
@@ -37,6 +38,17 @@ pub(crate) fn aligned(rows: &[Vec<String>], left: &[usize], rule: bool) -> Strin
     out
 }
 
+/// The median (the mean of the middle two for an even count); None for no values.
+pub(crate) fn median(xs: &[f64]) -> Option<f64> {
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => None,
+        n if n % 2 == 1 => Some(v[n / 2]),
+        n => Some(0.5 * (v[n / 2 - 1] + v[n / 2])),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -54,5 +66,12 @@ mod tests {
         );
         // Every column left: the figure is no longer right-aligned.
         assert_eq!(aligned(&rows, &[0, 1], false), "name  n\na     100\n");
+    }
+
+    #[test]
+    fn the_median_of_an_odd_and_an_even_count() {
+        assert_eq!(median(&[3.0, 1.0, 2.0]), Some(2.0));
+        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), Some(2.5));
+        assert_eq!(median(&[]), None);
     }
 }
