@@ -36,7 +36,7 @@ import signal
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, Iterator, List, Optional, Sequence, Tuple
 
 import iceoryx2 as iox2
 import numpy as np
@@ -825,21 +825,8 @@ class Agent:
         period = max(1, round(1e9 / self.c.agent_rate))
         first = origin + int(AGENT_PHASE * plant_period)
         gather = period // 5
-        n = 0
         self.timer = LoopTimer(self.c.node_name, self.c.agent_rate, origin)
-        while True:
-            now = time.clock_gettime_ns(time.CLOCK_MONOTONIC)
-            if now > first + n * period + period:
-                newest = (now - first) // period
-                self.stats.misses += newest - n
-                n = newest
-            deadline = first + n * period
-            if not self._sleep_until(deadline):
-                return
-            self.timer.wake(time.clock_gettime_ns(time.CLOCK_MONOTONIC), deadline)
-            n += 1
-            if self._control_command() == wire.STOP:
-                return
+        for _, deadline in self._periods(first, period):
             if not self.sensor.poll_newest():
                 continue
             s = self.sensor.latest
@@ -874,24 +861,10 @@ class Agent:
         plant_period = 1e9 / self.c.plant_rate
         period = stride * plant_period
         ticks = self.c.ticks
-        n = 0
         self.timer = LoopTimer(self.c.node_name, self.c.plant_rate / stride, origin)
         sensor = self.sensor
-        while True:
-            now = time.clock_gettime_ns(time.CLOCK_MONOTONIC)
-            if now > origin + (n + 1) * period:
-                # Overrun: on with the newest control tick whose deadline has come.
-                newest = int((now - origin) // period)
-                self.stats.misses += newest - n
-                n = newest
-            deadline = origin + round(n * period)
-            if not self._sleep_until(deadline):
-                return
-            self.timer.wake(time.clock_gettime_ns(time.CLOCK_MONOTONIC), deadline)
+        for n, deadline in self._periods(origin, period):
             k = min(n * stride, ticks)
-            n += 1
-            if self._control_command() == wire.STOP:
-                return
             give_up = deadline + round(period / 2)
 
             def sensed() -> bool:
@@ -932,6 +905,27 @@ class Agent:
             self._measure(s.header.tick, s, self.topology.latest)
             self._act(s.header.tick, t, own, self.topology.latest, sensed_of(s))
             self.stats.ticks += 1
+
+    def _periods(self, first: int, period: float) -> Iterator[Tuple[int, int]]:
+        """The periods of a realtime loop, ``period`` ns apart from ``first`` on: sleeps
+        to each one's deadline, notes the wake-up in the loop's timer and yields ``(n,
+        deadline)``, until STOP or a signal. After an overrun it goes on with the newest
+        period whose deadline has come (the skipped ones counted in ``misses``)."""
+        n = 0
+        while True:
+            now = time.clock_gettime_ns(time.CLOCK_MONOTONIC)
+            if now > first + (n + 1) * period:
+                newest = int((now - first) // period)
+                self.stats.misses += newest - n
+                n = newest
+            deadline = first + round(n * period)
+            if not self._sleep_until(deadline):
+                return
+            self.timer.wake(time.clock_gettime_ns(time.CLOCK_MONOTONIC), deadline)
+            if self._control_command() == wire.STOP:
+                return
+            yield n, deadline
+            n += 1
 
     def _poll_until(self, give_up_ns: int, ready: Callable[[], bool]) -> Optional[bool]:
         """Sensor trigger: polls ``ready`` (short sleeps between polls) until it holds,
