@@ -127,6 +127,9 @@ struct ConnectivityMonitor {
     history: VecDeque<(u64, Masks)>,
     union: Masks,
     last: Option<(u64, u64)>,
+    /// The alive mask `last` was found for, since the window last changed: the same
+    /// masks give the same verdicts, which are then not searched for again every tick.
+    checked: Option<u64>,
 }
 
 impl ConnectivityMonitor {
@@ -137,6 +140,7 @@ impl ConnectivityMonitor {
             history: VecDeque::new(),
             union: Masks::EMPTY,
             last: None,
+            checked: None,
         }
     }
 
@@ -161,6 +165,10 @@ impl ConnectivityMonitor {
                 self.union.or(m);
             }
         }
+        if !changed && self.checked == Some(active.alive) {
+            return None;
+        }
+        self.checked = Some(active.alive);
         let cut = unreachable_in_masks(&now.links, now.leader, active.alive);
         let union_cut = unreachable_in_masks(&self.union.links, self.union.leader, active.alive);
         if self.last == Some((cut, union_cut)) {

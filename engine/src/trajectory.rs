@@ -205,14 +205,22 @@ impl Sink for ParquetSink {
     }
 }
 
-/// How many ticks of rows may wait for the writer thread before the simulation waits.
-const PIPELINE_TICKS: usize = 64;
+/// How many batches may wait for the writer thread before the simulation waits.
+const PIPELINE_BATCHES: usize = 64;
+
+/// How many numbers of non-durable ticks the simulation gathers before it hands them over
+/// (64 KiB, a few ticks of a large fleet, tens of a small one): handing over every tick
+/// woke the writer thread, which keeps up and sleeps in between, once a tick, a tenth of
+/// the simulation thread's time at 64 vehicles.
+const BATCH_NUMBERS: usize = 8 * 1024;
 
 /// What the simulation hands the writer thread.
 enum Batch {
-    /// One tick's rows, each `width` numbers: `tick, t, vehicle`, then the fields.
-    Tick {
+    /// Whole ticks' rows, each `width` numbers: `tick, t, vehicle`, then the fields;
+    /// `ends[i]`: where tick `i`'s rows end in `rows`. `durable`: the last tick is.
+    Ticks {
         rows: Vec<f64>,
+        ends: Vec<usize>,
         width: usize,
         durable: bool,
     },
@@ -221,21 +229,25 @@ enum Batch {
 }
 
 /// A [`Sink`] that formats and writes on a thread of its own: the simulation copies each
-/// row's numbers into the tick's buffer and hands the tick over a bounded channel, so on
+/// row's numbers into a buffer and hands whole ticks over a bounded channel, a durable
+/// tick at once, others once [`BATCH_NUMBERS`] have gathered, so on
 /// two cores formatting overlaps the simulation. The same bytes as the sink it wraps, in
 /// the same order. Durability is kept: `end_tick(durable = true)` (the lockstep recorder),
 /// [`Sink::flush`] and [`Sink::finish`] return only once the writer has written (and
-/// flushed) everything handed over before, and report its error. A write error of a
-/// non-durable tick is reported by the next call after it happened, naming the file;
+/// flushed) everything gathered before, and report its error. A write error of a
+/// non-durable tick is reported by the next call that hands ticks over after it
+/// happened, naming the file;
 /// from then on every call reports it and nothing more is written.
 pub(crate) struct PipelinedSink {
     to_writer: Option<std::sync::mpsc::SyncSender<Batch>>,
     /// The writer's answers: one per durable tick, flush and finish, and any error.
     replies: std::sync::mpsc::Receiver<Result<(), WriteError>>,
-    /// Emptied tick buffers coming back for reuse (no allocation per tick).
-    spare: std::sync::mpsc::Receiver<Vec<f64>>,
+    /// Emptied batch buffers coming back for reuse (no allocation per batch).
+    spare: std::sync::mpsc::Receiver<(Vec<f64>, Vec<usize>)>,
     thread: Option<std::thread::JoinHandle<()>>,
+    /// The ticks gathered and not yet handed over.
     rows: Vec<f64>,
+    ends: Vec<usize>,
     width: usize,
     path: PathBuf,
 }
@@ -255,7 +267,7 @@ impl PipelinedSink {
         path: PathBuf,
     ) -> Result<PipelinedSink, WriteError> {
         use std::sync::mpsc;
-        let (to_writer, batches) = mpsc::sync_channel::<Batch>(PIPELINE_TICKS);
+        let (to_writer, batches) = mpsc::sync_channel::<Batch>(PIPELINE_BATCHES);
         let (reply, replies) = mpsc::channel();
         let (give_back, spare) = mpsc::channel();
         let thread = std::thread::Builder::new()
@@ -267,23 +279,38 @@ impl PipelinedSink {
                 };
                 for batch in batches {
                     let result = match batch {
-                        Batch::Tick {
-                            rows,
+                        Batch::Ticks {
+                            mut rows,
+                            mut ends,
                             width,
                             durable,
                         } => {
-                            let mut rows = rows;
                             let r = match &failed {
                                 Some(e) => Err(copy_error(e)),
                                 None => {
-                                    for row in rows.chunks_exact(width) {
-                                        inner.row(row[0] as u64, row[1], row[2] as u64, &row[3..]);
+                                    let mut r = Ok(());
+                                    let mut start = 0;
+                                    for (i, &end) in ends.iter().enumerate() {
+                                        for row in rows[start..end].chunks_exact(width) {
+                                            inner.row(
+                                                row[0] as u64,
+                                                row[1],
+                                                row[2] as u64,
+                                                &row[3..],
+                                            );
+                                        }
+                                        start = end;
+                                        r = inner.end_tick(durable && i + 1 == ends.len());
+                                        if r.is_err() {
+                                            break;
+                                        }
                                     }
-                                    inner.end_tick(durable)
+                                    r
                                 }
                             };
                             rows.clear();
-                            let _ = give_back.send(rows);
+                            ends.clear();
+                            let _ = give_back.send((rows, ends));
                             match r {
                                 // Non-durable ticks are not answered (the simulation does
                                 // not wait), except with their first error.
@@ -320,6 +347,7 @@ impl PipelinedSink {
             spare,
             thread: Some(thread),
             rows: Vec::new(),
+            ends: Vec::new(),
             width: 0,
             path,
         })
@@ -344,6 +372,32 @@ impl PipelinedSink {
         }
     }
 
+    /// Hands the gathered ticks over, if any; `wait` as for [`PipelinedSink::send`] (the
+    /// last tick is durable if `wait`).
+    fn hand_over(&mut self, wait: bool) -> Result<(), WriteError> {
+        if self.ends.is_empty() {
+            return Ok(());
+        }
+        let (next_rows, next_ends) = self.spare.try_recv().unwrap_or_else(|_| {
+            (
+                Vec::with_capacity(self.rows.capacity()),
+                Vec::with_capacity(self.ends.capacity()),
+            )
+        });
+        let rows = std::mem::replace(&mut self.rows, next_rows);
+        let ends = std::mem::replace(&mut self.ends, next_ends);
+        let width = self.width.max(1);
+        self.send(
+            Batch::Ticks {
+                rows,
+                ends,
+                width,
+                durable: wait,
+            },
+            wait,
+        )
+    }
+
     /// The writer thread is gone (it panicked, or finished already).
     fn stopped(&self) -> WriteError {
         WriteError::new(
@@ -363,28 +417,23 @@ impl Sink for PipelinedSink {
     }
 
     fn end_tick(&mut self, durable: bool) -> Result<(), WriteError> {
-        let next = self
-            .spare
-            .try_recv()
-            .unwrap_or_else(|_| Vec::with_capacity(self.rows.capacity()));
-        let rows = std::mem::replace(&mut self.rows, next);
-        let width = self.width.max(1);
-        self.send(
-            Batch::Tick {
-                rows,
-                width,
-                durable,
-            },
-            durable,
-        )
+        self.ends.push(self.rows.len());
+        if durable || self.rows.len() >= BATCH_NUMBERS {
+            self.hand_over(durable)
+        } else {
+            Ok(())
+        }
     }
 
     fn flush(&mut self) -> Result<(), WriteError> {
+        self.hand_over(false)?;
         self.send(Batch::Flush, true)
     }
 
     fn finish(&mut self) -> Result<(), WriteError> {
-        let r = self.send(Batch::Finish, true);
+        let r = self
+            .hand_over(false)
+            .and_then(|()| self.send(Batch::Finish, true));
         self.to_writer = None;
         if let Some(t) = self.thread.take() {
             let _ = t.join();
@@ -396,9 +445,89 @@ impl Sink for PipelinedSink {
 impl Drop for PipelinedSink {
     fn drop(&mut self) {
         // Unfinished (an aborted run): the writer writes what it has, then ends.
+        if self.to_writer.is_some() {
+            let _ = self.hand_over(false);
+        }
         self.to_writer = None;
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::{Arc, Mutex};
+
+    /// Notes every call it gets.
+    struct Calls(Arc<Mutex<Vec<String>>>);
+
+    impl Sink for Calls {
+        fn row(&mut self, tick: u64, _t: f64, vehicle: u64, fields: &[f64]) {
+            self.0
+                .lock()
+                .unwrap()
+                .push(format!("row {tick} {vehicle} {fields:?}"));
+        }
+        fn end_tick(&mut self, durable: bool) -> Result<(), WriteError> {
+            self.0.lock().unwrap().push(format!("end {durable}"));
+            Ok(())
+        }
+        fn flush(&mut self) -> Result<(), WriteError> {
+            self.0.lock().unwrap().push("flush".into());
+            Ok(())
+        }
+        fn finish(&mut self) -> Result<(), WriteError> {
+            self.0.lock().unwrap().push("finish".into());
+            Ok(())
+        }
+    }
+
+    fn feed(sink: &mut dyn Sink, ticks: std::ops::Range<u64>, durable: bool) {
+        for k in ticks {
+            for j in 0..3 {
+                sink.row(k, k as f64, j, &[k as f64, j as f64]);
+            }
+            sink.end_tick(durable).unwrap();
+        }
+    }
+
+    #[test]
+    fn the_writer_thread_gets_every_tick_as_the_sink_would_in_gathered_batches() {
+        let direct = Arc::new(Mutex::new(Vec::new()));
+        let mut sink = Calls(direct.clone());
+        // Enough ticks for several batches and a partial one.
+        let ticks = 0..(3 * BATCH_NUMBERS as u64 / 15 + 7);
+        feed(&mut sink, ticks.clone(), false);
+        sink.flush().unwrap();
+        feed(&mut sink, 0..2, true);
+        sink.finish().unwrap();
+
+        let piped = Arc::new(Mutex::new(Vec::new()));
+        let mut sink =
+            PipelinedSink::spawn(Box::new(Calls(piped.clone())), PathBuf::from("t")).unwrap();
+        feed(&mut sink, ticks, false);
+        // Gathered, not yet handed over: the writer has not seen the last ticks.
+        assert!(piped.lock().unwrap().len() < direct.lock().unwrap().len() - 10);
+        sink.flush().unwrap();
+        feed(&mut sink, 0..1, true);
+        // A durable tick is written before end_tick returns.
+        assert_eq!(piped.lock().unwrap().last().unwrap(), "end true");
+        feed(&mut sink, 1..2, true);
+        sink.finish().unwrap();
+        assert_eq!(*piped.lock().unwrap(), *direct.lock().unwrap());
+    }
+
+    #[test]
+    fn an_unfinished_pipelined_sink_writes_what_it_gathered_when_dropped() {
+        let piped = Arc::new(Mutex::new(Vec::new()));
+        let mut sink =
+            PipelinedSink::spawn(Box::new(Calls(piped.clone())), PathBuf::from("t")).unwrap();
+        feed(&mut sink, 0..3, false);
+        drop(sink);
+        let calls = piped.lock().unwrap();
+        assert_eq!(calls.len(), 3 * 4, "{calls:?}");
+        assert_eq!(calls.last().unwrap(), "end false");
     }
 }
