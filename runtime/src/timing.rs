@@ -416,8 +416,16 @@ impl Meter {
 
     /// Adds `n` to the counter `name`.
     pub fn count(&mut self, name: &str, n: u64) {
-        if self.on {
-            *self.notes.entry(name.to_string()).or_default() += n;
+        if !self.on {
+            return;
+        }
+        // Found by `&str`: a realtime agent counts every command, and `entry` would make
+        // a `String` of the name each time.
+        match self.notes.get_mut(name) {
+            Some(count) => *count += n,
+            None => {
+                self.notes.insert(name.to_string(), n);
+            }
         }
     }
 
@@ -687,8 +695,11 @@ mod tests {
         on.age(link, 2_000_000);
         on.lost(link);
         on.end_to_end(3_000_000);
+        on.count("commands", 2);
+        on.count("commands", 3);
         let mut part = Part::default();
         on.fill(&mut part);
+        assert_eq!(part.notes["commands"], 5);
         assert_eq!(part.links["a -> b"].age.count, 1);
         assert_eq!(part.links["a -> b"].lost, 1);
         assert_eq!(part.end_to_end.map(|f| f.count), Some(1));
