@@ -350,6 +350,8 @@ pub fn lockstep(args: &LockstepArgs) -> Result<LockstepReport> {
                 cell.label = label;
                 cell
             };
+            // The observed and viewed cells, which get a ratio to their unwatched cell.
+            let mut watched = Vec::new();
             if args.observers > 0 {
                 let (o, hz) = (args.observers, args.observer_hz);
                 let run: Box<RunOnce> = Box::new(move |out| {
@@ -357,6 +359,7 @@ pub fn lockstep(args: &LockstepArgs) -> Result<LockstepReport> {
                     Ok(None)
                 });
                 let cell = labelled(format!("{} + {o} observers", wait.name()));
+                watched.push(cell.label.clone());
                 planned.push((cell, what(&format!("{o} observers")), run));
             }
             if args.viewers > 0 {
@@ -377,6 +380,7 @@ pub fn lockstep(args: &LockstepArgs) -> Result<LockstepReport> {
                     )?;
                     Ok(Some(got))
                 });
+                watched.push(label.clone());
                 planned.push((labelled(label), what(&format!("{viewers} viewers")), run));
             }
             if let (Some(role), Some(command)) = (&args.external, &args.with) {
@@ -388,9 +392,8 @@ pub fn lockstep(args: &LockstepArgs) -> Result<LockstepReport> {
                 planned.push((cell, what(&format!("{role} external")), run));
             }
             in_rounds(&mut planned, settings.repeat, &scratch)?;
-            let watched = args.observers > 0 || args.viewers > 0;
             for (mut cell, _, _) in planned {
-                if watched && cell.label != cell.wait.clone().unwrap_or_default() {
+                if watched.contains(&cell.label) {
                     against_unwatched(&cells, &mut cell);
                 }
                 cells.push(cell);
