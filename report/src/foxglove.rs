@@ -238,24 +238,12 @@ fn json_text(msg: &impl Serialize) -> String {
 }
 
 /// A message cohort writes, as its JSON text: a `Value` for the small ones, typed for
-/// the scene and the transforms.
+/// the scene and the transforms (whose fields are in the order a `Value` map writes).
 pub trait Message {
     fn to_json(&self) -> String;
 }
 
-impl Message for Value {
-    fn to_json(&self) -> String {
-        self.to_string()
-    }
-}
-
-impl Message for SceneUpdate {
-    fn to_json(&self) -> String {
-        json_text(self)
-    }
-}
-
-impl Message for FrameTransforms {
+impl<T: Serialize> Message for T {
     fn to_json(&self) -> String {
         json_text(self)
     }
