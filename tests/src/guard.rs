@@ -3,7 +3,8 @@
 //! assertion, a timeout), a panic hook kills the children it noted that are still this
 //! process's own (by pid, after checking in `/proc` that the pid's parent is us), so a
 //! stuck `cohort run` or Python agent never keeps a core after its test has failed.
-//! A child that ends normally is simply not found any more.
+//! A child that ends normally is simply not found any more; one reaped by
+//! [`crate::wait_output`] is forgotten.
 
 use std::cell::RefCell;
 use std::process::{Child, Command};
@@ -38,6 +39,13 @@ pub fn guard(pid: u32) {
         }));
     });
     SPAWNED.with(|s| s.borrow_mut().push(pid));
+}
+
+/// Forgets `pid` for the current thread: its child has been reaped, and the pid may be
+/// given to another child of this process (of another test thread) that this thread's
+/// panic must not kill.
+pub fn unguard(pid: u32) {
+    SPAWNED.with(|s| s.borrow_mut().retain(|&p| p != pid));
 }
 
 /// Kills the current thread's guarded children that are still running children of
@@ -110,6 +118,31 @@ mod tests {
             unsafe {
                 libc::waitpid(pid as libc::pid_t, std::ptr::null_mut(), 0);
             }
+        }
+    }
+
+    #[test]
+    #[allow(clippy::zombie_processes)]
+    fn a_forgotten_pid_is_not_killed_by_a_later_panic() {
+        // As if the child had been reaped and its pid given to another child since.
+        let pid = std::thread::spawn(|| {
+            let child = Command::new("sleep")
+                .arg("60")
+                .spawn_guarded()
+                .expect("sleep");
+            unguard(child.id());
+            std::panic::panic_any(child.id());
+        })
+        .join()
+        .expect_err("the thread panicked")
+        .downcast::<u32>()
+        .map(|b| *b)
+        .expect("the pid");
+        assert_eq!(settled(pid, Duration::from_millis(300)), Some('S'));
+        crate::signal(pid, libc::SIGKILL);
+        // SAFETY: reaps our own child, whose `Child` handle is gone.
+        unsafe {
+            libc::waitpid(pid as libc::pid_t, std::ptr::null_mut(), 0);
         }
     }
 }

@@ -138,7 +138,10 @@ pub fn wait_output(child: Child, timeout: Duration) -> Output {
         let _ = tx.send(child.wait_with_output());
     });
     match rx.recv_timeout(timeout) {
-        Ok(out) => out.expect("collecting output"),
+        Ok(out) => {
+            guard::unguard(pid);
+            out.expect("collecting output")
+        }
         Err(_) => {
             signal(pid, libc::SIGKILL);
             panic!("process {pid} did not end within {timeout:?}");
