@@ -201,8 +201,10 @@ impl Waiter {
                     WaitStrategy::Yield | WaitStrategy::Spin => false,
                 };
             // The clock only now and then while polling (a loop of a microsecond or so);
-            // before every sleep (a slice of up to 20 ms) always.
-            if !reported
+            // before every sleep (a slice of up to 20 ms) always. A deadline bounds the
+            // wait itself, so neither the watchdog nor the patience comes into play.
+            if deadline_ns.is_none()
+                && !reported
                 && (sleeps || polls.is_multiple_of(1024))
                 && let Some(after) = watchdog()
                 && start.elapsed() >= after
@@ -214,7 +216,8 @@ impl Waiter {
                     what()
                 ));
             }
-            if let Some(patience) = self.patience
+            if deadline_ns.is_none()
+                && let Some(patience) = self.patience
                 && start.elapsed() > patience
             {
                 return Err(WaitError::TimedOut(patience, what()));
