@@ -82,6 +82,7 @@ impl BenchFormat {
                 },
                 // The writers of before wrote on the simulation's thread.
                 pipelined: !matches!(self, BenchFormat::CsvStd | BenchFormat::CsvRyu),
+                gather: true,
             },
             ..Options::default()
         }

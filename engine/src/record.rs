@@ -173,7 +173,10 @@ impl RunWriter {
                     OutputFormat::Csv => TRAJECTORY,
                     OutputFormat::Parquet => TRAJECTORY_PARQUET,
                 };
-                Some(Box::new(PipelinedSink::spawn(sink, dir.join(file))?) as Box<dyn Sink>)
+                Some(
+                    Box::new(PipelinedSink::spawn(sink, dir.join(file), tuning.gather)?)
+                        as Box<dyn Sink>,
+                )
             }
             other => other,
         };

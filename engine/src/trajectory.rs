@@ -46,6 +46,11 @@ pub struct WriterTuning {
     pub formatter: CsvFormatter,
     /// Format and write on a thread of its own ([`PipelinedSink`]; the default).
     pub pipelined: bool,
+    /// With `pipelined`: gather non-durable ticks to [`BATCH_NUMBERS`] numbers before
+    /// waking the writer thread (the default: the in-process engine outruns a writer woken
+    /// every tick). Without: hand each tick over as it ends, so a process killed outright
+    /// (a realtime recorder) loses only what the file's own buffer held.
+    pub gather: bool,
 }
 
 impl Default for WriterTuning {
@@ -53,6 +58,7 @@ impl Default for WriterTuning {
         WriterTuning {
             formatter: CsvFormatter::Fast,
             pipelined: true,
+            gather: true,
         }
     }
 }
@@ -230,8 +236,8 @@ enum Batch {
 
 /// A [`Sink`] that formats and writes on a thread of its own: the simulation copies each
 /// row's numbers into a buffer and hands whole ticks over a bounded channel, a durable
-/// tick at once, others once [`BATCH_NUMBERS`] have gathered, so on
-/// two cores formatting overlaps the simulation. The same bytes as the sink it wraps, in
+/// tick at once, others once [`BATCH_NUMBERS`] have gathered (or each as it ends, without
+/// [`WriterTuning::gather`]), so on two cores formatting overlaps the simulation. The same bytes as the sink it wraps, in
 /// the same order. Durability is kept: `end_tick(durable = true)` (the lockstep recorder),
 /// [`Sink::flush`] and [`Sink::finish`] return only once the writer has written (and
 /// flushed) everything gathered before, and report its error. A write error of a
@@ -249,6 +255,8 @@ pub(crate) struct PipelinedSink {
     rows: Vec<f64>,
     ends: Vec<usize>,
     width: usize,
+    /// Hand the gathered ticks over once they hold this many numbers.
+    batch_numbers: usize,
     path: PathBuf,
 }
 
@@ -261,10 +269,12 @@ fn copy_error(e: &WriteError) -> WriteError {
 }
 
 impl PipelinedSink {
-    /// Moves `inner` (writing `path`) onto a writer thread.
+    /// Moves `inner` (writing `path`) onto a writer thread; `gather` as
+    /// [`WriterTuning::gather`].
     pub(crate) fn spawn(
         mut inner: Box<dyn Sink>,
         path: PathBuf,
+        gather: bool,
     ) -> Result<PipelinedSink, WriteError> {
         use std::sync::mpsc;
         let (to_writer, batches) = mpsc::sync_channel::<Batch>(PIPELINE_BATCHES);
@@ -349,6 +359,7 @@ impl PipelinedSink {
             rows: Vec::new(),
             ends: Vec::new(),
             width: 0,
+            batch_numbers: if gather { BATCH_NUMBERS } else { 0 },
             path,
         })
     }
@@ -418,7 +429,7 @@ impl Sink for PipelinedSink {
 
     fn end_tick(&mut self, durable: bool) -> Result<(), WriteError> {
         self.ends.push(self.rows.len());
-        if durable || self.rows.len() >= BATCH_NUMBERS {
+        if durable || self.rows.len() >= self.batch_numbers {
             self.hand_over(durable)
         } else {
             Ok(())
@@ -506,7 +517,7 @@ mod tests {
 
         let piped = Arc::new(Mutex::new(Vec::new()));
         let mut sink =
-            PipelinedSink::spawn(Box::new(Calls(piped.clone())), PathBuf::from("t")).unwrap();
+            PipelinedSink::spawn(Box::new(Calls(piped.clone())), PathBuf::from("t"), true).unwrap();
         feed(&mut sink, ticks, false);
         // Gathered, not yet handed over: the writer has not seen the last ticks.
         assert!(piped.lock().unwrap().len() < direct.lock().unwrap().len() - 10);
@@ -520,10 +531,28 @@ mod tests {
     }
 
     #[test]
+    fn without_gathering_every_tick_is_handed_over_as_it_ends() {
+        let piped = Arc::new(Mutex::new(Vec::new()));
+        let mut sink =
+            PipelinedSink::spawn(Box::new(Calls(piped.clone())), PathBuf::from("t"), false)
+                .unwrap();
+        for k in 0..5 {
+            feed(&mut sink, k..k + 1, false);
+            assert!(
+                sink.rows.is_empty() && sink.ends.is_empty(),
+                "tick {k} kept"
+            );
+        }
+        sink.finish().unwrap();
+        // Three rows and an end a tick, then the finish.
+        assert_eq!(piped.lock().unwrap().len(), 5 * 4 + 1);
+    }
+
+    #[test]
     fn an_unfinished_pipelined_sink_writes_what_it_gathered_when_dropped() {
         let piped = Arc::new(Mutex::new(Vec::new()));
         let mut sink =
-            PipelinedSink::spawn(Box::new(Calls(piped.clone())), PathBuf::from("t")).unwrap();
+            PipelinedSink::spawn(Box::new(Calls(piped.clone())), PathBuf::from("t"), true).unwrap();
         feed(&mut sink, 0..3, false);
         drop(sink);
         let calls = piped.lock().unwrap();
