@@ -1,20 +1,15 @@
 //! `cohort bench safety`: what the collision-avoidance filter costs per agent per tick.
 //!
-//! Runs a `[safety]` scenario through the engine's roles in this process (the plant,
-//! leader, topology and agent step functions, as the in-process engine calls them), with
-//! the agents' own filter off so that each tick's nominal commands can be filtered here,
-//! one timed call per agent: the sensing (`sense_for`, the plant's side) and the filter
-//! (`agents::safety::filter`, the agent's side) separately, next to the control law itself
-//! (`AgentStep::command` without the filter). The filtered commands drive the plant, so
-//! the run is the scenario's own. Per-call times include one `Instant::now` pair (about
-//! 20-40 ns on Linux).
-
-use std::time::Instant;
+//! Runs a `[safety]` scenario through the in-process engine (the same tasks and driver as
+//! `cohort run`, its trajectory not written) with its steps timing their inner work
+//! ([`cohort_engine::StepTimes`]): each agent's control law (`Agent::step`) and safety
+//! filter (`agents::safety::filter`), split by whether the filter let the command pass,
+//! and the plant's sensing of each vehicle (`sense_for`). The run is the scenario's own.
+//! Per-call times include one `Instant::now` pair (about 20-40 ns on Linux).
 
 use anyhow::Context;
-use cohort_engine::{
-    AgentStep, LeaderStep, Model, Overrides, PlantStep, Stamped, TopologyStep, sense_for,
-};
+use cohort_engine::{Model, Overrides};
+use cohort_runtime::Options;
 
 #[derive(clap::Args, Debug, Clone)]
 #[command(
@@ -102,10 +97,6 @@ impl SafetyReport {
     }
 }
 
-fn ns_since(t0: Instant) -> f64 {
-    t0.elapsed().as_nanos() as f64
-}
-
 /// Runs the measurement (see the module doc) and prints nothing.
 pub fn safety(args: &SafetyBenchArgs) -> anyhow::Result<SafetyReport> {
     let overrides = Overrides {
@@ -114,71 +105,40 @@ pub fn safety(args: &SafetyBenchArgs) -> anyhow::Result<SafetyReport> {
     };
     let m = Model::load_with(&args.scenario, &overrides)
         .with_context(|| format!("loading {}", args.scenario))?;
-    let spec =
-        m.r.safety
-            .filter
-            .with_context(|| format!("{} has no [safety] filter on", args.scenario))?;
-    // The agents compute the nominal command; the filter is called here.
-    let mut nominal = m.clone();
-    nominal.r.safety.filter = None;
-    let n = m.vehicles();
-    let mut plant = PlantStep::new(&m);
-    let leader = LeaderStep::new(&m);
-    let mut topology = TopologyStep::new(&m);
-    let mut agents: Vec<AgentStep> = (1..=n).map(|j| AgentStep::new(&nominal, j)).collect();
-    let (mut law, mut sense, mut idle, mut active) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut broadcasts = vec![[0.0; cohort_agents::BROADCAST_LEN]; n];
-    let mut commands = vec![[0.0; 2]; n];
-    let mut sensed = Vec::new();
-    let dt = m.dt();
-    for k in 0..m.ticks() {
-        let (topo, _) = topology.at(k);
-        let sample = leader.sample(k);
-        let states = plant.states().to_vec();
-        for (b, (a, x)) in broadcasts.iter_mut().zip(agents.iter().zip(&states)) {
-            *b = a.broadcast(x);
-        }
-        let lead = Stamped::new(k, &sample);
-        for (j, a) in agents.iter_mut().enumerate() {
-            let t0 = Instant::now();
-            let (u, _) = a.command(
-                k,
-                &states[j],
-                Some(lead),
-                &topo,
-                &|i| Some(Stamped::new(k, broadcasts[i - 1])),
-                &[],
-            );
-            law.push(ns_since(t0));
-            let t0 = Instant::now();
-            sense_for(&m, &states, j + 1, &mut sensed);
-            sense.push(ns_since(t0));
-            let t0 = Instant::now();
-            let f = cohort_agents::safety::filter(
-                &spec,
-                &states[j],
-                u,
-                &sensed,
-                dt,
-                m.r.speed_limit.as_ref(),
-            );
-            let took = ns_since(t0);
-            if f.active { &mut active } else { &mut idle }.push(took);
-            commands[j] = f.input;
-        }
-        plant
-            .advance_with(&commands, topo.alive)
-            .map_err(|d| anyhow::anyhow!("{d}"))?;
-    }
+    anyhow::ensure!(
+        m.r.safety.filter.is_some(),
+        "{} has no [safety] filter on",
+        args.scenario
+    );
+    let times = cohort_engine::StepTimes::new();
+    let options = Options {
+        trajectory: false,
+        step_times: Some(times.clone()),
+        ..Options::default()
+    };
+    // Its own folder, removed after: two measurements of one process never share one.
+    static RUNS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("cohort-bench-safety-{}-{n}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let run = cohort_runtime::run_in_process_opts(&m, &dir, &options, &mut |_, _| {}, &mut |_| {});
+    let _ = std::fs::remove_dir_all(&dir);
+    let summary = run.with_context(|| format!("running {}", args.scenario))?;
+    anyhow::ensure!(
+        summary.outcome == "completed",
+        "the run of {} {}",
+        args.scenario,
+        summary.outcome
+    );
+    let t = times.take();
     let report = SafetyReport {
         scenario: m.r.name.clone(),
-        vehicles: n,
+        vehicles: m.vehicles(),
         ticks: m.ticks(),
-        law: Timing::of(law),
-        sense: Timing::of(sense),
-        filter_idle: Timing::of(idle),
-        filter_active: Timing::of(active),
+        law: Timing::of(t.law),
+        sense: Timing::of(t.sense),
+        filter_idle: Timing::of(t.filter_idle),
+        filter_active: Timing::of(t.filter_active),
     };
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&report)?)

@@ -15,6 +15,7 @@ mod model;
 pub mod numfmt;
 mod record;
 mod script;
+mod step_times;
 mod steps;
 mod trajectory;
 
@@ -28,6 +29,7 @@ pub use record::{Outcome, RunWriter, law_name, summary_skeleton};
 // `cohort_engine::Summary` and friends keep working.
 pub use cohort_runfolder::{FAULT_KINDS, FaultEntry, FinalErrors, Summary, VehicleFinal};
 pub use script::{Logged, SILENT, Script, ScriptCheck, ScriptError, quoted, silent_event};
+pub use step_times::{Series, StepTimes, Timings, timed};
 pub use steps::{
     ActiveTopology, AgentStep, BRAKE_TIME, EXTRA_LEN, Event, FILTER_ACTIVE, FILTER_IDLE,
     FILTER_STOPPED, LeaderStep, PlantStep, all_alive, disabled_input, sense_for,

@@ -9,6 +9,7 @@ use cohort_leader::LeaderSample;
 use cohort_plant::{Input, State};
 use cohort_topology::{Link, LossyLink, MAX_VEHICLES, OnDisable, unreachable_in_masks};
 
+use crate::step_times::{Series, StepTimes, timed};
 use crate::{Divergence, Freshness, Model, Stamped};
 
 /// How many law-internal values a command carries for the recorder (e.g. `m_hat, I_hat`).
@@ -322,6 +323,8 @@ pub struct AgentStep {
     speed_limit: Option<cohort_plant::SpeedLimit>,
     /// What the filter did to the last command ([`FILTER_IDLE`], ...).
     filtered: u32,
+    /// Times the law and the filter, if handed ([`AgentStep::time_with`]).
+    times: Option<StepTimes>,
 }
 
 impl AgentStep {
@@ -348,6 +351,7 @@ impl AgentStep {
             safety: m.r.safety.filter,
             speed_limit: m.r.speed_limit,
             filtered: FILTER_IDLE,
+            times: None,
         };
         role.inbox = role
             .listens_to()
@@ -369,6 +373,11 @@ impl AgentStep {
     pub fn with_control_period(mut self, dt: f64) -> Self {
         self.dt = dt;
         self
+    }
+
+    /// Times every call of the law and of the safety filter into `times`.
+    pub fn time_with(&mut self, times: StepTimes) {
+        self.times = Some(times);
     }
 
     /// Every sender this agent may ever hear, over all the scenario's graphs.
@@ -525,22 +534,36 @@ impl AgentStep {
         let leader = leader_sample
             .as_ref()
             .map(|sample| LeaderLink { weight: b, sample });
-        let input = self.agent.step(&Inputs {
+        let times = self.times.as_ref();
+        let inputs = Inputs {
             own,
             leader,
             neighbours: &heard,
             dt: self.dt,
-        });
+        };
+        let input = timed(times, || self.agent.step(&inputs), |_| Series::Law);
         self.heard = heard;
         let input = match &self.safety {
             Some(spec) => {
-                let f = cohort_agents::safety::filter(
-                    spec,
-                    own,
-                    input,
-                    sensed,
-                    self.dt,
-                    self.speed_limit.as_ref(),
+                let f = timed(
+                    times,
+                    || {
+                        cohort_agents::safety::filter(
+                            spec,
+                            own,
+                            input,
+                            sensed,
+                            self.dt,
+                            self.speed_limit.as_ref(),
+                        )
+                    },
+                    |f| {
+                        if f.active {
+                            Series::FilterActive
+                        } else {
+                            Series::FilterIdle
+                        }
+                    },
                 );
                 self.filtered = match (f.active, f.stopped) {
                     (_, true) => FILTER_STOPPED,

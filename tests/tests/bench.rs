@@ -544,10 +544,12 @@ fn quick_safety_bench_times_every_call_kind() {
     assert_eq!(cli.args.scenario, "sim2-novel-safe");
     let report = cohort_bench::safety::safety(&cli.args).expect("the benchmark runs");
     assert_eq!((report.vehicles, report.ticks), (5, 600));
-    assert_eq!(report.law.calls, 5 * 600);
+    // The engine's agents command at every tick 0..=600, and the plant senses for them.
+    assert_eq!(report.law.calls, 5 * 601);
+    assert_eq!(report.sense.calls, 5 * 601);
     assert_eq!(
         report.filter_idle.calls + report.filter_active.calls,
-        5 * 600
+        5 * 601
     );
     // sim2-novel-safe's filter bites from t = 0.41 s.
     assert!(report.filter_active.calls > 0);

@@ -13,7 +13,7 @@
 
 use std::path::Path;
 
-use cohort_engine::{Model, Outcome, Script, Summary, TopologyStep, WriterTuning};
+use cohort_engine::{Model, Outcome, Script, StepTimes, Summary, TopologyStep, WriterTuning};
 use cohort_ipc_schema::Role;
 
 use crate::mem::Bus;
@@ -22,7 +22,7 @@ use crate::task::{Ctx, End, Flow, Phase, Ready, Task};
 use crate::tasks::{AgentTask, LeaderTask, PlantTask, RecorderSetup, RecorderTask, TopologyTask};
 
 /// How the in-process engine runs a model.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Options {
     /// The agents compute a command every `control_every`-th tick, with `control_every *
     /// dt` as the Euler step of their estimators, and the plant holds it in between: a
@@ -39,6 +39,9 @@ pub struct Options {
     /// How the trajectory is formatted and on which thread it is written (the same bytes
     /// either way; `cohort bench record` compares their speed).
     pub writer: WriterTuning,
+    /// Time every call of the agents' laws and safety filters and of the plant's sensing
+    /// into these (`cohort bench safety`; none: the default, nothing looks at the clock).
+    pub step_times: Option<StepTimes>,
 }
 
 impl Default for Options {
@@ -48,6 +51,7 @@ impl Default for Options {
             stop: || None,
             trajectory: true,
             writer: WriterTuning::default(),
+            step_times: None,
         }
     }
 }
@@ -130,6 +134,12 @@ pub fn run(m: &Model, dir: &Path, drive: Drive) -> Result<Summary, RunError> {
             .map_err(anyhow::Error::from)?,
         recorder: RecorderTask::open(m, &ports(Role::Recorder), dir, setup)?,
     };
+    if let Some(times) = &drive.options.step_times {
+        tasks.plant.time_with(times.clone());
+        for agent in &mut tasks.agents {
+            agent.time_with(times.clone());
+        }
+    }
     let mut ctx = Ctx::unmetered();
     match ticks(m, &mut tasks, &mut ctx, every, drive) {
         Ok(outcome) => {

@@ -13,7 +13,7 @@
 //! publishers are never held by back-pressure; one whose process is gone is not waited
 //! for (its last broadcast ages out by the link timeout).
 
-use cohort_engine::{ActiveTopology, AgentStep, Model, Stamped};
+use cohort_engine::{ActiveTopology, AgentStep, Model, Stamped, StepTimes};
 use cohort_ipc_schema::{Broadcast, Command, LeaderSample, Role, SensorSample, Service, Topology};
 use cohort_scenario::{Realtime, Trigger};
 
@@ -81,6 +81,11 @@ impl AgentTask {
             step,
             model: model.clone(),
         })
+    }
+
+    /// Times its law and safety filter into `times` (`cohort bench safety`).
+    pub fn time_with(&mut self, times: StepTimes) {
+        self.step.time_with(times);
     }
 
     /// The vehicle it controls.

@@ -16,7 +16,7 @@
 //! input until a fresh one comes, logged as `command-timeout` and `command-resumed`. When
 //! every command is of tick `k` (lockstep) the timeout never fires.
 
-use cohort_engine::{Divergence, Freshness, Input, Model, PlantStep};
+use cohort_engine::{Divergence, Freshness, Input, Model, PlantStep, Series, StepTimes, timed};
 use cohort_ipc_schema::graph::CLOCK_BATCH;
 use cohort_ipc_schema::{
     Applied, Command, EventRecord, MAX_VEHICLES, Role, RunControl, SensorSample, Service, Topology,
@@ -49,6 +49,8 @@ pub struct PlantTask {
     gone: u64,
     /// Scratch: what one vehicle's range sensor sees (`[safety]`).
     sensed: Vec<cohort_agents::safety::Sensed>,
+    /// Times each vehicle's sensing, if handed ([`PlantTask::time_with`]).
+    times: Option<StepTimes>,
 }
 
 impl PlantTask {
@@ -83,6 +85,7 @@ impl PlantTask {
             timeouts: 0,
             gone: 0,
             sensed: Vec::new(),
+            times: None,
             model: model.clone(),
         })
     }
@@ -166,6 +169,11 @@ impl PlantTask {
         Ok(())
     }
 
+    /// Times every vehicle's range sensing into `times` (`cohort bench safety`).
+    pub fn time_with(&mut self, times: StepTimes) {
+        self.times = Some(times);
+    }
+
     fn sense(&mut self, k: u64) -> anyhow::Result<()> {
         if k.is_multiple_of(CLOCK_BATCH) {
             self.control(k, control::TICK, 0)?;
@@ -173,7 +181,12 @@ impl PlantTask {
         let t = self.model.time(k);
         let states = self.step.states();
         for (j, (out, x)) in self.sensors.iter_mut().zip(states).enumerate() {
-            cohort_engine::sense_for(&self.model, states, j + 1, &mut self.sensed);
+            let sensed = &mut self.sensed;
+            timed(
+                self.times.as_ref(),
+                || cohort_engine::sense_for(&self.model, states, j + 1, sensed),
+                |_| Series::Sense,
+            );
             out.send(wire::sensor_msg(j + 1, k, t, x, &self.sensed))?;
         }
         Ok(())
