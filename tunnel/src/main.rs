@@ -9,9 +9,11 @@
 //! `cohort run --only ...` (or by hand through `cohort tunnel`); SIGINT/SIGTERM end it
 //! cleanly, and so does its launcher's death.
 //!
-//! The loop: `propagate()` every `--period-us`; `discover()` (the local services and the
-//! other hosts' offers) every `--discover-ms` until the tunnel is up, never after; a beacon
-//! every 100 ms. Discovery stops because it blocks the relay while it lists every service
+//! The loop: `propagate()` as soon as the Zenoh carrier signals that something came from
+//! another host (the link's wake-up, iceoryx2 0.10's reactive link), and at the latest
+//! every `--period-us` (this host's own samples: nothing signals those); `discover()` (the
+//! local services and the other hosts' offers) every `--discover-ms` until the tunnel is
+//! up, never after; a beacon every 100 ms. Discovery stops because it blocks the relay while it lists every service
 //! of the domain (up to 55 ms in a debug build): with a discovery every 250 ms the agents'
 //! sensor samples arrived up to 110 ms old and Zenoh's per-channel inbox (64 frames)
 //! overflowed, and the formation left its band. Nothing needs it once up: the crossing
@@ -28,6 +30,7 @@
 //! another schema version are reported in the status (`foreign`) for the launcher to name.
 
 use std::path::PathBuf;
+use std::sync::mpsc::{Receiver, RecvTimeoutError, TrySendError, sync_channel};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow, bail};
@@ -40,6 +43,7 @@ use cohort_os::clock::host_ns;
 use cohort_os::sched::{Sched, priority};
 use cohort_os::signals;
 use iceoryx2::node::{Node, NodeBuilder};
+use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::prelude::{NodeName, SignalHandlingMode};
 use iceoryx2::service::service_hash::ServiceHash;
 use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
@@ -97,9 +101,9 @@ struct Args {
     /// Zenoh namespace prefixing every key [default: cohort/<ID>].
     #[arg(long, value_name = "NS")]
     namespace: Option<String>,
-    /// Period of the relay loop, in microseconds: the latency a sample gains per hop, at
-    /// worst (the relay polls; iceoryx2 0.10's reactive link is not used yet). 0 = poll with
-    /// yield.
+    /// Longest wait of the relay loop, in microseconds: what a sample published on this
+    /// host waits, at worst, to leave it (a sample from another host is relayed as it
+    /// arrives: the link wakes the loop). 0 = poll with yield.
     #[arg(long, value_name = "US", default_value_t = 500)]
     period_us: u64,
     /// Period of the discovery (this host's services and the other hosts' offers), in
@@ -241,6 +245,7 @@ fn relay(
     let tunnel = Tunnel::new(carrier, run.node().config());
     let mut link = Link::new(link_node, tunnel)
         .with_filter(move |name| admitted.iter().any(|a| a.as_str() == name.as_str()));
+    let woken = waker(&mut link)?;
     link.discover()
         .map_err(|e| anyhow!("relaying the run's services: {e}"))?;
     let beacon = beacon_ports(&run)?;
@@ -329,7 +334,15 @@ fn relay(
         if period.is_zero() {
             std::thread::yield_now();
         } else {
-            std::thread::sleep(period);
+            // Until another host's sample arrives or the period ends, whichever is first:
+            // what comes in is relayed at once, what this host's roles publish within a
+            // period.
+            match woken.recv_timeout(period) {
+                Ok(()) | Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => {
+                    bail!("the link's wake-up thread stopped (see its error above)")
+                }
+            }
         }
     }
     tracing::info!(
@@ -343,6 +356,39 @@ fn relay(
     drop(services);
     drop(run);
     Ok(())
+}
+
+/// The relay loop's wake-ups: the Zenoh carrier signals the link's wake-up whenever a
+/// sample or notification arrives from another host (or an offer changes), and a thread
+/// blocked on it passes each on. Not the listener's own timed wait in the loop: its
+/// timeout is a socket timeout, which the kernel rounds up to its tick (a 500 us wait
+/// took 4 ms here), while a channel's timed receive keeps the period.
+fn waker(link: &mut Link<Svc, Tunnel<ZenohCarrier>>) -> anyhow::Result<Receiver<()>> {
+    let listener = link
+        .listener()
+        .map_err(|e| anyhow!("creating the link's wake-up: {e}"))?;
+    // One pending wake-up is enough: the loop relays everything that came by then.
+    let (wake, woken) = sync_channel(1);
+    std::thread::Builder::new()
+        .name("link-wake".into())
+        .spawn(move || {
+            loop {
+                match listener.blocking_wait(|_| {}) {
+                    // A wait may end without a notification.
+                    Ok(0) | Err(ListenerWaitError::InterruptSignal) => {}
+                    Ok(_) => match wake.try_send(()) {
+                        Ok(()) | Err(TrySendError::Full(())) => {}
+                        Err(TrySendError::Disconnected(())) => return,
+                    },
+                    Err(e) => {
+                        tracing::error!("waiting on the link's wake-up: {e}");
+                        return;
+                    }
+                }
+            }
+        })
+        .context("starting the link's wake-up thread")?;
+    Ok(woken)
 }
 
 /// The node the link runs on, in the run's domain on this host.
