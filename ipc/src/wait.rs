@@ -17,6 +17,7 @@
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::FileDescriptorBased;
 
 use cohort_ipc_schema::Role;
 use cohort_os::signals;
@@ -281,11 +282,67 @@ impl Waiter {
             flag.withdraw();
             return polled;
         }
-        // Errors (EINTR from a stop signal) just send us back to the poll and the stop
-        // check. A notification left over from an earlier sleep only costs one extra poll.
-        let _ = listener.timed_wait(|_| {}, slice);
+        // A stop signal just sends us back to the poll and the stop check. A notification
+        // left over from an earlier sleep only costs one extra poll.
+        sleep_on(listener, slice);
         flag.withdraw();
         self.stats.sleeps += 1;
         Ok(None)
+    }
+}
+
+/// Sleeps until `listener` is notified or `slice` has passed, and takes the notifications.
+/// Not the listener's own `timed_wait`: that is a socket receive timeout, which the kernel
+/// rounds up to its tick (a 500 us timeout slept 12 ms on a 250 Hz kernel), and a
+/// controller's deadline is often less than a millisecond away. `ppoll` on the listener's
+/// file descriptor keeps the slice to the microsecond.
+fn sleep_on(listener: &Listener<Svc>, slice: Duration) {
+    // SAFETY: the descriptor is the listener's, open while the listener (borrowed here)
+    // lives; it is only polled, never closed or read here.
+    let fd = unsafe { listener.file_descriptor().native_handle() };
+    let mut pollfd = libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    let timeout = libc::timespec {
+        tv_sec: slice.as_secs() as libc::time_t,
+        tv_nsec: slice.subsec_nanos() as libc::c_long,
+    };
+    // SAFETY: one valid pollfd, a valid timespec, no signal mask.
+    let ready = unsafe { libc::ppoll(&mut pollfd, 1, &timeout, std::ptr::null()) };
+    if ready > 0 {
+        let _ = listener.try_wait(|_| {});
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_wait_until_a_deadline_that_nothing_meets_ends_there_and_not_before() {
+        let id = format!("wait-until-{}", std::process::id());
+        let run = Run::join(&id, "test", 1).expect("joining");
+        let mut waiter = Waiter::new(&run, Role::Agent(1), WaitStrategy::Block).expect("waiter");
+        let mut late_us = Vec::new();
+        for _ in 0..20 {
+            let deadline = cohort_os::clock::monotonic_ns() + 500_000;
+            let got = waiter
+                .wait_until(deadline, || Ok::<Option<()>, std::io::Error>(None))
+                .expect("no error");
+            let now = cohort_os::clock::monotonic_ns();
+            assert!(got.is_none() && now >= deadline);
+            late_us.push((now - deadline) as f64 / 1e3);
+        }
+        assert!(waiter.stats().sleeps > 0, "a block waiter sleeps");
+        late_us.sort_by(f64::total_cmp);
+        // How late the end is, for the record (not asserted: a shared machine's figure).
+        eprintln!("late past a 500 us deadline: median {:.0} us", late_us[10]);
+        drop((waiter, run));
+        assert_eq!(
+            crate::housekeeping::remove_domain_counter(&id).expect("cleaning up"),
+            Vec::<String>::new()
+        );
     }
 }
