@@ -291,12 +291,16 @@ impl Waiter {
     }
 }
 
-/// Sleeps until `listener` is notified or `slice` has passed, and takes the notifications.
-/// Not the listener's own `timed_wait`: that is a socket receive timeout, which the kernel
-/// rounds up to its tick (a 500 us timeout slept 12 ms on a 250 Hz kernel), and a
-/// controller's deadline is often less than a millisecond away. `ppoll` on the listener's
-/// file descriptor keeps the slice to the microsecond.
-fn sleep_on(listener: &Listener<Svc>, slice: Duration) {
+/// Sleeps until `listener` is notified or `slice` has passed, and takes the notifications
+/// (a [`Waiter`]'s sleep; the tunnel's on its link's wake-up). Not the listener's own
+/// `timed_wait`: that is a socket receive timeout, which the kernel rounds up to its tick
+/// (a 500 us timeout slept 12 ms on a 250 Hz kernel), and a controller's deadline is often
+/// less than a millisecond away. `ppoll` on the listener's file descriptor keeps the slice
+/// to the microsecond (plus the scheduler's timer slack, 50 us for a normal process).
+pub fn sleep_on<S: iceoryx2::service::Service>(listener: &Listener<S>, slice: Duration)
+where
+    Listener<S>: FileDescriptorBased,
+{
     // SAFETY: the descriptor is the listener's, open while the listener (borrowed here)
     // lives; it is only polled, never closed or read here.
     let fd = unsafe { listener.file_descriptor().native_handle() };

@@ -30,7 +30,6 @@
 //! another schema version are reported in the status (`foreign`) for the launcher to name.
 
 use std::path::PathBuf;
-use std::sync::mpsc::{Receiver, RecvTimeoutError, TrySendError, sync_channel};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow, bail};
@@ -38,12 +37,12 @@ use clap::Parser;
 use cohort_ipc::process::{exit_code, init_supervised};
 use cohort_ipc::transport::{Run, receive, send};
 use cohort_ipc::tunnel::{Beacons, Placement, TunnelStatus, beacon_ports, precreate};
+use cohort_ipc::wait::sleep_on;
 use cohort_ipc_schema::names;
 use cohort_os::clock::host_ns;
 use cohort_os::sched::{Sched, priority};
 use cohort_os::signals;
 use iceoryx2::node::{Node, NodeBuilder};
-use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::prelude::{NodeName, SignalHandlingMode};
 use iceoryx2::service::service_hash::ServiceHash;
 use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
@@ -245,7 +244,11 @@ fn relay(
     let tunnel = Tunnel::new(carrier, run.node().config());
     let mut link = Link::new(link_node, tunnel)
         .with_filter(move |name| admitted.iter().any(|a| a.as_str() == name.as_str()));
-    let woken = waker(&mut link)?;
+    // Signalled by the Zenoh carrier whenever a sample or notification arrives from
+    // another host (or an offer changes).
+    let wake = link
+        .listener()
+        .map_err(|e| anyhow!("creating the link's wake-up: {e}"))?;
     link.discover()
         .map_err(|e| anyhow!("relaying the run's services: {e}"))?;
     let beacon = beacon_ports(&run)?;
@@ -337,12 +340,7 @@ fn relay(
             // Until another host's sample arrives or the period ends, whichever is first:
             // what comes in is relayed at once, what this host's roles publish within a
             // period.
-            match woken.recv_timeout(period) {
-                Ok(()) | Err(RecvTimeoutError::Timeout) => {}
-                Err(RecvTimeoutError::Disconnected) => {
-                    bail!("the link's wake-up thread stopped (see its error above)")
-                }
-            }
+            sleep_on(&wake, period);
         }
     }
     tracing::info!(
@@ -356,39 +354,6 @@ fn relay(
     drop(services);
     drop(run);
     Ok(())
-}
-
-/// The relay loop's wake-ups: the Zenoh carrier signals the link's wake-up whenever a
-/// sample or notification arrives from another host (or an offer changes), and a thread
-/// blocked on it passes each on. Not the listener's own timed wait in the loop: its
-/// timeout is a socket timeout, which the kernel rounds up to its tick (a 500 us wait
-/// took 4 ms here), while a channel's timed receive keeps the period.
-fn waker(link: &mut Link<Svc, Tunnel<ZenohCarrier>>) -> anyhow::Result<Receiver<()>> {
-    let listener = link
-        .listener()
-        .map_err(|e| anyhow!("creating the link's wake-up: {e}"))?;
-    // One pending wake-up is enough: the loop relays everything that came by then.
-    let (wake, woken) = sync_channel(1);
-    std::thread::Builder::new()
-        .name("link-wake".into())
-        .spawn(move || {
-            loop {
-                match listener.blocking_wait(|_| {}) {
-                    // A wait may end without a notification.
-                    Ok(0) | Err(ListenerWaitError::InterruptSignal) => {}
-                    Ok(_) => match wake.try_send(()) {
-                        Ok(()) | Err(TrySendError::Full(())) => {}
-                        Err(TrySendError::Disconnected(())) => return,
-                    },
-                    Err(e) => {
-                        tracing::error!("waiting on the link's wake-up: {e}");
-                        return;
-                    }
-                }
-            }
-        })
-        .context("starting the link's wake-up thread")?;
-    Ok(woken)
 }
 
 /// The node the link runs on, in the run's domain on this host.
