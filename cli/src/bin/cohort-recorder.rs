@@ -36,7 +36,12 @@ fn main() -> std::process::ExitCode {
             engine: "processes",
             mode: o.mode.name(),
             trajectory: true,
-            writer: WriterTuning::default(),
+            // Every tick handed to the writer thread as it ends: a kill -9 of this process
+            // costs no more rows than the file's own buffer held.
+            writer: WriterTuning {
+                gather: false,
+                ..WriterTuning::default()
+            },
             // Lockstep: flushed after every tick, so a crash elsewhere loses no recorded
             // row; realtime: a flush per row at 1 kHz would cost the host more than it
             // saves.

@@ -110,12 +110,9 @@ impl RecorderTask {
             commands.push(ports.inbox(Service::Command(j))?);
         }
         // A durable tick waits for the writer thread to have written it: a thread of its
-        // own would then only add two thread wake-ups per tick to the lockstep. A realtime
-        // recorder hands every tick to its writer thread as it ends: a kill -9 of the
-        // recorder costs no more rows than the file's buffer held.
+        // own would then only add two thread wake-ups per tick to the lockstep.
         let tuning = WriterTuning {
             pipelined: setup.writer.pipelined && !setup.durable,
-            gather: false,
             ..setup.writer
         };
         let mut writer = RunWriter::create_formatted(
