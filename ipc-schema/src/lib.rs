@@ -882,6 +882,11 @@ pub mod names {
     pub fn welcome(run_id: &str, vehicle: usize) -> String {
         format!("cohort/{run_id}/vehicle/{vehicle}/welcome")
     }
+    /// The wake event of a host's `cohort-tunnel` (`wake/tunnel`): it exists only on a
+    /// host whose tunnel runs (the tunnel makes it before any role starts).
+    pub fn tunnel_wake(run_id: &str) -> String {
+        wake(run_id, "tunnel")
+    }
     /// Every host's `cohort-tunnel` -> the others: [`crate::TunnelBeacon`].
     pub fn tunnel_beacon(run_id: &str) -> String {
         format!("cohort/{run_id}/tunnel/beacon")
@@ -897,6 +902,9 @@ pub mod process_index {
     pub const RECORDER: usize = 67;
     /// Largest index, the `ready` event's `event_id_max_value`.
     pub const MAX: usize = 67;
+    /// The host's `cohort-tunnel`: its sleep flag (it never notifies `ready`, so it is past
+    /// [`MAX`]). Every cohort publisher of a service that crosses hosts wakes it.
+    pub const TUNNEL: usize = 68;
 }
 
 #[cfg(test)]

@@ -549,6 +549,45 @@ impl Run {
         wake.peer = Some(PeerFlag::new(self.flags.clone(), index));
         Ok(wake)
     }
+
+    /// Notifier of this host's tunnel (`wake/tunnel`), if a tunnel runs here: the tunnel
+    /// makes its wake event before any role starts, so a host without one (a run on one
+    /// host) has none, and its publishers notify nobody. It notifies only while the tunnel
+    /// sleeps.
+    pub fn tunnel_wake(&self) -> Result<Option<Wake>, IpcError> {
+        let service = names::tunnel_wake(&self.run_id);
+        let name = Self::service_name(&service)?;
+        let factory = match self
+            .node
+            .service_builder(&name)
+            .event()
+            .open_with_attributes(&self.verifier(&service)?)
+        {
+            Ok(factory) => factory,
+            Err(EventOpenError::DoesNotExist) => return Ok(None),
+            Err(EventOpenError::IncompatibleAttributes) => {
+                return Err(IpcError::SchemaMismatch {
+                    service: service.clone(),
+                    theirs: self.their_version(&name, MessagingPattern::Event),
+                    ours: self.schema,
+                });
+            }
+            Err(e) => return Err(iox("opening event", &service, e)),
+        };
+        let notifier = factory
+            .notifier_builder()
+            .create()
+            .map_err(|e| iox("creating notifier", &service, e))?;
+        Ok(Some(Wake {
+            notifier,
+            service,
+            warned: std::cell::Cell::new(false),
+            peer: Some(PeerFlag::new(
+                self.flags.clone(),
+                cohort_ipc_schema::process_index::TUNNEL,
+            )),
+        }))
+    }
 }
 
 impl Run {
@@ -610,9 +649,17 @@ impl Wake {
     /// Call after publishing: wakes the consumer if it sleeps (or is about to), and does
     /// nothing (no system call) while it polls.
     pub fn notify(&self) {
+        self.notify_sleeper();
+    }
+
+    /// [`Wake::notify`], saying whether it notified (the consumer slept).
+    pub fn notify_sleeper(&self) -> bool {
         match &self.peer {
-            Some(peer) if !peer.asleep() => {}
-            _ => self.notify_id(0),
+            Some(peer) if !peer.asleep() => false,
+            _ => {
+                self.notify_id(0);
+                true
+            }
         }
     }
 

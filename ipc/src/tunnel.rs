@@ -223,7 +223,8 @@ pub fn mask_indices(mask: [u64; 2]) -> Vec<usize> {
 /// The publish-subscribe services that cross hosts: every one a role on one host may
 /// produce and a role on another consume (the run graph's `crosses_hosts`). `events/*`
 /// and `plant/applied` stay on the primary host with their only reader, the recorder; the
-/// wake events are host-local (a remote consumer polls, as the realtime loops do).
+/// wake events are host-local (each host's tunnel wakes the sleepers of its host after
+/// relaying what came from another).
 pub fn tunneled_services(vehicles: usize) -> Vec<Service> {
     Service::all(vehicles)
         .into_iter()

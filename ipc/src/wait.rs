@@ -72,7 +72,7 @@ pub fn auto_budget(processes: usize) -> Duration {
 const SLEEP_SLICE: Duration = Duration::from_millis(20);
 
 /// Longest single sleep of [`Waiter::wait_until`]: a sample that comes without a
-/// notification (through a tunnel, whose relay wakes nobody) is seen this late at worst.
+/// notification (a foreign producer that does not notify) is seen this late at worst.
 pub const UNTIL_SLICE: Duration = Duration::from_micros(250);
 
 /// Why a wait ended without its samples; `E` is the poll's own error.
@@ -284,40 +284,87 @@ impl Waiter {
         }
         // A stop signal just sends us back to the poll and the stop check. A notification
         // left over from an earlier sleep only costs one extra poll.
-        sleep_on(listener, slice);
+        sleep_on(&[listener], slice);
         flag.withdraw();
         self.stats.sleeps += 1;
         Ok(None)
     }
 }
 
-/// Sleeps until `listener` is notified or `slice` has passed, and takes the notifications
-/// (a [`Waiter`]'s sleep; the tunnel's on its link's wake-up). Not the listener's own
-/// `timed_wait`: that is a socket receive timeout, which the kernel rounds up to its tick
-/// (a 500 us timeout slept 12 ms on a 250 Hz kernel), and a controller's deadline is often
-/// less than a millisecond away. `ppoll` on the listener's file descriptor keeps the slice
-/// to the microsecond (plus the scheduler's timer slack, 50 us for a normal process).
-pub fn sleep_on<S: iceoryx2::service::Service>(listener: &Listener<S>, slice: Duration)
+/// Something [`sleep_on`] can sleep on: an iceoryx2 listener of any service type.
+pub trait Wakeup {
+    /// The descriptor that becomes readable on a notification.
+    fn descriptor(&self) -> i32;
+    /// Takes the pending notifications: whether there were any.
+    fn drain(&self) -> bool;
+}
+
+impl<S: iceoryx2::service::Service> Wakeup for Listener<S>
 where
     Listener<S>: FileDescriptorBased,
 {
-    // SAFETY: the descriptor is the listener's, open while the listener (borrowed here)
-    // lives; it is only polled, never closed or read here.
-    let fd = unsafe { listener.file_descriptor().native_handle() };
-    let mut pollfd = libc::pollfd {
-        fd,
-        events: libc::POLLIN,
-        revents: 0,
+    fn descriptor(&self) -> i32 {
+        // SAFETY: the descriptor is the listener's, open while the listener (borrowed
+        // here) lives; it is only polled, never closed or read.
+        unsafe { self.file_descriptor().native_handle() }
+    }
+
+    fn drain(&self) -> bool {
+        let mut any = false;
+        let _ = self.try_wait(|_| any = true);
+        any
+    }
+}
+
+/// Sleeps until one of `wakeups` is notified or `slice` has passed, and takes the
+/// notifications (a [`Waiter`]'s sleep; the tunnel's on its link's and its own wake-up).
+/// Not a listener's own `timed_wait`: that is a socket receive timeout, which the kernel
+/// rounds up to its tick (a 500 us timeout slept 12 ms on a 250 Hz kernel), and a
+/// controller's deadline is often less than a millisecond away. `ppoll` on the listeners'
+/// file descriptors keeps the slice to the microsecond (plus the scheduler's timer slack,
+/// 50 us for a normal process). Returns which of them were notified, bit `i` for
+/// `wakeups[i]`.
+///
+/// A listener is drained before the `ppoll` too, and a pending notification ends the
+/// sleep before it starts. iceoryx2's event coalesces notifications: a notifier writes
+/// to the socket only if the event is not already marked notified, and a listener's drain
+/// can read the byte of a notification whose mark is set just after, which leaves the
+/// event marked, its socket empty and every later notification silent until the next
+/// drain (measured on the tunnel's link: 89 of ~1 500 arrivals woke the `ppoll`).
+pub fn sleep_on(wakeups: &[&dyn Wakeup], slice: Duration) -> u64 {
+    let drain = || {
+        wakeups
+            .iter()
+            .enumerate()
+            .filter(|(_, w)| w.drain())
+            .fold(0u64, |bits, (i, _)| bits | 1 << i)
     };
+    let pending = drain();
+    if pending != 0 {
+        return pending;
+    }
+    let mut pollfds: Vec<libc::pollfd> = wakeups
+        .iter()
+        .map(|w| libc::pollfd {
+            fd: w.descriptor(),
+            events: libc::POLLIN,
+            revents: 0,
+        })
+        .collect();
     let timeout = libc::timespec {
         tv_sec: slice.as_secs() as libc::time_t,
         tv_nsec: slice.subsec_nanos() as libc::c_long,
     };
-    // SAFETY: one valid pollfd, a valid timespec, no signal mask.
-    let ready = unsafe { libc::ppoll(&mut pollfd, 1, &timeout, std::ptr::null()) };
-    if ready > 0 {
-        let _ = listener.try_wait(|_| {});
-    }
+    // SAFETY: valid pollfds (their count passed along), a valid timespec, no signal mask.
+    let ready = unsafe {
+        libc::ppoll(
+            pollfds.as_mut_ptr(),
+            pollfds.len() as libc::nfds_t,
+            &timeout,
+            std::ptr::null(),
+        )
+    };
+    if ready > 0 { drain() } else { 0 }
 }
 
 #[cfg(test)]

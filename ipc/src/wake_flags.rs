@@ -31,7 +31,7 @@ use crate::error::IpcError;
 
 /// Bytes per flag: one cache line, so processes never contend on a shared line.
 pub const SLOT: usize = 64;
-const SLOTS: usize = process_index::MAX + 1;
+const SLOTS: usize = process_index::TUNNEL + 1;
 /// Start-up words of a slot, after the wake flag (word 0): the ready process's pid, and
 /// the pid the launcher acknowledged.
 const READY: usize = 1;

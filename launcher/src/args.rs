@@ -63,8 +63,9 @@ pub const DEFAULT_WATCHDOG_S: f64 = 10.0;
 pub struct SharedArgs {
     /// (lockstep) How the processes wait for samples: block (sleep on an iceoryx2 event),
     /// yield (poll and yield the CPU), spin (poll in a tight loop), adaptive (poll with
-    /// yield for --poll-budget-us, then block). With --only, adaptive becomes yield and
-    /// block is refused (nothing wakes a process from another host).
+    /// yield for --poll-budget-us, then block). Across hosts (--only) adaptive becomes
+    /// yield (a tunnel hop outlasts its budget); block works there too (each host's tunnel
+    /// wakes the processes of its host that sleep).
     #[arg(long, value_enum, default_value_t = WaitStrategy::Adaptive)]
     pub wait: WaitStrategy,
     /// (lockstep) Polling budget of --wait adaptive, in microseconds [default: 30 per

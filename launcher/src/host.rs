@@ -233,7 +233,7 @@ pub fn run_role<T: Task>(
         handshake = handshake.greeting(&run, j, said)?;
     }
     let handshake = Rc::new(handshake);
-    let transport = IoxTransport { run: &run };
+    let transport = IoxTransport::new(&run)?;
     let wiring = Wiring::of(&model);
     let meter = Meter::shared(mode.is_realtime());
     let ports = Ports {

@@ -12,10 +12,24 @@ use cohort_runtime::port::{PortError, Publish, Receive, Sample};
 use cohort_runtime::ports::{ControlServer, Transport};
 use iceoryx2::active_request::ActiveRequest;
 use iceoryx2::port::server::Server;
+use std::rc::Rc;
 
 /// A task's ports on the iceoryx2 node of `run`.
 pub struct IoxTransport<'a> {
     pub run: &'a Run,
+    /// This host's tunnel, if one runs here: the publishers of services that cross hosts
+    /// wake it (one notifier for the process: the event has a notifier per process).
+    tunnel: Option<Rc<Wake>>,
+}
+
+impl<'a> IoxTransport<'a> {
+    /// The ports of a task on `run`, waking this host's tunnel if there is one.
+    pub fn new(run: &'a Run) -> Result<IoxTransport<'a>, IpcError> {
+        Ok(IoxTransport {
+            run,
+            tunnel: run.tunnel_wake()?.map(Rc::new),
+        })
+    }
 }
 
 /// A transport error as a port error.
@@ -40,6 +54,9 @@ struct IoxTx<T: Message> {
     publisher: Pub<T>,
     name: String,
     wakes: Vec<Wake>,
+    /// This host's tunnel, for a service that crosses hosts: it relays the sample as soon
+    /// as it is woken instead of at its next period.
+    tunnel: Option<Rc<Wake>>,
     /// An observed service's factory, which counts its subscribers (the others are
     /// always listened to: the run graph gives each of their slots to a role).
     counted: Option<PubSubFactory<T>>,
@@ -51,6 +68,9 @@ impl<T: Message> Publish<T> for IoxTx<T> {
         value.header_mut().send_time_ns = cohort_os::clock::monotonic_ns();
         send(&self.publisher, value, &self.name).map_err(port_error)?;
         self.wakes.iter().for_each(Wake::notify);
+        if let Some(tunnel) = &self.tunnel {
+            tunnel.notify();
+        }
         Ok(())
     }
 
@@ -132,6 +152,7 @@ impl Transport for IoxTransport<'_> {
             publisher: self.run.publisher::<T>(service).map_err(port_error)?,
             name: service.name(self.run.run_id()),
             wakes,
+            tunnel: self.tunnel.clone().filter(|_| service.crosses_hosts()),
             counted,
         }))
     }

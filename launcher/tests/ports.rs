@@ -30,7 +30,7 @@ fn open(tag: &str, policies: Policies) -> (Run, Outbox<SensorSample>, Inbox<Sens
     let m = model();
     let wiring = Wiring::of(&m);
     let run = Run::join_mode(&id, "probe", m.vehicles(), policies.is_realtime()).expect("joining");
-    let transport = IoxTransport { run: &run };
+    let transport = IoxTransport::new(&run).expect("transport");
     let ports = |role| Ports {
         transport: &transport,
         role,
@@ -102,7 +102,7 @@ fn a_port_the_run_graph_does_not_wire_is_refused() {
     let m = model();
     let wiring = Wiring::of(&m);
     let run = Run::join_mode(&id, "probe", m.vehicles(), false).expect("joining");
-    let transport = IoxTransport { run: &run };
+    let transport = IoxTransport::new(&run).expect("transport");
     let ports = |role| Ports {
         transport: &transport,
         role,

@@ -9,9 +9,17 @@
 //! `cohort run --only ...` (or by hand through `cohort tunnel`); SIGINT/SIGTERM end it
 //! cleanly, and so does its launcher's death.
 //!
-//! The loop: `propagate()` as soon as the Zenoh carrier signals that something came from
-//! another host (the link's wake-up, iceoryx2 0.10's reactive link), and at the latest
-//! every `--period-us` (this host's own samples: nothing signals those); `discover()` (the
+//! The loop: `propagate()` as soon as something is to be relayed, and at the latest every
+//! `--period-us`. Two wake-ups say so: the Zenoh carrier signals what came from another
+//! host (the link's wake-up, iceoryx2 0.10's reactive link), and this host's cohort
+//! publishers of crossing services notify the tunnel's own wake event (`wake/tunnel`,
+//! made before any role starts, with its sleep flag: a publisher notifies only while the
+//! tunnel sleeps, once per sleep). A foreign publisher that does not notify is relayed
+//! within the period. The tunnel's own beacons go out at once. What came from another
+//! host is published here by the relay, which is no cohort publisher: after relaying it the
+//! tunnel wakes this host's roles that sleep (their wake flags, as any producer does), so
+//! a lockstep process may sleep on a sample from another host too (in realtime the waits
+//! have deadlines and recheck within a slice). `discover()` (the
 //! local services and the other hosts' offers) every `--discover-ms` until the tunnel is
 //! up, never after; a beacon every 100 ms. Discovery stops because it blocks the relay while it lists every service
 //! of the domain (up to 55 ms in a debug build): with a discovery every 250 ms the agents'
@@ -35,10 +43,11 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, anyhow, bail};
 use clap::Parser;
 use cohort_ipc::process::{exit_code, init_supervised};
-use cohort_ipc::transport::{Run, receive, send};
+use cohort_ipc::transport::{Run, Wake, receive, send};
 use cohort_ipc::tunnel::{Beacons, Placement, TunnelStatus, beacon_ports, precreate};
 use cohort_ipc::wait::sleep_on;
-use cohort_ipc_schema::names;
+use cohort_ipc::wake_flags::SleepFlag;
+use cohort_ipc_schema::{Role, names, process_index};
 use cohort_os::clock::host_ns;
 use cohort_os::sched::{Sched, priority};
 use cohort_os::signals;
@@ -100,9 +109,10 @@ struct Args {
     /// Zenoh namespace prefixing every key [default: cohort/<ID>].
     #[arg(long, value_name = "NS")]
     namespace: Option<String>,
-    /// Longest wait of the relay loop, in microseconds: what a sample published on this
-    /// host waits, at worst, to leave it (a sample from another host is relayed as it
-    /// arrives: the link wakes the loop). 0 = poll with yield.
+    /// Longest sleep of the relay loop, in microseconds: what a sample of a foreign
+    /// publisher (one that does not notify `wake/tunnel`) waits, at worst, to leave this
+    /// host; cohort's publishers and the link (a sample from another host) wake the loop.
+    /// 0 = poll with yield.
     #[arg(long, value_name = "US", default_value_t = 500)]
     period_us: u64,
     /// Period of the discovery (this host's services and the other hosts' offers), in
@@ -229,6 +239,25 @@ fn relay(
         args.realtime,
     )?;
     let services = precreate(&run).context("pre-creating the run's crossing services")?;
+    // Before any role of this host starts: its publishers find the event and wake us.
+    let own_wake = run
+        .listener(&names::tunnel_wake(&args.run_id))
+        .context("creating the tunnel's wake event")?;
+    let asleep = SleepFlag::new(run.flags().clone(), process_index::TUNNEL);
+    // Lockstep: this host's roles, woken after a relay of what came from elsewhere (each
+    // notifies only if its role sleeps). Not in realtime: the relay cannot tell whom an
+    // arrival is for, so it would wake every sleeper for each of the 1 kHz arrivals (on 2
+    // cores the agents behind the tunnel then stalled); a realtime wait has a deadline
+    // and rechecks within `cohort_ipc::wait::UNTIL_SLICE`.
+    let sleepers: Vec<Wake> = placement
+        .indices()
+        .filter(|_| !args.realtime)
+        .filter_map(Role::from_index)
+        .map(|role| run.wake_of(&role.wake()))
+        .collect::<Result<_, _>>()
+        .context("opening this host's wake events")?;
+    let mut arrived = false;
+    let mut woke = Woke::default();
     let beacon_name = names::tunnel_beacon(&args.run_id);
     // The link's own node: it exports only what other nodes hold (the run node's
     // pre-created services), and the filter keeps host-local services out.
@@ -292,10 +321,18 @@ fn relay(
     // The longest propagate and remote discovery, for the log: the relay's own stalls.
     let (mut longest_propagate, mut longest_discover) = (Duration::ZERO, Duration::ZERO);
     loop {
+        // Raised before the propagate: what is published while it runs wakes the sleep
+        // below (a spurious wake-up at worst), so nothing waits out a period.
+        if !period.is_zero() {
+            asleep.announce();
+        }
         let t = Instant::now();
         link.propagate()
             .map_err(|e| anyhow!("relaying samples: {e}"))?;
         longest_propagate = longest_propagate.max(t.elapsed());
+        if std::mem::take(&mut arrived) {
+            woke.sleepers += sleepers.iter().filter(|w| w.notify_sleeper()).count() as u64;
+        }
         while let Some(b) = receive(&beacon.subscriber, &beacon_name)? {
             beacons.receive(&b, host_ns());
         }
@@ -306,9 +343,11 @@ fn relay(
             longest_discover = longest_discover.max(now.elapsed());
             next_discover = now + discover_every;
         }
+        let mut sent = false;
         if now >= next_beacon {
             send(&beacon.publisher, beacons.next(host_ns()), &beacon_name)?;
             next_beacon = now + beacon_every;
+            sent = true;
         }
         if now >= next_report {
             let status = beacons.status(host_ns(), relayed, args.peers);
@@ -336,16 +375,22 @@ fn relay(
         }
         if period.is_zero() {
             std::thread::yield_now();
-        } else {
-            // Until another host's sample arrives or the period ends, whichever is first:
-            // what comes in is relayed at once, what this host's roles publish within a
-            // period.
-            sleep_on(&wake, period);
+        } else if !sent {
+            // Until another host's sample arrives, one of this host's is published, or the
+            // period ends, whichever is first.
+            let notified = sleep_on(&[&wake, &own_wake], period);
+            asleep.withdraw();
+            arrived = notified & 1 != 0;
+            woke.by_arrivals += u64::from(arrived);
+            woke.by_publishers += u64::from(notified & 2 != 0);
         }
     }
     tracing::info!(
         longest_propagate_us = longest_propagate.as_micros() as u64,
         longest_discover_us = longest_discover.as_micros() as u64,
+        woken_by_arrivals = woke.by_arrivals,
+        woken_by_publishers = woke.by_publishers,
+        sleepers_woken = woke.sleepers,
         "tunnel of run {} closing",
         args.run_id
     );
@@ -354,6 +399,17 @@ fn relay(
     drop(services);
     drop(run);
     Ok(())
+}
+
+/// How often the relay loop was woken, and woke others, for its closing log line.
+#[derive(Debug, Default)]
+struct Woke {
+    /// By the link: something came from another host.
+    by_arrivals: u64,
+    /// By this host's publishers of crossing services (`wake/tunnel`).
+    by_publishers: u64,
+    /// Notifications to this host's sleeping roles after relaying arrivals.
+    sleepers: u64,
 }
 
 /// The node the link runs on, in the run's domain on this host.

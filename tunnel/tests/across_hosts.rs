@@ -414,11 +414,20 @@ fn status_only_on_the_primary(run_id: &str) {
     );
 }
 
-/// One host's share of a lockstep run ([`LOCKSTEP_RUN`]).
-fn lockstep_host(run_id: &str, tag: &str, only: &str, out: &Path, tunnel: [&str; 2]) -> Child {
+/// One host's share of a lockstep run ([`LOCKSTEP_RUN`]), its processes waiting by `wait`.
+fn lockstep_host(
+    run_id: &str,
+    tag: &str,
+    only: &str,
+    out: &Path,
+    tunnel: [&str; 2],
+    wait: &str,
+) -> Child {
     Command::new(cohort())
         .args(LOCKSTEP_RUN)
-        .args(["--run-id", run_id, "--host", tag, "--only", only])
+        .args([
+            "--run-id", run_id, "--host", tag, "--only", only, "--wait", wait,
+        ])
         .args(tunnel)
         .arg("--out")
         .arg(out)
@@ -435,6 +444,49 @@ const LOCKSTEP_RUN: [&str; 5] = ["run", "sim2-novel", "--quiet", "--duration", "
 #[test]
 fn lockstep_across_hosts_equals_the_in_process_engine_byte_for_byte() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    lockstep_across_hosts("yield");
+}
+
+/// With every process asleep between its samples, what crosses hosts wakes someone twice:
+/// a role's publish wakes its host's tunnel, and the far tunnel wakes the sleeping roles of
+/// its host after relaying it. Without either wake-up the run would still finish, a
+/// sleep slice (20 ms) or a relay period late at every hop: the tunnels' counts tell.
+#[test]
+fn lockstep_across_hosts_with_sleeping_processes_is_woken_by_the_tunnels() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let (out_a, out_b) = lockstep_across_hosts("block");
+    for (host, out) in [("a", &out_a), ("b", &out_b)] {
+        let path = out.join("logs").join("tunnel.log");
+        let log = std::fs::read_to_string(&path).expect("the tunnel's log");
+        let count = |key: &str| -> u64 {
+            let at = log
+                .rfind(&format!("{key}="))
+                .unwrap_or_else(|| panic!("host {host}'s tunnel logged no {key}:\n{log}"));
+            log[at + key.len() + 1..]
+                .split(|c: char| !c.is_ascii_digit())
+                .next()
+                .and_then(|n| n.parse().ok())
+                .unwrap_or_else(|| panic!("host {host}'s {key} is no number:\n{log}"))
+        };
+        let (publishers, sleepers) = (count("woken_by_publishers"), count("sleepers_woken"));
+        eprintln!(
+            "host {host}: tunnel woken by its publishers {publishers} times, woke its sleepers {sleepers} times"
+        );
+        // 2 000 ticks, each a sample out of either host and one into it.
+        assert!(
+            publishers >= 1000,
+            "host {host}'s publishers woke its tunnel {publishers} times"
+        );
+        assert!(
+            sleepers >= 1000,
+            "host {host}'s tunnel woke its sleeping roles {sleepers} times"
+        );
+    }
+}
+
+/// A lockstep run split over two hosts (plant side / agents), its processes waiting by
+/// `wait`, compared byte for byte with the in-process engine; the two run folders.
+fn lockstep_across_hosts(wait: &str) -> (PathBuf, PathBuf) {
     let run_id = unique("lock");
     let (out_a, out_b, out_ref) = (scratch("a"), scratch("b"), scratch("ref"));
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
@@ -445,6 +497,7 @@ fn lockstep_across_hosts_equals_the_in_process_engine_byte_for_byte() {
         "plant,leader,topology,recorder",
         &out_a,
         ["--tunnel-listen", &endpoint],
+        wait,
     );
     let b = lockstep_host(
         &run_id,
@@ -452,6 +505,7 @@ fn lockstep_across_hosts_equals_the_in_process_engine_byte_for_byte() {
         "agents",
         &out_b,
         ["--tunnel-connect", &endpoint],
+        wait,
     );
     // Mid-run (the run takes 5-7 s once the tunnel is up; cohort status only reads).
     let deadline = Instant::now() + Duration::from_secs(30);
@@ -483,11 +537,12 @@ fn lockstep_across_hosts_equals_the_in_process_engine_byte_for_byte() {
     let summary = json(&out_a.join("summary.json"));
     assert_eq!(summary["mode"], "lockstep");
     eprintln!(
-        "lockstep across the tunnel: {} ticks in {:.1} s with start-up",
+        "lockstep across the tunnel (--wait {wait}): {} ticks in {:.1} s with start-up",
         summary["ticks"],
         wall.as_secs_f64()
     );
     no_leftovers(&run_id);
+    (out_a, out_b)
 }
 
 #[test]

@@ -103,9 +103,9 @@ pub struct ProcessArgs {
     /// above apply on top of it [default: Zenoh's defaults].
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,
-    /// (--only) Longest wait of the tunnel's relay loop, in microseconds: at worst what a
-    /// sample published on this host waits to leave it (what arrives from another host is
-    /// relayed at once).
+    /// (--only) Longest sleep of the tunnel's relay loop, in microseconds: at worst what a
+    /// foreign process's sample waits to leave this host (cohort's publishers wake the
+    /// tunnel, and what arrives from another host is relayed at once). 0 = poll.
     #[arg(long, value_name = "US", default_value_t = 500)]
     pub tunnel_period_us: u64,
     /// (--only) How many other hosts' tunnels this host's waits for before it starts

@@ -85,14 +85,12 @@ impl Plan {
             }
         };
         cohort_ipc_schema::check_run_id(&run_id)?;
-        // Lockstep across hosts polls: a wake flag is host-local, so a producer never
-        // wakes a consumer on another host, and a sleeping one would sleep out its whole
-        // time slice.
+        // Every strategy works across hosts (a wake flag is host-local, but each host's
+        // tunnel wakes the sleepers of its host after relaying what came from another),
+        // but a tunnel hop outlasts adaptive's polling budget, so adaptive would sleep at
+        // every hop: it polls instead (sim2-novel on loopback, debug build: about 590
+        // ticks/s with yield, 425 with block).
         let wait = match (split && p.mode == Mode::Lockstep, p.shared.wait) {
-            (true, WaitStrategy::Block) => bail!(
-                "--only in lockstep needs a polling wait (--wait yield or spin): a process \
-                 sleeping on an event is never woken from another host"
-            ),
             (true, WaitStrategy::Adaptive) => WaitStrategy::Yield,
             (_, w) => w,
         };
