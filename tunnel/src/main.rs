@@ -45,7 +45,7 @@ use clap::Parser;
 use cohort_ipc::process::{exit_code, init_supervised};
 use cohort_ipc::transport::{Run, Wake, receive, send};
 use cohort_ipc::tunnel::{Beacons, Placement, TunnelStatus, beacon_ports, precreate};
-use cohort_ipc::wait::sleep_on;
+use cohort_ipc::wait::{Wakeup, sleep_on};
 use cohort_ipc::wake_flags::SleepFlag;
 use cohort_ipc_schema::{Role, names, process_index};
 use cohort_os::clock::host_ns;
@@ -374,6 +374,8 @@ fn relay(
             _ => {}
         }
         if period.is_zero() {
+            // Polling: the link's wake-up still says whether something arrived.
+            arrived = wake.drain();
             std::thread::yield_now();
         } else if !sent {
             // Until another host's sample arrives, one of this host's is published, or the
