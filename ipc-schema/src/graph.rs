@@ -182,7 +182,16 @@ pub enum Party {
     /// A process that watches the run: it subscribes to the `observe/*` services only,
     /// whose [`OBSERVERS`] slots are for observers alone.
     Observer,
+    /// A runtime-control client (`cohort link`, `cohort vehicle`, `cohort status`,
+    /// `cohort view --allow-control`, the launcher's death notices) on any host of the run:
+    /// it publishes on `control/requests` and reads `control/answers`, whose
+    /// [`CONTROL_CLIENTS`] slots are for clients alone.
+    Client,
 }
+
+/// How many runtime-control clients a run serves at once on each host (publishers of
+/// `control/requests`, subscribers of `control/answers`).
+pub const CONTROL_CLIENTS: usize = 8;
 
 /// Observers a run has room for at once, on each `observe/*` service. The run's other
 /// services keep exactly the slots of their roles, so an observer (or a stray process)
@@ -229,6 +238,10 @@ pub enum Service {
     Frame,
     /// Recorder -> observers: each row written to `events.csv`.
     ObservedEvents,
+    /// Runtime-control clients -> topology manager: [`crate::ControlRequest`].
+    Requests,
+    /// Topology manager -> runtime-control clients: [`crate::ControlResponse`].
+    Answers,
 }
 
 /// What a [`Service`] carries and whom it reaches, as `cohort schema` and the README show it.
@@ -285,7 +298,12 @@ impl Service {
         ]);
         out.extend((1..=m).map(Service::Hello));
         out.extend((1..=m).map(Service::Welcome));
-        out.extend([Service::Frame, Service::ObservedEvents]);
+        out.extend([
+            Service::Frame,
+            Service::ObservedEvents,
+            Service::Requests,
+            Service::Answers,
+        ]);
         out
     }
 
@@ -315,6 +333,8 @@ impl Service {
             Service::Welcome(j) => n::welcome(run_id, j),
             Service::Frame => n::frame(run_id),
             Service::ObservedEvents => n::observed_events(run_id),
+            Service::Requests => n::control_requests(run_id),
+            Service::Answers => n::control_answers(run_id),
         }
     }
 
@@ -431,10 +451,23 @@ impl Service {
             ),
             Service::Frame => d("observe/frame", "Frame", "recorder", "observers"),
             Service::ObservedEvents => d("observe/events", "EventRecord", "recorder", "observers"),
+            Service::Requests => d(
+                "control/requests",
+                "ControlRequest",
+                "runtime-control clients (`cohort link`, `cohort vehicle`, `cohort status`, the launcher), on any host",
+                "topology manager",
+            ),
+            Service::Answers => d(
+                "control/answers",
+                "ControlResponse",
+                "topology manager",
+                "runtime-control clients, on any host",
+            ),
         }
     }
 
-    /// Who publishes on it (its one publisher; a tunnel relays it into other domains).
+    /// Who publishes on it (its one publisher, or for `control/requests` each of
+    /// [`Service::publishers`] clients; a tunnel relays it into other domains).
     pub fn publisher(self) -> Party {
         match self {
             Service::Sensor(_) | Service::Applied | Service::PlantEvents | Service::Clock => {
@@ -448,6 +481,26 @@ impl Service {
             Service::Control | Service::Exits | Service::Welcome(_) => Party::Launcher,
             Service::Hello(j) => Party::Role(Role::Agent(j)),
             Service::Frame | Service::ObservedEvents => Party::Role(Role::Recorder),
+            Service::Requests => Party::Client,
+            Service::Answers => Party::Role(Role::Topology),
+        }
+    }
+
+    /// How many publishers it has room for on one host (the tunnel's relay publisher
+    /// aside): one, but a client's request may come from any of [`CONTROL_CLIENTS`].
+    pub fn publishers(self) -> usize {
+        match self {
+            Service::Requests => CONTROL_CLIENTS,
+            _ => 1,
+        }
+    }
+
+    /// Nodes it has room for beyond every process of the run: the runtime-control
+    /// clients' on the control services.
+    pub fn extra_nodes(self) -> usize {
+        match self {
+            Service::Requests | Service::Answers => CONTROL_CLIENTS,
+            _ => 0,
         }
     }
 
@@ -481,6 +534,8 @@ impl Service {
             Service::Exits | Service::Hello(_) => vec![Party::Launcher],
             Service::Welcome(j) => vec![role(Role::Agent(j))],
             Service::Frame | Service::ObservedEvents => vec![Party::Observer; OBSERVERS],
+            Service::Requests => vec![role(Role::Topology)],
+            Service::Answers => vec![Party::Client; CONTROL_CLIENTS],
         }
     }
 
@@ -511,7 +566,9 @@ impl Service {
             | Service::Hello(_)
             | Service::Welcome(_)
             | Service::Frame
-            | Service::ObservedEvents => Vec::new(),
+            | Service::ObservedEvents
+            | Service::Requests
+            | Service::Answers => Vec::new(),
         }
     }
 
@@ -524,6 +581,9 @@ impl Service {
             Service::Lost => crate::MAX_VEHICLES,
             Service::Exits => crate::process_index::MAX + 1,
             Service::Frame => FRAME_BUFFER,
+            // Every client's request may wait for the manager's next tick; every client
+            // reads every answer (its own and the others').
+            Service::Requests | Service::Answers => 2 * CONTROL_CLIENTS,
             _ => RECORDER_BUFFER,
         }
     }
@@ -545,10 +605,16 @@ impl Service {
 
     /// Whether it overwrites its oldest sample in lockstep runs too: the handshake of an
     /// outside agent, whose side that brought the wrong contract may run the other mode,
-    /// and where a stale hello never matters and neither side may ever be held; and what
-    /// observers read, which must never hold the recorder (a slow observer misses frames).
+    /// and where a stale hello never matters and neither side may ever be held; what
+    /// observers read, which must never hold the recorder (a slow observer misses frames);
+    /// and runtime control, where a client that stopped reading (or one that does not know
+    /// the run's mode) must never hold the topology manager, nor the manager a client.
     pub fn always_safe_overflow(self) -> bool {
-        self.observed() || matches!(self, Service::Hello(_) | Service::Welcome(_))
+        self.observed()
+            || matches!(
+                self,
+                Service::Hello(_) | Service::Welcome(_) | Service::Requests | Service::Answers
+            )
     }
 
     /// Whether it is one of the `observe/*` services, whose subscribers are observers.
@@ -576,9 +642,11 @@ impl Service {
 
     /// The buffer `subscriber` asks for: a lockstep consumer the tick or two it may lag
     /// (the lookahead for a run-ahead producer), the recorder a buffer's worth, a realtime
-    /// consumer only the newest few. Capped at [`Service::max_buffer`].
+    /// consumer only the newest few, runtime control its whole buffer. Capped at
+    /// [`Service::max_buffer`].
     pub fn buffer_for(self, subscriber: Party, realtime: bool) -> usize {
         let wanted = match (subscriber, realtime) {
+            _ if matches!(self, Service::Requests | Service::Answers) => self.max_buffer(),
             (Party::Role(Role::Recorder) | Party::Launcher | Party::Observer, _) => RECORDER_BUFFER,
             (_, true) => NEWEST_BUFFER,
             (_, false) if self.runs_ahead() => AHEAD_BUFFER,

@@ -231,7 +231,9 @@ pub fn layouts() -> Vec<TypeLayout> {
             op,
             receiver,
             sender,
-            vehicle
+            vehicle,
+            client,
+            sequence
         }),
         layout!(ControlResponse {
             header,
@@ -248,7 +250,9 @@ pub fn layouts() -> Vec<TypeLayout> {
             links,
             graph_name_len,
             reserved,
-            graph_name
+            graph_name,
+            client,
+            sequence
         }),
         layout!(EventRecord {
             header,

@@ -88,7 +88,7 @@ message!(
 /// Version of this wire contract. Bump it whenever a layout, a meaning or a service changes.
 /// Every service is created with it as the attribute [`SCHEMA_ATTRIBUTE`], and a process
 /// speaking another version is refused when it opens the service.
-pub const SCHEMA_VERSION: u32 = 6;
+pub const SCHEMA_VERSION: u32 = 7;
 
 /// Key of the service attribute that carries [`SCHEMA_VERSION`] (decimal text).
 pub const SCHEMA_ATTRIBUTE: &str = "cohort.schema_version";
@@ -608,7 +608,8 @@ pub struct EventRecord {
     pub detail: [u8; EVENT_DETAIL_LEN],
 }
 
-/// A runtime request to the topology manager: `control/topology` (request-response).
+/// A runtime request to the topology manager, on `control/requests` (every client
+/// publishes there; the tunnel relays it from every host to the manager's).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
     feature = "iceoryx2",
@@ -627,10 +628,17 @@ pub struct ControlRequest {
     pub sender: u32,
     /// Vehicle requests: the vehicle `1..=m`; otherwise 0.
     pub vehicle: u32,
+    /// Who asks: a number the client draws at random once (unique across the hosts of a
+    /// run), repeated in the answer.
+    pub client: u64,
+    /// The client's count of its requests, repeated in the answer: a client takes only the
+    /// answer to the request it waits for.
+    pub sequence: u64,
 }
 
-/// The topology manager's answer to a [`ControlRequest`]: the outcome and the state of the
-/// run as the manager sees it.
+/// The topology manager's answer to a [`ControlRequest`], on `control/answers` (every
+/// client reads them all and keeps its own): the outcome and the state of the run as the
+/// manager sees it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
     feature = "iceoryx2",
@@ -669,6 +677,10 @@ pub struct ControlResponse {
     pub reserved: u32,
     /// The name of the graph in force, UTF-8, zero padded (cut at 32 bytes).
     pub graph_name: [u8; GRAPH_NAME_LEN],
+    /// The request's [`ControlRequest::client`].
+    pub client: u64,
+    /// The request's [`ControlRequest::sequence`].
+    pub sequence: u64,
 }
 
 /// Size of [`ControlResponse::graph_name`].
@@ -786,8 +798,8 @@ const _: () = assert!(size_of::<ProcessExit>() == 64 && align_of::<ProcessExit>(
 const _: () = assert!(size_of::<Hello>() == 168 && align_of::<Hello>() == 8);
 const _: () = assert!(size_of::<Frame>() == 6280 && align_of::<Frame>() == 8);
 const _: () = assert!(core::mem::offset_of!(Frame, states) == 104);
-const _: () = assert!(size_of::<ControlRequest>() == 48 && align_of::<ControlRequest>() == 8);
-const _: () = assert!(size_of::<ControlResponse>() == 648 && align_of::<ControlResponse>() == 8);
+const _: () = assert!(size_of::<ControlRequest>() == 64 && align_of::<ControlRequest>() == 8);
+const _: () = assert!(size_of::<ControlResponse>() == 664 && align_of::<ControlResponse>() == 8);
 const _: () = assert!(core::mem::offset_of!(ControlResponse, links) == 96);
 const _: () = assert!(core::mem::offset_of!(ControlResponse, graph_name) == 616);
 const _: () = assert!(core::mem::offset_of!(Topology, links) == 48);
@@ -840,11 +852,14 @@ pub mod names {
     pub fn clock(run_id: &str) -> String {
         format!("cohort/{run_id}/clock")
     }
-    /// Request-response service of the topology manager: [`crate::ControlRequest`] ->
-    /// [`crate::ControlResponse`] (`cohort link`, `cohort vehicle`, `cohort status`, the
-    /// launcher's vehicle-death notices).
-    pub fn topology_control(run_id: &str) -> String {
-        format!("cohort/{run_id}/control/topology")
+    /// Runtime-control clients (`cohort link`, `cohort vehicle`, `cohort status`, the
+    /// launcher's vehicle-death notices) -> topology manager: [`crate::ControlRequest`].
+    pub fn control_requests(run_id: &str) -> String {
+        format!("cohort/{run_id}/control/requests")
+    }
+    /// Topology manager -> every runtime-control client: [`crate::ControlResponse`].
+    pub fn control_answers(run_id: &str) -> String {
+        format!("cohort/{run_id}/control/answers")
     }
     /// Topology manager -> plant, agents, recorder: [`crate::RunControl`] with
     /// `VEHICLE_LOST`, one per vehicle whose process died.

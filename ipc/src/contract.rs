@@ -12,15 +12,15 @@ use cohort_ipc_schema::{Service, graph::max_nodes, process_index};
 /// Ports are not: every subscriber slot belongs to a role.
 pub const SPARE: usize = 2;
 
-/// How many clients may talk to a run's topology manager at once (the launcher and a few
-/// `cohort link` / `cohort status`).
-pub const CONTROL_CLIENTS: usize = 8;
+pub use cohort_ipc_schema::graph::CONTROL_CLIENTS;
 
 /// Limits of one service, identical for every process of a run because all of them derive
 /// them from the same vehicle count (iceoryx2 refuses to open a service with larger limits
 /// than it was created with).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Limits {
+    /// Publishers on one host, the tunnel's relay aside.
+    pub publishers: usize,
     pub subscribers: usize,
     pub nodes: usize,
     pub buffer: usize,
@@ -30,11 +30,12 @@ pub struct Limits {
 /// the run graph subscribes (no spare one: in lockstep a subscriber that never read would
 /// hold its publisher by back-pressure, so a stray one, a tool, a bug, a rogue process of
 /// the same user, is refused when it tries to attach); nodes for every process of the run
-/// and a tool.
+/// and a tool (and the runtime-control clients on the control services).
 pub fn limits(service: Service, m: usize) -> Limits {
     Limits {
+        publishers: service.publishers(),
         subscribers: service.subscribers(m).len(),
-        nodes: max_nodes(m, SPARE),
+        nodes: max_nodes(m, SPARE) + service.extra_nodes(),
         buffer: service.max_buffer(),
     }
 }
@@ -121,7 +122,7 @@ pub fn pubsub_services() -> Vec<PubSubService> {
                 publisher: doc.publisher,
                 subscribers: doc.subscribers,
                 service,
-                max_publishers: 1,
+                max_publishers: service.publishers(),
                 max_subscribers: Count::of(|m| at(m).subscribers),
                 max_nodes: Count::of(|m| at(m).nodes),
                 subscriber_max_buffer_size: at(1).buffer,
@@ -189,37 +190,6 @@ pub fn event_settings() -> EventSettings {
             plus: 6 + SPARE,
         },
         event_id_max_value: process_index::MAX,
-    }
-}
-
-/// The request-response service of the topology manager.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-pub struct ControlSettings {
-    pub name: &'static str,
-    pub request: &'static str,
-    pub response: &'static str,
-    pub max_servers: usize,
-    pub max_clients: usize,
-    pub max_nodes: usize,
-    pub max_active_requests_per_client: usize,
-    pub max_response_buffer_size: usize,
-    pub safe_overflow_requests: bool,
-    pub safe_overflow_responses: bool,
-}
-
-/// `control/topology`, as the manager creates it and every client opens it.
-pub fn control_settings() -> ControlSettings {
-    ControlSettings {
-        name: "control/topology",
-        request: "ControlRequest",
-        response: "ControlResponse",
-        max_servers: 1,
-        max_clients: CONTROL_CLIENTS,
-        max_nodes: CONTROL_CLIENTS + 2,
-        max_active_requests_per_client: 2,
-        max_response_buffer_size: 2,
-        safe_overflow_requests: false,
-        safe_overflow_responses: false,
     }
 }
 

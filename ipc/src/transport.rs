@@ -3,11 +3,13 @@
 //!
 //! Every run lives in its own iceoryx2 domain (file prefix `cohort_<run-id>_`, see
 //! `cohort_ipc_schema::domain_prefix`), so runs never see each other and a run's
-//! shared-memory files can be told apart by name. Every service is created with
-//! `max_publishers = 1`, limits sized from the vehicle count (iceoryx2's defaults of 8
-//! subscribers and 20 nodes are far too small for 64 vehicles), no safe overflow (a sample is
-//! never overwritten: a full subscriber makes the publisher wait), and the schema version as a
-//! service attribute, so a process built from another schema is refused with a clear message.
+//! shared-memory files can be told apart by name. Every service is created with the limits
+//! of the run graph (one publisher, but one per runtime-control client on
+//! `control/requests`; subscribers and nodes sized from the vehicle count: iceoryx2's
+//! defaults of 8 subscribers and 20 nodes are far too small for 64 vehicles), no safe
+//! overflow in lockstep (a sample is never overwritten: a full subscriber makes the
+//! publisher wait), and the schema version as a service attribute, so a process built from
+//! another schema is refused with a clear message.
 
 use cohort_ipc_schema::{
     Message, Role, SCHEMA_ATTRIBUTE, SCHEMA_VERSION, Service, check_host_tag, check_run_id,
@@ -56,9 +58,17 @@ pub type Pub<T> = Publisher<Svc, T, ()>;
 /// A cohort subscriber of `T`.
 pub type Sub<T> = Subscriber<Svc, T, ()>;
 
-/// Publishers of a service that crosses hosts: its one cohort producer (on whichever host)
-/// and, in every domain, the tunnel relaying the other hosts' samples into it.
-pub const TUNNELED_PUBLISHERS: usize = 2;
+/// Whether a service is created with room for the tunnel's relay (one more publisher and
+/// one more subscriber, the tunnel's): the tunnel pre-creates every service that crosses
+/// hosts so, before any role starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Relay {
+    /// A role's (or a client's) opener: the service's own limits, which iceoryx2 takes as
+    /// lower bounds when the service exists.
+    No,
+    /// The tunnel's pre-creation.
+    Tunnel,
+}
 
 /// The words before a subscriber's port id in a back-pressure report (see
 /// [`Run::subscriber_of_port`]).
@@ -226,20 +236,15 @@ impl Run {
         limits(service, self.vehicles)
     }
 
-    /// Creates (or opens) `service` with room for `publishers` publishers: the Zenoh tunnel
-    /// pre-creates every service that crosses hosts with [`TUNNELED_PUBLISHERS`], before any
-    /// role starts (a role's opener asks for one publisher, which iceoryx2 takes as a lower
-    /// bound). Keep the factory alive for as long as the service must exist.
+    /// Creates (or opens) `service` with its limits, and room for the tunnel's relay if
+    /// `relay` says so ([`Relay`]). Keep the factory alive for as long as the service must
+    /// exist.
     pub fn pubsub<T: Message>(
         &self,
         service: Service,
-        publishers: usize,
+        relay: Relay,
     ) -> Result<PubSubFactory<T>, IpcError> {
-        self.pubsub_named(
-            &service.name(&self.run_id),
-            self.limits(service),
-            publishers,
-        )
+        self.pubsub_named(&service.name(&self.run_id), self.limits(service), relay)
     }
 
     /// [`Run::pubsub`] of a service by its name and limits (the tunnel's beacon, which is
@@ -248,11 +253,11 @@ impl Run {
         &self,
         service: &str,
         limits: Limits,
-        publishers: usize,
+        relay: Relay,
     ) -> Result<PubSubFactory<T>, IpcError> {
         let name = Self::service_name(service)?;
-        // A relayed service (the tunnel pre-creates it) has the tunnel's subscriber too.
-        let relay = usize::from(publishers > 1);
+        let relay = usize::from(relay == Relay::Tunnel);
+        let publishers = limits.publishers + relay;
         let safe_overflow = self.safe_overflow
             || service
                 .strip_prefix(&format!("{}/", names::root(&self.run_id)))
@@ -422,7 +427,7 @@ impl Run {
     ) -> Result<Pub<T>, IpcError> {
         let reported = std::sync::atomic::AtomicBool::new(false);
         let service_name = service.to_string();
-        self.pubsub_named::<T>(service, limits, 1)?
+        self.pubsub_named::<T>(service, limits, Relay::No)?
             .publisher_builder()
             .max_loaned_samples(1)
             // Back-pressure: wait for a full subscriber instead of dropping (the recorder must
@@ -476,7 +481,7 @@ impl Run {
         buffer: usize,
     ) -> Result<Sub<T>, IpcError> {
         let buffer = buffer.min(limits.buffer);
-        self.pubsub_named::<T>(service, limits, 1)?
+        self.pubsub_named::<T>(service, limits, Relay::No)?
             .subscriber_builder()
             .buffer_size(buffer)
             .create()
@@ -599,7 +604,7 @@ impl Run {
         let mut owner = None;
         macro_rules! find {
             ($t:ty, $service:expr) => {{
-                let factory = self.pubsub::<$t>($service, 1).ok()?;
+                let factory = self.pubsub::<$t>($service, Relay::No).ok()?;
                 factory.dynamic_config().list_subscribers(|d| {
                     if d.subscriber_id.value() == port {
                         owner = Some(d.node_id);
@@ -624,6 +629,8 @@ impl Run {
                 find!(s::EventRecord, x)
             }
             x @ Service::Frame => find!(s::Frame, x),
+            x @ Service::Requests => find!(s::ControlRequest, x),
+            x @ Service::Answers => find!(s::ControlResponse, x),
         }
         let owner = owner?;
         let pid = crate::housekeeping::node_pid(&owner);
@@ -700,81 +707,15 @@ pub fn receive<T: std::fmt::Debug + ZeroCopySend + Copy>(
     }
 }
 
-/// The topology manager's control service (request-response), as built by the manager and
-/// by every client: settings a client may not override, so both sides spell them once.
-pub type ControlFactory = iceoryx2::service::port_factory::request_response::PortFactory<
-    Svc,
-    cohort_ipc_schema::ControlRequest,
-    (),
-    cohort_ipc_schema::ControlResponse,
-    (),
->;
-
-pub use crate::contract::CONTROL_CLIENTS;
-
-impl Run {
-    fn control_builder(
-        &self,
-        name: &ServiceName,
-    ) -> iceoryx2::service::builder::request_response::Builder<
-        cohort_ipc_schema::ControlRequest,
-        (),
-        cohort_ipc_schema::ControlResponse,
-        (),
-        Svc,
-    > {
-        let c = crate::contract::control_settings();
-        self.node
-            .service_builder(name)
-            .request_response::<cohort_ipc_schema::ControlRequest, cohort_ipc_schema::ControlResponse>()
-            .max_servers(c.max_servers)
-            .max_clients(c.max_clients)
-            .max_nodes(c.max_nodes)
-            .max_active_requests_per_client(c.max_active_requests_per_client)
-            .max_response_buffer_size(c.max_response_buffer_size)
-            .enable_safe_overflow_for_requests(c.safe_overflow_requests)
-            .enable_safe_overflow_for_responses(c.safe_overflow_responses)
-    }
-
-    /// The topology manager's side of `control/topology` (its one server is what makes
-    /// it the only authority: `max_servers = 1`).
-    pub fn create_topology_control(&self) -> Result<ControlFactory, IpcError> {
-        let service = names::topology_control(&self.run_id);
-        let name = Self::service_name(&service)?;
-        self.control_builder(&name)
-            .open_or_create_with_attributes(&self.verifier(&service)?)
-            .map_err(|e| iox("creating service", &service, e))
-    }
-
-    /// A client's side of `control/topology`: opens it, `Ok(None)` if the run has no
-    /// topology manager (no such run, or it has ended).
-    pub fn open_topology_control(&self) -> Result<Option<ControlFactory>, IpcError> {
-        use iceoryx2::service::builder::request_response::RequestResponseOpenError as O;
-        let service = names::topology_control(&self.run_id);
-        let name = Self::service_name(&service)?;
-        match self
-            .control_builder(&name)
-            .open_with_attributes(&self.verifier(&service)?)
-        {
-            Ok(factory) => Ok(Some(factory)),
-            Err(O::DoesNotExist) => Ok(None),
-            Err(O::IncompatibleAttributes) => Err(IpcError::SchemaMismatch {
-                service: service.clone(),
-                theirs: self.their_version(&name, MessagingPattern::RequestResponse),
-                ours: self.schema,
-            }),
-            Err(e) => Err(iox("opening service", &service, e)),
-        }
-    }
-}
-
-/// Whether run `run_id` has a topology manager to talk to, checked without joining the
-/// run (a node would leave a file behind in the domain of a run that does not exist).
-pub fn topology_control_exists(run_id: &str) -> Result<bool, IpcError> {
+/// Whether run `run_id` has runtime control on this host (its `control/requests`: the
+/// topology manager's, or on another host of the run the one its tunnel relays), checked
+/// without joining the run (a node would leave a file behind in the domain of a run that
+/// does not exist).
+pub fn control_exists(run_id: &str) -> Result<bool, IpcError> {
     let config = run_config(&domain_of(run_id))?;
-    let service = names::topology_control(run_id);
+    let service = Service::Requests.name(run_id);
     let name = Run::service_name(&service)?;
-    Svc::does_exist(&name, &config, MessagingPattern::RequestResponse)
+    Svc::does_exist(&name, &config, MessagingPattern::PublishSubscribe)
         .map_err(|e| iox("looking up service", &service, e))
 }
 

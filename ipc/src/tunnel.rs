@@ -17,8 +17,9 @@
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
 use cohort_ipc_schema::{
-    Applied, Broadcast, Command, EventRecord, LeaderSample, ProcessExit, Role, RunControl,
-    SCHEMA_VERSION, SensorSample, Service, Topology, TunnelBeacon, beacon, names, process_index,
+    Applied, Broadcast, Command, ControlRequest, ControlResponse, EventRecord, LeaderSample,
+    ProcessExit, Role, RunControl, SCHEMA_VERSION, SensorSample, Service, Topology, TunnelBeacon,
+    beacon, names, process_index,
 };
 use serde::{Deserialize, Serialize};
 
@@ -27,7 +28,7 @@ use iceoryx2::service::service_hash::ServiceHash;
 
 use crate::contract::Limits;
 use crate::error::IpcError;
-use crate::transport::{Pub, Run, Sub, TUNNELED_PUBLISHERS};
+use crate::transport::{Pub, Relay, Run, Sub};
 
 /// Why a `--only` placement (or an `--external` list) is unusable.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -257,7 +258,7 @@ pub fn precreate(run: &Run) -> Result<Precreated, IpcError> {
     let mut keep: Vec<Box<dyn std::any::Any>> = Vec::new();
     let mut names_out = Vec::new();
     let mut hashes = Vec::new();
-    let p = TUNNELED_PUBLISHERS;
+    let p = Relay::Tunnel;
     // The factory, kept alive, and its service's hash.
     fn kept<F: iceoryx2::service::port_factory::PortFactory + 'static>(
         factory: F,
@@ -280,6 +281,8 @@ pub fn precreate(run: &Run) -> Result<Precreated, IpcError> {
             Service::Control | Service::Clock | Service::Lost => {
                 kept(run.pubsub::<RunControl>(service, p)?)
             }
+            Service::Requests => kept(run.pubsub::<ControlRequest>(service, p)?),
+            Service::Answers => kept(run.pubsub::<ControlResponse>(service, p)?),
             // Host-local (`crosses_hosts` is false): never among the tunneled services.
             Service::Hello(_) | Service::Welcome(_) | Service::Frame | Service::ObservedEvents => {
                 continue;
@@ -314,12 +317,13 @@ pub fn beacon_ports(run: &Run) -> Result<BeaconPorts, IpcError> {
     let name = names::tunnel_beacon(run.run_id());
     // Every host's tunnel, one subscriber each; at most a few beacons queued.
     let limits = Limits {
+        publishers: 1,
         subscribers: 1,
         nodes: run.limits(Service::Clock).nodes,
         buffer: 16,
     };
     // The factory's settings are those the subscriber and publisher below open with.
-    let factory = run.pubsub_named::<TunnelBeacon>(&name, limits, TUNNELED_PUBLISHERS)?;
+    let factory = run.pubsub_named::<TunnelBeacon>(&name, limits, Relay::Tunnel)?;
     let publisher = run.publisher_named::<TunnelBeacon>(&name, limits)?;
     let subscriber = run.subscriber_named::<TunnelBeacon>(&name, limits, 16)?;
     Ok(BeaconPorts {
@@ -489,12 +493,17 @@ struct Peer {
     beacons: u64,
     /// The newest of our beacons it echoed (an echo repeats until it hears a newer one).
     last_echo: u64,
+    /// (seq, its t_send, our t_recv) of its last beacon heard: what our next echo of it
+    /// carries.
+    heard: Option<(u64, u64, u64)>,
 }
 
 /// One tunnel's side of the beacon protocol.
 ///
-/// Every period a tunnel publishes a beacon that echoes the last beacon it heard (with
-/// the time it heard it). A peer's echo of *our* beacon proves that our samples reach it
+/// Every period a tunnel publishes a beacon that echoes the last beacon it heard of one
+/// peer (with the time it heard it), the peers in turn: with one slot per beacon, echoing
+/// only the latest arrival would answer the same peer of two every time when their
+/// beacons come in the same order. A peer's echo of *our* beacon proves that our samples reach it
 /// and its reach us; since each tunnel creates its beacon relay last and Zenoh declares a
 /// session's subscribers in order, it also proves that every other relay is declared on
 /// the far side, so nothing published from then on is dropped for want of a subscriber.
@@ -507,8 +516,8 @@ pub struct Beacons {
     flags: u32,
     roles: [u64; 2],
     seq: u64,
-    /// (instance, seq, its t_send, our t_recv) of the last beacon heard.
-    last_heard: Option<(u64, u64, u64, u64)>,
+    /// The peer the last beacon echoed.
+    echoed_last: Option<u64>,
     peers: BTreeMap<u64, Peer>,
     foreign: BTreeMap<u64, ForeignPeer>,
     sync: ClockSync,
@@ -527,7 +536,7 @@ impl Beacons {
             },
             roles: placement.mask(),
             seq: 0,
-            last_heard: None,
+            echoed_last: None,
             peers: BTreeMap::new(),
             foreign: BTreeMap::new(),
             sync: ClockSync::default(),
@@ -545,7 +554,20 @@ impl Beacons {
     /// The next beacon to publish, sent at `now_ns` (this host's clock).
     pub fn next(&mut self, now_ns: u64) -> TunnelBeacon {
         self.seq += 1;
-        let (ei, es, et1, et2) = self.last_heard.unwrap_or((0, 0, 0, 0));
+        // The next peer after the one echoed last that has sent a beacon, round the ring.
+        let after = self.echoed_last.unwrap_or(0);
+        let pick = self
+            .peers
+            .range(after.saturating_add(1)..)
+            .chain(self.peers.range(..=after))
+            .find_map(|(&instance, p)| p.heard.map(|h| (instance, h)));
+        let (ei, es, et1, et2) = match pick {
+            Some((instance, (seq, t_send, t_recv))) => {
+                self.echoed_last = Some(instance);
+                (instance, seq, t_send, t_recv)
+            }
+            None => (0, 0, 0, 0),
+        };
         TunnelBeacon {
             schema_version: SCHEMA_VERSION,
             flags: self.flags,
@@ -578,7 +600,6 @@ impl Beacons {
             );
             return;
         }
-        self.last_heard = Some((b.instance, b.seq, b.t_send_ns, now_ns));
         let peer = self.peers.entry(b.instance).or_insert(Peer {
             host: host_text(&b.host),
             primary: false,
@@ -588,7 +609,9 @@ impl Beacons {
             last_heard_ns: now_ns,
             beacons: 0,
             last_echo: 0,
+            heard: None,
         });
+        peer.heard = Some((b.seq, b.t_send_ns, now_ns));
         peer.primary = b.flags & beacon::PRIMARY != 0;
         peer.done = b.flags & beacon::DONE != 0;
         peer.roles = b.roles;
@@ -700,7 +723,7 @@ mod tests {
     #[test]
     fn the_crossing_services_are_few() {
         let s = tunneled_services(64);
-        assert_eq!(s.len(), 3 * 64 + 6);
+        assert_eq!(s.len(), 3 * 64 + 8);
         let names: Vec<String> = s.iter().map(|s| s.name("r1")).collect();
         assert!(names.iter().all(|n| n.starts_with("cohort/r1/")));
         assert!(
@@ -777,6 +800,33 @@ mod tests {
         let own = a.next(now);
         a.receive(&own, now);
         assert_eq!(a.status(now, 10, 1).peers.len(), 1);
+    }
+
+    #[test]
+    fn three_tunnels_all_come_up_though_their_beacons_always_arrive_in_one_order() {
+        let primary_place = Placement::parse("plant,leader,topology,recorder", 5).unwrap();
+        let mut hosts = [
+            Beacons::new(11, Some("a"), &primary_place),
+            Beacons::new(22, Some("b"), &Placement::parse("agent:1-2", 5).unwrap()),
+            Beacons::new(33, Some("c"), &Placement::parse("agent:3-5", 5).unwrap()),
+        ];
+        let mut now = 1_000_000_000u64;
+        for _ in 0..4 {
+            // Each round every tunnel sends, and every other hears them in the order
+            // a, b, c: for a, c's beacon is always the last heard.
+            let sent: Vec<TunnelBeacon> = hosts.iter_mut().map(|h| h.next(now)).collect();
+            for h in hosts.iter_mut() {
+                for b in &sent {
+                    h.receive(b, now + 100_000);
+                }
+            }
+            now += 100_000_000;
+        }
+        for h in &hosts {
+            let s = h.status(now, 10, 2);
+            assert!(s.up, "{s:?}");
+            assert!(s.peers.iter().all(|p| p.echoed), "{s:?}");
+        }
     }
 
     #[test]

@@ -1,18 +1,23 @@
 //! Runtime control of a live run: `cohort link`, `cohort vehicle`, `cohort status`, the
 //! launcher's vehicle-death notices, and `cohort view --allow-control`'s services (the
 //! latter through [`steer_link`] and [`steer_vehicle`], as the CLI). All of them are
-//! requests to the run's topology manager on its request-response service
-//! `cohort/<run-id>/control/topology` (see ipc-schema/README.md); the manager applies a
-//! change at the first tick it has not published yet and answers with that tick.
+//! requests to the run's topology manager, published on `cohort/<run-id>/control/requests`
+//! from any host of the run (the tunnels relay them to the manager's host) and answered on
+//! `control/answers` (see ipc-schema/README.md); a request carries its client's random id
+//! and a sequence number, and the client takes the answer that repeats both. The manager
+//! applies a change at the first tick it has not published yet and answers with that tick.
 
+use std::sync::LazyLock;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use cohort_ipc_schema::{
-    ControlRequest, ControlResponse, Header, control_op, control_status, source, topology_flags,
+    ControlRequest, ControlResponse, Header, Service, control_op, control_status, source,
+    topology_flags,
 };
 
 use cohort_ipc::IpcError;
-use cohort_ipc::transport::{self, Run};
+use cohort_ipc::transport::{self, Relay, Run, receive, send};
 use cohort_os::clock::monotonic_ns;
 
 /// How long a client waits for the manager's answer by default.
@@ -22,15 +27,17 @@ pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(5);
 #[derive(Debug, thiserror::Error)]
 pub enum ControlError {
     #[error(
-        "no live run with id {0:?}: its topology manager is not running here (the run ended, \
-         the id is wrong, or the run spans hosts and this is not the primary one, where the \
-         topology manager runs: the tunnel does not relay requests; `cohort run` prints the \
-         id of each run)"
+        "no live run with id {0:?} on this host: the run ended, the id is wrong, or (several \
+         hosts on one machine) it runs under another --host tag; `cohort run` prints the id \
+         of each run"
     )]
     NoSuchRun(String),
     #[error("run {run_id}: {message}")]
     Refused { run_id: String, message: String },
-    #[error("run {run_id}: no answer from the topology manager within {timeout:?}")]
+    #[error(
+        "run {run_id}: no answer from the topology manager within {timeout:?} (from another \
+         host than the manager's: is the tunnel up?)"
+    )]
     NoAnswer { run_id: String, timeout: Duration },
     #[error("run {run_id}: the topology manager went away before answering")]
     Gone { run_id: String },
@@ -84,8 +91,8 @@ pub struct LinkArgs {
     /// Seconds to wait for the topology manager's answer.
     #[arg(long, value_name = "SECONDS", default_value_t = DEFAULT_TIMEOUT.as_secs_f64())]
     pub timeout: f64,
-    /// The host tag the run's topology manager was started with (`cohort run --host`;
-    /// only for several hosts on one machine) [default: untagged].
+    /// The host tag of the part of the run on this machine (`cohort run --host`; only for
+    /// several hosts on one machine) [default: untagged].
     #[arg(long, value_name = "TAG")]
     pub host: Option<String>,
 }
@@ -101,8 +108,8 @@ pub struct VehicleArgs {
     /// Seconds to wait for the topology manager's answer.
     #[arg(long, value_name = "SECONDS", default_value_t = DEFAULT_TIMEOUT.as_secs_f64())]
     pub timeout: f64,
-    /// The host tag the run's topology manager was started with (`cohort run --host`;
-    /// only for several hosts on one machine) [default: untagged].
+    /// The host tag of the part of the run on this machine (`cohort run --host`; only for
+    /// several hosts on one machine) [default: untagged].
     #[arg(long, value_name = "TAG")]
     pub host: Option<String>,
 }
@@ -115,8 +122,8 @@ pub struct StatusArgs {
     /// Seconds to wait for the topology manager's answer.
     #[arg(long, value_name = "SECONDS", default_value_t = DEFAULT_TIMEOUT.as_secs_f64())]
     pub timeout: f64,
-    /// The host tag the run's topology manager was started with (`cohort run --host`;
-    /// only for several hosts on one machine) [default: untagged].
+    /// The host tag of the part of the run on this machine (`cohort run --host`; only for
+    /// several hosts on one machine) [default: untagged].
     #[arg(long, value_name = "TAG")]
     pub host: Option<String>,
 }
@@ -133,8 +140,31 @@ fn request(op: u32, receiver: u32, sender: u32, vehicle: u32) -> ControlRequest 
         receiver,
         sender,
         vehicle,
+        // Stamped by `ask_with`.
+        client: 0,
+        sequence: 0,
     }
 }
+
+/// This process's client id: drawn at random once. Every client of a run, on every host,
+/// reads every answer, and keeps the one that names it.
+fn client_id() -> u64 {
+    static ID: LazyLock<u64> = LazyLock::new(|| {
+        use std::hash::{BuildHasher, Hasher};
+        // std's randomly keyed hasher, over what differs between two processes anyway.
+        let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+        h.write_u32(std::process::id());
+        h.write_u64(monotonic_ns());
+        h.finish()
+    });
+    *ID
+}
+
+/// How long a client waits for an answer before it sends its request again.
+const RESEND: Duration = Duration::from_millis(200);
+
+/// The requests this process has sent.
+static SEQUENCE: AtomicU64 = AtomicU64::new(0);
 
 /// Sends `req` to run `run_id`'s topology manager from a node of its own and waits for the
 /// answer. Refusals (status not OK) are errors.
@@ -146,7 +176,7 @@ pub fn ask(
     cohort_ipc_schema::check_run_id(run_id).map_err(IpcError::from)?;
     // Checked before joining: a node in the domain of a run that does not exist would
     // leave iceoryx2's node counter behind in /dev/shm.
-    if !transport::topology_control_exists(run_id)? {
+    if !transport::control_exists(run_id)? {
         return Err(ControlError::NoSuchRun(run_id.to_string()));
     }
     // A run's manager serves a few clients at once (`CONTROL_CLIENTS`): when they are all
@@ -171,7 +201,7 @@ pub fn ask(
             Err(e) if e.is_busy() => {
                 return Err(ControlError::Busy {
                     run_id: run_id.to_string(),
-                    clients: transport::CONTROL_CLIENTS,
+                    clients: cohort_ipc::contract::CONTROL_CLIENTS,
                     timeout,
                 });
             }
@@ -186,6 +216,7 @@ impl ControlError {
         let text = match self {
             ControlError::Iceoryx { detail, .. } => detail.as_str(),
             ControlError::Ipc(IpcError::Iceoryx { detail, .. }) => detail.as_str(),
+            ControlError::Ipc(IpcError::PublisherTaken { .. }) => return true,
             _ => return false,
         };
         text.contains("ExceedsMax")
@@ -199,46 +230,73 @@ pub fn ask_with(
     timeout: Duration,
 ) -> Result<ControlResponse, ControlError> {
     let run_id = run.run_id().to_string();
-    let iox = |what: &'static str, e: &dyn std::fmt::Debug| ControlError::Iceoryx {
-        run_id: run_id.clone(),
-        what,
-        detail: format!("{e:?}"),
+    let answers_name = Service::Answers.name(&run_id);
+    let requests_name = Service::Requests.name(&run_id);
+    // The service, to see whether anyone still takes requests.
+    let requests_service = run.pubsub::<ControlRequest>(Service::Requests, Relay::No)?;
+    // Subscribed before asking: an answer to nobody is dropped.
+    let answers =
+        run.subscriber::<ControlResponse>(Service::Answers, Service::Answers.max_buffer())?;
+    let publisher = run.publisher::<ControlRequest>(Service::Requests)?;
+    let req = ControlRequest {
+        client: client_id(),
+        sequence: SEQUENCE.fetch_add(1, Ordering::Relaxed) + 1,
+        ..req
     };
-    let factory = run
-        .open_topology_control()?
-        .ok_or_else(|| ControlError::NoSuchRun(run_id.clone()))?;
-    let client = factory
-        .client_builder()
-        .create()
-        .map_err(|e| iox("creating a control client", &e))?;
-    let pending = client
-        .send_copy(req)
-        .map_err(|e| iox("sending the request", &e))?;
+    // Across hosts: the request leaves now rather than at the tunnel's next period.
+    let tunnel = run.tunnel_wake().ok().flatten();
+    let ask = || -> Result<(), ControlError> {
+        send(&publisher, req, &requests_name)?;
+        if let Some(tunnel) = &tunnel {
+            tunnel.notify();
+        }
+        Ok(())
+    };
+    ask()?;
+    let mut asked = Instant::now();
+    let mine = |r: &ControlResponse| (r.client, r.sequence) == (req.client, req.sequence);
+    let answer = || -> Result<Option<ControlResponse>, ControlError> {
+        while let Some(r) = receive(&answers, &answers_name)? {
+            if mine(&r) {
+                return Ok(Some(r));
+            }
+        }
+        Ok(None)
+    };
     let deadline = Instant::now() + timeout;
     loop {
-        if let Some(response) = pending
-            .receive()
-            .map_err(|e| iox("receiving the answer", &e))?
-        {
-            return check(&run_id, &req, *response.payload());
+        if let Some(r) = answer()? {
+            return check(&run_id, &req, r);
         }
-        if !pending.is_connected() {
-            // The manager answers and then drops the request: between the receive above
-            // and this check it may have done both, so look once more before concluding.
-            if let Some(response) = pending
-                .receive()
-                .map_err(|e| iox("receiving the answer", &e))?
-            {
-                return check(&run_id, &req, *response.payload());
+        if !takes_requests(&requests_service) {
+            // The manager answers and then ends: between the look above and this check it
+            // may have done both, so look once more before concluding.
+            if let Some(r) = answer()? {
+                return check(&run_id, &req, r);
             }
             return Err(ControlError::Gone { run_id });
         }
         if Instant::now() > deadline {
             return Err(ControlError::NoAnswer { run_id, timeout });
         }
-        // The manager answers between its waits for the plant (at most a few ms away).
+        // A request can be lost (sent before the manager subscribed, or dropped by a
+        // starved tunnel): ask again; the manager answers a repeat without applying it
+        // twice.
+        if asked.elapsed() >= RESEND {
+            ask()?;
+            asked = Instant::now();
+        }
+        // The manager answers between its ticks (at most a few ms away; a tunnel hop more
+        // from another host).
         std::thread::sleep(Duration::from_micros(500));
     }
+}
+
+/// Whether anyone reads `control/requests` here: the manager, or on another host the
+/// tunnel that relays them to it.
+fn takes_requests(service: &transport::PubSubFactory<ControlRequest>) -> bool {
+    use iceoryx2::prelude::PortFactory as _;
+    service.dynamic_config().number_of_subscribers() > 0
 }
 
 fn check(

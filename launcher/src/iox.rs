@@ -1,17 +1,15 @@
 //! The iceoryx2 backend of the runtime's ports: [`IoxTransport`] opens a task's
-//! subscribers, publishers and control server on one run's node, and [`IoxWait`] waits
+//! subscribers and publishers on one run's node, and [`IoxWait`] waits
 //! for a phase's inputs by the process's `--wait` strategy. Everything a task does with
 //! them is `cohort-runtime`'s; this is only the carrying.
 
-use cohort_ipc::transport::{ControlFactory, PubSubFactory, Svc, receive, send};
+use cohort_ipc::transport::{PubSubFactory, Relay, receive, send};
 use cohort_ipc::wait::WaitError as IpcWaitError;
 use cohort_ipc::{IpcError, Pub, Run, Sub, Waiter, Wake};
-use cohort_ipc_schema::{ControlRequest, ControlResponse, Message, Role, Service};
+use cohort_ipc_schema::{Message, Role, Service};
 use cohort_runtime::drive::{Wait, WaitError};
 use cohort_runtime::port::{PortError, Publish, Receive, Sample};
-use cohort_runtime::ports::{ControlServer, Transport};
-use iceoryx2::active_request::ActiveRequest;
-use iceoryx2::port::server::Server;
+use cohort_runtime::ports::Transport;
 use std::rc::Rc;
 
 /// A task's ports on the iceoryx2 node of `run`.
@@ -82,42 +80,6 @@ impl<T: Message> Publish<T> for IoxTx<T> {
     }
 }
 
-type Request = ActiveRequest<Svc, ControlRequest, (), ControlResponse, ()>;
-
-struct IoxServer {
-    server: Server<Svc, ControlRequest, (), ControlResponse, ()>,
-    /// The request `next` returned, until it is answered.
-    pending: Option<Request>,
-    /// Keeps the control service alive.
-    _service: ControlFactory,
-}
-
-/// A control-server failure, by iceoryx2's words.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-struct ServerError(String);
-
-impl ControlServer for IoxServer {
-    fn next(&mut self) -> Result<Option<ControlRequest>, PortError> {
-        let request = self.server.receive().map_err(|e| {
-            PortError::transport(ServerError(format!("receiving a control request: {e:?}")))
-        })?;
-        let payload = request.as_ref().map(|r| *r.payload());
-        self.pending = request;
-        Ok(payload)
-    }
-
-    fn answer(&mut self, response: ControlResponse) -> Result<(), PortError> {
-        if let Some(request) = self.pending.take()
-            && let Err(e) = request.send_copy(response)
-        {
-            // A client that gave up before the answer is no error of the run.
-            tracing::warn!("could not answer a control request: {e:?}");
-        }
-        Ok(())
-    }
-}
-
 impl Transport for IoxTransport<'_> {
     fn receiver<T: Message>(
         &self,
@@ -144,7 +106,11 @@ impl Transport for IoxTransport<'_> {
             .collect::<Result<Vec<_>, _>>()
             .map_err(port_error)?;
         let counted = if service.observed() {
-            Some(self.run.pubsub::<T>(service, 1).map_err(port_error)?)
+            Some(
+                self.run
+                    .pubsub::<T>(service, Relay::No)
+                    .map_err(port_error)?,
+            )
         } else {
             None
         };
@@ -154,18 +120,6 @@ impl Transport for IoxTransport<'_> {
             wakes,
             tunnel: self.tunnel.clone().filter(|_| service.crosses_hosts()),
             counted,
-        }))
-    }
-
-    fn control_server(&self) -> Result<Box<dyn ControlServer>, PortError> {
-        let service = self.run.create_topology_control().map_err(port_error)?;
-        let server = service.server_builder().create().map_err(|e| {
-            PortError::transport(ServerError(format!("creating the control server: {e:?}")))
-        })?;
-        Ok(Box::new(IoxServer {
-            server,
-            pending: None,
-            _service: service,
         }))
     }
 }

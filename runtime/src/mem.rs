@@ -14,10 +14,10 @@ use std::cell::{Cell, RefCell};
 use std::collections::{HashMap, VecDeque};
 use std::rc::Rc;
 
-use cohort_ipc_schema::{ControlRequest, ControlResponse, Message, Role, Service};
+use cohort_ipc_schema::{Message, Role, Service};
 
 use crate::port::{PortError, Publish, Receive, Sample};
-use crate::ports::{ControlServer, Transport};
+use crate::ports::Transport;
 
 /// A subscriber that is gone: it holds nothing back.
 const GONE: u64 = u64::MAX;
@@ -67,19 +67,10 @@ impl<T> Topic<T> {
     }
 }
 
-/// The runtime-control requests of a run without a request-response service: a queue the
-/// caller fills and the answers it reads back.
-#[derive(Default)]
-pub struct ControlQueue {
-    pub requests: VecDeque<ControlRequest>,
-    pub answers: Vec<ControlResponse>,
-}
-
 /// The mailboxes of one run.
 #[derive(Default)]
 pub struct Bus {
     topics: RefCell<HashMap<Service, Box<dyn Any>>>,
-    control: Rc<RefCell<ControlQueue>>,
 }
 
 /// The payload type of `service` is not the one it was first opened with.
@@ -106,11 +97,6 @@ impl Bus {
             .downcast_ref::<Rc<RefCell<Topic<T>>>>()
             .cloned()
             .ok_or_else(|| PortError::transport(WrongType(service, T::NAME)))
-    }
-
-    /// The runtime-control queue the topology manager's server reads.
-    pub fn control(&self) -> Rc<RefCell<ControlQueue>> {
-        self.control.clone()
     }
 }
 
@@ -177,21 +163,6 @@ impl<T: Copy> Publish<T> for MemTx<T> {
     }
 }
 
-struct MemServer {
-    queue: Rc<RefCell<ControlQueue>>,
-}
-
-impl ControlServer for MemServer {
-    fn next(&mut self) -> Result<Option<ControlRequest>, PortError> {
-        Ok(self.queue.borrow_mut().requests.pop_front())
-    }
-
-    fn answer(&mut self, response: ControlResponse) -> Result<(), PortError> {
-        self.queue.borrow_mut().answers.push(response);
-        Ok(())
-    }
-}
-
 impl Transport for Bus {
     fn receiver<T: Message>(
         &self,
@@ -216,12 +187,6 @@ impl Transport for Bus {
     ) -> Result<Box<dyn Publish<T>>, PortError> {
         Ok(Box::new(MemTx {
             topic: self.topic::<T>(service)?,
-        }))
-    }
-
-    fn control_server(&self) -> Result<Box<dyn ControlServer>, PortError> {
-        Ok(Box::new(MemServer {
-            queue: self.control.clone(),
         }))
     }
 }

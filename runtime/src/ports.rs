@@ -5,12 +5,13 @@
 //! and refuses one it does not.
 
 use std::cell::RefCell;
+use std::collections::VecDeque;
 use std::rc::Rc;
 
 use cohort_engine::{AgentStep, Freshness, Model};
 use cohort_ipc_schema::{ControlRequest, ControlResponse, Message, Party, Role, Service};
 
-use crate::port::{Inbox, Outbox, Policy, PortError, Publish, Receive};
+use crate::port::{Inbox, Outbox, Policy, PortError, Publish, Receive, Sample};
 use crate::timing::{Meter, Probe};
 
 /// What carries a run's samples. Its ports need only what the run graph says of a
@@ -29,19 +30,69 @@ pub trait Transport {
         service: Service,
         wakes: &[Role],
     ) -> Result<Box<dyn Publish<T>>, PortError>;
-
-    /// The topology manager's end of the runtime-control requests (`cohort link`,
-    /// `cohort vehicle`, `cohort status`, the launcher's death notices).
-    fn control_server(&self) -> Result<Box<dyn ControlServer>, PortError>;
 }
 
-/// The serving end of runtime-control requests: each request is answered before the next
-/// is taken.
-pub trait ControlServer {
-    /// The next pending request.
-    fn next(&mut self) -> Result<Option<ControlRequest>, PortError>;
-    /// Answers the request [`ControlServer::next`] returned last.
-    fn answer(&mut self, response: ControlResponse) -> Result<(), PortError>;
+/// The topology manager's end of runtime control (`cohort link`, `cohort vehicle`, `cohort
+/// status`, the launcher's death notices), from any host: requests come on
+/// `control/requests`, answers go to `control/answers`, each stamped with its request's
+/// client and sequence number so that every client takes its own. Each request is
+/// answered before the next is taken.
+///
+/// A client sends its request again until it has the answer (a request can be lost: one
+/// that arrives before the manager subscribes, or one a starved tunnel drops), so the
+/// server takes each (client, sequence) once: a repeat of one it answered gets the same
+/// answer again and is not applied twice.
+pub struct ControlServer {
+    requests: Box<dyn Receive<ControlRequest>>,
+    answers: Box<dyn Publish<ControlResponse>>,
+    /// The client and sequence number of the request [`ControlServer::take`] returned.
+    pending: Option<(u64, u64)>,
+    /// The latest answers, newest last.
+    answered: VecDeque<ControlResponse>,
+}
+
+/// How many answers the server keeps for repeated requests: two per client it serves.
+const ANSWERS_KEPT: usize = 2 * cohort_ipc_schema::graph::CONTROL_CLIENTS;
+
+impl ControlServer {
+    /// The next pending request that is not a repeat of one answered already.
+    pub fn take(&mut self) -> Result<Option<ControlRequest>, PortError> {
+        while let Some(request) = self.requests.receive()?.map(Sample::into_inner) {
+            let mine = |a: &&ControlResponse| a.client == request.client;
+            if let Some(a) = self
+                .answered
+                .iter()
+                .find(|a| mine(a) && a.sequence == request.sequence)
+            {
+                // Its answer was lost, or is on its way: send it again.
+                let again = *a;
+                self.answers.publish(again)?;
+            } else if !self
+                .answered
+                .iter()
+                .any(|a| mine(&a) && a.sequence > request.sequence)
+            {
+                self.pending = Some((request.client, request.sequence));
+                return Ok(Some(request));
+            }
+            // Else older than what the client has been answered since: stale, dropped.
+        }
+        Ok(None)
+    }
+
+    /// Answers the request [`ControlServer::take`] returned last.
+    pub fn answer(&mut self, mut response: ControlResponse) -> Result<(), PortError> {
+        if let Some((client, sequence)) = self.pending.take() {
+            response.client = client;
+            response.sequence = sequence;
+            if self.answered.len() == ANSWERS_KEPT {
+                self.answered.pop_front();
+            }
+            self.answered.push_back(response);
+            self.answers.publish(response)?;
+        }
+        Ok(())
+    }
 }
 
 /// Who may hear whom in a run: every sender each agent may hear in any of the scenario's
@@ -191,7 +242,9 @@ impl<X: Transport> Ports<'_, X> {
             Some((meter, timeout)) if measured(self.role, service) => {
                 let from = match service.publisher() {
                     Party::Role(r) => r.wake(),
-                    Party::Launcher | Party::Tunnel | Party::Observer => "launcher".into(),
+                    Party::Launcher | Party::Tunnel | Party::Observer | Party::Client => {
+                        "launcher".into()
+                    }
                 };
                 let answers = service.answers().and_then(Service::vehicle);
                 // A command is used only when fresh (the plant applies its own timeout).
@@ -227,15 +280,22 @@ impl<X: Transport> Ports<'_, X> {
         })
     }
 
-    /// The topology manager's end of the runtime-control requests.
-    pub fn control_server(&self) -> Result<Box<dyn ControlServer>, PortError> {
-        if self.role != Role::Topology {
-            return Err(PortError::NotWired {
-                role: self.role.node(),
-                service: cohort_ipc_schema::names::topology_control(self.run_id),
-            });
+    /// The topology manager's end of runtime control.
+    pub fn control_server(&self) -> Result<ControlServer, PortError> {
+        let me = Party::Role(self.role);
+        let (requests, answers) = (Service::Requests, Service::Answers);
+        if !requests.is_subscriber(me, self.wiring.vehicles()) || answers.publisher() != me {
+            return Err(self.not_wired(requests));
         }
-        self.transport.control_server()
+        Ok(ControlServer {
+            requests: self.transport.receiver(
+                requests,
+                requests.buffer_for(me, self.policies.is_realtime()),
+            )?,
+            answers: self.transport.publisher(answers, &[])?,
+            pending: None,
+            answered: VecDeque::new(),
+        })
     }
 }
 

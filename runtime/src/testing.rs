@@ -4,13 +4,10 @@
 //! producers would ([`Harness::feed`]), takes what the task publishes
 //! ([`Harness::capture`]) and calls its phases itself ([`step`]).
 
-use std::cell::RefCell;
-use std::rc::Rc;
-
 use cohort_engine::Model;
 use cohort_ipc_schema::{Message, Role, Service};
 
-use crate::mem::{Bus, ControlQueue};
+use crate::mem::Bus;
 use crate::port::{Publish, Receive};
 use crate::ports::{Policies, Ports, Transport, Wiring};
 use crate::task::{Ctx, Flow, Phase, Ready, Task};
@@ -86,11 +83,6 @@ impl Harness {
             Ok(rx) => Capture { rx },
             Err(e) => panic!("a capture of {service:?}: {e}"),
         }
-    }
-
-    /// The runtime-control requests the topology manager's server reads, and its answers.
-    pub fn control(&self) -> Rc<RefCell<ControlQueue>> {
-        self.bus.control()
     }
 }
 

@@ -12,9 +12,9 @@ use cohort_engine::{
     TopologyStep, WriterTuning,
 };
 use cohort_ipc_schema::{
-    Applied, Broadcast, Command, ControlRequest, EventRecord, Frame, LeaderSample, Role,
-    RunCommand, RunControl, SensorSample, Service, Topology, control, control_op, control_status,
-    source,
+    Applied, Broadcast, Command, ControlRequest, ControlResponse, EventRecord, Frame, LeaderSample,
+    Role, RunCommand, RunControl, SensorSample, Service, Topology, control, control_op,
+    control_status, source,
 };
 use cohort_runtime::tasks::{
     AgentTask, LeaderTask, PlantTask, RecorderSetup, RecorderTask, TopologyTask,
@@ -682,6 +682,9 @@ fn request(op: u32, receiver: u32, sender: u32, vehicle: u32) -> ControlRequest 
         receiver,
         sender,
         vehicle,
+        // Set per request below.
+        client: 0,
+        sequence: 0,
     }
 }
 
@@ -694,7 +697,9 @@ fn the_topology_manager_applies_runtime_commands_from_the_next_tick_and_refuses_
     let mut lost = h.capture::<RunControl>(Service::Lost);
     let mut task =
         TopologyTask::open(&m, &h.ports(Role::Topology, Policies::Lockstep)).expect("opening");
-    let control = h.control();
+    let mut requests_feed = h.feed::<ControlRequest>(Service::Requests);
+    let mut answers_out = h.capture::<ControlResponse>(Service::Answers);
+    let mut sent = 0u64;
     let mut ctx = Ctx::unmetered();
     let mut reference = TopologyStep::new(&m);
     // Without any command, for the negative control.
@@ -799,18 +804,31 @@ fn the_topology_manager_applies_runtime_commands_from_the_next_tick_and_refuses_
         let Some((_, requests)) = batches.next_if(|(at, _)| *at == k) else {
             continue;
         };
+        let mut asked = Vec::new();
         for (req, _, _, _) in &requests {
-            control.borrow_mut().requests.push_back(*req);
+            // Two clients taking turns, each counting its own requests.
+            sent += 1;
+            let req = ControlRequest {
+                client: 7 + sent % 2,
+                sequence: sent,
+                ..*req
+            };
+            requests_feed.send(req);
+            asked.push(req);
         }
         task.serve(&ctx).expect("serving");
-        let answers = std::mem::take(&mut control.borrow_mut().answers);
+        let answers = answers_out.take();
         assert_eq!(answers.len(), requests.len());
-        for ((req, status, effective, change), answer) in requests.iter().zip(&answers) {
+        for (((_, status, effective, change), req), answer) in
+            requests.iter().zip(&asked).zip(&answers)
+        {
             assert_eq!(
                 (answer.status, answer.effective_tick),
                 (*status, *effective),
                 "the answer to {req:?}"
             );
+            // Each answer names the request it answers.
+            assert_eq!((answer.client, answer.sequence), (req.client, req.sequence));
             // The answer tells the topology in force now, whatever the outcome.
             assert_eq!(answer.links, t.links);
             assert_eq!(answer.alive, t.alive);
@@ -820,6 +838,13 @@ fn the_topology_manager_applies_runtime_commands_from_the_next_tick_and_refuses_
                     .expect("the reference accepts it");
             }
         }
+        // Clients repeat a request until answered: a repeat gets the same answer again and
+        // is not applied twice (the reference, which applied each once, keeps matching).
+        for req in &asked {
+            requests_feed.send(*req);
+        }
+        task.serve(&ctx).expect("serving the repeats");
+        assert_eq!(answers_out.take(), answers, "the repeats' answers");
     }
     assert!(batches.next().is_none(), "every batch was served");
 

@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use cohort_ipc::contract::{control_settings, event_settings, pubsub_services};
+use cohort_ipc::contract::{CONTROL_CLIENTS, event_settings, pubsub_services};
 use cohort_ipc_schema::layout::layouts;
 use cohort_launcher::Mode;
 use cohort_launcher::schema::contract;
@@ -90,12 +90,9 @@ fn the_readme_gives_every_service_with_its_settings() {
         })
         .collect();
     assert_eq!(rows, actual, "README's services table");
-    let nodes: Vec<String> = pubsub_services()
-        .iter()
-        .map(|s| s.max_nodes.text())
-        .collect();
-    assert!(nodes.iter().all(|n| *n == nodes[0]));
-    assert!(text.contains(&format!("| `max_nodes` | `{}` |", nodes[0])));
+    let roles_nodes = pubsub_services()[0].max_nodes;
+    let nodes_at_5 = roles_nodes.at(5);
+    assert!(text.contains(&format!("| `max_nodes` | `{}`;", roles_nodes.text())));
     let e = event_settings();
     for setting in [
         format!("`max_notifiers = {}`", e.max_notifiers.text()),
@@ -108,25 +105,22 @@ fn the_readme_gives_every_service_with_its_settings() {
             "README lacks the event setting {setting}"
         );
     }
-    let c = control_settings();
-    for setting in [
-        format!("`max_servers = {}`", c.max_servers),
-        format!("`max_clients = {}`", c.max_clients),
-        format!("`max_nodes = {}`", c.max_nodes),
-        format!(
-            "`max_active_requests_per_client = {}`",
-            c.max_active_requests_per_client
-        ),
-        format!(
-            "`max_response_buffer_size = {}`",
-            c.max_response_buffer_size
-        ),
-    ] {
-        assert!(
-            text.contains(&setting),
-            "README lacks the control setting {setting}"
-        );
+    // Runtime control: a client's publisher and node beside the roles'.
+    for s in pubsub_services() {
+        let control = matches!(s.name, "control/requests" | "control/answers");
+        let publishers = if s.name == "control/requests" {
+            CONTROL_CLIENTS
+        } else {
+            1
+        };
+        assert_eq!(s.max_publishers, publishers, "{}", s.name);
+        let extra = if control { CONTROL_CLIENTS } else { 0 };
+        assert_eq!(s.max_nodes.at(5), nodes_at_5 + extra, "{}", s.name);
     }
+    assert!(text.contains(&format!(
+        "`m + {}` on `control/requests` and `control/answers`",
+        8 + CONTROL_CLIENTS
+    )));
     assert!(text.contains(&format!(
         "Schema version: **{}**",
         cohort_ipc_schema::SCHEMA_VERSION

@@ -3,6 +3,8 @@
 //! on loopback. Host A runs the plant, leader, topology manager and recorder, host B the
 //! five agents of `sim2-novel`, in realtime mode.
 //!
+//! Runtime control (`cohort status`, `cohort link`) works from either host, in both modes.
+//!
 //! Nothing crosses except through the tunnel:
 //! * the negative control runs the same two launches without tunnels, and the primary
 //!   times out naming the agents it never heard from;
@@ -12,131 +14,18 @@
 //! Needs the root workspace's binaries (`cargo build --workspace`, or the root test
 //! command, which builds them) next to `cohort-tunnel` in the shared target directory.
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::PathBuf;
+use std::process::Child;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use cohort_tests::{
-    COHORT, percentile, scratch, summary as json_summary, tree, unique, wait_output,
-};
+mod common;
+use common::*;
+
+use cohort_tests::{scratch, summary as json_summary, tree, unique};
 
 /// The realtime runs share two cores: one test at a time.
 static SERIAL: Mutex<()> = Mutex::new(());
-
-/// The whole scenario: the band is measured over its last 10 s (5 vehicles, 50 000 rows).
-const DURATION: f64 = 20.0;
-
-fn cohort() -> &'static Path {
-    &COHORT
-}
-
-/// Waits for `child` (ours, output piped), killing it after `timeout`; its status and
-/// output.
-fn finish(child: Child, timeout: Duration) -> (std::process::ExitStatus, String) {
-    let out = wait_output(child, timeout);
-    (out.status, cohort_tests::text(&out))
-}
-
-/// A loopback TCP port nobody listens on right now.
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
-}
-
-/// One host's `cohort run --only ...` of sim2-novel.
-fn host(run_id: &str, tag: &str, only: &str, out: &Path, extra: &[String]) -> Child {
-    host_with("sim2-novel", DURATION, run_id, tag, only, out, extra, &[])
-}
-
-/// One host's `cohort run <scenario> --mode realtime --only ...`, with environment
-/// variables (a clock skew).
-#[allow(clippy::too_many_arguments)]
-fn host_with(
-    scenario: &str,
-    duration: f64,
-    run_id: &str,
-    tag: &str,
-    only: &str,
-    out: &Path,
-    extra: &[String],
-    env: &[(&str, String)],
-) -> Child {
-    Command::new(cohort())
-        .args(["run", scenario, "--mode", "realtime", "--quiet"])
-        .args(["--duration", &duration.to_string()])
-        .args(["--run-id", run_id, "--host", tag, "--only", only])
-        .arg("--out")
-        .arg(out)
-        .args(extra)
-        .envs(env.iter().map(|(k, v)| (*k, v.as_str())))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawning cohort run")
-}
-
-/// How many of `pids` map a file of domain `own` and how many one of domain `other`.
-fn mappings(pids: &[u32], own: &str, other: &str) -> (usize, Vec<String>) {
-    let (mut own_n, mut foreign) = (0, Vec::new());
-    for pid in pids {
-        let Ok(maps) = std::fs::read_to_string(format!("/proc/{pid}/maps")) else {
-            continue;
-        };
-        if maps.contains(own) {
-            own_n += 1;
-        }
-        for line in maps.lines().filter(|l| l.contains(other)) {
-            foreign.push(format!("pid {pid}: {line}"));
-        }
-    }
-    (own_n, foreign)
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-}
-
-/// The 90th percentile of the followers' position and heading errors from t = 10 s
-/// outside the recovery windows of the stalls the run measured (the host's and its own
-/// loops'), and the median position error of the last 2 s.
-///
-/// Not the 99th: on this 2-vCPU VM a process now and then stalls for tens of ms beyond
-/// what the launcher's bare timer loop sees, and the sliding-mode estimators of the novel
-/// law then take up to 1.2 s to settle again; one such stall is 2 % of the window. A
-/// tunnel that delivered late or lost samples would lift the whole distribution, which
-/// the 90th percentile sees; and the formation must have recovered by the end: the
-/// median of the last 2 s is within the bound.
-fn band(out: &Path, secondary: &Path) -> (f64, f64, f64) {
-    let recovery = cohort_launcher::band::RECOVERY_S;
-    let mut windows = cohort_tests::stall_windows(out, recovery);
-    windows.extend(cohort_tests::loop_stall_windows(secondary, recovery));
-    let (rows, left_out) = cohort_tests::errors_after(out, 10.0, &windows);
-    // The stalls must not take the measurement away: most of the 50 000 rows stay.
-    assert!(
-        rows.len() > 25_000,
-        "{} rows after the settle time, {left_out} in stall windows",
-        rows.len()
-    );
-    let mut pos: Vec<f64> = rows.iter().map(|r| r.1).collect();
-    let mut head: Vec<f64> = rows.iter().map(|r| r.2).collect();
-    // The last 2 s that were measured: a host stall at the very end can leave the run's
-    // own last 2 s wholly inside a stall window (seen once in CI: no values).
-    let last = rows.iter().map(|r| r.0).fold(f64::MIN, f64::max);
-    let mut end: Vec<f64> = rows
-        .iter()
-        .filter(|r| r.0 >= last - 2.0)
-        .map(|r| r.1)
-        .collect();
-    (
-        percentile(&mut pos, 90),
-        percentile(&mut head, 90),
-        percentile(&mut end, 50),
-    )
-}
 
 /// A realtime run of sim2-novel split over two "hosts": a (plant, leader, topology
 /// manager, recorder; its tunnel listens) and b (the agents, with `env_b`).
@@ -193,6 +82,11 @@ fn sim2_novel_converges_with_its_agents_behind_the_tunnel() {
     let (dom_a, dom_b) = (format!("cohort_{run_id}.a_"), format!("cohort_{run_id}.b_"));
     let (pid_a, pid_b) = (a.id(), b.id());
     let t0 = Instant::now();
+    // Runtime control from either host, in realtime: `enable` of a link in force changes
+    // nothing but is logged at the tick the manager answers.
+    tunnel_up(&out_a, Duration::from_secs(1));
+    status_on_hosts(&run_id, &["a", "b"]);
+    let enabled = link_from("b", &run_id, "enable", "2", "1");
     let (mut checks, mut own_a_max, mut own_b_max) = (0, 0, 0);
     while t0.elapsed() < Duration::from_secs_f64(DURATION - 2.0) {
         std::thread::sleep(Duration::from_millis(500));
@@ -221,6 +115,12 @@ fn sim2_novel_converges_with_its_agents_behind_the_tunnel() {
         "{own_a_max} {own_b_max}"
     );
 
+    assert!(
+        commands(&out_a).contains(&(enabled, "enable link=2<-1".to_string())),
+        "events.csv logs the link command from host b at tick {enabled}: {:?}",
+        commands(&out_a)
+    );
+
     // The run folder is on the primary host only.
     let summary = json(&out_a.join("summary.json"));
     assert_eq!(summary["mode"], "realtime");
@@ -231,9 +131,9 @@ fn sim2_novel_converges_with_its_agents_behind_the_tunnel() {
         let t = json(&out.join("tunnel.json"));
         assert_eq!(t["up"], true, "{t}");
         assert_eq!(t["peers"][0]["host"], peer, "{t}");
-        // 3 per vehicle, leader, topology, control, clock, vehicle-lost, exits, and
-        // the ready and beacon services.
-        assert_eq!(t["services"], 3 * 5 + 6 + 2, "{t}");
+        // 3 per vehicle, leader, topology, control, clock, vehicle-lost, exits,
+        // control/requests, control/answers, and the ready and beacon services.
+        assert_eq!(t["services"], 3 * 5 + 8 + 2, "{t}");
     }
     // On one machine the clocks agree: the estimate's error is at most half the round
     // trip it comes from.
@@ -249,58 +149,12 @@ fn sim2_novel_converges_with_its_agents_behind_the_tunnel() {
 
     converged(
         &out_a,
-        &out_b,
+        &[&out_b],
         &format!("clock offset {offset} ns (round trip {rtt} ns)"),
     );
 
     // Both hosts cleaned up after themselves.
     no_leftovers(&run_id);
-}
-
-/// The agents' commands reached the plant through the tunnel, and the formation converged
-/// to the run's own realtime bound (three times the band of the same control timing
-/// emulated without jitter; at least 0.15 m / 0.03 rad, as tests/tests/realtime.rs).
-fn converged(out_a: &Path, out_b: &Path, note: &str) {
-    let lat = json(&out_a.join("latency.json"));
-    assert!(
-        lat["end_to_end"]["count"].as_u64().unwrap_or(0) > 1000,
-        "{}",
-        lat["end_to_end"]
-    );
-    let s = json_summary(out_a);
-    let pos_tol = s["tolerance"].as_f64().unwrap_or(f64::NAN).max(0.15);
-    let head_band = s["realtime"]["emulated_band"][1]
-        .as_f64()
-        .unwrap_or(f64::NAN);
-    let head_tol = (3.0 * head_band).max(0.03);
-    let (pos90, head90, end50) = band(out_a, out_b);
-    eprintln!(
-        "across the tunnel: position p90 {pos90:.4} m (tolerance {pos_tol:.4}), median of the last 2 s {end50:.4} m; heading p90 {head90:.4} rad (tolerance {head_tol:.4}); end to end {}; {note}",
-        lat["end_to_end"]
-    );
-    assert!(
-        pos90 < pos_tol,
-        "position error p90 after settle {pos90} m >= {pos_tol} m"
-    );
-    assert!(
-        head90 < head_tol,
-        "heading error p90 after settle {head90} rad >= {head_tol} rad"
-    );
-    assert!(
-        end50 < pos_tol,
-        "the formation did not recover: median error of the last 2 s {end50} m"
-    );
-}
-
-fn no_leftovers(run_id: &str) {
-    let left: Vec<String> = std::fs::read_dir("/dev/shm")
-        .into_iter()
-        .flatten()
-        .flatten()
-        .filter_map(|e| e.file_name().into_string().ok())
-        .filter(|n| n.contains(&format!("cohort_{run_id}.")))
-        .collect();
-    assert!(left.is_empty(), "shared memory left behind: {left:?}");
 }
 
 #[test]
@@ -374,7 +228,7 @@ fn a_secondary_host_on_another_clock_runs_on_the_primary_s() {
     );
     converged(
         &out_a,
-        &out_b,
+        &[&out_b],
         &format!("skew {skew} ns, estimated offset {offset} ns"),
     );
     // No sample went unused as too old: the links' ages are on one clock.
@@ -387,59 +241,6 @@ fn a_secondary_host_on_another_clock_runs_on_the_primary_s() {
     }
     no_leftovers(&run_id);
 }
-
-/// `cohort status <run> --host a` answers on the primary; on b it says where to ask:
-/// runtime control is request-response, which the tunnel does not relay.
-fn status_only_on_the_primary(run_id: &str) {
-    let on = |tag: &str| {
-        let o = Command::new(cohort())
-            .args(["status", run_id, "--host", tag])
-            .output()
-            .expect("cohort status");
-        let text = format!(
-            "{}{}",
-            String::from_utf8_lossy(&o.stdout),
-            String::from_utf8_lossy(&o.stderr)
-        );
-        (o.status.success(), text)
-    };
-    let ((ok_a, text_a), (ok_b, text_b)) = (on("a"), on("b"));
-    assert!(
-        ok_a && text_a.contains("spanning tree"),
-        "cohort status on a: {text_a}"
-    );
-    assert!(
-        !ok_b && text_b.contains("not the primary"),
-        "cohort status on b: {text_b}"
-    );
-}
-
-/// One host's share of a lockstep run ([`LOCKSTEP_RUN`]), its processes waiting by `wait`.
-fn lockstep_host(
-    run_id: &str,
-    tag: &str,
-    only: &str,
-    out: &Path,
-    tunnel: [&str; 2],
-    wait: &str,
-) -> Child {
-    Command::new(cohort())
-        .args(LOCKSTEP_RUN)
-        .args([
-            "--run-id", run_id, "--host", tag, "--only", only, "--wait", wait,
-        ])
-        .args(tunnel)
-        .arg("--out")
-        .arg(out)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawning cohort run")
-}
-
-/// Two seconds of sim2-novel in lockstep: 2 000 ticks, each two tunnel hops (sensor out,
-/// command back).
-const LOCKSTEP_RUN: [&str; 5] = ["run", "sim2-novel", "--quiet", "--duration", "2"];
 
 #[test]
 fn lockstep_across_hosts_equals_the_in_process_engine_byte_for_byte() {
@@ -488,7 +289,7 @@ fn lockstep_across_hosts_with_sleeping_processes_is_woken_by_the_tunnels() {
 /// `wait`, compared byte for byte with the in-process engine; the two run folders.
 fn lockstep_across_hosts(wait: &str) -> (PathBuf, PathBuf) {
     let run_id = unique("lock");
-    let (out_a, out_b, out_ref) = (scratch("a"), scratch("b"), scratch("ref"));
+    let (out_a, out_b) = (scratch("a"), scratch("b"));
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let t0 = Instant::now();
     let a = lockstep_host(
@@ -496,7 +297,7 @@ fn lockstep_across_hosts(wait: &str) -> (PathBuf, PathBuf) {
         "a",
         "plant,leader,topology,recorder",
         &out_a,
-        ["--tunnel-listen", &endpoint],
+        &["--tunnel-listen", &endpoint],
         wait,
     );
     let b = lockstep_host(
@@ -504,36 +305,18 @@ fn lockstep_across_hosts(wait: &str) -> (PathBuf, PathBuf) {
         "b",
         "agents",
         &out_b,
-        ["--tunnel-connect", &endpoint],
+        &["--tunnel-connect", &endpoint],
         wait,
     );
     // Mid-run (the run takes 5-7 s once the tunnel is up; cohort status only reads).
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while !std::fs::read_to_string(out_a.join("tunnel.json"))
-        .is_ok_and(|t| t.contains("\"up\": true"))
-    {
-        assert!(Instant::now() < deadline, "host a's tunnel did not come up");
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    std::thread::sleep(Duration::from_millis(1500));
-    status_only_on_the_primary(&run_id);
+    tunnel_up(&out_a, Duration::from_millis(1500));
+    status_on_hosts(&run_id, &["a", "b"]);
     let (status_a, text_a) = finish(a, Duration::from_secs(300));
     let (status_b, text_b) = finish(b, Duration::from_secs(60));
     let wall = t0.elapsed();
     assert!(status_a.success(), "host a failed ({status_a}):\n{text_a}");
     assert!(status_b.success(), "host b failed ({status_b}):\n{text_b}");
-    let reference = Command::new(cohort())
-        .args(LOCKSTEP_RUN)
-        .args(["--engine", "in-process", "--out"])
-        .arg(&out_ref)
-        .output()
-        .expect("running the in-process engine");
-    assert!(reference.status.success(), "{reference:?}");
-    for file in ["trajectory.csv", "events.csv", "scenario.toml"] {
-        let split = std::fs::read(out_a.join(file)).expect(file);
-        let one = std::fs::read(out_ref.join(file)).expect(file);
-        assert!(split == one, "{file} differs from the in-process engine's");
-    }
+    same_as_in_process(&out_a);
     let summary = json(&out_a.join("summary.json"));
     assert_eq!(summary["mode"], "lockstep");
     eprintln!(
@@ -543,6 +326,49 @@ fn lockstep_across_hosts(wait: &str) -> (PathBuf, PathBuf) {
     );
     no_leftovers(&run_id);
     (out_a, out_b)
+}
+
+/// Runtime control from the agents' host in lockstep: a `cohort link` issued on host b
+/// reaches the topology manager on a through the tunnels, takes effect at the tick it
+/// answers, is logged there, and the run replays byte for byte in process (the replay
+/// applies the logged change at that tick). Negative control: the same run without the
+/// change differs.
+#[test]
+fn a_link_cut_on_the_agents_host_takes_effect_and_the_run_replays_byte_for_byte() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let run_id = unique("steer");
+    let (out_a, out_b) = (scratch("a"), scratch("b"));
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let primary = "plant,leader,topology,recorder";
+    let a = lockstep_host(
+        &run_id,
+        "a",
+        primary,
+        &out_a,
+        &["--tunnel-listen", &endpoint],
+        "yield",
+    );
+    let b = lockstep_host(
+        &run_id,
+        "b",
+        "agents",
+        &out_b,
+        &["--tunnel-connect", &endpoint],
+        "yield",
+    );
+    tunnel_up(&out_a, Duration::from_millis(300));
+    let tick = link_from("b", &run_id, "disable", "2", "1");
+    let (status_a, text_a) = finish(a, Duration::from_secs(300));
+    let (status_b, text_b) = finish(b, Duration::from_secs(60));
+    assert!(status_a.success(), "host a failed ({status_a}):\n{text_a}");
+    assert!(status_b.success(), "host b failed ({status_b}):\n{text_b}");
+    assert!(
+        commands(&out_a).contains(&(tick, "disable link=2<-1".to_string())),
+        "events.csv logs the link command from host b at tick {tick}: {:?}",
+        commands(&out_a)
+    );
+    replays_and_differs_from_the_plain_run(&out_a);
+    no_leftovers(&run_id);
 }
 
 #[test]

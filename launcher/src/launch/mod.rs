@@ -420,8 +420,16 @@ fn launch_inner(
     let _ = ports.send(control::STOP);
     external::await_departure(&plan);
     if let Some(s) = live.split.as_mut() {
-        // Let STOP cross, and the other hosts' roles end, before the tunnel closes.
-        let deadline = Instant::now() + Duration::from_secs(if plan.primary { 3 } else { 0 });
+        // Let STOP cross, and the other hosts' roles end, before the tunnel closes; a
+        // secondary whose last role died lets its report of the death cross first.
+        let linger = if plan.primary {
+            Duration::from_secs(3)
+        } else if !sup.survived.is_empty() {
+            Duration::from_secs(1)
+        } else {
+            Duration::ZERO
+        };
+        let deadline = Instant::now() + linger;
         while s.tunnel.is_some() && Instant::now() < deadline {
             s.refresh();
             if s.status.peers.iter().all(|p| p.done || p.silent_ms > 1000) {
@@ -737,7 +745,9 @@ fn supervise_run(
             return None;
         }
         if procs.iter_mut().all(|p| p.poll().is_some()) {
-            return None;
+            // The last may have ended since the supervisor looked: it sees them now (a
+            // death is then reported to the primary, or ends the run), not never.
+            return sup.poll(procs);
         }
         std::thread::sleep(Duration::from_millis(10));
     }

@@ -7,7 +7,7 @@
 
 use cohort_agents::{Agent, LawSpec};
 use cohort_engine::{Freshness, Model};
-use cohort_ipc::contract::{self, ControlSettings, EventService, EventSettings, PubSubService};
+use cohort_ipc::contract::{self, EventService, EventSettings, PubSubService};
 use cohort_ipc_schema::graph::{CLOCK_BATCH, LOOKAHEAD};
 use cohort_ipc_schema::layout::{FieldType, TypeLayout, layouts};
 use cohort_ipc_schema::{self as s, names, process_index};
@@ -36,7 +36,6 @@ pub struct Contract {
     pub types: Vec<TypeJson>,
     pub publish_subscribe: Vec<PubSubService>,
     pub events: Events,
-    pub request_response: ControlSettings,
     pub wake_flags: WakeFlagsJson,
     pub laws: Vec<LawSlots>,
     /// With `--scenario` and `--vehicle`: that agent's part.
@@ -486,7 +485,6 @@ pub fn contract(
             services: contract::event_services(),
             wake_names: contract::WAKE_NAMES,
         },
-        request_response: contract::control_settings(),
         wake_flags: WakeFlagsJson {
             shm_name: format!("/{}", cohort_ipc::wake_flags::segment_name(id)),
             size: cohort_ipc::wake_flags::SIZE,

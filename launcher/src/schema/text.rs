@@ -73,7 +73,7 @@ pub fn text(c: &Contract) -> String {
     line(
         &mut out,
         format!(
-            "  {:<22} {:<13} {:>6} {:>8} {:>8} {:>7} {:>6}",
+            "  {:<22} {:<15} {:>6} {:>8} {:>8} {:>7} {:>6}",
             "service", "type", "pubs", "subs", "nodes", "buffer", "hosts"
         ),
     );
@@ -81,7 +81,7 @@ pub fn text(c: &Contract) -> String {
         line(
             &mut out,
             format!(
-                "  {:<22} {:<13} {:>6} {:>8} {:>8} {:>7} {:>6}",
+                "  {:<22} {:<15} {:>6} {:>8} {:>8} {:>7} {:>6}",
                 p.name,
                 p.payload,
                 p.max_publishers,
@@ -102,14 +102,6 @@ pub fn text(c: &Contract) -> String {
             e.max_listeners,
             e.max_nodes.text(),
             e.event_id_max_value
-        ),
-    );
-    let r = &c.request_response;
-    line(
-        &mut out,
-        format!(
-            "Request-response {}: {} -> {}, max_servers {}, max_clients {}, max_nodes {}",
-            r.name, r.request, r.response, r.max_servers, r.max_clients, r.max_nodes
         ),
     );
     line(&mut out, String::new());

@@ -5,7 +5,7 @@
 //! many events preceded it. It needs no input, so a driver may run it ahead of the plant.
 //!
 //! Runtime control, in every engine: between ticks ([`Task::serve`]) the manager answers
-//! the pending requests of its control server. Ticks up to `next - 1` are already
+//! the pending requests of its control server (from any host of the run). Ticks up to `next - 1` are already
 //! published, so a change takes effect at `next` (`TopologyStep::apply(next - 1, ..)`) and
 //! the answer says so. A `VEHICLE_DIED` request (the launcher, when an agent process dies)
 //! marks the vehicle lost from `next` on and publishes a `VEHICLE_LOST` notice, which tells
@@ -36,7 +36,7 @@ pub struct TopologyTask {
     publisher: Outbox<Topology>,
     events: Outbox<EventRecord>,
     lost: Outbox<RunControl>,
-    server: Box<dyn ControlServer>,
+    server: ControlServer,
 }
 
 impl TopologyTask {
@@ -158,6 +158,9 @@ impl TopologyTask {
             graph_name_len: 0,
             reserved: 0,
             graph_name: [0; GRAPH_NAME_LEN],
+            // The server stamps the request's.
+            client: 0,
+            sequence: 0,
         };
         if let Some(a) = &self.last {
             response.graph = a.graph;
@@ -216,7 +219,7 @@ impl Task for TopologyTask {
 
     /// Answers every pending request.
     fn serve(&mut self, ctx: &Ctx) -> anyhow::Result<()> {
-        while let Some(request) = self.server.next()? {
+        while let Some(request) = self.server.take()? {
             let response = self.handle(&request, ctx.plant_tick)?;
             // A client that gave up before the answer is no error of the run.
             if let Err(e) = self.server.answer(response) {
