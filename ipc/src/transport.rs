@@ -509,20 +509,29 @@ impl Run {
         match result {
             Ok(factory) => Ok(factory),
             Err(EventOpenOrCreateError::EventOpenError(EventOpenError::IncompatibleAttributes)) => {
-                Err(IpcError::SchemaMismatch {
-                    service: service.to_string(),
-                    theirs: self.their_version(&name, MessagingPattern::Event),
-                    ours: self.schema,
-                })
+                Err(self.event_mismatch(service, &name))
             }
             Err(e) => Err(iox("opening event", service, e)),
         }
     }
 
-    /// A notifier of the event `service`.
-    pub fn notifier(&self, service: &str) -> Result<Wake, IpcError> {
-        let notifier = self
-            .event(service)?
+    /// An event `service` (iceoryx2 name `name`) that exists with another schema version.
+    fn event_mismatch(&self, service: &str, name: &ServiceName) -> IpcError {
+        IpcError::SchemaMismatch {
+            service: service.to_string(),
+            theirs: self.their_version(name, MessagingPattern::Event),
+            ours: self.schema,
+        }
+    }
+
+    /// A notifier on the event `factory` of `service`, notifying only while `peer` sleeps
+    /// if given.
+    fn wake_on(
+        factory: &iceoryx2::service::port_factory::event::PortFactory<Svc>,
+        service: &str,
+        peer: Option<PeerFlag>,
+    ) -> Result<Wake, IpcError> {
+        let notifier = factory
             .notifier_builder()
             .create()
             .map_err(|e| iox("creating notifier", service, e))?;
@@ -530,8 +539,13 @@ impl Run {
             notifier,
             service: service.to_string(),
             warned: std::cell::Cell::new(false),
-            peer: None,
+            peer,
         })
+    }
+
+    /// A notifier of the event `service`.
+    pub fn notifier(&self, service: &str) -> Result<Wake, IpcError> {
+        Self::wake_on(&self.event(service)?, service, None)
     }
 
     /// A listener of the event `service`. Only create one for a process that really sleeps
@@ -571,27 +585,12 @@ impl Run {
             Ok(factory) => factory,
             Err(EventOpenError::DoesNotExist) => return Ok(None),
             Err(EventOpenError::IncompatibleAttributes) => {
-                return Err(IpcError::SchemaMismatch {
-                    service: service.clone(),
-                    theirs: self.their_version(&name, MessagingPattern::Event),
-                    ours: self.schema,
-                });
+                return Err(self.event_mismatch(&service, &name));
             }
             Err(e) => return Err(iox("opening event", &service, e)),
         };
-        let notifier = factory
-            .notifier_builder()
-            .create()
-            .map_err(|e| iox("creating notifier", &service, e))?;
-        Ok(Some(Wake {
-            notifier,
-            service,
-            warned: std::cell::Cell::new(false),
-            peer: Some(PeerFlag::new(
-                self.flags.clone(),
-                cohort_ipc_schema::process_index::TUNNEL,
-            )),
-        }))
+        let peer = PeerFlag::new(self.flags.clone(), cohort_ipc_schema::process_index::TUNNEL);
+        Self::wake_on(&factory, &service, Some(peer)).map(Some)
     }
 }
 

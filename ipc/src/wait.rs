@@ -343,14 +343,22 @@ pub fn sleep_on(wakeups: &[&dyn Wakeup], slice: Duration) -> u64 {
     if pending != 0 {
         return pending;
     }
-    let mut pollfds: Vec<libc::pollfd> = wakeups
-        .iter()
-        .map(|w| libc::pollfd {
+    // On the stack: a role sleeps thousands of times a second. The bitmask holds 64.
+    debug_assert!(wakeups.len() <= 64, "sleep_on takes at most 64 wake-ups");
+    let unused = libc::pollfd {
+        fd: -1,
+        events: 0,
+        revents: 0,
+    };
+    let mut pollfds = [unused; 64];
+    for (p, w) in pollfds.iter_mut().zip(wakeups) {
+        *p = libc::pollfd {
             fd: w.descriptor(),
             events: libc::POLLIN,
             revents: 0,
-        })
-        .collect();
+        };
+    }
+    let count = wakeups.len().min(pollfds.len());
     let timeout = libc::timespec {
         tv_sec: slice.as_secs() as libc::time_t,
         tv_nsec: slice.subsec_nanos() as libc::c_long,
@@ -359,7 +367,7 @@ pub fn sleep_on(wakeups: &[&dyn Wakeup], slice: Duration) -> u64 {
     let ready = unsafe {
         libc::ppoll(
             pollfds.as_mut_ptr(),
-            pollfds.len() as libc::nfds_t,
+            count as libc::nfds_t,
             &timeout,
             std::ptr::null(),
         )

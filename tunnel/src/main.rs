@@ -249,13 +249,16 @@ fn relay(
     // arrival is for, so it would wake every sleeper for each of the 1 kHz arrivals (on 2
     // cores the agents behind the tunnel then stalled); a realtime wait has a deadline
     // and rechecks within `cohort_ipc::wait::UNTIL_SLICE`.
-    let sleepers: Vec<Wake> = placement
-        .indices()
-        .filter(|_| !args.realtime)
-        .filter_map(Role::from_index)
-        .map(|role| run.wake_of(&role.wake()))
-        .collect::<Result<_, _>>()
-        .context("opening this host's wake events")?;
+    let sleepers: Vec<Wake> = if args.realtime {
+        Vec::new()
+    } else {
+        placement
+            .indices()
+            .filter_map(Role::from_index)
+            .map(|role| run.wake_of(&role.wake()))
+            .collect::<Result<_, _>>()
+            .context("opening this host's wake events")?
+    };
     let mut arrived = false;
     let mut woke = Woke::default();
     let beacon_name = names::tunnel_beacon(&args.run_id);
