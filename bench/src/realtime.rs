@@ -10,22 +10,24 @@
 //! command. With `timer` an agent reads its sample at its own deadline and commands a fifth
 //! of a period later, so the plant applies a command two plant periods after its state;
 //! with `sensor` the sample wakes the agent and the command is in by the plant's next
-//! period. Each cell runs `--repeat` times; the table shows the medians of the runs'
-//! percentiles and each cell's response p99 as a ratio to the timer's of the same fleet.
+//! period. `--idle` runs each cell with the host's CPUs kept awake in one of the ways of
+//! `cohort run --idle`, which shows what a sleeping CPU's wake-up adds to the tail. Each cell runs `--repeat` times; the table shows the medians of the
+//! runs' percentiles and each cell's response p99 as a ratio to the timer's of the same
+//! fleet and idle.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use cohort_engine::Overrides;
 use cohort_launcher::launch::{ProcessArgs, launch};
-use cohort_launcher::{Mode, SharedArgs, TriggerArg};
+use cohort_launcher::{Idle, Mode, SharedArgs, TriggerArg};
 use cohort_runtime::timing::{Figures, LatencyReport};
 
 use super::lockstep::fleet_model_with;
 use super::machine::Machine;
 
 /// Version of the JSON layout.
-pub const JSON_SCHEMA: &str = "cohort.bench.realtime/1";
+pub const JSON_SCHEMA: &str = "cohort.bench.realtime/2";
 
 /// `cohort bench realtime`: the controllers' response and end-to-end time per trigger.
 #[derive(clap::Args, Debug, Clone)]
@@ -51,6 +53,11 @@ pub struct RealtimeBenchArgs {
         default_values_t = [TriggerArg::Timer, TriggerArg::Sensor]
     )]
     pub triggers: Vec<TriggerArg>,
+    /// How the host's CPUs idle during each run, comma separated (`cohort run --idle`):
+    /// awake (a zero-latency PM QoS request, `cohort run`'s default), spin (and an
+    /// idle-class spinner per CPU), os (left to the OS).
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [Idle::Awake])]
+    pub idle: Vec<Idle>,
     /// Simulated (= wall-clock) seconds per run [default: the scenario's own (sim2-novel
     /// 20 s, sim2-novel-64 30 s), so that its bound is judged from its settle time on].
     #[arg(long, value_name = "S")]
@@ -71,11 +78,12 @@ pub struct RealtimeBenchArgs {
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct RealtimeCell {
     pub vehicles: usize,
+    pub idle: Idle,
     pub trigger: TriggerArg,
     pub response: Vec<Figures>,
     pub end_to_end: Vec<Figures>,
     pub bound_met: Vec<bool>,
-    /// The median response p99 over the timer's of the same fleet.
+    /// The median response p99 over the timer's of the same fleet and idle.
     pub ratio_to_timer: Option<f64>,
 }
 
@@ -104,6 +112,7 @@ impl RealtimeReport {
     pub fn table(&self) -> String {
         let header = [
             "vehicles",
+            "idle",
             "trigger",
             "response p50",
             "p99",
@@ -128,6 +137,7 @@ impl RealtimeReport {
             let met = c.bound_met.iter().filter(|&&m| m).count();
             rows.push(vec![
                 c.vehicles.to_string(),
+                c.idle.name().to_string(),
                 c.trigger.trigger().name().to_string(),
                 r(|f| f.p50_us),
                 r(|f| f.p99_us),
@@ -154,7 +164,7 @@ impl RealtimeReport {
             m.kernel,
             m.build
         );
-        out.push_str(&crate::table::aligned(&rows, &[1], false));
+        out.push_str(&crate::table::aligned(&rows, &[1, 2], false));
         out
     }
 }
@@ -170,17 +180,25 @@ pub fn realtime(args: &RealtimeBenchArgs) -> Result<RealtimeReport> {
     // Fail before the first run if the binaries are missing.
     cohort_launcher::launch::find_bin_dir(args.bin_dir.as_deref())?;
     let machine = Machine::probe();
-    let process = ProcessArgs {
-        shared: SharedArgs::default(),
-        bin_dir: args.bin_dir.clone(),
-        mode: Mode::Realtime,
-        ..ProcessArgs::default()
-    };
+    if args.idle.is_empty() || args.triggers.is_empty() {
+        bail!("--idle and --triggers need at least one value each");
+    }
     let scratch =
         std::env::temp_dir().join(format!("cohort-bench-realtime-{}", std::process::id()));
     let mut results = Vec::new();
     let measured = (|| -> Result<()> {
-        for &n in &args.vehicles {
+        for (&n, &idle) in args
+            .vehicles
+            .iter()
+            .flat_map(|n| args.idle.iter().map(move |i| (n, i)))
+        {
+            let process = ProcessArgs {
+                shared: SharedArgs::default(),
+                bin_dir: args.bin_dir.clone(),
+                mode: Mode::Realtime,
+                idle,
+                ..ProcessArgs::default()
+            };
             let mut cells: Vec<RealtimeCell> = Vec::new();
             for &t in &args.triggers {
                 let overrides = Overrides {
@@ -191,6 +209,7 @@ pub fn realtime(args: &RealtimeBenchArgs) -> Result<RealtimeReport> {
                 let model = fleet_model_with(n, overrides)?;
                 let mut cell = RealtimeCell {
                     vehicles: n,
+                    idle,
                     trigger: t,
                     response: Vec::new(),
                     end_to_end: Vec::new(),
@@ -199,13 +218,15 @@ pub fn realtime(args: &RealtimeBenchArgs) -> Result<RealtimeReport> {
                 };
                 for i in 0..args.repeat {
                     eprintln!(
-                        "cohort bench realtime: {} ({n} vehicles) --trigger {}, run {}/{}",
+                        "cohort bench realtime: {} ({n} vehicles) --idle {} --trigger {}, run {}/{}",
                         model.r.name,
+                        idle.name(),
                         t.trigger().name(),
                         i + 1,
                         args.repeat
                     );
-                    let out = scratch.join(format!("{n}-{}-{i}", t.trigger().name()));
+                    let out =
+                        scratch.join(format!("{n}-{}-{}-{i}", idle.name(), t.trigger().name()));
                     let summary = launch(&model, &out, &process, true).with_context(|| {
                         format!("running {} --trigger {}", model.r.name, t.trigger().name())
                     })?;

@@ -54,6 +54,30 @@ impl TriggerArg {
     }
 }
 
+/// `--idle`: how a realtime run keeps the host's CPUs out of their idle sleep
+/// ([`cohort_os::awake::KeepAwake`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Idle {
+    /// A zero-latency PM QoS request.
+    #[default]
+    Awake,
+    /// The request, and an idle-class spinner per CPU.
+    Spin,
+    /// Left to the operating system.
+    Os,
+}
+
+impl Idle {
+    pub fn name(self) -> &'static str {
+        match self {
+            Idle::Awake => "awake",
+            Idle::Spin => "spin",
+            Idle::Os => "os",
+        }
+    }
+}
+
 /// Default of `--watchdog`.
 pub const DEFAULT_WATCHDOG_S: f64 = 10.0;
 

@@ -22,4 +22,4 @@ pub mod launch;
 pub mod schema;
 pub mod watch;
 
-pub use args::{Mode, RoleArgs, SharedArgs, TriggerArg};
+pub use args::{Idle, Mode, RoleArgs, SharedArgs, TriggerArg};

@@ -293,6 +293,10 @@ pub struct Part {
     pub response: Option<Figures>,
     /// Counters worth a look (samples dropped by overflow, ...).
     pub notes: BTreeMap<String, u64>,
+    /// The launcher's bare loop only: how the host's CPUs were kept out of their idle
+    /// sleep during the run (`cohort run --idle`); `None`: left to the OS.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub awake: Option<cohort_os::awake::Awake>,
 }
 
 impl Part {
@@ -533,6 +537,29 @@ impl Probe {
     }
 }
 
+/// How the CPUs idled during the run, for the end-of-run table.
+fn idle_line(awake: Option<&cohort_os::awake::Awake>) -> String {
+    let Some(a) = awake else {
+        return "idle: left to the OS (--idle os)\n".into();
+    };
+    let request = if a.latency_request {
+        "zero-latency PM QoS request held".to_string()
+    } else {
+        format!(
+            "no PM QoS request ({})",
+            a.latency_error.as_deref().unwrap_or("refused")
+        )
+    };
+    let driver = a.cpuidle_driver.as_deref().unwrap_or("unknown");
+    let spinners = if a.spinning_cpus.is_empty() {
+        String::new()
+    } else {
+        let cpus: Vec<String> = a.spinning_cpus.iter().map(usize::to_string).collect();
+        format!("; idle-class spinners on CPUs {}", cpus.join(","))
+    };
+    format!("idle: CPUs kept awake ({request}, cpuidle driver {driver}{spinners})\n")
+}
+
 /// `latency.json`: every process's part, the launcher's bare timer loop, and the
 /// end-to-end figures, side by side.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
@@ -610,6 +637,7 @@ impl LatencyReport {
         for (name, p) in &self.processes {
             out.push_str(&row(name, p));
         }
+        out.push_str(&idle_line(self.host.awake.as_ref()));
         if let Some(e) = &self.response {
             out.push_str(&format!(
                 "response (sensor published -> command published): p50 {} us, p99 {} us, p99.9 {} us, max {} us ({} commands)\n",

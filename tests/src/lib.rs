@@ -95,11 +95,61 @@ pub fn unique(tag: &str) -> String {
     )
 }
 
-/// An empty scratch folder path under the temp dir (not created).
+/// An empty scratch folder path under the temp dir (not created). The test binary
+/// removes it when it exits, unless one of its tests failed (then the folders stay for a
+/// look, and the binary lists them) or `COHORT_KEEP_SCRATCH` is set.
 pub fn scratch(tag: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("cohort-test-{}", unique(tag)));
     let _ = std::fs::remove_dir_all(&dir);
+    scratch::track(&dir);
     dir
+}
+
+/// The scratch folders of this test binary, removed at its exit.
+mod scratch {
+    use std::path::{Path, PathBuf};
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::{Mutex, Once};
+
+    static MADE: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+    /// A test panicked (a failed assertion, or a negative control's expected panic: then
+    /// the folders stay too, which costs only disk).
+    static PANICKED: AtomicBool = AtomicBool::new(false);
+
+    pub(super) fn track(dir: &Path) {
+        static HOOKS: Once = Once::new();
+        HOOKS.call_once(|| {
+            let before = std::panic::take_hook();
+            std::panic::set_hook(Box::new(move |info| {
+                PANICKED.store(true, Ordering::SeqCst);
+                before(info);
+            }));
+            // SAFETY: registers a plain `extern "C" fn` without arguments; the test
+            // harness's exit (normal or `process::exit`) runs it once.
+            unsafe { libc::atexit(remove_at_exit) };
+        });
+        MADE.lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(dir.to_path_buf());
+    }
+
+    extern "C" fn remove_at_exit() {
+        let made = std::mem::take(&mut *MADE.lock().unwrap_or_else(|e| e.into_inner()));
+        let kept: Vec<_> = made.into_iter().filter(|d| d.exists()).collect();
+        if kept.is_empty() {
+            return;
+        }
+        if PANICKED.load(Ordering::SeqCst) || std::env::var_os("COHORT_KEEP_SCRATCH").is_some() {
+            eprintln!("scratch folders kept ({}):", kept.len());
+            for d in &kept {
+                eprintln!("  {}", d.display());
+            }
+            return;
+        }
+        for d in kept {
+            let _ = std::fs::remove_dir_all(d);
+        }
+    }
 }
 
 /// `cohort run <scenario> --engine <engine> --quiet --out <out> <extra...>`.

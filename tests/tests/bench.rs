@@ -28,9 +28,7 @@ struct RealtimeCli {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("cohort-bench-test-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+    cohort_tests::scratch(&format!("bench-{name}"))
 }
 
 const TRANSPORTS: [&str; 6] = [
@@ -244,12 +242,13 @@ fn realtime_measures_both_triggers_and_their_ratio() {
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).expect("JSON written"))
             .expect("well-formed JSON");
-    assert_eq!(v["schema"], "cohort.bench.realtime/1");
+    assert_eq!(v["schema"], "cohort.bench.realtime/2");
     let results = v["results"].as_array().expect("results");
     assert_eq!(results.len(), 2, "{v}");
     for (cell, trigger) in results.iter().zip(["timer", "sensor"]) {
         assert_eq!(cell["trigger"], trigger);
         assert_eq!(cell["vehicles"], 5);
+        assert_eq!(cell["idle"], "awake");
         for figures in ["response", "end_to_end"] {
             let runs = cell[figures].as_array().expect("figures per run");
             assert_eq!(runs.len(), 1, "{cell}");

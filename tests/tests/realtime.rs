@@ -115,6 +115,18 @@ fn sim2_novel_converges_in_realtime_and_reports_its_latency() {
     }
     figures_ok(&lat["host"]["jitter"], "host");
     assert!(lat["host"]["loops"].as_u64().unwrap_or(0) > 0);
+    // The CPUs were kept awake (`--idle awake`, the default): the zero-latency request
+    // is held (the tests run as root) or its refusal named; no spinner.
+    let awake = &lat["host"]["awake"];
+    assert!(
+        awake["latency_request"] == true || awake["latency_error"].is_string(),
+        "{awake}"
+    );
+    assert_eq!(
+        awake["spinning_cpus"].as_array().map(Vec::len),
+        Some(0),
+        "{awake}"
+    );
     figures_ok(&lat["end_to_end"], "end to end");
     assert!(lat["end_to_end"]["count"].as_u64().unwrap_or(0) > 0);
     figures_ok(&lat["response"], "response");
@@ -164,11 +176,13 @@ fn sim2_novel_converges_in_realtime_and_reports_its_latency() {
 #[test]
 fn agents_woken_by_their_sensor_sample_answer_within_one_plant_period() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let out = realtime_run("rt-sensor", &["--trigger", "sensor"]);
+    // With the CPUs left to idle as the OS does (the same hand-overs, a slower tail).
+    let out = realtime_run("rt-sensor", &["--trigger", "sensor", "--idle", "os"]);
     let scenario = std::fs::read_to_string(out.join("scenario.toml")).unwrap_or_default();
     assert!(scenario.contains("trigger = \"sensor\""), "{scenario}");
     cohort_tests::assert_in_realtime_band(&out, 10.0, cohort_launcher::band::RECOVERY_S);
     let lat = json(&out.join("latency.json"));
+    assert!(lat["host"]["awake"].is_null(), "{}", lat["host"]);
     figures_ok(&lat["response"], "response");
     figures_ok(&lat["end_to_end"], "end to end");
     // 14 s of 200 Hz for 5 agents, less the start and the odd skipped period.

@@ -37,9 +37,10 @@ use cohort_ipc::transport;
 use cohort_ipc::tunnel::{Placement, TunnelStatus};
 use cohort_ipc_schema::{Party, Role, Service};
 use cohort_ipc_schema::{ProcessExit, RunControl, control, names, source};
+use cohort_os::sched::parse_cpus;
 use cohort_os::signals;
 
-use crate::args::{Mode, SharedArgs};
+use crate::args::{Idle, Mode, SharedArgs};
 use crate::band::{Band, realtime_band};
 pub use plan::{Plan, TUNNEL_BINARY, find_bin_dir, role_binaries};
 pub use procs::describe_status;
@@ -112,6 +113,15 @@ pub struct ProcessArgs {
     /// (a run over three hosts: 2 on each).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub peers: usize,
+    /// (--mode realtime) How the host's CPUs idle while the run lasts: awake (hold a
+    /// zero-latency PM QoS request, as cyclictest does: the cpuidle governor keeps every
+    /// CPU in its shallowest state; a kernel without a cpuidle driver, as on many virtual
+    /// machines, ignores it), spin (as awake, and a thread per CPU at SCHED_IDLE that spins
+    /// whenever nothing else runs, so that no CPU halts: for a machine whose CPUs are its
+    /// own; a virtual machine may be throttled by its host for it) or os (leave it to the
+    /// OS).
+    #[arg(long, value_enum, default_value_t = Idle::Awake)]
+    pub idle: Idle,
     /// Lockstep or realtime (set from `cohort run --mode`).
     #[arg(skip)]
     pub mode: Mode,
@@ -132,6 +142,7 @@ impl Default for ProcessArgs {
             zenoh_config: None,
             tunnel_period_us: 500,
             peers: 1,
+            idle: Idle::Awake,
             mode: Mode::Lockstep,
         }
     }
@@ -365,6 +376,14 @@ fn launch_inner(
         p.start_timeout(),
     );
     let started = Instant::now();
+    // Realtime: the CPUs kept out of their idle sleep on every host of the run, from
+    // before the start to the end.
+    let awake = (plan.mode.is_realtime() && failure.is_none() && p.idle != Idle::Os).then(|| {
+        let cpus = p.shared.cpus.as_deref().and_then(|c| parse_cpus(c).ok());
+        let awake = cohort_os::awake::KeepAwake::start(p.idle == Idle::Spin, cpus.as_deref());
+        tracing::info!(granted = ?awake.granted, "keeping the CPUs awake");
+        awake
+    });
     // Realtime: a bare timer loop at the plant's rate, in a thread of this process, for
     // the whole run: what the host alone does to a periodic loop.
     let host_stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -416,7 +435,11 @@ fn launch_inner(
 
     // Finish.
     shutdown(procs);
-    let host_part = host_thread.and_then(|t| t.join().ok());
+    let host_part = host_thread.and_then(|t| t.join().ok()).map(|mut part| {
+        part.awake = awake.as_ref().map(|a| a.granted.clone());
+        part
+    });
+    drop(awake);
     let _ = ports.send(control::STOP);
     external::await_departure(&plan);
     if let Some(s) = live.split.as_mut() {
