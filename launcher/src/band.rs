@@ -90,21 +90,37 @@ pub fn realtime_band(m: &Model, dir: &Path) -> anyhow::Result<Band> {
     })
 }
 
-/// Names, next to every excursion of `summary`, the host stall it followed (one that
-/// began at most [`RECOVERY_S`] plus its own length before it; stall times are wall
-/// seconds from the run's origin, turned into simulated time by `speed`), and judges the
-/// bound again: a run whose every excursion followed a host stall met it. Returns how
-/// many excursions were the host's.
+/// Names, next to every excursion of `summary`, the host stall it followed, and judges
+/// the bound again: a run whose every excursion was the host's met it. An excursion is
+/// the host's when it lies wholly within the recovery windows of host stalls (a stall's
+/// window runs from its start to [`RECOVERY_S`] after its end; windows that overlap join):
+/// one that outlasts them is the control's, however it began. Stall times are wall
+/// seconds from the run's origin, turned into simulated time by `speed`. The stall named
+/// is the longest whose window holds the excursion's start. Returns how many excursions
+/// were the host's.
 pub fn attribute_stalls(summary: &mut Summary, host_stalls: &[Stall], speed: f64) -> u64 {
+    let window = |s: &Stall| {
+        let start = s.t * speed;
+        (
+            start - 0.005,
+            start + s.length_ms * 1e-3 * speed + RECOVERY_S,
+        )
+    };
+    let mut windows: Vec<(f64, f64)> = host_stalls.iter().map(window).collect();
+    windows.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut joined: Vec<(f64, f64)> = Vec::with_capacity(windows.len());
+    for (from, to) in windows {
+        match joined.last_mut() {
+            Some(last) if from <= last.1 => last.1 = last.1.max(to),
+            _ => joined.push((from, to)),
+        }
+    }
     let mut excused = 0;
     for e in &mut summary.excursions {
+        let covered = joined.iter().any(|&(a, b)| a <= e.from && e.to <= b);
         e.after_host_stall = host_stalls
             .iter()
-            .filter(|s| {
-                let start = s.t * speed;
-                let end = start + s.length_ms * 1e-3 * speed;
-                e.from >= start - 0.005 && e.from <= end + RECOVERY_S
-            })
+            .filter(|s| covered && (window(s).0..=window(s).1).contains(&e.from))
             .max_by(|a, b| a.length_ms.total_cmp(&b.length_ms))
             .copied();
         excused += u64::from(e.after_host_stall.is_some());
@@ -182,6 +198,26 @@ mod tests {
         let mut s = summary(vec![excursion(12.1), excursion(15.0)]);
         assert_eq!(attribute_stalls(&mut s, &[stall], 1.0), 1);
         assert!(!s.bound_met);
+    }
+
+    #[test]
+    fn an_excursion_that_outlasts_the_recovery_is_the_controls() {
+        let stall = |t| Stall { t, length_ms: 50.0 };
+        // Begins right after the stall but lasts past its recovery window (12.05 + 2 s).
+        let mut long = excursion(12.03);
+        long.to = 14.5;
+        let mut s = summary(vec![long]);
+        assert_eq!(attribute_stalls(&mut s, &[stall(12.0)], 1.0), 0);
+        assert!(!s.bound_met);
+        assert_eq!(s.excursions[0].after_host_stall, None);
+        // Control: a second stall whose window joins the first's covers it.
+        let mut s = summary(vec![long]);
+        assert_eq!(
+            attribute_stalls(&mut s, &[stall(13.5), stall(12.0)], 1.0),
+            1
+        );
+        assert!(s.bound_met);
+        assert_eq!(s.excursions[0].after_host_stall, Some(stall(12.0)));
     }
 
     #[test]

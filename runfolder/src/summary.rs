@@ -192,8 +192,9 @@ pub struct Excursion {
     #[serde(default, deserialize_with = "nan_if_null")]
     pub heading_peak: f64,
     /// Realtime: the host stall (measured by the launcher's bare timer loop) that began
-    /// before it, within the recovery time; such an excursion is the host's, not the
-    /// control's, and does not count against the bound.
+    /// before it, when the excursion lies wholly within the recovery windows of host
+    /// stalls; such an excursion is the host's, not the control's, and does not count
+    /// against the bound.
     #[serde(default)]
     pub after_host_stall: Option<Stall>,
 }

@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::sync::LazyLock;
 use std::sync::atomic::{AtomicU32, Ordering};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// The binaries the end-to-end tests run, all built from the `cohort` package.
 pub const BINARIES: [&str; 7] = [
@@ -231,6 +231,36 @@ pub fn lines(path: &Path) -> usize {
     std::fs::read(path)
         .map(|b| b.iter().filter(|&&c| c == b'\n').count())
         .unwrap_or(0)
+}
+
+/// The simulated time (`t`) of the last whole row of a run folder's `trajectory.csv`, if
+/// it has one: how far a run has come, also when its recorder could not keep every tick
+/// (a realtime recorder starved by the processes of several hosts on two cores).
+pub fn recorded_time(out: &Path) -> Option<f64> {
+    use std::io::{Read as _, Seek as _, SeekFrom};
+    let mut file = std::fs::File::open(out.join("trajectory.csv")).ok()?;
+    let len = file.metadata().ok()?.len();
+    file.seek(SeekFrom::Start(len.saturating_sub(8192))).ok()?;
+    let mut tail = Vec::new();
+    file.read_to_end(&mut tail).ok()?;
+    let whole = &tail[..tail.iter().rposition(|&c| c == b'\n')?];
+    let last = whole.rsplit(|&c| c == b'\n').next()?;
+    let t = std::str::from_utf8(last).ok()?.split(',').nth(1)?;
+    t.parse().ok()
+}
+
+/// Waits until a run folder's trajectory reaches simulated time `t` (see
+/// [`recorded_time`]); panics naming `what` after `timeout`.
+pub fn wait_recorded(out: &Path, t: f64, timeout: Duration, what: &str) {
+    let deadline = Instant::now() + timeout;
+    while recorded_time(out).is_none_or(|at| at < t) {
+        assert!(
+            Instant::now() < deadline,
+            "{what}: its trajectory did not reach t = {t} s within {timeout:?} (last row at {:?})",
+            recorded_time(out)
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 /// A file's bytes.

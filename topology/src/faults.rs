@@ -566,6 +566,20 @@ impl<T: Copy> LossyLink<T> {
     /// if the link counts as absent.
     pub fn step(&mut self, seed: u64, k: u64, sent: Option<(u64, T)>) -> Option<T> {
         let present = sent.is_some();
+        // A perfect link (no delay, no drops) with nothing in flight: a newer sample
+        // arrives at once, what the general path below does without moving the sample
+        // through the delay line (the in-process engine steps thousands of links a tick).
+        if self.loss.delay == 0 && self.loss.drop <= 0.0 && self.in_flight.is_empty() {
+            match sent {
+                Some((tick, value)) if self.last_sent.is_none_or(|last| tick > last) => {
+                    self.last_sent = Some(tick);
+                    self.held = Some(value);
+                }
+                Some(_) => {}
+                None => self.held = None,
+            }
+            return self.held;
+        }
         if let Some((tick, value)) = sent
             && self.last_sent.is_none_or(|last| tick > last)
         {
@@ -733,6 +747,34 @@ mod tests {
                 assert_eq!(got, want, "d = {d}, k = {k}");
             }
         }
+    }
+
+    #[test]
+    fn a_perfect_link_holds_the_newest_sample_since_it_was_last_absent() {
+        // Steps that skip ticks, see a sample again, or find the link absent; the
+        // expectation is the delay line's rule written out for delay 0.
+        let mut l = LossyLink::new(Link::new(3, 1), LinkLoss::default());
+        let (mut state, mut tick, mut last_sent, mut want) = (7u64, 0u64, None::<u64>, None);
+        for k in 0..2000u64 {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let roll = state >> 61;
+            if roll >= 2 {
+                tick += (roll - 2) % 2;
+            }
+            let sent = (roll != 0).then_some((tick, tick * 10));
+            match sent {
+                Some((t, v)) if last_sent.is_none_or(|s| t > s) => {
+                    last_sent = Some(t);
+                    want = Some(v);
+                }
+                Some(_) => {}
+                None => want = None,
+            }
+            assert_eq!(l.step(0, k, sent), want, "k = {k}");
+        }
+        assert_eq!(l.dropped(), 0);
     }
 
     #[test]

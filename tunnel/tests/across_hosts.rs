@@ -15,7 +15,6 @@
 //! command, which builds them) next to `cohort-tunnel` in the shared target directory.
 
 use std::path::PathBuf;
-use std::process::Child;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
@@ -29,58 +28,25 @@ static SERIAL: Mutex<()> = Mutex::new(());
 
 /// A realtime run of sim2-novel split over two "hosts": a (plant, leader, topology
 /// manager, recorder; its tunnel listens) and b (the agents, with `env_b`).
-struct Split {
-    run_id: String,
-    out_a: PathBuf,
-    out_b: PathBuf,
-    a: Child,
-    b: Child,
-}
-
-fn split(tag: &str, env_b: &[(&str, String)]) -> Split {
-    let run_id = unique(tag);
-    let (out_a, out_b) = (scratch("a"), scratch("b"));
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let a = host(
-        &run_id,
-        "a",
-        "plant,leader,topology,recorder",
-        &out_a,
-        &["--tunnel-listen".into(), endpoint.clone()],
-    );
-    let b = host_with(
+fn split(tag: &str, env_b: &[(&str, String)]) -> Hosts<2> {
+    Hosts::realtime(
+        tag,
         "sim2-novel",
         DURATION,
-        &run_id,
-        "b",
-        "agents",
-        &out_b,
-        &["--tunnel-connect".into(), endpoint],
-        env_b,
-    );
-    Split {
-        run_id,
-        out_a,
-        out_b,
-        a,
-        b,
-    }
+        [PRIMARY, "agents"],
+        [&[], env_b],
+    )
 }
 
 #[test]
 fn sim2_novel_converges_with_its_agents_behind_the_tunnel() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let Split {
-        run_id,
-        out_a,
-        out_b,
-        a,
-        b,
-    } = split("split", &[]);
+    let run = split("split", &[]);
+    let (run_id, [out_a, out_b]) = (run.run_id.clone(), run.outs.clone());
 
     // While it runs: neither host's processes touch the other's domain.
     let (dom_a, dom_b) = (format!("cohort_{run_id}.a_"), format!("cohort_{run_id}.b_"));
-    let (pid_a, pid_b) = (a.id(), b.id());
+    let (pid_a, pid_b) = (run.children[0].id(), run.children[1].id());
     let t0 = Instant::now();
     // Runtime control from either host, in realtime: `enable` of a link in force changes
     // nothing but is logged at the tick the manager answers.
@@ -104,10 +70,7 @@ fn sim2_novel_converges_with_its_agents_behind_the_tunnel() {
         own_b_max = own_b_max.max(own_b);
         checks += 1;
     }
-    let (status_a, text_a) = finish(a, Duration::from_secs(120));
-    let (status_b, text_b) = finish(b, Duration::from_secs(60));
-    assert!(status_a.success(), "host a failed ({status_a}):\n{text_a}");
-    assert!(status_b.success(), "host b failed ({status_b}):\n{text_b}");
+    run.finish();
     // The launcher and its tunnel, plant, leader, topology manager, recorder map their own
     // domain; on b the launcher, the tunnel and five agents.
     assert!(
@@ -164,13 +127,7 @@ fn without_the_tunnel_nothing_crosses() {
     let (out_a, out_b) = (scratch("a"), scratch("b"));
     let timeout = ["--ready-timeout".to_string(), "6".to_string()];
     let b = host(&run_id, "b", "agents", &out_b, &timeout);
-    let a = host(
-        &run_id,
-        "a",
-        "plant,leader,topology,recorder",
-        &out_a,
-        &timeout,
-    );
+    let a = host(&run_id, "a", PRIMARY, &out_a, &timeout);
     let (status_a, text_a) = finish(a, Duration::from_secs(60));
     assert!(
         !status_a.success(),
@@ -206,17 +163,9 @@ fn a_secondary_host_on_another_clock_runs_on_the_primary_s() {
     // 50 ms link timeout) and b's control deadlines would be 7 s off.
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let skew: i64 = 7_000_000_000;
-    let Split {
-        run_id,
-        out_a,
-        out_b,
-        a,
-        b,
-    } = split("skew", &[("COHORT_TEST_CLOCK_SKEW_NS", skew.to_string())]);
-    let (status_a, text_a) = finish(a, Duration::from_secs(120));
-    let (status_b, text_b) = finish(b, Duration::from_secs(60));
-    assert!(status_a.success(), "host a failed ({status_a}):\n{text_a}");
-    assert!(status_b.success(), "host b failed ({status_b}):\n{text_b}");
+    let run = split("skew", &[("COHORT_TEST_CLOCK_SKEW_NS", skew.to_string())]);
+    let (run_id, [out_a, out_b]) = (run.run_id.clone(), run.outs.clone());
+    run.finish();
     let tb = json(&out_b.join("tunnel.json"));
     let (offset, rtt) = (
         tb["offset_ns"].as_i64().expect("offset"),
@@ -288,34 +237,14 @@ fn lockstep_across_hosts_with_sleeping_processes_is_woken_by_the_tunnels() {
 /// A lockstep run split over two hosts (plant side / agents), its processes waiting by
 /// `wait`, compared byte for byte with the in-process engine; the two run folders.
 fn lockstep_across_hosts(wait: &str) -> (PathBuf, PathBuf) {
-    let run_id = unique("lock");
-    let (out_a, out_b) = (scratch("a"), scratch("b"));
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let t0 = Instant::now();
-    let a = lockstep_host(
-        &run_id,
-        "a",
-        "plant,leader,topology,recorder",
-        &out_a,
-        &["--tunnel-listen", &endpoint],
-        wait,
-    );
-    let b = lockstep_host(
-        &run_id,
-        "b",
-        "agents",
-        &out_b,
-        &["--tunnel-connect", &endpoint],
-        wait,
-    );
+    let run = Hosts::lockstep("lock", [PRIMARY, "agents"], wait);
+    let (run_id, [out_a, out_b]) = (run.run_id.clone(), run.outs.clone());
     // Mid-run (the run takes 5-7 s once the tunnel is up; cohort status only reads).
     tunnel_up(&out_a, Duration::from_millis(1500));
     status_on_hosts(&run_id, &["a", "b"]);
-    let (status_a, text_a) = finish(a, Duration::from_secs(300));
-    let (status_b, text_b) = finish(b, Duration::from_secs(60));
+    run.finish();
     let wall = t0.elapsed();
-    assert!(status_a.success(), "host a failed ({status_a}):\n{text_a}");
-    assert!(status_b.success(), "host b failed ({status_b}):\n{text_b}");
     same_as_in_process(&out_a);
     let summary = json(&out_a.join("summary.json"));
     assert_eq!(summary["mode"], "lockstep");
@@ -336,32 +265,11 @@ fn lockstep_across_hosts(wait: &str) -> (PathBuf, PathBuf) {
 #[test]
 fn a_link_cut_on_the_agents_host_takes_effect_and_the_run_replays_byte_for_byte() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let run_id = unique("steer");
-    let (out_a, out_b) = (scratch("a"), scratch("b"));
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let primary = "plant,leader,topology,recorder";
-    let a = lockstep_host(
-        &run_id,
-        "a",
-        primary,
-        &out_a,
-        &["--tunnel-listen", &endpoint],
-        "yield",
-    );
-    let b = lockstep_host(
-        &run_id,
-        "b",
-        "agents",
-        &out_b,
-        &["--tunnel-connect", &endpoint],
-        "yield",
-    );
+    let run = Hosts::lockstep("steer", [PRIMARY, "agents"], "yield");
+    let (run_id, out_a) = (run.run_id.clone(), run.out_a());
     tunnel_up(&out_a, Duration::from_millis(300));
     let tick = link_from("b", &run_id, "disable", "2", "1");
-    let (status_a, text_a) = finish(a, Duration::from_secs(300));
-    let (status_b, text_b) = finish(b, Duration::from_secs(60));
-    assert!(status_a.success(), "host a failed ({status_a}):\n{text_a}");
-    assert!(status_b.success(), "host b failed ({status_b}):\n{text_b}");
+    run.finish();
     assert!(
         commands(&out_a).contains(&(tick, "disable link=2<-1".to_string())),
         "events.csv logs the link command from host b at tick {tick}: {:?}",
@@ -375,43 +283,15 @@ fn a_link_cut_on_the_agents_host_takes_effect_and_the_run_replays_byte_for_byte(
 fn a_dead_agent_on_a_secondary_host_is_reported_to_the_primary() {
     // faults-vehicle-loss: nobody hears 2, and the scenario says the run goes on.
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let run_id = unique("death");
-    let (out_a, out_b) = (scratch("a"), scratch("b"));
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let scenario = "faults-vehicle-loss";
-    let a = host_with(
-        scenario,
-        14.0,
-        &run_id,
-        "a",
-        "plant,leader,topology,recorder",
-        &out_a,
-        &["--tunnel-listen".into(), endpoint.clone()],
-        &[],
-    );
-    let b = host_with(
-        scenario,
-        14.0,
-        &run_id,
-        "b",
-        "agents",
-        &out_b,
-        &["--tunnel-connect".into(), endpoint],
-        &[],
-    );
+    let run = Hosts::realtime("death", scenario, 14.0, [PRIMARY, "agents"], [&[], &[]]);
+    let (run_id, out_a) = (run.run_id.clone(), run.out_a());
     // Three seconds in, agent 2 (on host b, a child of b's launcher) dies.
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while cohort_tests::lines(&out_a.join("trajectory.csv")) < 1 + 6 * 3000 {
-        assert!(Instant::now() < deadline, "the split run did not get going");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let agent = cohort_tests::find_child(b.id(), &["cohort-agent", "--vehicle", "2"])
+    cohort_tests::wait_recorded(&out_a, 3.0, Duration::from_secs(60), "the split run");
+    let agent = cohort_tests::find_child(run.children[1].id(), &["cohort-agent", "--vehicle", "2"])
         .expect("agent 2 on host b");
     cohort_tests::signal(agent, libc::SIGKILL);
-    let (status_a, text_a) = finish(a, Duration::from_secs(120));
-    let (status_b, text_b) = finish(b, Duration::from_secs(60));
-    assert!(status_a.success(), "host a failed ({status_a}):\n{text_a}");
-    assert!(status_b.success(), "host b failed ({status_b}):\n{text_b}");
+    let [text_a, text_b] = run.finish();
     assert!(
         text_a.contains(&format!("agent-2 (pid {agent}, host b)"))
             && text_a.contains("the run goes on"),

@@ -12,12 +12,11 @@
 //!
 //! Needs the root workspace's binaries next to `cohort-tunnel`, as `across_hosts.rs`.
 
-use std::path::{Path, PathBuf};
-use std::process::Child;
+use std::path::Path;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use cohort_tests::{scratch, summary as json_summary, unique};
+use cohort_tests::summary as json_summary;
 
 mod common;
 use common::*;
@@ -25,70 +24,21 @@ use common::*;
 /// The realtime runs share two cores: one test at a time.
 static SERIAL: Mutex<()> = Mutex::new(());
 
-const PRIMARY: &str = "plant,leader,topology,recorder";
 /// Agents 1 and 2 on b, 3 to 5 on c: `sim2-novel`'s links 3<-1 and 2<-5 cross between
 /// them.
 const ON_B: &str = "agent:1-2";
 const ON_C: &str = "agent:3-5";
 
-/// Three hosts' shares of one run: a's tunnel listens, b's and c's connect to it.
-struct Three {
-    run_id: String,
-    outs: [PathBuf; 3],
-    children: [Child; 3],
-}
-
-impl Three {
-    /// Spawns the three launches, each by `spawn(run id, host tag, --only, out, tunnel
-    /// flags)`; every host waits for the two others' tunnels (`--peers 2`).
-    fn start(
-        tag: &str,
-        only: [&str; 3],
-        spawn: impl Fn(&str, &str, &str, &Path, &[&str]) -> Child,
-    ) -> Three {
-        let run_id = unique(tag);
-        let outs = [scratch("a"), scratch("b"), scratch("c")];
-        let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-        // a's tunnel listens, b's and c's connect to it.
-        let flags = ["--tunnel-listen", "--tunnel-connect", "--tunnel-connect"];
-        let children = std::array::from_fn(|i| {
-            let tunnel = [flags[i], &endpoint, "--peers", "2"];
-            spawn(&run_id, ["a", "b", "c"][i], only[i], &outs[i], &tunnel)
-        });
-        Three {
-            run_id,
-            outs,
-            children,
-        }
-    }
-
-    /// Waits for the three to end; each must succeed. The primary's output.
-    fn finish(self) -> String {
-        let [a, b, c] = self.children;
-        let (status_a, text_a) = finish(a, Duration::from_secs(300));
-        for (tag, child) in [("b", b), ("c", c)] {
-            let (status, text) = finish(child, Duration::from_secs(60));
-            assert!(status.success(), "host {tag} failed ({status}):\n{text}");
-        }
-        assert!(status_a.success(), "host a failed ({status_a}):\n{text_a}");
-        text_a
-    }
-}
+/// Three hosts' shares of one run.
+type Three = Hosts<3>;
 
 fn lockstep(tag: &str) -> Three {
-    Three::start(
-        tag,
-        [PRIMARY, ON_B, ON_C],
-        |run_id, host, only, out, tunnel| lockstep_host(run_id, host, only, out, tunnel, "yield"),
-    )
+    Three::lockstep(tag, [PRIMARY, ON_B, ON_C], "yield")
 }
 
 /// A realtime run of `scenario` over the three hosts.
-fn realtime(tag: &str, scenario: &'static str, duration: f64, only: [&str; 3]) -> Three {
-    Three::start(tag, only, |run_id, host, only, out, tunnel| {
-        let tunnel: Vec<String> = tunnel.iter().map(|s| s.to_string()).collect();
-        host_with(scenario, duration, run_id, host, only, out, &tunnel, &[])
-    })
+fn realtime(tag: &str, scenario: &str, duration: f64, only: [&str; 3]) -> Three {
+    Three::realtime(tag, scenario, duration, only, [&[], &[], &[]])
 }
 
 /// The host tags' peers in the primary's tunnel status: both secondaries were heard.
@@ -197,15 +147,16 @@ fn a_kill_9_on_the_third_host_is_handled_as_the_scenario_says() {
     let run_id = run.run_id.clone();
     let out_a = run.outs[0].clone();
     // Three seconds in, agent 2 (on host c, a child of c's launcher) dies.
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while cohort_tests::lines(&out_a.join("trajectory.csv")) < 1 + 6 * 3000 {
-        assert!(Instant::now() < deadline, "the run did not get going");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    cohort_tests::wait_recorded(
+        &out_a,
+        3.0,
+        Duration::from_secs(60),
+        "the run over three hosts",
+    );
     let agent = cohort_tests::find_child(run.children[2].id(), &["cohort-agent", "--vehicle", "2"])
         .expect("agent 2 on host c");
     cohort_tests::signal(agent, libc::SIGKILL);
-    let text_a = run.finish();
+    let [text_a, ..] = run.finish();
     assert!(
         text_a.contains(&format!("agent-2 (pid {agent}, host c)"))
             && text_a.contains("the run goes on"),
