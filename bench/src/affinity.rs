@@ -7,23 +7,16 @@
 
 use std::io;
 
-/// The calling thread's CPU mask before [`pin`]; restored on drop.
+/// The calling thread's CPUs before [`pin`]; restored on drop.
 pub struct Pinned {
-    previous: libc::cpu_set_t,
+    previous: Vec<usize>,
 }
 
 /// Pins the calling thread to `cpu`.
 pub fn pin(cpu: usize) -> io::Result<Pinned> {
-    // SAFETY: `cpu_set_t` is a plain bit array (all-zero is the empty set); the calls get
-    // its exact size and a valid pointer, and pid 0 means the calling thread.
-    unsafe {
-        let mut previous: libc::cpu_set_t = std::mem::zeroed();
-        if libc::sched_getaffinity(0, size_of::<libc::cpu_set_t>(), &mut previous) != 0 {
-            return Err(io::Error::last_os_error());
-        }
-        set(cpu)?;
-        Ok(Pinned { previous })
-    }
+    let previous = cohort_os::sched::allowed_cpus()?;
+    set(cpu)?;
+    Ok(Pinned { previous })
 }
 
 /// Pins the calling thread to `cpu` for good (the peer process).
@@ -34,27 +27,13 @@ pub fn set(cpu: usize) -> io::Result<()> {
             format!("CPU {cpu} is out of range"),
         ));
     }
-    // SAFETY: as in `pin`; `cpu` is within the set (checked above).
-    unsafe {
-        let mut one: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_SET(cpu, &mut one);
-        if libc::sched_setaffinity(0, size_of::<libc::cpu_set_t>(), &one) != 0 {
-            let e = io::Error::last_os_error();
-            return Err(io::Error::new(
-                e.kind(),
-                format!("cannot pin to CPU {cpu}: {e}"),
-            ));
-        }
-    }
-    Ok(())
+    cohort_os::sched::set_affinity(&[cpu])
+        .map_err(|e| io::Error::new(e.kind(), format!("cannot pin to CPU {cpu}: {e}")))
 }
 
 impl Drop for Pinned {
     fn drop(&mut self) {
-        // SAFETY: restores a mask read by `sched_getaffinity`, with its exact size.
-        unsafe {
-            libc::sched_setaffinity(0, size_of::<libc::cpu_set_t>(), &self.previous);
-        }
+        let _ = cohort_os::sched::set_affinity(&self.previous);
     }
 }
 

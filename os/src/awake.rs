@@ -26,6 +26,8 @@ use std::thread::JoinHandle;
 
 use serde::{Deserialize, Serialize};
 
+use crate::sched::{allowed_cpus, set_affinity};
+
 /// What keeping the CPUs awake was granted, for the run's `latency.json`.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Awake {
@@ -77,7 +79,7 @@ impl KeepAwake {
         let stop = Arc::new(AtomicBool::new(false));
         let mut spinners = Vec::new();
         if spin {
-            let cpus = cpus.map_or_else(allowed_cpus, <[usize]>::to_vec);
+            let cpus = cpus.map_or_else(|| allowed_cpus().unwrap_or_default(), <[usize]>::to_vec);
             for cpu in cpus {
                 let stop = stop.clone();
                 let (confined, told) = std::sync::mpsc::channel();
@@ -119,33 +121,12 @@ impl Drop for KeepAwake {
 /// Puts the calling thread on `cpu` alone at `SCHED_IDLE`; whether both were granted (a
 /// spinner that could not be confined would take time from the run, so it does not spin).
 fn idle_class_on(cpu: usize) -> bool {
-    // SAFETY: plain system calls on the calling thread (pid 0) with valid arguments; an
-    // all-zero cpu_set_t is the empty set and CPU_SET is given a number within its size.
-    unsafe {
-        let bits = 8 * size_of::<libc::cpu_set_t>();
-        if cpu >= bits {
-            return false;
-        }
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_SET(cpu, &mut set);
-        let param = libc::sched_param { sched_priority: 0 };
-        libc::sched_setaffinity(0, size_of::<libc::cpu_set_t>(), &set) == 0
-            && libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) == 0
+    if cpu >= 8 * size_of::<libc::cpu_set_t>() || set_affinity(&[cpu]).is_err() {
+        return false;
     }
-}
-
-/// The CPUs this process may run on.
-fn allowed_cpus() -> Vec<usize> {
-    // SAFETY: an all-zero cpu_set_t is valid; the size passed is the set's.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        if libc::sched_getaffinity(0, size_of::<libc::cpu_set_t>(), &mut set) != 0 {
-            return Vec::new();
-        }
-        (0..8 * size_of::<libc::cpu_set_t>())
-            .filter(|&c| libc::CPU_ISSET(c, &set))
-            .collect()
-    }
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: a plain system call on the calling thread (pid 0) with a valid parameter.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) == 0 }
 }
 
 #[cfg(test)]
@@ -162,37 +143,31 @@ mod tests {
 
     #[test]
     fn a_spinner_runs_at_idle_class_on_its_cpu_and_stops_when_dropped() {
-        let cpu = allowed_cpus()[0];
+        let cpu = allowed_cpus().expect("the affinity mask")[0];
         let awake = KeepAwake::start(true, Some(&[cpu]));
         // SCHED_IDLE and one's own affinity need no privilege.
         assert_eq!(awake.granted.spinning_cpus, vec![cpu]);
-        let spinning = std::fs::read_dir("/proc/self/task")
-            .map(|d| {
-                d.filter_map(Result::ok)
-                    .filter(|t| {
-                        std::fs::read_to_string(t.path().join("comm"))
-                            .is_ok_and(|c| c.trim() == format!("awake-{cpu}"))
-                    })
-                    .count()
-            })
-            .unwrap_or(0);
-        assert_eq!(spinning, 1);
+        assert_eq!(threads(|name| name == format!("awake-{cpu}")), 1);
         drop(awake);
-        let left = std::fs::read_dir("/proc/self/task")
+        let left = threads(|name| name.starts_with("awake-"));
+        assert_eq!(left, 0, "a spinner outlived its KeepAwake");
+    }
+
+    /// How many of this process's threads have a name `keep` accepts.
+    fn threads(keep: impl Fn(&str) -> bool) -> usize {
+        std::fs::read_dir("/proc/self/task")
             .map(|d| {
                 d.filter_map(Result::ok)
                     .filter(|t| {
-                        std::fs::read_to_string(t.path().join("comm"))
-                            .is_ok_and(|c| c.trim().starts_with("awake-"))
+                        std::fs::read_to_string(t.path().join("comm")).is_ok_and(|c| keep(c.trim()))
                     })
                     .count()
             })
-            .unwrap_or(0);
-        assert_eq!(left, 0, "a spinner outlived its KeepAwake");
+            .unwrap_or(0)
     }
 
     #[test]
     fn this_process_may_run_somewhere() {
-        assert!(!allowed_cpus().is_empty());
+        assert!(!allowed_cpus().expect("the affinity mask").is_empty());
     }
 }

@@ -1,5 +1,5 @@
-//! Realtime scheduling: `SCHED_FIFO`, CPU affinity and locked memory where the OS grants
-//! them. A refusal is not an error: an unprivileged user gets the normal scheduler, and
+//! Realtime scheduling: `SCHED_FIFO`, CPU affinity ([`set_affinity`], [`allowed_cpus`]) and
+//! locked memory where the OS grants them. A refusal is not an error: an unprivileged user gets the normal scheduler, and
 //! [`Sched`] records what was granted for the run's `latency.json`.
 
 use serde::{Deserialize, Serialize};
@@ -107,22 +107,45 @@ impl Sched {
         }
         if let Some(cpus) = cpus {
             s.cpus_requested = Some(cpus.to_vec());
-            // SAFETY: an all-zero cpu_set_t is the empty set; CPU_SET is given numbers
-            // within the set's size (checked), and the size passed is the set's.
-            unsafe {
-                let mut set: libc::cpu_set_t = std::mem::zeroed();
-                let bits = 8 * size_of::<libc::cpu_set_t>();
-                for &c in cpus.iter().filter(|&&c| c < bits) {
-                    libc::CPU_SET(c, &mut set);
-                }
-                if libc::sched_setaffinity(0, size_of::<libc::cpu_set_t>(), &set) == 0 {
-                    s.cpus_granted = true;
-                } else {
-                    s.cpus_error = Some(std::io::Error::last_os_error().to_string());
-                }
+            match set_affinity(cpus) {
+                Ok(()) => s.cpus_granted = true,
+                Err(e) => s.cpus_error = Some(e.to_string()),
             }
         }
         s
+    }
+}
+
+/// Confines the calling thread to `cpus` (numbers beyond what a CPU set holds are left
+/// out; none left is the kernel's "invalid argument").
+pub fn set_affinity(cpus: &[usize]) -> std::io::Result<()> {
+    // SAFETY: an all-zero cpu_set_t is the empty set; CPU_SET is given numbers within the
+    // set's size (checked), the size passed is the set's, and pid 0 is the calling thread.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        let bits = 8 * size_of::<libc::cpu_set_t>();
+        for &c in cpus.iter().filter(|&&c| c < bits) {
+            libc::CPU_SET(c, &mut set);
+        }
+        if libc::sched_setaffinity(0, size_of::<libc::cpu_set_t>(), &set) == 0 {
+            Ok(())
+        } else {
+            Err(std::io::Error::last_os_error())
+        }
+    }
+}
+
+/// The CPUs the calling thread may run on.
+pub fn allowed_cpus() -> std::io::Result<Vec<usize>> {
+    // SAFETY: an all-zero cpu_set_t is valid; the size passed is the set's.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        Ok((0..8 * size_of::<libc::cpu_set_t>())
+            .filter(|&c| libc::CPU_ISSET(c, &set))
+            .collect())
     }
 }
 
